@@ -1,0 +1,84 @@
+"""The ``drake-hoop`` command line.
+
+Each topic module registers its own subcommands with ``register(subparsers)``; a subcommand's
+function takes the parsed arguments and returns an exit code. A bad argument or a `ValueError`
+from the library prints one line saying what is wrong and exits 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+import time
+
+__all__ = ["main", "OnelineParser", "stage"]
+
+#: Modules that contribute subcommands, in the order they appear in ``--help``.
+COMMAND_MODULES = [
+    "drake_hoop.hoop.commands",
+    "drake_hoop.juggler.cli",
+    "drake_hoop.demo",
+]
+
+
+class OnelineParser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line on stderr and exit code 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+class stage:
+    """Context manager printing one progress line per stage with its wall time.
+
+    Examples
+    --------
+    >>> with stage("planning"):  # doctest: +SKIP
+    ...     plan = plan_loop()
+    """
+
+    def __init__(self, name: str, stream=None):
+        self.name, self.stream = name, stream or sys.stdout
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+        print(f"[{self.name}] ...", file=self.stream, flush=True)
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        self.seconds = time.perf_counter() - self.start
+        status = "done" if exc_type is None else "failed"
+        print(f"[{self.name}] {status} in {self.seconds:.2f} s", file=self.stream, flush=True)
+        return False
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every registered subcommand."""
+    parser = OnelineParser(prog="drake-hoop", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OnelineParser,
+                                metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:  # a topic still being written; TODO remove at release
+            if err.name != name:
+                raise
+            continue
+        module.register(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    """Run the command line; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as err:
+        print(f"drake-hoop {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,150 @@
+"""The equations of the double hoop: rolling flow, free fall, guards and reset maps (paper 000, sec. 2).
+
+Every function here is written once for both hoops (see `drake_hoop.hoop.params`) and, where it is
+used by the planner, the TVLQR or the EKF, works on floats, AutoDiffXd and symbolic Expressions
+alike. `RollingBall_` is the AutoDiff-ready system of one rolling mode, (23)-(24) for the outer hoop;
+the hybrid `HoopPlant` uses the same `rolling_derivatives`, so planner and plant cannot disagree.
+
+Conventions (ERRATA.md): psi is the ball's angle about the hoop centre, 0 at the bottom; theta the
+hoop's angle; u = theta_ddot; free fall in Cartesian coordinates, x pointing down = r cos psi,
+y = r sin psi.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.math import cos, sin
+from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from .params import Hoop, HoopParams, RollingCoefficients, rolling_coefficients
+
+__all__ = [
+    "rolling_derivatives",
+    "leave_guard",
+    "takeoff",
+    "touchdown_psi_dot",
+    "spin_angle",
+    "spin_rate",
+    "RollingBall_",
+    "RollingBall",
+]
+
+
+def rolling_derivatives(x, u, coeffs: RollingCoefficients):
+    """Time derivative of x = [theta, theta_dot, psi, psi_dot] while rolling, (24) and its twin.
+
+    ``psi_ddot = (-b psi_dot - c sin psi - d theta_dot + e u) / a`` (ERRATA row 4 of (24)).
+
+    Parameters
+    ----------
+    x : sequence of 4 scalars (float, AutoDiffXd or Expression)
+    u : scalar
+        Hoop angular acceleration theta_ddot, rad/s^2.
+    coeffs : RollingCoefficients
+
+    Returns
+    -------
+    ndarray of 4 scalars
+    """
+    c = coeffs
+    psi_ddot = (-c.b * x[3] - c.c * sin(x[2]) - c.d * x[1] + c.e * u) / c.a
+    return np.array([x[1], u, x[3], psi_ddot])
+
+
+def leave_guard(psi, psi_dot, coeffs: RollingCoefficients):
+    """The take-off guard of a rolling mode: the ball leaves the hoop when this becomes positive.
+
+    Outer hoop, gamma_1 of (14): ``-g cos psi - (Ro - Rb) psi_dot^2``; inner hoop, gamma_4:
+    ``g cos psi + (Ri + Rb) psi_dot^2``. It is the (negated, per unit mass) normal contact force,
+    so it is negative while the hoop holds the ball.
+    """
+    return -coeffs.side * (coeffs.g * cos(psi) + coeffs.rho * psi_dot**2)
+
+
+def spin_angle(theta, psi, coeffs: RollingCoefficients):
+    """The ball's spin angle phi while rolling, (15c) / (21c): ``s k (theta - psi)``."""
+    return coeffs.side * coeffs.k * (theta - psi)
+
+
+def spin_rate(theta_dot, psi_dot, coeffs: RollingCoefficients):
+    """The ball's inertial spin rate phi_dot while rolling, (15d) / (21d).
+
+    ``s ((k + s) theta_dot - k psi_dot)``; it is the constant spin of the following free flight.
+    """
+    s, k = coeffs.side, coeffs.k
+    return s * ((k + s) * theta_dot - k * psi_dot)
+
+
+def takeoff(x, coeffs: RollingCoefficients) -> np.ndarray:
+    """Reset map (15) / (21): rolling state [theta, theta_dot, psi, psi_dot] to the free-fall state.
+
+    Returns
+    -------
+    ndarray, shape (6,)
+        [px, py, vx, vy, phi, phi_dot]: the ball centre's Cartesian position and velocity (x down)
+        at radius ``rho`` and the spin angle and rate of (15c)-(15d) / (21c)-(21d).
+    """
+    theta, theta_dot, psi, psi_dot = (float(v) for v in x)
+    rho = coeffs.rho
+    return np.array([
+        rho * math.cos(psi), rho * math.sin(psi),
+        -rho * math.sin(psi) * psi_dot, rho * math.cos(psi) * psi_dot,
+        spin_angle(theta, psi, coeffs), spin_rate(theta_dot, psi_dot, coeffs),
+    ])
+
+
+def touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoefficients):
+    """Reset map (17)-(18) / (20): psi_dot just after the ball lands on a hoop.
+
+    ``psi_dot+ = psi_dot- + theta_dot - s phi_dot / k``: the polar rate of the flight plus the
+    rate implied by the ball's spin (the paper's bookkeeping; ERRATA.md notes that it is not the
+    identity for a flight of zero length).
+    """
+    return psi_dot_flight + theta_dot - coeffs.side * phi_dot / coeffs.k
+
+
+@TemplateSystem.define("RollingBall_")
+def RollingBall_(T):
+    """The ball rolling on one hoop, x = [theta, theta_dot, psi, psi_dot], u = theta_ddot.
+
+    The continuous model (23)-(24) of one rolling mode, convertible to AutoDiffXd and Expression
+    for `DirectCollocation`, `FiniteHorizonLinearQuadraticRegulator` and the EKF's Jacobians.
+
+    Ports
+    -----
+    input ``hoop_acceleration`` (1): u = theta_ddot, rad/s^2.
+    output ``state`` (4): [theta, theta_dot, psi, psi_dot] (rad, rad/s).
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+        Table 1 by default.
+    hoop : Hoop
+        Which hoop the ball rolls on (OUTER by default).
+    """
+
+    class Impl(LeafSystem_[T]):
+        def _construct(self, params=None, hoop=Hoop.OUTER, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self.params = params if params is not None else HoopParams()
+            self.hoop = Hoop(hoop)
+            self.coeffs = rolling_coefficients(self.params, self.hoop)
+            self.DeclareVectorInputPort("hoop_acceleration", 1)
+            state_index = self.DeclareContinuousState(2, 2, 0)
+            self.DeclareStateOutputPort("state", state_index)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other.hoop, converter=converter)
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            x = context.get_continuous_state_vector().CopyToVector()
+            u = self.get_input_port(0).Eval(context)[0]
+            derivatives.get_mutable_vector().SetFromVector(rolling_derivatives(x, u, self.coeffs))
+
+    return Impl
+
+
+RollingBall = RollingBall_[None]

@@ -1,0 +1,153 @@
+"""Physical parameters of the ball in a double hoop (paper 000, Table 1) and the rolling coefficients.
+
+The same physics serves both hoops: a ball rolling without slip on a hoop of contact radius ``R_c``
+whose centre follows a circle of rolling radius ``rho``. For the outer hoop the ball rolls inside
+(``rho = Ro - Rb``, ``R_c = Ro``, side ``s = +1``); for the inner hoop it rolls on the outside
+(``rho = Ri + Rb``, ``R_c = Ri``, ``s = -1``, the spin angle has the opposite orientation).
+`rolling_coefficients` returns the coefficients of (7)/(8) or (11)/(12) for either.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import math
+
+__all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
+
+
+@dataclasses.dataclass(frozen=True)
+class HoopParams:
+    """Parameters of the demonstration model, Table 1 of the paper, in SI units.
+
+    Parameters
+    ----------
+    Ro : float
+        Radius of the outer hoop, m (95.8 mm).
+    Ri : float
+        Radius of the inner hoop, m (43.8 mm).
+    Rb : float
+        Radius of the ball, m (7.7 mm).
+    I : float
+        Moment of inertia of the ball, kg m^2 (1.28e-6).
+    m : float
+        Mass of the ball, kg (0.032).
+    b : float
+        Rolling friction of the ball, N m s (1.4e-6); may be 0.
+    g : float
+        Gravitational acceleration, m/s^2 (9.81).
+
+    Raises
+    ------
+    ValueError
+        If a value is not finite and positive (``b`` may be 0), if the ball does not fit between the
+        hoops (``Ri + 2 Rb < Ro``) or if ``Rb >= Ri``. The message names the field, its value and the
+        rule.
+    """
+
+    Ro: float = 0.0958
+    Ri: float = 0.0438
+    Rb: float = 0.0077
+    I: float = 1.28e-6
+    m: float = 0.032
+    b: float = 1.4e-6
+    g: float = 9.81
+
+    def __post_init__(self):
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            try:
+                v = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"HoopParams.{f.name} must be a number, got {value!r}") from None
+            if not math.isfinite(v):
+                raise ValueError(f"HoopParams.{f.name} must be finite, got {value!r}")
+            if f.name == "b":
+                if v < 0:
+                    raise ValueError(f"HoopParams.b must be >= 0 (friction), got {value!r}")
+            elif v <= 0:
+                raise ValueError(f"HoopParams.{f.name} must be > 0, got {value!r}")
+            object.__setattr__(self, f.name, v)
+        if not self.Ri + 2 * self.Rb < self.Ro:
+            raise ValueError(
+                f"the ball must fit between the hoops: Ri + 2 Rb < Ro, got Ri={self.Ri}, "
+                f"Rb={self.Rb}, Ro={self.Ro} (Ri + 2 Rb = {self.Ri + 2 * self.Rb})")
+        if not self.Rb < self.Ri:
+            raise ValueError(f"the ball must be smaller than the inner hoop: Rb < Ri, got "
+                             f"Rb={self.Rb}, Ri={self.Ri}")
+
+    def replace(self, **changes) -> "HoopParams":
+        """A copy with some fields changed (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+class Hoop(enum.Enum):
+    """Which hoop the ball rolls on: the outer one (inside it) or the inner one (outside it)."""
+
+    OUTER = "outer"
+    INNER = "inner"
+
+
+@dataclasses.dataclass(frozen=True)
+class RollingCoefficients:
+    """Coefficients of ``a psi_ddot + b psi_dot + c sin psi + d theta_dot = e theta_ddot``.
+
+    Attributes
+    ----------
+    a, b, c, d, e : float
+        The barred coefficients of (8a)-(8e) (outer hoop) or (12a)-(12e) (inner hoop), with the
+        corrections of ERRATA.md.
+    rho : float
+        Rolling radius: distance of the ball's centre from the hoop centre (Ro - Rb or Ri + Rb), m.
+    k : float
+        Spin ratio ``R_c / Rb`` (Ro/Rb or Ri/Rb).
+    side : int
+        +1 for the outer hoop (ball inside), -1 for the inner hoop (ball outside).
+    g : float
+        Gravitational acceleration, m/s^2.
+    """
+
+    a: float
+    b: float
+    c: float
+    d: float
+    e: float
+    rho: float
+    k: float
+    side: int
+    g: float
+
+
+def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
+    """The coefficients of the rolling model (7)/(8) or (11)/(12), one formula for both hoops.
+
+    With rolling radius ``rho``, spin ratio ``k = R_c / Rb`` and side ``s`` (+1 outer, -1 inner):
+    ``a = m rho^2 + I k^2``, ``b = b k^2``, ``c = m g rho``, ``d = -b``, ``e = I k (k + s)``.
+
+    Parameters
+    ----------
+    params : HoopParams
+    hoop : Hoop
+
+    Returns
+    -------
+    RollingCoefficients
+    """
+    hoop = Hoop(hoop)
+    p = params
+    if hoop is Hoop.OUTER:
+        rho, k, side = p.Ro - p.Rb, p.Ro / p.Rb, +1
+    else:
+        rho, k, side = p.Ri + p.Rb, p.Ri / p.Rb, -1
+    friction = p.b * k**2
+    return RollingCoefficients(
+        a=p.m * rho**2 + p.I * k**2,
+        b=friction,
+        c=p.m * p.g * rho,
+        d=-friction,
+        e=p.I * k * (k + side),
+        rho=rho,
+        k=k,
+        side=side,
+        g=p.g,
+    )

@@ -1,0 +1,275 @@
+"""The hybrid ball-in-double-hoop plant: three modes, four witness-function transitions (paper 000, 2.4).
+
+Mode S1 (`Mode.OUTER`): the ball rolls inside the outer hoop, flow (7). Mode S2 (`Mode.FREE`): free
+fall, integrated in Cartesian coordinates (9) as ERRATA.md recommends. Mode S3 (`Mode.INNER`): the
+ball rolls on the inner hoop, flow (11). The mode is discrete state; each transition is a witness
+function whose unrestricted-update reset applies the paper's map.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from pydrake.common.containers import namedview
+from pydrake.systems.framework import (
+    BasicVector,
+    EventStatus,
+    UnrestrictedUpdateEvent,
+    WitnessFunctionDirection,
+)
+
+from ..hybrid import HybridLeafSystem
+from .dynamics import leave_guard, rolling_derivatives, spin_angle, spin_rate, takeoff, touchdown_psi_dot
+from .params import Hoop, HoopParams, rolling_coefficients
+
+__all__ = ["Mode", "HoopPlant", "HoopState", "OUTPUT_NAMES"]
+
+
+class Mode(enum.IntEnum):
+    """The discrete modes of the hybrid model (paper Fig. 2)."""
+
+    OUTER = 1  #: S1, rolling inside the outer hoop
+    FREE = 2  #: S2, free fall
+    INNER = 3  #: S3, rolling on the inner hoop
+
+    @property
+    def hoop(self) -> Hoop:
+        """The hoop of a rolling mode."""
+        if self is Mode.FREE:
+            raise ValueError("Mode.FREE has no hoop")
+        return Hoop.OUTER if self is Mode.OUTER else Hoop.INNER
+
+
+#: Columns of the plant's ``state`` output and of `HybridTrajectory.state`.
+OUTPUT_NAMES = ("theta", "theta_dot", "psi", "psi_dot", "r", "r_dot", "phi", "phi_dot")
+
+#: The plant's continuous state. Rolling modes evolve theta..psi_dot; free fall evolves theta,
+#: theta_dot, psi (the polar angle, integrated so that it stays unwrapped), px..vy and phi.
+HoopState = namedview("HoopState", ["theta", "theta_dot", "psi", "psi_dot", "px", "py", "vx", "vy",
+                                    "phi", "phi_dot"])
+
+# Take-off puts the ball exactly on the landing guard of the hoop it leaves (r = rho); moving it
+# this far off the hoop lets that witness start strictly negative, so it cannot re-trigger at once.
+_TAKEOFF_NUDGE_M = 1e-9
+
+
+class HoopPlant(HybridLeafSystem):
+    """The ball in a double hoop as a hybrid Drake system.
+
+    Ports
+    -----
+    input ``hoop_acceleration`` (1): u = theta_ddot, rad/s^2.
+    output ``state`` (8): theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot (rad, rad/s, m,
+    m/s) in every mode; in rolling modes r, r_dot, phi, phi_dot follow from the rolling constraint
+    (phi by (15c)/(21c), phi_dot the inertial spin rate of (15d)/(21d), so phi_dot is continuous at
+    take-off).
+    output ``mode`` (1): 1 = OUTER (S1), 2 = FREE (S2), 3 = INNER (S3).
+
+    Both outputs depend on the state only.
+
+    Witness functions (only the current mode's are active)
+    -------------------------------------------------------
+    ``outer_hoop_release`` (S1 -> S2), guard gamma_1 (14); ``outer_hoop_touchdown`` (S2 -> S1),
+    gamma_2 (16); ``inner_hoop_touchdown`` (S2 -> S3), gamma_3 (19); ``inner_hoop_release``
+    (S3 -> S2), gamma_4. Each guard is negative while its mode is valid, hence the direction
+    negative-then-non-negative. A rolling state whose release guard is already positive (at the
+    start, or right after a touchdown) has no contact force holding it: it takes off at once.
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+        Table 1 by default.
+    """
+
+    def __init__(self, params: HoopParams | None = None):
+        super().__init__(initial_mode=Mode.OUTER, state_names=OUTPUT_NAMES)
+        self.params = params if params is not None else HoopParams()
+        self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
+                       Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
+        self.DeclareVectorInputPort("hoop_acceleration", 1)
+        self.DeclareContinuousState(len(HoopState._fields))
+        state_only = {self.all_state_ticket()}
+        self.DeclareVectorOutputPort("state", BasicVector(8), self._calc_state,
+                                     prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("mode", BasicVector(1), self._calc_mode,
+                                     prerequisites_of_calc=state_only)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._release_if_unsupported)
+
+        def witness(name, guard, reset):
+            return self.MakeWitnessFunction(
+                name, WitnessFunctionDirection.kNegativeThenNonNegative, guard,
+                UnrestrictedUpdateEvent(reset))
+
+        self._witnesses = {
+            Mode.OUTER: [witness("outer_hoop_release", self._outer_release_guard, self._release)],
+            Mode.FREE: [
+                witness("outer_hoop_touchdown", self._outer_touchdown_guard, self._outer_touchdown),
+                witness("inner_hoop_touchdown", self._inner_touchdown_guard, self._inner_touchdown),
+            ],
+            Mode.INNER: [witness("inner_hoop_release", self._inner_release_guard, self._release)],
+        }
+
+    # -- state set-up ------------------------------------------------------------------------------
+    def set_initial_state(self, context, x0, mode: Mode = Mode.OUTER) -> None:
+        """Write an initial condition into the plant's ``context``.
+
+        Parameters
+        ----------
+        context : Context
+            The plant's context.
+        x0 : array_like
+            [theta, theta_dot, psi, psi_dot] for a rolling mode; for FREE the 8-vector of the
+            ``state`` output [theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot].
+        mode : Mode
+        """
+        mode = Mode(mode)
+        s = HoopState(np.zeros(len(HoopState._fields)))
+        x0 = np.asarray(x0, dtype=float)
+        s.theta, s.theta_dot, s.psi, s.psi_dot = x0[:4]
+        if mode is Mode.FREE:
+            r, r_dot, phi, phi_dot = x0[4:8]
+            c, sn = math.cos(s.psi), math.sin(s.psi)
+            s.px, s.py = r * c, r * sn
+            s.vx = r_dot * c - r * sn * s.psi_dot
+            s.vy = r_dot * sn + r * c * s.psi_dot
+            s.phi, s.phi_dot = phi, phi_dot
+        context.SetContinuousState(s[:])
+        self.set_mode(context, mode, 0)
+
+    # -- flow ----------------------------------------------------------------------------------------
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        u = self.get_input_port(0).Eval(context)[0]
+        mode = Mode(self.mode_of(context))
+        d = HoopState(np.zeros(len(HoopState._fields)))
+        if mode is Mode.FREE:
+            # (9): x_ddot = g, y_ddot = 0; the hoop is still driven; psi integrates the polar rate.
+            d.theta, d.theta_dot = s.theta_dot, u
+            d.psi = self._polar_rate(s)
+            d.px, d.py, d.vx, d.vy = s.vx, s.vy, self.params.g, 0.0
+            d.phi = s.phi_dot
+        else:
+            d[:4] = rolling_derivatives(s[:4], u, self.coeffs[mode])
+        derivatives.get_mutable_vector().SetFromVector(d[:])
+
+    @staticmethod
+    def _polar_rate(s) -> float:
+        return (s.px * s.vy - s.py * s.vx) / (s.px**2 + s.py**2)
+
+    # -- outputs ---------------------------------------------------------------------------------------
+    def output_vector(self, context) -> np.ndarray:
+        """The 8-vector of the ``state`` output for ``context``."""
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        mode = Mode(self.mode_of(context))
+        if mode is Mode.FREE:
+            r = math.hypot(s.px, s.py)
+            r_dot = (s.px * s.vx + s.py * s.vy) / r
+            return np.array([s.theta, s.theta_dot, s.psi, self._polar_rate(s), r, r_dot,
+                             s.phi, s.phi_dot])
+        c = self.coeffs[mode]
+        return np.array([s.theta, s.theta_dot, s.psi, s.psi_dot, c.rho, 0.0,
+                         spin_angle(s.theta, s.psi, c), spin_rate(s.theta_dot, s.psi_dot, c)])
+
+    recorded_vector = output_vector
+
+    def _calc_state(self, context, output):
+        output.SetFromVector(self.output_vector(context))
+
+    def _calc_mode(self, context, output):
+        output.SetAtIndex(0, float(self.mode_of(context)))
+
+    # -- guards ------------------------------------------------------------------------------------------
+    def DoGetWitnessFunctions(self, context):
+        return self._witnesses[Mode(self.mode_of(context))]
+
+    def _rolling_guard(self, context, mode):
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        return leave_guard(s.psi, s.psi_dot, self.coeffs[mode])
+
+    def _outer_release_guard(self, context):
+        return self._rolling_guard(context, Mode.OUTER)
+
+    def _inner_release_guard(self, context):
+        return self._rolling_guard(context, Mode.INNER)
+
+    def _radius(self, context):
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        return math.hypot(s.px, s.py)
+
+    def _outer_touchdown_guard(self, context):
+        # gamma_2 (16): r - (Ro - Rb), negative in flight.
+        return self._radius(context) - self.coeffs[Mode.OUTER].rho
+
+    def _inner_touchdown_guard(self, context):
+        # gamma_3 (19): (Ri + Rb) - r, negative in flight.
+        return self.coeffs[Mode.INNER].rho - self._radius(context)
+
+    # -- resets --------------------------------------------------------------------------------------------
+    def _write(self, context, state, s, from_mode, to_mode, before):
+        """Store the new continuous state and mode, bump j, and log the jump."""
+        state.get_mutable_continuous_state().SetFromVector(s[:])
+        jumps = self.jumps_of(context) + 1
+        self.write_mode(state, to_mode, jumps)
+        self.record_jump(context.get_time(), from_mode, to_mode, before,
+                         self._output_of(s, to_mode))
+        return jumps
+
+    def _output_of(self, s, mode):
+        """The ``state`` output of continuous state ``s`` in ``mode`` (for the jump log)."""
+        scratch = self.CreateDefaultContext()
+        scratch.SetContinuousState(s[:])
+        self.set_mode(scratch, mode)
+        return self.output_vector(scratch)
+
+    def _takeoff_state(self, s, mode):
+        """Reset (15) / (21) applied to continuous state ``s`` rolling in ``mode``."""
+        c = self.coeffs[mode]
+        new = HoopState(np.array(s[:], dtype=float))
+        new.px, new.py, new.vx, new.vy, new.phi, new.phi_dot = takeoff(s[:4], c)
+        # Nudge off the hoop just left (inward from the outer, outward from the inner hoop).
+        scale = (c.rho - c.side * _TAKEOFF_NUDGE_M) / c.rho
+        new.px, new.py = new.px * scale, new.py * scale
+        return new
+
+    def _release(self, context, event, state):
+        mode = Mode(self.mode_of(context))
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        self._write(context, state, self._takeoff_state(s, mode), mode, Mode.FREE,
+                    self.output_vector(context))
+        return EventStatus.Succeeded()
+
+    def _release_if_unsupported(self, context, state):
+        mode = Mode(self.mode_of(context))
+        if mode is Mode.FREE:
+            return EventStatus.DidNothing()
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        if leave_guard(s.psi, s.psi_dot, self.coeffs[mode]) <= 0:
+            return EventStatus.DidNothing()
+        return self._release(context, None, state)
+
+    def _touchdown(self, context, state, mode):
+        c = self.coeffs[mode]
+        s = HoopState(context.get_continuous_state_vector().CopyToVector())
+        before = self.output_vector(context)
+        new = HoopState(np.array(s[:], dtype=float))
+        # The integrated polar angle drifts a little from atan2; snap it to the contact point.
+        angle = math.atan2(s.py, s.px)
+        new.psi = angle + 2 * math.pi * round((s.psi - angle) / (2 * math.pi))
+        new.psi_dot = touchdown_psi_dot(self._polar_rate(s), s.theta_dot, s.phi_dot, c)
+        jumps = self._write(context, state, new, Mode.FREE, mode, before)
+        if leave_guard(new.psi, new.psi_dot, c) > 0:
+            # No contact force can hold the landed ball: it takes off again at the same instant.
+            again = self._takeoff_state(new, mode)
+            state.get_mutable_continuous_state().SetFromVector(again[:])
+            self.write_mode(state, Mode.FREE, jumps + 1)
+            self.record_jump(context.get_time(), mode, Mode.FREE, self._output_of(new, mode),
+                             self._output_of(again, Mode.FREE))
+        return EventStatus.Succeeded()
+
+    def _outer_touchdown(self, context, event, state):
+        return self._touchdown(context, state, Mode.OUTER)
+
+    def _inner_touchdown(self, context, event, state):
+        return self._touchdown(context, state, Mode.INNER)

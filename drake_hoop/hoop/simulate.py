@@ -1,0 +1,106 @@
+"""Simulating the hybrid hoop plant on its own: `simulate_hoop` and the input sources it accepts."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import Trajectory
+
+from ..hybrid import HybridTrajectory, check_finite_vector, check_positive, simulate_hybrid
+from .params import HoopParams
+from .plant import HoopPlant, Mode
+
+__all__ = ["simulate_hoop", "FunctionSource", "input_source", "parse_mode"]
+
+
+class FunctionSource(LeafSystem):
+    """A source whose output is ``f(t)``.
+
+    Ports
+    -----
+    output ``y`` (size): ``f(t)`` (values must be finite).
+    """
+
+    def __init__(self, f, size: int = 1):
+        super().__init__()
+        self._f = f
+        self.DeclareVectorOutputPort("y", BasicVector(size), self._calc,
+                                     prerequisites_of_calc={self.time_ticket()})
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        value = np.asarray(self._f(t), dtype=float).reshape(-1)
+        if value.size != output.size() or not np.all(np.isfinite(value)):
+            raise ValueError(f"input function returned {value.tolist()} at t={t}; "
+                             f"expected {output.size()} finite number(s)")
+        output.SetFromVector(value)
+
+
+def input_source(u, size: int = 1):
+    """A Drake source system for ``u``: a number (or vector), a callable ``u(t)`` or a Trajectory."""
+    if isinstance(u, Trajectory):
+        if u.rows() != size:
+            raise ValueError(f"u trajectory must have {size} row(s), got {u.rows()}")
+        return TrajectorySource(u)
+    if callable(u):
+        return FunctionSource(u, size)
+    return ConstantVectorSource(check_finite_vector("u", np.broadcast_to(u, (size,)), size))
+
+
+def parse_mode(mode) -> Mode:
+    """``Mode(mode)``, accepting a Mode, its number or its name, with a clear error otherwise."""
+    if isinstance(mode, str):
+        try:
+            return Mode[mode.upper()]
+        except KeyError:
+            pass
+    else:
+        try:
+            return Mode(mode)
+        except (ValueError, TypeError):
+            pass
+    allowed = ", ".join(f"{m.name} ({m.value})" for m in Mode)
+    raise ValueError(f"unknown mode {mode!r}; allowed: {allowed}")
+
+
+def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy=1e-8,
+                  ) -> HybridTrajectory:
+    """Simulate the hybrid hoop plant from ``x0`` under the open-loop input ``u``.
+
+    Parameters
+    ----------
+    x0 : array_like
+        [theta, theta_dot, psi, psi_dot] for a rolling mode; for ``Mode.FREE`` the 8-vector
+        [theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot].
+    mode : Mode, int or str
+        The initial mode.
+    u : float, callable or Trajectory
+        Hoop acceleration theta_ddot, rad/s^2: a constant, ``u(t)``, or a Drake trajectory.
+    t_final : float
+        Duration, s (>= 0).
+    params : HoopParams, optional
+    accuracy : float
+        Integrator and witness-isolation accuracy.
+
+    Returns
+    -------
+    HybridTrajectory
+        Samples at most 1 ms apart, with the instants just before and after each jump; ``state``
+        holds the plant's 8-vector output.
+    """
+    mode = parse_mode(mode)
+    size = 8 if mode is Mode.FREE else 4
+    x0 = check_finite_vector("x0", x0, size)
+    if mode is Mode.FREE and x0[4] <= 0:
+        raise ValueError(f"x0[4] (r) must be > 0 in free fall, got {x0[4]}")
+    t_final = check_positive("t_final", t_final, allow_zero=True)
+    params = params if params is not None else HoopParams()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("hoop", HoopPlant(params))
+    source = builder.AddNamedSystem("input", input_source(u))
+    builder.Connect(source.get_output_port(0), plant.get_input_port(0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, mode)
+    return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=accuracy)
