@@ -1,0 +1,223 @@
+"""The hybrid double-hoop plant against closed forms, and its transitions, ports and input checks."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from scipy.optimize import brentq
+
+from drake_hoop import HoopParams
+from drake_hoop.hoop import Hoop, HoopPlant, Mode, rolling_coefficients, simulate_hoop
+from drake_hoop.hoop.dynamics import leave_guard
+from drake_hoop.hybrid import simulate_hybrid
+
+PARAMS = HoopParams()
+OUTER = rolling_coefficients(PARAMS, Hoop.OUTER)
+INNER = rolling_coefficients(PARAMS, Hoop.INNER)
+
+
+def first_landing(p0, v0, g):
+    """Earliest time at which the parabola p0 + v0 t + (g t^2 / 2, 0) meets a hoop's rolling circle."""
+    def radius(t):
+        return math.hypot(p0[0] + v0[0] * t + 0.5 * g * t * t, p0[1] + v0[1] * t)
+
+    grid = np.linspace(1e-6, 1.0, 20001)
+    r = np.array([radius(t) for t in grid])
+    hit_outer = np.nonzero(r >= OUTER.rho)[0]
+    hit_inner = np.nonzero(r <= INNER.rho)[0]
+    candidates = []
+    if hit_outer.size:
+        k = hit_outer[0]
+        candidates.append((brentq(lambda t: radius(t) - OUTER.rho, grid[k - 1], grid[k],
+                                  xtol=1e-14), Mode.OUTER))
+    if hit_inner.size:
+        k = hit_inner[0]
+        candidates.append((brentq(lambda t: radius(t) - INNER.rho, grid[k - 1], grid[k],
+                                  xtol=1e-14), Mode.INNER))
+    return min(candidates)
+
+
+@pytest.mark.parametrize("psi0, psi_dot0", [(2.0, 0.0), (2.6, 3.0), (-2.3, 0.5), (3.0, -4.0)])
+def test_drop_lands_where_the_parabola_meets_the_circle(psi0, psi_dot0):
+    # Each start is unsupported (release guard > 0), so the ball takes off at t = 0.
+    assert leave_guard(psi0, psi_dot0, OUTER) > 0
+    rho = OUTER.rho
+    p0 = (rho * math.cos(psi0), rho * math.sin(psi0))
+    v0 = (-rho * math.sin(psi0) * psi_dot0, rho * math.cos(psi0) * psi_dot0)
+    t_land, mode_land = first_landing(p0, v0, PARAMS.g)
+    tr = simulate_hoop([0, 0, psi0, psi_dot0], t_final=t_land + 0.02)
+    assert tr.events[0] == (0.0, Mode.OUTER, Mode.FREE)
+    t_event, from_mode, to_mode = tr.events[1]
+    assert (from_mode, to_mode) == (Mode.FREE, mode_land)
+    assert abs(t_event - t_land) < 1e-6
+
+
+def test_small_oscillations_have_the_linearised_period():
+    params = PARAMS.replace(b=0.0)
+    c = rolling_coefficients(params, Hoop.OUTER)
+    period = 2 * math.pi * math.sqrt(c.a / c.c)  # (7) linearised: a psi_ddot + c psi = 0
+    tr = simulate_hoop([0, 0, 0.01, 0.0], t_final=3.2 * period, params=params)
+    psi = tr.column("psi")
+    up = np.nonzero((psi[:-1] < 0) & (psi[1:] >= 0))[0]
+    # Linear interpolation of the upward zero crossings.
+    crossings = tr.t[up] - psi[up] * (tr.t[up + 1] - tr.t[up]) / (psi[up + 1] - psi[up])
+    measured = np.diff(crossings)
+    assert len(measured) >= 2
+    np.testing.assert_allclose(measured, period, rtol=1e-4)
+    assert not tr.events
+
+
+@pytest.mark.parametrize("mode, x0", [(Mode.OUTER, [0, 0, 1.0, 0.0]),
+                                      (Mode.OUTER, [0, 0, 0.0, 9.0]),
+                                      (Mode.INNER, [0, 0, math.pi - 0.2, 0.0])])
+def test_energy_is_conserved_while_rolling_without_friction(mode, x0):
+    params = PARAMS.replace(b=0.0)
+    c = rolling_coefficients(params, mode.hoop)
+    tr = simulate_hoop(x0, mode=mode, t_final=1.0, params=params)
+    rolling = (tr.mode == mode) & (tr.j == 0)
+    assert rolling.sum() > 50
+    psi, psi_dot = tr.column("psi")[rolling], tr.column("psi_dot")[rolling]
+    energy = 0.5 * c.a * psi_dot**2 - c.c * np.cos(psi)  # (3)-(4) with theta_dot = 0
+    assert np.max(np.abs(energy - energy[0])) / c.c < 1e-8
+
+
+def guard_at(mode, state):
+    """The guard of the transition leaving ``mode``, and its scale, at an 8-vector output."""
+    psi, psi_dot, r = state[2], state[3], state[4]
+    if mode is Mode.FREE:
+        gaps = [abs(r - OUTER.rho), abs(r - INNER.rho)]
+        return min(gaps), OUTER.rho
+    return leave_guard(psi, psi_dot, OUTER if mode is Mode.OUTER else INNER), PARAMS.g
+
+
+@pytest.mark.parametrize(
+    "name, x0, mode, t_final, expected",
+    [
+        ("outer release S1->S2", [0, 0, 0.0, 12.0], Mode.OUTER, 0.3, [Mode.OUTER, Mode.FREE, Mode.OUTER]),
+        ("outer touchdown S2->S1", [0, 0, math.pi / 2, 0, 0.07, 0, 0, 0], Mode.FREE, 0.3,
+         [Mode.FREE, Mode.OUTER]),
+        ("inner touchdown S2->S3", [0, 0, math.pi, 0, 0.07, 0, 0, 0], Mode.FREE, 0.1,
+         [Mode.FREE, Mode.INNER]),
+        ("inner release S3->S2", [0, 0, math.pi - 0.3, 0.0], Mode.INNER, 0.3,
+         [Mode.INNER, Mode.FREE, Mode.OUTER]),
+    ],
+)
+def test_each_transition_from_a_hand_built_state(name, x0, mode, t_final, expected):
+    tr = simulate_hoop(x0, mode=mode, t_final=t_final)
+    sequence = [Mode(tr.events[0][1])] + [Mode(b) for _, _, b in tr.events]
+    assert sequence[: len(expected)] == expected, name
+    # The mode samples agree with the events, and j counts them.
+    assert tr.j[-1] == len(tr.events)
+    assert np.all(np.diff(tr.j) >= 0) and np.all(np.diff(tr.t) >= 0)
+    for k, (t_event, from_mode, to_mode) in enumerate(tr.events):
+        before = np.nonzero((tr.t == t_event) & (tr.j == k))[0]
+        after = np.nonzero((tr.t == t_event) & (tr.j == k + 1))[0]
+        assert before.size == 1 and after.size == 1
+        assert tr.mode[before[0]] == from_mode and tr.mode[after[0]] == to_mode
+        value, scale = guard_at(Mode(from_mode), tr.state[before[0]])
+        assert abs(value) < 1e-6 * scale
+
+
+def test_samples_are_dense_and_the_record_round_trips(tmp_path):
+    tr = simulate_hoop([0, 0, 2.6, 3.0], t_final=0.5)
+    assert np.max(np.diff(tr.t)) <= 1e-3 + 1e-12
+    tr.save_npz(tmp_path / "drop.npz")
+    back = type(tr).load_npz(tmp_path / "drop.npz")
+    np.testing.assert_array_equal(back.state, tr.state)
+    assert back.events == tr.events and back.state_names == tr.state_names
+
+
+def test_a_resting_ball_stays_at_the_bottom():
+    tr = simulate_hoop([0, 0, 0, 0], t_final=0.5)
+    assert not tr.events
+    assert np.max(np.abs(tr.column("psi"))) == 0.0
+
+
+def test_hoop_acceleration_drags_the_ball_along():
+    # Spinning the hoop up from rest rolls the ball forward: e_o > 0 in (7).
+    tr = simulate_hoop([0, 0, 0, 0], u=5.0, t_final=0.2)
+    assert tr.column("theta_dot")[-1] == pytest.approx(1.0, rel=1e-9)
+    assert tr.column("psi")[-1] > 0
+
+
+def test_plant_in_a_diagram_with_a_source_and_a_logger():
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("hoop", HoopPlant())
+    source = builder.AddSystem(ConstantVectorSource([20.0]))
+    builder.Connect(source.get_output_port(0), plant.GetInputPort("hoop_acceleration"))
+    logger = LogVectorOutput(plant.GetOutputPort("state"), builder)
+    mode_logger = LogVectorOutput(plant.GetOutputPort("mode"), builder)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0, 0, 0.5, 0.0])
+    record = simulate_hybrid(diagram, plant, 0.5, context=context)
+    log = logger.FindLog(context)
+    assert log.data().shape[0] == 8 and log.sample_times().size > 10
+    np.testing.assert_allclose(log.data()[1, -1], 20.0 * log.sample_times()[-1], rtol=1e-9)
+    assert set(mode_logger.FindLog(context).data()[0]) <= {1.0, 2.0, 3.0}
+    assert record.t[-1] == pytest.approx(0.5)
+
+
+def test_outputs_do_not_depend_on_the_input():
+    plant = HoopPlant()
+    for name in ("state", "mode"):
+        port = plant.GetOutputPort(name)
+        assert not plant.HasDirectFeedthrough(0, port.get_index())
+
+
+@pytest.mark.parametrize(
+    "field, value, rule",
+    [("Ro", -1.0, "> 0"), ("Ri", 0.0, "> 0"), ("Rb", float("nan"), "finite"), ("I", float("inf"), "finite"),
+     ("m", -0.1, "> 0"), ("b", -1e-6, ">= 0"), ("g", 0.0, "> 0"), ("Ro", 0.05, "fit between"),
+     ("Rb", 0.05, "fit between"), ("m", "heavy", "number")],
+)
+def test_params_reject_bad_values(field, value, rule):
+    with pytest.raises(ValueError) as err:
+        HoopParams(**{field: value})
+    assert rule in str(err.value)
+    assert field in str(err.value)
+
+
+def test_params_ball_must_be_smaller_than_inner_hoop():
+    with pytest.raises(ValueError, match="Rb < Ri"):
+        HoopParams(Ro=0.2, Ri=0.01, Rb=0.02)
+
+
+def test_params_allow_zero_friction_and_keep_table_1():
+    assert HoopParams(b=0.0).b == 0.0
+    p = HoopParams()
+    assert (p.Ro, p.Ri, p.Rb, p.I, p.m, p.b, p.g) == (0.0958, 0.0438, 0.0077, 1.28e-6, 0.032, 1.4e-6, 9.81)
+
+
+@pytest.mark.parametrize("hoop", list(Hoop))
+def test_rolling_coefficients_match_the_paper(hoop):
+    p = PARAMS
+    c = rolling_coefficients(p, hoop)
+    if hoop is Hoop.OUTER:  # (8a)-(8e) as corrected in ERRATA.md
+        ratio, rho, e = p.Ro / p.Rb, p.Ro - p.Rb, p.I * (p.Ro / p.Rb) * (p.Ro / p.Rb + 1)
+    else:  # (12a)-(12e)
+        ratio, rho, e = p.Ri / p.Rb, p.Ri + p.Rb, p.I * (p.Ri / p.Rb) * (p.Ri / p.Rb - 1)
+    assert c.a == pytest.approx(p.m * rho**2 + p.I * ratio**2)
+    assert c.b == pytest.approx(p.b * ratio**2) and c.d == -c.b
+    assert c.c == pytest.approx(p.m * p.g * rho)
+    assert c.e == pytest.approx(e)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(x0=[0, 0, 0]), "x0 must have 4 entries"),
+        (dict(x0=[0, 0, float("nan"), 0]), "x0 must be finite"),
+        (dict(x0=[0, 0, 0, 0], mode=7), "unknown mode 7"),
+        (dict(x0=[0, 0, 0, 0], mode="sideways"), "unknown mode 'sideways'"),
+        (dict(x0=[0, 0, 0, 0], t_final=-1.0), "t_final must be finite and >= 0"),
+        (dict(x0=[0, 0, 0, 0], mode=Mode.FREE), "x0 must have 8 entries"),
+        (dict(x0=[0, 0, 0, 0], u=float("nan")), "u must be finite"),
+        (dict(x0=[0, 0, 0, 0], u=lambda t: float("nan"), t_final=0.01), "input function returned"),
+    ],
+)
+def test_simulate_hoop_rejects_bad_input(kwargs, message):
+    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+        simulate_hoop(**kwargs)
