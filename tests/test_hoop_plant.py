@@ -221,3 +221,30 @@ def test_rolling_coefficients_match_the_paper(hoop):
 def test_simulate_hoop_rejects_bad_input(kwargs, message):
     with pytest.raises(ValueError, match=message.replace("(", r"\(")):
         simulate_hoop(**kwargs)
+
+
+@pytest.mark.parametrize("hoop", list(Hoop))
+@pytest.mark.parametrize("theta_dot, psi_dot", [(0.0, 2.0), (3.0, -1.5), (-4.0, 0.0)])
+def test_zero_length_flight(hoop, theta_dot, psi_dot):
+    """ERRATA.md: the paper's touchdown is not the identity for a zero-length flight; no-slip is."""
+    from drake_hoop.hoop.dynamics import takeoff, touchdown_psi_dot, touchdown_psi_dot_no_slip
+
+    c = rolling_coefficients(PARAMS, hoop)
+    px, py, vx, vy, _, phi_dot = takeoff([0.0, theta_dot, 0.4, psi_dot], c)
+    flight_rate = (px * vy - py * vx) / (px**2 + py**2)
+    assert flight_rate == pytest.approx(psi_dot)
+    no_slip = touchdown_psi_dot_no_slip(flight_rate, theta_dot, phi_dot, c)
+    paper = touchdown_psi_dot(flight_rate, theta_dot, phi_dot, c)
+    assert no_slip == pytest.approx(psi_dot, abs=1e-12)
+    # The paper adds the spin-implied rate to the flight rate: 2 psi_dot - s theta_dot / k.
+    assert paper == pytest.approx(2 * psi_dot - c.side * theta_dot / c.k)
+
+
+def test_touchdown_model_is_selectable_and_validated():
+    x0 = [0, 0, math.pi, 0, 0.07, 0, 0, 5.0]  # falls onto the top of the inner hoop, spinning
+    paper = simulate_hoop(x0, mode=Mode.FREE, t_final=0.1)
+    no_slip = simulate_hoop(x0, mode=Mode.FREE, t_final=0.1, touchdown="no_slip")
+    after = [tr.column("psi_dot")[np.nonzero(tr.j == 1)[0][0]] for tr in (paper, no_slip)]
+    assert after[0] != pytest.approx(after[1])
+    with pytest.raises(ValueError, match="touchdown must be one of"):
+        HoopPlant(touchdown="sticky")

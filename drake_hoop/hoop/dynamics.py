@@ -26,6 +26,8 @@ __all__ = [
     "leave_guard",
     "takeoff",
     "touchdown_psi_dot",
+    "touchdown_psi_dot_no_slip",
+    "TOUCHDOWN_MODELS",
     "spin_angle",
     "spin_rate",
     "RollingBall_",
@@ -104,6 +106,25 @@ def touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoeffic
     identity for a flight of zero length).
     """
     return psi_dot_flight + theta_dot - coeffs.side * phi_dot / coeffs.k
+
+
+def touchdown_psi_dot_no_slip(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoefficients):
+    """A physically consistent alternative to (17)-(18) / (20): psi_dot after a no-slip touchdown.
+
+    A tangential impulse at the contact point restores rolling without slip, so the ball's angular
+    momentum about the contact point is conserved: ``L = I Omega - s m Rb rho psi_dot`` with the
+    inertial spin ``Omega`` (phi_dot in flight; `spin_rate` while rolling). Solving for the rolling
+    state gives ``psi_dot+ = (I (k + s) theta_dot - s I phi_dot + m Rb rho psi_dot-) /
+    (I k + m Rb rho)``. Unlike the paper's map it is the identity for a flight of zero length.
+    """
+    c = coeffs
+    orbit = c.m * c.Rb * c.rho
+    return ((c.I * (c.k + c.side) * theta_dot - c.side * c.I * phi_dot + orbit * psi_dot_flight)
+            / (c.I * c.k + orbit))
+
+
+#: Touchdown reset maps by name: the paper's (default) and the no-slip alternative.
+TOUCHDOWN_MODELS = {"paper": touchdown_psi_dot, "no_slip": touchdown_psi_dot_no_slip}
 
 
 @TemplateSystem.define("RollingBall_")

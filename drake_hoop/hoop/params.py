@@ -105,6 +105,8 @@ class RollingCoefficients:
         +1 for the outer hoop (ball inside), -1 for the inner hoop (ball outside).
     g : float
         Gravitational acceleration, m/s^2.
+    I, m, Rb : float
+        The ball's inertia, mass and radius (for the no-slip touchdown).
     """
 
     a: float
@@ -116,6 +118,9 @@ class RollingCoefficients:
     k: float
     side: int
     g: float
+    I: float
+    m: float
+    Rb: float
 
 
 def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
@@ -150,4 +155,7 @@ def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
         k=k,
         side=side,
         g=p.g,
+        I=p.I,
+        m=p.m,
+        Rb=p.Rb,
     )

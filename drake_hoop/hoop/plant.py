@@ -21,7 +21,7 @@ from pydrake.systems.framework import (
 )
 
 from ..hybrid import HybridLeafSystem
-from .dynamics import leave_guard, rolling_derivatives, spin_angle, spin_rate, takeoff, touchdown_psi_dot
+from .dynamics import TOUCHDOWN_MODELS, leave_guard, rolling_derivatives, spin_angle, spin_rate, takeoff
 from .params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = ["Mode", "HoopPlant", "HoopState", "OUTPUT_NAMES"]
@@ -81,10 +81,18 @@ class HoopPlant(HybridLeafSystem):
     ----------
     params : HoopParams, optional
         Table 1 by default.
+    touchdown : {"paper", "no_slip"}
+        The touchdown reset: the paper's (17)-(18)/(20) (default, what the tasks are planned
+        with), or `touchdown_psi_dot_no_slip`, which conserves angular momentum about the contact
+        point and is the identity for a flight of zero length.
     """
 
-    def __init__(self, params: HoopParams | None = None):
+    def __init__(self, params: HoopParams | None = None, touchdown: str = "paper"):
         super().__init__(initial_mode=Mode.OUTER, state_names=OUTPUT_NAMES)
+        if touchdown not in TOUCHDOWN_MODELS:
+            raise ValueError(f"touchdown must be one of {sorted(TOUCHDOWN_MODELS)}, got {touchdown!r}")
+        self.touchdown = touchdown
+        self._touchdown_psi_dot = TOUCHDOWN_MODELS[touchdown]
         self.params = params if params is not None else HoopParams()
         self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
                        Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
@@ -257,7 +265,7 @@ class HoopPlant(HybridLeafSystem):
         # The integrated polar angle drifts a little from atan2; snap it to the contact point.
         angle = math.atan2(s.py, s.px)
         new.psi = angle + 2 * math.pi * round((s.psi - angle) / (2 * math.pi))
-        new.psi_dot = touchdown_psi_dot(self._polar_rate(s), s.theta_dot, s.phi_dot, c)
+        new.psi_dot = self._touchdown_psi_dot(self._polar_rate(s), s.theta_dot, s.phi_dot, c)
         jumps = self._write(context, state, new, Mode.FREE, mode, before)
         if leave_guard(new.psi, new.psi_dot, c) > 0:
             # No contact force can hold the landed ball: it takes off again at the same instant.

@@ -65,7 +65,7 @@ def parse_mode(mode) -> Mode:
 
 
 def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy=1e-8,
-                  ) -> HybridTrajectory:
+                  touchdown="paper") -> HybridTrajectory:
     """Simulate the hybrid hoop plant from ``x0`` under the open-loop input ``u``.
 
     Parameters
@@ -82,6 +82,8 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     params : HoopParams, optional
     accuracy : float
         Integrator and witness-isolation accuracy.
+    touchdown : {"paper", "no_slip"}
+        The touchdown reset map (see `HoopPlant`).
 
     Returns
     -------
@@ -97,7 +99,7 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     t_final = check_positive("t_final", t_final, allow_zero=True)
     params = params if params is not None else HoopParams()
     builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("hoop", HoopPlant(params))
+    plant = builder.AddNamedSystem("hoop", HoopPlant(params, touchdown))
     source = builder.AddNamedSystem("input", input_source(u))
     builder.Connect(source.get_output_port(0), plant.get_input_port(0))
     diagram = builder.Build()
