@@ -86,6 +86,8 @@ class HybridTrajectory:
         Names of the columns of ``state``.
     signals : dict of str to ndarray
         Further signals of the diagram sampled at the same times (shape (n, m)).
+    termination : str or None
+        Why the run stopped before its final time (a system reported termination), else None.
     """
 
     t: np.ndarray
@@ -95,6 +97,7 @@ class HybridTrajectory:
     events: list
     state_names: tuple = ()
     signals: dict = dataclasses.field(default_factory=dict)
+    termination: str | None = None
 
     def __len__(self) -> int:
         return len(self.t)
@@ -260,13 +263,21 @@ def simulate_hybrid(
         if not times:  # Initialize calls the monitor once; make sure of the initial sample anyway
             sample(root)
         j0 = plant.jumps_of(plant_context) - len(plant._jump_log)
-        simulator.AdvanceTo(t_final)
+        status = simulator.AdvanceTo(t_final)
         log = list(plant._jump_log)
     finally:
         plant._jump_log = None
         simulator.clear_monitor()
 
-    return _merge(times, rows, modes, jumps, extra, log, j0, plant.state_names)
+    record = _merge(times, rows, modes, jumps, extra, log, j0, plant.state_names)
+    bad = ~np.all(np.isfinite(record.state), axis=1)
+    if bad.any():
+        raise FloatingPointError(
+            f"the simulation produced a non-finite state at t = {record.t[bad][0]:.6g} s: "
+            f"{record.state[bad][0].tolist()}")
+    if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+        record.termination = status.FormatMessage()
+    return record
 
 
 def _merge(times, rows, modes, jumps, extra, log, j0, names) -> HybridTrajectory:
