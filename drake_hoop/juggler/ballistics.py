@@ -1,0 +1,179 @@
+"""Closed forms of the ball's flow (1) and of the planning quantities of kappa_c (13)-(16).
+
+Between impacts the ball flies with the piecewise constant acceleration of (1): ``-g_u`` while it rises
+(x12 > 0) and ``-g_d`` while it falls (ERRATA.md notation). Everything here is an exact solution of that
+flow; the tests check each one against Drake's integration of the plant.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "flight_state",
+    "apex_height",
+    "time_to_descend_to",
+    "descending_speed_at",
+    "launch_speed_for_flight_time",
+    "time_to_reference_impact",
+    "next_reference_impact",
+    "KappaC",
+    "kappa_c",
+]
+
+
+def flight_state(x11: float, x12: float, dt: float, g_u: float, g_d: float) -> tuple[float, float]:
+    """Ball state ``(x11, x12)`` after flying freely for ``dt`` >= 0 s under flow (1).
+
+    The rising part decelerates at ``g_u`` until the apex (x12 = 0, the friction switch), the falling
+    part accelerates at ``g_d``.
+    """
+    if dt < 0:
+        raise ValueError(f"dt must be >= 0 s, got {dt!r}")
+    if x12 > 0:
+        t_apex = x12 / g_u
+        if dt <= t_apex:
+            return x11 + x12 * dt - 0.5 * g_u * dt * dt, x12 - g_u * dt
+        x11, x12, dt = x11 + 0.5 * x12 * x12 / g_u, 0.0, dt - t_apex
+    return x11 + x12 * dt - 0.5 * g_d * dt * dt, x12 - g_d * dt
+
+
+def apex_height(x11: float, x12: float, g_u: float) -> float:
+    """Highest point of the free flight from ``(x11, x12)`` (x11 itself if the ball already falls)."""
+    return x11 + 0.5 * max(x12, 0.0) ** 2 / g_u
+
+
+def _drop(x11, x12, height, g_u):
+    drop = apex_height(x11, x12, g_u) - height
+    if drop < -1e-12:
+        raise ValueError(f"the ball never comes down through height {height!r} m: its apex is "
+                         f"{apex_height(x11, x12, g_u)!r} m")
+    return max(drop, 0.0)
+
+
+def time_to_descend_to(x11: float, x12: float, height: float, g_u: float, g_d: float) -> float:
+    """Time until the freely flying ball next comes *down* through ``height`` (t1~ of (15), errata form).
+
+    For ``x12 = v0 > 0`` this is ``v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 height)/g_d)`` (ERRATA.md); for a
+    falling ball the apex term is replaced by the time already spent falling.
+
+    Raises
+    ------
+    ValueError
+        If the apex is below ``height`` (the ball never gets there).
+    """
+    drop = _drop(x11, x12, height, g_u)
+    t_from_apex = math.sqrt(2.0 * drop / g_d)
+    if x12 > 0:
+        return x12 / g_u + t_from_apex
+    return t_from_apex - (-x12) / g_d
+
+
+def descending_speed_at(x11: float, x12: float, height: float, g_u: float, g_d: float) -> float:
+    """Velocity (negative) of the freely flying ball when it comes down through ``height``.
+
+    ``-sqrt(g_d (v0^2/g_u + 2 x11 - 2 height))`` for a rising ball, the square root of (14).
+    """
+    return -math.sqrt(2.0 * g_d * _drop(x11, x12, height, g_u))
+
+
+def launch_speed_for_flight_time(duration: float, h0: float, h1: float, g_u: float,
+                                 g_d: float) -> float:
+    """Upward speed at height ``h0`` whose free flight comes down through ``h1`` after ``duration`` s.
+
+    The inverse of `time_to_descend_to` for a rising ball; equals ``duration / K`` when ``h0 = h1``.
+    Solved by bisection (the flight time grows monotonically with the speed).
+    """
+    if not (math.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be finite and > 0 s, got {duration!r}")
+    lo = math.sqrt(max(2.0 * g_u * (h1 - h0), 0.0))
+    hi = max(lo, 1.0)
+    while time_to_descend_to(h0, hi, h1, g_u, g_d) < duration:
+        hi *= 2.0
+        if hi > 1e4:
+            raise ValueError(f"no launch speed gives a flight of {duration!r} s")
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        if time_to_descend_to(h0, mid, h1, g_u, g_d) < duration:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def time_to_reference_impact(r2: float, r2_star: float, g_u: float, g_d: float) -> float:
+    """T' of section III-A (ERRATA.md form): time until the reference's next impact.
+
+    ``T' = r2/g_u + r2*/sqrt(g_u g_d)`` if r2 > 0 and ``r2/g_d + r2*/sqrt(g_u g_d)`` if r2 <= 0, valid for a
+    reference on its periodic orbit (apex ``r1* + r2*^2 / (2 g_u)``), which `BouncingReference` is.
+    """
+    root = r2_star / math.sqrt(g_u * g_d)
+    return (r2 / g_u if r2 > 0 else r2 / g_d) + root
+
+
+def next_reference_impact(t_prime: float, period: float, t1: float, delta: float) -> float:
+    """t2~ of (16) (ERRATA.md): the first ``T' + k T_r`` at or after ``t1 + delta``.
+
+    At equality the later candidate is never needed: the earlier one is returned.
+    """
+    k = math.ceil((t1 + delta - t_prime) / period - 1e-12)
+    return t_prime + k * period
+
+
+class KappaC(NamedTuple):
+    """Result of the controller's jump map kappa_c (12)-(16) at one impact.
+
+    Attributes
+    ----------
+    z1_star, z2_star : float
+        The reset virtual piston (13)-(14): ``z1(T_n) = r1*``, ``z2(T_n) = z2*``.
+    t1 : float
+        t1~ (15): time from this impact to the planned next one, s.
+    t2 : float
+        t2~ (16): time from this impact to the one after, placed on a reference impact, s.
+    t_prime : float
+        T': time to the reference's next impact, s.
+    v0 : float
+        ``a x12 + b z2``: the ball's predicted post-impact speed, m/s.
+    """
+
+    z1_star: float
+    z2_star: float
+    t1: float
+    t2: float
+    t_prime: float
+    v0: float
+
+
+def kappa_c(x11: float, x12: float, z2: float, r2: float, *, r1_star: float, r2_star: float,
+            period: float, delta: float, a: float, b: float, g_u: float, g_d: float) -> KappaC:
+    """The controller's jump map kappa_c, equations (13)-(16) as corrected in ERRATA.md.
+
+    Evaluated at the current impact from the pre-impact ball state (x11, x12) and the piston speed
+    ``z2``; ``r2`` is the reference's velocity at that instant.
+
+    ``v0 = a x12 + b z2``; ``t1~ = v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 r1*)/g_d)`` (15);
+    ``t2~`` by (16); ``z2* = (t2~ - t1~)/(b K) + (a/b) sqrt(g_d (v0^2/g_u + 2 x11 - 2 r1*))`` (14);
+    ``z1* = r1* - z2* t1~`` (13).
+
+    Raises
+    ------
+    ValueError
+        If the predicted flight never comes back down to ``r1*`` (apex below it).
+    """
+    vals = dict(x11=x11, x12=x12, z2=z2, r2=r2)
+    for name, v in vals.items():
+        if not np.isfinite(v):
+            raise ValueError(f"kappa_c: {name} must be finite, got {v!r}")
+    v0 = a * x12 + b * z2
+    t1 = time_to_descend_to(x11, v0, r1_star, g_u, g_d)
+    t_prime = time_to_reference_impact(r2, r2_star, g_u, g_d)
+    t2 = next_reference_impact(t_prime, period, t1, delta)
+    K = 1.0 / g_u + 1.0 / math.sqrt(g_u * g_d)
+    fall_speed = -descending_speed_at(x11, v0, r1_star, g_u, g_d)
+    z2_star = (t2 - t1) / (b * K) + (a / b) * fall_speed
+    z1_star = r1_star - z2_star * t1
+    return KappaC(z1_star, z2_star, t1, t2, t_prime, v0)

@@ -1,0 +1,346 @@
+"""The juggler as a Drake hybrid system: ball on a rod, piston below it (paper 001, (1)-(10)).
+
+Continuous state ``x = [x11, x12, x21, x22]`` (ball height and velocity, piston height and velocity).
+The discrete mode is the ball's regime: ``RISING`` and ``FALLING`` are the two branches of the friction
+law a_f(x12) of (1), so the friction direction is discrete state and the integrator never steps across
+its discontinuity; ``RESTING`` is the ball carried by the piston after impacts accumulate (Zeno).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpdateEvent,
+                                       WitnessFunctionDirection)
+
+from ..hybrid import HybridLeafSystem, check_finite_vector, check_positive
+from .params import JugglerParams
+
+__all__ = ["JugglerMode", "JugglerPlant", "impact_map", "STATE_NAMES"]
+
+STATE_NAMES = ("x11", "x12", "x21", "x22")
+
+#: Distance a released piston is moved off its stop, m: the stop's witness is then non-zero at the
+#: start of the next step and can trigger again (Drake ignores a witness that starts at zero).
+_STOP_RELEASE_NUDGE_M = 1e-9
+#: A piston leaves its stop only when the load pulls it away by more than this, N; with zero load it
+#: stays put, and the release witness is then negative (not zero) so that a later pull can trigger it.
+_STOP_RELEASE_FORCE_N = 1e-9
+
+
+class JugglerMode(enum.IntEnum):
+    """Discrete mode of `JugglerPlant`: the friction branch of (1), or the ball resting on the piston."""
+
+    RISING = 0   #: flight with x12 > 0, friction a_fu
+    FALLING = 1  #: flight with x12 <= 0, friction a_fd
+    RESTING = 2  #: the ball moves with the piston (x11 = x21, x12 = x22)
+
+
+def impact_map(x12: float, x22: float, params: JugglerParams, e: float | None = None):
+    """Post-impact velocities ``(x12+, x22+) = R (x12, x22)`` of (8), the velocity rows of jump map (9).
+
+    Parameters
+    ----------
+    x12, x22 : float
+        Pre-impact ball and piston velocities, m/s.
+    params : JugglerParams
+    e : float, optional
+        Restitution coefficient (default ``params.e``).
+    """
+    R = params.impact_matrix(e)
+    return (R[0][0] * x12 + R[0][1] * x22, R[1][0] * x12 + R[1][1] * x22)
+
+
+class JugglerPlant(HybridLeafSystem):
+    """The hybrid juggler H = (C, f, D, g) of (3)-(10), with hard piston stops and a resting mode.
+
+    Flow (1)-(2): ``x11' = x12``, ``x12' = -gamma + a_f(x12)``, ``x21' = x22``, ``x22' = u / m_p``.
+    Jump (9) on D (5): the ball's and piston's velocities are mapped by R of (8); heights are kept.
+
+    Ports
+    -----
+    input ``force`` (1): piston force u, N.
+    output ``state`` (4): x11 (m), x12 (m/s), x21 (m), x22 (m/s). Depends on the state only.
+    output ``impact_guard`` (1): x21 - x11 in flight (m; it reaches 0 at an impact), -1 while the ball
+    rests. A controller that must reset at the plant's impacts (the ideal loop) uses this as its own
+    witness, so both isolate the same instant and the controller sees the pre-impact state. State only.
+    output ``impacts`` (3): number of impacts so far, time of the last one (s, -1 before the first), and
+    its pre-impact relative speed x22 - x12 (m/s). State only; drives the bounce sensor.
+    output ``mode`` (1): the `JugglerMode` as a float. State only.
+
+    Witness functions (only the current mode's are active)
+    -------------------------------------------------------
+    ``impact`` (flight): x21 - x11 - reset (9). ``friction_switch`` (RISING): -x12, the apex, switches
+    the friction branch. ``upper_stop`` / ``lower_stop`` (free piston): x21 - x21_max, x21_min - x21 -
+    the piston stops dead. ``stop_release`` (piston on a stop): the force pulling it away. ``separation``
+    (RESTING): the piston accelerating downward faster than gravity. Each is negative while its mode is
+    valid, hence the direction negative-then-non-negative throughout.
+
+    Parameters
+    ----------
+    params : JugglerParams, optional
+        Nominal Table I values by default.
+    rest_speed : float
+        An impact whose post-impact relative speed is below this (m/s) puts the ball at rest on the
+        piston (the remaining bounces would accumulate, Zeno). 0.02 m/s is a bounce of ~20 um.
+    min_flight_time : float
+        An impact less than this after the previous one also puts the ball at rest, s.
+    hold_ball : bool
+        If True the ball is held still where it starts (no impacts): a bench for the piston alone
+        (the ramp responses of figures 5 and 6).
+    """
+
+    def __init__(self, params: JugglerParams | None = None, *, rest_speed: float = 0.02,
+                 min_flight_time: float = 1e-3, hold_ball: bool = False):
+        super().__init__(initial_mode=JugglerMode.FALLING, state_names=STATE_NAMES)
+        self.params = params if params is not None else JugglerParams()
+        if not isinstance(self.params, JugglerParams):
+            raise ValueError(f"params must be a JugglerParams, got {type(params).__name__}")
+        self.rest_speed = check_positive("rest_speed", rest_speed)
+        self.min_flight_time = check_positive("min_flight_time", min_flight_time, allow_zero=True)
+        self.hold_ball = bool(hold_ball)
+        self.DeclareContinuousState(4)
+        self._stop_index = self.DeclareDiscreteState(1)  # -1 lower stop, 0 free, +1 upper stop
+        self._impact_index = self.DeclareDiscreteState(BasicVector([0.0, -1.0, 0.0]))
+        self.DeclareVectorInputPort("force", 1)
+        state_only = {self.all_state_ticket()}
+        self.DeclareVectorOutputPort("state", 4, self._calc_state, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("impact_guard", 1, self._calc_guard,
+                                     prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("impacts", 3, self._calc_impacts,
+                                     prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("mode", 1, self._calc_mode, prerequisites_of_calc=state_only)
+
+        def witness(name, guard, reset):
+            return self.MakeWitnessFunction(name, WitnessFunctionDirection.kNegativeThenNonNegative,
+                                            guard, UnrestrictedUpdateEvent(reset))
+
+        self._w_impact = witness("impact", self._impact_guard, self._on_impact)
+        self._w_apex = witness("friction_switch", self._apex_guard, self._on_apex)
+        self._w_upper = witness("upper_stop", self._upper_stop_guard, self._on_upper_stop)
+        self._w_lower = witness("lower_stop", self._lower_stop_guard, self._on_lower_stop)
+        self._w_release = witness("stop_release", self._release_guard, self._on_release)
+        self._w_separation = witness("separation", self._separation_guard, self._on_separation)
+
+    # -- set-up ----------------------------------------------------------------------------------------
+    def set_initial_state(self, context, x0, resting: bool = False) -> None:
+        """Write ``x0 = [x11, x12, x21, x22]`` into the plant's ``context`` with a consistent mode.
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` is not 4 finite numbers, the piston is outside its stroke, the ball is off the
+            rod or below the piston.
+        """
+        x = check_finite_vector("x0", x0, 4)
+        p = self.params
+        if not p.x21_min <= x[2] <= p.x21_max:
+            raise ValueError(f"x0: piston height x21 = {x[2]!r} m must be in the stroke "
+                             f"[{p.x21_min}, {p.x21_max}]")
+        if not p.x11_min <= x[0] <= p.x11_max:
+            raise ValueError(f"x0: ball height x11 = {x[0]!r} m must be on the rod "
+                             f"[{p.x11_min}, {p.x11_max}]")
+        if x[0] < x[2]:
+            raise ValueError(f"x0: the ball (x11 = {x[0]!r}) must not start below the piston "
+                             f"(x21 = {x[2]!r}): the flow set C (3) needs x11 >= x21")
+        if resting:
+            x[0], x[1] = x[2], x[3]
+            mode = JugglerMode.RESTING
+        else:
+            mode = JugglerMode.RISING if x[1] > 0 else JugglerMode.FALLING
+        context.SetContinuousState(x)
+        self.set_mode(context, mode, 0)
+        context.get_mutable_discrete_state(self._stop_index).SetFromVector([0.0])
+        context.get_mutable_discrete_state(self._impact_index).SetFromVector([0.0, -1.0, 0.0])
+
+    # -- helpers ---------------------------------------------------------------------------------------
+    @staticmethod
+    def _x(context) -> np.ndarray:
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def _stop(self, context) -> int:
+        return int(round(context.get_discrete_state(self._stop_index).GetAtIndex(0)))
+
+    def _force(self, context) -> float:
+        u = float(self.get_input_port(0).Eval(context)[0])
+        if not math.isfinite(u):
+            raise ValueError(f"JugglerPlant: the piston force input is not finite ({u!r}) at "
+                             f"t = {context.get_time():.6f} s")
+        return u
+
+    def _piston_load(self, context) -> float:
+        """Net force on what the piston carries (the ball's weight while it rests; friction neglected)."""
+        u = self._force(context)
+        if self.mode_of(context) == JugglerMode.RESTING:
+            return u - self.params.m_b * self.params.gamma
+        return u
+
+    def _piston_mass(self, context) -> float:
+        p = self.params
+        return p.m_p + p.m_b if self.mode_of(context) == JugglerMode.RESTING else p.m_p
+
+    # -- flow (1)-(2) ----------------------------------------------------------------------------------
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = self._x(context)
+        mode = self.mode_of(context)
+        p = self.params
+        stop = self._stop(context)
+        load = self._piston_load(context)
+        if stop != 0:
+            piston_acc, piston_vel = 0.0, 0.0  # held by its stop until the release witness fires
+        else:
+            piston_acc, piston_vel = load / self._piston_mass(context), x[3]
+        if mode == JugglerMode.RESTING:
+            ball_vel, ball_acc = piston_vel, piston_acc
+        elif self.hold_ball:
+            ball_vel, ball_acc = 0.0, 0.0
+        else:
+            a_f = p.a_fu if mode == JugglerMode.RISING else p.a_fd
+            ball_vel, ball_acc = x[1], -p.gamma + a_f
+        derivatives.get_mutable_vector().SetFromVector([ball_vel, ball_acc, piston_vel, piston_acc])
+
+    # -- outputs ---------------------------------------------------------------------------------------
+    def recorded_vector(self, context) -> np.ndarray:
+        """The ``state`` output [x11, x12, x21, x22]."""
+        return self._x(context)
+
+    def _calc_state(self, context, output):
+        output.SetFromVector(self._x(context))
+
+    def _calc_guard(self, context, output):
+        output.SetAtIndex(0, self._impact_guard(context))
+
+    def _calc_impacts(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._impact_index).CopyToVector())
+
+    def _calc_mode(self, context, output):
+        output.SetAtIndex(0, float(self.mode_of(context)))
+
+    # -- guards ----------------------------------------------------------------------------------------
+    def DoGetWitnessFunctions(self, context):
+        mode = self.mode_of(context)
+        stop = self._stop(context)
+        out = []
+        if mode != JugglerMode.RESTING and not self.hold_ball:
+            out.append(self._w_impact)
+            if mode == JugglerMode.RISING:
+                out.append(self._w_apex)
+        if mode == JugglerMode.RESTING:
+            out.append(self._w_separation)
+        out.extend([self._w_upper, self._w_lower] if stop == 0 else [self._w_release])
+        return out
+
+    def _impact_guard(self, context) -> float:
+        # Jump set D (5): x11 <= x21; negative while the ball is above the piston.
+        if self.mode_of(context) == JugglerMode.RESTING or self.hold_ball:
+            return -1.0
+        x = self._x(context)
+        return x[2] - x[0]
+
+    def _apex_guard(self, context) -> float:
+        # Friction switch of (1) at x12 = 0; negative while the ball rises.
+        return -self._x(context)[1]
+
+    def _upper_stop_guard(self, context) -> float:
+        return self._x(context)[2] - self.params.x21_max
+
+    def _lower_stop_guard(self, context) -> float:
+        return self.params.x21_min - self._x(context)[2]
+
+    def _release_guard(self, context) -> float:
+        # Negative while the load presses the piston into its stop; the piston leaves when it pulls away.
+        return -self._stop(context) * self._piston_load(context) - _STOP_RELEASE_FORCE_N
+
+    def _separation_guard(self, context) -> float:
+        # The contact force m_b (x'' + gamma) vanishes when the piston accelerates down faster than
+        # gravity; negative while the piston supports the ball.
+        stop = self._stop(context)
+        load = self._piston_load(context)
+        acc = 0.0 if stop != 0 else load / self._piston_mass(context)
+        return -(acc + self.params.gamma)
+
+    # -- resets ----------------------------------------------------------------------------------------
+    def _commit(self, context, state, x_new, to_mode, stop=None):
+        """Write the new state and mode, bump the jump counter, log the jump."""
+        from_mode = self.mode_of(context)
+        state.get_mutable_continuous_state().SetFromVector(x_new)
+        self.write_mode(state, to_mode, self.jumps_of(context) + 1)
+        if stop is not None:
+            state.get_mutable_discrete_state(self._stop_index).SetFromVector([float(stop)])
+        self.record_jump(context.get_time(), from_mode, to_mode, self._x(context), x_new)
+        return EventStatus.Succeeded()
+
+    def _on_impact(self, context, event, state):
+        p = self.params
+        x = self._x(context)
+        t = context.get_time()
+        stop = self._stop(context)
+        count, t_last, _ = context.get_discrete_state(self._impact_index).CopyToVector()
+        x12p, x22p = impact_map(x[1], x[3], p)
+        new_stop = stop
+        if stop == -1 and x22p < 0:
+            # The lower stop holds the piston: the ball bounces off an immovable piston.
+            x12p, x22p = x[3] - p.e * (x[1] - x[3]), 0.0
+        elif stop == +1:
+            new_stop = 0  # the ball knocks the piston down off its upper stop
+        new = np.array([x[2], x12p, x[2], x22p])  # the ball sits on the piston at the impact
+        close_to_last = t_last >= 0 and t - t_last < self.min_flight_time
+        if x12p - x22p < self.rest_speed or close_to_last:
+            # Zeno: the bounces would accumulate; the ball stays on the piston (plastic impact,
+            # momentum (7) conserved).
+            common = 0.0 if stop == -1 else (p.m_b * x[1] + p.m_p * x[3]) / (p.m_b + p.m_p)
+            new[1] = new[3] = common
+            to_mode = JugglerMode.RESTING
+        else:
+            to_mode = JugglerMode.RISING if new[1] > 0 else JugglerMode.FALLING
+        state.get_mutable_discrete_state(self._impact_index).SetFromVector(
+            [count + 1, t, x[3] - x[1]])
+        return self._commit(context, state, new, to_mode, new_stop)
+
+    def _on_apex(self, context, event, state):
+        x = self._x(context)
+        x[1] = min(x[1], 0.0)
+        return self._commit(context, state, x, JugglerMode.FALLING)
+
+    def _hit_stop(self, context, state, side):
+        p = self.params
+        x = self._x(context)
+        mode = self.mode_of(context)
+        x[2] = p.x21_max if side > 0 else p.x21_min
+        to_mode = mode
+        if mode == JugglerMode.RESTING:
+            x[0] = x[2]
+            if side > 0 and x[3] > 0:
+                to_mode = JugglerMode.RISING  # the piston stops dead, the ball flies on
+            else:
+                x[1] = 0.0
+        x[3] = 0.0
+        # Stay on the stop unless the load already pulls the piston away; then nudge it off so that
+        # the stop's witness starts negative.
+        if side * self._piston_load(context) < -_STOP_RELEASE_FORCE_N:
+            x[2] -= side * _STOP_RELEASE_NUDGE_M
+            if to_mode == JugglerMode.RESTING:
+                x[0] = x[2]
+            return self._commit(context, state, x, to_mode, 0)
+        return self._commit(context, state, x, to_mode, side)
+
+    def _on_upper_stop(self, context, event, state):
+        return self._hit_stop(context, state, +1)
+
+    def _on_lower_stop(self, context, event, state):
+        return self._hit_stop(context, state, -1)
+
+    def _on_release(self, context, event, state):
+        x = self._x(context)
+        side = self._stop(context)
+        x[2] -= side * _STOP_RELEASE_NUDGE_M
+        if self.mode_of(context) == JugglerMode.RESTING:
+            x[0] = x[2]
+        return self._commit(context, state, x, self.mode_of(context), 0)
+
+    def _on_separation(self, context, event, state):
+        x = self._x(context)
+        to_mode = JugglerMode.RISING if x[1] > 0 else JugglerMode.FALLING
+        return self._commit(context, state, x, to_mode)

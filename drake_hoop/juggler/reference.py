@@ -1,0 +1,159 @@
+"""The reference generator H_r: a virtual ball bouncing periodically at the impact height r1*.
+
+The reference flows with the ball's own friction model (1) and jumps, when it comes down through r1*,
+to (r1*, r2*). Its period is T_r exactly only if ``r2* = T_r / K`` (ERRATA.md), so r2* is derived from
+the period here rather than chosen.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, UnrestrictedUpdateEvent, WitnessFunctionDirection
+
+from ..hybrid import HybridLeafSystem, check_positive
+from .ballistics import flight_state
+from .params import JugglerParams, consistent_post_impact_speed
+
+__all__ = ["BouncingReference", "reference_state_at", "RISING", "FALLING"]
+
+RISING, FALLING = 0, 1
+
+
+def reference_state_at(t: float, *, r1_star: float, r2_star: float, period: float,
+                       first_impact_time: float, g_u: float, g_d: float) -> np.ndarray:
+    """Closed form of the reference (r1, r2) at time ``t``: the flight from its latest impact.
+
+    Parameters
+    ----------
+    t : float
+        Time, s.
+    r1_star, r2_star : float
+        Impact height (m) and post-impact speed (m/s).
+    period : float
+        T_r, s.
+    first_impact_time : float
+        A time at which the reference jumps; it jumps at every ``first_impact_time + k T_r``.
+    g_u, g_d : float
+        Rising deceleration and falling acceleration, m/s^2.
+    """
+    phase = (t - first_impact_time) % period
+    return np.array(flight_state(r1_star, r2_star, phase, g_u, g_d))
+
+
+class BouncingReference(HybridLeafSystem):
+    """H_r: the reference ball, state (r1, r2), bouncing with period T_r at height r1*.
+
+    Flow (1) with the friction branch as discrete mode (RISING = 0 / FALLING = 1); jump
+    ``(r1, r2)+ = (r1*, r2*)`` when r1 <= r1* and r2 <= 0, with ``r2* = T_r / K``.
+
+    Ports
+    -----
+    output ``reference`` (2): r1 (m), r2 (m/s). Depends on the state only.
+
+    Witness functions
+    -----------------
+    ``reference_impact`` (FALLING): r1* - r1, negative above the impact height. ``friction_switch``
+    (RISING): -r2, the apex. Both negative while the mode holds: direction negative-then-non-negative.
+
+    Parameters
+    ----------
+    params : JugglerParams
+        The friction model it flows with (and K).
+    period : float
+        T_r, s (>= 0.1 s, the bounce detector's limit, section IV-D).
+    r1_star : float
+        Impact height, m; inside the piston stroke.
+    first_impact_time : float
+        When the reference jumps first (the runs put it at the ball's first impact, as the paper starts
+        its reference there); the default state at t = 0 is the orbit's state at that phase.
+    """
+
+    def __init__(self, params: JugglerParams | None = None, *, period: float = 0.2,
+                 r1_star: float = 0.0, first_impact_time: float = 0.0):
+        params = params if params is not None else JugglerParams()
+        if not isinstance(params, JugglerParams):
+            raise ValueError(f"params must be a JugglerParams, got {type(params).__name__}")
+        period = check_positive("period", period)
+        if period < 0.1:
+            raise ValueError(f"period T_r must be >= 0.1 s (the bounce detector cannot separate "
+                             f"faster bounces, section IV-D), got {period!r}")
+        r1_star = float(r1_star)
+        if not params.x21_min < r1_star < params.x21_max:
+            raise ValueError(f"r1_star = {r1_star!r} m must lie inside the piston stroke "
+                             f"({params.x21_min}, {params.x21_max})")
+        if not math.isfinite(float(first_impact_time)):
+            raise ValueError(f"first_impact_time must be finite, got {first_impact_time!r}")
+        r2_star = consistent_post_impact_speed(params, period)
+        x0 = reference_state_at(0.0, r1_star=r1_star, r2_star=r2_star, period=period,
+                                first_impact_time=float(first_impact_time), g_u=params.g_u,
+                                g_d=params.g_d)
+        super().__init__(initial_mode=RISING if x0[1] > 0 else FALLING, state_names=("r1", "r2"))
+        self.params, self.period, self.r1_star, self.r2_star = params, period, r1_star, r2_star
+        self.first_impact_time = float(first_impact_time)
+        self.DeclareContinuousState(BasicVector(x0), 0, 0, 2)
+        self.DeclareVectorOutputPort("reference", 2, self._calc_reference,
+                                     prerequisites_of_calc={self.all_state_ticket()})
+        self._w_impact = self.MakeWitnessFunction(
+            "reference_impact", WitnessFunctionDirection.kNegativeThenNonNegative,
+            self._impact_guard, UnrestrictedUpdateEvent(self._on_impact))
+        self._w_apex = self.MakeWitnessFunction(
+            "friction_switch", WitnessFunctionDirection.kNegativeThenNonNegative,
+            self._apex_guard, UnrestrictedUpdateEvent(self._on_apex))
+
+    def state_at(self, t: float) -> np.ndarray:
+        """The closed-form reference state at time ``t`` (`reference_state_at`)."""
+        p = self.params
+        return reference_state_at(t, r1_star=self.r1_star, r2_star=self.r2_star, period=self.period,
+                                  first_impact_time=self.first_impact_time, g_u=p.g_u, g_d=p.g_d)
+
+    def impact_times(self, t_end: float, t_start: float = 0.0) -> np.ndarray:
+        """The reference's impact times in ``[t_start, t_end]``, s."""
+        k0 = math.ceil((t_start - self.first_impact_time) / self.period - 1e-9)
+        k1 = math.floor((t_end - self.first_impact_time) / self.period + 1e-9)
+        return self.first_impact_time + self.period * np.arange(k0, k1 + 1)
+
+    def set_initial_state(self, context, t: float = 0.0) -> None:
+        """Put the reference on its orbit at time ``t`` in its own ``context``."""
+        x = self.state_at(t)
+        context.SetContinuousState(x)
+        self.set_mode(context, RISING if x[1] > 0 else FALLING, 0)
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        r2 = context.get_continuous_state_vector().GetAtIndex(1)
+        p = self.params
+        acc = -p.g_u if self.mode_of(context) == RISING else -p.g_d
+        derivatives.get_mutable_vector().SetFromVector([r2, acc])
+
+    def recorded_vector(self, context) -> np.ndarray:
+        """[r1, r2]."""
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def _calc_reference(self, context, output):
+        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+
+    def DoGetWitnessFunctions(self, context):
+        return [self._w_apex] if self.mode_of(context) == RISING else [self._w_impact]
+
+    def _impact_guard(self, context) -> float:
+        return self.r1_star - context.get_continuous_state_vector().GetAtIndex(0)
+
+    def _apex_guard(self, context) -> float:
+        return -context.get_continuous_state_vector().GetAtIndex(1)
+
+    def _on_impact(self, context, event, state):
+        before = context.get_continuous_state_vector().CopyToVector()
+        after = np.array([self.r1_star, self.r2_star])
+        state.get_mutable_continuous_state().SetFromVector(after)
+        self.write_mode(state, RISING, self.jumps_of(context) + 1)
+        self.record_jump(context.get_time(), FALLING, RISING, before, after)
+        return EventStatus.Succeeded()
+
+    def _on_apex(self, context, event, state):
+        before = context.get_continuous_state_vector().CopyToVector()
+        after = np.array([before[0], min(before[1], 0.0)])
+        state.get_mutable_continuous_state().SetFromVector(after)
+        self.write_mode(state, FALLING, self.jumps_of(context) + 1)
+        self.record_jump(context.get_time(), RISING, FALLING, before, after)
+        return EventStatus.Succeeded()
