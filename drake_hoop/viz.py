@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import pathlib
+import sys
 
 import numpy as np
 from pydrake.geometry import Box, Meshcat, MeshcatAnimation, MeshcatParams, Rgba, Sphere
@@ -44,6 +45,8 @@ __all__ = [
     "replay_hoop",
     "replay_juggler",
     "attach_meshcat",
+    "start_live",
+    "finish_live",
     "FRAMES_PER_SECOND",
 ]
 
@@ -575,3 +578,56 @@ def attach_meshcat(builder, parts: dict, meshcat: Meshcat | None = None, params=
         return viz
     raise ValueError(f"attach_meshcat: parts {sorted(parts)} hold neither a hoop plant (outputs "
                      f"state (8) and mode (1)) nor a juggler (state (4) and reference (2))")
+
+
+# -- live viewing (--meshcat) ------------------------------------------------------------------------
+def start_live(meshcat: Meshcat | None = None, stream=None) -> Meshcat:
+    """Start (or reuse) the Meshcat server, print its URL and start a live recording.
+
+    Use with `attach_meshcat` and a simulator with ``set_target_realtime_rate(1.0)``, then call
+    `finish_live` after the run.
+
+    Parameters
+    ----------
+    meshcat : Meshcat, optional
+        `get_meshcat` by default.
+    stream : file, optional
+        Where the URL is printed (stdout).
+
+    Returns
+    -------
+    Meshcat
+    """
+    meshcat = meshcat if meshcat is not None else get_meshcat()
+    print(f"Meshcat: open {meshcat.web_url()} in a browser", file=stream or sys.stdout, flush=True)
+    return start_recording(meshcat, live=True)
+
+
+def finish_live(path=None, meshcat: Meshcat | None = None, stream=None):
+    """After a live run: publish the recording to the browser (it replays) and optionally save it.
+
+    Parameters
+    ----------
+    path : str or Path, optional
+        Also write the standalone replay there.
+    meshcat : Meshcat, optional
+        `get_meshcat` by default.
+    stream : file, optional
+        Where the closing note is printed (stdout).
+
+    Returns
+    -------
+    Path or None
+        The replay written, if any.
+    """
+    meshcat = meshcat if meshcat is not None else get_meshcat()
+    if path is not None:
+        written = write_replay(path, meshcat)
+    else:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        written = None
+    note = f"; replay saved to {written}" if written is not None else ""
+    print(f"Meshcat: the recording is loaded at {meshcat.web_url()} (use its animation controls)"
+          f"{note}", file=stream or sys.stdout, flush=True)
+    return written

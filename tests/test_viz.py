@@ -1,0 +1,206 @@
+"""Meshcat views: a replay drawn by the visualizer systems, checked in a real (headless) browser."""
+
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+import shutil
+import subprocess
+import urllib.request
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from drake_hoop import viz
+from drake_hoop.hoop.params import HoopParams
+from drake_hoop.hoop.plant import HoopPlant, Mode
+from drake_hoop.hoop.simulate import input_source
+from drake_hoop.hybrid import simulate_hybrid
+
+CHROMIUM = shutil.which("chromium") or (os.path.exists("/usr/bin/chromium") and "/usr/bin/chromium")
+WINDOW = 480  # square, so that the 2-D view's +-1.2 Ro fills the screenshot exactly
+
+
+def _needs_chromium():
+    if CHROMIUM:
+        return
+    if os.environ.get("CI"):
+        pytest.fail("chromium is required in CI (.ci/run installs Debian's chromium)")
+    pytest.skip("chromium is not installed (apt-get install chromium); CI runs this test")
+
+
+def _screenshot(html: pathlib.Path, png: pathlib.Path, profile: pathlib.Path,
+                budget_ms: int = 4000):
+    """Load ``html`` in headless Chromium, let its animation run for ``budget_ms`` of virtual time."""
+    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+           "--no-first-run", "--disable-background-networking", "--disable-component-update",
+           "--disable-sync", f"--user-data-dir={profile}", f"--screenshot={png}",
+           f"--window-size={WINDOW},{WINDOW}", f"--virtual-time-budget={budget_ms}",
+           html.resolve().as_uri()]
+    subprocess.run(cmd, check=True, timeout=120, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    from PIL import Image
+
+    return np.asarray(Image.open(png).convert("RGB"), dtype=float)
+
+
+def _to_pixels(x, z, params):
+    """Screen pixel (column, row) of world point (x right, z up) in the hoop view."""
+    half = 1.2 * params.Ro
+    return (WINDOW / 2 * (1 + x / half), WINDOW / 2 * (1 - z / half))
+
+
+def _near(image, rgb, tol=40.0):
+    """Mask of pixels within ``tol`` (per channel) of ``rgb`` (0-255)."""
+    return np.all(np.abs(image - np.asarray(rgb, dtype=float)) < tol, axis=-1)
+
+
+def _hue(image, rgb, dh=0.03, min_saturation=0.35):
+    """Mask of pixels with the hue of ``rgb`` (0-255), however shaded (the balls are lit spheres)."""
+    from matplotlib.colors import rgb_to_hsv
+
+    hsv = rgb_to_hsv(np.clip(image / 255.0, 0, 1))
+    target = rgb_to_hsv(np.asarray(rgb, dtype=float) / 255.0)
+    distance = np.abs((hsv[..., 0] - target[0] + 0.5) % 1.0 - 0.5)
+    return (distance < dh) & (hsv[..., 1] > min_saturation) & (hsv[..., 2] > 0.1)
+
+
+def _mode_rgb(mode):
+    from matplotlib.colors import to_rgb
+
+    from drake_hoop.hoop.figures import MODE_COLORS
+
+    return np.array(to_rgb(MODE_COLORS[Mode(mode)])) * 255
+
+
+def _drop_with_visualizer(tmp_path, t_final=0.6):
+    """A drop simulated in a diagram with the HoopVisualizer, recorded to drop.html."""
+    params = HoopParams()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", HoopPlant(params))
+    source = builder.AddNamedSystem("input", input_source(0.0))
+    builder.Connect(source.get_output_port(0), plant.get_input_port(0))
+    visualizer = viz.attach_meshcat(builder, {"plant": plant, "input": source})
+    assert isinstance(visualizer, viz.HoopVisualizer)
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.4, 0.0, 2.6, 3.0])
+    viz.start_recording()
+    trajectory = simulate_hybrid(diagram, plant, t_final, context=context)
+    html = viz.write_replay(tmp_path / "drop.html")
+    return params, trajectory, html
+
+
+@pytest.mark.browser
+def test_replay_draws_hoops_and_ball_in_chromium(tmp_path):
+    _needs_chromium()
+    params, trajectory, html = _drop_with_visualizer(tmp_path)
+    assert html.stat().st_size > 100_000  # the page embeds the viewer: it needs no network
+    assert trajectory.events, "the drop should change mode at least once"
+    image = _screenshot(html, tmp_path / "shot.png", tmp_path / "profile")
+    assert image.shape[:2] == (WINDOW, WINDOW)
+    white = _near(image, (255, 255, 255), 8).mean()
+    assert 0.4 < white < 0.99, f"page looks blank or wrong: {white:.0%} white"
+
+    # The outer hoop: dark pixels all round its middle circle (at theta = 0.4 its markers turned).
+    ring = params.Ro + 0.125 * params.Rb / 2
+    angles = np.linspace(0, 2 * np.pi, 90, endpoint=False)
+    cols, rows = _to_pixels(ring * np.sin(angles), -ring * np.cos(angles), params)
+    dark = _near(image, (51, 51, 51), 45)
+    hits = [dark[int(r) - 2:int(r) + 3, int(c) - 2:int(c) + 3].any() for c, r in zip(cols, rows)]
+    assert np.mean(hits) > 0.9, f"outer hoop drawn at only {np.mean(hits):.0%} of its circle"
+
+    # The ball: at the final recorded position, in the final mode's colour.
+    theta, _, psi, _, r, _, _, _ = trajectory.state[-1]
+    col, row = _to_pixels(r * np.sin(psi), -r * np.cos(psi), params)
+    radius_px = params.Rb / (1.2 * params.Ro) * WINDOW / 2
+    yy, xx = np.mgrid[:WINDOW, :WINDOW]
+    disk = (xx - col) ** 2 + (yy - row) ** 2 < (0.6 * radius_px) ** 2
+    colour = _hue(image, _mode_rgb(trajectory.mode[-1]))
+    assert colour[disk].mean() > 0.5, (
+        f"ball not at pixel ({col:.0f}, {row:.0f}) in mode {Mode(trajectory.mode[-1]).name}'s colour")
+    # The orange rotation marker sits on the outer rim at angle theta.
+    col, row = _to_pixels((params.Ro + 0.25 * params.Rb) * math.sin(theta),
+                          -(params.Ro + 0.25 * params.Rb) * math.cos(theta), params)
+    orange = _hue(image, (255, 127, 14))
+    assert orange[int(row) - 4:int(row) + 5, int(col) - 4:int(col) + 5].any(), "no theta marker"
+    # The trace: dots in more than one mode colour (the drop flies and lands).
+    trace_modes = [m for m in Mode if _hue(image, _mode_rgb(m)).sum() > 20]
+    assert len(trace_modes) >= 2, f"trace shows only modes {trace_modes}"
+
+
+@pytest.mark.browser
+def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
+    _needs_chromium()
+    t = np.linspace(0.0, 1.0, 201)
+    state = np.c_[0.3 + 0.1 * t, np.zeros_like(t), 0.005 * np.ones_like(t), np.zeros_like(t)]
+    reference = np.c_[0.35 * np.ones_like(t), np.zeros_like(t)]
+    html = viz.replay_juggler(t, state, reference, tmp_path / "juggle.html")
+    image = _screenshot(html, tmp_path / "shot.png", tmp_path / "profile", budget_ms=3000)
+    from matplotlib.colors import to_rgb
+
+    for name in ("tab:green", "tab:blue"):  # the piston and the ball
+        count = _hue(image, np.array(to_rgb(name)) * 255).sum()
+        assert count > 50, f"{name} drawn on only {count} pixels"
+    ghost = _hue(image, np.array(to_rgb("tab:red")) * 255, min_saturation=0.15).sum()
+    assert ghost > 30, f"reference ghost drawn on only {ghost} pixels"
+
+
+def test_live_meshcat_server_answers_on_localhost():
+    meshcat = viz.get_meshcat()
+    url = meshcat.web_url()
+    assert url.startswith("http://localhost:")
+    with urllib.request.urlopen(url, timeout=10) as response:
+        assert response.status == 200
+        page = response.read().decode("utf-8", "replace")
+    assert "meshcat" in page.lower()
+    assert viz.get_meshcat() is meshcat  # one server per process
+
+
+def test_live_run_plays_at_real_time_and_prints_url(capsys, tmp_path):
+    meshcat = viz.start_live()
+    assert meshcat.web_url() in capsys.readouterr().out
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", HoopPlant())
+    source = builder.AddNamedSystem("input", input_source(0.0))
+    builder.Connect(source.get_output_port(0), plant.get_input_port(0))
+    viz.attach_meshcat(builder, {"plant": plant})
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()),
+                            [0.0, 0.0, 0.3, 0.0])
+    import time
+
+    start = time.perf_counter()
+    simulator.AdvanceTo(0.3)
+    assert time.perf_counter() - start >= 0.28  # paced to the wall clock
+    written = viz.finish_live(tmp_path / "live.html")
+    assert written.exists() and "meshcat" in written.read_text()[:5000].lower()
+
+
+def test_replay_hoop_from_record_and_bad_input(tmp_path):
+    from drake_hoop.hoop.simulate import simulate_hoop
+
+    trajectory = simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.2)
+    path = viz.replay_hoop(trajectory, tmp_path / "swing.html")
+    assert path.read_text().count("<html") >= 1
+    with pytest.raises(ValueError, match="html"):
+        viz.write_replay(tmp_path / "swing.png")
+    with pytest.raises(ValueError, match="does not exist"):
+        viz.write_replay(tmp_path / "missing" / "a.html")
+    scene = viz.HoopScene(viz.get_meshcat())
+    with pytest.raises(ValueError, match="state must be 8"):
+        scene.draw(0.0, [0.0] * 4, 1)
+    with pytest.raises(ValueError, match="mode must be 1, 2 or 3"):
+        scene.draw(0.0, [0.0] * 4 + [0.08, 0, 0, 0], 7)
+    with pytest.raises(ValueError, match="neither a hoop plant"):
+        viz.attach_meshcat(DiagramBuilder(), {"source": input_source(0.0)})
+    with pytest.raises(ValueError, match="publish_period"):
+        viz.HoopVisualizer(publish_period=0.0)
+    with pytest.raises(ValueError, match=r"state must be \(11, 4\)"):
+        viz.replay_juggler(np.arange(11.0), np.zeros((11, 3)), np.zeros((11, 2)),
+                           tmp_path / "j.html")
