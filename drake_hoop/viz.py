@@ -47,6 +47,7 @@ __all__ = [
     "attach_meshcat",
     "start_live",
     "finish_live",
+    "inline_replay",
     "FRAMES_PER_SECOND",
 ]
 
@@ -631,3 +632,29 @@ def finish_live(path=None, meshcat: Meshcat | None = None, stream=None):
     print(f"Meshcat: the recording is loaded at {meshcat.web_url()} (use its animation controls)"
           f"{note}", file=stream or sys.stdout, flush=True)
     return written
+
+
+def inline_replay(path, width: int = 520, height: int = 520):
+    """A replay page shown inside a notebook cell (an iframe holding the page, works offline).
+
+    Parameters
+    ----------
+    path : str or Path
+        A replay written by `write_replay` (or `replay_hoop` / `replay_juggler`).
+    width, height : int
+        Size of the frame in pixels.
+
+    Returns
+    -------
+    IPython.display.HTML
+    """
+    import html as html_module
+
+    from IPython.display import HTML
+
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise ValueError(f"no replay at {str(path)!r}")
+    page = html_module.escape(path.read_text(encoding="utf-8"), quote=True)
+    return HTML(f'<div><iframe srcdoc="{page}" width="{int(width)}" height="{int(height)}" '
+                f'style="border: 1px solid #ccc"></iframe></div>')
