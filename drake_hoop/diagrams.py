@@ -1,0 +1,227 @@
+"""Pictures of the closed loops: Graphviz SVGs of the Drake diagrams the code builds.
+
+``python -m drake_hoop.diagrams diagrams [--out DIR]`` (what ``make diagrams`` runs) builds each closed
+loop of `DIAGRAMS`, takes ``diagram.GetGraphvizString(max_depth=...)``, stores the normalised
+Graphviz source as ``DIR/<name>.dot`` and renders ``DIR/<name>.svg`` with Graphviz's ``dot``.
+``--check`` only compares: it fails when a committed ``.dot`` no longer matches the diagram the code
+builds (the SVG bytes depend on the Graphviz version, the source does not).
+
+Drake numbers the systems of a process in creation order and writes those numbers into the
+Graphviz ids, so `normalize_graphviz` renumbers them in order of appearance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import pathlib
+import re
+import shutil
+import subprocess
+import sys
+
+__all__ = ["DIAGRAMS", "DEFAULT_DIR", "build_diagram", "graphviz_source", "normalize_graphviz",
+           "write_diagram", "write_all", "check_all", "main"]
+
+#: Where the committed pictures live.
+DEFAULT_DIR = pathlib.Path(__file__).resolve().parent.parent / "diagrams"
+
+#: Depth of nested diagrams drawn: 2 opens the subdiagrams the loops are made of (e.g. a hardware
+#: layer) without drawing the inside of Drake's own primitives.
+MAX_DEPTH = 2
+
+
+def _task1_plan():
+    """A stand-in Task-1 plan: the diagram's structure does not depend on the solved numbers."""
+    from .hoop import planning
+
+    return planning.stand_in_plan("loop") if hasattr(planning, "stand_in_plan") else \
+        planning.plan_loop(**_quick_plan_options(planning))
+
+
+def _quick_plan_options(planning) -> dict:
+    return dict(getattr(planning, "QUICK_PLAN_OPTIONS", {}))
+
+
+def _task1_ideal():
+    from .hoop.control import build_loop_diagram
+
+    return build_loop_diagram(_task1_plan())[0]
+
+
+def _task1_hardware():
+    from .hoop.hardware import build_hardware_diagram
+
+    return build_hardware_diagram("task1", _task1_plan())[0]
+
+
+def _task2_plan():
+    from .hoop import planning
+
+    return planning.stand_in_plan("throw") if hasattr(planning, "stand_in_plan") else \
+        planning.plan_throw(**_quick_plan_options(planning))
+
+
+def _task2_ideal():
+    from .hoop.throw import build_throw_diagram
+
+    return build_throw_diagram(_task2_plan())[0]
+
+
+def _task2_hardware():
+    from .hoop.hardware import build_hardware_diagram
+
+    return build_hardware_diagram("task2", _task2_plan())[0]
+
+
+def _juggler(layer):
+    def build():
+        from .juggler.diagrams import build_juggler_diagram
+
+        return build_juggler_diagram(layer=layer)[0]
+    return build
+
+
+#: The closed loops drawn, by file name: a function returning the built Diagram.
+DIAGRAMS = {
+    "task1_ideal": _task1_ideal,
+    "task1_hardware": _task1_hardware,
+    "task2_ideal": _task2_ideal,
+    "task2_hardware": _task2_hardware,
+    "juggler_ideal": _juggler("ideal"),
+    "juggler_hardware": _juggler("hardware"),
+}
+
+
+def build_diagram(name: str):
+    """Build the closed loop ``name`` (a key of `DIAGRAMS`)."""
+    try:
+        builder = DIAGRAMS[name]
+    except KeyError:
+        raise ValueError(f"unknown diagram {name!r}; known: {', '.join(DIAGRAMS)}") from None
+    return builder()
+
+
+_ID = re.compile(r"(?<![A-Za-z0-9_])(_|s|cluster)(\d+)(?=[a-z]*\b|\W)")
+
+
+def normalize_graphviz(text: str) -> str:
+    """Renumber Drake's per-process system ids in ``text`` in order of first appearance.
+
+    Parameters
+    ----------
+    text : str
+        Output of ``GetGraphvizString``.
+
+    Returns
+    -------
+    str
+        The same graph with ids ``_1``, ``s2``, ``cluster1diagram``, ... that do not depend on how
+        many systems the process created before; trailing spaces removed, one final newline.
+    """
+    numbers: dict[str, int] = {}
+
+    def renumber(match):
+        number = numbers.setdefault(match.group(2), len(numbers) + 1)
+        return f"{match.group(1)}{number}"
+
+    lines = [_ID.sub(renumber, line).rstrip() for line in text.splitlines()]
+    return "\n".join(lines).strip() + "\n"
+
+
+def graphviz_source(diagram, max_depth: int = MAX_DEPTH) -> str:
+    """The normalised Graphviz source of ``diagram`` (see `normalize_graphviz`)."""
+    return normalize_graphviz(diagram.GetGraphvizString(max_depth=max_depth))
+
+
+def _dot_binary() -> str:
+    dot = shutil.which("dot")
+    if dot is None:
+        raise RuntimeError("Graphviz's dot is not installed (Debian: apt-get install graphviz)")
+    return dot
+
+
+def render_svg(source: str, path) -> pathlib.Path:
+    """Render Graphviz ``source`` to the SVG file ``path`` with ``dot -Tsvg``."""
+    path = pathlib.Path(path)
+    result = subprocess.run([_dot_binary(), "-Tsvg", "-o", str(path)], input=source, text=True,
+                            capture_output=True, timeout=120)
+    if result.returncode != 0:
+        raise RuntimeError(f"dot failed for {path.name}: {result.stderr.strip()}")
+    return path
+
+
+def write_diagram(name: str, out_dir=DEFAULT_DIR) -> tuple[pathlib.Path, pathlib.Path]:
+    """Build diagram ``name`` and write ``<out_dir>/<name>.dot`` and ``<name>.svg``.
+
+    Returns
+    -------
+    (Path, Path)
+        The ``.dot`` and ``.svg`` files.
+    """
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    source = graphviz_source(build_diagram(name))
+    dot_path = out_dir / f"{name}.dot"
+    dot_path.write_text(source, encoding="utf-8")
+    return dot_path, render_svg(source, out_dir / f"{name}.svg")
+
+
+def write_all(out_dir=DEFAULT_DIR, names=None, stream=None) -> list[pathlib.Path]:
+    """Write the pictures of ``names`` (default all of `DIAGRAMS`); returns the SVG paths."""
+    from .cli import stage
+
+    written = []
+    for name in names or DIAGRAMS:
+        with stage(f"diagram {name}", stream):
+            written.append(write_diagram(name, out_dir)[1])
+    return written
+
+
+def check_all(out_dir=DEFAULT_DIR, names=None) -> dict[str, str]:
+    """Compare each committed ``.dot`` with the diagram the code builds now.
+
+    Returns
+    -------
+    dict
+        ``name -> problem`` for every picture that is missing or out of date (empty if all match).
+    """
+    out_dir = pathlib.Path(out_dir)
+    problems = {}
+    for name in names or DIAGRAMS:
+        dot_path, svg_path = out_dir / f"{name}.dot", out_dir / f"{name}.svg"
+        if not dot_path.exists() or not svg_path.exists():
+            problems[name] = f"{dot_path.name} or {svg_path.name} is missing"
+            continue
+        if dot_path.read_text(encoding="utf-8") != graphviz_source(build_diagram(name)):
+            problems[name] = f"{dot_path.name} differs from the diagram the code builds"
+    return problems
+
+
+def main(argv=None) -> int:
+    """``python -m drake_hoop.diagrams diagrams [--out DIR] [--check] [NAME ...]``."""
+    parser = argparse.ArgumentParser(prog="python -m drake_hoop.diagrams",
+                                     description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("diagrams", help="regenerate diagrams/*.svg (and the .dot they come from)")
+    p.add_argument("names", nargs="*", metavar="NAME",
+                   help=f"only these ({', '.join(DIAGRAMS)})")
+    p.add_argument("--out", default=str(DEFAULT_DIR), help="output directory")
+    p.add_argument("--check", action="store_true",
+                   help="do not write; exit 1 if a committed picture is out of date")
+    args = parser.parse_args(argv)
+    unknown = [name for name in args.names if name not in DIAGRAMS]
+    if unknown:
+        parser.error(f"unknown diagram(s) {', '.join(unknown)}; known: {', '.join(DIAGRAMS)}")
+    names = args.names or None
+    if args.check:
+        problems = check_all(args.out, names)
+        for name, problem in problems.items():
+            print(f"{name}: {problem} (run `make diagrams`)", file=sys.stderr)
+        return 1 if problems else 0
+    for svg in write_all(args.out, names):
+        print(f"wrote {svg}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
