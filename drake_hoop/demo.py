@@ -1,20 +1,430 @@
-"""``drake-hoop demo``: run everything worth seeing and write one page, ``out/index.html``."""
+"""``drake-hoop demo``: run everything worth seeing and write one page, ``OUT/index.html``.
+
+Stages, each with a progress line: the drop (the hybrid hoop's modes), Task 1 (the loop), Task 2
+(the throw onto the inner hoop), the hardware loop of both tasks, the juggler and its system ID,
+and the diagram pictures. Each stage writes into its own folder ``OUT/<stage>/``: its figures, its
+records (``.npz``), its summary (``.json``) and a Meshcat replay (``<name>.html``) for every
+recorded run, made from the records by `drake_hoop.viz`. The page shows, per stage, the summary
+numbers, the figures, the replays (embedded, playing offline) and the closed loop's diagram.
+
+A stage that fails is shown as failed on the page (with its error) and the demo carries on; the
+command then exits 1.
+"""
 
 from __future__ import annotations
 
-__all__ = ["register", "run_demo"]
+import dataclasses
+import datetime
+import html
+import importlib
+import json
+import math
+import os
+import pathlib
+import shutil
+import sys
+import time
+import traceback
+
+import numpy as np
+
+__all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_index"]
+
+
+@dataclasses.dataclass
+class Stage:
+    """One section of the demo page.
+
+    Attributes
+    ----------
+    key : str
+        Folder name under the output directory.
+    title : str
+    story : str
+        One paragraph shown above the results.
+    diagrams : tuple of str
+        Names of `drake_hoop.diagrams.DIAGRAMS` pictured in this section.
+    status : str
+        ``"done"``, ``"failed"``, ``"unavailable"`` (its module is not installed) or ``"skipped"``.
+    seconds : float
+    summary : dict
+        Numbers shown in the table (nested dicts are flattened).
+    files : list of Path
+        Everything the stage wrote.
+    error : str
+    """
+
+    key: str
+    title: str
+    story: str
+    diagrams: tuple = ()
+    status: str = "pending"
+    seconds: float = 0.0
+    summary: dict = dataclasses.field(default_factory=dict)
+    files: list = dataclasses.field(default_factory=list)
+    error: str = ""
+
+
+def _stages() -> list[Stage]:
+    return [
+        Stage("drop", "The hybrid hoop: a drop",
+              "The hoops stand still; the ball starts high on the outer hoop, too slow to stay on "
+              "it, falls (S1 to S2), lands on the inner hoop (S3), rolls off and lands back on the "
+              "outer hoop. Colours are the modes: blue outer, red free fall, green inner."),
+        Stage("task1", "Task 1: roll the ball around the outer hoop",
+              "Direct collocation plans the loop (OCP (25)); a time-varying LQR stabilises it.",
+              ("task1_ideal",)),
+        Stage("task2", "Task 2: throw the ball onto the inner hoop",
+              "Swing the ball up, release it at the planned state, let it fly onto the top of the "
+              "inner hoop and balance it there.", ("task2_ideal",)),
+        Stage("hardware", "The hardware loop: camera, motor, estimator",
+              "Both tasks with the implementation layer in the loop: a camera with delay and "
+              "noise, the motor and the delay-compensated estimator.",
+              ("task1_hardware", "task2_hardware")),
+        Stage("juggler", "The 1-DOF juggler and its system ID",
+              "Paper 001: the hybrid controller bounces the ball on the piston so that it tracks "
+              "the reference (the translucent ghost), then the apparatus parameters are "
+              "identified from the runs.", ("juggler_ideal", "juggler_hardware")),
+    ]
+
+
+#: The stage keys in order (for ``--only``).
+STAGES = tuple(stage.key for stage in _stages())
+
+
+# -- the stages -------------------------------------------------------------------------------------
+def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
+    from .hoop.figures import plot_drop
+    from .hoop.params import HoopParams
+    from .hoop.plant import Mode
+    from .hoop.simulate import simulate_hoop
+
+    params = HoopParams()
+    t_final = 0.6 if quick else 1.5
+    trajectory = simulate_hoop([0.0, 0.0, 2.6, 3.0], Mode.OUTER, u=0.0, t_final=t_final,
+                               params=params)
+    trajectory.save_npz(out / "drop.npz")
+    plot_drop(trajectory, params, out / "drop.png")
+    events = [f"t = {t:.4f} s: {Mode(a).name} -> {Mode(b).name}" for t, a, b in trajectory.events]
+    return {"summary": {"t_final_s": t_final, "mode_changes": len(events),
+                        "events": "; ".join(events)}}
+
+
+def _stage_task(number: int):
+    def run(out: pathlib.Path, quick: bool) -> dict:
+        module = "drake_hoop.hoop.planning" if number == 1 else "drake_hoop.hoop.throw"
+        function = f"run_task{number}_outputs"
+        return _call_output_function(module, function, out, quick)
+    return run
+
+
+def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
+    return _call_output_function("drake_hoop.hoop.hardware", "run_hardware_outputs", out, quick)
+
+
+def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
+    return _call_output_function("drake_hoop.juggler", "run_demo", out, quick)
+
+
+class _Unavailable(Exception):
+    """The module of a stage is not there (a topic still being written)."""
+
+
+def _call_output_function(module_name: str, function: str, out: pathlib.Path, quick: bool) -> dict:
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name and module_name.startswith(err.name):
+            raise _Unavailable(f"module {module_name} is not installed") from None
+        raise
+    run = getattr(module, function, None)
+    if run is None:
+        raise _Unavailable(f"{module_name}.{function} does not exist")
+    result = run(out, quick=quick)
+    return result if isinstance(result, dict) else {"summary": {"result": result}}
+
+
+_RUNNERS = {"drop": _stage_drop, "task1": _stage_task(1), "task2": _stage_task(2),
+            "hardware": _stage_hardware, "juggler": _stage_juggler}
+
+
+# -- replays from the records ---------------------------------------------------------------------
+def _hoop_record(data) -> bool:
+    return ("state" in data.files and "mode" in data.files and "t" in data.files
+            and data["state"].ndim == 2 and data["state"].shape[1] == 8)
+
+
+def _juggler_record(data) -> bool:
+    return ("state" in data.files and "t" in data.files and "signal_reference" in data.files
+            and data["state"].ndim == 2 and data["state"].shape[1] == 4)
+
+
+def write_replays(out: pathlib.Path) -> list[pathlib.Path]:
+    """A Meshcat replay ``<name>.html`` next to every hoop or juggler record ``<name>.npz`` in ``out``.
+
+    A hoop record has ``t``, ``state`` (n, 8) and ``mode`` (`HybridTrajectory.save_npz`); a juggler
+    record has ``t``, ``state`` (n, 4) and ``signal_reference`` (n, 2). Other ``.npz`` files are
+    left alone; an existing replay is kept.
+
+    Returns
+    -------
+    list of Path
+        The replays now next to records (new and existing).
+    """
+    from . import viz
+    from .hybrid import HybridTrajectory
+
+    replays = []
+    for record in sorted(out.rglob("*.npz")):
+        target = record.with_suffix(".html")
+        if target.exists():
+            replays.append(target)
+            continue
+        with np.load(record) as data:
+            if _hoop_record(data):
+                kind = "hoop"
+            elif _juggler_record(data):
+                kind = "juggler"
+                t, state, reference = data["t"], data["state"], data["signal_reference"]
+            else:
+                continue
+        if kind == "hoop":
+            viz.replay_hoop(HybridTrajectory.load_npz(record), target)
+        else:
+            viz.replay_juggler(t, state, reference, target)
+        replays.append(target)
+    return replays
+
+
+def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
+    """The closed-loop pictures into ``out``: the committed SVGs, else rendered now (needs dot)."""
+    from . import diagrams
+
+    out.mkdir(parents=True, exist_ok=True)
+    copied = []
+    for name in diagrams.DIAGRAMS:
+        committed = diagrams.DEFAULT_DIR / f"{name}.svg"
+        if committed.exists():
+            copied.append(pathlib.Path(shutil.copy2(committed, out / committed.name)))
+            continue
+        try:
+            copied.append(diagrams.write_diagram(name, out)[1])
+        except Exception as err:  # a loop not buildable yet: the page says so
+            print(f"  diagram {name}: not drawn ({type(err).__name__}: {err})", file=stream)
+    return copied
+
+
+# -- the page ----------------------------------------------------------------------------------------
+def _flatten(summary, prefix="") -> list[tuple[str, str]]:
+    rows = []
+    for key, value in summary.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            rows += _flatten(value, name + ".")
+        elif isinstance(value, (list, tuple)) and len(value) > 8:
+            rows.append((name, f"[{len(value)} values]"))
+        else:
+            rows.append((name, _format(value)))
+    return rows
+
+
+def _format(value) -> str:
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return f"{v:.4g}" if math.isfinite(v) else str(v)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_format(v) for v in value) + "]"
+    return str(value)
+
+
+def _relative(path: pathlib.Path, root: pathlib.Path) -> str:
+    return pathlib.Path(os.path.relpath(path, root)).as_posix()
+
+
+def _section(stage: Stage, root: pathlib.Path) -> str:
+    esc = html.escape
+    parts = [f'<section id="{stage.key}"><h2>{esc(stage.title)}</h2>',
+             f'<p class="status {stage.status}">{stage.status}'
+             f'{f" in {stage.seconds:.1f} s" if stage.status in ("done", "failed") else ""}</p>',
+             f"<p>{esc(stage.story)}</p>"]
+    if stage.error:
+        parts.append(f"<pre class=error>{esc(stage.error)}</pre>")
+    if stage.summary:
+        rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"
+                       for k, v in _flatten(stage.summary))
+        parts.append(f"<h3>Summary</h3><table>{rows}</table>")
+    files = [f for f in stage.files if f.exists()]
+    figures = [f for f in files if f.suffix.lower() in (".png", ".svg", ".jpg")]
+    replays = [f for f in files if f.suffix.lower() == ".html"]
+    others = [f for f in files if f not in figures and f not in replays]
+    if figures:
+        parts.append("<h3>Figures</h3>")
+        parts += [f'<figure><img src="{esc(_relative(f, root))}" alt="{esc(f.stem)}">'
+                  f"<figcaption>{esc(f.name)}</figcaption></figure>" for f in figures]
+    if replays:
+        parts.append("<h3>Meshcat replays</h3><div class=replays>")
+        # Lazy frames: each replay is a WebGL page, and browsers limit live WebGL contexts.
+        parts += [f'<div class=replay><iframe loading="lazy" src="{esc(_relative(f, root))}" '
+                  f'width="420" height="420"></iframe><br><a href="{esc(_relative(f, root))}">'
+                  f"{esc(f.name)}</a> (opens on its own, offline)</div>" for f in replays]
+        parts.append("</div>")
+    diagrams = [root / "diagrams" / f"{name}.svg" for name in stage.diagrams]
+    if stage.diagrams:
+        parts.append("<h3>Diagram</h3>")
+        for name, svg in zip(stage.diagrams, diagrams):
+            if svg.exists():
+                parts.append(f'<figure><a href="{esc(_relative(svg, root))}"><img class=diagram '
+                             f'src="{esc(_relative(svg, root))}" alt="{esc(name)}"></a>'
+                             f"<figcaption>{esc(name)}</figcaption></figure>")
+            else:
+                parts.append(f"<p>{esc(name)}: no picture yet.</p>")
+    if others:
+        links = ", ".join(f'<a href="{esc(_relative(f, root))}">{esc(f.name)}</a>' for f in others)
+        parts.append(f"<h3>Data</h3><p>{links}</p>")
+    parts.append("</section>")
+    return "\n".join(parts)
+
+
+_STYLE = """
+body { font-family: sans-serif; max-width: 1100px; margin: 2em auto; padding: 0 1em; color: #222; }
+h2 { border-bottom: 1px solid #ccc; padding-bottom: .2em; margin-top: 2em; }
+table { border-collapse: collapse; font-size: 90%; }
+th, td { border: 1px solid #ddd; padding: 2px 8px; text-align: left; vertical-align: top; }
+th { font-weight: normal; color: #555; }
+figure { display: inline-block; margin: .5em; vertical-align: top; }
+img { max-width: 100%; } img.diagram { max-width: 1000px; }
+.replays { display: flex; flex-wrap: wrap; gap: 1em; }
+iframe { border: 1px solid #ccc; }
+.status { font-weight: bold; } .done { color: #2a7; } .failed { color: #c33; }
+.unavailable, .skipped { color: #888; }
+pre.error { background: #fee; padding: .5em; overflow-x: auto; font-size: 85%; }
+"""
+
+
+def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) -> pathlib.Path:
+    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram)."""
+    esc = html.escape
+    nav = " | ".join(f'<a href="#{s.key}">{esc(s.title.split(":")[0])}</a>' for s in stages)
+    when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
+    body = "\n".join(_section(stage, out) for stage in stages)
+    page = (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>drake-hoop demo</title>"
+            f"<style>{_STYLE}</style></head><body>\n<h1>drake-hoop: the ball in a double hoop and "
+            f"the 1-DOF juggler</h1>\n<p>Written {when} by <code>drake-hoop demo</code> in "
+            f"{total_seconds:.0f} s. {nav}</p>\n{body}\n</body></html>\n")
+    index = out / "index.html"
+    index.write_text(page, encoding="utf-8")
+    return index
+
+
+# -- the run -------------------------------------------------------------------------------------------
+def _files_of(result: dict, folder: pathlib.Path) -> list[pathlib.Path]:
+    """The files a stage reports (``files`` as a list or dict of paths) plus all in its folder."""
+    reported = result.get("files", [])
+    if isinstance(reported, dict):
+        reported = list(reported.values())
+    paths = [pathlib.Path(p) for p in reported if isinstance(p, (str, os.PathLike))]
+    paths += [p for p in sorted(folder.rglob("*")) if p.is_file()]
+    unique = []
+    for p in paths:
+        p = p if p.is_absolute() else (folder / p if (folder / p).exists() else p.resolve())
+        if p.exists() and p.resolve() not in {u.resolve() for u in unique}:
+            unique.append(p)
+    return unique
+
+
+def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) -> list[Stage]:
+    """Run the demo stages and write ``out_dir/index.html``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output directory (created).
+    quick : bool
+        Short settings (fewer knots, shorter runs, fewer trials) for tests.
+    only : iterable of str, optional
+        Run only these stages (keys of `STAGES`); the others are shown as skipped.
+    stream : file, optional
+        Progress lines go there (stdout).
+
+    Returns
+    -------
+    list of Stage
+        The stages with their status, summary and files.
+    """
+    from .cli import stage as progress
+
+    stream = stream or sys.stdout
+    out = pathlib.Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
+    only = set(only) if only else set(STAGES)
+    unknown = only - set(STAGES)
+    if unknown:
+        raise ValueError(f"unknown stage(s) {sorted(unknown)}; stages are {', '.join(STAGES)}")
+    out.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    stages = _stages()
+    for stage in stages:
+        if stage.key not in only:
+            stage.status = "skipped"
+            continue
+        folder = out / stage.key
+        folder.mkdir(exist_ok=True)
+        began = time.perf_counter()
+        unavailable = None
+        try:
+            with progress(stage.key, stream):
+                try:
+                    result = _RUNNERS[stage.key](folder, quick) or {}
+                except _Unavailable as err:
+                    unavailable = err
+                else:
+                    write_replays(folder)
+        except Exception:  # shown on the page; the demo carries on with the next stage
+            stage.status, stage.error = "failed", traceback.format_exc(limit=6)
+            print(stage.error, file=stream, flush=True)
+        else:
+            if unavailable is not None:
+                stage.status, stage.error = "unavailable", str(unavailable)
+                print(f"  {stage.key}: not run, {unavailable}", file=stream, flush=True)
+                if not any(folder.iterdir()):
+                    folder.rmdir()
+                continue
+            stage.status = "done"
+            stage.summary = result.get("summary", {k: v for k, v in result.items() if k != "files"})
+            stage.files = _files_of(result, folder)
+            (folder / "summary.json").write_text(json.dumps(stage.summary, indent=2, default=str))
+        stage.seconds = time.perf_counter() - began
+    with progress("diagrams", stream):
+        _copy_diagrams(out / "diagrams", stream)
+    with progress("index", stream):
+        index = write_index(out, stages, time.perf_counter() - start)
+    print(f"wrote {index} ({time.perf_counter() - start:.0f} s)", file=stream, flush=True)
+    return stages
 
 
 def run_demo(args) -> int:
-    """Run the demo stages (for now the drop)."""
-    from .hoop.commands import run_drop
-
-    args.psi0, args.psi_dot0, args.u, args.t_final = 2.6, 3.0, 0.0, 1.0
-    return run_drop(args)
+    """``drake-hoop demo``: the full demo; exit code 1 if a stage failed."""
+    quick = bool(args.quick) or os.environ.get("DRAKE_HOOP_QUICK") == "1"
+    stages = run_full_demo(args.out, quick=quick, only=args.only)
+    failed = [s.key for s in stages if s.status == "failed"]
+    if failed:
+        print(f"demo: stage(s) failed: {', '.join(failed)} (see {args.out}/index.html)",
+              file=sys.stderr)
+        return 1
+    return 0
 
 
 def register(subparsers) -> None:
     """Add ``demo`` to ``subparsers``."""
-    p = subparsers.add_parser("demo", help="run the full demo and write out/index.html")
+    p = subparsers.add_parser("demo", help="run the full demo and write OUT/index.html")
     p.add_argument("--out", default="out", help="output directory")
+    p.add_argument("--quick", action="store_true",
+                   help="short settings (also with DRAKE_HOOP_QUICK=1)")
+    p.add_argument("--only", nargs="+", choices=STAGES, metavar="STAGE",
+                   help=f"run only these stages ({', '.join(STAGES)})")
     p.set_defaults(func=run_demo)
