@@ -31,15 +31,10 @@ MAX_DEPTH = 2
 
 
 def _task1_plan():
-    """A stand-in Task-1 plan: the diagram's structure does not depend on the solved numbers."""
-    from .hoop import planning
+    """The default Task-1 plan (about a second to solve); the picture shows only the structure."""
+    from .hoop.planning import plan_loop
 
-    return planning.stand_in_plan("loop") if hasattr(planning, "stand_in_plan") else \
-        planning.plan_loop(**_quick_plan_options(planning))
-
-
-def _quick_plan_options(planning) -> dict:
-    return dict(getattr(planning, "QUICK_PLAN_OPTIONS", {}))
+    return plan_loop()
 
 
 def _task1_ideal():
@@ -55,10 +50,10 @@ def _task1_hardware():
 
 
 def _task2_plan():
-    from .hoop import planning
+    """The default Task-2 plan; the picture shows only the structure."""
+    from .hoop.planning import plan_throw
 
-    return planning.stand_in_plan("throw") if hasattr(planning, "stand_in_plan") else \
-        planning.plan_throw(**_quick_plan_options(planning))
+    return plan_throw()
 
 
 def _task2_ideal():
@@ -116,16 +111,29 @@ def normalize_graphviz(text: str) -> str:
     -------
     str
         The same graph with ids ``_1``, ``s2``, ``cluster1diagram``, ... that do not depend on how
-        many systems the process created before; trailing spaces removed, one final newline.
+        many systems the process created before, each run of edge lines sorted (Drake's edge
+        order varies between runs), trailing spaces removed, one final newline.
     """
     numbers: dict[str, int] = {}
+    lines = [line.rstrip() for line in text.strip().splitlines()]
+    # Number the ids of the node and cluster lines first: Drake writes those in the diagram's
+    # order, but the edges in an order that changes from run to run.
+    for line in sorted(lines, key=lambda line: "->" in line):
+        for match in _ID.finditer(line):
+            numbers.setdefault(match.group(2), len(numbers) + 1)
 
     def renumber(match):
-        number = numbers.setdefault(match.group(2), len(numbers) + 1)
-        return f"{match.group(1)}{number}"
+        return f"{match.group(1)}{numbers[match.group(2)]}"
 
-    lines = [_ID.sub(renumber, line).rstrip() for line in text.splitlines()]
-    return "\n".join(lines).strip() + "\n"
+    lines = [_ID.sub(renumber, line) for line in lines]
+    out, run = [], []
+    for line in lines + [""]:
+        if "->" in line:
+            run.append(line)
+            continue
+        out += sorted(run) + [line]
+        run = []
+    return "\n".join(out).strip() + "\n"
 
 
 def graphviz_source(diagram, max_depth: int = MAX_DEPTH) -> str:
