@@ -1,0 +1,249 @@
+"""Closed-loop juggler diagrams (ideal and hardware) and the helpers that run them.
+
+`build_juggler_diagram` wires plant, reference, controller and, for ``layer="hardware"``, the
+implementation layer of section IV-B as separate systems with named ports; `run_juggler` simulates it
+through `drake_hoop.hybrid.simulate_hybrid` and `impact_table` compares the impacts with the reference.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from ..hybrid import HybridTrajectory, check_positive, simulate_hybrid
+from .ballistics import time_to_descend_to
+from .controller import HybridTrackingController, SampledTrackingController
+from .params import JugglerParams
+from .plant import JugglerPlant
+from .reference import BouncingReference
+
+__all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
+           "impact_table", "first_impact_time"]
+
+LAYERS = ("ideal", "hardware")
+
+
+def first_impact_time(params: JugglerParams, drop_height: float, piston_height: float = 0.0) -> float:
+    """When a ball released at rest from ``drop_height`` meets a piston held at ``piston_height``, s."""
+    return time_to_descend_to(drop_height, 0.0, piston_height, params.g_u, params.g_d)
+
+
+@dataclasses.dataclass(frozen=True)
+class JugglerSetup:
+    """Everything a closed-loop juggler run depends on.
+
+    Parameters
+    ----------
+    period : float
+        Reference period T_r, s (>= 0.1).
+    layer : {"ideal", "hardware"}
+        Impact events from the plant and full state (ideal) or the implementation layer at 1 kHz.
+    plant_params : JugglerParams
+        The truth the plant simulates.
+    controller_params : JugglerParams, optional
+        What the controller believes; defaults to ``plant_params``.
+    drop_height : float
+        The ball is released at rest from here, m (0.3).
+    r1_star : float
+        Reference impact height, m (0, mid-stroke).
+    delta : float
+        delta of (16), s.
+    policy : {"planned", "clipped_ramp", "ramp"}
+        Piston reference (`drake_hoop.juggler.controller`).
+    estimate_restitution : bool
+        Estimate e online.
+    omega : float
+        Ideal loop: natural frequency of the piston tracking law, rad/s.
+    seed : int
+        Noise seed of the implementation layer.
+    """
+
+    period: float = 0.2
+    layer: str = "ideal"
+    plant_params: JugglerParams = dataclasses.field(default_factory=JugglerParams)
+    controller_params: JugglerParams | None = None
+    drop_height: float = 0.3
+    r1_star: float = 0.0
+    delta: float = 0.1
+    policy: str = "planned"
+    estimate_restitution: bool = False
+    omega: float = 200.0
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.layer not in LAYERS:
+            raise ValueError(f"layer must be one of {LAYERS}, got {self.layer!r}")
+        check_positive("period", self.period)
+        if not isinstance(self.plant_params, JugglerParams):
+            raise ValueError(f"plant_params must be a JugglerParams, got {self.plant_params!r}")
+        if self.controller_params is not None and not isinstance(self.controller_params, JugglerParams):
+            raise ValueError(f"controller_params must be a JugglerParams, got {self.controller_params!r}")
+        p = self.plant_params
+        if not (isinstance(self.drop_height, (int, float)) and p.x21_max < self.drop_height <= p.x11_max):
+            raise ValueError(f"drop_height must be in ({p.x21_max}, {p.x11_max}] m, got {self.drop_height!r}")
+
+    @property
+    def believed(self) -> JugglerParams:
+        """The controller's parameters."""
+        return self.controller_params if self.controller_params is not None else self.plant_params
+
+
+def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = None, **overrides):
+    """Build the closed loop as a Drake diagram.
+
+    Ideal: ``plant.state -> controller.plant_state``, ``plant.impact_guard -> controller.impact_guard``,
+    ``reference.reference -> controller.reference``, ``controller.force -> plant.force``.
+
+    Hardware: ``plant.impacts -> bounce_sensor -> bounce_detector -> controller.bounce_count``;
+    ``plant.state -> piston_encoder -> savitzky_golay -> controller.piston_estimate`` and ``-> pid``;
+    ``controller.piston_reference -> pid -> actuator (internal PD) -> plant.force``.
+
+    Parameters
+    ----------
+    layer : {"ideal", "hardware"}
+    setup : JugglerSetup, optional
+        Defaults to ``JugglerSetup(layer=layer, **overrides)``.
+
+    Returns
+    -------
+    diagram : Diagram
+    parts : dict
+        The systems by name: ``plant``, ``reference``, ``controller`` and for hardware also
+        ``bounce_sensor``, ``bounce_detector``, ``piston_encoder``, ``savitzky_golay``, ``pid``,
+        ``actuator``.
+    """
+    if setup is None:
+        setup = JugglerSetup(layer=layer, **overrides)
+    elif overrides or setup.layer != layer:
+        setup = dataclasses.replace(setup, layer=layer, **overrides)
+    p = setup.plant_params
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", JugglerPlant(p))
+    t_first = first_impact_time(p, setup.drop_height, setup.r1_star)
+    reference = builder.AddNamedSystem("reference", BouncingReference(
+        setup.believed, period=setup.period, r1_star=setup.r1_star, first_impact_time=t_first))
+    parts = dict(plant=plant, reference=reference)
+    if setup.layer == "ideal":
+        ctrl = builder.AddNamedSystem("controller", HybridTrackingController(
+            setup.believed, reference, delta=setup.delta, omega=setup.omega, policy=setup.policy,
+            estimate_restitution=setup.estimate_restitution))
+        builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("plant_state"))
+        builder.Connect(plant.GetOutputPort("impact_guard"), ctrl.GetInputPort("impact_guard"))
+        builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
+        builder.Connect(ctrl.GetOutputPort("force"), plant.GetInputPort("force"))
+        parts["controller"] = ctrl
+    else:
+        from .hardware import add_implementation_layer
+        ctrl = builder.AddNamedSystem("controller", SampledTrackingController(
+            setup.believed, reference, drop_height=setup.drop_height, delta=setup.delta,
+            policy=setup.policy, estimate_restitution=setup.estimate_restitution))
+        parts["controller"] = ctrl
+        parts.update(add_implementation_layer(builder, plant, ctrl, setup.believed, seed=setup.seed))
+        builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
+    diagram = builder.Build()
+    diagram.set_name(f"juggler_{setup.layer}")
+    return diagram, parts
+
+
+@dataclasses.dataclass
+class JugglerRun:
+    """A simulated closed-loop run.
+
+    Attributes
+    ----------
+    setup : JugglerSetup
+    trajectory : HybridTrajectory
+        Plant state with signals ``reference`` (r1, r2), ``z`` (z1, z2), ``piston_reference``
+        (p, p_dot, p_ddot), ``restitution``.
+    impacts : list of dict
+        `impact_table` of the run.
+    reference_impacts : ndarray
+        The reference's impact times, s.
+    r2_star : float
+        The reference's post-impact speed, m/s.
+    """
+
+    setup: JugglerSetup
+    trajectory: HybridTrajectory
+    impacts: list
+    reference_impacts: np.ndarray
+    r2_star: float
+
+
+def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None, *,
+                n_periods: int = 10, accuracy: float = 1e-6, **overrides) -> JugglerRun:
+    """Simulate the closed loop from the drop and tabulate its impacts.
+
+    Parameters
+    ----------
+    setup : JugglerSetup, optional
+        Defaults to ``JugglerSetup(**overrides)``.
+    t_final : float, optional
+        End time, s; default the first impact plus ``n_periods`` periods and a little.
+    n_periods : int
+        Periods to simulate after the first impact when ``t_final`` is not given.
+    accuracy : float
+        Integrator and witness accuracy; 1e-6 isolates impact times to well under a microsecond and
+        is four times faster than `simulate_hybrid`'s 1e-8.
+    """
+    if setup is None:
+        setup = JugglerSetup(**overrides)
+    elif overrides:
+        setup = dataclasses.replace(setup, **overrides)
+    diagram, parts = build_juggler_diagram(setup.layer, setup)
+    plant, reference, ctrl = parts["plant"], parts["reference"], parts["controller"]
+    if t_final is None:
+        t_final = reference.first_impact_time + (int(n_periods) + 0.5) * setup.period
+    t_final = check_positive("t_final", t_final)
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
+                            [setup.drop_height, 0.0, setup.r1_star, 0.0])
+    signals = dict(reference=reference.GetOutputPort("reference"), z=ctrl.GetOutputPort("z"),
+                   piston_reference=ctrl.GetOutputPort("piston_reference"),
+                   restitution=ctrl.GetOutputPort("restitution"))
+    if "bounce_sensor" in parts:
+        signals["bounce_signal"] = parts["bounce_sensor"].GetOutputPort("bounce_signal")
+        signals["bounce_detected"] = parts["bounce_detector"].GetOutputPort("outside")
+        signals["piston_estimate"] = parts["savitzky_golay"].GetOutputPort("piston_estimate")
+    traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals,
+                           accuracy=accuracy)
+    ref_times = reference.impact_times(t_final)
+    return JugglerRun(setup, traj, impact_table(traj, ref_times, reference.r2_star),
+                      ref_times, reference.r2_star)
+
+
+def impact_table(traj: HybridTrajectory, reference_impacts, r2_star: float) -> list:
+    """Per ball-piston impact: time, nearest reference impact, timing and speed errors.
+
+    Parameters
+    ----------
+    traj : HybridTrajectory
+        A juggler run (state columns x11, x12, x21, x22).
+    reference_impacts : array_like
+        The reference's impact times, s.
+    r2_star : float
+        Reference post-impact speed, m/s.
+
+    Returns
+    -------
+    list of dict
+        ``index`` (1-based), ``t``, ``t_ref``, ``timing_error_s`` (t - t_ref), ``speed_error_m_s``
+        (ball post-impact speed - r2*), ``x12_before``, ``x12_after``, ``x21``, ``x22_before``.
+    """
+    ref = np.asarray(reference_impacts, dtype=float)
+    rows = []
+    # An impact is a jump after which the ball sits on the piston with a new velocity; find them by
+    # pre/post sample pairs at the same instant with a change of x12 (stop hits leave x12 alone).
+    t, x, j = traj.t, traj.state, traj.j
+    for i in range(1, len(t)):
+        if j[i] == j[i - 1] + 1 and t[i] == t[i - 1] and x[i, 0] == x[i, 2] and x[i, 1] != x[i - 1, 1]:
+            t_ref = float(ref[np.argmin(np.abs(ref - t[i]))]) if ref.size else math.nan
+            rows.append(dict(index=len(rows) + 1, t=float(t[i]), t_ref=t_ref,
+                             timing_error_s=float(t[i] - t_ref),
+                             speed_error_m_s=float(x[i, 1] - r2_star),
+                             x12_before=float(x[i - 1, 1]), x12_after=float(x[i, 1]),
+                             x21=float(x[i, 2]), x22_before=float(x[i - 1, 3])))
+    return rows

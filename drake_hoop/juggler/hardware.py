@@ -1,0 +1,429 @@
+"""The implementation layer of section IV-B, simulated: what stands between H_c and the apparatus.
+
+* `BounceSensor`: the apparatus' bounce signal, ringing spikes with noise after each impact (IV-B.2).
+* `BounceDetector`: two thresholds and the 0.1 s peak-length rule (IV-B.2).
+* `PistonEncoder`: the sampled, noisy piston position.
+* `SavitzkyGolayVelocityEstimator`: a causal Savitzky-Golay fit giving piston position and velocity
+  (IV-B.3). The coefficients come from `scipy.signal.savgol_coeffs`: a well-kept library computes them
+  better than code of our own would.
+* `PistonActuator`: the apparatus' weak internal PD, position command in, force out (IV-B.4).
+* `PistonPID`: the external controller on position and velocity errors that drives the internal PD's
+  command (IV-B.4), here with feedforward of the reference through the internal PD's known gains.
+
+All sampled blocks run at 1 kHz; each output is the block's state, so a signal crossing k blocks is
+k samples late, as in a sampled implementation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from scipy.signal import savgol_coeffs
+
+from ..hybrid import check_positive
+from .params import JugglerParams
+
+__all__ = [
+    "BounceSensor",
+    "BounceDetector",
+    "PistonEncoder",
+    "SavitzkyGolayVelocityEstimator",
+    "PistonActuator",
+    "PistonPID",
+    "PIDGains",
+    "add_implementation_layer",
+    "SAMPLE_PERIOD",
+]
+
+SAMPLE_PERIOD = 1e-3
+_NOISE_TABLE_SIZE = 1 << 16
+
+
+def _noise_table(seed: int) -> np.ndarray:
+    return np.random.default_rng(int(seed)).standard_normal(_NOISE_TABLE_SIZE)
+
+
+def _sample_index(t: float, period: float) -> int:
+    return int(round(t / period)) % _NOISE_TABLE_SIZE
+
+
+class BounceSensor(LeafSystem):
+    """Sampled bounce signal: after an impact, ``gain |v_rel| exp(-s/decay) cos(2 pi f s)`` plus noise.
+
+    ``s`` is the time since the plant's last impact and ``v_rel`` its pre-impact relative speed; the
+    noise is white Gaussian, reproducible from ``seed``.
+
+    Ports
+    -----
+    input ``impacts`` (3): the plant's ``impacts`` output (count, last impact time s, relative speed m/s).
+    output ``bounce_signal`` (1): V. State only (the latest sample).
+
+    Parameters
+    ----------
+    gain : float
+        V per m/s of impact speed.
+    ring_frequency : float
+        Hz.
+    decay : float
+        Ringing time constant, s.
+    noise : float
+        Noise standard deviation, V.
+    period : float
+        Sample period, s.
+    seed : int
+    """
+
+    def __init__(self, *, gain: float = 2.0, ring_frequency: float = 150.0, decay: float = 0.008,
+                 noise: float = 0.05, period: float = SAMPLE_PERIOD, seed: int = 0):
+        super().__init__()
+        self.gain = check_positive("gain", gain)
+        self.ring_frequency = check_positive("ring_frequency", ring_frequency)
+        self.decay = check_positive("decay", decay)
+        self.noise = check_positive("noise", noise, allow_zero=True)
+        self.period = check_positive("period", period)
+        self._table = _noise_table(seed)
+        self.DeclareVectorInputPort("impacts", 3)
+        self._index = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("bounce_signal", self._index)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+
+    def signal(self, t: float, t_impact: float, speed: float) -> float:
+        """The noise-free signal at ``t`` after an impact at ``t_impact`` with relative speed ``speed``."""
+        s = t - t_impact
+        if t_impact < 0 or s < 0:
+            return 0.0
+        return self.gain * abs(speed) * math.exp(-s / self.decay) * math.cos(
+            2 * math.pi * self.ring_frequency * s)
+
+    def _sample(self, context, discrete_state):
+        t = context.get_time()
+        _, t_impact, speed = self.get_input_port(0).Eval(context)
+        value = self.signal(t, t_impact, speed) + self.noise * self._table[_sample_index(t, self.period)]
+        discrete_state.get_mutable_vector(0).SetAtIndex(0, value)
+
+
+class BounceDetector(LeafSystem):
+    """Two-threshold bounce detector with the peak-length rule of section IV-B.2.
+
+    The thresholded signal is 1 while the bounce signal is outside ``[lower, upper]``, 0 inside. A bounce
+    is counted at the first sample outside; samples outside within ``peak_length`` of it belong to
+    the same bounce's spike pattern and are ignored (the paper's 0.1 s).
+
+    Ports
+    -----
+    input ``bounce_signal`` (1): V.
+    output ``outside`` (1): the thresholded signal, 0 or 1. State only.
+    output ``bounce_count`` (1): bounces counted. State only.
+    """
+
+    def __init__(self, *, upper: float = 0.3, lower: float = -0.3, peak_length: float = 0.1,
+                 period: float = SAMPLE_PERIOD):
+        super().__init__()
+        if not (math.isfinite(upper) and math.isfinite(lower) and lower < upper):
+            raise ValueError(f"thresholds must be finite with lower < upper, got lower={lower!r}, "
+                             f"upper={upper!r}")
+        self.upper, self.lower = float(upper), float(lower)
+        self.peak_length = check_positive("peak_length", peak_length)
+        self.period = check_positive("period", period)
+        self.DeclareVectorInputPort("bounce_signal", 1)
+        self._outside = self.DeclareDiscreteState(1)
+        self._count = self.DeclareDiscreteState(BasicVector([0.0, -1e9]))  # count, last bounce time
+        self.DeclareStateOutputPort("outside", self._outside)
+        self.DeclareVectorOutputPort("bounce_count", 1, self._calc_count,
+                                     prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+
+    def _calc_count(self, context, output):
+        output.SetAtIndex(0, context.get_discrete_state(self._count).GetAtIndex(0))
+
+    def _sample(self, context, discrete_state):
+        t = context.get_time()
+        s = self.get_input_port(0).Eval(context)[0]
+        outside = 1.0 if (s > self.upper or s < self.lower) else 0.0
+        count, t_last = context.get_discrete_state(self._count).CopyToVector()
+        if outside and t - t_last > self.peak_length:
+            count, t_last = count + 1, t
+        discrete_state.get_mutable_vector(self._outside).SetAtIndex(0, outside)
+        discrete_state.get_mutable_vector(self._count).SetFromVector([count, t_last])
+
+
+class PistonEncoder(LeafSystem):
+    """Sampled piston position with Gaussian noise and quantisation.
+
+    Ports
+    -----
+    input ``plant_state`` (4): x11, x12, x21, x22.
+    output ``position`` (1): measured x21, m. State only.
+    """
+
+    def __init__(self, *, noise: float = 1e-5, resolution: float = 1e-6,
+                 period: float = SAMPLE_PERIOD, seed: int = 1, initial_position: float = 0.0):
+        super().__init__()
+        self.noise = check_positive("noise", noise, allow_zero=True)
+        self.resolution = check_positive("resolution", resolution)
+        self.period = check_positive("period", period)
+        self._table = _noise_table(seed)
+        self.DeclareVectorInputPort("plant_state", 4)
+        self._index = self.DeclareDiscreteState(BasicVector([float(initial_position)]))
+        self.DeclareStateOutputPort("position", self._index)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+
+    def _sample(self, context, discrete_state):
+        t = context.get_time()
+        x21 = self.get_input_port(0).Eval(context)[2]
+        value = x21 + self.noise * self._table[_sample_index(t, self.period)]
+        discrete_state.get_mutable_vector(0).SetAtIndex(
+            0, self.resolution * round(value / self.resolution))
+
+
+class SavitzkyGolayVelocityEstimator(LeafSystem):
+    """Causal Savitzky-Golay estimate of piston position and velocity (section IV-B.3).
+
+    Fits a polynomial of ``polyorder`` to the last ``window`` samples and evaluates it and its derivative
+    at the newest one (``scipy.signal.savgol_coeffs`` with ``pos = window - 1``): exact for polynomial
+    motion up to that order, with no lag; the noise it passes grows as the window shrinks.
+
+    Ports
+    -----
+    input ``position`` (1): sampled position, m.
+    output ``piston_estimate`` (2): position (m), velocity (m/s). State only.
+    """
+
+    def __init__(self, *, window: int = 15, polyorder: int = 2, period: float = SAMPLE_PERIOD,
+                 initial_position: float = 0.0):
+        super().__init__()
+        if not (isinstance(window, (int, np.integer)) and isinstance(polyorder, (int, np.integer))):
+            raise ValueError(f"window and polyorder must be integers, got {window!r}, {polyorder!r}")
+        if not 0 < polyorder < window:
+            raise ValueError(f"need 0 < polyorder < window, got polyorder={polyorder}, window={window}")
+        self.window, self.polyorder = int(window), int(polyorder)
+        self.period = check_positive("period", period)
+        self.position_coeffs = savgol_coeffs(self.window, self.polyorder, deriv=0,
+                                             pos=self.window - 1, use="dot")
+        self.velocity_coeffs = savgol_coeffs(self.window, self.polyorder, deriv=1, delta=self.period,
+                                             pos=self.window - 1, use="dot")
+        self.DeclareVectorInputPort("position", 1)
+        self._buffer = self.DeclareDiscreteState(np.full(self.window, float(initial_position)))
+        self._estimate = self.DeclareDiscreteState(BasicVector([float(initial_position), 0.0]))
+        self.DeclareStateOutputPort("piston_estimate", self._estimate)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+
+    def _sample(self, context, discrete_state):
+        buf = context.get_discrete_state(self._buffer).CopyToVector()
+        buf = np.append(buf[1:], self.get_input_port(0).Eval(context)[0])
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buf)
+        discrete_state.get_mutable_vector(self._estimate).SetFromVector(
+            [self.position_coeffs @ buf, self.velocity_coeffs @ buf])
+
+
+class PistonActuator(LeafSystem):
+    """The apparatus' internal PD: ``u = k (command - x21) - d x22`` (section IV-B.4, figure 5).
+
+    ``k = m_p omega^2``, ``d = 2 zeta m_p omega``; "weak": omega = 40 rad/s, zeta = 0.4 by default (a
+    0.1 m/s ramp lags by 2 zeta v / omega = 2 mm).
+
+    Ports
+    -----
+    input ``command`` (1): position command, m.
+    input ``plant_state`` (4): x11, x12, x21, x22.
+    output ``force`` (1): u, N.
+    """
+
+    def __init__(self, params: JugglerParams, *, omega: float = 40.0, zeta: float = 0.4):
+        super().__init__()
+        self.omega = check_positive("omega", omega)
+        self.zeta = check_positive("zeta", zeta)
+        self.k = params.m_p * self.omega**2
+        self.d = 2 * self.zeta * params.m_p * self.omega
+        self.DeclareVectorInputPort("command", 1)
+        self.DeclareVectorInputPort("plant_state", 4)
+        self.DeclareVectorOutputPort("force", 1, self._calc_force)
+
+    def _calc_force(self, context, output):
+        cmd = self.get_input_port(0).Eval(context)[0]
+        x = self.get_input_port(1).Eval(context)
+        output.SetAtIndex(0, self.k * (cmd - x[2]) - self.d * x[3])
+
+
+class PIDGains:
+    """Gains of `PistonPID` (per unit of position command).
+
+    Parameters
+    ----------
+    kp, ki : float
+        Position error: proportional (1) and integral (1/s).
+    kv, kvi : float
+        Velocity error: proportional (s) and integral (1).
+    """
+
+    def __init__(self, kp: float = 3.0, ki: float = 30.0, kv: float = 0.05, kvi: float = 0.0):
+        for name, v in dict(kp=kp, ki=ki, kv=kv, kvi=kvi).items():
+            check_positive(name, v, allow_zero=True)
+        self.kp, self.ki, self.kv, self.kvi = float(kp), float(ki), float(kv), float(kvi)
+
+
+class PistonPID(LeafSystem):
+    """The external position + velocity PID of section IV-B.4, sampled.
+
+    ``command = p + kp e_p + ki int e_p + kv e_v + kvi int e_v + (d p_dot + m_p p_ddot) / k`` with
+    ``e_p = p - x21_est``, ``e_v = p_dot - x22_est``; the last term feeds the reference through the
+    internal PD's gains k, d. The estimate arrives ``estimate_delay`` late (encoder, then filter) and is
+    moved forward by its own velocity before the comparison. With ``enabled=False`` the command is the reference position alone: the
+    internal PD by itself (figure 5).
+
+    Ports
+    -----
+    input ``piston_reference`` (3): p, p_dot, p_ddot (m, m/s, m/s^2).
+    input ``piston_estimate`` (2): position (m), velocity (m/s).
+    output ``command`` (1): position command to the internal PD, m. State only.
+    """
+
+    def __init__(self, params: JugglerParams, actuator: PistonActuator, gains: PIDGains | None = None,
+                 *, enabled: bool = True, feedforward: bool = True, period: float = SAMPLE_PERIOD,
+                 initial_command: float = 0.0, estimate_delay: float = 2 * SAMPLE_PERIOD):
+        super().__init__()
+        self.estimate_delay = check_positive("estimate_delay", estimate_delay, allow_zero=True)
+        self.gains = gains if gains is not None else PIDGains()
+        self.enabled, self.feedforward = bool(enabled), bool(feedforward)
+        self.k, self.d, self.m_p = actuator.k, actuator.d, params.m_p
+        self.period = check_positive("period", period)
+        self.DeclareVectorInputPort("piston_reference", 3)
+        self.DeclareVectorInputPort("piston_estimate", 2)
+        self._integrals = self.DeclareDiscreteState(2)
+        self._command = self.DeclareDiscreteState(BasicVector([float(initial_command)]))
+        self.DeclareStateOutputPort("command", self._command)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+
+    def _sample(self, context, discrete_state):
+        p, v, a = self.get_input_port(0).Eval(context)
+        if not self.enabled:
+            discrete_state.get_mutable_vector(self._command).SetAtIndex(0, p)
+            return
+        pos, vel = self.get_input_port(1).Eval(context)
+        # The estimate describes the piston estimate_delay ago (encoder and filter samples):
+        # bring it to now before comparing, or the PID fights its own measurement lag.
+        pos += vel * self.estimate_delay
+        ep, ev = p - pos, v - vel
+        ip, iv = context.get_discrete_state(self._integrals).CopyToVector()
+        ip += ep * self.period
+        iv += ev * self.period
+        g = self.gains
+        cmd = p + g.kp * ep + g.ki * ip + g.kv * ev + g.kvi * iv
+        if self.feedforward:
+            cmd += (self.d * v + self.m_p * a) / self.k
+        discrete_state.get_mutable_vector(self._integrals).SetFromVector([ip, iv])
+        discrete_state.get_mutable_vector(self._command).SetAtIndex(0, cmd)
+
+
+def add_implementation_layer(builder, plant, controller, params: JugglerParams, *, seed: int = 0,
+                             pid_enabled: bool = True, initial_position: float = 0.0) -> dict:
+    """Add sensor, detector, encoder, Savitzky-Golay filter, PID and actuator between plant and controller.
+
+    Connects everything but the controller's ``reference`` input. Returns the added systems by name.
+    """
+    sensor = builder.AddNamedSystem("bounce_sensor", BounceSensor(seed=seed))
+    detector = builder.AddNamedSystem("bounce_detector", BounceDetector())
+    encoder = builder.AddNamedSystem("piston_encoder", PistonEncoder(
+        seed=seed + 1, initial_position=initial_position))
+    sg = builder.AddNamedSystem("savitzky_golay", SavitzkyGolayVelocityEstimator(
+        initial_position=initial_position))
+    actuator = builder.AddNamedSystem("actuator", PistonActuator(params))
+    pid = builder.AddNamedSystem("pid", PistonPID(params, actuator, enabled=pid_enabled,
+                                                  initial_command=initial_position))
+    builder.Connect(plant.GetOutputPort("impacts"), sensor.GetInputPort("impacts"))
+    builder.Connect(sensor.GetOutputPort("bounce_signal"), detector.GetInputPort("bounce_signal"))
+    builder.Connect(detector.GetOutputPort("bounce_count"), controller.GetInputPort("bounce_count"))
+    builder.Connect(plant.GetOutputPort("state"), encoder.GetInputPort("plant_state"))
+    builder.Connect(encoder.GetOutputPort("position"), sg.GetInputPort("position"))
+    builder.Connect(sg.GetOutputPort("piston_estimate"), controller.GetInputPort("piston_estimate"))
+    builder.Connect(sg.GetOutputPort("piston_estimate"), pid.GetInputPort("piston_estimate"))
+    builder.Connect(controller.GetOutputPort("piston_reference"), pid.GetInputPort("piston_reference"))
+    builder.Connect(pid.GetOutputPort("command"), actuator.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"), actuator.GetInputPort("plant_state"))
+    builder.Connect(actuator.GetOutputPort("force"), plant.GetInputPort("force"))
+    return dict(bounce_sensor=sensor, bounce_detector=detector, piston_encoder=encoder,
+                savitzky_golay=sg, pid=pid, actuator=actuator)
+
+
+class RampReference(LeafSystem):
+    """A piston reference ramp: rest at ``start`` until ``t0``, then speed ``speed`` until ``stop``.
+
+    Ports
+    -----
+    output ``piston_reference`` (3): p, p_dot, p_ddot (m, m/s, m/s^2). Time only.
+    """
+
+    def __init__(self, *, start: float = -0.008, stop: float = 0.008, speed: float = 0.1,
+                 t0: float = 0.05):
+        super().__init__()
+        self.start, self.stop = float(start), float(stop)
+        self.speed = check_positive("speed", speed)
+        self.t0 = float(t0)
+        self.t1 = self.t0 + abs(self.stop - self.start) / self.speed
+        self.DeclareVectorOutputPort("piston_reference", 3, self._calc,
+                                     prerequisites_of_calc={self.time_ticket()})
+
+    def at(self, t: float) -> np.ndarray:
+        """[p, p_dot, p_ddot] at time ``t``."""
+        direction = 1.0 if self.stop >= self.start else -1.0
+        if t <= self.t0:
+            return np.array([self.start, 0.0, 0.0])
+        if t >= self.t1:
+            return np.array([self.stop, 0.0, 0.0])
+        return np.array([self.start + direction * self.speed * (t - self.t0), direction * self.speed, 0.0])
+
+    def _calc(self, context, output):
+        output.SetFromVector(self.at(context.get_time()))
+
+
+def ramp_response(pid: bool, *, params: JugglerParams | None = None, speed: float = 0.1,
+                  start: float = -0.008, stop: float = 0.008, t_final: float = 0.35,
+                  gains: PIDGains | None = None, seed: int = 0) -> dict:
+    """Piston response to a ramp, internal PD alone (``pid=False``, figure 5) or with the PID (figure 6).
+
+    The ball is held out of the way (`JugglerPlant` with ``hold_ball=True``).
+
+    Returns
+    -------
+    dict
+        ``t``, ``reference`` (n, 3), ``x21``, ``x22``, ``estimate`` (n, 2) arrays and the maximum
+        position and velocity errors during the ramp, ``max_position_error``, ``max_velocity_error``.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    from ..hybrid import simulate_hybrid
+    from .plant import JugglerPlant
+
+    params = params if params is not None else JugglerParams()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", JugglerPlant(params, hold_ball=True))
+    ramp = builder.AddNamedSystem("ramp", RampReference(start=start, stop=stop, speed=speed))
+    encoder = builder.AddNamedSystem("piston_encoder", PistonEncoder(seed=seed + 1,
+                                                                     initial_position=start))
+    sg = builder.AddNamedSystem("savitzky_golay", SavitzkyGolayVelocityEstimator(
+        initial_position=start))
+    actuator = builder.AddNamedSystem("actuator", PistonActuator(params))
+    pid_sys = builder.AddNamedSystem("pid", PistonPID(params, actuator, gains, enabled=pid,
+                                                      initial_command=start))
+    builder.Connect(plant.GetOutputPort("state"), encoder.GetInputPort("plant_state"))
+    builder.Connect(encoder.GetOutputPort("position"), sg.GetInputPort("position"))
+    builder.Connect(sg.GetOutputPort("piston_estimate"), pid_sys.GetInputPort("piston_estimate"))
+    builder.Connect(ramp.GetOutputPort("piston_reference"), pid_sys.GetInputPort("piston_reference"))
+    builder.Connect(pid_sys.GetOutputPort("command"), actuator.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"), actuator.GetInputPort("plant_state"))
+    builder.Connect(actuator.GetOutputPort("force"), plant.GetInputPort("force"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.5, 0.0, start, 0.0])
+    traj = simulate_hybrid(diagram, plant, t_final, context=context, accuracy=1e-6,
+                           signals=dict(reference=ramp.GetOutputPort("piston_reference"),
+                                        estimate=sg.GetOutputPort("piston_estimate")))
+    ref = traj.signals["reference"]
+    x21, x22 = traj.column("x21"), traj.column("x22")
+    during = (traj.t > ramp.t0 + 0.02) & (traj.t < ramp.t1)
+    return dict(t=traj.t, reference=ref, x21=x21, x22=x22, estimate=traj.signals["estimate"],
+                max_position_error=float(np.max(np.abs(ref[during, 0] - x21[during]))),
+                max_velocity_error=float(np.max(np.abs(ref[during, 1] - x22[during]))),
+                ramp_start=ramp.t0, ramp_end=ramp.t1)
