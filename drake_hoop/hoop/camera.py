@@ -1,0 +1,196 @@
+"""The camera of the rig (paper 000, sec. 4.2): the ball's position at 50 Hz, noisy, two frames late.
+
+The real rig films the hoop with a Raspberry Pi camera module and finds the ball with OpenCV at
+50 Hz; the measured psi reaches the controller about two control periods (40 ms) after the image was
+taken. `Camera` models exactly that: at every tick ``k`` (time ``k T``) it captures the ball centre
+from the plant's ``state`` output, adds Gaussian pixel noise in the image plane, and delivers the
+frame captured at tick ``k - latency_periods``.
+
+Default noise (a choice, the paper gives none): a 640 x 480 image framing the 192 mm outer hoop with
+some margin puts about 0.4 mm of the hoop plane on one pixel; a blob centroid is good to about one
+pixel (standard deviation, each image axis), so the ball centre carries 0.4 mm of noise per axis.
+On the outer hoop's rolling radius (Ro - Rb = 88.1 mm) that is a psi standard deviation of
+0.4 / 88.1 = 4.5e-3 rad (0.26 deg); on the inner hoop (Ri + Rb = 51.5 mm) 7.8e-3 rad.
+
+Every frame's noise, dropout and outlier are drawn from a generator seeded with ``(seed, frame
+index)``, so a run is reproducible and a frame's values do not depend on how often Drake evaluates
+the output port.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..hybrid import check_positive
+
+__all__ = ["Camera", "tick_index", "psi_noise_std", "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
+
+#: Hoop-plane size of one pixel, m (640 px across about 240 mm).
+DEFAULT_PIXEL_SIZE = 0.4e-3
+#: Standard deviation of the ball centroid, pixels per image axis.
+DEFAULT_PIXEL_NOISE = 1.0
+
+# Ticks are k T in floating point; this much slack puts t = k T (computed as k * T) in tick k.
+_TICK_SLACK = 1e-6
+
+
+def tick_index(t: float, period: float) -> int:
+    """The index ``k`` of the latest tick ``k T <= t`` (robust to rounding of ``k T``)."""
+    return int(math.floor(t / period + _TICK_SLACK))
+
+
+def psi_noise_std(radius: float, pixel_size: float = DEFAULT_PIXEL_SIZE,
+                  pixel_noise: float = DEFAULT_PIXEL_NOISE) -> float:
+    """Standard deviation of the measured psi, rad, for a ball at ``radius`` from the hoop centre.
+
+    ``sigma_psi = pixel_noise * pixel_size / radius`` (tangential image noise over the radius).
+    """
+    return pixel_noise * pixel_size / radius
+
+
+def _check_probability(name: str, value) -> float:
+    try:
+        p = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in [0, 1), got {value!r}") from None
+    if not (0.0 <= p < 1.0):
+        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+    return p
+
+
+def _check_count(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
+    return int(value)
+
+
+class Camera(LeafSystem):
+    """The camera and image processing of the rig: delayed, noisy psi (and radius) of the ball.
+
+    Ports
+    -----
+    input ``state`` (8): the plant's ``state`` output; psi (index 2) and r (index 4) are used.
+    output ``psi_measured`` (1): psi of the frame delivered at the latest tick, rad (0 if invalid).
+    output ``r_measured`` (1): the ball's distance from the hoop centre in that frame, m.
+    output ``frame_valid`` (1): 1.0 if that frame exists and was not dropped, else 0.0.
+    output ``frame_time`` (1): the time at which that frame was captured, s (negative before the
+    first frame arrives).
+
+    The frame delivered at tick ``k`` (valid from ``t = k T`` until the next tick) is the one
+    captured at tick ``k - latency_periods``; with ``latency_periods = 0`` it is captured and
+    delivered at once. The outputs are piecewise constant in time.
+
+    Parameters
+    ----------
+    period : float
+        Frame period T, s (0.02: 50 Hz, the rig's rate).
+    latency_periods : int
+        Delivery delay in frames (2: the 40 ms the paper measured).
+    pixel_size : float
+        Hoop-plane size of one pixel, m (0.4 mm; see the module docstring).
+    pixel_noise : float
+        Centroid noise, pixels (standard deviation per image axis; 1.0). 0 gives exact frames.
+    dropout_probability : float
+        Probability that a frame is lost (in [0, 1); 0).
+    outlier_probability : float
+        Probability that a valid frame's psi is replaced by a wrong detection: psi plus an error
+        uniform in +-[outlier_min, pi] rad (in [0, 1); 0).
+    outlier_min : float
+        Smallest outlier error, rad (0.1).
+    seed : int
+        Seed of the frame noise, dropouts and outliers.
+    """
+
+    def __init__(self, period: float = 0.02, latency_periods: int = 2,
+                 pixel_size: float = DEFAULT_PIXEL_SIZE, pixel_noise: float = DEFAULT_PIXEL_NOISE,
+                 dropout_probability: float = 0.0, outlier_probability: float = 0.0,
+                 outlier_min: float = 0.1, seed: int = 0):
+        super().__init__()
+        self.period = check_positive("period", period)
+        self.latency_periods = _check_count("latency_periods", latency_periods)
+        self.pixel_size = check_positive("pixel_size", pixel_size)
+        self.pixel_noise = check_positive("pixel_noise", pixel_noise, allow_zero=True)
+        self.dropout_probability = _check_probability("dropout_probability", dropout_probability)
+        self.outlier_probability = _check_probability("outlier_probability", outlier_probability)
+        self.outlier_min = check_positive("outlier_min", outlier_min)
+        if self.outlier_min >= math.pi:
+            raise ValueError(f"outlier_min must be < pi, got {outlier_min!r}")
+        self.seed = _check_count("seed", seed)
+
+        self.DeclareVectorInputPort("state", 8)
+        # Ring of the last (latency + 1) captured frames, each [index, psi, r, valid]; index -1
+        # marks an empty slot.
+        self._slots = self.latency_periods + 1
+        empty = np.tile([-1.0, 0.0, 0.0, 0.0], self._slots)
+        self._buffer = self.DeclareDiscreteState(BasicVector(empty))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._capture)
+        if self.latency_periods == 0:
+            # The frame of the current tick may not be captured yet: read the plant directly.
+            prerequisites = {self.time_ticket(), self.xd_ticket(), self.all_input_ports_ticket()}
+        else:
+            prerequisites = {self.time_ticket(), self.xd_ticket()}
+        for name, column in (("psi_measured", 1), ("r_measured", 2), ("frame_valid", 3),
+                             ("frame_time", 0)):
+            self.DeclareVectorOutputPort(
+                name, BasicVector(1),
+                lambda context, output, column=column: output.SetAtIndex(
+                    0, self._delivered(context)[column]),
+                prerequisites_of_calc=prerequisites)
+
+    # -- the measurement --------------------------------------------------------------------------
+    @property
+    def noise_std_m(self) -> float:
+        """Standard deviation of the measured ball position per image axis, m."""
+        return self.pixel_noise * self.pixel_size
+
+    def psi_std(self, radius: float) -> float:
+        """Standard deviation of psi for a ball at ``radius``, rad (see `psi_noise_std`)."""
+        return psi_noise_std(radius, self.pixel_size, self.pixel_noise)
+
+    def measure(self, index: int, psi: float, r: float) -> np.ndarray:
+        """The frame ``[index, psi_measured, r_measured, valid]`` of a ball at (psi, r).
+
+        The image-plane noise is added to the ball centre; psi_measured is the true (unwrapped)
+        psi plus the angle between the true and the noisy centre, so it needs no unwrapping.
+        """
+        rng = np.random.default_rng((self.seed, int(index)))
+        noise = rng.standard_normal(2) * self.noise_std_m
+        dropped = rng.random() < self.dropout_probability
+        outlier = rng.random() < self.outlier_probability
+        outlier_error = rng.uniform(self.outlier_min, math.pi) * rng.choice((-1.0, 1.0))
+        # In a frame rotated so that the true centre lies on the first axis at distance r:
+        along, across = r + noise[0], noise[1]
+        psi_measured = psi + math.atan2(across, along)
+        if outlier:
+            psi_measured += outlier_error
+        if dropped:
+            return np.array([float(index), 0.0, 0.0, 0.0])
+        return np.array([float(index), psi_measured, math.hypot(along, across), 1.0])
+
+    def _capture(self, context, discrete_state):
+        k = tick_index(context.get_time(), self.period)
+        x = self.get_input_port(0).Eval(context)
+        frame = self.measure(k, x[2], x[4])
+        ring = context.get_discrete_state(self._buffer).CopyToVector().reshape(self._slots, 4)
+        ring = np.vstack([ring[1:], frame])
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(ring.reshape(-1))
+
+    def _delivered(self, context) -> np.ndarray:
+        """[capture time, psi, r, valid] of the frame delivered at the latest tick."""
+        k = tick_index(context.get_time(), self.period)
+        wanted = k - self.latency_periods
+        if wanted < 0:
+            return np.array([wanted * self.period, 0.0, 0.0, 0.0])
+        ring = context.get_discrete_state(self._buffer).CopyToVector().reshape(self._slots, 4)
+        for index, psi, r, valid in ring:
+            if int(round(index)) == wanted:
+                return np.array([wanted * self.period, psi, r, valid])
+        if self.latency_periods == 0:
+            x = self.get_input_port(0).Eval(context)
+            _, psi, r, valid = self.measure(wanted, x[2], x[4])
+            return np.array([wanted * self.period, psi, r, valid])
+        raise RuntimeError(f"camera frame {wanted} is not in the buffer at t={context.get_time()}"
+                           " (was the camera's context advanced outside a simulator?)")

@@ -1,0 +1,653 @@
+"""The rig's state estimator (paper 000, sec. 4.2): a mode-aware EKF with two-step delay compensation.
+
+Drake has no EKF, so `DelayCompensatedEKF` is a discrete `LeafSystem` at the control period T.
+The paper's scheme, for a camera whose frames arrive L = 2 periods late: at control step k the
+filter updates the estimate x[k-2] from x[k-3], the frame psi_meas[k] (taken at (k-2) T) and
+u[k-3]; then it compensates the delay by the two Euler predictions (33)-(34),
+
+    x[k-1] = x[k-2] + T f_S1(x[k-2], u[k-2]),    x[k] = x[k-1] + T f_S1(x[k-1], u[k-1]),
+
+and x[k] goes to the controller. For another latency L the same is done with L predictions.
+
+Choices (the paper leaves them open):
+
+- State x = [theta, theta_dot, psi, psi_dot]. theta and theta_dot are the integrated commanded
+  input (the paper does not measure them): no process noise, never corrected.
+- The filter's own time update integrates the rolling model with ``filter_substeps`` Euler
+  substeps (10 by default, so that its one-step error stays below the camera noise); the delay
+  compensation uses ``compensation_substeps`` (1 by default: exactly (33)-(34)).
+- Linearisation: the Jacobian of `rolling_derivatives` by AutoDiffXd (the planner's model), never
+  written by hand.
+- Modes: the outer-hoop model while the ball rolls there, the inner-hoop model on the inner hoop,
+  each with its own guard: when the estimate's leave guard turns positive the filter applies the
+  take-off map (15) / (21) and goes to flight.
+- Flight (``flight_model="ballistic"``, the default): the ball centre falls freely (9); the filter
+  keeps [px, py, vx, vy] with a linear Kalman filter (the free fall is linear) and updates it with
+  the frame's position (psi and radius); the spin phi_dot comes from the take-off map (unobservable
+  in flight). A predicted landing (radius reaching a hoop) applies the touchdown map (17)-(18) /
+  (20). ``flight_model="hold"`` instead holds psi and psi_dot in flight and uses no flight frames,
+  waiting for the camera to see the ball on a hoop.
+- The camera's radius overrides the model's mode only when it disagrees with the predicted radius
+  by more than ``contact_tolerance`` (a ball that has just taken off is still within millimetres
+  of its hoop, where the camera cannot tell). A take-off that the camera contradicts within
+  ``revert_periods`` periods is undone without a touchdown reset (that reset is not the identity
+  for a zero-length flight, ERRATA.md).
+- Gate: a frame whose innovation exceeds ``gate`` standard deviations (Mahalanobis distance with
+  the predicted innovation covariance) is skipped and counted; after
+  ``max_consecutive_rejections`` rejections in a row the filter takes the next frame as the truth
+  (psi reset to it, psi_dot's variance inflated to ``reacquire_std``), so that a diverged
+  estimate cannot lock itself out.
+- ``compensate_delay=False`` treats every frame as current (L = 0): the filter updates x[k] from
+  x[k-1], psi_meas[k] and u[k-1], and predicts nothing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..hybrid import check_finite_vector, check_positive
+from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
+from .dynamics import leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot
+from .params import Hoop, HoopParams, rolling_coefficients
+from .plant import Mode
+
+__all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
+           "rolling_step"]
+
+#: The EKF reads the applied command this fraction of a period after each tick.
+U_SAMPLE_OFFSET = 1e-4
+
+#: Allowed values of ``flight_model``.
+FLIGHT_MODELS = ("ballistic", "hold")
+
+
+def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
+    """Euler-integrate the rolling model over ``dt`` in ``substeps`` steps; optionally carry P.
+
+    Each substep is ``x <- x + h f(x, u)`` with ``h = dt / substeps`` (the form of (33)-(34)) and,
+    when ``covariance`` is given, ``P <- F P F'`` with ``F = I + h df/dx``; the Jacobian comes from
+    AutoDiffXd evaluation of `rolling_derivatives` (the planner's model).
+
+    Parameters
+    ----------
+    x : array_like (4)
+        [theta, theta_dot, psi, psi_dot].
+    u : float
+        Held hoop acceleration, rad/s^2.
+    coeffs : RollingCoefficients
+    dt : float
+        Duration, s.
+    substeps : int
+    covariance : array_like (4, 4), optional
+
+    Returns
+    -------
+    (ndarray, ndarray or None)
+        The new state and the new covariance (None if none was given).
+    """
+    x = np.array(x, dtype=float)
+    h = dt / substeps
+    P = None if covariance is None else np.array(covariance, dtype=float)
+    for _ in range(substeps):
+        if P is None:
+            x = x + h * rolling_derivatives(x, u, coeffs).astype(float)
+            continue
+        z = InitializeAutoDiff(np.append(x, u))[:, 0]
+        f = rolling_derivatives(z[:4], z[4], coeffs)
+        F = np.eye(4) + h * ExtractGradient(f)[:, :4]
+        x = x + h * ExtractValue(f).reshape(-1)
+        P = F @ P @ F.T
+    return x, P
+
+
+@dataclasses.dataclass
+class EstimatorMemory:
+    """The EKF's discrete state, unpacked.
+
+    Attributes
+    ----------
+    tick : int
+        The last control step k processed (-1 before the first).
+    mode : int
+        The filter's mode at its estimate's time (k - L).
+    x : ndarray (4)
+        The filtered estimate x[k-L] = [theta, theta_dot, psi, psi_dot] (in flight psi is the
+        unwrapped polar angle and psi_dot the polar rate).
+    P : ndarray (4, 4)
+        Its covariance (rolling modes).
+    flight : ndarray (5)
+        [px, py, vx, vy, phi_dot] of the flight (x down), meaningful in FREE.
+    Pf : ndarray (4, 4)
+        Covariance of [px, py, vx, vy] in flight.
+    flight_periods : int
+        Periods spent in FREE since the last take-off.
+    left_mode : int
+        The rolling mode of the last take-off.
+    u_history : ndarray (L)
+        u[k-L], ..., u[k-1]: the inputs still to be applied to x[k-L] to reach x[k].
+    used, missing, rejected, in_flight, consecutive : int
+        Frames used, invalid (dropped) after the first valid one, rejected by the gate, used in
+        flight (a subset of used), and the current run of rejections.
+    seen_frame : bool
+        Whether a valid frame has arrived.
+    innovation, innovation_std : float
+        The last rolling update's psi innovation and its predicted standard deviation (0 if none).
+    x_hat : ndarray (4)
+        The compensated estimate x[k] (output ``state_estimate``).
+    mode_hat : int
+        The mode predicted for step k (output ``mode_estimate``).
+    """
+
+    tick: int
+    mode: int
+    x: np.ndarray
+    P: np.ndarray
+    flight: np.ndarray
+    Pf: np.ndarray
+    flight_periods: int
+    left_mode: int
+    u_history: np.ndarray
+    used: int
+    missing: int
+    rejected: int
+    in_flight: int
+    consecutive: int
+    seen_frame: bool
+    innovation: float
+    innovation_std: float
+    x_hat: np.ndarray
+    mode_hat: int
+
+    _HEAD = 13
+
+    def pack(self) -> np.ndarray:
+        """The flat vector stored in the context."""
+        head = [self.tick, self.mode, self.flight_periods, self.left_mode, self.used, self.missing,
+                self.rejected, self.in_flight, self.consecutive, float(self.seen_frame),
+                self.innovation, self.innovation_std, self.mode_hat]
+        return np.concatenate([np.array(head, dtype=float), self.x, self.P.reshape(-1),
+                               self.flight, self.Pf.reshape(-1), self.x_hat,
+                               self.u_history]).astype(float)
+
+    @classmethod
+    def unpack(cls, v) -> "EstimatorMemory":
+        """Inverse of `pack`."""
+        v = np.asarray(v, dtype=float)
+        i = lambda j: int(round(v[j]))  # noqa: E731
+        return cls(tick=i(0), mode=i(1), flight_periods=i(2), left_mode=i(3), used=i(4),
+                   missing=i(5), rejected=i(6), in_flight=i(7), consecutive=i(8),
+                   seen_frame=bool(v[9] > 0.5), innovation=float(v[10]),
+                   innovation_std=float(v[11]), mode_hat=i(12), x=v[13:17].copy(),
+                   P=v[17:33].reshape(4, 4).copy(), flight=v[33:38].copy(),
+                   Pf=v[38:54].reshape(4, 4).copy(), x_hat=v[54:58].copy(),
+                   u_history=v[58:].copy())
+
+    def copy(self) -> "EstimatorMemory":
+        """A deep copy."""
+        return EstimatorMemory.unpack(self.pack())
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+class DelayCompensatedEKF(LeafSystem):
+    """Discrete, mode-aware EKF of the ball and hoop with L-step delay compensation (33)-(34).
+
+    Runs at the control period T; see the module docstring for the scheme and its choices.
+
+    Ports
+    -----
+    input ``psi_measured`` (1): the camera frame's psi, rad.
+    input ``r_measured`` (1): the camera frame's ball radius, m (mode check, flight position).
+    input ``frame_valid`` (1): 1 if the frame exists (not dropped), else 0.
+    input ``hoop_acceleration`` (1): the commanded u (held by the sampled controller), rad/s^2;
+    sampled `U_SAMPLE_OFFSET` periods after each tick k as u[k].
+    output ``state_estimate`` (4): x[k] = [theta, theta_dot, psi, psi_dot], after compensation.
+    output ``mode_estimate`` (1): the predicted mode at step k (1 OUTER, 2 FREE, 3 INNER).
+    output ``delayed_estimate`` (4): the filtered x[k-L] (the time the frame was taken).
+    output ``frame_counts`` (4): frames used, missing (dropped), rejected (gate), used in flight.
+    output ``innovation`` (2): the last psi innovation and its predicted standard deviation, rad.
+
+    At a tick the outputs already hold that tick's result (computed from the camera inputs if
+    the discrete update has not run yet), so a controller sampling at the same tick gets x[k],
+    not x[k-1]. They depend on the camera inputs, not on ``hoop_acceleration``: the command must
+    be held over each period (a sampled controller, or a switch of sampled ones).
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+        The model the filter assumes (Table 1 by default); the plant may differ.
+    period : float
+        Control period T, s (0.02).
+    latency_periods : int
+        The latency L to compensate, in periods (2, the paper's 40 ms).
+    compensate_delay : bool
+        False: treat each frame as current (no prediction); see the module docstring.
+    position_noise : float
+        The camera's noise per image axis, m (pixel size x pixel noise, 0.4 mm); the psi noise is
+        this over the rolling radius.
+    process_noise : float
+        Standard deviation of an unmodelled psi_ddot, held over each period, rad/s^2 (5.0).
+    flight_process_noise : float
+        Standard deviation of an unmodelled acceleration of the centre in flight, m/s^2 (0.5).
+    initial_state : array_like (4)
+        x at the start (the ball at rest at the bottom by default).
+    initial_mode : Mode
+        Mode at the start (OUTER).
+    initial_std : (float, float)
+        Standard deviations of psi and psi_dot at the start (0.05 rad, 0.5 rad/s).
+    reacquire_std : float
+        Standard deviation of psi_dot after a landing or a re-acquisition, rad/s (3.0).
+    gate : float
+        Innovation gate, standard deviations (4.0).
+    max_consecutive_rejections : int
+        Rejections in a row after which the next frame is taken as the truth (3).
+    flight_model : {"ballistic", "hold"}
+        What the filter does in flight ("ballistic").
+    filter_substeps : int
+        Euler substeps of the filter's own time update (10).
+    compensation_substeps : int
+        Euler substeps of each compensation step (1: the paper's (33)-(34)).
+    contact_tolerance : float
+        Radius disagreement between frame and prediction that makes the camera decide the mode, m;
+        also the band around a hoop's rolling radius that counts as on it (2 mm, 5 noise std).
+    revert_periods : int
+        A take-off contradicted by the camera within this many periods is undone (3).
+    """
+
+    def __init__(self, params: HoopParams | None = None, period: float = 0.02,
+                 latency_periods: int = 2, compensate_delay: bool = True,
+                 position_noise: float = DEFAULT_PIXEL_SIZE * DEFAULT_PIXEL_NOISE,
+                 process_noise: float = 5.0, flight_process_noise: float = 0.5,
+                 initial_state=(0.0, 0.0, 0.0, 0.0), initial_mode: Mode = Mode.OUTER,
+                 initial_std=(0.05, 0.5), reacquire_std: float = 3.0, gate: float = 4.0,
+                 max_consecutive_rejections: int = 3, flight_model: str = "ballistic",
+                 filter_substeps: int = 10, compensation_substeps: int = 1,
+                 contact_tolerance: float = 2e-3, revert_periods: int = 3):
+        super().__init__()
+        self.params = params if params is not None else HoopParams()
+        self.period = check_positive("period", period)
+        if isinstance(latency_periods, bool) or not isinstance(latency_periods, (int, np.integer)) \
+                or latency_periods < 0:
+            raise ValueError(f"latency_periods must be an integer >= 0, got {latency_periods!r}")
+        self.latency_periods = int(latency_periods)
+        self.compensate_delay = bool(compensate_delay)
+        #: The number of predictions from the filtered estimate to the output (L or 0).
+        self.lag = self.latency_periods if self.compensate_delay else 0
+        self.position_noise = check_positive("position_noise", position_noise)
+        self.process_noise = check_positive("process_noise", process_noise, allow_zero=True)
+        self.flight_process_noise = check_positive("flight_process_noise", flight_process_noise,
+                                                   allow_zero=True)
+        self.initial_state = check_finite_vector("initial_state", initial_state, 4)
+        self.initial_mode = Mode(initial_mode)
+        std = check_finite_vector("initial_std", initial_std, 2)
+        if np.any(std < 0):
+            raise ValueError(f"initial_std must be >= 0, got {std.tolist()}")
+        self.initial_std = std
+        self.reacquire_std = check_positive("reacquire_std", reacquire_std)
+        self.gate = check_positive("gate", gate)
+        for name, value in (("max_consecutive_rejections", max_consecutive_rejections),
+                            ("filter_substeps", filter_substeps),
+                            ("compensation_substeps", compensation_substeps),
+                            ("revert_periods", revert_periods)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        self.max_consecutive_rejections = int(max_consecutive_rejections)
+        self.filter_substeps = int(filter_substeps)
+        self.compensation_substeps = int(compensation_substeps)
+        self.revert_periods = int(revert_periods)
+        if flight_model not in FLIGHT_MODELS:
+            raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got {flight_model!r}")
+        self.flight_model = flight_model
+        self.contact_tolerance = check_positive("contact_tolerance", contact_tolerance)
+        self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
+                       Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
+        T = self.period
+        G = np.array([0.0, 0.0, 0.5 * T**2, T])
+        self.Q = self.process_noise**2 * np.outer(G, G)
+
+        self._psi_in = self.DeclareVectorInputPort("psi_measured", 1)
+        self._r_in = self.DeclareVectorInputPort("r_measured", 1)
+        self._valid_in = self.DeclareVectorInputPort("frame_valid", 1)
+        self._u_in = self.DeclareVectorInputPort("hoop_acceleration", 1)
+        self._memory = self.DeclareDiscreteState(BasicVector(self.initial_memory().pack()))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        # The command u[k] is read just after tick k (where the sampled controller has set it),
+        # not at tick k + 1: then the outputs need not depend on it, and a supervisor that picks
+        # the command from ``mode_estimate`` closes no algebraic loop.
+        self._applied = self.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
+                                                self._sample_command)
+        deps = {self.time_ticket(), self.xd_ticket()} | {
+            self.input_port_ticket(port.get_index())
+            for port in (self._psi_in, self._r_in, self._valid_in)}
+
+        def port(name, size, value):
+            self.DeclareVectorOutputPort(
+                name, BasicVector(size),
+                lambda context, out: out.SetFromVector(value(self.current_memory(context))),
+                prerequisites_of_calc=deps)
+
+        port("state_estimate", 4, lambda m: m.x_hat)
+        port("mode_estimate", 1, lambda m: [float(m.mode_hat)])
+        port("delayed_estimate", 4, lambda m: m.x)
+        port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
+        port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
+
+    # -- memory ----------------------------------------------------------------------------------------
+    def initial_memory(self, x0=None, mode=None) -> EstimatorMemory:
+        """The memory before the first step: the initial estimate, no inputs applied yet."""
+        x0 = self.initial_state if x0 is None else check_finite_vector("x0", x0, 4)
+        mode = self.initial_mode if mode is None else Mode(mode)
+        if mode is Mode.FREE:
+            raise ValueError("the EKF must start in a rolling mode (OUTER or INNER), got FREE")
+        P = np.diag([0.0, 0.0, self.initial_std[0]**2, self.initial_std[1]**2])
+        return EstimatorMemory(
+            tick=-1, mode=int(mode), x=np.array(x0, float), P=P, flight=np.zeros(5),
+            Pf=np.zeros((4, 4)), flight_periods=0, left_mode=int(mode),
+            u_history=np.zeros(self.lag), used=0, missing=0, rejected=0, in_flight=0,
+            consecutive=0, seen_frame=False, innovation=0.0, innovation_std=0.0,
+            x_hat=np.array(x0, float), mode_hat=int(mode))
+
+    def set_initial_estimate(self, context, x0, mode=Mode.OUTER) -> None:
+        """Write the initial estimate (e.g. the nominal initial state) into this system's context."""
+        context.get_mutable_discrete_state(self._memory).SetFromVector(
+            self.initial_memory(x0, mode).pack())
+
+    def psi_std(self, mode) -> float:
+        """The psi measurement standard deviation the filter assumes in a rolling ``mode``, rad."""
+        return self.position_noise / self.coeffs[Mode(mode)].rho
+
+    def current_memory(self, context) -> EstimatorMemory:
+        """The memory as of the latest tick, computing that tick's step if it has not run yet."""
+        memory = EstimatorMemory.unpack(context.get_discrete_state(self._memory).CopyToVector())
+        k = tick_index(context.get_time(), self.period)
+        if memory.tick >= k:
+            return memory
+        index, u_prev = context.get_discrete_state(self._applied).CopyToVector()
+        if int(round(index)) != k - 1:
+            u_prev = 0.0  # no command was applied before the start
+        return self.step(memory, k, float(self._psi_in.Eval(context)[0]),
+                         float(self._r_in.Eval(context)[0]),
+                         bool(self._valid_in.Eval(context)[0] > 0.5), float(u_prev))
+
+    def _update(self, context, discrete_state):
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(
+            self.current_memory(context).pack())
+
+    def _sample_command(self, context, discrete_state):
+        k = tick_index(context.get_time(), self.period)
+        discrete_state.get_mutable_vector(self._applied).SetFromVector(
+            [float(k), float(self._u_in.Eval(context)[0])])
+
+    # -- the model ---------------------------------------------------------------------------------------
+    def classify(self, radius: float) -> Mode:
+        """The mode a frame's ball radius shows: on a hoop if within ``contact_tolerance`` of it."""
+        for mode in (Mode.OUTER, Mode.INNER):
+            if abs(radius - self.coeffs[mode].rho) < self.contact_tolerance:
+                return mode
+        return Mode.FREE
+
+    def _free_fall(self, flight, s):
+        px, py, vx, vy, phi_dot = flight
+        g = self.params.g
+        return np.array([px + vx * s + 0.5 * g * s * s, py + vy * s, vx + g * s, vy, phi_dot])
+
+    def _flight_x(self, x, flight_before, flight, theta, theta_dot):
+        """[theta, theta_dot, psi, psi_dot] of a flight state (psi kept unwrapped)."""
+        px, py, vx, vy = flight[:4]
+        psi = x[2] + _wrap(math.atan2(py, px) - math.atan2(flight_before[1], flight_before[0]))
+        return np.array([theta, theta_dot, psi, (px * vy - py * vx) / (px**2 + py**2)])
+
+    def _takeoff(self, mode, x, P):
+        """Flight state and covariance leaving hoop ``mode`` from rolling estimate (x, P).
+
+        The position and velocity variances are bounded isotropically by the tangential ones:
+        sigma_p = rho sigma_psi, sigma_v = rho sigma_psi_dot + rho |psi_dot| sigma_psi.
+        """
+        c = self.coeffs[Mode(mode)]
+        flight = takeoff(x, c)[[0, 1, 2, 3, 5]]
+        s_psi, s_rate = math.sqrt(max(P[2, 2], 0.0)), math.sqrt(max(P[3, 3], 0.0))
+        s_p = c.rho * s_psi + self.position_noise
+        s_v = c.rho * (s_rate + abs(x[3]) * s_psi)
+        return flight, np.diag([s_p**2, s_p**2, s_v**2, s_v**2])
+
+    def propagate(self, mode, x, flight, u, substeps, P=None, Pf=None, duration=None):
+        """One period of the mode's model from (mode, x, flight) under the held input u.
+
+        Rolling: Euler substeps (`rolling_step`), then the take-off map if the leave guard has
+        become positive. Flight: exact free fall of the centre (x down) and of theta under u;
+        a predicted landing (radius reaching a hoop) applies the touchdown map there and rolls for
+        the rest of the period. ``flight_model="hold"`` keeps psi and psi_dot in flight.
+
+        A landed ball whose leave guard is positive takes off again at once, as in the plant.
+
+        Returns
+        -------
+        (Mode, ndarray (4), ndarray (5), ndarray or None, ndarray or None)
+            mode, x, flight, P, Pf after the period (or after ``duration``, s, if given).
+        """
+        T = self.period if duration is None else duration
+        mode = Mode(mode)
+        if mode is not Mode.FREE:
+            c = self.coeffs[mode]
+            x, P = rolling_step(x, u, c, T, substeps, P)
+            if leave_guard(x[2], x[3], c) > 0:
+                flight, Pf_new = self._takeoff(mode, x, P if P is not None else np.zeros((4, 4)))
+                return Mode.FREE, x, flight, P, (Pf_new if Pf is not None else None)
+            return mode, x, flight, P, Pf
+        theta, theta_dot = x[0], x[1]
+        if self.flight_model == "hold":
+            return mode, np.array([theta + T * theta_dot + 0.5 * T**2 * u, theta_dot + T * u,
+                                   x[2], x[3]]), flight, P, Pf
+
+        def radius(s):
+            p = self._free_fall(flight, s)
+            return math.hypot(p[0], p[1])
+
+        landing, s_land = None, T
+        r0, r_end = radius(0.0), radius(T)
+        for hoop_mode, crossed in ((Mode.INNER, r_end <= self.coeffs[Mode.INNER].rho),
+                                   (Mode.OUTER, r_end >= self.coeffs[Mode.OUTER].rho)):
+            if crossed:
+                rho = self.coeffs[hoop_mode].rho
+                lo, hi = 0.0, T
+                for _ in range(40):  # bisection for the first crossing of the hoop's radius
+                    mid = 0.5 * (lo + hi)
+                    if (radius(mid) - rho) * (r0 - rho) > 0:
+                        lo = mid
+                    else:
+                        hi = mid
+                landing, s_land = hoop_mode, hi
+        s = s_land
+        new = self._free_fall(flight, s)
+        if Pf is not None:
+            F = np.eye(4)
+            F[0, 2] = F[1, 3] = s
+            G = np.array([[0.5 * s * s, 0], [0, 0.5 * s * s], [s, 0], [0, s]])
+            Pf = F @ Pf @ F.T + self.flight_process_noise**2 * G @ G.T
+        xs = self._flight_x(x, flight, new, theta + s * theta_dot + 0.5 * s * s * u,
+                            theta_dot + s * u)
+        if landing is None:
+            return mode, xs, new, P, Pf
+        c = self.coeffs[landing]
+        xs[3] = touchdown_psi_dot(xs[3], xs[1], new[4], c)
+        if P is not None:
+            P = self._landing_covariance(landing)
+        if leave_guard(xs[2], xs[3], c) > 0:
+            # Nothing holds the landed ball: it bounces off at once (and has the rest of the
+            # period to fly).
+            flight, Pf_new = self._takeoff(landing, xs, P if P is not None else np.zeros((4, 4)))
+            Pf = Pf_new if Pf is not None else None
+            if T - s <= 0:
+                return Mode.FREE, xs, flight, P, Pf
+            return self.propagate(Mode.FREE, xs, flight, u, substeps, P, Pf, duration=T - s)
+        if T - s > 0:
+            xs, _ = rolling_step(xs, u, c, T - s, 1)
+        return landing, xs, new, P, Pf
+
+    def _landing_covariance(self, mode):
+        return np.diag([0.0, 0.0, self.psi_std(mode)**2, self.reacquire_std**2])
+
+    def _land(self, m: EstimatorMemory, mode: Mode, psi_frame: float) -> None:
+        """Put the filter on hoop ``mode`` at the frame's psi (touchdown map for psi_dot)."""
+        if not (m.left_mode == int(mode) and m.flight_periods <= self.revert_periods):
+            # (A take-off that the camera contradicts at once is undone without the reset.)
+            m.x[3] = touchdown_psi_dot(m.x[3], m.x[1], m.flight[4], self.coeffs[mode])
+        m.x[2] = psi_frame
+        m.mode = int(mode)
+        m.P = self._landing_covariance(mode)
+        m.flight_periods = 0
+
+    def step(self, memory: EstimatorMemory, k: int, psi_frame: float, r_frame: float,
+             frame_valid: bool, u_prev: float) -> EstimatorMemory:
+        """The EKF's work at control step k (pure: returns a new memory).
+
+        Time update of x[k-L-1] to x[k-L] with u[k-L-1]; mode check and gated measurement update
+        with the frame; then the L compensating predictions with u[k-L], ..., u[k-1] ((33)-(34)
+        for L = 2). ``u_prev`` is u[k-1].
+
+        Parameters
+        ----------
+        memory : EstimatorMemory
+            The memory after step k-1.
+        k : int
+            The step.
+        psi_frame, r_frame : float
+            The frame delivered at step k (psi in rad, radius in m).
+        frame_valid : bool
+        u_prev : float
+            u[k-1], rad/s^2.
+
+        Returns
+        -------
+        EstimatorMemory
+        """
+        m = memory.copy()
+        inputs = np.append(memory.u_history, u_prev)  # u[k-L-1] ... u[k-1]
+        if k - self.lag <= 0:
+            # The filtered estimate is still the initial one, at t = 0; only u[0] ... u[k-1]
+            # have been applied since.
+            to_predict = inputs[len(inputs) - k:] if k > 0 else inputs[:0]
+        else:
+            to_predict = inputs[1:]
+            self._time_update(m, inputs[0])
+
+        m.innovation, m.innovation_std = 0.0, 0.0
+        if frame_valid:
+            m.seen_frame = True
+            self._frame_update(m, psi_frame, r_frame)
+        elif m.seen_frame:
+            m.missing += 1
+
+        # Compensation: L predictions with u[k-L], ..., u[k-1]; (33)-(34) for L = 2.
+        mode_hat, x_hat, flight_hat = Mode(m.mode), m.x.copy(), m.flight.copy()
+        for u in to_predict:
+            mode_hat, x_hat, flight_hat, _, _ = self.propagate(mode_hat, x_hat, flight_hat, u,
+                                                               self.compensation_substeps)
+        m.x_hat, m.mode_hat = x_hat, int(mode_hat)
+        m.u_history = inputs[1:].copy()
+        m.tick = k
+        return m
+
+    def _time_update(self, m: EstimatorMemory, u: float) -> None:
+        was = Mode(m.mode)
+        mode, x, flight, P, Pf = self.propagate(was, m.x, m.flight, u, self.filter_substeps,
+                                                m.P, m.Pf)
+        m.x, m.flight, m.P, m.Pf, m.mode = x, flight, P, Pf, int(mode)
+        if mode is Mode.FREE:
+            if was is not Mode.FREE:
+                m.left_mode, m.flight_periods = int(was), 0
+            m.flight_periods += 1
+        elif was is not Mode.FREE:
+            m.P = m.P + self.Q
+        else:
+            m.flight_periods = 0
+
+    def _frame_update(self, m: EstimatorMemory, psi_frame: float, r_frame: float) -> None:
+        """Mode check against the frame's radius, then the measurement update of that mode."""
+        mode = Mode(m.mode)
+        r_predicted = self.coeffs[mode].rho if mode is not Mode.FREE else \
+            math.hypot(m.flight[0], m.flight[1])
+        if abs(r_frame - r_predicted) > self.contact_tolerance or self.flight_model == "hold":
+            seen = self.classify(r_frame)
+            if seen is Mode.FREE and mode is not Mode.FREE:
+                # The camera shows the ball off the hoop: it has taken off (late).
+                m.flight, m.Pf = self._takeoff(mode, m.x, m.P)
+                m.left_mode, m.mode, m.flight_periods = int(mode), int(Mode.FREE), 0
+            elif seen is not Mode.FREE and mode is Mode.FREE:
+                self._land(m, seen, psi_frame)
+                m.used += 1
+                return  # the frame was the landing point
+            elif seen is not Mode.FREE and seen is not mode:
+                m.mode = int(seen)
+        if Mode(m.mode) is Mode.FREE:
+            if self.flight_model == "ballistic":
+                self._flight_update(m, psi_frame, r_frame)
+        else:
+            self._rolling_update(m, psi_frame)
+
+    def _reject(self, m: EstimatorMemory) -> bool:
+        """Count a gate rejection; True if the filter should re-acquire on this frame."""
+        m.rejected += 1
+        m.consecutive += 1
+        if m.consecutive <= self.max_consecutive_rejections:
+            return False
+        m.consecutive = 0
+        return True
+
+    def _rolling_update(self, m: EstimatorMemory, psi_frame: float) -> None:
+        """Gated scalar Kalman update of psi (H = [0, 0, 1, 0])."""
+        R = self.psi_std(m.mode)**2
+        innovation = psi_frame - m.x[2]
+        S = m.P[2, 2] + R
+        m.innovation, m.innovation_std = innovation, math.sqrt(S)
+        if innovation**2 > self.gate**2 * S:
+            if self._reject(m):
+                # Re-acquire: the estimate has lost the ball; take this frame as the truth.
+                m.x[2] = psi_frame
+                m.P[2, :] = m.P[:, 2] = 0.0
+                m.P[2, 2] = R
+                m.P[3, 3] = max(m.P[3, 3], self.reacquire_std**2)
+            return
+        m.consecutive = 0
+        gain = m.P[:, 2] / S
+        m.x = m.x + gain * innovation
+        m.P = m.P - np.outer(gain, m.P[2, :])
+        m.P = 0.5 * (m.P + m.P.T)
+        m.used += 1
+
+    def _flight_update(self, m: EstimatorMemory, psi_frame: float, r_frame: float) -> None:
+        """Gated linear Kalman update of the flight position with the frame's ball centre."""
+        z = r_frame * np.array([math.cos(psi_frame), math.sin(psi_frame)])
+        H = np.hstack([np.eye(2), np.zeros((2, 2))])
+        S = m.Pf[:2, :2] + self.position_noise**2 * np.eye(2)
+        innovation = z - m.flight[:2]
+        if innovation @ np.linalg.solve(S, innovation) > self.gate**2:
+            if self._reject(m):
+                m.flight[:2] = z
+                m.Pf[:2, :] = m.Pf[:, :2] = 0.0
+                m.Pf[:2, :2] = self.position_noise**2 * np.eye(2)
+                m.Pf[2:, 2:] = np.maximum(m.Pf[2:, 2:], (0.1 * self.reacquire_std)**2 * np.eye(2))
+                self._refresh_flight_x(m, z)
+            return
+        m.consecutive = 0
+        gain = m.Pf @ H.T @ np.linalg.inv(S)
+        before = m.flight.copy()
+        m.flight[:4] = m.flight[:4] + gain @ innovation
+        m.Pf = (np.eye(4) - gain @ H) @ m.Pf
+        m.Pf = 0.5 * (m.Pf + m.Pf.T)
+        m.x = self._flight_x(m.x, before, m.flight, m.x[0], m.x[1])
+        m.used += 1
+        m.in_flight += 1
+
+    def _refresh_flight_x(self, m: EstimatorMemory, z) -> None:
+        before = m.flight.copy()
+        before[:2] = [math.cos(m.x[2]), math.sin(m.x[2])]
+        m.x = self._flight_x(m.x, before, m.flight, m.x[0], m.x[1])

@@ -1,0 +1,131 @@
+"""The hoop's drive in speed mode (paper 000, sec. 4.1): u integrated into a speed command, a lagging motor.
+
+The rig's BLDC motor runs under a PearControl ESC3 regulator in speed mode. The controllers of
+Tasks 1 and 2 output u = theta_ddot, so the paper integrates u numerically into the speed command
+theta_dot_des and lets the regulator's own loop follow it. Here `SpeedCommandIntegrator` is that
+integration and `Motor` the regulated motor: a first-order speed lag with an acceleration
+(torque) limit. The plant then receives the motor's actual theta_ddot, not the controller's u.
+
+Defaults (choices; the paper gives no motor data): time constant 10 ms, a speed loop of about
+16 Hz bandwidth, plausible for a hobby BLDC under an ESC driving a light 3D-printed hoop; and an
+acceleration limit of 300 rad/s^2, three times the planner's u_max = 100 rad/s^2, so the limit is
+reached only by feedback transients.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ..hybrid import check_positive
+
+__all__ = ["SpeedCommandIntegrator", "Motor", "DEFAULT_MOTOR_TIME_CONSTANT",
+           "DEFAULT_MOTOR_MAX_ACCELERATION"]
+
+#: Time constant of the motor's speed loop, s.
+DEFAULT_MOTOR_TIME_CONSTANT = 0.01
+#: Largest angular acceleration the motor delivers, rad/s^2.
+DEFAULT_MOTOR_MAX_ACCELERATION = 300.0
+
+
+def _finite(name: str, value) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not np.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+class SpeedCommandIntegrator(LeafSystem):
+    """theta_dot_des(t) = theta_dot_0 + integral of u: the paper's speed command (sec. 4.1).
+
+    The integration is exact (continuous state), so a zero-order-held u becomes a piecewise-linear
+    speed command.
+
+    Ports
+    -----
+    input ``hoop_acceleration`` (1): the controller's u = theta_ddot, rad/s^2.
+    output ``speed_command`` (1): theta_dot_des, rad/s (depends on the state only).
+
+    Parameters
+    ----------
+    initial_speed : float
+        theta_dot_des at the start, rad/s (0: the hoop at rest). Can also be set per context with
+        `set_speed`.
+    """
+
+    def __init__(self, initial_speed: float = 0.0):
+        super().__init__()
+        self.initial_speed = _finite("initial_speed", initial_speed)
+        self.DeclareVectorInputPort("hoop_acceleration", 1)
+        self.DeclareContinuousState(BasicVector([self.initial_speed]))
+        self.DeclareVectorOutputPort(
+            "speed_command", BasicVector(1),
+            lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
+            prerequisites_of_calc={self.all_state_ticket()})
+
+    def set_speed(self, context, speed: float) -> None:
+        """Set theta_dot_des in this system's ``context``."""
+        context.SetContinuousState([_finite("speed", speed)])
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetAtIndex(0, self.get_input_port(0).Eval(context)[0])
+
+
+class Motor(LeafSystem):
+    """The hoop motor in speed mode: first-order speed lag with an acceleration limit.
+
+    ``theta_ddot = clip((theta_dot_des - omega) / time_constant, -max_acceleration,
+    max_acceleration)``, ``omega_dot = theta_ddot``, where omega is the motor's (= the hoop's)
+    speed. The motor keeps omega as its own state; started at the plant's theta_dot it stays equal
+    to it, because both integrate the same theta_ddot.
+
+    Ports
+    -----
+    input ``speed_command`` (1): theta_dot_des, rad/s.
+    output ``hoop_acceleration`` (1): the delivered theta_ddot, rad/s^2 (to the plant).
+    output ``speed`` (1): omega, rad/s (depends on the state only).
+
+    Parameters
+    ----------
+    time_constant : float
+        Time constant of the speed loop, s (> 0; 0.01).
+    max_acceleration : float
+        Acceleration limit, rad/s^2 (> 0; 300).
+    initial_speed : float
+        omega at the start, rad/s (0). Can also be set per context with `set_speed`.
+    """
+
+    def __init__(self, time_constant: float = DEFAULT_MOTOR_TIME_CONSTANT,
+                 max_acceleration: float = DEFAULT_MOTOR_MAX_ACCELERATION,
+                 initial_speed: float = 0.0):
+        super().__init__()
+        self.time_constant = check_positive("time_constant", time_constant)
+        self.max_acceleration = check_positive("max_acceleration", max_acceleration)
+        self.initial_speed = _finite("initial_speed", initial_speed)
+        self.DeclareVectorInputPort("speed_command", 1)
+        self.DeclareContinuousState(BasicVector([self.initial_speed]))
+        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_acceleration)
+        self.DeclareVectorOutputPort(
+            "speed", BasicVector(1),
+            lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
+            prerequisites_of_calc={self.all_state_ticket()})
+
+    def set_speed(self, context, speed: float) -> None:
+        """Set omega in this system's ``context``."""
+        context.SetContinuousState([_finite("speed", speed)])
+
+    def acceleration(self, context) -> float:
+        """The delivered theta_ddot for ``context``, rad/s^2."""
+        command = self.get_input_port(0).Eval(context)[0]
+        omega = context.get_continuous_state_vector().GetAtIndex(0)
+        demand = (command - omega) / self.time_constant
+        return float(np.clip(demand, -self.max_acceleration, self.max_acceleration))
+
+    def _calc_acceleration(self, context, output):
+        output.SetAtIndex(0, self.acceleration(context))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        derivatives.get_mutable_vector().SetAtIndex(0, self.acceleration(context))
