@@ -1,13 +1,45 @@
 """The 1-DOF juggler of paper 001 (Tian, Koessler, Sanfelice): a ball on a rod bounced by a piston.
 
-Modules: `params` (JugglerParams, Table I), `ballistics` (closed forms of the flow and of kappa_c),
-`plant` (JugglerPlant, the hybrid plant (1)-(10) with stops and a resting mode), `reference`
-(BouncingReference, H_r).
+Modules
+-------
+params
+    `JugglerParams` (Table I, section II, the assumed piston mass).
+ballistics
+    Closed forms of the ball's flow (1) and the controller's jump map kappa_c (13)-(16).
+plant
+    `JugglerPlant`, the hybrid plant (1)-(10) with piston stops and a resting mode.
+reference
+    `BouncingReference`, H_r.
+controller
+    `HybridTrackingController` (ideal loop) and `SampledTrackingController` (hardware loop), H_c,
+    with the stroke-respecting piston plan and the online restitution estimate.
+hardware
+    The implementation layer of section IV-B: bounce sensor and detector, encoder, Savitzky-Golay
+    filter, internal PD actuator, external PID; `ramp_response` (figures 5, 6).
+sysid
+    Identification of a_fu, a_fd, e from simulated motion capture (section IV-A, Table I).
+diagrams
+    `build_juggler_diagram`, `run_juggler`, `impact_table`, `run_summary`.
+figures
+    The paper's figures 4-7, 9, 10 and the comparisons.
+cli
+    ``drake-hoop juggle`` / ``sysid`` and `run_demo`.
 """
 
+from .ballistics import kappa_c
+from .cli import run_demo
+from .controller import HybridTrackingController, SampledTrackingController, plan_piston_reference
+from .diagrams import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
+                       run_summary)
+from .hardware import ramp_response
 from .params import JugglerParams, consistent_post_impact_speed
 from .plant import JugglerMode, JugglerPlant, impact_map
 from .reference import BouncingReference
+from .sysid import identify, simulate_mocap
 
-__all__ = ["JugglerParams", "consistent_post_impact_speed", "JugglerMode", "JugglerPlant",
-           "impact_map", "BouncingReference"]
+__all__ = [
+    "JugglerParams", "consistent_post_impact_speed", "JugglerMode", "JugglerPlant", "impact_map",
+    "BouncingReference", "kappa_c", "HybridTrackingController", "SampledTrackingController",
+    "plan_piston_reference", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
+    "impact_table", "run_summary", "ramp_response", "simulate_mocap", "identify", "run_demo",
+]

@@ -21,7 +21,7 @@ from .plant import JugglerPlant
 from .reference import BouncingReference
 
 __all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
-           "impact_table", "first_impact_time"]
+           "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary"]
 
 LAYERS = ("ideal", "hardware")
 
@@ -247,3 +247,54 @@ def impact_table(traj: HybridTrajectory, reference_impacts, r2_star: float) -> l
                              x12_before=float(x[i - 1, 1]), x12_after=float(x[i, 1]),
                              x21=float(x[i, 2]), x22_before=float(x[i - 1, 3])))
     return rows
+
+
+#: (timing, speed) bounds of tracking: the issue's for the ideal loop; for the implementation layer,
+#: looser ones that cover its detection latency (up to 1 sample either way) and estimate noise.
+TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (0.015, 0.07)}
+
+
+def tracking_start(impacts: list, timing_tol: float, speed_tol: float) -> int | None:
+    """The first impact index from which every impact is within both bounds (None if none is).
+
+    Parameters
+    ----------
+    impacts : list of dict
+        `impact_table` rows.
+    timing_tol, speed_tol : float
+        Bounds on ``|timing_error_s|`` (s) and ``|speed_error_m_s|`` (m/s).
+    """
+    start = None
+    for row in impacts:
+        ok = abs(row["timing_error_s"]) <= timing_tol and abs(row["speed_error_m_s"]) <= speed_tol
+        if ok and start is None:
+            start = row["index"]
+        elif not ok:
+            start = None
+    return start
+
+
+def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
+    """Numbers of a run for reports: tracking start, errors from the third impact, piston range."""
+    layer = run.setup.layer
+    tol_t, tol_v = TRACKING_BOUNDS[layer]
+    imp = run.impacts
+    later = imp[2:]
+    x21 = run.trajectory.column("x21")
+    p = run.setup.plant_params
+    steady = imp[-n_steady:] if len(imp) >= n_steady else imp
+    return dict(
+        period=run.setup.period, layer=layer, policy=run.setup.policy,
+        restitution_true=p.e, restitution_assumed=run.setup.believed.e,
+        estimate_restitution=run.setup.estimate_restitution,
+        restitution_final=float(run.trajectory.signals["restitution"][-1, 0]),
+        n_impacts=len(imp), r2_star=run.r2_star,
+        bounds=dict(timing_s=tol_t, speed_m_s=tol_v),
+        tracking_from_impact=tracking_start(imp, tol_t, tol_v),
+        max_abs_timing_error_from_third_s=max((abs(r["timing_error_s"]) for r in later), default=None),
+        max_abs_speed_error_from_third_m_s=max((abs(r["speed_error_m_s"]) for r in later), default=None),
+        steady_timing_offset_s=float(np.mean([r["timing_error_s"] for r in steady])) if steady else None,
+        piston_range_m=[float(x21.min()), float(x21.max())],
+        stroke_m=[p.x21_min, p.x21_max],
+        piston_inside_stroke=bool(x21.min() >= p.x21_min - 1e-9 and x21.max() <= p.x21_max + 1e-9),
+    )

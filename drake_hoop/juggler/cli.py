@@ -1,0 +1,272 @@
+"""``drake-hoop juggle`` and ``drake-hoop sysid``, and `run_demo` for the demo page.
+
+``juggle`` writes ``juggle.json`` (per-impact errors, tracking start, piston range), ``juggle.npz``
+(t, x, z, r, j and more, with the samples just before and after each impact) and the figures;
+``sysid`` writes the Table I analogue (``sysid.json``, ``sysid.md``) and a figure.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .diagrams import JugglerSetup, run_juggler, run_summary
+from .params import JugglerParams
+
+__all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "write_sysid_outputs",
+           "quick_mode"]
+
+
+def quick_mode() -> bool:
+    """True when ``DRAKE_HOOP_QUICK`` is set to something other than ``0``/empty (short settings)."""
+    return os.environ.get("DRAKE_HOOP_QUICK", "") not in ("", "0")
+
+
+class _Stage:
+    def __init__(self, name, stream=None):
+        self.name, self.stream = name, stream or sys.stdout
+
+    def __enter__(self):
+        self.start = time.perf_counter()
+        print(f"[{self.name}] ...", file=self.stream, flush=True)
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        status = "done" if exc_type is None else "failed"
+        print(f"[{self.name}] {status} in {time.perf_counter() - self.start:.2f} s",
+              file=self.stream, flush=True)
+        return False
+
+
+def _stage(name):
+    try:  # the shared progress line of drake_hoop.cli if it is there
+        from ..cli import stage
+        return stage(name)
+    except ImportError:
+        return _Stage(name)
+
+
+def _out_dir(out) -> Path:
+    if out is None or str(out) == "":
+        raise ValueError("--out must name a directory")
+    path = Path(out)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return None if not math.isfinite(float(obj)) else float(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj
+
+
+def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: dict | None = None) -> list:
+    """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths."""
+    from . import figures as figs
+
+    out = Path(out)
+    summary = run_summary(run)
+    payload = dict(summary, impacts=run.impacts)
+    files = []
+    path = out / "juggle.json"
+    path.write_text(json.dumps(_jsonable(payload), indent=2))
+    files.append(str(path))
+    tr = run.trajectory
+    path = out / "juggle.npz"
+    np.savez(path, t=tr.t, x=tr.state, z=tr.signals["z"], r=tr.signals["reference"], j=tr.j,
+             mode=tr.mode, piston_reference=tr.signals["piston_reference"],
+             impact_times=np.array([r["t"] for r in run.impacts]),
+             reference_impact_times=run.reference_impacts)
+    files.append(str(path))
+    if figures:
+        files.append(figs.save(figs.tracking_figure(run), out / "juggle_tracking.png"))
+        files.append(figs.save(figs.zoom_figure(run), out / "juggle_zoom.png"))
+        files.append(figs.save(figs.piston_figure(run), out / "juggle_piston.png"))
+        files.append(figs.save(figs.friction_effect_figure(run.setup.plant_params),
+                               out / "juggle_friction.png"))
+        runs = {f"{run.setup.policy}": run}
+        runs.update(extra_runs or {})
+        files.append(figs.save(figs.impact_error_figure(runs, "Impact errors against the reference"),
+                               out / "juggle_errors.png"))
+    return files
+
+
+def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> list:
+    """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths."""
+    from . import figures as figs
+    from .sysid import format_table, table_rows
+
+    out = Path(out)
+    files = []
+    path = out / "sysid.json"
+    path.write_text(json.dumps(_jsonable(dict(
+        table=table_rows(result), rate_hz=data.rate, noise_m=data.noise,
+        drops=len(data.drops))), indent=2))
+    files.append(str(path))
+    path = out / "sysid.md"
+    path.write_text("# System identification (Table I analogue)\n\n"
+                    f"Simulated {data.rate:g} Hz motion capture, noise {data.noise * 1e3:g} mm, "
+                    f"{len(data.drops)} drops.\n\n" + format_table(result))
+    files.append(str(path))
+    if figures:
+        files.append(figs.save(figs.sysid_figure(data, result), out / "sysid.png"))
+    return files
+
+
+def juggle(args) -> int:
+    """The ``juggle`` subcommand: one closed-loop run and its outputs."""
+    out = _out_dir(args.out)
+    true_e = args.restitution_true
+    plant_params = JugglerParams() if true_e is None else JugglerParams().replace(e=true_e)
+    with _stage("set up"):
+        setup = JugglerSetup(period=args.period, layer=args.layer, plant_params=plant_params,
+                             controller_params=JugglerParams(), policy=args.policy,
+                             estimate_restitution=args.estimate_restitution, seed=args.seed)
+    with _stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
+        run = run_juggler(setup, n_periods=args.periods)
+    extra = {}
+    if args.compare:
+        other = "clipped_ramp" if args.policy == "planned" else "planned"
+        with _stage(f"simulate the {other} piston reference for comparison"):
+            extra[other] = run_juggler(setup, n_periods=args.periods, policy=other)
+    with _stage("write outputs"):
+        files = write_juggle_outputs(run, out, extra_runs=extra)
+    s = run_summary(run)
+    print(f"tracking from impact {s['tracking_from_impact']} (bounds {s['bounds']}); "
+          f"piston range {s['piston_range_m'][0] * 1e3:.2f} to {s['piston_range_m'][1] * 1e3:.2f} mm; "
+          f"steady timing offset {s['steady_timing_offset_s'] * 1e3:.2f} ms")
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def sysid(args) -> int:
+    """The ``sysid`` subcommand: simulate motion capture, identify, write the Table I analogue."""
+    from .sysid import format_table, identify, simulate_mocap
+
+    out = _out_dir(args.out)
+    with _stage("simulate 200 Hz motion capture"):
+        data = simulate_mocap(JugglerParams(), rate=args.rate, noise=args.noise, seed=args.seed)
+    with _stage("fit arcs and impacts"):
+        result = identify(data)
+    with _stage("write outputs"):
+        files = write_sysid_outputs(data, result, out)
+    print(format_table(result))
+    for f in files:
+        print(f"wrote {f}")
+    return 0
+
+
+def run_demo(out_dir, quick: bool = False) -> dict:
+    """Write the juggle and sysid outputs for the demo page into ``out_dir``.
+
+    Runs the ideal loop at T_r = 0.2 s (with the clipped ramp for comparison), the implementation
+    layer, the restitution mismatch without and with online estimation, the ramp responses and the
+    system identification.
+
+    Returns
+    -------
+    dict
+        ``summary`` (numbers per run) and ``files`` (paths written).
+    """
+    from . import figures as figs
+    from .hardware import ramp_response
+    from .sysid import identify, simulate_mocap
+
+    out = _out_dir(out_dir)
+    n = 6 if quick else 10
+    files, summary = [], {}
+    with _stage("juggle: ideal loop, T_r = 0.2 s"):
+        run = run_juggler(JugglerSetup(period=0.2), n_periods=n)
+        ramp = run_juggler(JugglerSetup(period=0.2, policy="clipped_ramp"), n_periods=n)
+        files += write_juggle_outputs(run, out, extra_runs={"clipped_ramp": ramp})
+        summary["ideal_0.2"] = run_summary(run)
+        summary["ideal_0.2_clipped_ramp"] = run_summary(ramp)
+    with _stage("juggle: implementation layer, T_r = 0.2 s"):
+        hw = run_juggler(JugglerSetup(period=0.2, layer="hardware"), n_periods=n)
+        files.append(figs.save(figs.tracking_figure(hw), out / "juggle_hardware_tracking.png"))
+        summary["hardware_0.2"] = run_summary(hw)
+    with _stage("juggle: restitution 0.70 against 0.742, without and with estimation"):
+        truth = JugglerParams(e=0.70)
+        runs = {}
+        for est in (False, True):
+            r = run_juggler(JugglerSetup(period=0.2, plant_params=truth,
+                                         controller_params=JugglerParams(),
+                                         estimate_restitution=est), n_periods=n)
+            label = "estimated e" if est else "assumed e = 0.742"
+            runs[label] = r
+            summary["restitution_" + ("estimated" if est else "fixed")] = run_summary(r)
+        files.append(figs.save(figs.impact_error_figure(runs, "True e = 0.70"),
+                               out / "juggle_restitution.png"))
+    with _stage("ramp responses (figures 5, 6)"):
+        pd_only, pid = ramp_response(False), ramp_response(True)
+        files.append(figs.save(figs.ramp_response_figure(pd_only, pid), out / "juggle_ramps.png"))
+        summary["ramp"] = dict(pd_max_position_error_m=pd_only["max_position_error"],
+                               pid_max_position_error_m=pid["max_position_error"],
+                               pd_max_velocity_error_m_s=pd_only["max_velocity_error"],
+                               pid_max_velocity_error_m_s=pid["max_velocity_error"])
+    with _stage("system identification"):
+        data = simulate_mocap(drop_heights=(0.5, 0.4, 0.3) if quick else
+                              (0.55, 0.5, 0.45, 0.4, 0.35, 0.3))
+        result = identify(data)
+        files += write_sysid_outputs(data, result, out)
+        from .sysid import table_rows
+        summary["sysid"] = table_rows(result)
+    path = out / "juggler_summary.json"
+    path.write_text(json.dumps(_jsonable(summary), indent=2))
+    files.append(str(path))
+    return dict(summary=_jsonable(summary), files=files)
+
+
+def _float_in(lo, hi, name):
+    def parse(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise ValueError(f"{name} must be a number, got {text!r}") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"{name} must be in [{lo}, {hi}], got {text!r}")
+        return v
+    return parse
+
+
+def register(subparsers) -> None:
+    """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
+    p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (paper 001)")
+    p.add_argument("--period", type=float, default=0.2, help="reference period T_r, s (>= 0.1)")
+    p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
+                   help="impact events from the plant, or the 1 kHz implementation layer")
+    p.add_argument("--restitution-true", type=float, default=None,
+                   help="the plant's restitution (the controller assumes 0.742)")
+    p.add_argument("--estimate-restitution", action="store_true",
+                   help="estimate the restitution online from the impacts")
+    p.add_argument("--policy", choices=("planned", "clipped_ramp", "ramp"), default="planned",
+                   help="piston reference")
+    p.add_argument("--periods", type=int, default=10, help="periods to simulate after the drop")
+    p.add_argument("--compare", action="store_true",
+                   help="also run the other piston reference and plot both")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=juggle)
+    q = subparsers.add_parser("sysid", help="juggler: identify a_fu, a_fd, e (Table I analogue)")
+    q.add_argument("--rate", type=float, default=200.0, help="motion-capture rate, Hz")
+    q.add_argument("--noise", type=float, default=1e-4, help="height noise, m")
+    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--out", required=True, help="output directory")
+    q.set_defaults(func=sysid)
