@@ -46,11 +46,23 @@ def apex_height(x11: float, x12: float, g_u: float) -> float:
     return x11 + 0.5 * max(x12, 0.0) ** 2 / g_u
 
 
-def _drop(x11, x12, height, g_u):
-    drop = apex_height(x11, x12, g_u) - height
+def _drop_from_apex(x11, x12, height, g_u, g_d):
+    """Height fallen from the (possibly virtual) apex to ``height`` with zero speed there.
+
+    A rising ball's apex is real (``x11 + x12^2 / (2 g_u)``); a falling ball's is the point it would
+    have fallen from at rest, ``x11 + x12^2 / (2 g_d)``.
+    """
+    if x12 > 0:
+        top = x11 + 0.5 * x12 * x12 / g_u
+    else:
+        if height > x11 + 1e-12:
+            raise ValueError(f"the falling ball (x11 = {x11!r} m) never comes down through height "
+                             f"{height!r} m above it")
+        top = x11 + 0.5 * x12 * x12 / g_d
+    drop = top - height
     if drop < -1e-12:
         raise ValueError(f"the ball never comes down through height {height!r} m: its apex is "
-                         f"{apex_height(x11, x12, g_u)!r} m")
+                         f"{top!r} m")
     return max(drop, 0.0)
 
 
@@ -58,18 +70,17 @@ def time_to_descend_to(x11: float, x12: float, height: float, g_u: float, g_d: f
     """Time until the freely flying ball next comes *down* through ``height`` (t1~ of (15), errata form).
 
     For ``x12 = v0 > 0`` this is ``v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 height)/g_d)`` (ERRATA.md); for a
-    falling ball the apex term is replaced by the time already spent falling.
+    falling ball, ``(sqrt(x12^2 + 2 g_d (x11 - height)) + x12) / g_d``.
 
     Raises
     ------
     ValueError
-        If the apex is below ``height`` (the ball never gets there).
+        If the ball never gets down to ``height`` (apex below it, or falling from below it).
     """
-    drop = _drop(x11, x12, height, g_u)
-    t_from_apex = math.sqrt(2.0 * drop / g_d)
+    t_from_apex = math.sqrt(2.0 * _drop_from_apex(x11, x12, height, g_u, g_d) / g_d)
     if x12 > 0:
         return x12 / g_u + t_from_apex
-    return t_from_apex - (-x12) / g_d
+    return t_from_apex + x12 / g_d
 
 
 def descending_speed_at(x11: float, x12: float, height: float, g_u: float, g_d: float) -> float:
@@ -77,7 +88,7 @@ def descending_speed_at(x11: float, x12: float, height: float, g_u: float, g_d: 
 
     ``-sqrt(g_d (v0^2/g_u + 2 x11 - 2 height))`` for a rising ball, the square root of (14).
     """
-    return -math.sqrt(2.0 * g_d * _drop(x11, x12, height, g_u))
+    return -math.sqrt(2.0 * g_d * _drop_from_apex(x11, x12, height, g_u, g_d))
 
 
 def launch_speed_for_flight_time(duration: float, h0: float, h1: float, g_u: float,

@@ -137,14 +137,14 @@ class JugglerPlant(HybridLeafSystem):
         x = check_finite_vector("x0", x0, 4)
         p = self.params
         if not p.x21_min <= x[2] <= p.x21_max:
-            raise ValueError(f"x0: piston height x21 = {x[2]!r} m must be in the stroke "
+            raise ValueError(f"x0: piston height x21 = {float(x[2])!r} m must be in the stroke "
                              f"[{p.x21_min}, {p.x21_max}]")
         if not p.x11_min <= x[0] <= p.x11_max:
-            raise ValueError(f"x0: ball height x11 = {x[0]!r} m must be on the rod "
+            raise ValueError(f"x0: ball height x11 = {float(x[0])!r} m must be on the rod "
                              f"[{p.x11_min}, {p.x11_max}]")
         if x[0] < x[2]:
-            raise ValueError(f"x0: the ball (x11 = {x[0]!r}) must not start below the piston "
-                             f"(x21 = {x[2]!r}): the flow set C (3) needs x11 >= x21")
+            raise ValueError(f"x0: the ball (x11 = {float(x[0])!r}) must not start below the piston "
+                             f"(x21 = {float(x[2])!r}): the flow set C (3) needs x11 >= x21")
         if resting:
             x[0], x[1] = x[2], x[3]
             mode = JugglerMode.RESTING
