@@ -1,0 +1,106 @@
+"""Implementation layer: bounce detection, Savitzky-Golay estimate, PD against PID; system ID."""
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+from drake_hoop.juggler import JugglerParams, identify, ramp_response, simulate_mocap
+from drake_hoop.juggler.hardware import (BounceDetector, BounceSensor, PistonPID,
+                                         SavitzkyGolayVelocityEstimator)
+from drake_hoop.juggler.sysid import format_table, table_rows
+
+
+class _ImpactSchedule(LeafSystem):
+    """Test source of a plant-like ``impacts`` output: impacts at given times and speeds."""
+
+    def __init__(self, times, speeds):
+        super().__init__()
+        self.times, self.speeds = np.asarray(times), np.asarray(speeds)
+        self.DeclareVectorOutputPort("impacts", 3, self._calc)
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        past = np.flatnonzero(self.times <= t)
+        if past.size == 0:
+            output.SetFromVector([0, -1, 0])
+        else:
+            k = past[-1]
+            output.SetFromVector([k + 1, self.times[k], self.speeds[k]])
+
+
+@pytest.mark.parametrize("times, speeds, noise", [
+    ([0.05, 0.25, 0.45, 0.65], [1.9, 1.2, 2.0, 1.0], 0.05),
+    ([0.1, 0.21, 0.33], [0.5, 0.8, 3.0], 0.08),
+    ([], [], 0.06),
+])
+def test_detector_counts_each_ringing_pattern_once_and_ignores_noise(times, speeds, noise):
+    builder = DiagramBuilder()
+    src = builder.AddSystem(_ImpactSchedule(times, speeds))
+    sensor = builder.AddSystem(BounceSensor(noise=noise, seed=3))
+    detector = builder.AddSystem(BounceDetector())
+    builder.Connect(src.get_output_port(), sensor.get_input_port())
+    builder.Connect(sensor.get_output_port(), detector.get_input_port())
+    diagram = builder.Build()
+    sim = Simulator(diagram)
+    sim.AdvanceTo(0.8)
+    ctx = detector.GetMyContextFromRoot(sim.get_context())
+    assert detector.GetOutputPort("bounce_count").Eval(ctx)[0] == len(times)
+    # The ringing crosses the thresholds several times per impact (several spikes).
+    s = np.array([sensor.signal(t, times[0], speeds[0]) for t in np.arange(0, 0.03, 1e-3) + times[0]]) \
+        if times else np.zeros(1)
+    assert (not times) or np.sum(np.diff((np.abs(s) > 0.3).astype(int)) == 1) >= 1
+
+
+@pytest.mark.parametrize("window, order", [(11, 2), (15, 2), (21, 3)])
+def test_savitzky_golay_is_exact_on_polynomial_motion(window, order):
+    sg = SavitzkyGolayVelocityEstimator(window=window, polyorder=order)
+    t = np.arange(window) * sg.period
+    pos = 0.002 + 0.3 * t - 2.0 * t**2
+    assert sg.position_coeffs @ pos == pytest.approx(pos[-1], abs=1e-12)
+    assert sg.velocity_coeffs @ pos == pytest.approx(0.3 - 4.0 * t[-1], abs=1e-9)
+
+
+@pytest.mark.parametrize("window, order", [(3, 3), (5, 0), (4.5, 2)])
+def test_savitzky_golay_rejects_bad_settings(window, order):
+    with pytest.raises(ValueError, match="window|polyorder"):
+        SavitzkyGolayVelocityEstimator(window=window, polyorder=order)
+
+
+def test_external_pid_tracks_the_ramp_better_than_the_internal_pd():
+    pd_only, pid = ramp_response(False), ramp_response(True)
+    assert pid["max_position_error"] < 0.3 * pd_only["max_position_error"]
+    assert pd_only["max_position_error"] > 1e-3  # figure 5: the built-in PD lags visibly
+    both = np.concatenate([pd_only["x21"], pid["x21"]])
+    assert np.all(np.abs(both) <= JugglerParams().x21_max)
+
+
+# -- system identification ---------------------------------------------------------------------------
+@pytest.mark.parametrize("truth", [JugglerParams(), JugglerParams(a_fu=-0.5, a_fd=0.4, e=0.7)],
+                         ids=["table_I", "other"])
+def test_sysid_recovers_the_parameters_within_two_standard_errors(truth):
+    data = simulate_mocap(truth, drop_heights=(0.55, 0.45, 0.35), seed=4)
+    result = identify(data)
+    for name in ("a_fu", "a_fd", "e"):
+        est = getattr(result, name)
+        assert est["n"] >= 5
+        assert abs(est["mean"] - getattr(truth, name)) <= 2 * est["standard_error"], (name, est)
+        assert 0 < est["normalised_residual"] < 0.1
+    assert all(r["within_2_standard_errors"] for r in table_rows(result))
+    assert "Norm Res." in format_table(result)
+
+
+def test_sysid_fits_are_exact_without_noise():
+    truth = JugglerParams()
+    result = identify(simulate_mocap(truth, drop_heights=(0.5,), noise=0.0))
+    assert result.a_fu["mean"] == pytest.approx(truth.a_fu, abs=1e-6)
+    assert result.a_fd["mean"] == pytest.approx(truth.a_fd, abs=1e-6)
+    assert result.e["mean"] == pytest.approx(truth.e, abs=1e-6)
+
+
+@pytest.mark.parametrize("kwargs, word", [(dict(drop_heights=(0.9,)), "drop height"),
+                                          (dict(rate=-5), "rate"), (dict(noise=float("nan")), "noise"),
+                                          (dict(drop_heights=()), "empty")])
+def test_sysid_rejects_bad_settings(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        simulate_mocap(**kwargs)
