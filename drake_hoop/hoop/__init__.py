@@ -4,6 +4,10 @@ from .dynamics import RollingBall, RollingBall_
 from .params import Hoop, HoopParams, rolling_coefficients
 from .plant import OUTPUT_NAMES, HoopPlant, Mode
 from .simulate import simulate_hoop
+from .camera import Camera
+from .estimation import DelayCompensatedEKF
+from .motor import Motor, SpeedCommandIntegrator
+from .hardware import HardwareConfig, build_hardware_diagram, latency_sweep, robustness, run_hardware
 
 __all__ = [
     "Hoop",
@@ -15,4 +19,14 @@ __all__ = [
     "RollingBall_",
     "rolling_coefficients",
     "simulate_hoop",
+    # the hardware loop (issue 5)
+    "Camera",
+    "DelayCompensatedEKF",
+    "Motor",
+    "SpeedCommandIntegrator",
+    "HardwareConfig",
+    "build_hardware_diagram",
+    "run_hardware",
+    "latency_sweep",
+    "robustness",
 ]

@@ -69,3 +69,6 @@ def register(subparsers) -> None:
     p.add_argument("--t-final", type=_nonnegative, default=1.0, help="duration, s (>= 0)")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=run_drop)
+    from .hardware import register_robustness  # issue 5: drake-hoop robustness task1|task2
+
+    register_robustness(subparsers)

@@ -317,6 +317,7 @@ class DelayCompensatedEKF(LeafSystem):
         self._valid_in = self.DeclareVectorInputPort("frame_valid", 1)
         self._u_in = self.DeclareVectorInputPort("hoop_acceleration", 1)
         self._memory = self.DeclareDiscreteState(BasicVector(self.initial_memory().pack()))
+        self._unpacked = None  # (packed bytes, EstimatorMemory) of the last up-to-date read
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         # The command u[k] is read just after tick k (where the sampled controller has set it),
         # not at tick k + 1: then the outputs need not depend on it, and a supervisor that picks
@@ -366,10 +367,15 @@ class DelayCompensatedEKF(LeafSystem):
 
     def current_memory(self, context) -> EstimatorMemory:
         """The memory as of the latest tick, computing that tick's step if it has not run yet."""
-        memory = EstimatorMemory.unpack(context.get_discrete_state(self._memory).CopyToVector())
+        stored = context.get_discrete_state(self._memory).get_value()
         k = tick_index(context.get_time(), self.period)
-        if memory.tick >= k:
-            return memory
+        if int(stored[0]) >= k:
+            # Up to date: the outputs are read far more often than the state changes.
+            key = stored.tobytes()
+            if self._unpacked is None or self._unpacked[0] != key:
+                self._unpacked = (key, EstimatorMemory.unpack(stored))
+            return self._unpacked[1]
+        memory = EstimatorMemory.unpack(stored)
         index, u_prev = context.get_discrete_state(self._applied).CopyToVector()
         if int(round(index)) != k - 1:
             u_prev = 0.0  # no command was applied before the start

@@ -54,6 +54,10 @@ __all__ = [
     "draw_perturbation",
     "run_task_hardware",
     "plot_hardware",
+    "register_robustness",
+    "default_plan",
+    "estimation_errors",
+    "tracking_error",
 ]
 
 #: Tasks the hardware loop runs.
@@ -258,7 +262,7 @@ def _initial_context(diagram, parts, x0, config):
 
 def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, x0=None,
                  t_final: float | None = None, controller=None, builder_hook=None,
-                 success: Callable | None = None):
+                 success: Callable | None = None, accuracy: float = 1e-6):
     """Simulate the hardware loop once and summarise it.
 
     Parameters
@@ -275,6 +279,10 @@ def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, 
     success : callable, optional
         ``success(trajectory) -> (bool, str)`` to judge a run with a custom controller; the
         task's criterion by default (see `hardware_summary`).
+    accuracy : float
+        Integrator and witness accuracy (1e-6: the loop's commands are piecewise constant and
+        the motor lags, and at 1e-8 the step count quadruples with no visible change; in a
+        Task-1 run the final psi agreed to 1e-9 rad).
 
     Returns
     -------
@@ -303,8 +311,10 @@ def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, 
     error = None
     try:
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals=signals)
-    except RuntimeError as err:  # a terminated or failed run is a failed trial, said so
+                                     signals=signals, accuracy=accuracy)
+        if trajectory.termination:
+            error = f"simulation terminated: {trajectory.termination}"
+    except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
         error = f"simulation stopped: {err}"
         trajectory = None
     summary = hardware_summary(task_name, plan, trajectory, parts, success=success, error=error)
@@ -408,7 +418,7 @@ def hardware_summary(task_name, plan, trajectory, parts, *, success=None, error=
              "ekf": {"process_noise": ekf.process_noise, "gate_sigma": ekf.gate,
                      "flight_model": ekf.flight_model, "filter_substeps": ekf.filter_substeps,
                      "compensation_substeps": ekf.compensation_substeps}}
-    if trajectory is None:
+    if trajectory is None or error:
         block.update(success=False, failure_reason=error or "no trajectory")
         return block
     if success is not None:
@@ -770,6 +780,61 @@ def plot_hardware(trajectory: HybridTrajectory, summary: dict, path=None, plan=N
         fig.savefig(path, dpi=110)
         plt.close(fig)
     return fig
+
+
+def _count(minimum):
+    import argparse
+
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}") \
+                from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        return value
+
+    return parse
+
+
+def run_robustness_command(args) -> int:
+    """``drake-hoop robustness task1|task2``: the sweep, written to ``DIR/robustness.json``."""
+    out = pathlib.Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    config = HardwareConfig(latency_periods=args.latency_periods,
+                            compensate_delay=not args.no_compensation)
+    result = robustness(args.task, trials=args.trials, seed=args.seed, processes=args.processes,
+                        config=config)
+    write_json(out / "robustness.json", result)
+    failures = [o for o in result["outcomes"] if not o["success"]]
+    print(f"  {args.task}: success rate {result['success_rate']:.2f} "
+          f"({result['successes']}/{result['trials']}, seed {args.seed}) "
+          f"in {result['seconds']:.0f} s")
+    for o in failures[:5]:
+        print(f"  trial {o['perturbation']['trial']}: {o['failure_reason']}")
+    print(f"wrote {out / 'robustness.json'}")
+    return 0
+
+
+def register_robustness(subparsers) -> None:
+    """Add ``robustness`` to the ``drake-hoop`` subcommands."""
+    p = subparsers.add_parser(
+        "robustness", help="Monte Carlo of the hardware loop: noise, 5 %% dropped frames, "
+                           "I, b, Rb off by up to 5 %%")
+    p.add_argument("task", choices=TASKS, help="which task to run through the hardware loop")
+    p.add_argument("--trials", type=_count(1), default=100, help="number of trials (100)")
+    p.add_argument("--seed", type=_count(0), default=0, help="seed of the sweep (0)")
+    p.add_argument("--processes", type=_count(1), default=None,
+                   help="worker processes (all cores by default)")
+    p.add_argument("--latency-periods", type=_count(0), default=2,
+                   help="camera latency in 20 ms periods (2)")
+    p.add_argument("--no-compensation", action="store_true",
+                   help="turn the EKF's delay compensation (33)-(34) off")
+    p.add_argument("--out", default="out", help="output directory")
+    p.set_defaults(func=run_robustness_command)
 
 
 def write_json(path, data) -> None:

@@ -122,7 +122,7 @@ class Motor(LeafSystem):
         command = self.get_input_port(0).Eval(context)[0]
         omega = context.get_continuous_state_vector().GetAtIndex(0)
         demand = (command - omega) / self.time_constant
-        return float(np.clip(demand, -self.max_acceleration, self.max_acceleration))
+        return min(max(demand, -self.max_acceleration), self.max_acceleration)
 
     def _calc_acceleration(self, context, output):
         output.SetAtIndex(0, self.acceleration(context))

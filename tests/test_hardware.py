@@ -1,0 +1,273 @@
+"""The hardware loop in simulation (issue 5): camera, motor, EKF, Task 1/2 through the loop, robustness."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
+
+from drake_hoop.hoop.camera import Camera, psi_noise_std
+from drake_hoop.hoop.estimation import DelayCompensatedEKF, rolling_step
+from drake_hoop.hoop.motor import Motor, SpeedCommandIntegrator
+from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
+from drake_hoop.hoop.plant import HoopPlant, Mode
+from drake_hoop.hoop.simulate import FunctionSource
+from drake_hoop.hybrid import simulate_hybrid
+
+T = 0.02
+SIGMA_OUTER = psi_noise_std(HoopParams().Ro - HoopParams().Rb)
+
+
+# -- camera -------------------------------------------------------------------------------------------
+def _camera_run(camera, x0=(0.0, 0.0, 1.0, -2.0), t_final=0.5):
+    """The plant swinging freely (u = 0) filmed by ``camera``; returns the trajectory."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(HoopPlant())
+    builder.AddSystem(camera)
+    zero = builder.AddSystem(ConstantVectorSource([0.0]))
+    builder.Connect(zero.get_output_port(), plant.get_input_port())
+    builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0)
+    signals = {n: camera.GetOutputPort(n) for n in ("psi_measured", "frame_valid", "frame_time",
+                                                     "r_measured")}
+    return simulate_hybrid(diagram, plant, t_final, context=context, signals=signals)
+
+
+@pytest.mark.parametrize("latency", [0, 1, 2, 3])
+def test_camera_delivers_the_frame_taken_latency_periods_earlier(latency):
+    trajectory = _camera_run(Camera(latency_periods=latency, pixel_noise=0.0))
+    t = trajectory.t
+    inside = (t % T > 2e-3) & (t % T < T - 2e-3)  # away from the tick instants
+    frame_time = trajectory.signals["frame_time"][inside, 0]
+    expected = (np.floor(t[inside] / T + 1e-6) - latency) * T
+    np.testing.assert_allclose(frame_time, expected, atol=1e-9)
+    valid = trajectory.signals["frame_valid"][inside, 0]
+    assert np.all(valid[frame_time < 0] == 0) and np.all(valid[frame_time >= 0] == 1)
+    psi_then = np.interp(frame_time[frame_time >= 0], t, trajectory.column("psi"))
+    np.testing.assert_allclose(trajectory.signals["psi_measured"][inside, 0][frame_time >= 0],
+                               psi_then, atol=1e-6)
+
+
+def test_camera_noise_matches_the_stated_pixel_noise_and_is_seeded():
+    camera = Camera(seed=3)
+    errors = np.array([camera.measure(k, 0.7, 0.0881)[1] - 0.7 for k in range(4000)])
+    assert camera.psi_std(0.0881) == pytest.approx(0.4e-3 / 0.0881)
+    assert np.std(errors) == pytest.approx(camera.psi_std(0.0881), rel=0.05)
+    assert abs(np.mean(errors)) < 0.1 * camera.psi_std(0.0881)
+    again = np.array([Camera(seed=3).measure(k, 0.7, 0.0881)[1] - 0.7 for k in range(10)])
+    np.testing.assert_array_equal(errors[:10], again)
+    other = np.array([Camera(seed=4).measure(k, 0.7, 0.0881)[1] - 0.7 for k in range(10)])
+    assert not np.allclose(errors[:10], other)
+
+
+def test_camera_dropouts_and_outliers_at_their_probabilities():
+    camera = Camera(dropout_probability=0.05, outlier_probability=0.02, seed=1)
+    frames = np.array([camera.measure(k, 0.0, 0.0881) for k in range(20000)])
+    valid = frames[:, 3] > 0.5
+    assert np.mean(~valid) == pytest.approx(0.05, abs=0.006)
+    outliers = np.abs(frames[valid, 1]) > 0.1
+    assert np.mean(outliers) == pytest.approx(0.02, abs=0.004)
+
+
+@pytest.mark.parametrize("kwargs, word", [
+    ({"period": 0.0}, "period"), ({"latency_periods": -1}, "latency_periods"),
+    ({"latency_periods": 1.5}, "latency_periods"), ({"dropout_probability": 1.0}, "dropout"),
+    ({"outlier_probability": -0.1}, "outlier"), ({"pixel_noise": -1.0}, "pixel_noise"),
+    ({"seed": -2}, "seed"),
+])
+def test_camera_rejects_bad_settings(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        Camera(**kwargs)
+
+
+# -- motor --------------------------------------------------------------------------------------------
+def _motor_response(command, time_constant=0.01, max_acceleration=300.0, t=0.01):
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource([command]))
+    motor = builder.AddSystem(Motor(time_constant, max_acceleration))
+    builder.Connect(source.get_output_port(), motor.GetInputPort("speed_command"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(t)
+    context = motor.GetMyContextFromRoot(simulator.get_context())
+    return motor.GetOutputPort("speed").Eval(context)[0]
+
+
+@pytest.mark.parametrize("time_constant", [0.005, 0.01, 0.03])
+def test_motor_is_a_first_order_lag(time_constant):
+    speed = _motor_response(1.0, time_constant, 1e6, t=time_constant)
+    assert speed == pytest.approx(1 - math.exp(-1), rel=1e-3)
+
+
+def test_motor_respects_its_acceleration_limit():
+    # 100 rad/s demanded: the lag alone would give 100 / 0.01 = 1e4 rad/s^2; the limit is 300.
+    assert _motor_response(100.0, 0.01, 300.0, t=0.05) == pytest.approx(300.0 * 0.05, rel=1e-3)
+
+
+def test_speed_command_integrator_integrates_u():
+    builder = DiagramBuilder()
+    source = builder.AddSystem(ConstantVectorSource([40.0]))
+    integrator = builder.AddSystem(SpeedCommandIntegrator(initial_speed=1.0))
+    builder.Connect(source.get_output_port(), integrator.GetInputPort("hoop_acceleration"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(0.25)
+    context = integrator.GetMyContextFromRoot(simulator.get_context())
+    assert integrator.GetOutputPort("speed_command").Eval(context)[0] == pytest.approx(11.0)
+
+
+@pytest.mark.parametrize("kwargs", [{"time_constant": 0.0}, {"max_acceleration": -1.0},
+                                    {"initial_speed": float("nan")}])
+def test_motor_rejects_bad_settings(kwargs):
+    with pytest.raises(ValueError):
+        Motor(**kwargs)
+
+
+# -- EKF ----------------------------------------------------------------------------------------------
+def test_ekf_jacobian_is_the_autodiff_linearisation_of_the_rolling_model():
+    coeffs = rolling_coefficients(HoopParams(), Hoop.OUTER)
+    x, u, h = np.array([0.3, 1.0, 2.0, -4.0]), 20.0, 1e-3
+    _, P = rolling_step(x, u, coeffs, h, 1, np.eye(4))
+    F = np.empty((4, 4))
+    for i in range(4):
+        dx = np.zeros(4)
+        dx[i] = 1e-6
+        plus, _ = rolling_step(x + dx, u, coeffs, h, 1)
+        minus, _ = rolling_step(x - dx, u, coeffs, h, 1)
+        F[:, i] = (plus - minus) / 2e-6
+    np.testing.assert_allclose(P, F @ F.T, atol=1e-8)
+
+
+def _open_loop_ekf(latency=2, compensate=True, u_amplitude=20.0, seed=1, outliers=0.0,
+                   t_final=3.0):
+    """Rolling plant under an open-loop held input, camera, EKF; errors at the ticks."""
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(HoopPlant())
+    camera = builder.AddSystem(Camera(latency_periods=latency, seed=seed,
+                                      outlier_probability=outliers))
+    ekf = builder.AddSystem(DelayCompensatedEKF(latency_periods=latency,
+                                                compensate_delay=compensate))
+    source = builder.AddSystem(FunctionSource(lambda t: [u_amplitude * math.sin(2 * math.pi * t)]))
+    hold = builder.AddSystem(ZeroOrderHold(T, 1))
+    builder.Connect(source.get_output_port(), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), plant.get_input_port())
+    builder.Connect(hold.get_output_port(), ekf.GetInputPort("hoop_acceleration"))
+    builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
+    for name in ("psi_measured", "r_measured", "frame_valid"):
+        builder.Connect(camera.GetOutputPort(name), ekf.GetInputPort(name))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0, 0, 0.8, 0.0])
+    ekf.set_initial_estimate(ekf.GetMyMutableContextFromRoot(context), [0, 0, 0.75, 0.0])
+    trajectory = simulate_hybrid(diagram, plant, t_final, context=context, accuracy=1e-6, signals={
+        "x_hat": ekf.GetOutputPort("state_estimate"),
+        "x_delayed": ekf.GetOutputPort("delayed_estimate"),
+        "counts": ekf.GetOutputPort("frame_counts")})
+    ticks = np.arange(int(0.2 / T), int(t_final / T) - 1)
+    after = ticks * T + 0.5 * T  # mid-period: the outputs hold tick k's result
+    psi = trajectory.column("psi")
+    lag = ekf.lag
+    delayed = np.interp(after, trajectory.t, trajectory.signals["x_delayed"][:, 2]) - \
+        np.interp((ticks - lag) * T, trajectory.t, psi)
+    now = np.interp(after, trajectory.t, trajectory.signals["x_hat"][:, 2]) - \
+        np.interp(ticks * T, trajectory.t, psi)
+    return delayed, now, trajectory
+
+
+def test_ekf_psi_error_stays_under_three_sigma_on_the_rolling_model():
+    delayed, now, trajectory = _open_loop_ekf()
+    assert set(trajectory.mode) == {Mode.OUTER}
+    assert np.max(np.abs(delayed)) < 3 * SIGMA_OUTER
+    assert np.sqrt(np.mean(delayed**2)) < SIGMA_OUTER  # the filter averages the noise down
+    # The compensated estimate carries the Euler error of (33)-(34) but stays within ~10 sigma.
+    assert np.max(np.abs(now)) < 10 * SIGMA_OUTER
+
+
+def test_ekf_delay_compensation_beats_treating_frames_as_current():
+    _, with_comp, _ = _open_loop_ekf(compensate=True)
+    _, without, _ = _open_loop_ekf(compensate=False)
+    rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
+    assert rms(with_comp) < 0.25 * rms(without)
+
+
+def test_ekf_gate_rejects_outliers_and_keeps_tracking():
+    delayed, _, trajectory = _open_loop_ekf(outliers=0.1, seed=5)
+    used, missing, rejected, _ = trajectory.signals["counts"][-1]
+    assert rejected >= 8  # about 15 outliers in 150 frames, most far outside the gate
+    assert np.max(np.abs(delayed)) < 6 * SIGMA_OUTER
+
+
+def test_ekf_tracks_through_flights_and_landings():
+    # A violent open-loop input throws the ball off the outer hoop and onto the inner one.
+    delayed, _, trajectory = _open_loop_ekf(u_amplitude=60.0)
+    assert {Mode.FREE, Mode.INNER} <= set(trajectory.mode)
+    assert trajectory.signals["counts"][-1][3] > 5  # flight frames were used
+    assert np.sqrt(np.mean(delayed**2)) < 2 * SIGMA_OUTER
+
+
+@pytest.mark.parametrize("kwargs, word", [
+    ({"flight_model": "guess"}, "flight_model"), ({"latency_periods": -1}, "latency_periods"),
+    ({"gate": 0.0}, "gate"), ({"filter_substeps": 0}, "filter_substeps"),
+    ({"initial_state": [0, 0, 0]}, "initial_state"), ({"process_noise": -1}, "process_noise"),
+])
+def test_ekf_rejects_bad_settings(kwargs, word):
+    with pytest.raises(ValueError, match=word):
+        DelayCompensatedEKF(**kwargs)
+
+
+# -- the full loop --------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def loop_plan():
+    from drake_hoop.hoop.planning import plan_loop
+
+    return plan_loop()
+
+
+@pytest.fixture(scope="module")
+def task1_runs(loop_plan):
+    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+
+    return {comp: run_hardware("task1", loop_plan, HardwareConfig(compensate_delay=comp, seed=0))
+            for comp in (True, False)}
+
+
+def test_task1_through_the_full_loop_completes_the_loop(task1_runs):
+    trajectory, summary = task1_runs[True]
+    assert summary["success"], summary["failure_reason"]
+    assert summary["task_summary"]["completed_loop"]
+    assert set(trajectory.mode) == {Mode.OUTER}
+    estimation = summary["estimation"]
+    assert estimation["sigma_psi"] == pytest.approx(SIGMA_OUTER)
+    # The filtered psi (the frame's time) stays under 3 noise sigma after the first 0.2 s.
+    assert estimation["delayed"]["max_sigma"] < 3.0
+    assert summary["frames"]["used"] > 150 and summary["latency_s"] == pytest.approx(0.04)
+    # The plant got the motor's lagged, limited acceleration, not the command.
+    u_cmd, u_motor = trajectory.signals["u_command"][:, 0], trajectory.signals["u_motor"][:, 0]
+    assert np.max(np.abs(u_motor)) <= summary["motor"]["max_acceleration"] + 1e-9
+    assert np.max(np.abs(u_cmd - u_motor)) > 1.0
+
+
+def test_turning_compensation_off_makes_tracking_worse(task1_runs):
+    on, off = task1_runs[True][1], task1_runs[False][1]
+    assert off["tracking"]["psi_rms"] > 1.3 * on["tracking"]["psi_rms"]
+    assert off["estimation"]["compensated"]["rms"] > 3 * on["estimation"]["compensated"]["rms"]
+
+
+def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
+    from drake_hoop.hoop.hardware import build_hardware_diagram
+
+    seen = {}
+    diagram, parts = build_hardware_diagram("task1", loop_plan,
+                                            builder_hook=lambda b, p: seen.update(p))
+    for name in ("plant", "camera", "ekf", "controller", "speed_command", "motor"):
+        assert name in seen and name in parts
+    dot = diagram.GetGraphvizString(max_depth=1)
+    for name in ("camera", "ekf", "controller", "speed_command", "motor", "hoop"):
+        assert name in dot
+    with pytest.raises(ValueError, match="task"):
+        build_hardware_diagram("task3", loop_plan)
