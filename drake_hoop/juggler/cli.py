@@ -208,7 +208,7 @@ def run_demo(out_dir, quick: bool = False) -> dict:
         for est in (False, True):
             r = run_juggler(JugglerSetup(period=0.2, plant_params=truth,
                                          controller_params=JugglerParams(),
-                                         estimate_restitution=est), n_periods=n)
+                                         estimate_restitution=est), n_periods=max(n, 10))
             label = "estimated e" if est else "assumed e = 0.742"
             runs[label] = r
             summary["restitution_" + ("estimated" if est else "fixed")] = run_summary(r)
