@@ -92,7 +92,10 @@ def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: di
     np.savez(path, t=tr.t, x=tr.state, z=tr.signals["z"], r=tr.signals["reference"], j=tr.j,
              mode=tr.mode, piston_reference=tr.signals["piston_reference"],
              impact_times=np.array([r["t"] for r in run.impacts]),
-             reference_impact_times=run.reference_impacts)
+             reference_impact_times=run.reference_impacts,
+             # The same record under the names of HybridTrajectory.save_npz, which the demo's
+             # Meshcat replay recognises.
+             state=tr.state, signal_reference=tr.signals["reference"])
     files.append(str(path))
     if figures:
         files.append(figs.save(figs.tracking_figure(run), out / "juggle_tracking.png"))
