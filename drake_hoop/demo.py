@@ -154,17 +154,30 @@ def _hoop_record(data) -> bool:
             and data["state"].ndim == 2 and data["state"].shape[1] == 8)
 
 
+def _juggler_columns(data):
+    """The (state, reference) keys of a juggler record, or None.
+
+    `HybridTrajectory.save_npz` writes ``state`` and ``signal_reference``; ``drake-hoop juggle``
+    writes ``x`` and ``r``.
+    """
+    for state, reference in (("state", "signal_reference"), ("x", "r")):
+        if ("t" in data.files and state in data.files and reference in data.files
+                and data[state].ndim == 2 and data[state].shape[1] == 4
+                and data[reference].ndim == 2 and data[reference].shape[1] == 2):
+            return state, reference
+    return None
+
+
 def _juggler_record(data) -> bool:
-    return ("state" in data.files and "t" in data.files and "signal_reference" in data.files
-            and data["state"].ndim == 2 and data["state"].shape[1] == 4)
+    return _juggler_columns(data) is not None
 
 
 def write_replays(out: pathlib.Path) -> list[pathlib.Path]:
     """A Meshcat replay ``<name>.html`` next to every hoop or juggler record ``<name>.npz`` in ``out``.
 
     A hoop record has ``t``, ``state`` (n, 8) and ``mode`` (`HybridTrajectory.save_npz`); a juggler
-    record has ``t``, ``state`` (n, 4) and ``signal_reference`` (n, 2). Other ``.npz`` files are
-    left alone; an existing replay is kept.
+    record has ``t``, a state (n, 4) and a reference (n, 2) (see `_juggler_columns`). Other
+    ``.npz`` files are left alone; an existing replay is kept.
 
     Returns
     -------
@@ -185,7 +198,8 @@ def write_replays(out: pathlib.Path) -> list[pathlib.Path]:
                 kind = "hoop"
             elif _juggler_record(data):
                 kind = "juggler"
-                t, state, reference = data["t"], data["state"], data["signal_reference"]
+                state_key, reference_key = _juggler_columns(data)
+                t, state, reference = data["t"], data[state_key], data[reference_key]
             else:
                 continue
         if kind == "hoop":

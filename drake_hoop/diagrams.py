@@ -51,7 +51,7 @@ def _task1_hardware():
 
 def _task2_plan():
     """The default Task-2 plan; the picture shows only the structure."""
-    from .hoop.planning import plan_throw
+    from .hoop.throw import plan_throw
 
     return plan_throw()
 

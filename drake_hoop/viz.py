@@ -54,6 +54,10 @@ __all__ = [
 #: Frame rate of recordings and of the visualizers' publish events.
 FRAMES_PER_SECOND = 64.0
 
+#: Meshcat paths the scenes draw under. A scene deletes all of them first: one Meshcat serves the
+#: whole process, and a replay page must show only its own scene.
+SCENE_PREFIXES = {"/hoop", "/juggler"}
+
 _MESHCAT: Meshcat | None = None
 
 
@@ -99,6 +103,12 @@ def _annulus(meshcat: Meshcat, path: str, radius: float, width: float, rgba: Rgb
     j = (i + 1) % segments
     faces = np.hstack([np.vstack([i, j, segments + i]), np.vstack([j, segments + j, segments + i])])
     meshcat.SetTriangleMesh(path, vertices, faces.astype(np.int32), rgba)
+
+
+def _clear_scenes(meshcat: Meshcat, prefix: str) -> None:
+    SCENE_PREFIXES.add(prefix)
+    for path in sorted(SCENE_PREFIXES):
+        meshcat.Delete(path)
 
 
 def _check_vector(name: str, value, size: int) -> np.ndarray:
@@ -154,7 +164,8 @@ class HoopScene:
     params : HoopParams, optional
         Table 1 by default.
     prefix : str
-        Meshcat path under which everything is drawn (deleted first).
+        Meshcat path under which everything is drawn (this and the other scenes' paths are
+        deleted first).
     trace_points : int
         Dots in the trail per mode (>= 1).
     trace_period : float
@@ -177,7 +188,7 @@ class HoopScene:
         self.trace_period = float(trace_period)
         p = self.params
         view = 1.2 * p.Ro
-        meshcat.Delete(self.prefix)
+        _clear_scenes(meshcat, self.prefix)
         meshcat.Set2dRenderMode(xmin=-view, xmax=view, ymin=-view, ymax=view)
         hoops = f"{self.prefix}/hoops"
         width = 0.25 * p.Rb
@@ -263,7 +274,8 @@ class JugglerScene:
     ----------
     meshcat : Meshcat
     prefix : str
-        Meshcat path under which everything is drawn (deleted first).
+        Meshcat path under which everything is drawn (this and the other scenes' paths are
+        deleted first).
     ball_radius : float
         Drawn radius of the balls, m (> 0).
     rod_top : float
@@ -276,7 +288,7 @@ class JugglerScene:
             raise ValueError(f"ball_radius must be finite and > 0, got {ball_radius!r}")
         self.meshcat, self.prefix, self.ball_radius = meshcat, prefix.rstrip("/"), float(ball_radius)
         bottom = -0.08
-        meshcat.Delete(self.prefix)
+        _clear_scenes(meshcat, self.prefix)
         half_height = (rod_top - bottom) / 2 * 1.08
         centre = (rod_top + bottom) / 2
         meshcat.Set2dRenderMode(xmin=-half_height, xmax=half_height, ymin=centre - half_height,

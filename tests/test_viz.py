@@ -138,6 +138,7 @@ def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
     t = np.linspace(0.0, 1.0, 201)
     state = np.c_[0.3 + 0.1 * t, np.zeros_like(t), 0.005 * np.ones_like(t), np.zeros_like(t)]
     reference = np.c_[0.35 * np.ones_like(t), np.zeros_like(t)]
+    viz.HoopScene(viz.get_meshcat())  # a hoop drawn before must not show in the juggler's page
     html = viz.replay_juggler(t, state, reference, tmp_path / "juggle.html")
     image = _screenshot(html, tmp_path / "shot.png", tmp_path / "profile", budget_ms=3000)
     from matplotlib.colors import to_rgb
@@ -147,6 +148,8 @@ def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
         assert count > 50, f"{name} drawn on only {count} pixels"
     ghost = _hue(image, np.array(to_rgb("tab:red")) * 255, min_saturation=0.15).sum()
     assert ghost > 30, f"reference ghost drawn on only {ghost} pixels"
+    assert _hue(image, (255, 127, 14)).sum() == 0, "the hoop's orange marker leaked into the page"
+    assert not viz.get_meshcat().HasPath("/hoop")
 
 
 def test_live_meshcat_server_answers_on_localhost():
