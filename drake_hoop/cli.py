@@ -55,7 +55,7 @@ class stage:
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered subcommand."""
-    parser = OnelineParser(prog="drake-hoop", description=__doc__.splitlines()[0])
+    parser = OnelineParser(prog="drake-hoop", description="Hybrid optimal control on Drake: the ball in a double hoop and the 1-DOF juggler.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OnelineParser,
                                 metavar="COMMAND")
     for name in COMMAND_MODULES:
