@@ -12,7 +12,7 @@ from .params import HoopParams
 from .plant import Mode
 from .simulate import simulate_hoop
 
-__all__ = ["register", "run_drop"]
+__all__ = ["register", "run_drop", "run_task1"]
 
 
 def _out_dir(path) -> pathlib.Path:
@@ -60,6 +60,64 @@ def _nonnegative(text: str) -> float:
     return value
 
 
+def _positive(text: str) -> float:
+    import argparse
+
+    value = _finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
+    return value
+
+
+def _knots(text: str) -> int:
+    import argparse
+
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 5, got {text!r}") from None
+    if value < 5:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 5, got {text!r}")
+    return value
+
+
+def _add_task_options(p) -> None:
+    """Options shared by ``task1`` and ``task2``."""
+    p.add_argument("--out", default="out", help="output directory")
+    p.add_argument("--loop", choices=("ideal", "hardware"), default="ideal",
+                   help="ideal: continuous full-state feedback; hardware: the sampled loop of "
+                        "drake_hoop.hoop.hardware")
+    p.add_argument("--meshcat", action="store_true", help="attach a Meshcat visualiser")
+    p.add_argument("--quick", action="store_true", help="coarse, fast settings")
+
+
+def run_task1(args) -> int:
+    """``drake-hoop task1``: plan and stabilise the loop-the-loop, write the files of issue 3."""
+    from .control import run_task1_outputs
+
+    result = run_task1_outputs(_out_dir(args.out), quick=args.quick, u_max=args.u_max,
+                               t_max=args.t_max, knots=args.knots, psi0=args.psi0,
+                               loop=args.loop, meshcat=args.meshcat, args=args)
+    s = result["summary"]
+    print(f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
+          f"FB completed: {s['feedback']['completed_loop']}, "
+          f"FF left the hoop: {s['feedforward']['left_hoop']}")
+    print("wrote " + ", ".join(result["files"].values()))
+    return 0
+
+
+def _register_tasks(subparsers) -> None:
+    """Add ``task1`` and ``task2``."""
+    p = subparsers.add_parser("task1", help="Task 1: roll the ball once around the outer hoop")
+    p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
+    p.add_argument("--t-max", type=_positive, default=3.0, help="bound on the final time, s")
+    p.add_argument("--knots", type=_knots, default=None, help="collocation knots (51; 31 quick)")
+    p.add_argument("--psi0", type=_finite, default=0.05,
+                   help="initial ball angle of the FB and FF runs, rad")
+    _add_task_options(p)
+    p.set_defaults(func=run_task1)
+
+
 def register(subparsers) -> None:
     """Add the double-hoop subcommands to ``subparsers``."""
     p = subparsers.add_parser("drop", help="drop the ball from the outer hoop and watch the modes")
@@ -72,3 +130,4 @@ def register(subparsers) -> None:
     from .hardware import register_robustness  # issue 5: drake-hoop robustness task1|task2
 
     register_robustness(subparsers)
+    _register_tasks(subparsers)

@@ -1,4 +1,4 @@
-"""Figures of the double hoop: the drop plot and drawing helpers for the hoop geometry."""
+"""Figures of the double hoop: the drop plot, the task figures (paper figs. 6 and 7) and drawing helpers."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 
 from .plant import Mode  # noqa: E402
 
-__all__ = ["plot_drop", "draw_hoops", "MODE_COLORS"]
+__all__ = ["plot_drop", "draw_hoops", "MODE_COLORS", "plot_task1", "PLAN_COLORS"]
 
 #: One colour per mode, shared by every figure and the Meshcat views.
 MODE_COLORS = {Mode.OUTER: "tab:blue", Mode.FREE: "tab:red", Mode.INNER: "tab:green"}
@@ -72,3 +72,94 @@ def plot_drop(trajectory, params, path=None):
         fig.savefig(path, dpi=120)
         plt.close(fig)
     return fig
+
+
+#: Colours of the nominal plan and the closed-loop runs in the task figures.
+PLAN_COLORS = {"plan": "k", "feedback": "tab:blue", "feedforward": "tab:orange",
+               "closed loop": "tab:blue"}
+
+_STATE_LABELS = (r"$\theta$ [rad]", r"$\dot\theta$ [rad/s]", r"$\psi$ [rad]",
+                 r"$\dot\psi$ [rad/s]")
+
+
+def _ball_at(t_query, t, x, r):
+    """Ball centre (plot coordinates) at time ``t_query`` from samples, or None past the end."""
+    if t_query > t[-1] + 1e-9:
+        return None
+    i = min(int(np.searchsorted(t, t_query)), len(t) - 1)
+    return r[i] * np.sin(x[i, 2]), -r[i] * np.cos(x[i, 2]), x[i, 0]
+
+
+def _plan_states(plan, dt=1e-3):
+    t, x, u = plan.sample(dt)
+    return t, x, np.full(t.size, plan.params.Ro - plan.params.Rb)
+
+
+def _time_plots(fig, grid, plan, runs, instants):
+    """theta, theta_dot, psi, psi_dot of the plan and the runs against time, instants as dots."""
+    t_plan, x_plan, _ = _plan_states(plan)
+    axes = []
+    for i, label in enumerate(_STATE_LABELS):
+        ax = fig.add_subplot(grid[i // 2, i % 2])
+        ax.plot(t_plan, x_plan[:, i], color=PLAN_COLORS["plan"], lw=1.2, ls="--", label="plan")
+        for name, traj in runs.items():
+            ax.plot(traj.t, traj.state[:, i], color=PLAN_COLORS.get(name, None), lw=1, label=name)
+        for tq in instants:
+            if tq <= plan.Tf:
+                ax.plot(tq, plan.x_traj.value(tq)[i, 0], "o", color="tab:green", ms=4)
+        ax.set_ylabel(label)
+        axes.append(ax)
+    for ax in axes[2:]:
+        ax.set_xlabel("t [s]")
+    axes[0].legend(fontsize=8, frameon=False)
+    return axes
+
+
+def _strip(fig, grid_row, plan, runs, instants, params):
+    """A row of hoop drawings with the ball of the plan and of each run at ``instants``."""
+    t_plan, x_plan, r_plan = _plan_states(plan)
+    sub = grid_row.subgridspec(1, len(instants))
+    for k, tq in enumerate(instants):
+        ax = fig.add_subplot(sub[0, k])
+        here = _ball_at(min(tq, t_plan[-1]), t_plan, x_plan, r_plan)
+        draw_hoops(ax, params, theta=here[2])
+        ax.set_title(f"t = {tq:.2f} s", fontsize=8)
+        ax.add_patch(plt.Circle(here[:2], params.Rb, fill=False, color=PLAN_COLORS["plan"],
+                                lw=1.2, ls="--"))
+        for name, traj in runs.items():
+            ball = _ball_at(tq, traj.t, traj.state, traj.column("r"))
+            if ball is not None:
+                ax.add_patch(plt.Circle(ball[:2], params.Rb, alpha=0.6,
+                                        color=PLAN_COLORS.get(name, "tab:gray")))
+
+
+def _save(fig, path):
+    if path is not None:
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+    return fig
+
+
+def plot_task1(plan, feedback, feedforward, path=None, instants=None):
+    """The figure-6 analogue: plan, feedback (FB) and feedforward (FF) runs of the loop.
+
+    Top: theta, theta_dot, psi, psi_dot against time (plan dashed); green dots mark the instants of
+    the strip below, which draws the ball of the plan (outline) and of each run in the hoop.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    feedback, feedforward : HybridTrajectory
+    path : str or Path, optional
+        Where to save the PNG.
+    instants : sequence of float, optional
+        Times of the strip (six evenly spaced over the plan by default).
+    """
+    instants = list(np.linspace(0.0, plan.Tf, 6) if instants is None else instants)
+    fig = plt.figure(figsize=(11, 8), layout="constrained")
+    grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.9])
+    runs = {"feedback": feedback, "feedforward": feedforward}
+    _time_plots(fig, grid, plan, runs, instants)
+    _strip(fig, grid[2, :], plan, runs, instants, plan.params)
+    fig.suptitle(f"Task 1, loop-the-loop: plan (Tf = {plan.Tf:.2f} s), FB and FF")
+    return _save(fig, path)

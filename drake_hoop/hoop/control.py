@@ -1,0 +1,616 @@
+"""Stabilising the planned trajectories: TVLQR (26)-(31), stationary LQRs, the Task-2 supervisor.
+
+Controllers (Drake systems with named ports, continuous or sampled with a zero-order hold):
+
+- `TrajectoryStabilizer`: u = sat(u*(t) - K(t)(x - x*(t)) - k0(t)) along a plan (the TVLQR of
+  (29)-(31) from `FiniteHorizonLinearQuadraticRegulator` on `RollingBall_`), then, after Tf, either
+  a `StationaryLqr` at the plan's end state (Task 1: hold the ball at the bottom) or coasting,
+  u = 0 (Task 2: the hoop keeps its speed while the ball flies, as the throw was planned).
+- `StationaryLqr`: u = sat(u_eq - K (x - x_eq)) at an equilibrium of (24) or (11): the bottom of the
+  outer hoop, or the top of the inner hoop (psi = pi, the unstable "disk on a disk").
+- `ModeSupervisor`: reads the plant's ``mode`` and passes on the throw command (OUTER), u = 0
+  (FREE: the ball cannot be steered in flight, so the hoop coasts) or the balancing command (INNER).
+
+Diagrams and runs: `build_loop_diagram` / `run_loop` (Task 1), `build_throw_diagram` / `run_throw`
+(Task 2); the plant is always the hybrid `HoopPlant` and runs go through `simulate_hybrid`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.systems.controllers import (
+    FiniteHorizonLinearQuadraticRegulator,
+    FiniteHorizonLinearQuadraticRegulatorOptions,
+    LinearQuadraticRegulator,
+)
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Linearize, MatrixGain
+
+from ..hybrid import HybridTrajectory, check_finite_vector, simulate_hybrid
+from .dynamics import RollingBall_
+from .params import Hoop, HoopParams
+from .plant import HoopPlant, Mode
+from .planning import LOOP_PSI_FINAL, PlannedTrajectory
+
+__all__ = [
+    "DEFAULT_Q",
+    "DEFAULT_R",
+    "DEFAULT_HOLD_Q",
+    "DEFAULT_BALANCE_Q",
+    "TvlqrDesign",
+    "design_tvlqr",
+    "design_loop_tvlqr",
+    "StationaryLqr",
+    "TrajectoryStabilizer",
+    "ModeSupervisor",
+    "make_loop_controller",
+    "make_balance_controller",
+    "build_loop_diagram",
+    "run_loop",
+    "loop_summary",
+    "run_task1_outputs",
+]
+
+#: TVLQR state weight Q of (30) on [theta, theta_dot, psi, psi_dot]. theta is not a task
+#: variable, so it is weighted lightly; the ball's angle most.
+DEFAULT_Q = np.diag([0.1, 1.0, 100.0, 1.0])
+#: Input weight R of (29)-(30) (u in rad/s^2).
+DEFAULT_R = np.array([[0.01]])
+#: Stationary LQR at the bottom of the outer hoop, weights on [theta_dot, psi, psi_dot]
+#: (theta is left free: it is an integrator the hold need not regulate).
+DEFAULT_HOLD_Q = np.diag([1.0, 100.0, 10.0])
+#: Stationary LQR at the top of the inner hoop, weights on [theta_dot, psi, psi_dot].
+DEFAULT_BALANCE_Q = np.diag([0.1, 100.0, 1.0])
+
+
+def _saturate(u: float, u_max: float) -> float:
+    return float(min(max(u, -u_max), u_max))
+
+
+def _wrap(angle: float) -> float:
+    """``angle`` wrapped to [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+class _StateFeedback(LeafSystem):
+    """Common ports and sampling of the controllers: ``state`` (4) in, ``hoop_acceleration`` out.
+
+    With ``period=None`` the output is ``law(t, x)`` evaluated continuously (direct feedthrough).
+    With a ``period`` the law is evaluated every ``period`` seconds from t = 0 and held (zero-order
+    hold, one discrete state), so the output depends on the state only.
+    """
+
+    def __init__(self, u_max: float, period: float | None):
+        super().__init__()
+        if not (math.isfinite(u_max) and u_max > 0):
+            raise ValueError(f"u_max must be finite and > 0, got {u_max!r}")
+        if period is not None and not (math.isfinite(period) and period > 0):
+            raise ValueError(f"period must be None (continuous) or > 0 s, got {period!r}")
+        self.u_max = float(u_max)
+        self.period = period
+        self.DeclareVectorInputPort("state", 4)
+        if period is None:
+            self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_now)
+        else:
+            held = self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+            self.DeclareStateOutputPort("hoop_acceleration", held)
+
+    def law(self, t: float, x: np.ndarray) -> float:  # pragma: no cover - abstract
+        """The unsaturated command at time ``t`` for state ``x``."""
+        raise NotImplementedError
+
+    def command(self, t: float, x) -> float:
+        """The saturated command ``sat(law(t, x), u_max)``."""
+        return _saturate(self.law(t, np.asarray(x, dtype=float)), self.u_max)
+
+    def _calc_now(self, context, output):
+        x = self.get_input_port(0).Eval(context)
+        output.SetAtIndex(0, self.command(context.get_time(), x))
+
+    def _sample(self, context, discrete_state):
+        x = self.get_input_port(0).Eval(context)
+        discrete_state.get_mutable_vector(0).SetAtIndex(0, self.command(context.get_time(), x))
+
+
+class StationaryLqr(_StateFeedback):
+    """Stationary LQR at an equilibrium of a rolling mode: u = sat(u_eq - K (x - x_eq), u_max).
+
+    Designed with `LinearQuadraticRegulator` on the linearisation of `RollingBall_` at ``x_eq``
+    (A, B of (27)-(28) at a fixed point), on the reduced state [theta_dot, psi, psi_dot]: theta is
+    a pure integrator that neither task needs regulated, and leaving it out keeps the Riccati
+    equation detectable. The psi error is wrapped to [-pi, pi), so the controller treats psi and
+    psi + 2 pi alike.
+
+    Ports
+    -----
+    input ``state`` (4): [theta, theta_dot, psi, psi_dot].
+    output ``hoop_acceleration`` (1): u = theta_ddot, rad/s^2, saturated at u_max.
+
+    Parameters
+    ----------
+    params : HoopParams
+    hoop : Hoop
+        The hoop the ball rolls on (OUTER for the hold, INNER for balancing).
+    psi_eq : float
+        Equilibrium angle (0 or -2 pi at the bottom of the outer hoop, pi on top of the inner).
+    Q : array (3, 3)
+        Weights on [theta_dot, psi, psi_dot].
+    R : array (1, 1)
+    u_max : float
+    period : float, optional
+        None for a continuous controller, else the sampling period (zero-order hold).
+
+    Attributes
+    ----------
+    K : ndarray (1, 4)
+        The gain on the full state (zero on theta).
+    S : ndarray (3, 3)
+        The Riccati solution on the reduced state.
+    A, B : ndarray
+        The full linearisation (4x4, 4x1).
+    x_eq : ndarray (4,)
+    """
+
+    def __init__(self, params: HoopParams, hoop: Hoop, psi_eq: float, Q=None, R=None,
+                 u_max: float = 100.0, period: float | None = None):
+        super().__init__(u_max, period)
+        self.hoop = Hoop(hoop)
+        self.x_eq = np.array([0.0, 0.0, float(psi_eq), 0.0])
+        self.u_eq = 0.0
+        Q = np.asarray(DEFAULT_HOLD_Q if Q is None else Q, dtype=float)
+        R = np.asarray(DEFAULT_R if R is None else R, dtype=float).reshape(1, 1)
+        self.A, self.B = linearize_rolling(params, self.hoop, self.x_eq, self.u_eq)
+        K3, self.S = LinearQuadraticRegulator(self.A[1:, 1:], self.B[1:], Q, R)
+        self.K = np.hstack([[[0.0]], K3])
+
+    def law(self, t, x):
+        dx = x - self.x_eq
+        dx[2] = _wrap(dx[2])
+        return self.u_eq - (self.K @ dx).item()
+
+
+def linearize_rolling(params: HoopParams, hoop: Hoop, x, u):
+    """A, B of (27)-(28) for `RollingBall_` on ``hoop`` at ``(x, u)``.
+
+    Returns
+    -------
+    (ndarray (4, 4), ndarray (4, 1))
+    """
+    system = RollingBall_[float](params, Hoop(hoop))
+    context = system.CreateDefaultContext()
+    context.SetContinuousState(np.asarray(x, dtype=float))
+    system.get_input_port(0).FixValue(context, [float(u)])
+    linear = Linearize(system, context, equilibrium_check_tolerance=1e9)
+    return linear.A(), linear.B()
+
+
+@dataclasses.dataclass
+class TvlqrDesign:
+    """The TVLQR of (26)-(31) along a plan: u = u*(t) - K(t) (x - x*(t)) - k0(t).
+
+    Attributes
+    ----------
+    plan : PlannedTrajectory
+    K : Trajectory
+        Gain K(t) = R^-1 B(t)^T S(t) of (29).
+    k0 : Trajectory
+        Affine correction for the plan's small dynamics defect (zero for an exact plan).
+    S : Trajectory
+        Riccati solution S(t) of (30).
+    Q, R, Qf : ndarray
+    """
+
+    plan: PlannedTrajectory
+    K: object
+    k0: object
+    S: object
+    Q: np.ndarray
+    R: np.ndarray
+    Qf: np.ndarray
+
+
+def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesign:
+    """Solve the differential Riccati equation (30) along ``plan`` on `RollingBall_` (OUTER).
+
+    Uses `FiniteHorizonLinearQuadraticRegulator` with x0 = x*(t), u0 = u*(t).
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    Q : array (4, 4), optional
+        `DEFAULT_Q` by default.
+    R : array (1, 1), optional
+        `DEFAULT_R` by default.
+    Qf : array (4, 4), optional
+        Final cost S(Tf). The paper uses Q; the default here is Q plus the cost-to-go of the
+        hold LQR at the end state when the plan ends at rest (Task 1), so the hand-over is smooth,
+        and Q otherwise.
+
+    Returns
+    -------
+    TvlqrDesign
+    """
+    Q = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float)
+    R = np.asarray(DEFAULT_R if R is None else R, dtype=float).reshape(1, 1)
+    if Q.shape != (4, 4):
+        raise ValueError(f"Q must be 4x4, got shape {Q.shape}")
+    if Qf is None:
+        Qf = Q.copy()
+    Qf = np.asarray(Qf, dtype=float)
+    system = RollingBall_[float](plan.params, Hoop.OUTER)
+    context = system.CreateDefaultContext()
+    options = FiniteHorizonLinearQuadraticRegulatorOptions()
+    options.x0 = plan.x_traj
+    options.u0 = plan.u_traj
+    options.Qf = Qf
+    result = FiniteHorizonLinearQuadraticRegulator(system, context, 0.0, plan.Tf, Q, R, options)
+    return TvlqrDesign(plan=plan, K=result.K, k0=result.k0, S=result.S, Q=Q, R=R, Qf=Qf)
+
+
+class TrajectoryStabilizer(_StateFeedback):
+    """Stabilise a plan with TVLQR, then hand over to a final controller (or coast) after Tf.
+
+    For t <= Tf: u = sat(u*(t) - K(t)(x - x*(t)) - k0(t)) (29), (31); with ``feedback=False`` the
+    nominal u*(t) alone (the paper's FF run). For t > Tf: the ``after`` controller's law (Task 1:
+    the stationary LQR at the end state), or u = 0 if ``after`` is None or feedback is off.
+
+    Ports
+    -----
+    input ``state`` (4): [theta, theta_dot, psi, psi_dot] (the first 4 entries of the plant's
+    ``state`` output).
+    output ``hoop_acceleration`` (1): u = theta_ddot, rad/s^2, saturated at u_max.
+
+    Parameters
+    ----------
+    design : TvlqrDesign
+    after : StationaryLqr, optional
+        The law used after Tf (its own ports are not used; only its gains).
+    feedback : bool
+    u_max : float, optional
+        The plan's u_max by default.
+    period : float, optional
+        None (continuous) or the sampling period, s (zero-order hold).
+    """
+
+    def __init__(self, design: TvlqrDesign, after: StationaryLqr | None = None,
+                 feedback: bool = True, u_max: float | None = None,
+                 period: float | None = None):
+        plan = design.plan
+        super().__init__(plan.u_max if u_max is None else u_max, period)
+        self.design, self.after, self.feedback = design, after, bool(feedback)
+        self.Tf = plan.Tf
+
+    def law(self, t, x):
+        plan = self.design.plan
+        if t <= self.Tf:
+            u = plan.u_traj.value(t)[0, 0]
+            if self.feedback:
+                dx = x - plan.x_traj.value(t).ravel()
+                u -= (self.design.K.value(t) @ dx).item() + self.design.k0.value(t).item()
+            return u
+        if self.after is None or not self.feedback:
+            return 0.0
+        return self.after.law(t, x)
+
+
+class ModeSupervisor(LeafSystem):
+    """Task 2's switch: which command reaches the hoop, chosen from the plant's mode.
+
+    OUTER (1) -> ``throw`` (the trajectory stabiliser); FREE (2) -> 0 (the ball cannot be steered
+    in flight, and the throw was planned with the hoop coasting at its release speed);
+    INNER (3) -> ``balance`` (the stationary LQR on top of the inner hoop). Once the ball has been
+    on the inner hoop, a later flight (a fall from it) also coasts: the throw plan is over.
+
+    Ports
+    -----
+    input ``mode`` (1): the plant's mode output.
+    input ``throw`` (1): command of the throw controller, rad/s^2.
+    input ``balance`` (1): command of the balancing controller, rad/s^2.
+    output ``hoop_acceleration`` (1): the selected command.
+    output ``active`` (1): 1 throw, 2 coast, 3 balance (for plots).
+    """
+
+    def __init__(self):
+        super().__init__()
+        self.DeclareVectorInputPort("mode", 1)
+        self.DeclareVectorInputPort("throw", 1)
+        self.DeclareVectorInputPort("balance", 1)
+        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc)
+        self.DeclareVectorOutputPort("active", BasicVector(1), self._calc_active)
+
+    def _mode(self, context) -> Mode:
+        return Mode(int(round(self.get_input_port(0).Eval(context)[0])))
+
+    def _calc(self, context, output):
+        mode = self._mode(context)
+        if mode is Mode.OUTER:
+            u = self.GetInputPort("throw").Eval(context)[0]
+        elif mode is Mode.INNER:
+            u = self.GetInputPort("balance").Eval(context)[0]
+        else:
+            u = 0.0
+        output.SetAtIndex(0, u)
+
+    def _calc_active(self, context, output):
+        output.SetAtIndex(0, float(self._mode(context)))
+
+
+def make_loop_controller(plan: PlannedTrajectory, feedback: bool = True, *, Q=None, R=None,
+                         Qf=None, hold_Q=None, hold_R=None, period: float | None = None,
+                         u_max: float | None = None,
+                         design: TvlqrDesign | None = None) -> TrajectoryStabilizer:
+    """The Task-1 controller: TVLQR along ``plan``, then the stationary LQR at its end state.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+        A loop plan (ends at rest at psi = -2 pi).
+    feedback : bool
+        False: nominal input u*(t) only (FF), zero after Tf.
+    Q, R, Qf : array, optional
+        TVLQR weights (see `design_tvlqr`); Qf defaults to Q plus the hold LQR's cost-to-go.
+    hold_Q, hold_R : array, optional
+        Weights of the hold LQR on [theta_dot, psi, psi_dot] (`DEFAULT_HOLD_Q`, `DEFAULT_R`).
+    period : float, optional
+        None (continuous) or the sampling period, s.
+    u_max : float, optional
+        Saturation, the plan's u_max by default.
+    design : TvlqrDesign, optional
+        A TVLQR already designed along ``plan`` (from `design_loop_tvlqr`), reused instead of
+        solving the Riccati equation again (Q, R, Qf are then ignored).
+
+    Returns
+    -------
+    TrajectoryStabilizer
+    """
+    u_max = plan.u_max if u_max is None else u_max
+    psi_end = plan.x_final[2]
+    hold = StationaryLqr(plan.params, Hoop.OUTER, psi_end, hold_Q, hold_R, u_max=u_max)
+    if design is None:
+        design = design_loop_tvlqr(plan, Q, R, Qf, hold)
+    return TrajectoryStabilizer(design, after=hold, feedback=feedback, u_max=u_max,
+                                period=period)
+
+
+def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
+                      hold: StationaryLqr | None = None) -> TvlqrDesign:
+    """The Task-1 TVLQR: `design_tvlqr` with Qf = Q + the hold LQR's cost-to-go by default.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    Q, R, Qf : array, optional
+    hold : StationaryLqr, optional
+        The hold LQR at the end state (designed with the defaults if omitted).
+
+    Returns
+    -------
+    TvlqrDesign
+    """
+    if Qf is None:
+        if hold is None:
+            hold = StationaryLqr(plan.params, Hoop.OUTER, plan.x_final[2], u_max=plan.u_max)
+        Qf = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float).copy()
+        Qf[1:, 1:] += hold.S
+    return design_tvlqr(plan, Q, R, Qf)
+
+
+def make_balance_controller(params: HoopParams | None = None, Q=None, R=None,
+                            u_max: float = 100.0, period: float | None = None) -> StationaryLqr:
+    """The stationary LQR balancing the ball on top of the inner hoop ((11) linearised at psi = pi).
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+    Q : array (3, 3), optional
+        Weights on [theta_dot, psi, psi_dot], `DEFAULT_BALANCE_Q` by default.
+    R : array (1, 1), optional
+    u_max : float
+    period : float, optional
+
+    Returns
+    -------
+    StationaryLqr
+    """
+    params = params if params is not None else HoopParams()
+    return StationaryLqr(params, Hoop.INNER, math.pi,
+                         DEFAULT_BALANCE_Q if Q is None else Q, R, u_max=u_max, period=period)
+
+
+def _add_plant_and_selector(builder, params):
+    plant = builder.AddNamedSystem("hoop", HoopPlant(params))
+    # The controllers see the rolling state [theta, theta_dot, psi, psi_dot]: the first 4 outputs.
+    selector = builder.AddNamedSystem("rolling_state", MatrixGain(np.eye(4, 8)))
+    builder.Connect(plant.GetOutputPort("state"), selector.get_input_port(0))
+    return plant, selector
+
+
+def build_loop_diagram(plan: PlannedTrajectory, feedback: bool = True, *, period=None,
+                       builder_hook=None, **controller_options):
+    """The Task-1 closed loop: `HoopPlant` -> state selector -> `TrajectoryStabilizer` -> plant.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    feedback : bool
+        False for the feedforward (nominal input) run.
+    period : float, optional
+        Sampling period of the controller, s (None: continuous).
+    builder_hook : callable, optional
+        ``builder_hook(builder, parts)`` is called before ``Build`` (e.g. to attach a Meshcat
+        visualiser to ``parts["plant"]``'s ``state`` and ``mode`` ports); it may add entries to
+        ``parts``.
+    **controller_options
+        Passed to `make_loop_controller` (Q, R, Qf, hold_Q, hold_R, u_max).
+
+    Returns
+    -------
+    (Diagram, dict)
+        The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the 4-of-8
+        selector), ``controller`` (`TrajectoryStabilizer`).
+    """
+    builder = DiagramBuilder()
+    plant, selector = _add_plant_and_selector(builder, plan.params)
+    controller = builder.AddNamedSystem(
+        "controller", make_loop_controller(plan, feedback, period=period, **controller_options))
+    builder.Connect(selector.get_output_port(0), controller.GetInputPort("state"))
+    builder.Connect(controller.GetOutputPort("hoop_acceleration"),
+                    plant.GetInputPort("hoop_acceleration"))
+    parts = {"plant": plant, "rolling_state": selector, "controller": controller}
+    if builder_hook is not None:
+        builder_hook(builder, parts)
+    diagram = builder.Build()
+    diagram.set_name("task1_loop" + ("" if feedback else "_feedforward"))
+    return diagram, parts
+
+
+def _simulate(diagram, parts, x0, t_final):
+    context = diagram.CreateDefaultContext()
+    plant = parts["plant"]
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
+    # An input port cannot be sampled; sample the output that drives the plant.
+    source = parts.get("supervisor", parts["controller"])
+    signals = {"u": source.GetOutputPort("hoop_acceleration")}
+    return simulate_hybrid(diagram, plant, t_final, context=context, signals=signals)
+
+
+def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINAL) -> dict:
+    """Summary of a Task-1 run.
+
+    Returns
+    -------
+    dict
+        ``completed_loop`` (never left the outer hoop, passed the top at psi = -pi and ended within
+        0.1 rad of ``psi_target``), ``left_hoop`` (the release witness of gamma_1 fired),
+        ``left_hoop_time`` (s or None), ``final_error`` (``psi``, ``psi_dot``, ``theta_dot`` at the
+        end, rad and rad/s; psi relative to ``psi_target``), ``t_final``.
+    """
+    leaves = [t for t, a, b in trajectory.events if a == Mode.OUTER and b == Mode.FREE]
+    x_end = trajectory.state[-1]
+    psi = trajectory.column("psi")
+    final_error = {"psi": float(x_end[2] - psi_target), "psi_dot": float(x_end[3]),
+                   "theta_dot": float(x_end[1])}
+    completed = (not leaves and float(np.min(psi)) <= -math.pi
+                 and abs(final_error["psi"]) < 0.1)
+    return {"completed_loop": bool(completed), "left_hoop": bool(leaves),
+            "left_hoop_time": float(leaves[0]) if leaves else None,
+            "final_error": final_error, "t_final": float(trajectory.t[-1])}
+
+
+def run_loop(plan: PlannedTrajectory, feedback: bool = True, x0=None, t_final=None,
+             **diagram_options):
+    """Simulate Task 1's closed loop on the hybrid plant.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    feedback : bool
+        True: TVLQR then hold LQR; False: the nominal input alone (FF).
+    x0 : array_like (4,), optional
+        Initial [theta, theta_dot, psi, psi_dot]; the plan's x*(0) (rest at the bottom) by default.
+    t_final : float, optional
+        End time, s; Tf + 2 s by default (time for the hold LQR to settle the ball).
+    **diagram_options
+        Passed to `build_loop_diagram` (period, builder_hook, Q, R, Qf, ...).
+
+    Returns
+    -------
+    (HybridTrajectory, dict)
+        The run (with signal ``u``) and its `loop_summary`.
+    """
+    x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+    t_final = plan.Tf + 2.0 if t_final is None else float(t_final)
+    diagram, parts = build_loop_diagram(plan, feedback, **diagram_options)
+    trajectory = _simulate(diagram, parts, x0, t_final)
+    return trajectory, loop_summary(trajectory, plan.x_final[2])
+
+
+# -- task outputs (shared by the CLI and the demo) --------------------------------------------------
+
+def _meshcat_hook(enabled: bool):
+    """The builder hook attaching Meshcat, or None when it is off or not available."""
+    if not enabled:
+        return None
+    try:
+        from ..viz import attach_meshcat  # the visualisation engineer's builder hook
+    except ImportError:
+        print("--meshcat: drake_hoop.viz.attach_meshcat is not available; running without it")
+        return None
+    return attach_meshcat
+
+
+def _write_json(path, data):
+    import json
+
+    with open(path, "w") as f:
+        json.dump(data, f, indent=2)
+
+
+def _hardware_block(task, plan, opts, out):
+    from .hardware import run_task_hardware  # written by the hardware-loop engineer (issue 5)
+
+    return run_task_hardware(task, plan, opts.get("args"), out)
+
+
+def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
+    """Task 1 end to end: plan, TVLQR, FB and FF runs, and the files of issue 3.
+
+    Writes ``task1.json``, ``task1_plan.npz``, ``task1_feedback.npz``, ``task1_feedforward.npz`` and
+    ``task1.png`` (the figure-6 analogue) into ``out_dir``, printing a progress line per stage.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output directory (created).
+    quick : bool
+        Fewer knots (31) for a fast run (notebooks, smoke tests).
+    **opts
+        ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0.05 rad: the initial ball
+        angle of both runs, the paper's perturbed start), ``loop`` ("ideal" or "hardware"),
+        ``meshcat`` (bool), ``args`` (the parsed CLI arguments, handed to the hardware loop).
+
+    Returns
+    -------
+    dict
+        ``summary`` (the content of task1.json) and ``files`` (name -> path).
+    """
+    import pathlib
+
+    from ..cli import stage
+    from .figures import plot_task1
+    from .planning import plan_loop
+
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    psi0 = float(opts.get("psi0", 0.05))
+    x0 = [0.0, 0.0, psi0, 0.0]
+    with stage("planning"):
+        plan = plan_loop(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
+                         knots=opts.get("knots") or (31 if quick else 51))
+    with stage("TVLQR"):
+        design = design_loop_tvlqr(plan)
+    hook = _meshcat_hook(opts.get("meshcat", False))
+    with stage("simulation (feedback)"):
+        fb, fb_summary = run_loop(plan, True, x0=x0, builder_hook=hook, design=design)
+    with stage("simulation (feedforward)"):
+        ff, ff_summary = run_loop(plan, False, x0=x0, design=design)
+    summary = {"plan": plan.summary(), "psi0": psi0, "feedback": fb_summary,
+               "feedforward": ff_summary}
+    if opts.get("loop", "ideal") == "hardware":
+        with stage("hardware loop"):
+            summary["hardware"] = _hardware_block("task1", plan, opts, out)
+    files = {"json": out / "task1.json", "plan": out / "task1_plan.npz",
+             "feedback": out / "task1_feedback.npz", "feedforward": out / "task1_feedforward.npz",
+             "figure": out / "task1.png"}
+    np.savez(files["plan"], **plan.npz_arrays())
+    fb.save_npz(files["feedback"])
+    ff.save_npz(files["feedforward"])
+    with stage("figure"):
+        plot_task1(plan, fb, ff, files["figure"])
+    _write_json(files["json"], summary)
+    return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}

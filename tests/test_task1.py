@@ -1,0 +1,225 @@
+"""Task 1 (issue 3): the loop-the-loop plan, its TVLQR and the closed loop on the hybrid plant."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from drake_hoop.cli import main
+from drake_hoop.hoop import (
+    HoopParams,
+    Mode,
+    PlanningError,
+    build_loop_diagram,
+    design_loop_tvlqr,
+    plan_loop,
+    run_loop,
+)
+from drake_hoop.hoop.dynamics import leave_guard, rolling_derivatives
+from drake_hoop.hoop.params import Hoop, rolling_coefficients
+from drake_hoop.hoop.planning import GUARD_POINTS, MODELS, hermite_state, rolling_model
+
+OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
+
+
+@pytest.fixture(scope="module")
+def plan():
+    return plan_loop()
+
+
+@pytest.fixture(scope="module")
+def design(plan):
+    return design_loop_tvlqr(plan)
+
+
+@pytest.fixture(scope="module")
+def runs(plan, design):
+    """Closed-loop runs shared by several tests, keyed by (feedback, psi0)."""
+    cache = {}
+
+    def get(feedback, psi0):
+        if (feedback, psi0) not in cache:
+            cache[feedback, psi0] = run_loop(plan, feedback, x0=[0, 0, psi0, 0], design=design)
+        return cache[feedback, psi0]
+
+    return get
+
+
+# -- the plan ---------------------------------------------------------------------------------------
+
+def test_plan_meets_the_boundary_conditions_and_bounds(plan):
+    assert plan.status == "kSolutionFound"
+    assert 0 < plan.Tf <= 3.0 + 1e-9
+    np.testing.assert_allclose(plan.x_traj.value(0).ravel(), 0, atol=1e-9)
+    np.testing.assert_allclose(plan.x_final[1:], [0, -2 * math.pi, 0], atol=1e-6)
+    assert np.max(np.abs(plan.u_knots)) <= plan.u_max + 1e-6
+    assert plan.cost > 0 and plan.solve_time_s > 0
+
+
+def test_guard_holds_on_a_dense_grid(plan):
+    t, gamma = plan.dense_guard(per_interval=100)
+    assert t.size > 100 * (plan.knots - 1)
+    assert np.max(gamma) <= -0.9 * plan.guard_margin
+    assert plan.guard_max == pytest.approx(np.max(plan.dense_guard()[1]))
+
+
+@pytest.mark.parametrize("s", GUARD_POINTS)
+def test_guard_points_are_points_of_the_reconstructed_trajectory(plan, s):
+    """The constrained in-between points are the cubic interpolant that the plan returns."""
+    tk, xk, uk = plan.t_knots, plan.x_knots, plan.u_knots
+    for k in (0, plan.knots // 2, plan.knots - 2):
+        h = tk[k + 1] - tk[k]
+        x = hermite_state(s, h, xk[k], uk[k], xk[k + 1], uk[k + 1], OUTER)
+        np.testing.assert_allclose(x, plan.x_traj.value(tk[k] + s * h).ravel(), atol=1e-9)
+        assert leave_guard(x[2], x[3], OUTER) <= -plan.guard_margin + 1e-6
+
+
+def test_plan_satisfies_its_own_dynamics(plan):
+    """Re-integrating (24) under the planned (first-order-hold) input from each knot to the next."""
+    tk, xk = plan.t_knots, plan.x_knots
+    worst = 0.0
+    for k in range(plan.knots - 1):
+        sol = solve_ivp(lambda t, x: rolling_derivatives(x, plan.u_traj.value(t)[0, 0], OUTER),
+                        (tk[k], tk[k + 1]), xk[k], rtol=1e-10, atol=1e-12)
+        worst = max(worst, np.max(np.abs(sol.y[[0, 2], -1] - xk[k + 1][[0, 2]])))
+    assert worst < 1e-3
+
+
+@pytest.mark.parametrize("x, u", [([0, 0, 0, 0], 0.0), ([0.3, -2.0, 2.5, 7.0], 60.0),
+                                  ([-1.0, 4.0, -4.0, -11.0], -100.0)])
+def test_symbolic_and_template_models_have_the_same_equations(x, u):
+    derivatives = []
+    for model in MODELS:
+        system = rolling_model(HoopParams(), model)
+        context = system.CreateDefaultContext()
+        context.SetContinuousState(x)
+        system.get_input_port(0).FixValue(context, [u])
+        derivatives.append(system.EvalTimeDerivatives(context).CopyToVector())
+    np.testing.assert_allclose(derivatives[0], derivatives[1], rtol=1e-12)
+    np.testing.assert_allclose(derivatives[0], rolling_derivatives(x, u, OUTER), rtol=1e-12)
+
+
+def test_template_model_plan_is_a_valid_plan():
+    """The Python TemplateSystem transcribes the same OCP (it may end in another local minimum)."""
+    other = plan_loop(knots=31, model="template")
+    np.testing.assert_allclose(other.x_final[1:], [0, -2 * math.pi, 0], atol=1e-6)
+    assert other.guard_max <= -0.9 * other.guard_margin
+
+
+def test_infeasible_bound_raises_planning_error():
+    with pytest.raises(PlanningError, match=r"u_max = 20"):
+        plan_loop(u_max=20.0, knots=31)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    (dict(knots=3), "knots"), (dict(knots=20.5), "knots"), (dict(u_max=-1.0), "u_max"),
+    (dict(u_max=float("nan")), "u_max"), (dict(t_max=0.0), "t_max"),
+    (dict(guard_margin=0.0), "guard_margin"), (dict(solver="cplex"), "solver"),
+    (dict(model="casadi"), "model"),
+])
+def test_bad_arguments_are_named(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        plan_loop(**kwargs)
+
+
+# -- the controller -----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("period", [None, 0.02])
+def test_controller_ports_and_saturation(plan, design, period):
+    diagram, parts = build_loop_diagram(plan, period=period, design=design)
+    controller = parts["controller"]
+    assert controller.GetInputPort("state").size() == 4
+    assert controller.GetOutputPort("hoop_acceleration").size() == 1
+    assert (controller.num_discrete_state_groups() == 1) == (period is not None)
+    far_off = plan.x_traj.value(0.5).ravel() + [0, 0, 1.0, 5.0]
+    assert abs(controller.command(0.5, far_off)) == pytest.approx(plan.u_max)
+    assert {"plant", "rolling_state", "controller"} <= set(parts)
+
+
+def test_builder_hook_sees_the_parts_before_build(plan, design):
+    seen = {}
+
+    def hook(builder, parts):
+        seen.update(parts)
+        parts["extra"] = "added"
+
+    _, parts = build_loop_diagram(plan, builder_hook=hook, design=design)
+    assert "plant" in seen and parts["extra"] == "added"
+
+
+# -- closed loop ---------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("psi0", [0.0, 0.05, 0.1])
+def test_feedback_goes_round_and_settles_at_the_bottom(runs, psi0):
+    trajectory, summary = runs(True, psi0)
+    assert summary["completed_loop"] and not summary["left_hoop"]
+    assert set(trajectory.mode) == {Mode.OUTER}
+    assert abs(summary["final_error"]["psi"]) < 0.01
+    assert abs(summary["final_error"]["psi_dot"]) < 0.05
+    assert np.max(np.abs(trajectory.signals["u"])) <= 100.0 + 1e-9
+
+
+@pytest.fixture(scope="module")
+def fast_plan():
+    """A 2-s loop (t_max = 2, 31 knots): a local minimum whose open loop is fragile."""
+    return plan_loop(t_max=2.0, knots=31)
+
+
+@pytest.mark.parametrize("feedback", [False, True])
+def test_from_psi0_005_feedforward_drops_the_fast_loop_and_feedback_completes(fast_plan, feedback):
+    trajectory, summary = run_loop(fast_plan, feedback, x0=[0, 0, 0.05, 0])
+    if feedback:
+        assert summary["completed_loop"] and not summary["left_hoop"]
+        assert abs(summary["final_error"]["psi"]) < 0.01
+    else:
+        assert summary["left_hoop"] and not summary["completed_loop"]
+        assert (Mode.OUTER, Mode.FREE) in [(a, b) for _, a, b in trajectory.events]
+        assert 0.0 < summary["left_hoop_time"] < fast_plan.Tf
+
+
+def test_from_psi0_005_feedforward_strays_far_more_than_feedback(plan, runs):
+    """The default (cheapest) plan: FF from psi0 = 0.05 does not drop the ball in this ideal model
+    (see the report), but over the second half of the plan it strays from psi* 20 times as far."""
+    def worst_psi_error(trajectory):
+        sel = (trajectory.t >= plan.Tf / 2) & (trajectory.t <= plan.Tf)
+        nominal = np.array([plan.x_traj.value(t)[2, 0] for t in trajectory.t[sel]])
+        return np.max(np.abs(trajectory.column("psi")[sel] - nominal))
+
+    ff, _ = runs(False, 0.05)
+    fb, _ = runs(True, 0.05)
+    assert worst_psi_error(ff) > 20 * worst_psi_error(fb)
+
+
+def test_sampled_controller_at_50_hz_still_completes(plan, design):
+    trajectory, summary = run_loop(plan, True, period=0.02, design=design)
+    assert summary["completed_loop"] and not summary["left_hoop"]
+    u = trajectory.signals["u"][:, 0]
+    sel = (trajectory.t > 0.011) & (trajectory.t < 0.019)
+    assert np.ptp(u[sel]) == 0.0  # held between samples
+
+
+# -- command line ---------------------------------------------------------------------------------
+
+def test_task1_command_writes_the_files(tmp_path):
+    assert main(["task1", "--out", str(tmp_path), "--quick"]) == 0
+    summary = json.loads((tmp_path / "task1.json").read_text())
+    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver", "solve_time_s"}
+    for run in ("feedback", "feedforward"):
+        assert set(summary[run]) >= {"completed_loop", "left_hoop", "final_error"}
+    assert summary["feedback"]["completed_loop"]
+    with np.load(tmp_path / "task1_plan.npz") as plan_arrays:
+        assert plan_arrays["x"].shape[1] == 4
+        assert np.allclose(np.diff(plan_arrays["t"])[:-1], 1e-3)
+        assert plan_arrays["x_knots"].shape == (31, 4)
+    for name in ("task1_feedback.npz", "task1_feedforward.npz", "task1.png"):
+        assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("argv", [["--knots", "2"], ["--u-max", "-5"], ["--loop", "real"]])
+def test_task1_command_rejects_bad_options(tmp_path, argv, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["task1", "--out", str(tmp_path), *argv])
+    assert exit_info.value.code == 2
+    assert "error" in capsys.readouterr().err
