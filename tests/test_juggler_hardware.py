@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drake_hoop.juggler import JugglerParams, identify, ramp_response, simulate_mocap
-from drake_hoop.juggler.hardware import (BounceDetector, BounceSensor, PistonPID,
+from drake_hoop.juggler.hardware import (BounceDetector, BounceSensor,
                                          SavitzkyGolayVelocityEstimator)
 from drake_hoop.juggler.sysid import format_table, table_rows
 

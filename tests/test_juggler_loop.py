@@ -45,9 +45,8 @@ def test_piston_reference_meets_the_impact_condition_inside_the_stroke(ideal_run
     assert ref[:, 0].min() >= ctrl.x21_min and ref[:, 0].max() <= ctrl.x21_max
     # The paper's ramp z1 leaves the stroke by far; the planned reference never does.
     assert tr.signals["z"][:, 0].min() < ctrl.x21_min - 0.02
-    # At each planned impact the piston is at r1* with the planned speed z2*.
+    # At each planned impact the piston is at r1*.
     for row in run.impacts[2:]:
-        i = np.searchsorted(tr.t, row["t"])
         assert abs(row["x21"] - run.setup.r1_star) < 2e-4
 
 

@@ -1,6 +1,5 @@
 """Juggler parameters, impact law, closed forms against Drake's integration, plant events."""
 
-import math
 
 import numpy as np
 import pytest
@@ -113,7 +112,7 @@ def test_reference_period_and_t_prime_match_integration(period):
     assert np.allclose(np.diff(impacts), period, atol=1e-8)
     assert impacts[0] == pytest.approx(0.137, abs=1e-8)
     for i in range(0, len(traj.t), 97):
-        t, (r1, r2) = traj.t[i], traj.state[i]
+        t, r2 = traj.t[i], traj.state[i][1]
         if np.min(np.abs(impacts - t)) < 1e-6:
             continue  # at a jump instant T' is 0 before and T_r after
         nxt = impacts[impacts > t]

@@ -10,12 +10,11 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from ..cli import stage
 from .diagrams import JugglerSetup, run_juggler, run_summary
 from .params import JugglerParams
 
@@ -26,30 +25,6 @@ __all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "w
 def quick_mode() -> bool:
     """True when ``DRAKE_HOOP_QUICK`` is set to something other than ``0``/empty (short settings)."""
     return os.environ.get("DRAKE_HOOP_QUICK", "") not in ("", "0")
-
-
-class _Stage:
-    def __init__(self, name, stream=None):
-        self.name, self.stream = name, stream or sys.stdout
-
-    def __enter__(self):
-        self.start = time.perf_counter()
-        print(f"[{self.name}] ...", file=self.stream, flush=True)
-        return self
-
-    def __exit__(self, exc_type, exc, tb):
-        status = "done" if exc_type is None else "failed"
-        print(f"[{self.name}] {status} in {time.perf_counter() - self.start:.2f} s",
-              file=self.stream, flush=True)
-        return False
-
-
-def _stage(name):
-    try:  # the shared progress line of drake_hoop.cli if it is there
-        from ..cli import stage
-        return stage(name)
-    except ImportError:
-        return _Stage(name)
 
 
 def _out_dir(out) -> Path:
@@ -137,18 +112,18 @@ def juggle(args) -> int:
     out = _out_dir(args.out)
     true_e = args.restitution_true
     plant_params = JugglerParams() if true_e is None else JugglerParams().replace(e=true_e)
-    with _stage("set up"):
+    with stage("set up"):
         setup = JugglerSetup(period=args.period, layer=args.layer, plant_params=plant_params,
                              controller_params=JugglerParams(), policy=args.policy,
                              estimate_restitution=args.estimate_restitution, seed=args.seed)
-    with _stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
+    with stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
         run = run_juggler(setup, n_periods=args.periods)
     extra = {}
     if args.compare:
         other = "clipped_ramp" if args.policy == "planned" else "planned"
-        with _stage(f"simulate the {other} piston reference for comparison"):
+        with stage(f"simulate the {other} piston reference for comparison"):
             extra[other] = run_juggler(setup, n_periods=args.periods, policy=other)
-    with _stage("write outputs"):
+    with stage("write outputs"):
         files = write_juggle_outputs(run, out, extra_runs=extra)
     s = run_summary(run)
     print(f"tracking from impact {s['tracking_from_impact']} (bounds {s['bounds']}); "
@@ -164,11 +139,11 @@ def sysid(args) -> int:
     from .sysid import format_table, identify, simulate_mocap
 
     out = _out_dir(args.out)
-    with _stage("simulate 200 Hz motion capture"):
+    with stage("simulate 200 Hz motion capture"):
         data = simulate_mocap(JugglerParams(), rate=args.rate, noise=args.noise, seed=args.seed)
-    with _stage("fit arcs and impacts"):
+    with stage("fit arcs and impacts"):
         result = identify(data)
-    with _stage("write outputs"):
+    with stage("write outputs"):
         files = write_sysid_outputs(data, result, out)
     print(format_table(result))
     for f in files:
@@ -195,17 +170,17 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     out = _out_dir(out_dir)
     n = 6 if quick else 10
     files, summary = [], {}
-    with _stage("juggle: ideal loop, T_r = 0.2 s"):
+    with stage("juggle: ideal loop, T_r = 0.2 s"):
         run = run_juggler(JugglerSetup(period=0.2), n_periods=n)
         ramp = run_juggler(JugglerSetup(period=0.2, policy="clipped_ramp"), n_periods=n)
         files += write_juggle_outputs(run, out, extra_runs={"clipped_ramp": ramp})
         summary["ideal_0.2"] = run_summary(run)
         summary["ideal_0.2_clipped_ramp"] = run_summary(ramp)
-    with _stage("juggle: implementation layer, T_r = 0.2 s"):
+    with stage("juggle: implementation layer, T_r = 0.2 s"):
         hw = run_juggler(JugglerSetup(period=0.2, layer="hardware"), n_periods=n)
         files.append(figs.save(figs.tracking_figure(hw), out / "juggle_hardware_tracking.png"))
         summary["hardware_0.2"] = run_summary(hw)
-    with _stage("juggle: restitution 0.70 against 0.742, without and with estimation"):
+    with stage("juggle: restitution 0.70 against 0.742, without and with estimation"):
         truth = JugglerParams(e=0.70)
         runs = {}
         for est in (False, True):
@@ -217,14 +192,14 @@ def run_demo(out_dir, quick: bool = False) -> dict:
             summary["restitution_" + ("estimated" if est else "fixed")] = run_summary(r)
         files.append(figs.save(figs.impact_error_figure(runs, "True e = 0.70"),
                                out / "juggle_restitution.png"))
-    with _stage("ramp responses (figures 5, 6)"):
+    with stage("ramp responses (figures 5, 6)"):
         pd_only, pid = ramp_response(False), ramp_response(True)
         files.append(figs.save(figs.ramp_response_figure(pd_only, pid), out / "juggle_ramps.png"))
         summary["ramp"] = dict(pd_max_position_error_m=pd_only["max_position_error"],
                                pid_max_position_error_m=pid["max_position_error"],
                                pd_max_velocity_error_m_s=pd_only["max_velocity_error"],
                                pid_max_velocity_error_m_s=pid["max_velocity_error"])
-    with _stage("system identification"):
+    with stage("system identification"):
         data = simulate_mocap(drop_heights=(0.5, 0.4, 0.3) if quick else
                               (0.55, 0.5, 0.45, 0.4, 0.35, 0.3))
         result = identify(data)

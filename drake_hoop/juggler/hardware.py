@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.signal import savgol_coeffs
 
 from ..hybrid import check_positive
