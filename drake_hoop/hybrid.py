@@ -27,6 +27,7 @@ __all__ = [
     "simulate_hybrid",
     "check_finite_vector",
     "check_positive",
+    "coerce_float_fields",
 ]
 
 
@@ -64,6 +65,26 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
         rule = "finite and >= 0" if allow_zero else "finite and > 0"
         raise ValueError(f"{name} must be {rule}, got {value!r}")
     return v
+
+
+def coerce_float_fields(params) -> None:
+    """Make every field of a frozen parameter dataclass a finite float, or raise `ValueError`.
+
+    The message names the class, the field and the value, e.g. ``HoopParams.Ro must be finite``.
+    Range rules (positivity and the like) stay with each class.
+    """
+    owner = type(params).__name__
+    for f in dataclasses.fields(params):
+        value = getattr(params, f.name)
+        try:
+            if isinstance(value, bool):
+                raise TypeError
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{owner}.{f.name} must be a number, got {value!r}") from None
+        if not math.isfinite(v):
+            raise ValueError(f"{owner}.{f.name} must be finite, got {value!r}")
+        object.__setattr__(params, f.name, v)
 
 
 @dataclasses.dataclass

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-import math
+from ..hybrid import coerce_float_fields
 
 __all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
 
@@ -54,20 +54,14 @@ class HoopParams:
     g: float = 9.81
 
     def __post_init__(self):
+        coerce_float_fields(self)
         for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"HoopParams.{f.name} must be a number, got {value!r}") from None
-            if not math.isfinite(v):
-                raise ValueError(f"HoopParams.{f.name} must be finite, got {value!r}")
+            v = getattr(self, f.name)
             if f.name == "b":
                 if v < 0:
-                    raise ValueError(f"HoopParams.b must be >= 0 (friction), got {value!r}")
+                    raise ValueError(f"HoopParams.b must be >= 0 (friction), got {v!r}")
             elif v <= 0:
-                raise ValueError(f"HoopParams.{f.name} must be > 0, got {value!r}")
-            object.__setattr__(self, f.name, v)
+                raise ValueError(f"HoopParams.{f.name} must be > 0, got {v!r}")
         if not self.Ri + 2 * self.Rb < self.Ro:
             raise ValueError(
                 f"the ball must fit between the hoops: Ri + 2 Rb < Ro, got Ri={self.Ri}, "

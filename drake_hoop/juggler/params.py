@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from ..hybrid import coerce_float_fields
+
 __all__ = ["JugglerParams", "impact_coefficients", "consistent_post_impact_speed"]
 
 
@@ -57,17 +59,7 @@ class JugglerParams:
     x11_max: float = 0.60
 
     def __post_init__(self):
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool):
-                raise ValueError(f"JugglerParams.{f.name} must be a number, got {value!r}")
-            try:
-                v = float(value)
-            except (TypeError, ValueError):
-                raise ValueError(f"JugglerParams.{f.name} must be a number, got {value!r}") from None
-            if not math.isfinite(v):
-                raise ValueError(f"JugglerParams.{f.name} must be finite, got {value!r}")
-            object.__setattr__(self, f.name, v)
+        coerce_float_fields(self)
         rules = [
             ("m_b", self.m_b > 0, "> 0 (a mass)"),
             ("m_p", self.m_p > 0, "> 0 (a mass)"),
