@@ -271,3 +271,72 @@ def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
         assert name in dot
     with pytest.raises(ValueError, match="task"):
         build_hardware_diagram("task3", loop_plan)
+
+
+def test_without_compensation_the_loop_fails_at_40_ms_where_the_compensated_one_succeeds(
+        task1_runs):
+    # The latency sweep (report) found: uncompensated first fails at 40 ms, compensated at 240 ms.
+    assert task1_runs[True][1]["success"]
+    off = task1_runs[False][1]
+    assert not off["success"] and "left the outer hoop" in off["failure_reason"]
+
+
+def test_balancing_probe_on_the_inner_hoop_through_the_loop(loop_plan):
+    from drake_hoop.hoop.control import make_balance_controller
+    from drake_hoop.hoop.hardware import HardwareConfig, balance_outcome, run_hardware
+
+    _, summary = run_hardware(
+        "task2", loop_plan, HardwareConfig(), x0=[0.0, 0.0, math.pi + 0.05, 0.0], t_final=2.0,
+        controller=make_balance_controller(HoopParams(), period=T), success=balance_outcome,
+        initial_mode=Mode.INNER)
+    assert summary["success"], summary["failure_reason"]
+
+
+# -- robustness ---------------------------------------------------------------------------------------
+def test_perturbations_are_seeded_and_within_five_percent():
+    from drake_hoop.hoop.hardware import draw_perturbation
+
+    draws = [draw_perturbation(7, i) for i in range(50)]
+    assert draws == [draw_perturbation(7, i) for i in range(50)]
+    assert draws != [draw_perturbation(8, i) for i in range(50)]
+    factors = np.array([[d["I_factor"], d["b_factor"], d["Rb_factor"]] for d in draws])
+    assert np.all(np.abs(factors - 1) <= 0.05) and np.max(np.abs(factors - 1)) > 0.04
+    assert all(d["dropout_probability"] == 0.05 for d in draws)
+
+
+def test_robustness_runs_trials_in_processes_with_a_progress_bar(loop_plan, capsys):
+    from drake_hoop.hoop import robustness
+
+    result = robustness("task1", trials=4, seed=1, processes=2, plan=loop_plan)
+    assert result["trials"] == 4 and len(result["outcomes"]) == 4
+    assert result["success_rate"] == result["successes"] / 4
+    assert result["success_rate"] >= 0.75
+    assert [o["perturbation"]["trial"] for o in result["outcomes"]] == [0, 1, 2, 3]
+    assert all(o["frames_dropped"] > 0 for o in result["outcomes"] if o["success"])
+    err = capsys.readouterr().err
+    assert "robustness task1" in err and "4/4" in err
+
+
+@pytest.mark.parametrize("kwargs, word", [({"trials": 0}, "trials"), ({"seed": -1}, "seed"),
+                                          ({"processes": 0}, "processes"),
+                                          ({"mismatch": 1.5}, "mismatch")])
+def test_robustness_rejects_bad_arguments(kwargs, word):
+    from drake_hoop.hoop import robustness
+
+    with pytest.raises(ValueError, match=word):
+        robustness("task1", **kwargs)
+    with pytest.raises(ValueError, match="task"):
+        robustness("task9")
+
+
+def test_robustness_command_writes_the_json(tmp_path):
+    from drake_hoop.cli import main
+
+    code = main(["robustness", "task1", "--trials", "1", "--seed", "2", "--processes", "1",
+                 "--out", str(tmp_path)])
+    assert code == 0
+    data = json.loads((tmp_path / "robustness.json").read_text())
+    assert data["trials"] == 1 and 0.0 <= data["success_rate"] <= 1.0
+    outcome = data["outcomes"][0]
+    assert {"success", "failure_reason", "perturbation"} <= set(outcome)
+    assert outcome["perturbation"]["trial"] == 0

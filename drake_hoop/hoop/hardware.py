@@ -58,6 +58,7 @@ __all__ = [
     "default_plan",
     "estimation_errors",
     "tracking_error",
+    "balance_outcome",
 ]
 
 #: Tasks the hardware loop runs.
@@ -168,8 +169,58 @@ def _add_controllers(builder, task_name, plan, period):
                 [controller.GetInputPort("state")], [])
     from . import throw
 
-    parts = throw.add_throw_controllers(builder, plan, period=period)
-    return parts, parts["command"], parts["state_inputs"], parts["mode_inputs"]
+    if hasattr(throw, "add_throw_controllers"):
+        parts = throw.add_throw_controllers(builder, plan, period=period)
+        return parts, parts["command"], parts["state_inputs"], parts["mode_inputs"]
+    # Assemble Task 2 from the controllers of `control`: throw TVLQR (coasting after Tf), the
+    # balancing LQR on the inner hoop, and the supervisor, here fed the *estimated* mode.
+    from .control import ModeSupervisor, TrajectoryStabilizer, design_tvlqr, make_balance_controller
+
+    outer = _outer_plan(plan)
+    throw_ctrl = builder.AddNamedSystem("throw_controller", TrajectoryStabilizer(
+        design_tvlqr(outer), after=None, period=period))
+    balance = builder.AddNamedSystem("balance_controller", make_balance_controller(
+        outer.params, u_max=outer.u_max, period=period))
+    supervisor = builder.AddNamedSystem("supervisor", ModeSupervisor())
+    builder.Connect(throw_ctrl.GetOutputPort("hoop_acceleration"), supervisor.GetInputPort("throw"))
+    builder.Connect(balance.GetOutputPort("hoop_acceleration"), supervisor.GetInputPort("balance"))
+    parts = {"controller": supervisor, "throw_controller": throw_ctrl,
+             "balance_controller": balance, "supervisor": supervisor}
+    return (parts, supervisor.GetOutputPort("hoop_acceleration"),
+            [throw_ctrl.GetInputPort("state"), balance.GetInputPort("state")],
+            [supervisor.GetInputPort("mode")])
+
+
+def _outer_plan(plan):
+    """The rolling (outer-hoop) part of a plan: the plan itself or its ``plan``/``trajectory``."""
+    for name in ("plan", "trajectory", "outer"):
+        inner = getattr(plan, name, None)
+        if inner is not None and hasattr(inner, "x_traj"):
+            return inner
+    return plan
+
+
+def balance_outcome(trajectory, settle_psi: float = 0.3):
+    """Task 2 judged on a run: (balanced, reason).
+
+    Balanced: the ball landed on the inner hoop, never left it afterwards, and ends within
+    ``settle_psi`` rad of the top (psi = pi modulo 2 pi).
+    """
+    landings = [t for t, a, b in trajectory.events if a == Mode.FREE and b == Mode.INNER]
+    if trajectory.mode[0] == Mode.INNER:
+        landings.insert(0, float(trajectory.t[0]))  # started there (a balancing probe)
+    if not landings:
+        return False, f"never landed on the inner hoop (modes seen: " \
+                      f"{sorted(Mode(m).name for m in set(trajectory.mode))})"
+    falls = [t for t, a, b in trajectory.events if a == Mode.INNER and b == Mode.FREE]
+    if falls and falls[-1] >= landings[-1] or trajectory.mode[-1] != Mode.INNER:
+        t_fall = falls[-1] if falls else trajectory.t[-1]
+        return False, f"landed on the inner hoop at t = {landings[0]:.3f} s, fell off at " \
+                      f"t = {t_fall:.3f} s"
+    error = (trajectory.column("psi")[-1] - math.pi + math.pi) % (2 * math.pi) - math.pi
+    if abs(error) > settle_psi:
+        return False, f"on the inner hoop but {error:+.2f} rad from the top at the end"
+    return True, ""
 
 
 def build_hardware_diagram(task_name: str, plan, config: HardwareConfig | None = None, *,
@@ -200,7 +251,7 @@ def build_hardware_diagram(task_name: str, plan, config: HardwareConfig | None =
     """
     _check_task(task_name)
     config = config if config is not None else HardwareConfig()
-    model = plan.params
+    model = _outer_plan(plan).params
     truth = config.plant_params if config.plant_params is not None else model
     T = config.period
     ekf_latency = (config.latency_periods if config.estimator_latency_periods is None
@@ -247,13 +298,13 @@ def build_hardware_diagram(task_name: str, plan, config: HardwareConfig | None =
     return diagram, parts
 
 
-def _initial_context(diagram, parts, x0, config):
+def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
     context = diagram.CreateDefaultContext()
     plant, ekf = parts["plant"], parts["ekf"]
-    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, mode)
     estimate = np.array(x0, dtype=float)
     estimate[2:] += np.asarray(config.initial_estimate_error, dtype=float)
-    ekf.set_initial_estimate(ekf.GetMyMutableContextFromRoot(context), estimate, Mode.OUTER)
+    ekf.set_initial_estimate(ekf.GetMyMutableContextFromRoot(context), estimate, mode)
     for name in ("speed_command", "motor"):
         system = parts[name]
         system.set_speed(system.GetMyMutableContextFromRoot(context), x0[1])
@@ -262,7 +313,8 @@ def _initial_context(diagram, parts, x0, config):
 
 def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, x0=None,
                  t_final: float | None = None, controller=None, builder_hook=None,
-                 success: Callable | None = None, accuracy: float = 1e-6):
+                 success: Callable | None = None, accuracy: float = 1e-6,
+                 initial_mode: Mode = Mode.OUTER):
     """Simulate the hardware loop once and summarise it.
 
     Parameters
@@ -283,6 +335,9 @@ def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, 
         Integrator and witness accuracy (1e-6: the loop's commands are piecewise constant and
         the motor lags, and at 1e-8 the step count quadruples with no visible change; in a
         Task-1 run the final psi agreed to 1e-9 rad).
+    initial_mode : Mode
+        The plant's (and the EKF's) initial rolling mode (OUTER; INNER to probe the balancing
+        controller alone).
 
     Returns
     -------
@@ -293,11 +348,15 @@ def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, 
     """
     _check_task(task_name)
     config = config if config is not None else HardwareConfig()
-    x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
-    t_final = plan.Tf + 2.0 if t_final is None else float(t_final)
+    outer = _outer_plan(plan)
+    x0 = outer.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+    t_final = outer.Tf + 2.0 if t_final is None else float(t_final)
     diagram, parts = build_hardware_diagram(task_name, plan, config, controller=controller,
                                             builder_hook=builder_hook)
-    context = _initial_context(diagram, parts, x0, config)
+    initial_mode = Mode(initial_mode)
+    if initial_mode is Mode.FREE:
+        raise ValueError("initial_mode must be OUTER or INNER, got FREE")
+    context = _initial_context(diagram, parts, x0, config, initial_mode)
     ekf, camera = parts["ekf"], parts["camera"]
     signals = {"x_hat": ekf.GetOutputPort("state_estimate"),
                "x_delayed": ekf.GetOutputPort("delayed_estimate"),
@@ -334,12 +393,13 @@ def _task_outcome(task_name, plan, trajectory):
             return False, f"left the outer hoop at t = {summary['left_hoop_time']:.3f} s", summary
         return False, (f"did not complete the loop: final psi error "
                        f"{summary['final_error']['psi']:+.3f} rad"), summary
-    from . import throw
-
-    summary = throw.throw_summary(trajectory, plan)
-    if summary["balanced"]:
-        return True, "", summary
-    return False, summary.get("failure", "not balanced on the inner hoop"), summary
+    ok, reason = balance_outcome(trajectory)
+    landings = [t for t, a, b in trajectory.events if a == Mode.FREE and b == Mode.INNER]
+    summary = {"balanced": ok, "landed_inner": bool(landings),
+               "landing_time": float(landings[0]) if landings else None,
+               "final_psi": float(trajectory.column("psi")[-1]),
+               "final_mode": Mode(int(trajectory.mode[-1])).name}
+    return ok, reason, summary
 
 
 def _per_tick(trajectory, name, period):
@@ -388,6 +448,7 @@ def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
 
 def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
     """RMS and maximum of psi - psi*(t) over the plan's [0, Tf], rad."""
+    plan = _outer_plan(plan)
     t = trajectory.t[trajectory.t <= plan.Tf]
     psi = trajectory.column("psi")[trajectory.t <= plan.Tf]
     nominal = np.array([plan.x_traj.value(ti)[2, 0] for ti in t])
@@ -398,10 +459,10 @@ def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
 def hardware_summary(task_name, plan, trajectory, parts, *, success=None, error=None) -> dict:
     """The ``hardware`` block of the task JSON: outcome, EKF statistics, frames, latency, motor.
 
-    Success is the task's own criterion, through the full loop: Task 1 `control.loop_summary`'s
+    Success is the task's criterion, through the full loop: Task 1 `control.loop_summary`'s
     ``completed_loop`` (never left the outer hoop, passed the top, ended within 0.1 rad of
-    -2 pi); Task 2 `throw.throw_summary`'s ``balanced`` (landed on the inner hoop and stayed
-    balanced on top to the end).
+    -2 pi); Task 2 `balance_outcome` (landed on the inner hoop, stayed on it to the end, within
+    0.3 rad of the top).
     """
     config = parts["config"]
     ekf, motor = parts["ekf"], parts["motor"]
@@ -555,7 +616,7 @@ def _worker_init(portable_plan):
 def _run_trial(job):
     task_name, base, perturbation = job
     plan = _WORKER_PLAN
-    config = _perturbed_config(base, plan.params, perturbation)
+    config = _perturbed_config(base, _outer_plan(plan).params, perturbation)
     start = time.perf_counter()
     try:
         _, s = run_hardware(task_name, plan, config)
@@ -742,7 +803,7 @@ def plot_hardware(trajectory: HybridTrajectory, summary: dict, path=None, plan=N
             label=f"camera frame ({summary['latency_s'] * 1e3:.0f} ms late)")
     ax.plot(t, trajectory.signals["x_hat"][:, 2], color="tab:blue", lw=1, label="EKF x[k]")
     if plan is not None:
-        tp, xp, _ = plan.sample(0.01)
+        tp, xp, _ = _outer_plan(plan).sample(0.01)
         ax.plot(tp, xp[:, 2], "--", color="0.5", lw=1, label="plan psi*")
     ax.set_ylabel("psi [rad]")
     ax.legend(fontsize=8, loc="best")
