@@ -2,13 +2,15 @@
 
 Each topic module registers its own subcommands with ``register(subparsers)``; a subcommand's
 function takes the parsed arguments and returns an exit code. A bad argument or a `ValueError`
-from the library prints one line saying what is wrong and exits 2.
+from the library prints one line saying what is wrong and exits 2. After a successful run, every
+record of a hoop or juggler run in ``--out`` gets its Meshcat replay page (`drake_hoop.viz`).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import pathlib
 import sys
 import time
 
@@ -68,10 +70,23 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return int(args.func(args) or 0)
+        code = int(args.func(args) or 0)
     except ValueError as err:
         print(f"drake-hoop {args.command}: error: {err}", file=sys.stderr)
         return 2
+    if code == 0:
+        _write_replays(args)
+    return code
+
+
+def _write_replays(args) -> None:
+    """Every run leaves a Meshcat replay ``OUT/<name>.html`` next to each record ``OUT/<name>.npz``."""
+    out = getattr(args, "out", None)
+    if out is None or args.command == "demo" or not pathlib.Path(out).is_dir():
+        return  # the demo writes its own, into each stage's folder
+    from .viz import write_replays
+
+    write_replays(out, stream=sys.stdout)
 
 
 if __name__ == "__main__":

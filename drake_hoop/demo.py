@@ -148,68 +148,6 @@ _RUNNERS = {"drop": _stage_drop, "task1": _stage_task(1), "task2": _stage_task(2
             "hardware": _stage_hardware, "juggler": _stage_juggler}
 
 
-# -- replays from the records ---------------------------------------------------------------------
-def _hoop_record(data) -> bool:
-    return ("state" in data.files and "mode" in data.files and "t" in data.files
-            and data["state"].ndim == 2 and data["state"].shape[1] == 8)
-
-
-def _juggler_columns(data):
-    """The (state, reference) keys of a juggler record, or None.
-
-    `HybridTrajectory.save_npz` writes ``state`` and ``signal_reference``; ``drake-hoop juggle``
-    writes ``x`` and ``r``.
-    """
-    for state, reference in (("state", "signal_reference"), ("x", "r")):
-        if ("t" in data.files and state in data.files and reference in data.files
-                and data[state].ndim == 2 and data[state].shape[1] == 4
-                and data[reference].ndim == 2 and data[reference].shape[1] == 2):
-            return state, reference
-    return None
-
-
-def _juggler_record(data) -> bool:
-    return _juggler_columns(data) is not None
-
-
-def write_replays(out: pathlib.Path) -> list[pathlib.Path]:
-    """A Meshcat replay ``<name>.html`` next to every hoop or juggler record ``<name>.npz`` in ``out``.
-
-    A hoop record has ``t``, ``state`` (n, 8) and ``mode`` (`HybridTrajectory.save_npz`); a juggler
-    record has ``t``, a state (n, 4) and a reference (n, 2) (see `_juggler_columns`). Other
-    ``.npz`` files are left alone; an existing replay is kept.
-
-    Returns
-    -------
-    list of Path
-        The replays now next to records (new and existing).
-    """
-    from . import viz
-    from .hybrid import HybridTrajectory
-
-    replays = []
-    for record in sorted(out.rglob("*.npz")):
-        target = record.with_suffix(".html")
-        if target.exists():
-            replays.append(target)
-            continue
-        with np.load(record) as data:
-            if _hoop_record(data):
-                kind = "hoop"
-            elif _juggler_record(data):
-                kind = "juggler"
-                state_key, reference_key = _juggler_columns(data)
-                t, state, reference = data["t"], data[state_key], data[reference_key]
-            else:
-                continue
-        if kind == "hoop":
-            viz.replay_hoop(HybridTrajectory.load_npz(record), target)
-        else:
-            viz.replay_juggler(t, state, reference, target)
-        replays.append(target)
-    return replays
-
-
 def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
     """The closed-loop pictures into ``out``: the committed SVGs, else rendered now (needs dot)."""
     from . import diagrams
@@ -397,7 +335,9 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
                 except _Unavailable as err:
                     unavailable = err
                 else:
-                    write_replays(folder)
+                    from .viz import write_replays
+
+                    write_replays(folder, recursive=True)
         except Exception:  # shown on the page; the demo carries on with the next stage
             stage.status, stage.error = "failed", traceback.format_exc(limit=6)
             print(stage.error, file=stream, flush=True)

@@ -25,9 +25,11 @@ task diagrams); `get_meshcat` starts Drake's Meshcat server on localhost once pe
 
 from __future__ import annotations
 
+import atexit
 import math
 import pathlib
 import sys
+import time
 
 import numpy as np
 from pydrake.geometry import Box, Meshcat, MeshcatAnimation, MeshcatParams, Rgba, Sphere
@@ -40,6 +42,8 @@ __all__ = [
     "HoopVisualizer",
     "JugglerVisualizer",
     "get_meshcat",
+    "replay_meshcat",
+    "write_replays",
     "start_recording",
     "write_replay",
     "replay_hoop",
@@ -58,23 +62,35 @@ FRAMES_PER_SECOND = 64.0
 #: whole process, and a replay page must show only its own scene.
 SCENE_PREFIXES = {"/hoop", "/juggler"}
 
-_MESHCAT: Meshcat | None = None
+_SERVERS: dict[str, Meshcat] = {}
+
+
+def _server(role: str) -> Meshcat:
+    if role not in _SERVERS:
+        params = MeshcatParams()
+        params.host = "localhost"  # never listen beyond this machine
+        _SERVERS[role] = Meshcat(params)
+    return _SERVERS[role]
 
 
 def get_meshcat() -> Meshcat:
-    """The process's Meshcat server on localhost, started on first use (port 7000 or the next free).
+    """The process's live Meshcat server on localhost, started on first use (port 7000 or the next).
 
     Returns
     -------
     Meshcat
         One shared instance; scenes clear what they draw before they draw it.
     """
-    global _MESHCAT
-    if _MESHCAT is None:
-        params = MeshcatParams()
-        params.host = "localhost"  # never listen beyond this machine
-        _MESHCAT = Meshcat(params)
-    return _MESHCAT
+    return _server("live")
+
+
+def replay_meshcat() -> Meshcat:
+    """A second Meshcat of the process, used to make replay pages from records.
+
+    Kept apart from `get_meshcat` so that writing replays after a live run does not replace the
+    scene and the recording that the browser is showing.
+    """
+    return _server("replay")
 
 
 def _rgba(color, alpha: float = 1.0) -> Rgba:
@@ -330,20 +346,38 @@ class JugglerScene:
 
 
 class _SceneVisualizer(LeafSystem):
-    """A system that draws a scene from its input ports at a fixed rate and at initialisation."""
+    """A system that draws a scene from its input ports at a fixed rate and at initialisation.
 
-    def __init__(self, scene, ports: dict, publish_period: float):
+    With a ``realtime_rate`` it also holds each drawing back until the wall clock has caught up
+    with ``time / realtime_rate`` since the first one, which is what
+    ``Simulator.set_target_realtime_rate`` does; the task commands' simulators are created inside
+    `drake_hoop.hybrid.simulate_hybrid`, so the pacing lives here.
+    """
+
+    def __init__(self, scene, ports: dict, publish_period: float, realtime_rate=None):
         super().__init__()
         if not (math.isfinite(publish_period) and publish_period > 0):
             raise ValueError(f"publish_period must be finite and > 0, got {publish_period!r}")
+        if realtime_rate is not None and not (math.isfinite(realtime_rate) and realtime_rate > 0):
+            raise ValueError(f"realtime_rate must be None or finite and > 0, got {realtime_rate!r}")
         self.scene = scene
+        self.realtime_rate = realtime_rate
+        self._wall_start = None
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in ports.items()]
         self.DeclareInitializationPublishEvent(self._publish)
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._publish)
 
     def _publish(self, context):
+        t = context.get_time()
+        if self.realtime_rate is not None:
+            now = time.perf_counter()
+            if self._wall_start is None or t == 0.0:
+                self._wall_start = now - t / self.realtime_rate
+            ahead = self._wall_start + t / self.realtime_rate - now
+            if ahead > 0:
+                time.sleep(ahead)
         values = [port.Eval(context) for port in self._ports]
-        self.scene.draw(context.get_time(), *values)
+        self.scene.draw(t, *values)
 
 
 class HoopVisualizer(_SceneVisualizer):
@@ -364,14 +398,17 @@ class HoopVisualizer(_SceneVisualizer):
     params : HoopParams, optional
     publish_period : float
         Seconds between two drawings (> 0), one recording frame by default.
+    realtime_rate : float, optional
+        Pace the drawings to this multiple of the wall clock (1.0: real time); None: no pacing.
     **scene_options
         Passed to `HoopScene` (``trace_points``, ``trace_period``, ``prefix``).
     """
 
     def __init__(self, meshcat: Meshcat | None = None, params=None,
-                 publish_period: float = 1 / FRAMES_PER_SECOND, **scene_options):
+                 publish_period: float = 1 / FRAMES_PER_SECOND, realtime_rate=None,
+                 **scene_options):
         scene = HoopScene(meshcat if meshcat is not None else get_meshcat(), params, **scene_options)
-        super().__init__(scene, {"state": 8, "mode": 1}, publish_period)
+        super().__init__(scene, {"state": 8, "mode": 1}, publish_period, realtime_rate)
 
 
 class JugglerVisualizer(_SceneVisualizer):
@@ -390,14 +427,17 @@ class JugglerVisualizer(_SceneVisualizer):
         `get_meshcat` by default.
     publish_period : float
         Seconds between two drawings (> 0), one recording frame by default.
+    realtime_rate : float, optional
+        Pace the drawings to this multiple of the wall clock (1.0: real time); None: no pacing.
     **scene_options
         Passed to `JugglerScene`.
     """
 
     def __init__(self, meshcat: Meshcat | None = None,
-                 publish_period: float = 1 / FRAMES_PER_SECOND, **scene_options):
+                 publish_period: float = 1 / FRAMES_PER_SECOND, realtime_rate=None,
+                 **scene_options):
         scene = JugglerScene(meshcat if meshcat is not None else get_meshcat(), **scene_options)
-        super().__init__(scene, {"state": 4, "reference": 2}, publish_period)
+        super().__init__(scene, {"state": 4, "reference": 2}, publish_period, realtime_rate)
 
 
 # -- recordings --------------------------------------------------------------------------------------
@@ -480,7 +520,7 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
         The ``.html`` file to write.
     params : HoopParams, optional
     meshcat : Meshcat, optional
-        `get_meshcat` by default.
+        `replay_meshcat` by default.
     **scene_options
         Passed to `HoopScene`.
 
@@ -491,7 +531,7 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
     state = np.asarray(trajectory.state, dtype=float)
     if state.ndim != 2 or state.shape[1] != 8:
         raise ValueError(f"trajectory.state must have 8 columns, got shape {state.shape}")
-    meshcat = start_recording(meshcat)
+    meshcat = start_recording(meshcat if meshcat is not None else replay_meshcat())
     scene = HoopScene(meshcat, params, **scene_options)
     times, rows = _frame_indices(np.asarray(trajectory.t, dtype=float), FRAMES_PER_SECOND)
     for time, i in zip(times, rows):
@@ -514,6 +554,7 @@ def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
     path : str or Path
         The ``.html`` file to write.
     meshcat : Meshcat, optional
+        `replay_meshcat` by default.
     **scene_options
         Passed to `JugglerScene`.
 
@@ -526,12 +567,86 @@ def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
     if state.shape != (t.size, 4) or reference.shape != (t.size, 2):
         raise ValueError(f"state must be ({t.size}, 4) and reference ({t.size}, 2), got "
                          f"{state.shape} and {reference.shape}")
-    meshcat = start_recording(meshcat)
+    meshcat = start_recording(meshcat if meshcat is not None else replay_meshcat())
     scene = JugglerScene(meshcat, **scene_options)
     times, rows = _frame_indices(t, FRAMES_PER_SECOND)
     for time, i in zip(times, rows):
         scene.draw(time - times[0], state[i], reference[i])
     return write_replay(path, meshcat)
+
+
+def _juggler_columns(data):
+    """The (state, reference) keys of a juggler record in an open ``.npz``, or None.
+
+    `HybridTrajectory.save_npz` writes ``state`` and ``signal_reference``; ``drake-hoop juggle``
+    also writes ``x`` and ``r``.
+    """
+    for state, reference in (("state", "signal_reference"), ("x", "r")):
+        if ("t" in data.files and state in data.files and reference in data.files
+                and data[state].ndim == 2 and data[state].shape[1] == 4
+                and data[reference].ndim == 2 and data[reference].shape[1] == 2):
+            return state, reference
+    return None
+
+
+def record_kind(path) -> str | None:
+    """``"hoop"``, ``"juggler"`` or None for the ``.npz`` file ``path``.
+
+    A hoop record has ``t``, ``state`` (n, 8) and ``mode`` (`HybridTrajectory.save_npz` of a hoop
+    run); a juggler record has ``t``, a state (n, 4) and a reference (n, 2).
+    """
+    with np.load(path) as data:
+        if ("t" in data.files and "mode" in data.files and "state" in data.files
+                and data["state"].ndim == 2 and data["state"].shape[1] == 8):
+            return "hoop"
+        return "juggler" if _juggler_columns(data) is not None else None
+
+
+def write_replays(directory, recursive: bool = False, overwrite: bool = False,
+                  stream=None) -> list[pathlib.Path]:
+    """A replay ``<name>.html`` next to every hoop or juggler record ``<name>.npz`` in ``directory``.
+
+    Parameters
+    ----------
+    directory : str or Path
+    recursive : bool
+        Also look in subdirectories.
+    overwrite : bool
+        Rewrite replays that exist already (by default a replay newer than its record is kept).
+    stream : file, optional
+        If given, a line per replay written is printed there.
+
+    Returns
+    -------
+    list of Path
+        The replays next to records (written now or kept).
+    """
+    from .hybrid import HybridTrajectory
+
+    directory = pathlib.Path(directory)
+    if not directory.is_dir():
+        raise ValueError(f"{str(directory)!r} is not a directory")
+    records = sorted(directory.rglob("*.npz") if recursive else directory.glob("*.npz"))
+    replays = []
+    for record in records:
+        target = record.with_suffix(".html")
+        if (target.exists() and not overwrite
+                and target.stat().st_mtime >= record.stat().st_mtime):
+            replays.append(target)
+            continue
+        kind = record_kind(record)
+        if kind == "hoop":
+            replay_hoop(HybridTrajectory.load_npz(record), target)
+        elif kind == "juggler":
+            with np.load(record) as data:
+                state_key, reference_key = _juggler_columns(data)
+                replay_juggler(data["t"], data[state_key], data[reference_key], target)
+        else:
+            continue
+        replays.append(target)
+        if stream is not None:
+            print(f"wrote {target} (Meshcat replay of {record.name})", file=stream, flush=True)
+    return replays
 
 
 # -- closed loops ------------------------------------------------------------------------------------
@@ -548,13 +663,15 @@ def _find_port(parts: dict, name: str, size: int):
 
 
 def attach_meshcat(builder, parts: dict, meshcat: Meshcat | None = None, params=None,
-                   **options):
+                   live: bool = True, realtime_rate: float | None = 1.0, **options):
     """Add a `HoopVisualizer` or `JugglerVisualizer` to a closed-loop ``builder`` before Build.
 
-    Meant as the ``builder_hook`` of the task and juggler diagrams (``functools.partial`` it for
-    the extra arguments). The kind is chosen from the ports found among ``parts``: an 8-wide
-    ``state`` with a ``mode`` output is the hoop; a 4-wide ``state`` with a 2-wide ``reference``
-    is the juggler.
+    Meant as the ``builder_hook`` of the task and juggler diagrams, which call it as
+    ``attach_meshcat(builder, parts)`` for ``--meshcat``: by default the run is shown live, i.e.
+    `start_live` prints the server's URL and records, the drawings are paced to real time, and at
+    the end of the program the recording is loaded into the browser (`finish_live`). The kind is
+    chosen from the ports found among ``parts``: an 8-wide ``state`` with a ``mode`` output is the
+    hoop; a 4-wide ``state`` with a 2-wide ``reference`` is the juggler.
 
     Parameters
     ----------
@@ -565,8 +682,13 @@ def attach_meshcat(builder, parts: dict, meshcat: Meshcat | None = None, params=
         `get_meshcat` by default.
     params : HoopParams, optional
         Hoop geometry (default: the plant's ``params`` attribute, else Table 1).
+    live : bool
+        Print the URL, record, and load the recording at exit (False: just draw; record with
+        `start_recording` / `write_replay` yourself).
+    realtime_rate : float or None
+        Pace of a live run relative to the wall clock (ignored unless ``live``); None: no pacing.
     **options
-        Passed to the visualizer.
+        Passed to the visualizer (``publish_period``, scene options).
 
     Returns
     -------
@@ -575,6 +697,14 @@ def attach_meshcat(builder, parts: dict, meshcat: Meshcat | None = None, params=
     """
     meshcat = meshcat if meshcat is not None else get_meshcat()
     hoop_state, mode = _find_port(parts, "state", 8), _find_port(parts, "mode", 1)
+    juggler_state, reference = _find_port(parts, "state", 4), _find_port(parts, "reference", 2)
+    if (hoop_state is None or mode is None) and (juggler_state is None or reference is None):
+        raise ValueError(f"attach_meshcat: parts {sorted(parts)} hold neither a hoop plant "
+                         f"(outputs state (8) and mode (1)) nor a juggler (state (4) and "
+                         f"reference (2))")
+    if live:
+        start_live(meshcat)
+    options["realtime_rate"] = realtime_rate if live else None
     if hoop_state is not None and mode is not None:
         if params is None:
             params = getattr(hoop_state.get_system(), "params", None)
@@ -583,22 +713,21 @@ def attach_meshcat(builder, parts: dict, meshcat: Meshcat | None = None, params=
         builder.Connect(hoop_state, viz.GetInputPort("state"))
         builder.Connect(mode, viz.GetInputPort("mode"))
         return viz
-    juggler_state, reference = _find_port(parts, "state", 4), _find_port(parts, "reference", 2)
-    if juggler_state is not None and reference is not None:
-        viz = builder.AddNamedSystem("meshcat_visualizer", JugglerVisualizer(meshcat, **options))
-        builder.Connect(juggler_state, viz.GetInputPort("state"))
-        builder.Connect(reference, viz.GetInputPort("reference"))
-        return viz
-    raise ValueError(f"attach_meshcat: parts {sorted(parts)} hold neither a hoop plant (outputs "
-                     f"state (8) and mode (1)) nor a juggler (state (4) and reference (2))")
+    viz = builder.AddNamedSystem("meshcat_visualizer", JugglerVisualizer(meshcat, **options))
+    builder.Connect(juggler_state, viz.GetInputPort("state"))
+    builder.Connect(reference, viz.GetInputPort("reference"))
+    return viz
 
 
 # -- live viewing (--meshcat) ------------------------------------------------------------------------
-def start_live(meshcat: Meshcat | None = None, stream=None) -> Meshcat:
-    """Start (or reuse) the Meshcat server, print its URL and start a live recording.
+_LIVE = {"url_printed": False, "open": False, "atexit": False}
 
-    Use with `attach_meshcat` and a simulator with ``set_target_realtime_rate(1.0)``, then call
-    `finish_live` after the run.
+
+def start_live(meshcat: Meshcat | None = None, stream=None) -> Meshcat:
+    """Start (or reuse) the Meshcat server, print its URL once, and (re)start a live recording.
+
+    The recording is what the browser replays afterwards: `finish_live` loads it, and is also
+    called at the end of the program if nobody did.
 
     Parameters
     ----------
@@ -612,12 +741,19 @@ def start_live(meshcat: Meshcat | None = None, stream=None) -> Meshcat:
     Meshcat
     """
     meshcat = meshcat if meshcat is not None else get_meshcat()
-    print(f"Meshcat: open {meshcat.web_url()} in a browser", file=stream or sys.stdout, flush=True)
+    if not _LIVE["url_printed"]:
+        print(f"Meshcat: open {meshcat.web_url()} in a browser to watch", file=stream or sys.stdout,
+              flush=True)
+        _LIVE["url_printed"] = True
+    if not _LIVE["atexit"]:
+        atexit.register(_finish_at_exit, meshcat)
+        _LIVE["atexit"] = True
+    _LIVE["open"] = True
     return start_recording(meshcat, live=True)
 
 
-def finish_live(path=None, meshcat: Meshcat | None = None, stream=None):
-    """After a live run: publish the recording to the browser (it replays) and optionally save it.
+def finish_live(path=None, meshcat: Meshcat | None = None, stream=None, wait: bool | None = None):
+    """After a live run: load the recording into the browser (it replays) and optionally save it.
 
     Parameters
     ----------
@@ -626,7 +762,10 @@ def finish_live(path=None, meshcat: Meshcat | None = None, stream=None):
     meshcat : Meshcat, optional
         `get_meshcat` by default.
     stream : file, optional
-        Where the closing note is printed (stdout).
+        Where the notes are printed (stdout).
+    wait : bool, optional
+        Keep the server up until Enter is pressed (default: when stdin and stdout are terminals),
+        since the browser loses the scene when the program ends.
 
     Returns
     -------
@@ -634,6 +773,8 @@ def finish_live(path=None, meshcat: Meshcat | None = None, stream=None):
         The replay written, if any.
     """
     meshcat = meshcat if meshcat is not None else get_meshcat()
+    stream = stream or sys.stdout
+    _LIVE["open"] = False
     if path is not None:
         written = write_replay(path, meshcat)
     else:
@@ -642,8 +783,20 @@ def finish_live(path=None, meshcat: Meshcat | None = None, stream=None):
         written = None
     note = f"; replay saved to {written}" if written is not None else ""
     print(f"Meshcat: the recording is loaded at {meshcat.web_url()} (use its animation controls)"
-          f"{note}", file=stream or sys.stdout, flush=True)
+          f"{note}", file=stream, flush=True)
+    if wait is None:
+        wait = sys.stdin is not None and sys.stdin.isatty() and stream.isatty()
+    if wait:
+        try:
+            input("Press Enter to stop the Meshcat server. ")
+        except EOFError:
+            pass
     return written
+
+
+def _finish_at_exit(meshcat):
+    if _LIVE["open"]:
+        finish_live(meshcat=meshcat)
 
 
 def inline_replay(path, width: int = 520, height: int = 520):

@@ -59,12 +59,15 @@ def test_quick_demo_writes_index_with_existing_files(quick_demo, capsys):
 @pytest.mark.slow
 def test_quick_demo_replays_every_record(quick_demo):
     out, _ = quick_demo
-    for record in out.rglob("*.npz"):
-        import numpy as np
+    from drake_hoop.viz import record_kind
 
-        with np.load(record) as data:
-            if demo._hoop_record(data) or demo._juggler_record(data):
-                assert record.with_suffix(".html").exists(), f"no replay for {record.name}"
+    kinds = {}
+    for record in out.rglob("*.npz"):
+        kind = record_kind(record)
+        kinds[record.name] = kind
+        if kind is not None:
+            assert record.with_suffix(".html").exists(), f"no replay for {record.name}"
+    assert "hoop" in kinds.values(), f"no hoop record among {kinds}"
 
 
 def test_demo_rejects_bad_arguments(tmp_path, capsys):

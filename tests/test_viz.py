@@ -83,7 +83,7 @@ def _drop_with_visualizer(tmp_path, t_final=0.6):
     plant = builder.AddNamedSystem("plant", HoopPlant(params))
     source = builder.AddNamedSystem("input", input_source(0.0))
     builder.Connect(source.get_output_port(0), plant.get_input_port(0))
-    visualizer = viz.attach_meshcat(builder, {"plant": plant, "input": source})
+    visualizer = viz.attach_meshcat(builder, {"plant": plant, "input": source}, live=False)
     assert isinstance(visualizer, viz.HoopVisualizer)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -138,7 +138,7 @@ def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
     t = np.linspace(0.0, 1.0, 201)
     state = np.c_[0.3 + 0.1 * t, np.zeros_like(t), 0.005 * np.ones_like(t), np.zeros_like(t)]
     reference = np.c_[0.35 * np.ones_like(t), np.zeros_like(t)]
-    viz.HoopScene(viz.get_meshcat())  # a hoop drawn before must not show in the juggler's page
+    viz.HoopScene(viz.replay_meshcat())  # a hoop drawn before must not show in the juggler's page
     html = viz.replay_juggler(t, state, reference, tmp_path / "juggle.html")
     image = _screenshot(html, tmp_path / "shot.png", tmp_path / "profile", budget_ms=3000)
     from matplotlib.colors import to_rgb
@@ -149,7 +149,7 @@ def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
     ghost = _hue(image, np.array(to_rgb("tab:red")) * 255, min_saturation=0.15).sum()
     assert ghost > 30, f"reference ghost drawn on only {ghost} pixels"
     assert _hue(image, (255, 127, 14)).sum() == 0, "the hoop's orange marker leaked into the page"
-    assert not viz.get_meshcat().HasPath("/hoop")
+    assert not viz.replay_meshcat().HasPath("/hoop")
 
 
 def test_live_meshcat_server_answers_on_localhost():
@@ -163,26 +163,66 @@ def test_live_meshcat_server_answers_on_localhost():
     assert viz.get_meshcat() is meshcat  # one server per process
 
 
-def test_live_run_plays_at_real_time_and_prints_url(capsys, tmp_path):
-    meshcat = viz.start_live()
-    assert meshcat.web_url() in capsys.readouterr().out
+def test_live_run_as_builder_hook_prints_url_and_plays_in_real_time(capsys, tmp_path):
+    import time
+
+    # What the task commands do for --meshcat: builder_hook=attach_meshcat, then simulate_hybrid.
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", HoopPlant())
     source = builder.AddNamedSystem("input", input_source(0.0))
     builder.Connect(source.get_output_port(0), plant.get_input_port(0))
-    viz.attach_meshcat(builder, {"plant": plant})
+    visualizer = viz.attach_meshcat(builder, {"plant": plant})
+    assert visualizer.realtime_rate == 1.0
     diagram = builder.Build()
-    simulator = Simulator(diagram)
-    simulator.set_target_realtime_rate(1.0)
-    plant.set_initial_state(plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()),
-                            [0.0, 0.0, 0.3, 0.0])
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.0, 0.0, 0.3, 0.0])
+    start = time.perf_counter()
+    simulate_hybrid(diagram, plant, 0.4, context=context)
+    elapsed = time.perf_counter() - start
+    assert 0.38 <= elapsed < 5.0, f"0.4 s of simulation took {elapsed:.2f} s of wall time"
+    printed = capsys.readouterr().out
+    assert viz.get_meshcat().web_url() in printed
+    # A replay made meanwhile goes through the other server and leaves the live scene alone.
+    viz.replay_hoop(simulate_hoop_short(), tmp_path / "other.html")
+    assert viz.get_meshcat().HasPath("/hoop/ball")
+    written = viz.finish_live(tmp_path / "live.html", wait=False)
+    assert "recording is loaded" in capsys.readouterr().out
+    assert written.exists() and written.stat().st_size > 100_000
+
+
+def simulate_hoop_short():
+    from drake_hoop.hoop.simulate import simulate_hoop
+
+    return simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.1)
+
+
+def test_simulator_target_realtime_rate_with_a_visualizer(tmp_path):
     import time
 
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("plant", HoopPlant())
+    source = builder.AddNamedSystem("input", input_source(0.0))
+    builder.Connect(source.get_output_port(0), plant.get_input_port(0))
+    viz.attach_meshcat(builder, {"plant": plant}, live=False)
+    simulator = Simulator(builder.Build())
+    simulator.set_target_realtime_rate(1.0)
     start = time.perf_counter()
     simulator.AdvanceTo(0.3)
-    assert time.perf_counter() - start >= 0.28  # paced to the wall clock
-    written = viz.finish_live(tmp_path / "live.html")
-    assert written.exists() and "meshcat" in written.read_text()[:5000].lower()
+    assert time.perf_counter() - start >= 0.28
+
+
+def test_write_replays_for_every_record(tmp_path):
+    from drake_hoop.hoop.simulate import simulate_hoop
+
+    simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.1).save_npz(tmp_path / "swing.npz")
+    t = np.linspace(0, 0.5, 51)
+    np.savez(tmp_path / "juggle.npz", t=t, x=np.c_[0.2 + 0 * t, 0 * t, 0 * t, 0 * t],
+             r=np.c_[0.2 + 0 * t, 0 * t])
+    np.savez(tmp_path / "plan.npz", t=t, x=np.zeros((51, 4)))  # not a record of a run
+    written = viz.write_replays(tmp_path)
+    assert sorted(p.name for p in written) == ["juggle.html", "swing.html"]
+    assert viz.record_kind(tmp_path / "plan.npz") is None
+    assert viz.write_replays(tmp_path) == written  # kept, not redone
 
 
 def test_replay_hoop_from_record_and_bad_input(tmp_path):
@@ -204,6 +244,16 @@ def test_replay_hoop_from_record_and_bad_input(tmp_path):
         viz.attach_meshcat(DiagramBuilder(), {"source": input_source(0.0)})
     with pytest.raises(ValueError, match="publish_period"):
         viz.HoopVisualizer(publish_period=0.0)
+    with pytest.raises(ValueError, match="realtime_rate"):
+        viz.HoopVisualizer(realtime_rate=-1.0)
     with pytest.raises(ValueError, match=r"state must be \(11, 4\)"):
         viz.replay_juggler(np.arange(11.0), np.zeros((11, 3)), np.zeros((11, 2)),
                            tmp_path / "j.html")
+
+
+def test_every_cli_run_writes_a_replay(tmp_path, capsys):
+    from drake_hoop.cli import main
+
+    assert main(["drop", "--t-final", "0.3", "--out", str(tmp_path)]) == 0
+    assert (tmp_path / "drop.html").stat().st_size > 100_000
+    assert "drop.html (Meshcat replay of drop.npz)" in capsys.readouterr().out
