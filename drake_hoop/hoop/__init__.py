@@ -12,10 +12,17 @@ from .control import (
     make_loop_controller,
     run_loop,
     run_task1_outputs,
+    run_task2_outputs,
+    run_throw,
+    run_balance,
+    throw_summary,
+    add_throw_controllers,
+    build_throw_diagram,
 )
 from .dynamics import RollingBall, RollingBall_
 from .params import Hoop, HoopParams, rolling_coefficients
-from .planning import PlannedTrajectory, PlanningError, plan_loop
+from .planning import PlannedThrow, PlannedTrajectory, PlanningError, plan_loop, plan_throw
+from .throw import release_state, theta_dot_des
 from .plant import OUTPUT_NAMES, HoopPlant, Mode
 from .simulate import simulate_hoop
 from .camera import Camera
@@ -43,4 +50,29 @@ __all__ = [
     "run_hardware",
     "latency_sweep",
     "robustness",
+    # Tasks 1 and 2 (issues 3 and 4): planning and control
+    "PlannedTrajectory",
+    "PlannedThrow",
+    "PlanningError",
+    "plan_loop",
+    "plan_throw",
+    "release_state",
+    "theta_dot_des",
+    "design_tvlqr",
+    "design_loop_tvlqr",
+    "StationaryLqr",
+    "TrajectoryStabilizer",
+    "ModeSupervisor",
+    "make_loop_controller",
+    "make_balance_controller",
+    "add_throw_controllers",
+    "build_loop_diagram",
+    "build_throw_diagram",
+    "run_loop",
+    "run_throw",
+    "run_balance",
+    "loop_summary",
+    "throw_summary",
+    "run_task1_outputs",
+    "run_task2_outputs",
 ]

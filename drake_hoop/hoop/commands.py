@@ -12,7 +12,7 @@ from .params import HoopParams
 from .plant import Mode
 from .simulate import simulate_hoop
 
-__all__ = ["register", "run_drop", "run_task1"]
+__all__ = ["register", "run_drop", "run_task1", "run_task2"]
 
 
 def _out_dir(path) -> pathlib.Path:
@@ -106,6 +106,22 @@ def run_task1(args) -> int:
     return 0
 
 
+def run_task2(args) -> int:
+    """``drake-hoop task2``: throw the ball onto the inner hoop and balance it, write issue 4's files."""
+    from .control import run_task2_outputs
+
+    result = run_task2_outputs(_out_dir(args.out), quick=args.quick, u_max=args.u_max,
+                               t_max=args.t_max, knots=args.knots, psi0=args.psi0,
+                               loop=args.loop, meshcat=args.meshcat, args=args)
+    s = result["summary"]
+    c = s["closed_loop"]
+    print(f"  release psi = {s['release']['psi']:.4f} rad, psi_dot = {s['release']['psi_dot']:.3f} "
+          f"rad/s, theta_dot_des = {s['theta_dot_des']:.3f} rad/s; landed: {c['landed']}, "
+          f"stayed on the inner hoop: {c['stayed_on_inner']}")
+    print("wrote " + ", ".join(result["files"].values()))
+    return 0
+
+
 def _register_tasks(subparsers) -> None:
     """Add ``task1`` and ``task2``."""
     p = subparsers.add_parser("task1", help="Task 1: roll the ball once around the outer hoop")
@@ -116,6 +132,14 @@ def _register_tasks(subparsers) -> None:
                    help="initial ball angle of the FB and FF runs, rad")
     _add_task_options(p)
     p.set_defaults(func=run_task1)
+
+    p = subparsers.add_parser("task2", help="Task 2: throw the ball onto the inner hoop, balance it")
+    p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
+    p.add_argument("--t-max", type=_positive, default=3.0, help="bound on the release time, s")
+    p.add_argument("--knots", type=_knots, default=None, help="collocation knots (51; 31 quick)")
+    p.add_argument("--psi0", type=_finite, default=0.0, help="initial ball angle, rad")
+    _add_task_options(p)
+    p.set_defaults(func=run_task2)
 
 
 def register(subparsers) -> None:

@@ -51,7 +51,13 @@ __all__ = [
     "build_loop_diagram",
     "run_loop",
     "loop_summary",
+    "add_throw_controllers",
+    "build_throw_diagram",
+    "throw_summary",
+    "run_throw",
+    "run_balance",
     "run_task1_outputs",
+    "run_task2_outputs",
 ]
 
 #: TVLQR state weight Q of (30) on [theta, theta_dot, psi, psi_dot]. theta is not a task
@@ -530,6 +536,208 @@ def run_loop(plan: PlannedTrajectory, feedback: bool = True, x0=None, t_final=No
     return trajectory, loop_summary(trajectory, plan.x_final[2])
 
 
+# -- Task 2 ---------------------------------------------------------------------------------------
+
+def add_throw_controllers(builder, plan, *, period: float | None = None, Q=None, R=None, Qf=None,
+                          balance_Q=None, balance_R=None, u_max: float | None = None,
+                          design: TvlqrDesign | None = None) -> dict:
+    """Add Task 2's controllers to ``builder``: throw TVLQR, balancing LQR and the supervisor.
+
+    The throw controller is a `TrajectoryStabilizer` along the throw plan that coasts (u = 0)
+    after Tf; the balancing controller is `make_balance_controller`; the `ModeSupervisor` picks
+    one of them, or coasting, from the plant's mode. Nothing is connected to the controllers'
+    ``state`` inputs or to the supervisor's ``mode`` input: the caller feeds them (the true state
+    and mode here, the estimates in the hardware loop).
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    plan : PlannedThrow
+    period : float, optional
+        Sampling period of both controllers (None: continuous).
+    Q, R, Qf : array, optional
+        Throw TVLQR weights (`design_tvlqr`; Qf = Q by default, as in (30)).
+    balance_Q, balance_R : array, optional
+        Weights of the balancing LQR on [theta_dot, psi, psi_dot].
+    u_max : float, optional
+        Saturation, the plan's u_max by default.
+    design : TvlqrDesign, optional
+        A TVLQR already designed along ``plan``.
+
+    Returns
+    -------
+    dict
+        Systems ``throw_controller``, ``balance_controller``, ``supervisor`` (also as
+        ``controller``); ``command`` (the supervisor's ``hoop_acceleration`` port),
+        ``state_inputs`` (the two ``state`` input ports) and ``mode_inputs`` (the supervisor's).
+    """
+    u_max = plan.u_max if u_max is None else u_max
+    design = design_tvlqr(plan, Q, R, Qf) if design is None else design
+    throw = builder.AddNamedSystem("throw_controller", TrajectoryStabilizer(
+        design, after=None, u_max=u_max, period=period))
+    balance = builder.AddNamedSystem("balance_controller", make_balance_controller(
+        plan.params, balance_Q, balance_R, u_max=u_max, period=period))
+    supervisor = builder.AddNamedSystem("supervisor", ModeSupervisor())
+    builder.Connect(throw.GetOutputPort("hoop_acceleration"), supervisor.GetInputPort("throw"))
+    builder.Connect(balance.GetOutputPort("hoop_acceleration"), supervisor.GetInputPort("balance"))
+    return {"throw_controller": throw, "balance_controller": balance, "supervisor": supervisor,
+            "controller": supervisor, "command": supervisor.GetOutputPort("hoop_acceleration"),
+            "state_inputs": [throw.GetInputPort("state"), balance.GetInputPort("state")],
+            "mode_inputs": [supervisor.GetInputPort("mode")]}
+
+
+def build_throw_diagram(plan, *, period: float | None = None, builder_hook=None,
+                        **controller_options):
+    """The Task-2 closed loop: `HoopPlant` with the throw / balance controllers and the supervisor.
+
+    The plant's rolling state (first 4 outputs) feeds both controllers, its ``mode`` output the
+    `ModeSupervisor`, whose ``hoop_acceleration`` drives the plant.
+
+    Parameters
+    ----------
+    plan : PlannedThrow
+    period : float, optional
+        Sampling period of the controllers, s (None: continuous).
+    builder_hook : callable, optional
+        ``builder_hook(builder, parts)`` called before ``Build`` (e.g. `drake_hoop.viz.attach_meshcat`).
+    **controller_options
+        Passed to `add_throw_controllers`.
+
+    Returns
+    -------
+    (Diagram, dict)
+        The diagram and its named systems: ``plant``, ``rolling_state``, ``throw_controller``,
+        ``balance_controller``, ``supervisor`` (also ``controller``).
+    """
+    builder = DiagramBuilder()
+    plant, selector = _add_plant_and_selector(builder, plan.params)
+    added = add_throw_controllers(builder, plan, period=period, **controller_options)
+    for port in added.pop("state_inputs"):
+        builder.Connect(selector.get_output_port(0), port)
+    for port in added.pop("mode_inputs"):
+        builder.Connect(plant.GetOutputPort("mode"), port)
+    builder.Connect(added.pop("command"), plant.GetInputPort("hoop_acceleration"))
+    parts = {"plant": plant, "rolling_state": selector, **added}
+    if builder_hook is not None:
+        builder_hook(builder, parts)
+    diagram = builder.Build()
+    diagram.set_name("task2_throw")
+    return diagram, parts
+
+
+def throw_summary(trajectory: HybridTrajectory, plan=None, window: float = 2.0) -> dict:
+    """Summary of a Task-2 run.
+
+    Returns
+    -------
+    dict
+        ``released`` / ``release_time`` (first OUTER -> FREE), ``landed`` (a FREE -> INNER jump),
+        ``landing_time``, ``landing_psi``, ``landing_psi_dot`` (just after the reset),
+        ``stayed_on_inner`` (no INNER -> FREE after landing and still on the inner hoop at the
+        end), ``time_on_inner`` (s), ``worst_psi_error_last_2s`` (max |psi - pi| over the last
+        ``window`` seconds, psi wrapped, only if the ball was on the inner hoop all that time,
+        else None), and, with ``plan``, the ``landing_time_error`` against the prediction.
+    """
+    events = trajectory.events
+    releases = [t for t, a, b in events if a == Mode.OUTER and b == Mode.FREE]
+    landings = [t for t, a, b in events if a == Mode.FREE and b == Mode.INNER]
+    out = {"released": bool(releases), "release_time": releases[0] if releases else None,
+           "landed": bool(landings), "landing_time": None, "landing_psi": None,
+           "landing_psi_dot": None, "stayed_on_inner": False, "time_on_inner": 0.0,
+           "worst_psi_error_last_2s": None, "t_final": float(trajectory.t[-1])}
+    if landings:
+        t_land = landings[0]
+        k = int(np.flatnonzero((trajectory.t == t_land) & (trajectory.mode == Mode.INNER))[0])
+        out.update(landing_time=float(t_land), landing_psi=float(trajectory.state[k, 2]),
+                   landing_psi_dot=float(trajectory.state[k, 3]))
+        falls = [t for t, a, b in events if a == Mode.INNER and b == Mode.FREE and t >= t_land]
+        out["stayed_on_inner"] = not falls and int(trajectory.mode[-1]) == Mode.INNER
+        out["time_on_inner"] = float((falls[0] if falls else trajectory.t[-1]) - t_land)
+        last = trajectory.t >= trajectory.t[-1] - window
+        if out["stayed_on_inner"] and t_land <= trajectory.t[-1] - window:
+            error = np.array([_wrap(p - math.pi) for p in trajectory.column("psi")[last]])
+            out["worst_psi_error_last_2s"] = float(np.max(np.abs(error)))
+        if plan is not None and getattr(plan, "landing", None) is not None:
+            out["landing_time_error"] = float(t_land - plan.landing.time)
+    return out
+
+
+def run_throw(plan, t_final: float = 6.0, x0=None, feedback: bool = True, **diagram_options):
+    """Simulate Task 2's closed loop (throw, flight, landing, balancing) on the hybrid plant.
+
+    Parameters
+    ----------
+    plan : PlannedThrow
+    t_final : float
+        End time, s.
+    x0 : array_like (4,), optional
+        Initial rolling state; rest at the bottom (the plan's x*(0)) by default.
+    feedback : bool
+        False: the nominal throw input alone until the ball leaves (FF), then coasting; the
+        balancing LQR still takes over on landing.
+    **diagram_options
+        Passed to `build_throw_diagram` (period, builder_hook, Q, R, Qf, balance_Q, design...).
+
+    Returns
+    -------
+    (HybridTrajectory, dict)
+        The run (signals ``u`` and ``active``: 1 throw, 2 coast, 3 balance) and its
+        `throw_summary`.
+    """
+    x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+    diagram, parts = build_throw_diagram(plan, **diagram_options)
+    parts["throw_controller"].feedback = bool(feedback)
+    context = diagram.CreateDefaultContext()
+    plant = parts["plant"]
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
+    supervisor = parts["supervisor"]
+    trajectory = simulate_hybrid(
+        diagram, plant, float(t_final), context=context,
+        signals={"u": supervisor.GetOutputPort("hoop_acceleration"),
+                 "active": supervisor.GetOutputPort("active")})
+    return trajectory, throw_summary(trajectory, plan)
+
+
+def run_balance(params: HoopParams | None = None, psi_offset: float = 0.1, t_final: float = 3.0,
+                psi_dot0: float = 0.0, **lqr_options):
+    """The balancing LQR alone: the ball starts on the inner hoop ``psi_offset`` from its top.
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+    psi_offset : float
+        Initial psi - pi, rad.
+    t_final : float
+        Duration, s.
+    psi_dot0 : float
+        Initial ball rate, rad/s.
+    **lqr_options
+        Passed to `make_balance_controller` (Q, R, u_max, period).
+
+    Returns
+    -------
+    (HybridTrajectory, dict)
+        The run and ``{"stayed_on_inner", "final_psi_error", "worst_psi_error_last_1s"}``.
+    """
+    params = params if params is not None else HoopParams()
+    builder = DiagramBuilder()
+    plant, selector = _add_plant_and_selector(builder, params)
+    lqr = builder.AddNamedSystem("balance_controller", make_balance_controller(params, **lqr_options))
+    builder.Connect(selector.get_output_port(0), lqr.GetInputPort("state"))
+    builder.Connect(lqr.GetOutputPort("hoop_acceleration"), plant.GetInputPort("hoop_acceleration"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
+                            [0.0, 0.0, math.pi + psi_offset, psi_dot0], Mode.INNER)
+    trajectory = simulate_hybrid(diagram, plant, t_final, context=context,
+                                 signals={"u": lqr.GetOutputPort("hoop_acceleration")})
+    error = np.array([_wrap(p - math.pi) for p in trajectory.column("psi")])
+    last = trajectory.t >= trajectory.t[-1] - 1.0
+    return trajectory, {"stayed_on_inner": bool(np.all(trajectory.mode == Mode.INNER)),
+                        "final_psi_error": float(error[-1]),
+                        "worst_psi_error_last_1s": float(np.max(np.abs(error[last])))}
+
+
 # -- task outputs (shared by the CLI and the demo) --------------------------------------------------
 
 def _meshcat_hook(enabled: bool):
@@ -612,5 +820,66 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     ff.save_npz(files["feedforward"])
     with stage("figure"):
         plot_task1(plan, fb, ff, files["figure"])
+    _write_json(files["json"], summary)
+    return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}
+
+
+def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
+    """Task 2 end to end: release state, throw plan, closed loop, and the files of issue 4.
+
+    Writes ``task2.json``, ``task2_plan.npz``, ``task2_closed_loop.npz`` and ``task2.png`` (the
+    figure-7 analogue) into ``out_dir``, printing a progress line per stage.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    quick : bool
+        Fewer knots (31).
+    **opts
+        ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0: initial ball
+        angle), ``t_after_landing`` (5 s of balancing after the predicted landing; 2.5 if quick),
+        ``direction`` (+1), ``loop``, ``meshcat``, ``args`` as in `run_task1_outputs`.
+
+    Returns
+    -------
+    dict
+        ``summary`` (the content of task2.json) and ``files`` (name -> path).
+    """
+    import pathlib
+
+    from ..cli import stage
+    from .figures import plot_task2
+    from .planning import plan_throw
+
+    out = pathlib.Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    psi0 = float(opts.get("psi0", 0.0))
+    with stage("planning"):
+        plan = plan_throw(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
+                          knots=opts.get("knots") or (31 if quick else 51),
+                          direction=opts.get("direction", 1))
+    with stage("TVLQR"):
+        design = design_tvlqr(plan)
+    hook = _meshcat_hook(opts.get("meshcat", False))
+    t_after = float(opts.get("t_after_landing", 2.5 if quick else 5.0))
+    with stage("simulation (closed loop)"):
+        closed, closed_summary = run_throw(plan, t_final=plan.landing.time + t_after,
+                                           x0=[0.0, 0.0, psi0, 0.0], design=design,
+                                           builder_hook=hook)
+    plan_block = plan.summary()
+    summary = {"plan": {k: plan_block[k] for k in plan_block
+                        if k not in ("release", "theta_dot_des", "predicted_landing")},
+               "release": plan_block["release"], "theta_dot_des": plan.theta_dot_des,
+               "predicted_landing": plan_block["predicted_landing"], "psi0": psi0,
+               "closed_loop": closed_summary}
+    if opts.get("loop", "ideal") == "hardware":
+        with stage("hardware loop"):
+            summary["hardware"] = _hardware_block("task2", plan, opts, out)
+    files = {"json": out / "task2.json", "plan": out / "task2_plan.npz",
+             "closed_loop": out / "task2_closed_loop.npz", "figure": out / "task2.png"}
+    np.savez(files["plan"], **plan.npz_arrays())
+    closed.save_npz(files["closed_loop"])
+    with stage("figure"):
+        plot_task2(plan, closed, files["figure"])
     _write_json(files["json"], summary)
     return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}

@@ -10,7 +10,7 @@ import numpy as np  # noqa: E402
 
 from .plant import Mode  # noqa: E402
 
-__all__ = ["plot_drop", "draw_hoops", "MODE_COLORS", "plot_task1", "PLAN_COLORS"]
+__all__ = ["plot_drop", "draw_hoops", "MODE_COLORS", "plot_task1", "plot_task2", "PLAN_COLORS"]
 
 #: One colour per mode, shared by every figure and the Meshcat views.
 MODE_COLORS = {Mode.OUTER: "tab:blue", Mode.FREE: "tab:red", Mode.INNER: "tab:green"}
@@ -121,16 +121,30 @@ def _strip(fig, grid_row, plan, runs, instants, params):
     sub = grid_row.subgridspec(1, len(instants))
     for k, tq in enumerate(instants):
         ax = fig.add_subplot(sub[0, k])
-        here = _ball_at(min(tq, t_plan[-1]), t_plan, x_plan, r_plan)
-        draw_hoops(ax, params, theta=here[2])
+        here = _ball_at(tq, t_plan, x_plan, r_plan)
+        if here is None:  # past the plan's end: show the hoop as the first run has it
+            first = next(iter(runs.values()))
+            theta = _ball_at(min(tq, first.t[-1]), first.t, first.state, first.column("r"))[2]
+        else:
+            theta = here[2]
+        draw_hoops(ax, params, theta=theta)
         ax.set_title(f"t = {tq:.2f} s", fontsize=8)
-        ax.add_patch(plt.Circle(here[:2], params.Rb, fill=False, color=PLAN_COLORS["plan"],
-                                lw=1.2, ls="--"))
+        if here is not None:
+            ax.add_patch(plt.Circle(here[:2], params.Rb, fill=False, color=PLAN_COLORS["plan"],
+                                    lw=1.2, ls="--"))
         for name, traj in runs.items():
             ball = _ball_at(tq, traj.t, traj.state, traj.column("r"))
             if ball is not None:
                 ax.add_patch(plt.Circle(ball[:2], params.Rb, alpha=0.6,
                                         color=PLAN_COLORS.get(name, "tab:gray")))
+
+
+def _travel_instants(plan, count):
+    """``count`` instants of the plan evenly spaced in the ball's travel (cumulative |d psi|), so
+    that the strip shows the ball all the way round rather than bunched where it lingers."""
+    t, x, _ = plan.sample(1e-3)
+    travel = np.concatenate([[0.0], np.cumsum(np.abs(np.diff(x[:, 2])))])
+    return [float(np.interp(s, travel, t)) for s in np.linspace(0.0, travel[-1], count)]
 
 
 def _save(fig, path):
@@ -153,13 +167,58 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None):
     path : str or Path, optional
         Where to save the PNG.
     instants : sequence of float, optional
-        Times of the strip (six evenly spaced over the plan by default).
+        Times of the strip (seven, evenly spaced in the ball's travel, by default).
     """
-    instants = list(np.linspace(0.0, plan.Tf, 6) if instants is None else instants)
+    instants = list(_travel_instants(plan, 7) if instants is None else instants)
     fig = plt.figure(figsize=(11, 8), layout="constrained")
     grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.9])
     runs = {"feedback": feedback, "feedforward": feedforward}
     _time_plots(fig, grid, plan, runs, instants)
     _strip(fig, grid[2, :], plan, runs, instants, plan.params)
     fig.suptitle(f"Task 1, loop-the-loop: plan (Tf = {plan.Tf:.2f} s), FB and FF")
+    return _save(fig, path)
+
+
+def _path_by_mode(ax, trajectory, params):
+    """The ball's path in the hoops, one colour per mode."""
+    draw_hoops(ax, params)
+    x, y = ball_xy(trajectory)
+    for mode, color in MODE_COLORS.items():
+        sel = np.where(trajectory.mode == mode, 1.0, np.nan)
+        ax.plot(x * sel, y * sel, color=color, lw=1.5, label=f"{mode.name.lower()} (S{mode.value})")
+    ax.plot(x[-1], y[-1], "o", color=MODE_COLORS[Mode(int(trajectory.mode[-1]))], ms=6)
+    ax.legend(loc="upper right", fontsize=7, frameon=False)
+
+
+def plot_task2(plan, closed_loop, path=None, instants=None):
+    """The figure-7 analogue: the throw plan against the closed loop, and the ball's path.
+
+    Top left: theta, theta_dot, psi, psi_dot of the plan (dashed, up to the release at Tf) and
+    of the closed loop (throw, flight, balancing); vertical lines at the release and the landing.
+    Top right: the ball's path in the hoops coloured by mode (S1 blue, S2 red, S3 green).
+    Bottom: the ball of the plan (outline) and of the closed loop at ``instants``.
+
+    Parameters
+    ----------
+    plan : PlannedThrow
+    closed_loop : HybridTrajectory
+    path : str or Path, optional
+    instants : sequence of float, optional
+        Five instants evenly spaced in the ball's travel over the plan and one just after the
+        landing by default.
+    """
+    landing = [t for t, a, b in closed_loop.events if b == Mode.INNER]
+    if instants is None:
+        instants = _travel_instants(plan, 5)
+        instants.append(landing[0] + 0.3 if landing else plan.Tf + 0.3)
+    fig = plt.figure(figsize=(13, 8), layout="constrained")
+    grid = fig.add_gridspec(3, 3, height_ratios=[1, 1, 0.9], width_ratios=[1, 1, 1.1])
+    runs = {"closed loop": closed_loop}
+    axes = _time_plots(fig, grid, plan, runs, instants)
+    for ax in axes:
+        for tj, _, _ in closed_loop.events:
+            ax.axvline(tj, color="0.75", lw=0.8, zorder=0)
+    _path_by_mode(fig.add_subplot(grid[:2, 2]), closed_loop, plan.params)
+    _strip(fig, grid[2, :], plan, runs, instants, plan.params)
+    fig.suptitle("Task 2, throw onto the inner hoop: plan (to the release) and closed loop")
     return _save(fig, path)

@@ -42,6 +42,8 @@ __all__ = [
     "rolling_model",
     "solve_rolling_ocp",
     "plan_loop",
+    "PlannedThrow",
+    "plan_throw",
     "initial_guess_loop",
     "LOOP_PSI_FINAL",
     "GUARD_POINTS",
@@ -482,3 +484,84 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
         t_max=t_max, knots=knots, guard_margin=guard_margin, solver=solver,
         initial_guess=initial_guess, model=model, solver_options=solver_options,
         task="Task 1 (loop-the-loop)")
+
+
+@dataclasses.dataclass
+class PlannedThrow(PlannedTrajectory):
+    """A Task-2 plan: the `PlannedTrajectory` to the release state plus the throw's target.
+
+    Attributes
+    ----------
+    release : ReleaseState
+        The release state (psi_des, psi_dot_des) of (32b)-(32c).
+    theta_dot_des : float
+        The hoop speed at release of (32a), rad/s (the hoop then coasts).
+    landing : PredictedLanding
+        Predicted touchdown on the inner hoop: time (absolute, Tf + flight), psi, psi_dot after
+        the reset (20).
+    """
+
+    release: object = None
+    theta_dot_des: float = float("nan")
+    landing: object = None
+
+    def summary(self) -> dict:
+        """The ``plan`` block plus ``release``, ``theta_dot_des`` and ``predicted_landing``."""
+        return {**super().summary(),
+                "release": {"psi": self.release.psi, "psi_dot": self.release.psi_dot,
+                            "theta_dot": self.theta_dot_des,
+                            "flight_time": self.release.flight_time},
+                "theta_dot_des": self.theta_dot_des,
+                "predicted_landing": self.landing.as_dict()}
+
+
+def plan_throw(params: HoopParams | None = None, u_max: float = 100.0, t_max: float = 3.0,
+               knots: int = 51, guard_margin: float = 1.0, solver: str = "snopt",
+               direction: int = 1, initial_guess=None, model: str = "symbolic",
+               solver_options: dict | None = None) -> PlannedThrow:
+    """Task 2: plan the throw onto the top of the inner hoop, OCP (25) with final conditions (32).
+
+    The release state comes from `drake_hoop.hoop.throw.release_state` and theta_dot_des from
+    `drake_hoop.hoop.throw.theta_dot_des` (coasting hoop, psi_dot = 0 after landing). The OCP
+    is the Task-1 one from rest with x2(Tf) = theta_dot_des, x3(Tf) = psi_des,
+    x4(Tf) = psi_dot_des (32a-c as corrected in ERRATA.md); the guard holds with the margin up to
+    the last interval, where it may only approach the release boundary (gamma_1 <= 0).
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+    u_max, t_max, knots, guard_margin, solver, model, solver_options
+        As in `plan_loop`.
+    direction : {+1, -1}
+        Direction of travel at release.
+    initial_guess : (PiecewisePolynomial, PiecewisePolynomial), optional
+        ``(u_guess, x_guess)``; by default `initial_guess_loop` ending at psi_des.
+
+    Returns
+    -------
+    PlannedThrow
+
+    Raises
+    ------
+    ValueError
+        Invalid argument.
+    PlanningError
+        Infeasible or solver failure.
+    """
+    from .throw import predict_landing, release_state, theta_dot_des
+
+    params = params if params is not None else HoopParams()
+    release = release_state(params, direction)
+    rate = theta_dot_des(release, params)
+    if initial_guess is None:
+        t_max_checked = _check_positive("t_max", t_max, "> 0 (s)")
+        initial_guess = initial_guess_loop(max(t_max_checked - 0.1, 0.5 * t_max_checked),
+                                           psi_final=release.psi)
+    plan = solve_rolling_ocp(
+        np.zeros(4), {1: rate, 2: release.psi, 3: release.psi_dot}, params=params, u_max=u_max,
+        t_max=t_max, knots=knots, guard_margin=guard_margin, solver=solver,
+        initial_guess=initial_guess, release_at_end=True, model=model,
+        solver_options=solver_options, task="Task 2 (throw onto the inner hoop)")
+    fields = {f.name: getattr(plan, f.name) for f in dataclasses.fields(PlannedTrajectory)}
+    return PlannedThrow(**fields, release=release, theta_dot_des=rate,
+                        landing=predict_landing(release, rate, params, release_time=plan.Tf))
