@@ -72,15 +72,19 @@ def _stages() -> list[Stage]:
               "it, falls (S1 to S2), lands on the inner hoop (S3), rolls off and lands back on the "
               "outer hoop. Colours are the modes: blue outer, red free fall, green inner."),
         Stage("task1", "Task 1: roll the ball around the outer hoop",
-              "Direct collocation plans the loop (OCP (25)); a time-varying LQR stabilises it.",
-              ("task1_ideal",)),
+              "Direct collocation plans the loop (OCP (25)); a time-varying LQR stabilises it. "
+              "The feedback run starts from a perturbed ball angle; the feedforward run (the "
+              "planned input alone) shows why feedback is needed. The hardware run closes the "
+              "same loop through the camera, the motor and the delay-compensated estimator.",
+              ("task1_ideal", "task1_hardware")),
         Stage("task2", "Task 2: throw the ball onto the inner hoop",
               "Swing the ball up, release it at the planned state, let it fly onto the top of the "
-              "inner hoop and balance it there.", ("task2_ideal",)),
-        Stage("hardware", "The hardware loop: camera, motor, estimator",
-              "Both tasks with the implementation layer in the loop: a camera with delay and "
-              "noise, the motor and the delay-compensated estimator.",
-              ("task1_hardware", "task2_hardware")),
+              "inner hoop and balance it there; ideal loop and hardware loop.",
+              ("task2_ideal", "task2_hardware")),
+        Stage("hardware", "Robustness of the hardware loop",
+              "A seeded Monte Carlo of Task 1 through the hardware loop: camera noise, 5 % dropped "
+              "frames and up to 5 % error in the ball's I, b and Rb (the controllers keep the "
+              "nominal model)."),
         Stage("juggler", "The 1-DOF juggler and its system ID",
               "Paper 001: the hybrid controller bounces the ball on the piston so that it tracks "
               "the reference (the translucent ghost), then the apparatus parameters are "
@@ -112,14 +116,33 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
 
 def _stage_task(number: int):
     def run(out: pathlib.Path, quick: bool) -> dict:
-        module = "drake_hoop.hoop.planning" if number == 1 else "drake_hoop.hoop.throw"
-        function = f"run_task{number}_outputs"
-        return _call_output_function(module, function, out, quick)
+        module = "drake_hoop.hoop.control" if number == 1 else "drake_hoop.hoop.throw"
+        # The hardware loop rides along in the same stage (its block lands in the task's JSON).
+        return _call_output_function(module, f"run_task{number}_outputs", out, quick,
+                                     loop="hardware")
     return run
 
 
+#: Monte Carlo trials of the robustness stage (quick, full) and worker processes.
+ROBUSTNESS_TRIALS = (2, 12)
+ROBUSTNESS_PROCESSES = (1, 2)
+
+
 def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
-    return _call_output_function("drake_hoop.hoop.hardware", "run_hardware_outputs", out, quick)
+    try:
+        from .hoop.hardware import robustness, write_json
+    except ImportError as err:
+        raise _Unavailable(f"drake_hoop.hoop.hardware: {err}") from None
+    result = robustness("task1", trials=ROBUSTNESS_TRIALS[not quick],
+                        processes=ROBUSTNESS_PROCESSES[not quick], progress=False)
+    path = out / "robustness.json"
+    write_json(path, result)
+    summary = {k: result[k] for k in ("task", "trials", "successes", "success_rate", "mismatch",
+                                      "dropout_probability", "seed", "seconds") if k in result}
+    failures = [o.get("failure_reason") for o in result.get("outcomes", []) if not o["success"]]
+    if failures:
+        summary["failures"] = "; ".join(str(f) for f in failures[:5])
+    return {"summary": summary, "files": [path]}
 
 
 def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
@@ -130,7 +153,8 @@ class _Unavailable(Exception):
     """The module of a stage is not there (a topic still being written)."""
 
 
-def _call_output_function(module_name: str, function: str, out: pathlib.Path, quick: bool) -> dict:
+def _call_output_function(module_name: str, function: str, out: pathlib.Path, quick: bool,
+                          **options) -> dict:
     try:
         module = importlib.import_module(module_name)
     except ModuleNotFoundError as err:
@@ -140,7 +164,7 @@ def _call_output_function(module_name: str, function: str, out: pathlib.Path, qu
     run = getattr(module, function, None)
     if run is None:
         raise _Unavailable(f"{module_name}.{function} does not exist")
-    result = run(out, quick=quick)
+    result = run(out, quick=quick, **options)
     return result if isinstance(result, dict) else {"summary": {"result": result}}
 
 
