@@ -340,3 +340,47 @@ def test_robustness_command_writes_the_json(tmp_path):
     outcome = data["outcomes"][0]
     assert {"success", "failure_reason", "perturbation"} <= set(outcome)
     assert outcome["perturbation"]["trial"] == 0
+
+
+# -- Task 2 -------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def throw_plan():
+    from drake_hoop.hoop.throw import plan_throw
+
+    return plan_throw()
+
+
+def test_task2_through_the_full_loop_lands_and_balances_at_40_ms(throw_plan):
+    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+
+    trajectory, summary = run_hardware("task2", throw_plan, HardwareConfig())
+    assert summary["success"], summary["failure_reason"]
+    task = summary["task_summary"]
+    assert task["landed"] and task["stayed_on_inner"]
+    assert abs(task["landing_psi"] - math.pi) < 0.2
+    assert abs((trajectory.column("psi")[-1] - math.pi + math.pi) % (2 * math.pi) - math.pi) < 0.1
+    # The supervisor switched on the *estimated* mode: the estimate saw all three modes.
+    assert {1, 2, 3} <= set(np.round(trajectory.signals["mode_hat"][:, 0]).astype(int))
+
+
+def test_task2_balancing_needs_more_than_the_plans_u_max(throw_plan):
+    # Documented finding: with the controllers saturated at the plan's 100 rad/s^2 the ball
+    # lands on the inner hoop at 40 ms latency but falls off it.
+    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+
+    _, summary = run_hardware("task2", throw_plan, HardwareConfig(controller_u_max=100.0))
+    assert summary["task_summary"]["landed"]
+    assert not summary["success"] and "fell off" in summary["failure_reason"]
+
+
+def test_run_task_hardware_writes_the_png_and_returns_the_block(throw_plan, tmp_path):
+    from types import SimpleNamespace
+
+    from drake_hoop.hoop.hardware import run_task_hardware
+
+    block = run_task_hardware("task2", throw_plan, SimpleNamespace(seed=3), tmp_path)
+    assert (tmp_path / "task2_hardware.png").stat().st_size > 10_000
+    for key in ("success", "estimation", "frames", "latency_s", "motor", "camera"):
+        assert key in block
+    assert block["motor"] == {"time_constant_s": 0.01, "max_acceleration": 300.0}
+    json.dumps(block)  # JSON-ready

@@ -115,6 +115,11 @@ class HardwareConfig:
         controllers always use the plan's.
     initial_estimate_error : (float, float)
         Error of the EKF's initial psi, psi_dot estimate (0, 0).
+    controller_u_max : float, optional
+        Saturation of the task's controllers. By default the plan's u_max (100 rad/s^2) for
+        Task 1, and the motor's limit for Task 2: after a throw sampled at 20 ms the ball lands
+        up to 0.2 rad and 3 rad/s off the top of the inner hoop, and the balancing LQR saturated
+        at 100 rad/s^2 lost it at every latency tried (0 to 80 ms); at 300 it holds it.
     """
 
     period: float = 0.02
@@ -134,6 +139,7 @@ class HardwareConfig:
     compensation_substeps: int = 1
     plant_params: HoopParams | None = None
     initial_estimate_error: tuple = (0.0, 0.0)
+    controller_u_max: float | None = None
 
     def replace(self, **changes) -> "HardwareConfig":
         """A copy with some settings changed."""
@@ -158,19 +164,20 @@ class HardwareConfig:
 
 
 # -- controllers of the two tasks -------------------------------------------------------------------
-def _add_controllers(builder, task_name, plan, period):
+def _add_controllers(builder, task_name, plan, period, u_max=None):
     """Add the task's sampled controller(s); return the parts, the command port, the inputs
     that want the estimated state and those that want the estimated mode."""
     if task_name == "task1":
         from .control import make_loop_controller
 
-        controller = builder.AddNamedSystem("controller", make_loop_controller(plan, period=period))
+        controller = builder.AddNamedSystem("controller", make_loop_controller(
+            plan, period=period, u_max=u_max))
         return ({"controller": controller}, controller.GetOutputPort("hoop_acceleration"),
                 [controller.GetInputPort("state")], [])
     from . import throw
 
     if hasattr(throw, "add_throw_controllers"):
-        parts = throw.add_throw_controllers(builder, plan, period=period)
+        parts = throw.add_throw_controllers(builder, plan, period=period, u_max=u_max)
         return parts, parts["command"], parts["state_inputs"], parts["mode_inputs"]
     # Assemble Task 2 from the controllers of `control`: throw TVLQR (coasting after Tf), the
     # balancing LQR on the inner hoop, and the supervisor, here fed the *estimated* mode.
@@ -273,7 +280,11 @@ def build_hardware_diagram(task_name: str, plan, config: HardwareConfig | None =
         command = controller.GetOutputPort("hoop_acceleration")
         state_inputs, mode_inputs = [controller.GetInputPort("state")], []
     else:
-        parts, command, state_inputs, mode_inputs = _add_controllers(builder, task_name, plan, T)
+        u_max = config.controller_u_max
+        if u_max is None and task_name == "task2":
+            u_max = config.motor_max_acceleration
+        parts, command, state_inputs, mode_inputs = _add_controllers(builder, task_name, plan, T,
+                                                                     u_max)
     integrator = builder.AddNamedSystem("speed_command", SpeedCommandIntegrator())
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
                                                   config.motor_max_acceleration))
@@ -393,12 +404,12 @@ def _task_outcome(task_name, plan, trajectory):
             return False, f"left the outer hoop at t = {summary['left_hoop_time']:.3f} s", summary
         return False, (f"did not complete the loop: final psi error "
                        f"{summary['final_error']['psi']:+.3f} rad"), summary
+    from .control import throw_summary
+
     ok, reason = balance_outcome(trajectory)
-    landings = [t for t, a, b in trajectory.events if a == Mode.FREE and b == Mode.INNER]
-    summary = {"balanced": ok, "landed_inner": bool(landings),
-               "landing_time": float(landings[0]) if landings else None,
-               "final_psi": float(trajectory.column("psi")[-1]),
-               "final_mode": Mode(int(trajectory.mode[-1])).name}
+    summary = throw_summary(trajectory, plan)
+    summary.update(balanced=ok, final_psi=float(trajectory.column("psi")[-1]),
+                   final_mode=Mode(int(trajectory.mode[-1])).name)
     return ok, reason, summary
 
 
