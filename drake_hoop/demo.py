@@ -116,7 +116,7 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
 
 def _stage_task(number: int):
     def run(out: pathlib.Path, quick: bool) -> dict:
-        module = "drake_hoop.hoop.control" if number == 1 else "drake_hoop.hoop.throw"
+        module = "drake_hoop.hoop.control"
         # The hardware loop rides along in the same stage (its block lands in the task's JSON).
         return _call_output_function(module, f"run_task{number}_outputs", out, quick,
                                      loop="hardware")

@@ -51,13 +51,13 @@ def _task1_hardware():
 
 def _task2_plan():
     """The default Task-2 plan; the picture shows only the structure."""
-    from .hoop.throw import plan_throw
+    from .hoop.planning import plan_throw
 
     return plan_throw()
 
 
 def _task2_ideal():
-    from .hoop.throw import build_throw_diagram
+    from .hoop.control import build_throw_diagram
 
     return build_throw_diagram(_task2_plan())[0]
 
