@@ -117,7 +117,12 @@ def juggle(args) -> int:
                              controller_params=JugglerParams(), policy=args.policy,
                              estimate_restitution=args.estimate_restitution, seed=args.seed)
     with stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
-        run = run_juggler(setup, n_periods=args.periods)
+        hook = None
+        if getattr(args, "meshcat", False):
+            from ..viz import attach_meshcat  # live Meshcat, paced to real time
+
+            hook = attach_meshcat
+        run = run_juggler(setup, n_periods=args.periods, builder_hook=hook)
     extra = {}
     if args.compare:
         other = "clipped_ramp" if args.policy == "planned" else "planned"
@@ -240,6 +245,8 @@ def register(subparsers) -> None:
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
     p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="watch the run live in Meshcat (prints the URL; plays in real time)")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=juggle)
     q = subparsers.add_parser("sysid", help="juggler: identify a_fu, a_fd, e (Table I analogue)")

@@ -91,7 +91,8 @@ class JugglerSetup:
         return self.controller_params if self.controller_params is not None else self.plant_params
 
 
-def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = None, **overrides):
+def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = None, *,
+                          builder_hook=None, **overrides):
     """Build the closed loop as a Drake diagram.
 
     Ideal: ``plant.state -> controller.plant_state``, ``plant.impact_guard -> controller.impact_guard``,
@@ -106,6 +107,9 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     layer : {"ideal", "hardware"}
     setup : JugglerSetup, optional
         Defaults to ``JugglerSetup(layer=layer, **overrides)``.
+    builder_hook : callable, optional
+        ``builder_hook(builder, parts)`` is called before ``Build`` (e.g.
+        `drake_hoop.viz.attach_meshcat`).
 
     Returns
     -------
@@ -143,6 +147,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
         parts["controller"] = ctrl
         parts.update(add_implementation_layer(builder, plant, ctrl, setup.believed, seed=setup.seed))
         builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
+    if builder_hook is not None:
+        builder_hook(builder, parts)
     diagram = builder.Build()
     diagram.set_name(f"juggler_{setup.layer}")
     return diagram, parts
@@ -174,7 +180,8 @@ class JugglerRun:
 
 
 def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None, *,
-                n_periods: int = 10, accuracy: float = 1e-6, **overrides) -> JugglerRun:
+                n_periods: int = 10, accuracy: float = 1e-6, builder_hook=None,
+                **overrides) -> JugglerRun:
     """Simulate the closed loop from the drop and tabulate its impacts.
 
     Parameters
@@ -188,12 +195,14 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     accuracy : float
         Integrator and witness accuracy; 1e-6 isolates impact times to well under a microsecond and
         is four times faster than `simulate_hybrid`'s 1e-8.
+    builder_hook : callable, optional
+        Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
     if setup is None:
         setup = JugglerSetup(**overrides)
     elif overrides:
         setup = dataclasses.replace(setup, **overrides)
-    diagram, parts = build_juggler_diagram(setup.layer, setup)
+    diagram, parts = build_juggler_diagram(setup.layer, setup, builder_hook=builder_hook)
     plant, reference, ctrl = parts["plant"], parts["reference"], parts["controller"]
     if t_final is None:
         t_final = reference.first_impact_time + (int(n_periods) + 0.5) * setup.period
