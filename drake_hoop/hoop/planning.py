@@ -27,6 +27,7 @@ import math
 import time
 
 import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.planning import DirectCollocation
 from pydrake.solvers import IpoptSolver, SnoptSolver, SolverOptions
 from pydrake.symbolic import Variable
@@ -48,6 +49,8 @@ __all__ = [
     "LOOP_PSI_FINAL",
     "GUARD_POINTS",
     "hermite_state",
+    "IntervalGuard",
+    "GUARD_EVALUATORS",
     "SOLVERS",
     "MODELS",
 ]
@@ -60,6 +63,9 @@ LOOP_PSI_FINAL = -2.0 * math.pi
 #: dense maximum reached -0.64 (31 knots) and -0.88 (51 knots) against a margin of 1; with the
 #: sixths it stays below -0.93 at 31 knots and -0.98 at 51.
 GUARD_POINTS = (1 / 6, 1 / 3, 1 / 2, 2 / 3, 5 / 6)
+
+#: How the guard constraints are evaluated (see `solve_rolling_ocp`).
+GUARD_EVALUATORS = ("numeric", "symbolic")
 
 #: Solvers `solve_rolling_ocp` accepts.
 SOLVERS = ("snopt", "ipopt")
@@ -249,6 +255,73 @@ def hermite_state(s, h, x0, u0, x1, u1, coeffs):
                          for i in range(4)])
 
 
+class IntervalGuard:
+    """gamma_1 (14) at points of one knot interval of the cubic Hermite interpolant, and at its
+    right knot: a constraint function of z = [h, x_k, u_k, x_k+1, u_k+1] (11 values).
+
+    The points' states are ``hermite_state``; f and its Jacobian at the two knots, and gamma_1 and
+    its gradient at each point, come from `rolling_derivatives` and `leave_guard` evaluated on
+    AutoDiff (the package's one copy of the equations); numpy only chains them. One call costs
+    about 0.2 ms, half of what the six symbolic ExpressionConstraints of an interval cost.
+
+    Parameters
+    ----------
+    coeffs : RollingCoefficients
+    points : sequence of float
+        Fractions s in (0, 1) of the interval.
+    with_knot : bool
+        Also return gamma_1 at the right knot (last entry).
+    """
+
+    def __init__(self, coeffs, points, with_knot: bool = True):
+        self.coeffs = coeffs
+        s = np.asarray(points, dtype=float)
+        self.weights = np.stack([2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s,
+                                 -2 * s**3 + 3 * s**2, s**3 - s**2])
+        self.with_knot = bool(with_knot)
+        self.size = s.size + int(self.with_knot)
+
+    def _f(self, x, u):
+        """f(x, u) and its Jacobian d f / d(x, u) (4 x 5)."""
+        ad = InitializeAutoDiff(np.append(x, u)).ravel()
+        f = rolling_derivatives(ad[:4], ad[4], self.coeffs)
+        return ExtractValue(f).ravel(), ExtractGradient(f)
+
+    def _guard(self, psi, psi_dot):
+        """gamma_1 and its gradient with respect to (psi, psi_dot)."""
+        ad = InitializeAutoDiff(np.array([psi, psi_dot])).ravel()
+        g = leave_guard(ad[0], ad[1], self.coeffs)
+        return g.value(), g.derivatives()
+
+    def values_and_jacobian(self, z):
+        """gamma_1 at the points (and knot) and its Jacobian with respect to z (size x 11)."""
+        z = np.asarray(z, dtype=float)
+        h, x0, u0, x1, u1 = z[0], z[1:5], z[5], z[6:10], z[10]
+        (f0, J0), (f1, J1) = self._f(x0, u0), self._f(x1, u1)
+        w00, w10, w01, w11 = self.weights
+        xs = np.outer(w00, x0) + np.outer(w10 * h, f0) + np.outer(w01, x1) + np.outer(w11 * h, f1)
+        select = np.hstack([np.eye(4), np.zeros((4, 1))])
+        dxs = np.zeros((w00.size, 4, 11))
+        dxs[:, :, 0] = np.outer(w10, f0) + np.outer(w11, f1)
+        dxs[:, :, 1:6] = w00[:, None, None] * select + (w10 * h)[:, None, None] * J0
+        dxs[:, :, 6:11] = w01[:, None, None] * select + (w11 * h)[:, None, None] * J1
+        values = np.empty(self.size)
+        jacobian = np.zeros((self.size, 11))
+        for p in range(w00.size):
+            values[p], grad = self._guard(xs[p, 2], xs[p, 3])
+            jacobian[p] = grad @ dxs[p, 2:4, :]
+        if self.with_knot:
+            values[-1], grad = self._guard(x1[2], x1[3])
+            jacobian[-1, 8:10] = grad
+        return values, jacobian
+
+    def __call__(self, z):
+        if z.dtype != object:
+            return self.values_and_jacobian(z)[0]
+        values, jacobian = self.values_and_jacobian(ExtractValue(z).ravel())
+        return InitializeAutoDiff(values, jacobian @ ExtractGradient(z))
+
+
 def initial_guess_loop(t_guess: float, psi_final: float = LOOP_PSI_FINAL, amplitude: float = 1.5,
                        half_swings: int = 2, samples: int = 81):
     """The default initial guess of Task 1: the ball pumped up by swings, then once around.
@@ -293,6 +366,7 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
                       guard_margin: float = 1.0, solver: str = "snopt", initial_guess=None,
                       release_at_end: bool = False, model: str = "symbolic",
                       solver_options: dict | None = None, guard_points=GUARD_POINTS,
+                      guard_evaluator: str = "symbolic",
                       task: str = "OCP (25)") -> PlannedTrajectory:
     """Solve OCP (25) on the outer hoop with Hermite-Simpson direct collocation.
 
@@ -321,6 +395,14 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         See `rolling_model`.
     solver_options : dict, optional
         Extra solver options (name -> value) for the chosen solver.
+    guard_points : sequence of float
+        Fractions of each interval where the guard is imposed besides the knots.
+    guard_evaluator : {"symbolic", "numeric"}
+        ``"symbolic"``: one symbolic ExpressionConstraint per point (the default);
+        ``"numeric"``: one `IntervalGuard` Python constraint per interval (values and gradients
+        from `rolling_derivatives` and `leave_guard` on AutoDiff, chained in numpy). The same
+        constraints; numeric evaluates about 2x faster per iteration, but SNOPT takes another
+        path and neither is faster at every knot count (see benchmarks/bench_task1.py).
     task : str
         Name used in error messages.
 
@@ -341,6 +423,9 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     guard_margin = _check_positive("guard_margin", guard_margin, "> 0 (m/s^2)")
     knots = _check_knots(knots)
     solver = _check_solver(solver)
+    if guard_evaluator not in GUARD_EVALUATORS:
+        raise ValueError(f"guard_evaluator must be one of {GUARD_EVALUATORS}, got "
+                         f"{guard_evaluator!r}")
     x_initial = np.asarray(x_initial, dtype=float).reshape(4)
     coeffs = rolling_coefficients(params, Hoop.OUTER)
 
@@ -360,14 +445,28 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     for index, value in final_conditions.items():
         prog.AddBoundingBoxConstraint(value, value, xf[index])
 
-    # gamma_1 <= -margin at the knots and at the collocation midpoints (ERRATA (25)).
+    # gamma_1 <= -margin at the knots and at points inside every interval (ERRATA (25)). The
+    # throw's final knot lies on gamma_1 = 0 by its final conditions, and the points of its last
+    # interval need only gamma_1 <= 0.
     last_guarded_knot = knots - 1 if release_at_end else knots
-    for k in range(1, last_guarded_knot):
-        xk = dircol.state(k)
-        prog.AddConstraint(leave_guard(xk[2], xk[3], coeffs) <= -guard_margin
-                           ).evaluator().set_description(_GUARD_DESCRIPTION)
+    if guard_evaluator == "symbolic":
+        for k in range(1, last_guarded_knot):
+            xk = dircol.state(k)
+            prog.AddConstraint(leave_guard(xk[2], xk[3], coeffs) <= -guard_margin
+                               ).evaluator().set_description(_GUARD_DESCRIPTION)
     for k in range(knots - 1):
         bound = 0.0 if (release_at_end and k == knots - 2) else -guard_margin
+        if guard_evaluator == "numeric":
+            with_knot = k + 1 < last_guarded_knot
+            evaluator = IntervalGuard(coeffs, guard_points, with_knot)
+            upper = np.full(evaluator.size, bound)
+            if with_knot:
+                upper[-1] = -guard_margin
+            variables = np.concatenate([dircol.time_step(k), dircol.state(k), dircol.input(k),
+                                        dircol.state(k + 1), dircol.input(k + 1)])
+            prog.AddConstraint(evaluator, np.full(evaluator.size, -np.inf), upper, variables
+                               ).evaluator().set_description(_GUARD_DESCRIPTION)
+            continue
         for s in guard_points:
             xs = hermite_state(s, dircol.time_step(k)[0], dircol.state(k), dircol.input(k)[0],
                                dircol.state(k + 1), dircol.input(k + 1)[0], coeffs)
@@ -443,7 +542,8 @@ def _failure_message(task, result, prog, dircol, u_max, t_max, guard_margin, fin
 def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: float = 3.0,
               knots: int = 51, guard_margin: float = 1.0, solver: str = "snopt",
               initial_guess=None, model: str = "symbolic",
-              solver_options: dict | None = None) -> PlannedTrajectory:
+              solver_options: dict | None = None,
+              guard_evaluator: str = "symbolic") -> PlannedTrajectory:
     """Task 1: plan the loop-the-loop, OCP (25) from rest once around the outer hoop.
 
     x(0) = 0; theta_dot(Tf) = 0, psi(Tf) = -2 pi, psi_dot(Tf) = 0; |u| <= u_max; Tf <= T_max;
@@ -467,6 +567,8 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
     model : {"symbolic", "template"}
         Implementation of the S1 model (see `rolling_model`).
     solver_options : dict, optional
+    guard_evaluator : {"numeric", "symbolic"}
+        See `solve_rolling_ocp`.
 
     Returns
     -------
@@ -483,7 +585,7 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
         np.zeros(4), {1: 0.0, 2: LOOP_PSI_FINAL, 3: 0.0}, params=params, u_max=u_max,
         t_max=t_max, knots=knots, guard_margin=guard_margin, solver=solver,
         initial_guess=initial_guess, model=model, solver_options=solver_options,
-        task="Task 1 (loop-the-loop)")
+        guard_evaluator=guard_evaluator, task="Task 1 (loop-the-loop)")
 
 
 @dataclasses.dataclass
