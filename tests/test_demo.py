@@ -53,7 +53,14 @@ def test_quick_demo_writes_index_with_existing_files(quick_demo, capsys):
     assert (out / "drop" / "drop.html").stat().st_size > 100_000  # the offline Meshcat page
     for key in demo.STAGES:
         assert f'id="{key}"' in page
-    assert code == (1 if 'class="status failed"' in page else 0)
+    statuses = {key: page.split(f'id="{key}"', 1)[1].split('class="status ', 1)[1].split('"')[0]
+                for key in demo.STAGES}
+    assert set(statuses.values()) == {"done"}, f"stages not done: {statuses}"
+    assert code == 0
+    for key in ("task1", "task2", "juggler"):
+        assert list((out / key).glob("*.html")), f"{key}: no Meshcat replay"
+    for name in ("task1_ideal", "task1_hardware", "task2_ideal", "juggler_ideal"):
+        assert f"diagrams/{name}.svg" in page
 
 
 @pytest.mark.slow

@@ -257,3 +257,22 @@ def test_every_cli_run_writes_a_replay(tmp_path, capsys):
     assert main(["drop", "--t-final", "0.3", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "drop.html").stat().st_size > 100_000
     assert "drop.html (Meshcat replay of drop.npz)" in capsys.readouterr().out
+
+
+def test_attach_meshcat_to_the_juggler_loop(tmp_path):
+    import functools
+
+    from drake_hoop.juggler.diagrams import build_juggler_diagram
+
+    hook = functools.partial(viz.attach_meshcat, meshcat=viz.replay_meshcat(), live=False)
+    diagram, parts = build_juggler_diagram("ideal", builder_hook=hook)
+    visualizer = diagram.GetSubsystemByName("meshcat_visualizer")
+    assert isinstance(visualizer, viz.JugglerVisualizer)
+    plant = parts["plant"]
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.3, 0.0, 0.0, 0.0])
+    viz.start_recording(viz.replay_meshcat())
+    simulate_hybrid(diagram, plant, 0.4, context=context, accuracy=1e-6)  # one impact or so
+    page = viz.write_replay(tmp_path / "juggle.html", viz.replay_meshcat())
+    assert page.stat().st_size > 100_000
+    assert viz.replay_meshcat().HasPath("/juggler/ball")
