@@ -221,6 +221,10 @@ def _relative(path: pathlib.Path, root: pathlib.Path) -> str:
     return pathlib.Path(os.path.relpath(path, root)).as_posix()
 
 
+#: Rows of the summary table shown before the fold.
+_HEADLINE_ROWS = 28
+
+
 def _section(stage: Stage, root: pathlib.Path) -> str:
     esc = html.escape
     parts = [f'<section id="{stage.key}"><h2>{esc(stage.title)}</h2>',
@@ -230,9 +234,16 @@ def _section(stage: Stage, root: pathlib.Path) -> str:
     if stage.error:
         parts.append(f"<pre class=error>{esc(stage.error)}</pre>")
     if stage.summary:
-        rows = "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"
-                       for k, v in _flatten(stage.summary))
-        parts.append(f"<h3>Summary</h3><table>{rows}</table>")
+        rows = _flatten(stage.summary)
+        table = lambda rows: "".join(f"<tr><th>{esc(k)}</th><td>{esc(v)}</td></tr>"  # noqa: E731
+                                     for k, v in rows)
+        # Headline numbers: the first two levels of the summary; the settings and the deeper
+        # blocks go into a fold so the page stays readable.
+        headline = [(k, v) for k, v in rows if k.count(".") <= 1 and not v.startswith("/")]
+        parts.append(f"<h3>Summary</h3><table>{table(headline[:_HEADLINE_ROWS])}</table>")
+        if len(headline) < len(rows) or len(headline) > _HEADLINE_ROWS:
+            parts.append(f"<details><summary>all {len(rows)} numbers</summary>"
+                         f"<table>{table(rows)}</table></details>")
     files = [f for f in stage.files if f.exists()]
     figures = [f for f in files if f.suffix.lower() in (".png", ".svg", ".jpg")]
     replays = [f for f in files if f.suffix.lower() == ".html"]
@@ -272,7 +283,8 @@ table { border-collapse: collapse; font-size: 90%; }
 th, td { border: 1px solid #ddd; padding: 2px 8px; text-align: left; vertical-align: top; }
 th { font-weight: normal; color: #555; }
 figure { display: inline-block; margin: .5em; vertical-align: top; }
-img { max-width: 100%; } img.diagram { max-width: 1000px; }
+img { max-width: 100%; } figure img { max-height: 640px; } img.diagram { max-height: none; }
+details { margin: .5em 0; }
 .replays { display: flex; flex-wrap: wrap; gap: 1em; }
 iframe { border: 1px solid #ccc; }
 .status { font-weight: bold; } .done { color: #2a7; } .failed { color: #c33; }
