@@ -228,10 +228,9 @@ class HoopScene:
         self._last_trace = -math.inf
         self._theta_at_takeoff = 0.0
 
-    def reset(self, time: float = 0.0) -> None:
-        """Forget the trail and the shown mode (call before drawing a new run)."""
+    def reset(self) -> None:
+        """Start a new run: the next `draw` hides the old trail and shows the ball afresh."""
         for pool in self.trace.values():
-            pool.hide_all(time)
             pool.next = pool.used = 0
         self._shown = None
         self._last_trace = -math.inf
@@ -320,7 +319,7 @@ class JugglerScene:
         meshcat.SetObject(f"{p}/ghost", Sphere(self.ball_radius), _rgba("tab:red", 0.35))
         meshcat.SetObject(f"{p}/ball", Sphere(self.ball_radius), _rgba("tab:blue"))
 
-    def reset(self, time: float = 0.0) -> None:
+    def reset(self) -> None:
         """Nothing to forget between runs (kept for symmetry with `HoopScene`)."""
 
     def draw(self, time: float, state, reference) -> None:
@@ -364,14 +363,20 @@ class _SceneVisualizer(LeafSystem):
         self.realtime_rate = realtime_rate
         self._wall_start = None
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in ports.items()]
-        self.DeclareInitializationPublishEvent(self._publish)
+        self.DeclareInitializationPublishEvent(self._initialize)
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._publish)
+
+    def _initialize(self, context):
+        # A new simulation (the same diagram may be simulated again): fresh trail, fresh clock.
+        self.scene.reset()
+        self._wall_start = None
+        self._publish(context)
 
     def _publish(self, context):
         t = context.get_time()
         if self.realtime_rate is not None:
             now = time.perf_counter()
-            if self._wall_start is None or t == 0.0:
+            if self._wall_start is None:
                 self._wall_start = now - t / self.realtime_rate
             ahead = self._wall_start + t / self.realtime_rate - now
             if ahead > 0:
