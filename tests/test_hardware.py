@@ -345,7 +345,7 @@ def test_robustness_command_writes_the_json(tmp_path):
 # -- Task 2 -------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def throw_plan():
-    from drake_hoop.hoop.throw import plan_throw
+    from drake_hoop.hoop.planning import plan_throw
 
     return plan_throw()
 

@@ -174,37 +174,10 @@ def _add_controllers(builder, task_name, plan, period, u_max=None):
             plan, period=period, u_max=u_max))
         return ({"controller": controller}, controller.GetOutputPort("hoop_acceleration"),
                 [controller.GetInputPort("state")], [])
-    from . import throw
+    from .control import add_throw_controllers
 
-    if hasattr(throw, "add_throw_controllers"):
-        parts = throw.add_throw_controllers(builder, plan, period=period, u_max=u_max)
-        return parts, parts["command"], parts["state_inputs"], parts["mode_inputs"]
-    # Assemble Task 2 from the controllers of `control`: throw TVLQR (coasting after Tf), the
-    # balancing LQR on the inner hoop, and the supervisor, here fed the *estimated* mode.
-    from .control import ModeSupervisor, TrajectoryStabilizer, design_tvlqr, make_balance_controller
-
-    outer = _outer_plan(plan)
-    throw_ctrl = builder.AddNamedSystem("throw_controller", TrajectoryStabilizer(
-        design_tvlqr(outer), after=None, period=period))
-    balance = builder.AddNamedSystem("balance_controller", make_balance_controller(
-        outer.params, u_max=outer.u_max, period=period))
-    supervisor = builder.AddNamedSystem("supervisor", ModeSupervisor())
-    builder.Connect(throw_ctrl.GetOutputPort("hoop_acceleration"), supervisor.GetInputPort("throw"))
-    builder.Connect(balance.GetOutputPort("hoop_acceleration"), supervisor.GetInputPort("balance"))
-    parts = {"controller": supervisor, "throw_controller": throw_ctrl,
-             "balance_controller": balance, "supervisor": supervisor}
-    return (parts, supervisor.GetOutputPort("hoop_acceleration"),
-            [throw_ctrl.GetInputPort("state"), balance.GetInputPort("state")],
-            [supervisor.GetInputPort("mode")])
-
-
-def _outer_plan(plan):
-    """The rolling (outer-hoop) part of a plan: the plan itself or its ``plan``/``trajectory``."""
-    for name in ("plan", "trajectory", "outer"):
-        inner = getattr(plan, name, None)
-        if inner is not None and hasattr(inner, "x_traj"):
-            return inner
-    return plan
+    parts = add_throw_controllers(builder, plan, period=period, u_max=u_max)
+    return parts, parts["command"], parts["state_inputs"], parts["mode_inputs"]
 
 
 def balance_outcome(trajectory, settle_psi: float = 0.3):
@@ -258,7 +231,7 @@ def build_hardware_diagram(task_name: str, plan, config: HardwareConfig | None =
     """
     _check_task(task_name)
     config = config if config is not None else HardwareConfig()
-    model = _outer_plan(plan).params
+    model = plan.params
     truth = config.plant_params if config.plant_params is not None else model
     T = config.period
     ekf_latency = (config.latency_periods if config.estimator_latency_periods is None
@@ -359,9 +332,8 @@ def run_hardware(task_name: str, plan, config: HardwareConfig | None = None, *, 
     """
     _check_task(task_name)
     config = config if config is not None else HardwareConfig()
-    outer = _outer_plan(plan)
-    x0 = outer.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
-    t_final = outer.Tf + 2.0 if t_final is None else float(t_final)
+    x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+    t_final = plan.Tf + 2.0 if t_final is None else float(t_final)
     diagram, parts = build_hardware_diagram(task_name, plan, config, controller=controller,
                                             builder_hook=builder_hook)
     initial_mode = Mode(initial_mode)
@@ -459,7 +431,6 @@ def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
 
 def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
     """RMS and maximum of psi - psi*(t) over the plan's [0, Tf], rad."""
-    plan = _outer_plan(plan)
     t = trajectory.t[trajectory.t <= plan.Tf]
     psi = trajectory.column("psi")[trajectory.t <= plan.Tf]
     nominal = np.array([plan.x_traj.value(ti)[2, 0] for ti in t])
@@ -627,7 +598,7 @@ def _worker_init(portable_plan):
 def _run_trial(job):
     task_name, base, perturbation = job
     plan = _WORKER_PLAN
-    config = _perturbed_config(base, _outer_plan(plan).params, perturbation)
+    config = _perturbed_config(base, plan.params, perturbation)
     start = time.perf_counter()
     try:
         _, s = run_hardware(task_name, plan, config)
@@ -742,13 +713,13 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
 
 
 def default_plan(task):
-    """The task's plan with its defaults (Task 1 `plan_loop`, Task 2 `throw.plan_throw`)."""
+    """The task's plan with its defaults (Task 1 `plan_loop`, Task 2 `plan_throw`)."""
     _check_task(task)
     if task == "task1":
         from .planning import plan_loop
 
         return plan_loop()
-    from .throw import plan_throw
+    from .planning import plan_throw
 
     return plan_throw()
 
@@ -814,7 +785,7 @@ def plot_hardware(trajectory: HybridTrajectory, summary: dict, path=None, plan=N
             label=f"camera frame ({summary['latency_s'] * 1e3:.0f} ms late)")
     ax.plot(t, trajectory.signals["x_hat"][:, 2], color="tab:blue", lw=1, label="EKF x[k]")
     if plan is not None:
-        tp, xp, _ = _outer_plan(plan).sample(0.01)
+        tp, xp, _ = plan.sample(0.01)
         ax.plot(tp, xp[:, 2], "--", color="0.5", lw=1, label="plan psi*")
     ax.set_ylabel("psi [rad]")
     ax.legend(fontsize=8, loc="best")

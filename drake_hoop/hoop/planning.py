@@ -36,6 +36,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from .dynamics import RollingBall_, leave_guard, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
+from .throw import predict_landing, release_state, theta_dot_des
 
 __all__ = [
     "PlanningError",
@@ -650,8 +651,6 @@ def plan_throw(params: HoopParams | None = None, u_max: float = 100.0, t_max: fl
     PlanningError
         Infeasible or solver failure.
     """
-    from .throw import predict_landing, release_state, theta_dot_des
-
     params = params if params is not None else HoopParams()
     release = release_state(params, direction)
     rate = theta_dot_des(release, params)

@@ -16,9 +16,9 @@ package; the `ModeSupervisor` applies it), so the hoop speed at landing equals t
 psi_dot just after landing, by (15d) and (20), is affine in theta_dot_des; it is set to make that
 psi_dot zero.
 
-`plan_throw` / `PlannedThrow` (the OCP (25) with final conditions (32), in
-`drake_hoop.hoop.planning`) and `add_throw_controllers`, `build_throw_diagram`, `run_throw`,
-`throw_summary` (in `drake_hoop.hoop.control`) can also be imported from here (lazy re-exports).
+The throw itself is planned by `drake_hoop.hoop.planning.plan_throw` (the OCP (25) with final
+conditions (32)) and stabilised by the controllers of `drake_hoop.hoop.control`, both shared with
+Task 1.
 """
 
 from __future__ import annotations
@@ -234,18 +234,3 @@ def free_flight_state(release: ReleaseState, theta: float, theta_dot: float,
     return np.array([theta, theta_dot, release.psi, release.psi_dot, outer.rho - nudge, 0.0,
                      spin_angle(theta, release.psi, outer),
                      spin_rate(theta_dot, release.psi_dot, outer)])
-
-
-# The Task-2 planner and controllers live with their Task-1 twins (one OCP builder, one set of
-# controllers); they are re-exported here lazily, since those modules import this one.
-_REEXPORTS = {"plan_throw": "planning", "PlannedThrow": "planning",
-              "add_throw_controllers": "control", "build_throw_diagram": "control",
-              "run_throw": "control", "throw_summary": "control"}
-
-
-def __getattr__(name):
-    if name in _REEXPORTS:
-        import importlib
-
-        return getattr(importlib.import_module(f".{_REEXPORTS[name]}", __package__), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
