@@ -363,6 +363,15 @@ def test_task2_through_the_full_loop_lands_and_balances_at_40_ms(throw_plan):
     assert {1, 2, 3} <= set(np.round(trajectory.signals["mode_hat"][:, 0]).astype(int))
 
 
+def test_task2_through_the_full_loop_balances_at_100_ms(throw_plan):
+    # With the sampled throw TVLQR (design_sampled_tvlqr, hold ending at Tf) the loop first fails
+    # at 120 ms latency (the continuous design held for 20 ms: at 80 ms).
+    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+
+    _, summary = run_hardware("task2", throw_plan, HardwareConfig(latency_periods=5))
+    assert summary["success"], summary["failure_reason"]
+
+
 def test_task2_balancing_needs_more_than_the_plans_u_max(throw_plan):
     # Documented finding: with the controllers saturated at the plan's 100 rad/s^2 the ball
     # lands on the inner hoop at 40 ms latency but falls off it.

@@ -202,6 +202,27 @@ def test_from_psi0_003_feedback_succeeds_and_feedforward_does_not(runs, feedback
     assert success == feedback
 
 
+def test_sampled_throw_lands_on_the_top_within_a_milliradian(plan):
+    """The ideal 20 ms loop (true state, zero-order hold) with the default sampled TVLQR lands
+    within 1e-3 rad and 0.01 rad/s of the top (the continuous design held for 20 ms: 0.095 rad,
+    1.5 rad/s) and keeps the ball there."""
+    _, summary = run_throw(plan, t_final=plan.landing.time + 2.5, period=0.02)
+    assert summary["landed"] and summary["stayed_on_inner"]
+    assert abs(summary["landing_psi"] - math.pi) < 1e-3
+    assert abs(summary["landing_psi_dot"]) < 0.01
+    assert summary["worst_psi_error_last_2s"] < 0.01
+
+
+def test_sampled_design_needs_its_own_period(plan):
+    from drake_hoop.hoop.control import TrajectoryStabilizer, design_sampled_tvlqr
+
+    design = design_sampled_tvlqr(plan, 0.02)
+    assert design.period == 0.02 and design.u_samples.size == math.ceil(plan.Tf / 0.02)
+    for period in (None, 0.01):
+        with pytest.raises(ValueError, match="period"):
+            TrajectoryStabilizer(design, period=period)
+
+
 # -- command line ---------------------------------------------------------------------------------
 
 def test_task2_command_writes_the_files(tmp_path):

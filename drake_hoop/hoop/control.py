@@ -3,7 +3,8 @@
 Controllers (Drake systems with named ports, continuous or sampled with a zero-order hold):
 
 - `TrajectoryStabilizer`: u = sat(u*(t) - K(t)(x - x*(t)) - k0(t)) along a plan (the TVLQR of
-  (29)-(31) from `FiniteHorizonLinearQuadraticRegulator` on `RollingBall_`), then, after Tf, either
+  (29)-(31) from `FiniteHorizonLinearQuadraticRegulator` on `RollingBall_`, or its sampled
+  counterpart `design_sampled_tvlqr` for a zero-order hold), then, after Tf, either
   a `StationaryLqr` at the plan's end state (Task 1: hold the ball at the bottom) or coasting,
   u = 0 (Task 2: the hoop keeps its speed while the ball flies, as the throw was planned).
 - `StationaryLqr`: u = sat(u_eq - K (x - x_eq)) at an equilibrium of (24) or (11): the bottom of the
@@ -21,6 +22,7 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.controllers import (
     FiniteHorizonLinearQuadraticRegulator,
     FiniteHorizonLinearQuadraticRegulatorOptions,
@@ -28,10 +30,11 @@ from pydrake.systems.controllers import (
 )
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Linearize, MatrixGain
+from pydrake.trajectories import PiecewisePolynomial
 
 from ..hybrid import HybridTrajectory, check_finite_vector, simulate_hybrid
-from .dynamics import RollingBall_
-from .params import Hoop, HoopParams
+from .dynamics import RollingBall_, rolling_derivatives
+from .params import Hoop, HoopParams, rolling_coefficients
 from .plant import HoopPlant, Mode
 from .planning import LOOP_PSI_FINAL, PlannedTrajectory
 
@@ -43,6 +46,8 @@ __all__ = [
     "TvlqrDesign",
     "design_tvlqr",
     "design_loop_tvlqr",
+    "design_sampled_tvlqr",
+    "DEFAULT_THROW_QF",
     "StationaryLqr",
     "TrajectoryStabilizer",
     "ModeSupervisor",
@@ -209,6 +214,13 @@ class TvlqrDesign:
     S : Trajectory
         Riccati solution S(t) of (30).
     Q, R, Qf : ndarray
+    period : float or None
+        None for the continuous design of (30); the sampling period T for a `design_sampled_tvlqr`
+        design, whose K, k0 and S are then held from tick to tick and whose nominal input is
+        ``u_samples`` instead of u*(t).
+    u_samples : ndarray or None
+        The sampled design's nominal input at the ticks t_k = k T <= Tf: the mean of u* over
+        [t_k, min(t_k + T, Tf)] (the held input that gives the plan's theta_dot at the next tick).
     """
 
     plan: PlannedTrajectory
@@ -218,6 +230,16 @@ class TvlqrDesign:
     Q: np.ndarray
     R: np.ndarray
     Qf: np.ndarray
+    period: float | None = None
+    u_samples: np.ndarray | None = None
+    K_samples: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    k0_samples: np.ndarray | None = dataclasses.field(default=None, repr=False)
+
+    def sample_law(self, t: float, x) -> float:
+        """The sampled design's unsaturated command at the tick nearest ``t`` (t <= Tf)."""
+        k = min(int(round(t / self.period)), len(self.u_samples) - 1)
+        dx = np.asarray(x, dtype=float) - self.plan.x_traj.value(k * self.period).ravel()
+        return float(self.u_samples[k] - self.K_samples[k] @ dx - self.k0_samples[k])
 
 
 def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesign:
@@ -258,6 +280,120 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
     return TvlqrDesign(plan=plan, K=result.K, k0=result.k0, S=result.S, Q=Q, R=R, Qf=Qf)
 
 
+#: Default final cost at Tf of the sampled Task-2 throw TVLQR on [theta, theta_dot, psi,
+#: psi_dot]: the release state decides the landing and the flight cannot correct it, so psi,
+#: psi_dot and theta_dot weigh 10x (100x psi_dot, theta_dot) the running Q. Measured (20 ms
+#: ideal loop, landing psi / psi_dot error; hardware robustness, 20 trials of seed 0):
+#: Qf = Q 1.4e-3 rad / 0.014 rad/s, 10/20; this Qf 1e-4 / 1e-3, 16/20; 10x heavier 1e-5 /
+#: 1e-4 but 11/20: its end gains (psi 2600 rad/s^2 per rad) chase the EKF's errors.
+DEFAULT_THROW_QF = np.diag([0.1, 100.0, 1000.0, 100.0])
+
+
+#: Ticks closer than this to Tf count as at Tf (s).
+_TICK_TOLERANCE = 1e-9
+#: Period of the one-shot hand-over event at Tf (longer than any run), s.
+_ONE_SHOT_PERIOD = 1e6
+
+
+def _rk4_with_jacobians(x, u, coeffs, dt, substeps):
+    """x(dt) from x under the held u by RK4 (``substeps`` steps), and dx(dt)/dx, dx(dt)/du.
+
+    The Jacobians come from AutoDiff evaluation of `rolling_derivatives` through the steps (the
+    ZOH discretisation of (27)-(28) along the plan, never written by hand).
+    """
+    z = InitializeAutoDiff(np.append(np.asarray(x, dtype=float), float(u))).ravel()
+    xs, uu = z[:4], z[4]
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = rolling_derivatives(xs, uu, coeffs)
+        k2 = rolling_derivatives(xs + h / 2 * k1, uu, coeffs)
+        k3 = rolling_derivatives(xs + h / 2 * k2, uu, coeffs)
+        k4 = rolling_derivatives(xs + h * k3, uu, coeffs)
+        xs = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    G = ExtractGradient(xs)
+    return ExtractValue(xs).ravel(), G[:, :4], G[:, 4:5]
+
+
+def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None, Qf=None,
+                         substeps: int = 10) -> TvlqrDesign:
+    """TVLQR for a controller sampled every ``period`` with a zero-order hold, along ``plan``.
+
+    The continuous TVLQR of (29)-(31) assumes u changes continuously; held for T = 20 ms its
+    gains and the held nominal u*(t_k) leave the ball 0.2 rad/s off the plan in psi_dot late in
+    the throw. Here the plan's linearisation is discretised exactly for the hold: for each tick
+    t_k = k T <= Tf,
+
+        x_{k+1} - x*(t_{k+1}) = A_k (x_k - x*(t_k)) + B_k (u_k - u_k^ff) + d_k,
+
+    with A_k, B_k the sensitivities of an RK4 integration of the rolling model from x*(t_k) under
+    the held u_k^ff = mean of u* over the interval (the hold that keeps theta_dot on the plan),
+    and d_k the small defect of that nominal. The last interval [t_N, Tf] is shorter: the final
+    cost sits at Tf, the release. The discrete Riccati recursion with stage costs Q T, R T
+    (the sampled analogue of (30)) gives u_k = u_k^ff - K_k (x_k - x*(t_k)) - k0_k, k0_k the
+    affine correction of d_k.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    period : float
+        Sampling period T, s.
+    Q, R : array, optional
+        `DEFAULT_Q`, `DEFAULT_R` by default (continuous-time weights; scaled by T per stage).
+    Qf : array (4, 4), optional
+        Final cost at Tf; Q by default.
+    substeps : int
+        RK4 steps per period for the discretisation.
+
+    Returns
+    -------
+    TvlqrDesign
+        With ``period`` set; K, k0, S as zero-order-hold trajectories at the ticks.
+    """
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"period must be > 0 s, got {period!r}")
+    Q = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float)
+    R = np.asarray(DEFAULT_R if R is None else R, dtype=float).reshape(1, 1)
+    if Q.shape != (4, 4):
+        raise ValueError(f"Q must be 4x4, got shape {Q.shape}")
+    Qf = np.asarray(Q.copy() if Qf is None else Qf, dtype=float)
+    coeffs = rolling_coefficients(plan.params, Hoop.OUTER)
+    T, Tf = float(period), plan.Tf
+    # Ticks t_k < Tf; the last hold ends at Tf (see `TrajectoryStabilizer`).
+    ticks = np.arange(max(int(math.ceil((Tf - _TICK_TOLERANCE) / T)), 1)) * T
+    ends = np.minimum(ticks + T, Tf)
+    breaks = np.array(plan.u_traj.get_segment_times())
+    stages = []
+    for tk, te in zip(ticks, ends):
+        dt = te - tk
+        # u* is first-order hold: the trapezoid over its breaks in the interval is exact.
+        s = np.unique(np.concatenate([[tk, te], breaks[(breaks > tk) & (breaks < te)]]))
+        u_ff = np.trapezoid([plan.u_traj.value(si)[0, 0] for si in s], s) / dt
+        n = max(1, int(math.ceil(substeps * dt / T)))
+        x_end, A, B = _rk4_with_jacobians(plan.x_traj.value(tk).ravel(), u_ff, coeffs, dt, n)
+        stages.append((A, B, x_end - plan.x_traj.value(te).ravel(), u_ff, dt / T))
+    count = len(ticks)
+    K, k0, S_list = np.zeros((count, 4)), np.zeros(count), [None] * count
+    S, s_lin = Qf.copy(), np.zeros(4)
+    for k in range(count - 1, -1, -1):
+        A, B, d, _, w = stages[k]
+        H = R * T * w + B.T @ S @ B
+        K[k] = np.linalg.solve(H, B.T @ S @ A).ravel()
+        k0[k] = np.linalg.solve(H, B.T @ (S @ d + s_lin)).item()
+        closed = A - B @ K[k][None, :]
+        s_lin = closed.T @ (S @ (d - B.ravel() * k0[k]) + s_lin) + T * w * K[k] * R.item() * k0[k]
+        S = Q * T * w + A.T @ S @ closed
+        S = (S + S.T) / 2
+        S_list[k] = S
+    # The held gains as trajectories too (for plots); the law itself indexes the tick.
+    t_hold = np.append(ticks, Tf)
+    hold = PiecewisePolynomial.ZeroOrderHold
+    return TvlqrDesign(
+        plan=plan, K=hold(t_hold, np.vstack([K, K[-1]]).T),
+        k0=hold(t_hold, np.append(k0, k0[-1])[None]), S=hold(t_hold, [*S_list, S_list[-1]]),
+        Q=Q, R=R, Qf=Qf, period=T,
+        u_samples=np.array([st[3] for st in stages]), K_samples=K, k0_samples=k0)
+
+
 class TrajectoryStabilizer(_StateFeedback):
     """Stabilise a plan with TVLQR, then hand over to a final controller (or coast) after Tf.
 
@@ -288,12 +424,28 @@ class TrajectoryStabilizer(_StateFeedback):
                  period: float | None = None):
         plan = design.plan
         super().__init__(plan.u_max if u_max is None else u_max, period)
+        if design.period is not None and (period is None or
+                                          not math.isclose(period, design.period, rel_tol=1e-9)):
+            raise ValueError(f"a sampled TVLQR designed for period {design.period} s needs a "
+                             f"controller with that period, got period={period!r}")
         self.design, self.after, self.feedback = design, after, bool(feedback)
         self.Tf = plan.Tf
+        if design.period is not None:
+            # The sampled design's last hold ends at Tf, not at the next tick: one more update
+            # at Tf hands over (coasting for Task 2). Held to the next tick instead, u_N kept
+            # accelerating the hoop for up to a period after the release (0.5 rad/s more hoop
+            # speed, 0.8 rad/s of psi_dot at the landing in a noise-free loop). The period is
+            # only there to make the event fire once in any run.
+            self.DeclarePeriodicDiscreteUpdateEvent(_ONE_SHOT_PERIOD, self.Tf, self._sample)
 
     def law(self, t, x):
         plan = self.design.plan
-        if t <= self.Tf:
+        sampled = self.design.period is not None
+        if sampled and t < self.Tf - _TICK_TOLERANCE:
+            return (self.design.sample_law(t, x) if self.feedback
+                    else self.design.u_samples[min(int(round(t / self.design.period)),
+                                                   len(self.design.u_samples) - 1)])
+        if not sampled and t <= self.Tf:
             u = plan.u_traj.value(t)[0, 0]
             if self.feedback:
                 dx = x - plan.x_traj.value(t).ravel()
@@ -556,13 +708,16 @@ def add_throw_controllers(builder, plan, *, period: float | None = None, Q=None,
     period : float, optional
         Sampling period of both controllers (None: continuous).
     Q, R, Qf : array, optional
-        Throw TVLQR weights (`design_tvlqr`; Qf = Q by default, as in (30)).
+        Throw TVLQR weights. Continuous (``period=None``): `design_tvlqr`, Qf = Q by default,
+        as in (30). Sampled: `design_sampled_tvlqr` for that period, Qf = `DEFAULT_THROW_QF`
+        by default (the continuous design held for 20 ms landed 0.095 rad and 1.5 rad/s off
+        the top of the inner hoop; this one 1e-4 rad and 1.5e-3 rad/s).
     balance_Q, balance_R : array, optional
         Weights of the balancing LQR on [theta_dot, psi, psi_dot].
     u_max : float, optional
         Saturation, the plan's u_max by default.
     design : TvlqrDesign, optional
-        A TVLQR already designed along ``plan``.
+        A TVLQR already designed along ``plan`` (a continuous one may also be sampled).
 
     Returns
     -------
@@ -572,7 +727,11 @@ def add_throw_controllers(builder, plan, *, period: float | None = None, Q=None,
         ``state_inputs`` (the two ``state`` input ports) and ``mode_inputs`` (the supervisor's).
     """
     u_max = plan.u_max if u_max is None else u_max
-    design = design_tvlqr(plan, Q, R, Qf) if design is None else design
+    if design is None and period is None:
+        design = design_tvlqr(plan, Q, R, Qf)
+    elif design is None:
+        design = design_sampled_tvlqr(plan, period, Q, R,
+                                      DEFAULT_THROW_QF if Qf is None else Qf)
     throw = builder.AddNamedSystem("throw_controller", TrajectoryStabilizer(
         design, after=None, u_max=u_max, period=period))
     balance = builder.AddNamedSystem("balance_controller", make_balance_controller(

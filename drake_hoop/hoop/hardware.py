@@ -117,9 +117,10 @@ class HardwareConfig:
         Error of the EKF's initial psi, psi_dot estimate (0, 0).
     controller_u_max : float, optional
         Saturation of the task's controllers. By default the plan's u_max (100 rad/s^2) for
-        Task 1, and the motor's limit for Task 2: after a throw sampled at 20 ms the ball lands
-        up to 0.2 rad and 3 rad/s off the top of the inner hoop, and the balancing LQR saturated
-        at 100 rad/s^2 lost it at every latency tried (0 to 80 ms); at 300 it holds it.
+        Task 2: at 40 ms latency the sampled throw still lands the ball about 0.07 rad and
+        1.6 rad/s off the top of the inner hoop (estimation errors and the motor lag; the
+        ideal 20 ms loop lands within 1e-3), and the balancing LQR saturated at 100 rad/s^2
+        loses it (at 0 ms too); at 300 it holds it up to 100 ms latency.
     """
 
     period: float = 0.02
