@@ -33,6 +33,7 @@ __all__ = [
     "PistonActuator",
     "PistonPID",
     "PIDGains",
+    "add_piston_servo",
     "add_implementation_layer",
     "SAMPLE_PERIOD",
 ]
@@ -317,6 +318,32 @@ class PistonPID(LeafSystem):
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, cmd)
 
 
+def add_piston_servo(builder, plant, params: JugglerParams, piston_reference, *, seed: int = 0,
+                     pid_enabled: bool = True, gains: PIDGains | None = None,
+                     initial_position: float = 0.0) -> dict:
+    """Add the piston's servo chain of section IV-B and close it around the plant.
+
+    Encoder (noisy sampled position) -> causal Savitzky-Golay estimate -> external PID (or the
+    internal PD alone) -> actuator -> the plant's ``force``, tracking ``piston_reference`` (an
+    output port of 3: position, velocity, acceleration). Returns the added systems by name.
+    """
+    encoder = builder.AddNamedSystem("piston_encoder", PistonEncoder(
+        seed=seed + 1, initial_position=initial_position))
+    sg = builder.AddNamedSystem("savitzky_golay", SavitzkyGolayVelocityEstimator(
+        initial_position=initial_position))
+    actuator = builder.AddNamedSystem("actuator", PistonActuator(params))
+    pid = builder.AddNamedSystem("pid", PistonPID(params, actuator, gains, enabled=pid_enabled,
+                                                  initial_command=initial_position))
+    builder.Connect(plant.GetOutputPort("state"), encoder.GetInputPort("plant_state"))
+    builder.Connect(encoder.GetOutputPort("position"), sg.GetInputPort("position"))
+    builder.Connect(sg.GetOutputPort("piston_estimate"), pid.GetInputPort("piston_estimate"))
+    builder.Connect(piston_reference, pid.GetInputPort("piston_reference"))
+    builder.Connect(pid.GetOutputPort("command"), actuator.GetInputPort("command"))
+    builder.Connect(plant.GetOutputPort("state"), actuator.GetInputPort("plant_state"))
+    builder.Connect(actuator.GetOutputPort("force"), plant.GetInputPort("force"))
+    return dict(piston_encoder=encoder, savitzky_golay=sg, pid=pid, actuator=actuator)
+
+
 def add_implementation_layer(builder, plant, controller, params: JugglerParams, *, seed: int = 0,
                              pid_enabled: bool = True, initial_position: float = 0.0) -> dict:
     """Add sensor, detector, encoder, Savitzky-Golay filter, PID and actuator between plant and controller.
@@ -325,26 +352,14 @@ def add_implementation_layer(builder, plant, controller, params: JugglerParams, 
     """
     sensor = builder.AddNamedSystem("bounce_sensor", BounceSensor(seed=seed))
     detector = builder.AddNamedSystem("bounce_detector", BounceDetector())
-    encoder = builder.AddNamedSystem("piston_encoder", PistonEncoder(
-        seed=seed + 1, initial_position=initial_position))
-    sg = builder.AddNamedSystem("savitzky_golay", SavitzkyGolayVelocityEstimator(
-        initial_position=initial_position))
-    actuator = builder.AddNamedSystem("actuator", PistonActuator(params))
-    pid = builder.AddNamedSystem("pid", PistonPID(params, actuator, enabled=pid_enabled,
-                                                  initial_command=initial_position))
     builder.Connect(plant.GetOutputPort("impacts"), sensor.GetInputPort("impacts"))
     builder.Connect(sensor.GetOutputPort("bounce_signal"), detector.GetInputPort("bounce_signal"))
     builder.Connect(detector.GetOutputPort("bounce_count"), controller.GetInputPort("bounce_count"))
-    builder.Connect(plant.GetOutputPort("state"), encoder.GetInputPort("plant_state"))
-    builder.Connect(encoder.GetOutputPort("position"), sg.GetInputPort("position"))
-    builder.Connect(sg.GetOutputPort("piston_estimate"), controller.GetInputPort("piston_estimate"))
-    builder.Connect(sg.GetOutputPort("piston_estimate"), pid.GetInputPort("piston_estimate"))
-    builder.Connect(controller.GetOutputPort("piston_reference"), pid.GetInputPort("piston_reference"))
-    builder.Connect(pid.GetOutputPort("command"), actuator.GetInputPort("command"))
-    builder.Connect(plant.GetOutputPort("state"), actuator.GetInputPort("plant_state"))
-    builder.Connect(actuator.GetOutputPort("force"), plant.GetInputPort("force"))
-    return dict(bounce_sensor=sensor, bounce_detector=detector, piston_encoder=encoder,
-                savitzky_golay=sg, pid=pid, actuator=actuator)
+    servo = add_piston_servo(builder, plant, params, controller.GetOutputPort("piston_reference"),
+                             seed=seed, pid_enabled=pid_enabled, initial_position=initial_position)
+    builder.Connect(servo["savitzky_golay"].GetOutputPort("piston_estimate"),
+                    controller.GetInputPort("piston_estimate"))
+    return dict(bounce_sensor=sensor, bounce_detector=detector, **servo)
 
 
 class RampReference(LeafSystem):
@@ -400,20 +415,9 @@ def ramp_response(pid: bool, *, params: JugglerParams | None = None, speed: floa
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", JugglerPlant(params, hold_ball=True))
     ramp = builder.AddNamedSystem("ramp", RampReference(start=start, stop=stop, speed=speed))
-    encoder = builder.AddNamedSystem("piston_encoder", PistonEncoder(seed=seed + 1,
-                                                                     initial_position=start))
-    sg = builder.AddNamedSystem("savitzky_golay", SavitzkyGolayVelocityEstimator(
-        initial_position=start))
-    actuator = builder.AddNamedSystem("actuator", PistonActuator(params))
-    pid_sys = builder.AddNamedSystem("pid", PistonPID(params, actuator, gains, enabled=pid,
-                                                      initial_command=start))
-    builder.Connect(plant.GetOutputPort("state"), encoder.GetInputPort("plant_state"))
-    builder.Connect(encoder.GetOutputPort("position"), sg.GetInputPort("position"))
-    builder.Connect(sg.GetOutputPort("piston_estimate"), pid_sys.GetInputPort("piston_estimate"))
-    builder.Connect(ramp.GetOutputPort("piston_reference"), pid_sys.GetInputPort("piston_reference"))
-    builder.Connect(pid_sys.GetOutputPort("command"), actuator.GetInputPort("command"))
-    builder.Connect(plant.GetOutputPort("state"), actuator.GetInputPort("plant_state"))
-    builder.Connect(actuator.GetOutputPort("force"), plant.GetInputPort("force"))
+    servo = add_piston_servo(builder, plant, params, ramp.GetOutputPort("piston_reference"),
+                             seed=seed, pid_enabled=pid, gains=gains, initial_position=start)
+    sg = servo["savitzky_golay"]
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.5, 0.0, start, 0.0])
