@@ -1,9 +1,18 @@
 """The ``drake-hoop`` command line.
 
 Each topic module registers its own subcommands with ``register(subparsers)``; a subcommand's
-function takes the parsed arguments and returns an exit code. A bad argument or a `ValueError`
-from the library prints one line saying what is wrong and exits 2. After a successful run, every
+function takes the parsed arguments and returns an exit code. After a successful run, every
 record of a hoop or juggler run in ``--out`` gets its Meshcat replay page (`drake_hoop.viz`).
+
+Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...``, no traceback:
+
+- 0: the run completed and its files were written.
+- 2: bad input. An argument argparse rejects (wrong type, out of its range, missing, unknown
+  choice) or a `ValueError` from the library (a value outside its physical range, an ``--out``
+  that is a file); the line names the value and what is allowed.
+- 1: valid input, but the run failed: a `PlanningError` (no feasible plan, e.g.
+  ``task1 --u-max 20``) or a `FloatingPointError` (the simulation diverged); the line says why
+  and what to change.
 """
 
 from __future__ import annotations
@@ -69,13 +78,23 @@ def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    from .hoop.planning import PlanningError
+
     try:
         code = int(args.func(args) or 0)
     except ValueError as err:
-        print(f"drake-hoop {args.command}: error: {err}", file=sys.stderr)
-        return 2
+        return _error(args, err, 2)
+    except (PlanningError, FloatingPointError) as err:
+        return _error(args, err, 1)
     if code == 0:
         _write_replays(args)
+    return code
+
+
+def _error(args, err, code: int) -> int:
+    """Print ``err`` as the one line ``drake-hoop COMMAND: error: ...`` and return ``code``."""
+    message = " ".join(str(err).split())
+    print(f"drake-hoop {args.command}: error: {message}", file=sys.stderr)
     return code
 
 

@@ -27,6 +27,7 @@ __all__ = [
     "simulate_hybrid",
     "check_finite_vector",
     "check_positive",
+    "check_integer",
     "coerce_float_fields",
 ]
 
@@ -65,6 +66,14 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
         rule = "finite and >= 0" if allow_zero else "finite and > 0"
         raise ValueError(f"{name} must be {rule}, got {value!r}")
     return v
+
+
+def check_integer(name: str, value, minimum: int = 0) -> int:
+    """Return ``value`` as an int if it is an integer >= ``minimum`` (not a bool), else raise
+    `ValueError`."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
 
 
 def coerce_float_fields(params) -> None:
@@ -244,6 +253,13 @@ def simulate_hybrid(
     Returns
     -------
     HybridTrajectory
+
+    Raises
+    ------
+    ValueError
+        For a non-finite or negative ``t_final``, ``accuracy`` or ``max_step``.
+    FloatingPointError
+        At the first step whose recorded state is not finite (the run diverged).
     """
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
@@ -272,6 +288,11 @@ def simulate_hybrid(
 
     def monitor(ctx):
         sample(ctx)
+        if not np.all(np.isfinite(rows[-1])):
+            # Stop at the first bad step: a reset or witness evaluated on NaN fails obscurely.
+            raise FloatingPointError(
+                f"the simulation produced a non-finite state at t = {times[-1]:.6g} s: "
+                f"{rows[-1].tolist()}")
         if on_step is not None:
             on_step(ctx)
         from pydrake.systems.framework import EventStatus

@@ -69,6 +69,32 @@ def _positive(text: str) -> float:
     return value
 
 
+def _at_most(base, limit: float):
+    """The parser ``base`` that also rejects values of magnitude above ``limit``."""
+    import argparse
+
+    def parse(text: str) -> float:
+        value = base(text)
+        if abs(value) > limit:
+            raise argparse.ArgumentTypeError(
+                f"expected a number of magnitude <= {limit:g}, got {text!r}")
+        return value
+
+    return parse
+
+
+#: Bounds of the options (larger values make the flow too stiff or the problem too large to
+#: solve in reasonable time, and lie far outside the rig): the hoop's motor delivers 300 rad/s^2,
+#: the ball leaves the outer hoop at about 9 rad/s, a drop settles within seconds, the paper's
+#: T_max is 3 s with 51 knots.
+DROP_U_MAX = 1000.0
+DROP_T_MAX = 60.0
+ANGLE_MAX = 100.0
+RATE_MAX = 100.0
+T_MAX_MAX = 30.0
+KNOTS_MAX = 401
+
+
 def _knots(text: str) -> int:
     import argparse
 
@@ -78,6 +104,8 @@ def _knots(text: str) -> int:
         raise argparse.ArgumentTypeError(f"expected an integer >= 5, got {text!r}") from None
     if value < 5:
         raise argparse.ArgumentTypeError(f"expected an integer >= 5, got {text!r}")
+    if value > KNOTS_MAX:
+        raise argparse.ArgumentTypeError(f"expected an integer <= {KNOTS_MAX}, got {text!r}")
     return value
 
 
@@ -126,18 +154,23 @@ def _register_tasks(subparsers) -> None:
     """Add ``task1`` and ``task2``."""
     p = subparsers.add_parser("task1", help="Task 1: roll the ball once around the outer hoop")
     p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
-    p.add_argument("--t-max", type=_positive, default=3.0, help="bound on the final time, s")
-    p.add_argument("--knots", type=_knots, default=None, help="collocation knots (51; 31 quick)")
-    p.add_argument("--psi0", type=_finite, default=0.05,
+    p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
+                   help=f"bound on the final time, s (<= {T_MAX_MAX:g})")
+    p.add_argument("--knots", type=_knots, default=None,
+                   help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
+    p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=0.05,
                    help="initial ball angle of the FB and FF runs, rad")
     _add_task_options(p)
     p.set_defaults(func=run_task1)
 
     p = subparsers.add_parser("task2", help="Task 2: throw the ball onto the inner hoop, balance it")
     p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
-    p.add_argument("--t-max", type=_positive, default=3.0, help="bound on the release time, s")
-    p.add_argument("--knots", type=_knots, default=None, help="collocation knots (51; 31 quick)")
-    p.add_argument("--psi0", type=_finite, default=0.0, help="initial ball angle, rad")
+    p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
+                   help=f"bound on the release time, s (<= {T_MAX_MAX:g})")
+    p.add_argument("--knots", type=_knots, default=None,
+                   help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
+    p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=0.0,
+                   help="initial ball angle, rad")
     _add_task_options(p)
     p.set_defaults(func=run_task2)
 
@@ -145,10 +178,14 @@ def _register_tasks(subparsers) -> None:
 def register(subparsers) -> None:
     """Add the double-hoop subcommands to ``subparsers``."""
     p = subparsers.add_parser("drop", help="drop the ball from the outer hoop and watch the modes")
-    p.add_argument("--psi0", type=_finite, default=2.6, help="initial ball angle, rad (0 = bottom)")
-    p.add_argument("--psi-dot0", type=_finite, default=3.0, help="initial ball rate, rad/s")
-    p.add_argument("--u", type=_finite, default=0.0, help="constant hoop acceleration, rad/s^2")
-    p.add_argument("--t-final", type=_nonnegative, default=1.0, help="duration, s (>= 0)")
+    p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=2.6,
+                   help="initial ball angle, rad (0 = bottom)")
+    p.add_argument("--psi-dot0", type=_at_most(_finite, RATE_MAX), default=3.0,
+                   help=f"initial ball rate, rad/s (|psi_dot0| <= {RATE_MAX:g})")
+    p.add_argument("--u", type=_at_most(_finite, DROP_U_MAX), default=0.0,
+                   help=f"constant hoop acceleration, rad/s^2 (|u| <= {DROP_U_MAX:g})")
+    p.add_argument("--t-final", type=_at_most(_nonnegative, DROP_T_MAX), default=1.0,
+                   help=f"duration, s (in [0, {DROP_T_MAX:g}])")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=run_drop)
     from .hardware import register_robustness  # issue 5: drake-hoop robustness task1|task2

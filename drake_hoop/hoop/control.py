@@ -32,7 +32,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Linearize, MatrixGain
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import HybridTrajectory, check_finite_vector, simulate_hybrid
+from ..hybrid import HybridTrajectory, check_finite_vector, check_positive, simulate_hybrid
 from .dynamics import RollingBall_, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .plant import HoopPlant, Mode
@@ -75,6 +75,21 @@ DEFAULT_R = np.array([[0.01]])
 DEFAULT_HOLD_Q = np.diag([1.0, 100.0, 10.0])
 #: Stationary LQR at the top of the inner hoop, weights on [theta_dot, psi, psi_dot].
 DEFAULT_BALANCE_Q = np.diag([0.1, 100.0, 1.0])
+
+
+def _weight(name: str, value, size: int) -> np.ndarray:
+    """A finite ``size`` x ``size`` cost matrix (a 1 x 1 one also as a number), else `ValueError`."""
+    try:
+        matrix = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a {size}x{size} matrix of numbers, got {value!r}") from None
+    if size == 1 and matrix.size == 1:
+        matrix = matrix.reshape(1, 1)
+    if matrix.shape != (size, size):
+        raise ValueError(f"{name} must be {size}x{size}, got shape {matrix.shape}")
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError(f"{name} must be finite, got {matrix.tolist()}")
+    return matrix
 
 
 def _saturate(u: float, u_max: float) -> float:
@@ -173,8 +188,8 @@ class StationaryLqr(_StateFeedback):
         self.hoop = Hoop(hoop)
         self.x_eq = np.array([0.0, 0.0, float(psi_eq), 0.0])
         self.u_eq = 0.0
-        Q = np.asarray(DEFAULT_HOLD_Q if Q is None else Q, dtype=float)
-        R = np.asarray(DEFAULT_R if R is None else R, dtype=float).reshape(1, 1)
+        Q = _weight("Q", DEFAULT_HOLD_Q if Q is None else Q, 3)
+        R = _weight("R", DEFAULT_R if R is None else R, 1)
         self.A, self.B = linearize_rolling(params, self.hoop, self.x_eq, self.u_eq)
         K3, self.S = LinearQuadraticRegulator(self.A[1:, 1:], self.B[1:], Q, R)
         self.K = np.hstack([[[0.0]], K3])
@@ -263,13 +278,9 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
     -------
     TvlqrDesign
     """
-    Q = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float)
-    R = np.asarray(DEFAULT_R if R is None else R, dtype=float).reshape(1, 1)
-    if Q.shape != (4, 4):
-        raise ValueError(f"Q must be 4x4, got shape {Q.shape}")
-    if Qf is None:
-        Qf = Q.copy()
-    Qf = np.asarray(Qf, dtype=float)
+    Q = _weight("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = _weight("R", DEFAULT_R if R is None else R, 1)
+    Qf = _weight("Qf", Q.copy() if Qf is None else Qf, 4)
     system = RollingBall_[float](plan.params, Hoop.OUTER)
     context = system.CreateDefaultContext()
     options = FiniteHorizonLinearQuadraticRegulatorOptions()
@@ -351,11 +362,9 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
     """
     if not (math.isfinite(period) and period > 0):
         raise ValueError(f"period must be > 0 s, got {period!r}")
-    Q = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float)
-    R = np.asarray(DEFAULT_R if R is None else R, dtype=float).reshape(1, 1)
-    if Q.shape != (4, 4):
-        raise ValueError(f"Q must be 4x4, got shape {Q.shape}")
-    Qf = np.asarray(Q.copy() if Qf is None else Qf, dtype=float)
+    Q = _weight("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = _weight("R", DEFAULT_R if R is None else R, 1)
+    Qf = _weight("Qf", Q.copy() if Qf is None else Qf, 4)
     coeffs = rolling_coefficients(plan.params, Hoop.OUTER)
     T, Tf = float(period), plan.Tf
     # Ticks t_k < Tf; the last hold ends at Tf (see `TrajectoryStabilizer`).
@@ -682,7 +691,8 @@ def run_loop(plan: PlannedTrajectory, feedback: bool = True, x0=None, t_final=No
         The run (with signal ``u``) and its `loop_summary`.
     """
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
-    t_final = plan.Tf + 2.0 if t_final is None else float(t_final)
+    t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final,
+                                                                    allow_zero=True)
     diagram, parts = build_loop_diagram(plan, feedback, **diagram_options)
     trajectory = _simulate(diagram, parts, x0, t_final)
     return trajectory, loop_summary(trajectory, plan.x_final[2])
@@ -844,6 +854,7 @@ def run_throw(plan, t_final: float = 6.0, x0=None, feedback: bool = True, **diag
         `throw_summary`.
     """
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+    t_final = check_positive("t_final", t_final, allow_zero=True)
     diagram, parts = build_throw_diagram(plan, **diagram_options)
     parts["throw_controller"].feedback = bool(feedback)
     context = diagram.CreateDefaultContext()
@@ -851,7 +862,7 @@ def run_throw(plan, t_final: float = 6.0, x0=None, feedback: bool = True, **diag
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
     supervisor = parts["supervisor"]
     trajectory = simulate_hybrid(
-        diagram, plant, float(t_final), context=context,
+        diagram, plant, t_final, context=context,
         signals={"u": supervisor.GetOutputPort("hoop_acceleration"),
                  "active": supervisor.GetOutputPort("active")})
     return trajectory, throw_summary(trajectory, plan)
@@ -879,6 +890,9 @@ def run_balance(params: HoopParams | None = None, psi_offset: float = 0.1, t_fin
         The run and ``{"stayed_on_inner", "final_psi_error", "worst_psi_error_last_1s"}``.
     """
     params = params if params is not None else HoopParams()
+    psi_offset = check_finite_vector("psi_offset", psi_offset, 1)[0]
+    psi_dot0 = check_finite_vector("psi_dot0", psi_dot0, 1)[0]
+    t_final = check_positive("t_final", t_final, allow_zero=True)
     builder = DiagramBuilder()
     plant, selector = _add_plant_and_selector(builder, params)
     lqr = builder.AddNamedSystem("balance_controller", make_balance_controller(params, **lqr_options))

@@ -20,7 +20,7 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from ..hybrid import HybridLeafSystem
+from ..hybrid import HybridLeafSystem, check_finite_vector
 from .dynamics import TOUCHDOWN_MODELS, leave_guard, rolling_derivatives, spin_angle, spin_rate, takeoff
 from .params import Hoop, HoopParams, rolling_coefficients
 
@@ -131,13 +131,22 @@ class HoopPlant(HybridLeafSystem):
             [theta, theta_dot, psi, psi_dot] for a rolling mode; for FREE the 8-vector of the
             ``state`` output [theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot].
         mode : Mode
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` has the wrong size or is not finite, or (FREE) if r is not between the hoops.
         """
         mode = Mode(mode)
         s = HoopState(np.zeros(len(HoopState._fields)))
-        x0 = np.asarray(x0, dtype=float)
+        x0 = check_finite_vector("x0", x0, 8 if mode is Mode.FREE else 4)
         s.theta, s.theta_dot, s.psi, s.psi_dot = x0[:4]
         if mode is Mode.FREE:
             r, r_dot, phi, phi_dot = x0[4:8]
+            inner, outer = self.coeffs[Mode.INNER].rho, self.coeffs[Mode.OUTER].rho
+            if not inner <= r <= outer:
+                raise ValueError(f"x0[4] (r) must be between the hoops in free fall, "
+                                 f"[Ri + Rb, Ro - Rb] = [{inner:.6g}, {outer:.6g}] m, got {float(r)!r}")
             c, sn = math.cos(s.psi), math.sin(s.psi)
             s.px, s.py = r * c, r * sn
             s.vx = r_dot * c - r * sn * s.psi_dot

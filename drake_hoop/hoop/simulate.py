@@ -45,7 +45,9 @@ def input_source(u, size: int = 1):
         return TrajectorySource(u)
     if callable(u):
         return FunctionSource(u, size)
-    return ConstantVectorSource(check_finite_vector("u", np.broadcast_to(u, (size,)), size))
+    value = check_finite_vector("u", u)
+    value = np.repeat(value, size) if value.size == 1 else check_finite_vector("u", u, size)
+    return ConstantVectorSource(value)
 
 
 def parse_mode(mode) -> Mode:
@@ -93,9 +95,7 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     """
     mode = parse_mode(mode)
     size = 8 if mode is Mode.FREE else 4
-    x0 = check_finite_vector("x0", x0, size)
-    if mode is Mode.FREE and x0[4] <= 0:
-        raise ValueError(f"x0[4] (r) must be > 0 in free fall, got {x0[4]}")
+    x0 = check_finite_vector("x0", x0, size)  # the plant also checks r in free fall
     t_final = check_positive("t_final", t_final, allow_zero=True)
     params = params if params is not None else HoopParams()
     builder = DiagramBuilder()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-import numpy as np
+from ..hybrid import check_finite_vector, check_positive
 
 __all__ = [
     "flight_state",
@@ -173,12 +173,15 @@ def kappa_c(x11: float, x12: float, z2: float, r2: float, *, r1_star: float, r2_
     Raises
     ------
     ValueError
-        If the predicted flight never comes back down to ``r1*`` (apex below it).
+        If an argument is not a finite number (``period``, ``delta``, ``b``, ``g_u``, ``g_d``,
+        ``r2_star`` not > 0), or if the predicted flight never comes back down to ``r1*`` (apex
+        below it).
     """
-    vals = dict(x11=x11, x12=x12, z2=z2, r2=r2)
+    vals = dict(x11=x11, x12=x12, z2=z2, r2=r2, r1_star=r1_star, a=a)
     for name, v in vals.items():
-        if not np.isfinite(v):
-            raise ValueError(f"kappa_c: {name} must be finite, got {v!r}")
+        check_finite_vector(f"kappa_c: {name}", v, 1)
+    for name, v in dict(r2_star=r2_star, period=period, delta=delta, b=b, g_u=g_u, g_d=g_d).items():
+        check_positive(f"kappa_c: {name}", v)
     v0 = a * x12 + b * z2
     t1 = time_to_descend_to(x11, v0, r1_star, g_u, g_d)
     t_prime = time_to_reference_impact(r2, r2_star, g_u, g_d)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from ..hybrid import HybridTrajectory, check_positive, simulate_hybrid
+from ..hybrid import HybridTrajectory, check_integer, check_positive, simulate_hybrid
 from .ballistics import time_to_descend_to
 from .controller import HybridTrackingController, SampledTrackingController
 from .params import JugglerParams
@@ -58,7 +58,7 @@ class JugglerSetup:
     omega : float
         Ideal loop: natural frequency of the piston tracking law, rad/s.
     seed : int
-        Noise seed of the implementation layer.
+        Noise seed of the implementation layer (>= 0).
     """
 
     period: float = 0.2
@@ -77,6 +77,7 @@ class JugglerSetup:
         if self.layer not in LAYERS:
             raise ValueError(f"layer must be one of {LAYERS}, got {self.layer!r}")
         check_positive("period", self.period)
+        check_integer("seed", self.seed)
         if not isinstance(self.plant_params, JugglerParams):
             raise ValueError(f"plant_params must be a JugglerParams, got {self.plant_params!r}")
         if self.controller_params is not None and not isinstance(self.controller_params, JugglerParams):
@@ -191,7 +192,7 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     t_final : float, optional
         End time, s; default the first impact plus ``n_periods`` periods and a little.
     n_periods : int
-        Periods to simulate after the first impact when ``t_final`` is not given.
+        Periods to simulate after the first impact when ``t_final`` is not given (>= 1).
     accuracy : float
         Integrator and witness accuracy; 1e-6 isolates impact times to well under a microsecond and
         is four times faster than `simulate_hybrid`'s 1e-8.
@@ -202,10 +203,12 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         setup = JugglerSetup(**overrides)
     elif overrides:
         setup = dataclasses.replace(setup, **overrides)
+    if t_final is None:
+        n_periods = check_integer("n_periods", n_periods, minimum=1)
     diagram, parts = build_juggler_diagram(setup.layer, setup, builder_hook=builder_hook)
     plant, reference, ctrl = parts["plant"], parts["reference"], parts["controller"]
     if t_final is None:
-        t_final = reference.first_impact_time + (int(n_periods) + 0.5) * setup.period
+        t_final = reference.first_impact_time + (n_periods + 0.5) * setup.period
     t_final = check_positive("t_final", t_final)
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),

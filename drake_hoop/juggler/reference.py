@@ -62,7 +62,8 @@ class BouncingReference(HybridLeafSystem):
     params : JugglerParams
         The friction model it flows with (and K).
     period : float
-        T_r, s (>= 0.1 s, the bounce detector's limit, section IV-D).
+        T_r, s (>= 0.1 s, the bounce detector's limit, section IV-D; at most the period whose
+        apex ``r1* + r2*^2 / (2 g_u)`` reaches the top of the rod, about 0.69 s).
     r1_star : float
         Impact height, m; inside the piston stroke.
     first_impact_time : float
@@ -86,6 +87,12 @@ class BouncingReference(HybridLeafSystem):
         if not math.isfinite(float(first_impact_time)):
             raise ValueError(f"first_impact_time must be finite, got {first_impact_time!r}")
         r2_star = consistent_post_impact_speed(params, period)
+        apex = r1_star + 0.5 * r2_star**2 / params.g_u
+        if apex > params.x11_max:
+            longest = math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
+            raise ValueError(f"period T_r = {period!r} s throws the reference ball to "
+                             f"{apex:.3g} m, above the rod (x11_max = {params.x11_max} m); "
+                             f"T_r must be <= {longest:.3f} s")
         x0 = reference_state_at(0.0, r1_star=r1_star, r2_star=r2_star, period=period,
                                 first_impact_time=float(first_impact_time), g_u=params.g_u,
                                 g_d=params.g_d)

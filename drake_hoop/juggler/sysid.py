@@ -17,7 +17,7 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from ..hybrid import check_positive, simulate_hybrid
+from ..hybrid import check_integer, check_positive, simulate_hybrid
 from .ballistics import flight_state
 from .hardware import PistonActuator
 from .params import JugglerParams
@@ -50,6 +50,11 @@ class MocapData:
     rate: float
     noise: float
     piston_height: float
+
+
+#: Longest recording per drop, s, and most samples per drop `simulate_mocap` makes.
+MAX_DURATION = 60.0
+MAX_SAMPLES = 1e6
 
 
 def _drop_trajectory(params, height, t_final):
@@ -99,14 +104,26 @@ def simulate_mocap(params: JugglerParams | None = None, *,
     noise : float
         Height noise standard deviation, m.
     duration : float
-        Recording length per drop, s.
+        Recording length per drop, s (<= `MAX_DURATION`; at most `MAX_SAMPLES` samples a drop).
     seed : int
+        >= 0.
     """
     params = params if params is not None else JugglerParams()
     rate = check_positive("rate", rate)
     noise = check_positive("noise", noise, allow_zero=True)
     duration = check_positive("duration", duration)
-    heights = [float(h) for h in drop_heights]
+    if duration > MAX_DURATION:
+        raise ValueError(f"duration must be <= {MAX_DURATION:g} s (the ball is at rest long "
+                         f"before), got {duration!r}")
+    if rate * duration > MAX_SAMPLES:
+        raise ValueError(f"rate * duration must be <= {MAX_SAMPLES:g} samples per drop, got "
+                         f"rate = {rate!r} Hz over {duration!r} s")
+    seed = check_integer("seed", seed)
+    try:
+        heights = [float(h) for h in drop_heights]
+    except (TypeError, ValueError):
+        raise ValueError(f"drop_heights must be a sequence of heights in m, got "
+                         f"{drop_heights!r}") from None
     if not heights:
         raise ValueError("drop_heights must not be empty")
     for h in heights:
@@ -202,6 +219,8 @@ def fit_arcs(data: MocapData, *, clearance: float = 0.01, min_samples: int = 8) 
         In time order per drop; a falling arc followed by the next flight's rising arc brackets one
         impact.
     """
+    clearance = check_positive("clearance", clearance, allow_zero=True)
+    min_samples = check_integer("min_samples", min_samples, minimum=3)  # a parabola has 3 coefficients
     arcs = []
     for d, (t, h) in enumerate(data.drops):
         above = h > data.piston_height + clearance
@@ -248,13 +267,16 @@ class SysIdResult:
         return abs(est["mean"] - getattr(self.truth, name)) <= n_standard_errors * est["standard_error"]
 
 
-def _summary(values, residuals):
+def _summary(name, values, residuals):
     values = np.asarray(values, dtype=float)
-    if values.size == 0:
-        raise ValueError("system identification found no usable arcs: record longer or higher drops")
-    std = float(values.std(ddof=1)) if values.size > 1 else math.nan
+    if values.size < 2:
+        # One value has no spread: its std and standard error would be NaN.
+        what = "arcs" if name != "e" else "bracketed impacts"
+        raise ValueError(f"system identification of {name} needs at least 2 usable {what}, found "
+                         f"{values.size}: record longer or from more or higher drops")
+    std = float(values.std(ddof=1))
     return dict(mean=float(values.mean()), std=std, n=int(values.size),
-                standard_error=std / math.sqrt(values.size) if values.size > 1 else math.nan,
+                standard_error=std / math.sqrt(values.size),
                 normalised_residual=float(np.mean(residuals)))
 
 
@@ -269,7 +291,14 @@ def identify(data: MocapData, assumed: JugglerParams | None = None, **fit_option
         identified here).
     **fit_options
         Passed to `fit_arcs`.
+
+    Raises
+    ------
+    ValueError
+        If fewer than 2 rising arcs, falling arcs or bracketed impacts are usable (no spread).
     """
+    if not isinstance(data, MocapData):
+        raise ValueError(f"data must be a MocapData (from simulate_mocap), got {type(data).__name__}")
     assumed = assumed if assumed is not None else data.params
     arcs = fit_arcs(data, **fit_options)
     rising = [a for a in arcs if a.rising]
@@ -289,9 +318,11 @@ def identify(data: MocapData, assumed: JugglerParams | None = None, **fit_option
         e_values.append((ratio * v_in - (1 + ratio) * v_out) / v_in)  # (18)
         e_res.append(0.5 * (before.normalised_residual + after.normalised_residual))
     return SysIdResult(
-        a_fu=_summary([a.friction(assumed.gamma) for a in rising], [a.normalised_residual for a in rising]),
-        a_fd=_summary([a.friction(assumed.gamma) for a in falling], [a.normalised_residual for a in falling]),
-        e=_summary(e_values, e_res),
+        a_fu=_summary("a_fu", [a.friction(assumed.gamma) for a in rising],
+                      [a.normalised_residual for a in rising]),
+        a_fd=_summary("a_fd", [a.friction(assumed.gamma) for a in falling],
+                      [a.normalised_residual for a in falling]),
+        e=_summary("e", e_values, e_res),
         samples=dict(a_fu=np.array([a.friction(assumed.gamma) for a in rising]),
                      a_fd=np.array([a.friction(assumed.gamma) for a in falling]),
                      e=np.array(e_values)),

@@ -1,0 +1,143 @@
+"""Bad input fails fast with one clear error: the CLI prints one line and exits 2 (bad input) or 1
+(a legitimate failure such as an infeasible plan); the library raises a `ValueError` naming the
+value and what is allowed, before any heavy work, and never returns NaN in a summary."""
+
+import math
+
+import numpy as np
+import pytest
+
+from drake_hoop import hoop as H
+from drake_hoop import juggler as J
+from drake_hoop.cli import main
+
+NAN, INF = float("nan"), float("inf")
+
+
+def run_cli(argv, capsys):
+    """Exit code and stderr lines of ``drake-hoop argv`` (argparse errors exit via SystemExit)."""
+    try:
+        code = main(argv)
+    except SystemExit as exit_:
+        code = exit_.code
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["drop", "--t-final", "1e300"], "--t-final: expected a number of magnitude <= 60"),
+    (["drop", "--u", "1e300"], "--u: expected a number of magnitude <= 1000"),
+    (["drop", "--psi-dot0", "1e6"], "--psi-dot0: expected a number of magnitude <= 100"),
+    (["drop", "--psi0", "1e300"], "--psi0: expected a number of magnitude <= 100"),
+    (["task1", "--knots", "100000"], "--knots: expected an integer <= 401"),
+    (["task1", "--t-max", "1e300"], "--t-max: expected a number of magnitude <= 30"),
+    (["task2", "--knots", "2"], "--knots: expected an integer >= 5"),
+    (["task1", "--t-max", "0"], "--t-max: expected a number > 0"),
+    (["robustness", "task3"], "invalid choice: 'task3'"),
+    (["robustness", "task1", "--trials", "0"], "--trials: expected an integer >= 1"),
+    (["juggle", "--periods", "0"], "n_periods must be an integer >= 1, got 0"),
+    (["juggle", "--period", "1"], "T_r must be <= 0.692 s"),
+    (["juggle", "--period", "1e6"], "above the rod"),
+    (["juggle", "--layer", "hardware", "--seed", "-1"], "seed must be an integer >= 0, got -1"),
+    (["juggle", "--restitution-true", "1.5"], "JugglerParams.e must be in (0, 1]"),
+    (["sysid", "--seed", "-1"], "seed must be an integer >= 0, got -1"),
+    (["sysid", "--rate", "1e12"], "rate * duration must be <= 1e+06 samples"),
+], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, says):
+    code, err = run_cli([*argv, "--out", str(tmp_path)], capsys)
+    assert code == 2
+    assert len(err) == 1, err
+    assert says in err[0]
+
+
+def test_cli_infeasible_plan_is_one_line_and_exit_1(tmp_path, capsys):
+    code, err = run_cli(["task1", "--u-max", "20", "--quick", "--out", str(tmp_path)], capsys)
+    assert code == 1
+    assert len(err) == 1, err
+    assert err[0].startswith("drake-hoop task1: error: Task 1 (loop-the-loop): no feasible plan")
+    assert "u_max = 20" in err[0] and "Raise u_max" in err[0]
+
+
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy's overflow on the way to NaN
+def test_a_diverging_simulation_stops_at_once_with_a_floating_point_error():
+    with pytest.raises(FloatingPointError, match="non-finite state at t ="):
+        H.simulate_hoop([0.0, 0.0, 2.6, 3.0], u=1e300, t_final=1.0)
+
+
+P = J.JugglerParams()
+KAPPA = dict(r1_star=0.0, r2_star=1.0, period=0.2, delta=0.1, a=P.a, b=P.b, g_u=P.g_u, g_d=P.g_d)
+
+
+@pytest.mark.parametrize("call, says", [
+    # the hoop
+    (lambda: H.run_balance(psi_offset=NAN), "psi_offset must be finite"),
+    (lambda: H.run_balance(psi_dot0=INF), "psi_dot0 must be finite"),
+    (lambda: H.run_balance(t_final="x"), "t_final must be a number"),
+    (lambda: H.run_balance(Q=np.eye(2)), "Q must be 3x3, got shape (2, 2)"),
+    (lambda: H.run_balance(R=[[1.0, 2.0]]), "R must be 1x1"),
+    (lambda: H.run_balance(Q=np.full((3, 3), NAN)), "Q must be finite"),
+    (lambda: H.simulate_hoop([0, 0, 1, 0], u=[1.0, 2.0]), "u must have 1 entries, got 2"),
+    (lambda: H.simulate_hoop([0, 0, 1, 0, 1.0, 0, 0, 0], mode="FREE"), "between the hoops"),
+    (lambda: H.simulate_hoop([0, 0, 1, 0, -1.0, 0, 0, 0], mode="FREE"), "between the hoops"),
+    (lambda: H.HoopPlant().set_initial_state(H.HoopPlant().CreateDefaultContext(),
+                                             [0, 0, NAN, 0]), "x0 must be finite"),
+    (lambda: H.HoopPlant().set_initial_state(H.HoopPlant().CreateDefaultContext(), [0, 0, 1]),
+     "x0 must have 4 entries"),
+    (lambda: H.HardwareConfig(period=0), "period must be finite and > 0"),
+    (lambda: H.HardwareConfig(period=NAN), "period must be finite and > 0"),
+    (lambda: H.HardwareConfig(latency_periods=1.5), "latency_periods must be an integer >= 0"),
+    (lambda: H.HardwareConfig(dropout_probability=2), "dropout_probability must be in [0, 1)"),
+    (lambda: H.HardwareConfig(outlier_probability=NAN), "outlier_probability must be in [0, 1)"),
+    (lambda: H.HardwareConfig(seed=-1), "seed must be an integer >= 0"),
+    (lambda: H.HardwareConfig(flight_model="x"), "flight_model must be one of"),
+    (lambda: H.HardwareConfig(initial_estimate_error=(NAN, 0.0)), "initial_estimate_error must be finite"),
+    (lambda: H.HardwareConfig(initial_estimate_error=(0.0,)), "must have 2 entries"),
+    (lambda: H.HardwareConfig(controller_u_max=-5), "controller_u_max must be finite and > 0"),
+    (lambda: H.HardwareConfig(plant_params="x"), "plant_params must be a HoopParams"),
+    (lambda: H.HardwareConfig(compensation_substeps=0), "compensation_substeps must be an integer >= 1"),
+    (lambda: H.HardwareConfig().replace(motor_time_constant=0), "motor_time_constant must be"),
+    # robustness validates before planning: not 100 "failed" trials after minutes of work
+    (lambda: H.robustness("task1", dropout_probability=NAN), "dropout_probability must be in [0, 1)"),
+    (lambda: H.robustness("task1", mismatch="x"), "mismatch must be a number"),
+    (lambda: H.robustness("task1", config="x"), "config must be a HardwareConfig"),
+    # the juggler
+    (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "period": 0.0}), "kappa_c: period must be"),
+    (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "period": NAN}), "kappa_c: period must be"),
+    (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "b": 0.0}), "kappa_c: b must be"),
+    (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "delta": NAN}), "kappa_c: delta must be"),
+    (lambda: J.kappa_c("a", -1.0, 0.0, 0.0, **KAPPA), "kappa_c: x11 must be a vector of numbers"),
+    (lambda: J.run_juggler(n_periods=0), "n_periods must be an integer >= 1, got 0"),
+    (lambda: J.run_juggler(n_periods=2.7), "n_periods must be an integer >= 1, got 2.7"),
+    (lambda: J.JugglerSetup(seed=-1), "seed must be an integer >= 0"),
+    (lambda: J.BouncingReference(period=1.0), "T_r must be <= 0.692 s"),
+    (lambda: J.simulate_mocap(rate=1e12), "rate * duration must be <= 1e+06"),
+    (lambda: J.simulate_mocap(duration=1e9), "duration must be <= 60 s"),
+    (lambda: J.simulate_mocap(seed=-1), "seed must be an integer >= 0"),
+    (lambda: J.simulate_mocap(drop_heights=0.5), "drop_heights must be a sequence"),
+    (lambda: J.identify("x"), "data must be a MocapData"),
+], ids=lambda v: None)
+def test_library_bad_input_raises_a_clear_value_error(call, says):
+    with pytest.raises(ValueError) as info:
+        call()
+    assert says in str(info.value)
+
+
+@pytest.fixture(scope="module")
+def one_drop():
+    return J.simulate_mocap(drop_heights=(0.3,), duration=0.6)
+
+
+def test_identify_refuses_a_single_arc_instead_of_a_nan_spread(one_drop):
+    with pytest.raises(ValueError, match="a_fu needs at least 2 usable arcs, found 1"):
+        J.identify(one_drop)
+
+
+@pytest.mark.parametrize("options, says", [(dict(min_samples=0), "min_samples must be an integer >= 3"),
+                                           (dict(clearance=NAN), "clearance must be finite")])
+def test_fit_options_are_checked(one_drop, options, says):
+    with pytest.raises(ValueError, match=says):
+        J.identify(one_drop, **options)
+
+
+def test_the_longest_allowed_period_still_runs():
+    longest = math.sqrt(2 * P.g_u * P.x11_max) * P.K
+    assert J.BouncingReference(period=longest - 1e-6).period < longest
