@@ -13,7 +13,7 @@ from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from drake_hoop.hoop.camera import Camera, psi_noise_std
 from drake_hoop.hoop.estimation import DelayCompensatedEKF, rolling_step
-from drake_hoop.hoop.motor import Motor, SpeedCommandIntegrator
+from drake_hoop.hoop.motor import DEFAULT_MOTOR_TIME_CONSTANT, Motor, SpeedCommandIntegrator
 from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.plant import HoopPlant, Mode
 from drake_hoop.hoop.simulate import FunctionSource
@@ -144,18 +144,31 @@ def test_ekf_jacobian_is_the_autodiff_linearisation_of_the_rolling_model():
 
 
 def _open_loop_ekf(latency=2, compensate=True, u_amplitude=20.0, seed=1, outliers=0.0,
-                   t_final=3.0):
-    """Rolling plant under an open-loop held input, camera, EKF; errors at the ticks."""
+                   t_final=3.0, motor=None, motor_time_constant=None):
+    """Rolling plant under an open-loop held input, camera, EKF; errors at the ticks.
+
+    ``motor``: drive the plant through the speed command and this `Motor` (speed mode) instead
+    of applying u directly; ``motor_time_constant``: the EKF's motor model.
+    """
     builder = DiagramBuilder()
     plant = builder.AddSystem(HoopPlant())
     camera = builder.AddSystem(Camera(latency_periods=latency, seed=seed,
                                       outlier_probability=outliers))
     ekf = builder.AddSystem(DelayCompensatedEKF(latency_periods=latency,
-                                                compensate_delay=compensate))
+                                                compensate_delay=compensate,
+                                                motor_time_constant=motor_time_constant))
     source = builder.AddSystem(FunctionSource(lambda t: [u_amplitude * math.sin(2 * math.pi * t)]))
     hold = builder.AddSystem(ZeroOrderHold(T, 1))
     builder.Connect(source.get_output_port(), hold.get_input_port())
-    builder.Connect(hold.get_output_port(), plant.get_input_port())
+    if motor is None:
+        builder.Connect(hold.get_output_port(), plant.get_input_port())
+    else:
+        integrator = builder.AddSystem(SpeedCommandIntegrator())
+        builder.AddSystem(motor)
+        builder.Connect(hold.get_output_port(), integrator.GetInputPort("hoop_acceleration"))
+        builder.Connect(integrator.GetOutputPort("speed_command"),
+                        motor.GetInputPort("speed_command"))
+        builder.Connect(motor.GetOutputPort("hoop_acceleration"), plant.get_input_port())
     builder.Connect(hold.get_output_port(), ekf.GetInputPort("hoop_acceleration"))
     builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
     for name in ("psi_measured", "r_measured", "frame_valid"):
@@ -210,10 +223,44 @@ def test_ekf_tracks_through_flights_and_landings():
     assert np.sqrt(np.mean(delayed**2)) < 2 * SIGMA_OUTER
 
 
+def test_ekf_motor_model_predicts_the_lagging_hoop_speed():
+    # The plant driven through the speed-mode motor (tau = 10 ms) with the ball thrown onto the
+    # inner hoop: integrating u (the paper) puts theta_dot up to u tau = 0.6 rad/s ahead of the
+    # hoop; the motor model predicts the hoop's speed from the commands sent, up to the
+    # integrator's accuracy.
+    errors = {}
+    for model in (None, DEFAULT_MOTOR_TIME_CONSTANT):
+        _, _, trajectory = _open_loop_ekf(u_amplitude=60.0, motor=Motor(),
+                                          motor_time_constant=model)
+        assert {Mode.FREE, Mode.INNER} <= set(trajectory.mode)
+        ticks = np.arange(int(0.2 / T), int(3.0 / T) - 1)
+        estimate = np.interp(ticks * T + 0.5 * T, trajectory.t, trajectory.signals["x_hat"][:, 1])
+        errors[model] = np.max(np.abs(
+            estimate - np.interp(ticks * T, trajectory.t, trajectory.column("theta_dot"))))
+    assert errors[None] > 0.4
+    assert errors[DEFAULT_MOTOR_TIME_CONSTANT] < 1e-5
+
+
+def test_ekf_motor_model_helpers_off_and_on():
+    ekf = DelayCompensatedEKF()
+    assert ekf.motor_time_constant is None
+    assert ekf.hoop_accelerations(20.0, 0.3, T, 10) == 20.0
+    assert ekf.speed_lag_after(0.3, 20.0, T) == 0.0
+    lagged = DelayCompensatedEKF(motor_time_constant=0.01)
+    accelerations = lagged.hoop_accelerations(20.0, 0.3, T, 10)
+    theta_dot = lagged.hoop_motion(0.0, 1.0, 20.0, 0.3, T)[1]
+    assert T * np.mean(accelerations) == pytest.approx(theta_dot - 1.0, rel=1e-12)
+    # The lag relaxes to u tau, and the speed gained is u T minus the lag's growth.
+    assert lagged.speed_lag_after(0.3, 20.0, 1.0) == pytest.approx(0.2)
+    assert theta_dot - 1.0 == pytest.approx(
+        20.0 * T - (lagged.speed_lag_after(0.3, 20.0, T) - 0.3), rel=1e-12)
+
+
 @pytest.mark.parametrize("kwargs, word", [
     ({"flight_model": "guess"}, "flight_model"), ({"latency_periods": -1}, "latency_periods"),
     ({"gate": 0.0}, "gate"), ({"filter_substeps": 0}, "filter_substeps"),
     ({"initial_state": [0, 0, 0]}, "initial_state"), ({"process_noise": -1}, "process_noise"),
+    ({"motor_time_constant": 0.0}, "motor_time_constant"),
 ])
 def test_ekf_rejects_bad_settings(kwargs, word):
     with pytest.raises(ValueError, match=word):
@@ -259,7 +306,7 @@ def test_turning_compensation_off_makes_tracking_worse(task1_runs):
 
 
 def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
-    from drake_hoop.hoop.hardware import build_hardware_diagram
+    from drake_hoop.hoop.hardware import HardwareConfig, build_hardware_diagram
 
     seen = {}
     diagram, parts = build_hardware_diagram("task1", loop_plan,
@@ -269,6 +316,13 @@ def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
     dot = diagram.GetGraphvizString(max_depth=1)
     for name in ("camera", "ekf", "controller", "speed_command", "motor", "hoop"):
         assert name in dot
+    # The EKF's motor model is the motor's own time constant (one setting), or off.
+    config = HardwareConfig(motor_time_constant=0.02)
+    _, parts = build_hardware_diagram("task1", loop_plan, config)
+    assert parts["ekf"].motor_time_constant == parts["motor"].time_constant == 0.02
+    _, parts = build_hardware_diagram("task1", loop_plan,
+                                      config.replace(estimator_motor_model=False))
+    assert parts["ekf"].motor_time_constant is None
     with pytest.raises(ValueError, match="task"):
         build_hardware_diagram("task3", loop_plan)
 
@@ -364,8 +418,10 @@ def test_task2_through_the_full_loop_lands_and_balances_at_40_ms(throw_plan):
 
 
 def test_task2_through_the_full_loop_balances_at_100_ms(throw_plan):
-    # With the sampled throw TVLQR (design_sampled_tvlqr, hold ending at Tf) the loop first fails
-    # at 120 ms latency (the continuous design held for 20 ms: at 80 ms).
+    # With the sampled throw TVLQR (design_sampled_tvlqr, hold ending at Tf) and the EKF's motor
+    # model, the seed-0 sweep balances at 0-60, 100 and 120 ms and fails at 80 ms and from
+    # 140 ms (without the motor model it first fails at 120 ms; the continuous design held for
+    # 20 ms: at 80 ms).
     from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
 
     _, summary = run_hardware("task2", throw_plan, HardwareConfig(latency_periods=5))
@@ -373,13 +429,43 @@ def test_task2_through_the_full_loop_balances_at_100_ms(throw_plan):
 
 
 def test_task2_balancing_needs_more_than_the_plans_u_max(throw_plan):
-    # Documented finding: with the controllers saturated at the plan's 100 rad/s^2 the ball
-    # lands on the inner hoop at 40 ms latency but falls off it.
+    # Documented finding: with the paper's estimator (theta_dot the integral of u) and the
+    # controllers saturated at the plan's 100 rad/s^2 the ball lands on the inner hoop at 40 ms
+    # latency but falls off it. With the EKF's motor model (the default) it balances at 0-60 ms
+    # (seeds 0-2) and falls off from 80 ms.
     from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
 
-    _, summary = run_hardware("task2", throw_plan, HardwareConfig(controller_u_max=100.0))
+    _, summary = run_hardware("task2", throw_plan, HardwareConfig(
+        controller_u_max=100.0, estimator_motor_model=False))
     assert summary["task_summary"]["landed"]
     assert not summary["success"] and "fell off" in summary["failure_reason"]
+    _, summary = run_hardware("task2", throw_plan, HardwareConfig(controller_u_max=100.0))
+    assert summary["success"], summary["failure_reason"]
+
+
+def test_the_ekf_motor_model_lands_task2_closer_and_saves_a_robustness_trial(throw_plan):
+    # Measured (seed 0): at 40 ms the ball lands 0.066 rad off the top without the motor model,
+    # 0.011 rad with it; robustness("task2", 100 trials, seed 0) 74/100 without, 81/100 with
+    # (9 trials saved, 31 and 35 lost). Trial 8 is one of the saved ones.
+    from drake_hoop.hoop.hardware import HardwareConfig, draw_perturbation, run_hardware
+
+    landing = {}
+    for model in (False, True):
+        _, summary = run_hardware("task2", throw_plan,
+                                  HardwareConfig(estimator_motor_model=model))
+        assert summary["success"], summary["failure_reason"]
+        landing[model] = abs(summary["task_summary"]["landing_psi"] - math.pi)
+    assert landing[True] < 0.03 < 0.05 < landing[False]
+    p = draw_perturbation(0, 8)
+    truth = throw_plan.params.replace(I=throw_plan.params.I * p["I_factor"],
+                                      b=throw_plan.params.b * p["b_factor"],
+                                      Rb=throw_plan.params.Rb * p["Rb_factor"])
+    trial = HardwareConfig(plant_params=truth, seed=p["camera_seed"],
+                           dropout_probability=p["dropout_probability"])
+    _, without = run_hardware("task2", throw_plan, trial.replace(estimator_motor_model=False))
+    _, with_model = run_hardware("task2", throw_plan, trial)
+    assert not without["success"] and "fell off" in without["failure_reason"]
+    assert with_model["success"], with_model["failure_reason"]
 
 
 def test_run_task_hardware_writes_the_png_and_returns_the_block(throw_plan, tmp_path):

@@ -13,6 +13,15 @@ Choices (the paper leaves them open):
 
 - State x = [theta, theta_dot, psi, psi_dot]. theta and theta_dot are the integrated commanded
   input (the paper does not measure them): no process noise, never corrected.
+- Motor model (``motor_time_constant``; None by default, the paper's "given by integration of
+  the input u"): with a time constant tau the hoop's speed follows the integrated command
+  through the motor's first-order speed lag, as the `motor.Motor` in speed mode does. The filter
+  then also keeps the speed lag e = theta_dot_des - theta_dot (0 at the start, the motor at its
+  command) and, over a period with u held, e(s) = u tau + (e(0) - u tau) exp(-s / tau); theta,
+  theta_dot follow exactly, and the ball's model f_S1(x, a) (and the Euler steps (33)-(34))
+  takes the hoop's *delivered* acceleration a, averaged over each (sub)step, instead of u. The
+  motor's acceleration limit is not modelled: a(s) lies between a(0) and u, so it is never
+  reached while the commands stay within it.
 - The filter's own time update integrates the rolling model with ``filter_substeps`` Euler
   substeps (10 by default, so that its one-step error stays below the camera noise); the delay
   compensation uses ``compensation_substeps`` (1 by default: exactly (33)-(34)).
@@ -77,8 +86,9 @@ def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     ----------
     x : array_like (4)
         [theta, theta_dot, psi, psi_dot].
-    u : float
-        Held hoop acceleration, rad/s^2.
+    u : float or array_like (substeps)
+        Held hoop acceleration, rad/s^2; or one per substep (the motor model's mean delivered
+        acceleration over each).
     coeffs : RollingCoefficients
     dt : float
         Duration, s.
@@ -93,7 +103,8 @@ def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     x = np.array(x, dtype=float)
     h = dt / substeps
     P = None if covariance is None else np.array(covariance, dtype=float)
-    for _ in range(substeps):
+    inputs = np.broadcast_to(np.asarray(u, dtype=float), (substeps,))
+    for u in inputs:
         if P is None:
             x = x + h * rolling_derivatives(x, u, coeffs).astype(float)
             continue
@@ -130,6 +141,9 @@ class EstimatorMemory:
         The rolling mode of the last take-off.
     u_history : ndarray (L)
         u[k-L], ..., u[k-1]: the inputs still to be applied to x[k-L] to reach x[k].
+    speed_lag : float
+        With the motor model, the motor's lag behind its speed command at the time k - L,
+        theta_dot_des - theta_dot, rad/s (0 without it).
     used, missing, rejected, in_flight, consecutive : int
         Frames used, invalid (dropped) after the first valid one, rejected by the gate, used in
         flight (a subset of used), and the current run of rejections.
@@ -162,6 +176,7 @@ class EstimatorMemory:
     innovation_std: float
     x_hat: np.ndarray
     mode_hat: int
+    speed_lag: float = 0.0
 
     _HEAD = 13
 
@@ -172,7 +187,7 @@ class EstimatorMemory:
                 self.innovation, self.innovation_std, self.mode_hat]
         return np.concatenate([np.array(head, dtype=float), self.x, self.P.reshape(-1),
                                self.flight, self.Pf.reshape(-1), self.x_hat,
-                               self.u_history]).astype(float)
+                               [self.speed_lag], self.u_history]).astype(float)
 
     @classmethod
     def unpack(cls, v) -> "EstimatorMemory":
@@ -185,7 +200,7 @@ class EstimatorMemory:
                    innovation_std=float(v[11]), mode_hat=i(12), x=v[13:17].copy(),
                    P=v[17:33].reshape(4, 4).copy(), flight=v[33:38].copy(),
                    Pf=v[38:54].reshape(4, 4).copy(), x_hat=v[54:58].copy(),
-                   u_history=v[58:].copy())
+                   speed_lag=float(v[58]), u_history=v[59:].copy())
 
     def copy(self) -> "EstimatorMemory":
         """A deep copy."""
@@ -259,6 +274,11 @@ class DelayCompensatedEKF(LeafSystem):
         also the band around a hoop's rolling radius that counts as on it (2 mm, 5 noise std).
     revert_periods : int
         A take-off contradicted by the camera within this many periods is undone (3).
+    motor_time_constant : float, optional
+        Time constant of the motor's speed loop, s: the filter predicts the hoop's speed from
+        the commands through this first-order lag (see the module docstring). None (the
+        default): theta_dot is the integral of u, as in the paper. The hardware loop passes its
+        motor's (`HardwareConfig.motor_time_constant`, `HardwareConfig.estimator_motor_model`).
     """
 
     def __init__(self, params: HoopParams | None = None, period: float = 0.02,
@@ -269,7 +289,8 @@ class DelayCompensatedEKF(LeafSystem):
                  initial_std=(0.05, 0.5), reacquire_std: float = 3.0, gate: float = 4.0,
                  max_consecutive_rejections: int = 3, flight_model: str = "ballistic",
                  filter_substeps: int = 10, compensation_substeps: int = 1,
-                 contact_tolerance: float = 2e-3, revert_periods: int = 3):
+                 contact_tolerance: float = 2e-3, revert_periods: int = 3,
+                 motor_time_constant: float | None = None):
         super().__init__()
         self.params = params if params is not None else HoopParams()
         self.period = check_positive("period", period)
@@ -306,6 +327,8 @@ class DelayCompensatedEKF(LeafSystem):
             raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got {flight_model!r}")
         self.flight_model = flight_model
         self.contact_tolerance = check_positive("contact_tolerance", contact_tolerance)
+        self.motor_time_constant = (None if motor_time_constant is None else
+                                    check_positive("motor_time_constant", motor_time_constant))
         self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
                        Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
         T = self.period
@@ -343,7 +366,8 @@ class DelayCompensatedEKF(LeafSystem):
 
     # -- memory ----------------------------------------------------------------------------------------
     def initial_memory(self, x0=None, mode=None) -> EstimatorMemory:
-        """The memory before the first step: the initial estimate, no inputs applied yet."""
+        """The memory before the first step: the initial estimate, no inputs applied yet (and
+        the motor at its speed command)."""
         x0 = self.initial_state if x0 is None else check_finite_vector("x0", x0, 4)
         mode = self.initial_mode if mode is None else Mode(mode)
         if mode is Mode.FREE:
@@ -354,7 +378,7 @@ class DelayCompensatedEKF(LeafSystem):
             Pf=np.zeros((4, 4)), flight_periods=0, left_mode=int(mode),
             u_history=np.zeros(self.lag), used=0, missing=0, rejected=0, in_flight=0,
             consecutive=0, seen_frame=False, innovation=0.0, innovation_std=0.0,
-            x_hat=np.array(x0, float), mode_hat=int(mode))
+            x_hat=np.array(x0, float), mode_hat=int(mode), speed_lag=0.0)
 
     def set_initial_estimate(self, context, x0, mode=Mode.OUTER) -> None:
         """Write the initial estimate (e.g. the nominal initial state) into this system's context."""
@@ -424,7 +448,44 @@ class DelayCompensatedEKF(LeafSystem):
         s_v = c.rho * (s_rate + abs(x[3]) * s_psi)
         return flight, np.diag([s_p**2, s_p**2, s_v**2, s_v**2])
 
-    def propagate(self, mode, x, flight, u, substeps, P=None, Pf=None, duration=None):
+    # -- the hoop's drive ---------------------------------------------------------------------------
+    def speed_lag_after(self, speed_lag: float, u: float, s: float) -> float:
+        """The motor's lag behind its command, theta_dot_des - theta_dot, after ``s`` under u.
+
+        ``u tau + (e0 - u tau) exp(-s / tau)``; always 0 without the motor model.
+        """
+        if self.motor_time_constant is None:
+            return 0.0
+        tau = self.motor_time_constant
+        return u * tau + (speed_lag - u * tau) * math.exp(-s / tau)
+
+    def hoop_motion(self, theta: float, theta_dot: float, u: float, speed_lag: float,
+                    s: float) -> tuple[float, float]:
+        """theta and theta_dot after ``s`` under the held command u, from lag ``speed_lag``.
+
+        Without the motor model theta_ddot = u; with it the exact solution of the first-order
+        lag: ``theta_dot(s) = theta_dot + u s + (e0 - u tau)(1 - exp(-s / tau))``.
+        """
+        if self.motor_time_constant is None:
+            return theta + s * theta_dot + 0.5 * s * s * u, theta_dot + s * u
+        tau = self.motor_time_constant
+        transient, rise = speed_lag - u * tau, -math.expm1(-s / tau)
+        return (theta + s * theta_dot + 0.5 * s * s * u + transient * (s - tau * rise),
+                theta_dot + s * u + transient * rise)
+
+    def hoop_accelerations(self, u: float, speed_lag: float, dt: float, substeps: int):
+        """The hoop's acceleration over ``dt`` for `rolling_step`: u itself without the motor
+        model, else the mean delivered acceleration over each of the ``substeps`` substeps
+        (so that the Euler steps advance theta_dot exactly)."""
+        if self.motor_time_constant is None:
+            return u
+        tau = self.motor_time_constant
+        h = dt / substeps
+        decay = np.exp(-h * np.arange(substeps + 1) / tau)
+        return u + (speed_lag - u * tau) * (decay[:-1] - decay[1:]) / h
+
+    def propagate(self, mode, x, flight, u, substeps, P=None, Pf=None, duration=None,
+                  speed_lag: float = 0.0):
         """One period of the mode's model from (mode, x, flight) under the held input u.
 
         Rolling: Euler substeps (`rolling_step`), then the take-off map if the leave guard has
@@ -433,6 +494,9 @@ class DelayCompensatedEKF(LeafSystem):
         the rest of the period. ``flight_model="hold"`` keeps psi and psi_dot in flight.
 
         A landed ball whose leave guard is positive takes off again at once, as in the plant.
+
+        With the motor model, ``speed_lag`` is the motor's lag at the start (`speed_lag_after`
+        gives it at the end) and the hoop moves as `hoop_motion` / `hoop_accelerations` say.
 
         Returns
         -------
@@ -443,14 +507,15 @@ class DelayCompensatedEKF(LeafSystem):
         mode = Mode(mode)
         if mode is not Mode.FREE:
             c = self.coeffs[mode]
-            x, P = rolling_step(x, u, c, T, substeps, P)
+            x, P = rolling_step(x, self.hoop_accelerations(u, speed_lag, T, substeps), c, T,
+                                substeps, P)
             if leave_guard(x[2], x[3], c) > 0:
                 flight, Pf_new = self._takeoff(mode, x, P if P is not None else np.zeros((4, 4)))
                 return Mode.FREE, x, flight, P, (Pf_new if Pf is not None else None)
             return mode, x, flight, P, Pf
         theta, theta_dot = x[0], x[1]
         if self.flight_model == "hold":
-            return mode, np.array([theta + T * theta_dot + 0.5 * T**2 * u, theta_dot + T * u,
+            return mode, np.array([*self.hoop_motion(theta, theta_dot, u, speed_lag, T),
                                    x[2], x[3]]), flight, P, Pf
 
         def radius(s):
@@ -478,8 +543,7 @@ class DelayCompensatedEKF(LeafSystem):
             F[0, 2] = F[1, 3] = s
             G = np.array([[0.5 * s * s, 0], [0, 0.5 * s * s], [s, 0], [0, s]])
             Pf = F @ Pf @ F.T + self.flight_process_noise**2 * G @ G.T
-        xs = self._flight_x(x, flight, new, theta + s * theta_dot + 0.5 * s * s * u,
-                            theta_dot + s * u)
+        xs = self._flight_x(x, flight, new, *self.hoop_motion(theta, theta_dot, u, speed_lag, s))
         if landing is None:
             return mode, xs, new, P, Pf
         c = self.coeffs[landing]
@@ -493,9 +557,11 @@ class DelayCompensatedEKF(LeafSystem):
             Pf = Pf_new if Pf is not None else None
             if T - s <= 0:
                 return Mode.FREE, xs, flight, P, Pf
-            return self.propagate(Mode.FREE, xs, flight, u, substeps, P, Pf, duration=T - s)
+            return self.propagate(Mode.FREE, xs, flight, u, substeps, P, Pf, duration=T - s,
+                                  speed_lag=self.speed_lag_after(speed_lag, u, s))
         if T - s > 0:
-            xs, _ = rolling_step(xs, u, c, T - s, 1)
+            lag_s = self.speed_lag_after(speed_lag, u, s)
+            xs, _ = rolling_step(xs, self.hoop_accelerations(u, lag_s, T - s, 1), c, T - s, 1)
         return landing, xs, new, P, Pf
 
     def _landing_covariance(self, mode):
@@ -517,7 +583,8 @@ class DelayCompensatedEKF(LeafSystem):
 
         Time update of x[k-L-1] to x[k-L] with u[k-L-1]; mode check and gated measurement update
         with the frame; then the L compensating predictions with u[k-L], ..., u[k-1] ((33)-(34)
-        for L = 2). ``u_prev`` is u[k-1].
+        for L = 2; with the motor model each from the motor's lag at its start). ``u_prev`` is
+        u[k-1].
 
         Parameters
         ----------
@@ -554,9 +621,12 @@ class DelayCompensatedEKF(LeafSystem):
 
         # Compensation: L predictions with u[k-L], ..., u[k-1]; (33)-(34) for L = 2.
         mode_hat, x_hat, flight_hat = Mode(m.mode), m.x.copy(), m.flight.copy()
+        lag_hat = m.speed_lag
         for u in to_predict:
             mode_hat, x_hat, flight_hat, _, _ = self.propagate(mode_hat, x_hat, flight_hat, u,
-                                                               self.compensation_substeps)
+                                                               self.compensation_substeps,
+                                                               speed_lag=lag_hat)
+            lag_hat = self.speed_lag_after(lag_hat, u, self.period)
         m.x_hat, m.mode_hat = x_hat, int(mode_hat)
         m.u_history = inputs[1:].copy()
         m.tick = k
@@ -565,8 +635,9 @@ class DelayCompensatedEKF(LeafSystem):
     def _time_update(self, m: EstimatorMemory, u: float) -> None:
         was = Mode(m.mode)
         mode, x, flight, P, Pf = self.propagate(was, m.x, m.flight, u, self.filter_substeps,
-                                                m.P, m.Pf)
+                                                m.P, m.Pf, speed_lag=m.speed_lag)
         m.x, m.flight, m.P, m.Pf, m.mode = x, flight, P, Pf, int(mode)
+        m.speed_lag = self.speed_lag_after(m.speed_lag, u, self.period)
         if mode is Mode.FREE:
             if was is not Mode.FREE:
                 m.left_mode, m.flight_periods = int(was), 0

@@ -102,6 +102,15 @@ class HardwareConfig:
         Speed-loop time constant of the motor, s (0.01).
     motor_max_acceleration : float
         The motor's acceleration limit, rad/s^2 (300).
+    estimator_motor_model : bool
+        The EKF predicts the hoop's speed from the commands it sent through the motor's
+        first-order lag with ``motor_time_constant`` (True, the default), or takes it as the
+        plain integral of u (False: the paper's "given by integration of the input u"). Either
+        way theta and theta_dot come from the inputs, not from a measurement (the ESC's speed is
+        not read). See `DelayCompensatedEKF`'s ``motor_time_constant``. Measured at 40 ms
+        (seed 0): Task 2 lands 0.011 rad off the top instead of 0.066; robustness (seed 0,
+        100 trials) Task 2 81/100 instead of 74/100; Task 1 20/20 either way (20 trials),
+        tracking psi rms 0.047 rad instead of 0.063.
     process_noise : float
         The EKF's psi_ddot process noise, rad/s^2 (5).
     gate : float
@@ -117,10 +126,12 @@ class HardwareConfig:
         Error of the EKF's initial psi, psi_dot estimate (0, 0).
     controller_u_max : float, optional
         Saturation of the task's controllers. By default the plan's u_max (100 rad/s^2) for
-        Task 2: at 40 ms latency the sampled throw still lands the ball about 0.07 rad and
-        1.6 rad/s off the top of the inner hoop (estimation errors and the motor lag; the
-        ideal 20 ms loop lands within 1e-3), and the balancing LQR saturated at 100 rad/s^2
-        loses it (at 0 ms too); at 300 it holds it up to 100 ms latency.
+        Task 2: at 40 ms latency the sampled throw still lands the ball about 0.01 rad and
+        1.5 rad/s off the top of the inner hoop (estimation errors and the motor lag; the
+        ideal 20 ms loop lands within 1e-3; 0.07 rad and 1.6 rad/s without the EKF's motor
+        model), and the balancing LQR saturated at 100 rad/s^2 loses it (at 0 ms too); at 300
+        it holds it up to 60 ms latency and again at 100 and 120 ms (seed 0; without the motor
+        model up to 100 ms).
     """
 
     period: float = 0.02
@@ -134,6 +145,7 @@ class HardwareConfig:
     seed: int = 0
     motor_time_constant: float = DEFAULT_MOTOR_TIME_CONSTANT
     motor_max_acceleration: float = DEFAULT_MOTOR_MAX_ACCELERATION
+    estimator_motor_model: bool = True
     process_noise: float = 5.0
     gate: float = 4.0
     flight_model: str = "ballistic"
@@ -247,7 +259,8 @@ def build_hardware_diagram(task_name: str, plan, config: HardwareConfig | None =
         model, period=T, latency_periods=ekf_latency, compensate_delay=config.compensate_delay,
         position_noise=max(config.pixel_size * config.pixel_noise, 1e-6),
         process_noise=config.process_noise, gate=config.gate, flight_model=config.flight_model,
-        compensation_substeps=config.compensation_substeps))
+        compensation_substeps=config.compensation_substeps,
+        motor_time_constant=config.motor_time_constant if config.estimator_motor_model else None))
     if controller is not None:
         controller = builder.AddNamedSystem("controller", controller)
         parts = {"controller": controller}
@@ -461,7 +474,8 @@ def hardware_summary(task_name, plan, trajectory, parts, *, success=None, error=
                        "max_acceleration": motor.max_acceleration},
              "ekf": {"process_noise": ekf.process_noise, "gate_sigma": ekf.gate,
                      "flight_model": ekf.flight_model, "filter_substeps": ekf.filter_substeps,
-                     "compensation_substeps": ekf.compensation_substeps}}
+                     "compensation_substeps": ekf.compensation_substeps,
+                     "motor_time_constant_s": ekf.motor_time_constant}}
     if trajectory is None or error:
         block.update(success=False, failure_reason=error or "no trajectory")
         return block
