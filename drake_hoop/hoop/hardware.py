@@ -129,9 +129,9 @@ class HardwareConfig:
         Task 2: at 40 ms latency the sampled throw still lands the ball about 0.01 rad and
         1.5 rad/s off the top of the inner hoop (estimation errors and the motor lag; the
         ideal 20 ms loop lands within 1e-3; 0.07 rad and 1.6 rad/s without the EKF's motor
-        model), and the balancing LQR saturated at 100 rad/s^2 loses it (at 0 ms too); at 300
-        it holds it up to 60 ms latency and again at 100 and 120 ms (seed 0; without the motor
-        model up to 100 ms).
+        model), and the balancing LQR saturated at 100 rad/s^2 loses it from 80 ms latency
+        (without the motor model at 0 ms too); at 300 it holds it up to 60 ms latency and again
+        at 100 and 120 ms (seed 0; without the motor model up to 100 ms).
     """
 
     period: float = 0.02
