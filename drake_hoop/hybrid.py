@@ -28,6 +28,7 @@ __all__ = [
     "check_finite_vector",
     "check_positive",
     "check_integer",
+    "check_probability",
     "coerce_float_fields",
 ]
 
@@ -74,6 +75,17 @@ def check_integer(name: str, value, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+def check_probability(name: str, value) -> float:
+    """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`."""
+    try:
+        p = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number in [0, 1), got {value!r}") from None
+    if not (0.0 <= p < 1.0):
+        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+    return p
 
 
 def coerce_float_fields(params) -> None:

@@ -539,8 +539,8 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
     meshcat = start_recording(meshcat if meshcat is not None else replay_meshcat())
     scene = HoopScene(meshcat, params, **scene_options)
     times, rows = _frame_indices(np.asarray(trajectory.t, dtype=float), FRAMES_PER_SECOND)
-    for time, i in zip(times, rows):
-        scene.draw(time - times[0], state[i], trajectory.mode[i])
+    for t, i in zip(times, rows):
+        scene.draw(t - times[0], state[i], trajectory.mode[i])
     return write_replay(path, meshcat)
 
 
@@ -575,8 +575,8 @@ def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
     meshcat = start_recording(meshcat if meshcat is not None else replay_meshcat())
     scene = JugglerScene(meshcat, **scene_options)
     times, rows = _frame_indices(t, FRAMES_PER_SECOND)
-    for time, i in zip(times, rows):
-        scene.draw(time - times[0], state[i], reference[i])
+    for frame_time, i in zip(times, rows):
+        scene.draw(frame_time - times[0], state[i], reference[i])
     return write_replay(path, meshcat)
 
 

@@ -24,7 +24,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..hybrid import check_positive
+from ..hybrid import check_positive, check_probability
 
 __all__ = ["Camera", "tick_index", "psi_noise_std", "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
 
@@ -49,16 +49,6 @@ def psi_noise_std(radius: float, pixel_size: float = DEFAULT_PIXEL_SIZE,
     ``sigma_psi = pixel_noise * pixel_size / radius`` (tangential image noise over the radius).
     """
     return pixel_noise * pixel_size / radius
-
-
-def _check_probability(name: str, value) -> float:
-    try:
-        p = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [0, 1), got {value!r}") from None
-    if not (0.0 <= p < 1.0):
-        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
-    return p
 
 
 def _check_count(name: str, value) -> int:
@@ -113,8 +103,8 @@ class Camera(LeafSystem):
         self.latency_periods = _check_count("latency_periods", latency_periods)
         self.pixel_size = check_positive("pixel_size", pixel_size)
         self.pixel_noise = check_positive("pixel_noise", pixel_noise, allow_zero=True)
-        self.dropout_probability = _check_probability("dropout_probability", dropout_probability)
-        self.outlier_probability = _check_probability("outlier_probability", outlier_probability)
+        self.dropout_probability = check_probability("dropout_probability", dropout_probability)
+        self.outlier_probability = check_probability("outlier_probability", outlier_probability)
         self.outlier_min = check_positive("outlier_min", outlier_min)
         if self.outlier_min >= math.pi:
             raise ValueError(f"outlier_min must be < pi, got {outlier_min!r}")

@@ -35,9 +35,10 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import HybridTrajectory, check_finite_vector, simulate_hybrid
+from ..hybrid import (HybridTrajectory, check_finite_vector, check_integer, check_positive,
+                      check_probability, simulate_hybrid)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, psi_noise_std, tick_index
-from .estimation import DelayCompensatedEKF
+from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, Motor,
                     SpeedCommandIntegrator)
 from .params import HoopParams
@@ -153,6 +154,32 @@ class HardwareConfig:
     plant_params: HoopParams | None = None
     initial_estimate_error: tuple = (0.0, 0.0)
     controller_u_max: float | None = None
+
+    def __post_init__(self):
+        # Checked here, once, so that a bad setting fails before any planning or simulation (and
+        # is not reported as every robustness trial failing); the rules are the blocks' own.
+        for name in ("period", "pixel_size", "motor_time_constant", "motor_max_acceleration",
+                     "gate"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("pixel_noise", "process_noise"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
+        for name in ("dropout_probability", "outlier_probability"):
+            object.__setattr__(self, name, check_probability(name, getattr(self, name)))
+        for name in ("latency_periods", "seed"):
+            object.__setattr__(self, name, check_integer(name, getattr(self, name)))
+        if self.estimator_latency_periods is not None:
+            check_integer("estimator_latency_periods", self.estimator_latency_periods)
+        check_integer("compensation_substeps", self.compensation_substeps, minimum=1)
+        if self.flight_model not in FLIGHT_MODELS:
+            raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got "
+                             f"{self.flight_model!r}")
+        if self.plant_params is not None and not isinstance(self.plant_params, HoopParams):
+            raise ValueError(f"plant_params must be a HoopParams or None, got "
+                             f"{self.plant_params!r}")
+        object.__setattr__(self, "initial_estimate_error", tuple(float(v) for v in (
+            check_finite_vector("initial_estimate_error", self.initial_estimate_error, 2))))
+        if self.controller_u_max is not None:
+            check_positive("controller_u_max", self.controller_u_max)
 
     def replace(self, **changes) -> "HardwareConfig":
         """A copy with some settings changed."""
@@ -693,11 +720,14 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
         raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
     if processes is None:
         processes = os.cpu_count() or 1
-    if isinstance(processes, bool) or not isinstance(processes, (int, np.integer)) or processes < 1:
-        raise ValueError(f"processes must be an integer >= 1, got {processes!r}")
-    if not (0.0 <= mismatch < 1.0):
+    processes = check_integer("processes", processes, minimum=1)
+    mismatch = check_positive("mismatch", mismatch, allow_zero=True)
+    if not mismatch < 1.0:
         raise ValueError(f"mismatch must be in [0, 1), got {mismatch!r}")
+    dropout_probability = check_probability("dropout_probability", dropout_probability)
     config = config if config is not None else HardwareConfig()
+    if not isinstance(config, HardwareConfig):
+        raise ValueError(f"config must be a HardwareConfig, got {config!r}")
     plan = plan if plan is not None else default_plan(task)
     jobs = [(task, config, draw_perturbation(seed, i, mismatch, dropout_probability))
             for i in range(trials)]
