@@ -296,7 +296,8 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
 #: psi_dot and theta_dot weigh 10x (100x psi_dot, theta_dot) the running Q. Measured (20 ms
 #: ideal loop, landing psi / psi_dot error; hardware robustness, 20 trials of seed 0):
 #: Qf = Q 1.4e-3 rad / 0.014 rad/s, 10/20; this Qf 1e-4 / 1e-3, 16/20; 10x heavier 1e-5 /
-#: 1e-4 but 11/20: its end gains (psi 2600 rad/s^2 per rad) chase the EKF's errors.
+#: 1e-4 but 11/20: its end gains (psi 2600 rad/s^2 per rad) chase the EKF's errors. (These
+#: robustness counts were measured before the EKF's motor model; with it, 18/20.)
 DEFAULT_THROW_QF = np.diag([0.1, 100.0, 1000.0, 100.0])
 
 
