@@ -151,28 +151,21 @@ def run_task2(args) -> int:
 
 
 def _register_tasks(subparsers) -> None:
-    """Add ``task1`` and ``task2``."""
-    p = subparsers.add_parser("task1", help="Task 1: roll the ball once around the outer hoop")
-    p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
-    p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
-                   help=f"bound on the final time, s (<= {T_MAX_MAX:g})")
-    p.add_argument("--knots", type=_knots, default=None,
-                   help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
-    p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=0.05,
-                   help="initial ball angle of the FB and FF runs, rad")
-    _add_task_options(p)
-    p.set_defaults(func=run_task1)
-
-    p = subparsers.add_parser("task2", help="Task 2: throw the ball onto the inner hoop, balance it")
-    p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
-    p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
-                   help=f"bound on the release time, s (<= {T_MAX_MAX:g})")
-    p.add_argument("--knots", type=_knots, default=None,
-                   help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
-    p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=0.0,
-                   help="initial ball angle, rad")
-    _add_task_options(p)
-    p.set_defaults(func=run_task2)
+    """Add ``task1`` and ``task2``: the same planner options, their own defaults."""
+    tasks = [("task1", "Task 1: roll the ball once around the outer hoop", "final time", 0.05,
+              "initial ball angle of the FB and FF runs, rad", run_task1),
+             ("task2", "Task 2: throw the ball onto the inner hoop, balance it", "release time", 0.0,
+              "initial ball angle, rad", run_task2)]
+    for name, help_text, time_name, psi0, psi0_help, func in tasks:
+        p = subparsers.add_parser(name, help=help_text)
+        p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
+        p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
+                       help=f"bound on the {time_name}, s (<= {T_MAX_MAX:g})")
+        p.add_argument("--knots", type=_knots, default=None,
+                       help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
+        p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=psi0, help=psi0_help)
+        _add_task_options(p)
+        p.set_defaults(func=func)
 
 
 def register(subparsers) -> None:
