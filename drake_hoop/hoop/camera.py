@@ -24,7 +24,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..hybrid import check_positive, check_probability
+from ..hybrid import check_integer, check_positive, check_probability
 
 __all__ = ["Camera", "tick_index", "psi_noise_std", "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
 
@@ -49,12 +49,6 @@ def psi_noise_std(radius: float, pixel_size: float = DEFAULT_PIXEL_SIZE,
     ``sigma_psi = pixel_noise * pixel_size / radius`` (tangential image noise over the radius).
     """
     return pixel_noise * pixel_size / radius
-
-
-def _check_count(name: str, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ValueError(f"{name} must be an integer >= 0, got {value!r}")
-    return int(value)
 
 
 class Camera(LeafSystem):
@@ -100,7 +94,7 @@ class Camera(LeafSystem):
                  outlier_min: float = 0.1, seed: int = 0):
         super().__init__()
         self.period = check_positive("period", period)
-        self.latency_periods = _check_count("latency_periods", latency_periods)
+        self.latency_periods = check_integer("latency_periods", latency_periods)
         self.pixel_size = check_positive("pixel_size", pixel_size)
         self.pixel_noise = check_positive("pixel_noise", pixel_noise, allow_zero=True)
         self.dropout_probability = check_probability("dropout_probability", dropout_probability)
@@ -108,7 +102,7 @@ class Camera(LeafSystem):
         self.outlier_min = check_positive("outlier_min", outlier_min)
         if self.outlier_min >= math.pi:
             raise ValueError(f"outlier_min must be < pi, got {outlier_min!r}")
-        self.seed = _check_count("seed", seed)
+        self.seed = check_integer("seed", seed)
 
         self.DeclareVectorInputPort("state", 8)
         # Ring of the last (latency + 1) captured frames, each [index, psi, r, valid]; index -1

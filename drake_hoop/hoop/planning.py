@@ -34,6 +34,7 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
+from ..hybrid import check_integer
 from .dynamics import RollingBall_, leave_guard, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .throw import predict_landing, release_state, theta_dot_des
@@ -227,12 +228,6 @@ def _check_positive(name, value, rule="> 0"):
     return v
 
 
-def _check_knots(knots):
-    if isinstance(knots, bool) or not isinstance(knots, (int, np.integer)) or knots < 5:
-        raise ValueError(f"knots must be an integer >= 5, got {knots!r}")
-    return int(knots)
-
-
 def _check_solver(solver):
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {SOLVERS}, got {solver!r}")
@@ -422,7 +417,7 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     u_max = _check_positive("u_max", u_max, "> 0 (rad/s^2)")
     t_max = _check_positive("t_max", t_max, "> 0 (s)")
     guard_margin = _check_positive("guard_margin", guard_margin, "> 0 (m/s^2)")
-    knots = _check_knots(knots)
+    knots = check_integer("knots", knots, minimum=5)
     solver = _check_solver(solver)
     if guard_evaluator not in GUARD_EVALUATORS:
         raise ValueError(f"guard_evaluator must be one of {GUARD_EVALUATORS}, got "
