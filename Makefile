@@ -26,7 +26,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/run_all.py
 
 diagrams: $(STAMP)
-	$(PY) -m drake_hoop.diagrams diagrams
+	$(PY) -m drake_hoop.app.pictures diagrams
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

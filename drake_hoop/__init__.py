@@ -4,8 +4,7 @@ Subpackages: `drake_hoop.hoop` (the double hoop), `drake_hoop.juggler` (the jugg
 record of a hybrid run is `drake_hoop.hybrid.HybridTrajectory`.
 """
 
-from .hoop.params import HoopParams
 from .hybrid import HybridTrajectory
 
-__all__ = ["HoopParams", "HybridTrajectory"]
+__all__ = ["HybridTrajectory"]
 __version__ = "0.1.0"

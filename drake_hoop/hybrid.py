@@ -14,98 +14,19 @@ isolation enabled and returns the record.
 from __future__ import annotations
 
 import dataclasses
-import math
 from typing import Callable, Sequence
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from .checks import check_positive
 
 __all__ = [
     "HybridTrajectory",
     "HybridLeafSystem",
     "simulate_hybrid",
-    "check_finite_vector",
-    "check_positive",
-    "check_integer",
-    "check_probability",
-    "coerce_float_fields",
 ]
-
-
-def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray:
-    """Return ``value`` as a float vector, or raise a `ValueError` naming what is wrong.
-
-    Parameters
-    ----------
-    name : str
-        The argument's name, used in the message.
-    value : array_like
-        The value to check.
-    size : int, optional
-        The required length.
-    """
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a vector of numbers, got {value!r}") from None
-    if size is not None and arr.size != size:
-        raise ValueError(f"{name} must have {size} entries, got {arr.size}: {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
-    return arr
-
-
-def check_positive(name: str, value, allow_zero: bool = False) -> float:
-    """Return ``value`` as a float if it is finite and positive (or zero), else raise `ValueError`."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
-    if not ok:
-        rule = "finite and >= 0" if allow_zero else "finite and > 0"
-        raise ValueError(f"{name} must be {rule}, got {value!r}")
-    return v
-
-
-def check_integer(name: str, value, minimum: int = 0) -> int:
-    """Return ``value`` as an int if it is an integer >= ``minimum`` (not a bool), else raise
-    `ValueError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def check_probability(name: str, value) -> float:
-    """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`."""
-    try:
-        p = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [0, 1), got {value!r}") from None
-    if not (0.0 <= p < 1.0):
-        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
-    return p
-
-
-def coerce_float_fields(params) -> None:
-    """Make every field of a frozen parameter dataclass a finite float, or raise `ValueError`.
-
-    The message names the class, the field and the value, e.g. ``HoopParams.Ro must be finite``.
-    Range rules (positivity and the like) stay with each class.
-    """
-    owner = type(params).__name__
-    for f in dataclasses.fields(params):
-        value = getattr(params, f.name)
-        try:
-            if isinstance(value, bool):
-                raise TypeError
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{owner}.{f.name} must be a number, got {value!r}") from None
-        if not math.isfinite(v):
-            raise ValueError(f"{owner}.{f.name} must be finite, got {value!r}")
-        object.__setattr__(params, f.name, v)
 
 
 @dataclasses.dataclass
@@ -307,7 +228,6 @@ def simulate_hybrid(
                 f"{rows[-1].tolist()}")
         if on_step is not None:
             on_step(ctx)
-        from pydrake.systems.framework import EventStatus
         return EventStatus.DidNothing()
 
     plant._jump_log = []

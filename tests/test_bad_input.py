@@ -9,7 +9,7 @@ import pytest
 
 from drake_hoop import hoop as H
 from drake_hoop import juggler as J
-from drake_hoop.cli import main
+from drake_hoop.app.cli import main
 
 NAN, INF = float("nan"), float("inf")
 

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from drake_hoop.cli import main
+from drake_hoop.app.cli import main
 from drake_hoop.hoop import Mode
 
 
@@ -34,7 +34,7 @@ def test_drop_writes_its_files_and_prints_the_events(tmp_path, capsys):
     ],
 )
 def test_a_bad_argument_prints_one_line_and_exits_2(argv, says):
-    run = subprocess.run([sys.executable, "-m", "drake_hoop.cli", *argv], capture_output=True,
+    run = subprocess.run([sys.executable, "-m", "drake_hoop.app.cli", *argv], capture_output=True,
                          text=True, timeout=120)
     assert run.returncode == 2
     lines = run.stderr.strip().splitlines()

@@ -8,8 +8,8 @@ import pathlib
 
 import pytest
 
-from drake_hoop import demo
-from drake_hoop.cli import main
+from drake_hoop.app import demo
+from drake_hoop.app.cli import main
 
 
 class _Links(html.parser.HTMLParser):

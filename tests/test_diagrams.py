@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from drake_hoop import diagrams
+from drake_hoop.app import pictures as diagrams
 
 
 def _build_or_skip(name):

@@ -384,7 +384,7 @@ def test_robustness_rejects_bad_arguments(kwargs, word):
 
 
 def test_robustness_command_writes_the_json(tmp_path):
-    from drake_hoop.cli import main
+    from drake_hoop.app.cli import main
 
     code = main(["robustness", "task1", "--trials", "1", "--seed", "2", "--processes", "1",
                  "--out", str(tmp_path)])

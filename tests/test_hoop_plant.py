@@ -8,7 +8,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from scipy.optimize import brentq
 
-from drake_hoop import HoopParams
+from drake_hoop.hoop import HoopParams
 from drake_hoop.hoop import Hoop, HoopPlant, Mode, rolling_coefficients, simulate_hoop
 from drake_hoop.hoop.dynamics import leave_guard
 from drake_hoop.hybrid import simulate_hybrid

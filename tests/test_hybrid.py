@@ -7,8 +7,8 @@ import pytest
 from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpdateEvent,
                                        WitnessFunctionDirection)
 
-from drake_hoop.hybrid import (HybridLeafSystem, HybridTrajectory, check_finite_vector,
-                               check_positive, simulate_hybrid)
+from drake_hoop.checks import check_finite_vector, check_positive
+from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, simulate_hybrid
 
 G, E = 9.81, 0.5
 

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from drake_hoop.cli import main
-from drake_hoop.juggler import run_demo
+from drake_hoop.app.cli import main
+from drake_hoop.app.juggler import run_demo
 
 
 @pytest.mark.parametrize("extra", [[], ["--layer", "hardware"],

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from drake_hoop.cli import main
+from drake_hoop.app.cli import main
 from drake_hoop.hoop import (
     HoopParams,
     Mode,

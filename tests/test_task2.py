@@ -8,7 +8,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_hoop.cli import main
+from drake_hoop.app.cli import main
 from drake_hoop.hoop import (
     HoopParams,
     Mode,

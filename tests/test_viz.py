@@ -252,7 +252,7 @@ def test_replay_hoop_from_record_and_bad_input(tmp_path):
 
 
 def test_every_cli_run_writes_a_replay(tmp_path, capsys):
-    from drake_hoop.cli import main
+    from drake_hoop.app.cli import main
 
     assert main(["drop", "--t-final", "0.3", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "drop.html").stat().st_size > 100_000

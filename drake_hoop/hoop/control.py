@@ -32,7 +32,8 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Linearize, MatrixGain
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import HybridTrajectory, check_finite_vector, check_positive, simulate_hybrid
+from ..hybrid import HybridTrajectory, simulate_hybrid
+from ..checks import check_finite_vector, check_positive
 from .dynamics import RollingBall_, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .plant import HoopPlant, Mode
@@ -963,7 +964,7 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     """
     import pathlib
 
-    from ..cli import stage
+    from ..app.cli import stage
     from .figures import plot_task1
     from .planning import plan_loop
 
@@ -1021,7 +1022,7 @@ def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
     """
     import pathlib
 
-    from ..cli import stage
+    from ..app.cli import stage
     from .figures import plot_task2
     from .planning import plan_throw
 

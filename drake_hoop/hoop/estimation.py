@@ -59,7 +59,7 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..hybrid import check_finite_vector, check_positive
+from ..checks import check_finite_vector, check_positive
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from .dynamics import leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot
 from .params import Hoop, HoopParams, rolling_coefficients

@@ -35,8 +35,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import (HybridTrajectory, check_finite_vector, check_integer, check_positive,
-                      check_probability, simulate_hybrid)
+from ..hybrid import HybridTrajectory, simulate_hybrid
+from ..checks import check_finite_vector, check_integer, check_positive, check_probability
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, psi_noise_std, tick_index
 from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, Motor,

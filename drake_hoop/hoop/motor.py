@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..hybrid import check_positive
+from ..checks import check_positive
 
 __all__ = ["SpeedCommandIntegrator", "Motor", "DEFAULT_MOTOR_TIME_CONSTANT",
            "DEFAULT_MOTOR_MAX_ACCELERATION"]

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
-from ..hybrid import coerce_float_fields
+from ..checks import coerce_float_fields
 
 __all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
 

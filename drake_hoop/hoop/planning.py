@@ -34,7 +34,7 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import check_integer
+from ..checks import check_integer
 from .dynamics import RollingBall_, leave_guard, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .throw import predict_landing, release_state, theta_dot_des

@@ -20,7 +20,8 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from ..hybrid import HybridLeafSystem, check_finite_vector
+from ..hybrid import HybridLeafSystem
+from ..checks import check_finite_vector
 from .dynamics import TOUCHDOWN_MODELS, leave_guard, rolling_derivatives, spin_angle, spin_rate, takeoff
 from .params import Hoop, HoopParams, rolling_coefficients
 

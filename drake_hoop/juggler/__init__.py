@@ -22,12 +22,9 @@ diagrams
     `build_juggler_diagram`, `run_juggler`, `impact_table`, `run_summary`.
 figures
     The paper's figures 4-7, 9, 10 and the comparisons.
-cli
-    ``drake-hoop juggle`` / ``sysid`` and `run_demo`.
 """
 
 from .ballistics import kappa_c
-from .cli import run_demo
 from .controller import HybridTrackingController, SampledTrackingController, plan_piston_reference
 from .diagrams import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
                        run_summary)
@@ -41,5 +38,5 @@ __all__ = [
     "JugglerParams", "consistent_post_impact_speed", "JugglerMode", "JugglerPlant", "impact_map",
     "BouncingReference", "kappa_c", "HybridTrackingController", "SampledTrackingController",
     "plan_piston_reference", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
-    "impact_table", "run_summary", "ramp_response", "simulate_mocap", "identify", "run_demo",
+    "impact_table", "run_summary", "ramp_response", "simulate_mocap", "identify",
 ]

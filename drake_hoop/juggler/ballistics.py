@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
-from ..hybrid import check_finite_vector, check_positive
+from ..checks import check_finite_vector, check_positive
 
 __all__ = [
     "flight_state",

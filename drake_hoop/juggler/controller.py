@@ -25,7 +25,7 @@ import numpy as np
 from pydrake.systems.framework import (BasicVector, EventStatus, LeafSystem,
                                        UnrestrictedUpdateEvent, WitnessFunctionDirection)
 
-from ..hybrid import check_positive
+from ..checks import check_positive
 from .ballistics import descending_speed_at, kappa_c, launch_speed_for_flight_time
 from .params import JugglerParams, impact_coefficients
 from .reference import BouncingReference

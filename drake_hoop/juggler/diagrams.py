@@ -13,7 +13,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from ..hybrid import HybridTrajectory, check_integer, check_positive, simulate_hybrid
+from ..hybrid import HybridTrajectory, simulate_hybrid
+from ..checks import check_integer, check_positive
 from .ballistics import time_to_descend_to
 from .controller import HybridTrackingController, SampledTrackingController
 from .params import JugglerParams

@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 from scipy.signal import savgol_coeffs
 
-from ..hybrid import check_positive
+from ..checks import check_positive
 from .params import JugglerParams
 
 __all__ = [

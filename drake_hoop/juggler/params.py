@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from ..hybrid import coerce_float_fields
+from ..checks import coerce_float_fields
 
 __all__ = ["JugglerParams", "impact_coefficients", "consistent_post_impact_speed"]
 

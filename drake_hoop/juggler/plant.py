@@ -15,7 +15,8 @@ import numpy as np
 from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpdateEvent,
                                        WitnessFunctionDirection)
 
-from ..hybrid import HybridLeafSystem, check_finite_vector, check_positive
+from ..hybrid import HybridLeafSystem
+from ..checks import check_finite_vector, check_positive
 from .params import JugglerParams
 
 __all__ = ["JugglerMode", "JugglerPlant", "impact_map", "STATE_NAMES"]

@@ -12,7 +12,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, UnrestrictedUpdateEvent, WitnessFunctionDirection
 
-from ..hybrid import HybridLeafSystem, check_positive
+from ..hybrid import HybridLeafSystem
+from ..checks import check_positive
 from .ballistics import flight_state
 from .params import JugglerParams, consistent_post_impact_speed
 

@@ -17,7 +17,8 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from ..hybrid import check_integer, check_positive, simulate_hybrid
+from ..hybrid import simulate_hybrid
+from ..checks import check_integer, check_positive
 from .ballistics import flight_state
 from .hardware import PistonActuator
 from .params import JugglerParams

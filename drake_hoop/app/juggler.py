@@ -7,64 +7,35 @@
 
 from __future__ import annotations
 
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 
-from ..cli import stage
-from .diagrams import JugglerSetup, run_juggler, run_summary
-from .params import JugglerParams
+from .cli import stage
+from .io import jsonable as _jsonable
+from .io import output_dir as _out_dir
+from .io import save_npz, write_json, write_text
+from ..juggler.diagrams import JugglerSetup, run_juggler, run_summary
+from ..juggler.params import JugglerParams
 
-__all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "write_sysid_outputs",
-           "quick_mode"]
-
-
-def quick_mode() -> bool:
-    """True when ``DRAKE_HOOP_QUICK`` is set to something other than ``0``/empty (short settings)."""
-    return os.environ.get("DRAKE_HOOP_QUICK", "") not in ("", "0")
-
-
-def _out_dir(out) -> Path:
-    if out is None or str(out) == "":
-        raise ValueError("--out must name a directory")
-    path = Path(out)
-    if path.exists() and not path.is_dir():
-        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return None if not math.isfinite(float(obj)) else float(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
+__all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "write_sysid_outputs"]
 
 
 def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: dict | None = None) -> list:
     """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths."""
-    from . import figures as figs
+    from ..juggler import figures as figs
 
     out = Path(out)
     summary = run_summary(run)
     payload = dict(summary, impacts=run.impacts)
     files = []
     path = out / "juggle.json"
-    path.write_text(json.dumps(_jsonable(payload), indent=2))
+    write_json(path, payload)
     files.append(str(path))
     tr = run.trajectory
     path = out / "juggle.npz"
-    np.savez(path, t=tr.t, x=tr.state, z=tr.signals["z"], r=tr.signals["reference"], j=tr.j,
+    save_npz(path, t=tr.t, x=tr.state, z=tr.signals["z"], r=tr.signals["reference"], j=tr.j,
              mode=tr.mode, piston_reference=tr.signals["piston_reference"],
              impact_times=np.array([r["t"] for r in run.impacts]),
              reference_impact_times=run.reference_impacts,
@@ -87,20 +58,19 @@ def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: di
 
 def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> list:
     """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths."""
-    from . import figures as figs
-    from .sysid import format_table, table_rows
+    from ..juggler import figures as figs
+    from ..juggler.sysid import format_table, table_rows
 
     out = Path(out)
     files = []
     path = out / "sysid.json"
-    path.write_text(json.dumps(_jsonable(dict(
-        table=table_rows(result), rate_hz=data.rate, noise_m=data.noise,
-        drops=len(data.drops))), indent=2))
+    write_json(path, dict(table=table_rows(result), rate_hz=data.rate, noise_m=data.noise,
+                          drops=len(data.drops)))
     files.append(str(path))
     path = out / "sysid.md"
-    path.write_text("# System identification (Table I analogue)\n\n"
-                    f"Simulated {data.rate:g} Hz motion capture, noise {data.noise * 1e3:g} mm, "
-                    f"{len(data.drops)} drops.\n\n" + format_table(result))
+    write_text(path, "# System identification (Table I analogue)\n\n"
+               f"Simulated {data.rate:g} Hz motion capture, noise {data.noise * 1e3:g} mm, "
+               f"{len(data.drops)} drops.\n\n" + format_table(result))
     files.append(str(path))
     if figures:
         files.append(figs.save(figs.sysid_figure(data, result), out / "sysid.png"))
@@ -141,7 +111,7 @@ def juggle(args) -> int:
 
 def sysid(args) -> int:
     """The ``sysid`` subcommand: simulate motion capture, identify, write the Table I analogue."""
-    from .sysid import format_table, identify, simulate_mocap
+    from ..juggler.sysid import format_table, identify, simulate_mocap
 
     out = _out_dir(args.out)
     with stage("simulate 200 Hz motion capture"):
@@ -168,9 +138,9 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     dict
         ``summary`` (numbers per run) and ``files`` (paths written).
     """
-    from . import figures as figs
-    from .hardware import ramp_response
-    from .sysid import identify, simulate_mocap
+    from ..juggler import figures as figs
+    from ..juggler.hardware import ramp_response
+    from ..juggler.sysid import identify, simulate_mocap
 
     out = _out_dir(out_dir)
     n = 6 if quick else 10
@@ -209,10 +179,10 @@ def run_demo(out_dir, quick: bool = False) -> dict:
                               (0.55, 0.5, 0.45, 0.4, 0.35, 0.3))
         result = identify(data)
         files += write_sysid_outputs(data, result, out)
-        from .sysid import table_rows
+        from ..juggler.sysid import table_rows
         summary["sysid"] = table_rows(result)
     path = out / "juggler_summary.json"
-    path.write_text(json.dumps(_jsonable(summary), indent=2))
+    write_json(path, summary)
     files.append(str(path))
     return dict(summary=_jsonable(summary), files=files)
 

@@ -27,9 +27,9 @@ __all__ = ["main", "OnelineParser", "stage"]
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = [
-    "drake_hoop.hoop.commands",
-    "drake_hoop.juggler.cli",
-    "drake_hoop.demo",
+    "drake_hoop.app.hoop",
+    "drake_hoop.app.juggler",
+    "drake_hoop.app.demo",
 ]
 
 
@@ -78,7 +78,7 @@ def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    from .hoop.planning import PlanningError
+    from ..hoop.planning import PlanningError
 
     try:
         code = int(args.func(args) or 0)
@@ -103,7 +103,7 @@ def _write_replays(args) -> None:
     out = getattr(args, "out", None)
     if out is None or args.command == "demo" or not pathlib.Path(out).is_dir():
         return  # the demo writes its own, into each stage's folder
-    from .viz import write_replays
+    from ..viz import write_replays
 
     write_replays(out, stream=sys.stdout)
 

@@ -6,11 +6,11 @@ import pathlib
 
 import numpy as np
 
-from ..cli import stage
-from .figures import plot_drop
-from .params import HoopParams
-from .plant import Mode
-from .simulate import simulate_hoop
+from .cli import stage
+from ..hoop.figures import plot_drop
+from ..hoop.params import HoopParams
+from ..hoop.plant import Mode
+from ..hoop.simulate import simulate_hoop
 
 __all__ = ["register", "run_drop", "run_task1", "run_task2"]
 
@@ -121,7 +121,7 @@ def _add_task_options(p) -> None:
 
 def run_task1(args) -> int:
     """``drake-hoop task1``: plan and stabilise the loop-the-loop, write the files of issue 3."""
-    from .control import run_task1_outputs
+    from ..hoop.control import run_task1_outputs
 
     result = run_task1_outputs(_out_dir(args.out), quick=args.quick, u_max=args.u_max,
                                t_max=args.t_max, knots=args.knots, psi0=args.psi0,
@@ -136,7 +136,7 @@ def run_task1(args) -> int:
 
 def run_task2(args) -> int:
     """``drake-hoop task2``: throw the ball onto the inner hoop and balance it, write issue 4's files."""
-    from .control import run_task2_outputs
+    from ..hoop.control import run_task2_outputs
 
     result = run_task2_outputs(_out_dir(args.out), quick=args.quick, u_max=args.u_max,
                                t_max=args.t_max, knots=args.knots, psi0=args.psi0,
@@ -181,7 +181,7 @@ def register(subparsers) -> None:
                    help=f"duration, s (in [0, {DROP_T_MAX:g}])")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=run_drop)
-    from .hardware import register_robustness  # issue 5: drake-hoop robustness task1|task2
+    from ..hoop.hardware import register_robustness  # issue 5: drake-hoop robustness task1|task2
 
     register_robustness(subparsers)
     _register_tasks(subparsers)

@@ -43,7 +43,7 @@ class Stage:
     story : str
         One paragraph shown above the results.
     diagrams : tuple of str
-        Names of `drake_hoop.diagrams.DIAGRAMS` pictured in this section.
+        Names of `drake_hoop.app.pictures.DIAGRAMS` pictured in this section.
     status : str
         ``"done"``, ``"failed"``, ``"unavailable"`` (its module is not installed) or ``"skipped"``.
     seconds : float
@@ -98,10 +98,10 @@ STAGES = tuple(stage.key for stage in _stages())
 
 # -- the stages -------------------------------------------------------------------------------------
 def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
-    from .hoop.figures import plot_drop
-    from .hoop.params import HoopParams
-    from .hoop.plant import Mode
-    from .hoop.simulate import simulate_hoop
+    from ..hoop.figures import plot_drop
+    from ..hoop.params import HoopParams
+    from ..hoop.plant import Mode
+    from ..hoop.simulate import simulate_hoop
 
     params = HoopParams()
     t_final = 0.6 if quick else 1.5
@@ -130,7 +130,7 @@ ROBUSTNESS_PROCESSES = (1, 2)
 
 def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
     try:
-        from .hoop.hardware import robustness, write_json
+        from ..hoop.hardware import robustness, write_json
     except ImportError as err:
         raise _Unavailable(f"drake_hoop.hoop.hardware: {err}") from None
     result = robustness("task1", trials=ROBUSTNESS_TRIALS[not quick],
@@ -146,7 +146,7 @@ def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
 
 
 def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
-    return _call_output_function("drake_hoop.juggler", "run_demo", out, quick)
+    return _call_output_function("drake_hoop.app.juggler", "run_demo", out, quick)
 
 
 class _Unavailable(Exception):
@@ -174,7 +174,7 @@ _RUNNERS = {"drop": _stage_drop, "task1": _stage_task(1), "task2": _stage_task(2
 
 def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
     """The closed-loop pictures into ``out``: the committed SVGs, else rendered now (needs dot)."""
-    from . import diagrams
+    from . import pictures as diagrams
 
     out.mkdir(parents=True, exist_ok=True)
     copied = []
@@ -371,7 +371,7 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
                 except _Unavailable as err:
                     unavailable = err
                 else:
-                    from .viz import write_replays
+                    from ..viz import write_replays
 
                     write_replays(folder, recursive=True)
         except Exception:  # shown on the page; the demo carries on with the next stage

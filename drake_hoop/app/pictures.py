@@ -1,6 +1,6 @@
 """Pictures of the closed loops: Graphviz SVGs of the Drake diagrams the code builds.
 
-``python -m drake_hoop.diagrams diagrams [--out DIR]`` (what ``make diagrams`` runs) builds each closed
+``python -m drake_hoop.app.pictures diagrams [--out DIR]`` (what ``make diagrams`` runs) builds each closed
 loop of `DIAGRAMS`, takes ``diagram.GetGraphvizString(max_depth=...)``, stores the normalised
 Graphviz source as ``DIR/<name>.dot`` and renders ``DIR/<name>.svg`` with Graphviz's ``dot``.
 ``--check`` only compares: it fails when a committed ``.dot`` no longer matches the diagram the code
@@ -23,7 +23,7 @@ __all__ = ["DIAGRAMS", "DEFAULT_DIR", "build_diagram", "graphviz_source", "norma
            "write_diagram", "write_all", "check_all", "main"]
 
 #: Where the committed pictures live.
-DEFAULT_DIR = pathlib.Path(__file__).resolve().parent.parent / "diagrams"
+DEFAULT_DIR = pathlib.Path(__file__).resolve().parents[2] / "diagrams"
 
 #: Depth of nested diagrams drawn: 2 opens the subdiagrams the loops are made of (e.g. a hardware
 #: layer) without drawing the inside of Drake's own primitives.
@@ -32,45 +32,45 @@ MAX_DEPTH = 2
 
 def _task1_plan():
     """The default Task-1 plan (about a second to solve); the picture shows only the structure."""
-    from .hoop.planning import plan_loop
+    from ..hoop.planning import plan_loop
 
     return plan_loop()
 
 
 def _task1_ideal():
-    from .hoop.control import build_loop_diagram
+    from ..hoop.control import build_loop_diagram
 
     return build_loop_diagram(_task1_plan())[0]
 
 
 def _task1_hardware():
-    from .hoop.hardware import build_hardware_diagram
+    from ..hoop.hardware import build_hardware_diagram
 
     return build_hardware_diagram("task1", _task1_plan())[0]
 
 
 def _task2_plan():
     """The default Task-2 plan; the picture shows only the structure."""
-    from .hoop.planning import plan_throw
+    from ..hoop.planning import plan_throw
 
     return plan_throw()
 
 
 def _task2_ideal():
-    from .hoop.control import build_throw_diagram
+    from ..hoop.control import build_throw_diagram
 
     return build_throw_diagram(_task2_plan())[0]
 
 
 def _task2_hardware():
-    from .hoop.hardware import build_hardware_diagram
+    from ..hoop.hardware import build_hardware_diagram
 
     return build_hardware_diagram("task2", _task2_plan())[0]
 
 
 def _juggler(layer):
     def build():
-        from .juggler.diagrams import build_juggler_diagram
+        from ..juggler.diagrams import build_juggler_diagram
 
         return build_juggler_diagram(layer=layer)[0]
     return build
@@ -206,8 +206,8 @@ def check_all(out_dir=DEFAULT_DIR, names=None) -> dict[str, str]:
 
 
 def main(argv=None) -> int:
-    """``python -m drake_hoop.diagrams diagrams [--out DIR] [--check] [NAME ...]``."""
-    parser = argparse.ArgumentParser(prog="python -m drake_hoop.diagrams",
+    """``python -m drake_hoop.app.pictures diagrams [--out DIR] [--check] [NAME ...]``."""
+    parser = argparse.ArgumentParser(prog="python -m drake_hoop.app.pictures",
                                      description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("diagrams", help="regenerate diagrams/*.svg (and the .dot they come from)")
