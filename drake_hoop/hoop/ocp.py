@@ -393,7 +393,10 @@ def _check_conditions(name, conditions) -> tuple:
 
 
 def check_finite(name, value) -> float:
-    """``value`` as a finite float, else a ValueError naming ``name``."""
+    """``value`` as a finite float, else a ValueError naming ``name`` (strings and bools are not
+    numbers)."""
+    if isinstance(value, (str, bytes, bool)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -437,15 +440,19 @@ def clear_plan_cache() -> None:
     _CACHE.clear()
 
 
-def _default_guess(x_initial, final, t_guess, samples=41):
-    """Straight lines from x(0) to the final conditions (free components stay at x(0))."""
-    t = np.linspace(0.0, t_guess, samples)
-    x_end = np.array(x_initial, dtype=float)
-    for index, value in final:
-        x_end[index] = value
-    x = x_initial[:, None] + (x_end - x_initial)[:, None] * (t / t_guess)[None, :]
-    return (PiecewisePolynomial.FirstOrderHold(t, np.zeros((1, t.size))),
-            PiecewisePolynomial.FirstOrderHold(t, x))
+def _default_guess(x_initial, final, via_points, t_guess, samples=41):
+    """Piecewise-linear through x(0), the via-point and the final conditions (per component)."""
+    s = np.linspace(0.0, 1.0, samples)
+    x = np.empty((4, samples))
+    for index in range(4):
+        known = {0.0: x_initial[index]}
+        known.update({via.fraction: value for via in via_points
+                      for i, value in via.conditions if i == index})
+        known.update({1.0: value for i, value in final if i == index})
+        where = sorted(known)
+        x[index] = np.interp(s, where, [known[w] for w in where])
+    return (PiecewisePolynomial.FirstOrderHold(s * t_guess, np.zeros((1, samples))),
+            PiecewisePolynomial.FirstOrderHold(s * t_guess, x))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -556,7 +563,8 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         m/s^2 (> 0).
     solver : {"snopt", "ipopt"}
     initial_guess : (PiecewisePolynomial, PiecewisePolynomial), optional
-        ``(u_guess, x_guess)``; straight lines to the final conditions by default.
+        ``(u_guess, x_guess)``; by default piecewise-linear through x(0), the via-points and
+        the final conditions.
     release_at_end : bool
         Task 2: the final state is on the release boundary gamma_1 = 0, so the last knot is
         unconstrained and the points of the last interval only need gamma_1 <= 0.
@@ -601,7 +609,8 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     if cache and key in _CACHE:
         return _CACHE[key].copy()
     guess = initial_guess if initial_guess is not None else _default_guess(
-        np.array(problem.x_initial), problem.final, max(t_max - 0.1, 0.5 * t_max))
+        np.array(problem.x_initial), problem.final, problem.via_points,
+        max(t_max - 0.1, 0.5 * t_max))
     system = rolling_model(params, model)
     solve_time = 0.0
     if warm_start:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
@@ -309,11 +310,9 @@ def plan_swing(amplitude: float, params: HoopParams | None = None, u_max: float 
     """
     params = params if params is not None else HoopParams()
     limit = swing_amplitude_limit(params, guard_margin)
-    try:
-        value = float(amplitude)
-    except (TypeError, ValueError):
-        value = float("nan")
-    if isinstance(amplitude, bool) or not 0.0 < abs(value) <= limit:
+    numeric = isinstance(amplitude, numbers.Real) and not isinstance(amplitude, bool)
+    value = float(amplitude) if numeric else float("nan")
+    if not 0.0 < abs(value) <= limit:
         raise ValueError(f"amplitude must be a number with 0 < |amplitude| <= "
                          f"{limit:.4f} rad (arccos(guard_margin / g)), got {amplitude!r}")
     if initial_guess is None:
