@@ -39,7 +39,7 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import check_integer, check_positive
+from ..hybrid import check_finite_vector, check_integer, check_positive  # TODO(merge): ..checks
 from .dynamics import RollingBall_, leave_guard, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 
@@ -358,7 +358,7 @@ class GuardBlock:
 
 
 def _check_choice(name, value, allowed):
-    # TODO(merge): drake_hoop.checks.check_choice once it exists on main.
+    # TODO(merge): drake_hoop.checks.check_choice.
     if not isinstance(value, str) or value not in allowed:
         raise ValueError(f"{name} must be one of {allowed}, got {value!r}")
     return value
@@ -388,22 +388,23 @@ def _check_conditions(name, conditions) -> tuple:
         if isinstance(index, bool) or index not in _STATE_NAMES:
             raise ValueError(f"{name}: state index must be one of {sorted(_STATE_NAMES)}, got "
                              f"{index!r}")
-        checked.append((int(index), float(check_finite(f"{name}[{index}]", value))))
+        checked.append((int(index), float(_check_finite_number(f"{name}[{index}]", value))))
     return tuple(sorted(checked))
 
 
-def check_finite(name, value) -> float:
-    """``value`` as a finite float, else a ValueError naming ``name`` (strings and bools are not
-    numbers)."""
+def _check_finite_number(name, value) -> float:
+    # TODO(merge): a drake_hoop.checks validator (strings and bools are not numbers).
     if isinstance(value, (str, bytes, bool)):
         raise ValueError(f"{name} must be a number, got {value!r}")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
+    return float(check_finite_vector(name, [value], 1)[0])
+
+
+def _check_state(x_initial):
+    values = list(np.ravel(np.asarray(x_initial, dtype=object)))
+    if len(values) != 4:
+        raise ValueError(f"x_initial must have 4 entries [theta, theta_dot, psi, psi_dot], got "
+                         f"{x_initial!r}")
+    return values
 
 
 def _check_via_points(via_points, knots) -> tuple:
@@ -411,7 +412,7 @@ def _check_via_points(via_points, knots) -> tuple:
     for via in via_points:
         if not isinstance(via, ViaPoint):
             raise ValueError(f"via_points must hold ViaPoint objects, got {via!r}")
-        fraction = check_finite("ViaPoint.fraction", via.fraction)
+        fraction = _check_finite_number("ViaPoint.fraction", via.fraction)
         knot = ViaPoint(fraction, ()).knot(knots)
         if not 0 < knot < knots - 1 or knot in used:
             raise ValueError(f"ViaPoint.fraction must fall on distinct interior knots in (0, 1), "
@@ -585,6 +586,7 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     Returns
     -------
     PlannedTrajectory
+        The solved plan (a copy of the cached one when ``cache`` finds it).
 
     Raises
     ------
@@ -596,8 +598,8 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     params = params if params is not None else HoopParams()
     t_max, knots = check_horizon(t_max, knots)
     problem = _Problem(
-        x_initial=tuple(float(check_finite("x_initial", v)) for v in
-                        np.asarray(x_initial, dtype=float).reshape(4)),
+        x_initial=tuple(_check_finite_number(f"x_initial[{i}]", v)
+                        for i, v in enumerate(_check_state(x_initial))),
         final=_check_conditions("final_conditions", final_conditions),
         via_points=_check_via_points(via_points, knots), params=params,
         u_max=check_positive("u_max", u_max), t_max=t_max, knots=knots,

@@ -25,7 +25,7 @@ import numbers
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import check_integer
+from ..hybrid import check_integer  # TODO(merge): ..checks
 from .ocp import (GUARD_POINTS, MODELS, SOLVERS, PlannedTrajectory, PlanningError, ViaPoint,
                   check_horizon, check_positive, clear_plan_cache, hermite_state, rolling_model,
                   solve_rolling_ocp)
@@ -120,7 +120,7 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
     params : HoopParams, optional
         Table 1 by default.
     u_max : float
-        Input bound, rad/s^2 (infeasible below roughly 60-75 rad/s^2 for one loop).
+        Input bound, rad/s^2 (too small a bound makes the loop infeasible).
     t_max : float
         Upper bound T_max on the free final time, s.
     knots : int
@@ -144,6 +144,7 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
     Returns
     -------
     PlannedTrajectory
+        The loop plan.
 
     Raises
     ------
@@ -300,6 +301,7 @@ def plan_swing(amplitude: float, params: HoopParams | None = None, u_max: float 
     Returns
     -------
     PlannedTrajectory
+        The swing plan; its via-point is the middle knot.
 
     Raises
     ------
