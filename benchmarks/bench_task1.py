@@ -13,7 +13,8 @@ the equations are the package's.
 Prints, for Task 1 at knots = 31, 51, 101 and for Task 2 at 51 knots: ours (`plan_loop` /
 `plan_throw` with ``cache=False``) and CasADi's wall times (solver calls, and total with the
 problem's construction), their ratios, both costs, and the maximum of gamma_1 on a dense grid
-(40 points per interval) of each side's reconstructed cubic Hermite trajectory. The target is a
+(40 points per interval) of each side's reconstructed cubic Hermite trajectory, and our plan's
+proven bound of gamma_1 between those points (`PlannedTrajectory.guard_bound`). The target is a
 total-time ratio <= 1 with a cost no higher than CasADi's (to 1e-6 relative) and a dense guard
 <= 0; the exit code is the number of rows that miss it. Run: ``python benchmarks/bench_task1.py``
 (``make bench`` runs every benchmark). CasADi is in the ``bench`` extra.
@@ -150,7 +151,7 @@ def solve_ours(task, knots):
     plan = planner(u_max=U_MAX, t_max=T_MAX, knots=knots, guard_margin=MARGIN, cache=False)
     return {"cost": plan.cost, "Tf": plan.Tf, "solve_s": plan.solve_time_s,
             "total_s": time.perf_counter() - start, "status": plan.status,
-            "guard_max": plan.guard_max}
+            "guard_max": plan.guard_max, "guard_bound": plan.guard_bound}
 
 
 def _rows():
@@ -173,17 +174,18 @@ def main() -> int:
           f"interval = {len(GUARD_POINTS)} + knots; ours = SNOPT (warm-started), CasADi = IPOPT")
     print(f"{'task':>6} {'knots':>5} | {'ours solve':>10} {'ours total':>10} | {'CasADi solve':>12} "
           f"{'CasADi total':>12} | {'ratio solve':>11} {'ratio total':>11} | {'cost ours':>9} "
-          f"{'cost CasADi':>11} | {'guard ours':>10} {'guard CasADi':>12}")
+          f"{'cost CasADi':>11} | {'guard ours':>10} {'guard CasADi':>12} {'bound ours':>10}")
     missed = 0
     for task, knots, ours, theirs in _rows():
-        ok = (ours["total_s"] <= theirs["total_s"] and ours["guard_max"] <= 0.0
+        ok = (ours["total_s"] <= theirs["total_s"] and ours["guard_bound"] <= 0.0
               and ours["cost"] <= theirs["cost"] * (1 + 1e-6))
         missed += not ok
         print(f"{task:>6} {knots:>5} | {ours['solve_s']:10.3f} {ours['total_s']:10.3f} | "
               f"{theirs['solve_s']:12.3f} {theirs['total_s']:12.3f} | "
               f"{ours['solve_s'] / theirs['solve_s']:11.2f} "
               f"{ours['total_s'] / theirs['total_s']:11.2f} | {ours['cost']:9.1f} "
-              f"{theirs['cost']:11.1f} | {ours['guard_max']:10.3f} {theirs['guard_max']:12.3f}"
+              f"{theirs['cost']:11.1f} | {ours['guard_max']:10.3f} {theirs['guard_max']:12.3f} "
+              f"{ours['guard_bound']:10.3f}"
               f"{'' if ok else '  target missed'}", flush=True)
     return missed
 

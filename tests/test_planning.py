@@ -11,7 +11,10 @@ import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
 from drake_hoop.hoop.dynamics import leave_guard
-from drake_hoop.hoop.ocp import GUARD_POINTS, GuardBlock, ViaPoint, hermite_state, solve_rolling_ocp
+from pydrake.trajectories import PiecewisePolynomial
+
+from drake_hoop.hoop.ocp import (GUARD_POINTS, GuardBlock, ViaPoint, guard_upper_bound,
+                                 hermite_state, solve_rolling_ocp)
 from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.planning import plan_loop, plan_swing, swing_amplitude_limit
 
@@ -76,6 +79,27 @@ def test_guard_block_on_autodiff_chains_the_input_gradient():
                                atol=1e-10)
 
 
+# -- the proven bound between grid points ---------------------------------------------------------
+
+@pytest.mark.parametrize("seed", range(8))
+def test_guard_upper_bound_is_above_the_guard_everywhere_and_close_to_it(seed):
+    """Random cubic Hermite trajectories (fast, curving ones included): the bound is never below
+    gamma_1 sampled 20 000 times per segment. Its gap to the true maximum M lies between
+    C d^2 / 8 and C d^2 / 4 (C its curvature bound, d the grid spacing: the sampled maximum is
+    within C d^2 / 8 of M), so 10 times finer grids shrink the gap at least 50 times."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(np.r_[0.0, rng.uniform(0.03, 0.15, 6)])
+    x = rng.normal(size=(4, t.size)) * [[1.0], [5.0], [3.0], [12.0]]
+    slopes = rng.normal(size=(4, t.size)) * [[5.0], [80.0], [12.0], [120.0]]
+    traj = PiecewisePolynomial.CubicHermite(t, x, slopes)
+    coarse, fine = (guard_upper_bound(traj, HoopParams(), n) for n in (4, 40))
+    for k in range(t.size - 1):
+        values = traj.vector_values(np.linspace(t[k], t[k + 1], 20001))
+        true_max = max(leave_guard(p, v, OUTER) for p, v in values[2:].T)
+        assert fine[k] >= true_max - 1e-12 and coarse[k] >= true_max - 1e-12
+        assert fine[k] - true_max <= (coarse[k] - true_max) / 50 + 1e-9
+
+
 # -- more rolling tasks -------------------------------------------------------------------------
 
 @pytest.mark.parametrize("loops, direction", [(2, -1), (1, 1)])
@@ -86,6 +110,7 @@ def test_loops_either_way_reach_their_final_conditions_and_keep_the_dense_guard(
                                atol=1e-6)
     _, gamma = plan.dense_guard(per_interval=100)
     assert np.max(gamma) <= -0.9 * plan.guard_margin
+    assert np.max(gamma) <= plan.guard_bound < 0.0  # and the proven bound holds between
     assert np.max(np.abs(plan.u_knots)) <= plan.u_max + 1e-6
 
 

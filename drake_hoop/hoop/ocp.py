@@ -16,7 +16,9 @@ at `GUARD_POINTS` of the cubic Hermite interpolant of every interval (the trajec
 ``ReconstructStateTrajectory`` returns). `GuardBlock` evaluates all of them for a block of
 intervals at once in numpy, with a hand-written Jacobian and a declared sparsity pattern, so the
 solver calls Python a few times per iteration instead of evaluating hundreds of symbolic
-expressions. The returned plan is re-checked on a dense grid (`PlannedTrajectory.guard_max`).
+expressions. The returned plan is re-checked on a dense grid (`PlannedTrajectory.guard_max`) and
+carries a proven bound of gamma_1 between the grid points (`guard_upper_bound`,
+`PlannedTrajectory.guard_bound`): a plan is returned only if that bound is <= 0.
 
 The solve is warm-started from a coarse solve of the same task (fewer knots, guard at the knots
 only), which is cheap and steers SNOPT to the low-cost family of local minima. Solved plans are
@@ -50,6 +52,8 @@ __all__ = [
     "rolling_model",
     "hermite_state",
     "GuardBlock",
+    "dense_guard",
+    "guard_upper_bound",
     "solve_rolling_ocp",
     "clear_plan_cache",
     "GUARD_POINTS",
@@ -144,6 +148,9 @@ class PlannedTrajectory:
     model : object
         The system transcribed by DirectCollocation: the reconstructed trajectories came from a
         program that keeps a bare pointer to it, so the plan keeps it alive.
+    guard_bound : float
+        A proven upper bound of gamma_1 on the whole reconstructed trajectory (every t, not a
+        grid; Task 2: but its last interval), see `guard_upper_bound`; <= 0 for every plan.
     """
 
     x_traj: PiecewisePolynomial
@@ -160,6 +167,7 @@ class PlannedTrajectory:
     guard_max_final_interval: float
     params: HoopParams
     model: object = dataclasses.field(repr=False, default=None)
+    guard_bound: float = float("nan")
 
     @property
     def t_knots(self) -> np.ndarray:
@@ -218,6 +226,52 @@ def dense_guard(x_traj, params, per_interval):
     t = np.append((breaks[:-1, None] + np.diff(breaks)[:, None] * s).ravel(), breaks[-1])
     x = x_traj.vector_values(t)
     return t, np.array([leave_guard(psi, psi_dot, coeffs) for psi, psi_dot in x[2:].T])
+
+
+def _bernstein_max_abs(coefficients):
+    """max |Bernstein coefficient| of polynomials in s on [0, 1] (rows: monomial coefficients,
+    lowest degree first): an upper bound of |p(s)| there."""
+    degree = coefficients.shape[1] - 1
+    bern = np.stack([sum(math.comb(k, j) / math.comb(degree, j) * coefficients[:, j]
+                         for j in range(k + 1)) for k in range(degree + 1)], axis=1)
+    return np.max(np.abs(bern), axis=1)
+
+
+def guard_upper_bound(x_traj, params, per_interval: int = 40) -> np.ndarray:
+    """A proven upper bound of gamma_1 (14) over each segment of a cubic trajectory.
+
+    On a segment, with s in [0, 1], psi(s) and psi_dot(s) are cubics. Between two of the
+    ``per_interval + 1`` equally spaced points (spacing d), gamma lies below the chord plus the
+    interpolation error: ``gamma(s) <= max(gamma(a), gamma(b)) + d^2 / 8 max |gamma''|``, and
+    ``|gamma''| <= g (max psi'^2 + max |psi''|) + 2 rho (max psi_dot'^2 + max |psi_dot|
+    max |psi_dot''|)`` (derivatives in s), each maximum bounded by the largest Bernstein
+    coefficient of the polynomial. So gamma never exceeds the bound anywhere on the segment.
+
+    Returns
+    -------
+    ndarray (segments,)
+    """
+    c = rolling_coefficients(params, Hoop.OUTER)
+    breaks = np.array(x_traj.get_segment_times())
+    h = np.diff(breaks)
+    # the cubic of every segment from four samples (the trajectory is continuous at the breaks)
+    s4 = np.array([0.0, 1 / 3, 2 / 3, 1.0])
+    samples = x_traj.vector_values((breaks[:-1, None] + h[:, None] * s4).ravel())
+    to_monomial = np.linalg.inv(np.vander(s4, 4, increasing=True))
+    psi = samples[2].reshape(-1, 4) @ to_monomial.T
+    rate = samples[3].reshape(-1, 4) @ to_monomial.T
+
+    def derivative(p):
+        return p[:, 1:] * np.arange(1, p.shape[1])
+
+    d_psi, d_rate = derivative(psi), derivative(rate)
+    curvature = (c.g * (_bernstein_max_abs(d_psi) ** 2 + _bernstein_max_abs(derivative(d_psi)))
+                 + 2 * c.rho * (_bernstein_max_abs(d_rate) ** 2 + _bernstein_max_abs(rate)
+                                * _bernstein_max_abs(derivative(d_rate))))
+    grid = np.linspace(0.0, 1.0, per_interval + 1)
+    powers = np.vander(grid, 4, increasing=True).T
+    gamma = -c.side * (c.g * np.cos(psi @ powers) + c.rho * (rate @ powers) ** 2)
+    return gamma.max(axis=1) + curvature / (8.0 * per_interval**2)
 
 
 def rolling_model(params: HoopParams | None = None, model: str = "symbolic"):
@@ -650,8 +704,10 @@ def _plan_from_result(problem: _Problem, system, dircol, result, solve_time):
     guard_max = float(np.max(gamma[~last]))
     guard_last = float(np.max(gamma[last][:-1])) if problem.release_at_end else guard_max
     margin = problem.guard_margin
+    bounds = guard_upper_bound(x_traj, problem.params)
+    guard_bound = float(np.max(bounds[:-1] if problem.release_at_end else bounds))
     # A cubic interpolant can bulge between the guarded points; tolerate a tenth of the margin.
-    if guard_max > -0.9 * margin or guard_last > 0.1 * margin:
+    if guard_max > -0.9 * margin or guard_last > 0.1 * margin or guard_bound > 0.0:
         raise PlanningError(
             f"{problem.task}: the solver converged but the guard gamma_1 (14) reaches "
             f"{guard_max:.3g} m/s^2 between knots (required <= -{margin:g}); increase knots "
@@ -661,7 +717,7 @@ def _plan_from_result(problem: _Problem, system, dircol, result, solve_time):
         solver=result.get_solver_id().name(), status=result.get_solution_result().name,
         solve_time_s=solve_time, knots=problem.knots, u_max=problem.u_max,
         guard_margin=margin, guard_max=guard_max, guard_max_final_interval=guard_last,
-        params=problem.params, model=system)
+        params=problem.params, model=system, guard_bound=guard_bound)
 
 
 def _failure_message(problem: _Problem, result, prog, dircol):
