@@ -56,8 +56,11 @@ __all__ = [
     "guard_upper_bound",
     "solve_rolling_ocp",
     "clear_plan_cache",
+    "check_horizon",
     "GUARD_POINTS",
+    "WARM_START_KNOTS",
     "MIN_TIME_STEP",
+    "PLAN_CACHE_SIZE",
     "SOLVERS",
     "MODELS",
 ]
@@ -82,6 +85,9 @@ GUARD_BLOCK_INTERVALS = 10
 
 _GUARD_DESCRIPTION = "guard gamma_1"
 _STATE_NAMES = {0: "theta", 1: "theta_dot", 2: "psi", 3: "psi_dot"}
+#: Plans the cache keeps (the oldest is forgotten first).
+PLAN_CACHE_SIZE = 64
+
 _CACHE: dict = {}
 
 
@@ -633,7 +639,8 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         Start from a coarse solve of the same task (`WARM_START_KNOTS` knots, the guard at the
         knots only) when it succeeds.
     cache : bool
-        Return a copy of the plan of an identical earlier call instead of solving again.
+        Return a copy of the plan of an identical earlier call instead of solving again (the
+        last `PLAN_CACHE_SIZE` plans are kept).
     task : str
         Name used in error messages.
 
@@ -689,6 +696,8 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     plan = _plan_from_result(problem, system, dircol, result, solve_time)
     if cache:
         _CACHE[key] = plan.copy()
+        while len(_CACHE) > PLAN_CACHE_SIZE:
+            del _CACHE[next(iter(_CACHE))]
     return plan
 
 

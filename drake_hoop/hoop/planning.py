@@ -25,9 +25,9 @@ import numbers
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..hybrid import check_integer  # TODO(merge): ..checks
+from ..hybrid import check_integer, check_positive  # TODO(merge): ..checks
 from .ocp import (GUARD_POINTS, MODELS, SOLVERS, PlannedTrajectory, PlanningError, ViaPoint,
-                  check_horizon, check_positive, clear_plan_cache, hermite_state, rolling_model,
+                  check_horizon, clear_plan_cache, hermite_state, rolling_model,
                   solve_rolling_ocp)
 from .params import HoopParams
 from .throw import predict_landing, release_state, theta_dot_des
