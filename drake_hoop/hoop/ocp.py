@@ -467,6 +467,13 @@ def _check_state(x_initial):
     return values
 
 
+def _check_warm_start(warm_start, knots) -> int:
+    """The coarse solve's knots (0: no warm start)."""
+    if isinstance(warm_start, bool):
+        return min(WARM_START_KNOTS, knots) if warm_start else 0
+    return min(check_integer("warm_start", warm_start, minimum=5), knots)
+
+
 def _check_via_points(via_points, knots) -> tuple:
     checked, used = [], set()
     for via in via_points:
@@ -602,7 +609,8 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
                       guard_margin: float = 1.0, solver: str = "snopt", initial_guess=None,
                       release_at_end: bool = False, model: str = "symbolic",
                       solver_options: dict | None = None, via_points=(),
-                      warm_start: bool = True, cache: bool = True,
+                      warm_start: bool | int = True, warm_start_guard: bool = False,
+                      cache: bool = True,
                       task: str = "OCP (25)") -> PlannedTrajectory:
     """Solve OCP (25) on the outer hoop with Hermite-Simpson direct collocation.
 
@@ -635,9 +643,12 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         Extra solver options (name -> value) for the chosen solver.
     via_points : sequence of ViaPoint
         Conditions at interior knots (reached at free times).
-    warm_start : bool
-        Start from a coarse solve of the same task (`WARM_START_KNOTS` knots, the guard at the
-        knots only) when it succeeds.
+    warm_start : bool or int
+        Start from a coarse solve of the same task (the guard at the knots only) when it
+        succeeds: with `WARM_START_KNOTS` knots for True, with that many knots (>= 5) for an
+        int, none for False.
+    warm_start_guard : bool
+        Impose the guard at `GUARD_POINTS` in the coarse solve too (not only at its knots).
     cache : bool
         Return a copy of the plan of an identical earlier call instead of solving again (the
         last `PLAN_CACHE_SIZE` plans are kept).
@@ -668,7 +679,9 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         solver=_check_choice("solver", solver, SOLVERS), release_at_end=bool(release_at_end),
         model=_check_choice("model", model, MODELS),
         solver_options=tuple(sorted((solver_options or {}).items())), task=str(task))
-    key = (problem, _guess_key(initial_guess), bool(warm_start))
+    coarse_knots = _check_warm_start(warm_start, knots)
+    coarse_points = GUARD_POINTS if warm_start_guard else ()
+    key = (problem, _guess_key(initial_guess), coarse_knots, coarse_points)
     if cache and key in _CACHE:
         return _CACHE[key].copy()
     guess = initial_guess if initial_guess is not None else _default_guess(
@@ -676,15 +689,15 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         max(t_max - 0.1, 0.5 * t_max))
     system = rolling_model(params, model)
     solve_time = 0.0
-    if warm_start:
-        coarse_knots = min(WARM_START_KNOTS, knots)
+    if coarse_knots:
         try:
             coarse_problem = dataclasses.replace(
                 problem, via_points=_check_via_points(problem.via_points, coarse_knots))
         except ValueError:  # a via-point has no knot of its own at the coarse resolution
             coarse_problem = None
         if coarse_problem is not None:
-            dircol, _, result, seconds = _solve(coarse_problem, system, coarse_knots, (), guess)
+            dircol, _, result, seconds = _solve(coarse_problem, system, coarse_knots,
+                                                coarse_points, guess)
             solve_time += seconds
             if result.is_success():
                 guess = (dircol.ReconstructInputTrajectory(result),
