@@ -47,16 +47,11 @@ __all__ = [
     "initial_guess_swing",
     "clear_plan_cache",
     "LOOP_PSI_FINAL",
-    "THROW_WARM_START_KNOTS",
     "GUARD_POINTS",
     "hermite_state",
     "SOLVERS",
     "MODELS",
 ]
-
-#: Knots of the throw's coarse warm-start solve, which imposes the whole guard: it leads to the
-#: cheaper family of local minima of Task 2, the one the closed-loop rig is tuned on.
-THROW_WARM_START_KNOTS = 21
 
 #: Final ball angle of Task 1: one loop in the negative direction (docs/modelling.md, "Task 1").
 LOOP_PSI_FINAL = -2.0 * math.pi
@@ -207,9 +202,8 @@ class PlannedThrow(PlannedTrajectory):
 def plan_throw(params: HoopParams | None = None, u_max: float = 100.0, t_max: float = 3.0,
                knots: int = 51, guard_margin: float = 1.0, solver: str = "snopt",
                direction: int = 1, initial_guess=None, model: str = "symbolic",
-               solver_options: dict | None = None, *,
-               warm_start: bool | int = THROW_WARM_START_KNOTS,
-               cache: bool = True) -> PlannedThrow:
+               solver_options: dict | None = None, *, warm_start: bool | int = True,
+               warm_start_guard: bool = False, cache: bool = True) -> PlannedThrow:
     """Task 2: plan the throw onto the top of the inner hoop, OCP (25) with final conditions (32).
 
     The release state comes from `drake_hoop.hoop.throw.release_state` and theta_dot_des from
@@ -223,9 +217,8 @@ def plan_throw(params: HoopParams | None = None, u_max: float = 100.0, t_max: fl
     params : HoopParams, optional
     u_max, t_max, knots, guard_margin, solver, model, solver_options, cache
         As in `plan_loop`.
-    warm_start : bool or int
-        See `solve_rolling_ocp`; `THROW_WARM_START_KNOTS` coarse knots by default (the coarse
-        solve imposes the guard between its knots too).
+    warm_start, warm_start_guard
+        See `solve_rolling_ocp`.
     direction : {+1, -1}
         Direction of travel at release.
     initial_guess : (PiecewisePolynomial, PiecewisePolynomial), optional
@@ -251,8 +244,9 @@ def plan_throw(params: HoopParams | None = None, u_max: float = 100.0, t_max: fl
         np.zeros(4), {1: rate, 2: release.psi, 3: release.psi_dot}, params=params, u_max=u_max,
         t_max=t_max, knots=knots, guard_margin=guard_margin, solver=solver,
         initial_guess=initial_guess, release_at_end=True, model=model,
-        solver_options=solver_options, warm_start=warm_start, warm_start_guard=True,
-        cache=cache, task="Task 2 (throw onto the inner hoop)")
+        solver_options=solver_options, warm_start=warm_start,
+        warm_start_guard=warm_start_guard, cache=cache,
+        task="Task 2 (throw onto the inner hoop)")
     fields = {f.name: getattr(plan, f.name) for f in dataclasses.fields(PlannedTrajectory)}
     return PlannedThrow(**fields, release=release, theta_dot_des=rate,
                         landing=predict_landing(release, rate, params, release_time=plan.Tf))
