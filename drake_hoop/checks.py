@@ -1,23 +1,45 @@
 """Validators shared by every layer: one function per rule, one message style.
 
 Each returns the checked value (converted where the rule says so) or raises a `ValueError` that
-names the argument, the bad value and what is allowed.
+names the argument, the bad value and what is allowed. Nothing is coerced silently: a string is
+not a number, a bool is neither a number nor an integer, ``"no"`` is not a bool, and a complex
+value is not a real one.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import numpy as np
 
 __all__ = [
+    "check_bool",
+    "check_choice",
+    "check_finite_number",
     "check_finite_vector",
-    "check_positive",
+    "check_instance",
     "check_integer",
+    "check_positive",
     "check_probability",
     "coerce_float_fields",
 ]
+
+
+def _real(name: str, value, what: str = "a number") -> float:
+    """``value`` as a float if it is a real number (not a bool, string or complex)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return float(value)
+
+
+def check_finite_number(name: str, value) -> float:
+    """Return ``value`` as a float if it is a finite real number, else raise `ValueError`."""
+    v = _real(name, value, "a finite number")
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
 
 
 def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray:
@@ -28,14 +50,14 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
     name : str
         The argument's name, used in the message.
     value : array_like
-        The value to check.
+        The value to check: real numbers only (no strings, bools or complex values).
     size : int, optional
         The required length.
     """
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a vector of numbers, got {value!r}") from None
+    raw = np.asarray(value, dtype=object).reshape(-1)
+    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) for v in raw):
+        raise ValueError(f"{name} must be a vector of numbers, got {value!r}")
+    arr = raw.astype(float)
     if size is not None and arr.size != size:
         raise ValueError(f"{name} must have {size} entries, got {arr.size}: {value!r}")
     if not np.all(np.isfinite(arr)):
@@ -45,51 +67,64 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
 
 def check_positive(name: str, value, allow_zero: bool = False) -> float:
     """Return ``value`` as a float if it is finite and positive (or zero), else raise `ValueError`."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
-    if not ok:
-        rule = "finite and >= 0" if allow_zero else "finite and > 0"
+    rule = "finite and >= 0" if allow_zero else "finite and > 0"
+    v = _real(name, value, f"a number, {rule}")
+    if not (math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)):
         raise ValueError(f"{name} must be {rule}, got {value!r}")
     return v
 
 
-def check_integer(name: str, value, minimum: int = 0) -> int:
-    """Return ``value`` as an int if it is an integer >= ``minimum`` (not a bool), else raise
-    `ValueError`."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+def check_integer(name: str, value, minimum: int = 0, maximum: int | None = None) -> int:
+    """Return ``value`` as an int if it is an integer in [``minimum``, ``maximum``] (not a bool),
+    else raise `ValueError`."""
+    allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
+    if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer))
+            or value < minimum or (maximum is not None and value > maximum)):
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return int(value)
+
+
+def check_bool(name: str, value) -> bool:
+    """Return ``value`` if it is a bool (numpy's too), else raise `ValueError` ("no" is not a bool)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_choice(name: str, value, choices):
+    """Return ``value`` if it is one of ``choices`` (same type too), else raise `ValueError`."""
+    # True is not the choice 1, and 1.0 is not "1".
+    if not any(type(value) is type(c) and value == c for c in choices):
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return value
+
+
+def check_instance(name: str, value, cls):
+    """Return ``value`` if it is an instance of ``cls``, else raise `ValueError` naming both."""
+    if not isinstance(value, cls):
+        names = " or ".join(c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,)))
+        raise ValueError(f"{name} must be a {names}, got {type(value).__name__}: {value!r}")
+    return value
 
 
 def check_probability(name: str, value) -> float:
     """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`."""
-    try:
-        p = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [0, 1), got {value!r}") from None
+    p = _real(name, value, "a number in [0, 1)")
     if not (0.0 <= p < 1.0):
         raise ValueError(f"{name} must be in [0, 1), got {value!r}")
     return p
 
 
-def coerce_float_fields(params) -> None:
+def coerce_float_fields(params, optional: tuple = ()) -> None:
     """Make every field of a frozen parameter dataclass a finite float, or raise `ValueError`.
 
-    The message names the class, the field and the value, e.g. ``HoopParams.Ro must be finite``.
-    Range rules (positivity and the like) stay with each class.
+    The message names the class, the field and the value, e.g. ``HoopParams.Ro must be a finite
+    number``. Fields named in ``optional`` may also be None. Range rules (positivity and the like)
+    stay with each class.
     """
     owner = type(params).__name__
     for f in dataclasses.fields(params):
         value = getattr(params, f.name)
-        try:
-            if isinstance(value, bool):
-                raise TypeError
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{owner}.{f.name} must be a number, got {value!r}") from None
-        if not math.isfinite(v):
-            raise ValueError(f"{owner}.{f.name} must be finite, got {value!r}")
-        object.__setattr__(params, f.name, v)
+        if value is None and f.name in optional:
+            continue
+        object.__setattr__(params, f.name, check_finite_number(f"{owner}.{f.name}", value))
