@@ -12,8 +12,11 @@ import math
 import numpy as np
 
 __all__ = [
+    "check_finite",
     "check_finite_vector",
+    "check_matrix",
     "check_positive",
+    "check_instance",
     "check_integer",
     "check_probability",
     "coerce_float_fields",
@@ -43,6 +46,35 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
     return arr
 
 
+def check_finite(name: str, value) -> float:
+    """Return ``value`` as a float if it is a finite number (not a string), else raise `ValueError`."""
+    try:
+        if isinstance(value, str):
+            raise TypeError
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def check_matrix(name: str, value, size: int) -> np.ndarray:
+    """Return ``value`` as a finite ``size`` x ``size`` float matrix (a 1 x 1 one also from a
+    number), else raise `ValueError`."""
+    try:
+        matrix = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a {size}x{size} matrix of numbers, got {value!r}") from None
+    if size == 1 and matrix.size == 1:
+        matrix = matrix.reshape(1, 1)
+    if matrix.shape != (size, size):
+        raise ValueError(f"{name} must be {size}x{size}, got shape {matrix.shape}")
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError(f"{name} must be finite, got {matrix.tolist()}")
+    return matrix
+
+
 def check_positive(name: str, value, allow_zero: bool = False) -> float:
     """Return ``value`` as a float if it is finite and positive (or zero), else raise `ValueError`."""
     try:
@@ -62,6 +94,14 @@ def check_integer(name: str, value, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
     return int(value)
+
+
+def check_instance(name: str, value, types, allowed: str):
+    """Return ``value`` if it is an instance of ``types``, else raise `ValueError` saying that
+    ``name`` must be ``allowed`` (e.g. "a HardwareConfig")."""
+    if not isinstance(value, types):
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
+    return value
 
 
 def check_probability(name: str, value) -> float:

@@ -36,6 +36,8 @@ from pydrake.geometry import Box, Meshcat, MeshcatAnimation, MeshcatParams, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from .checks import check_finite_vector
+
 __all__ = [
     "HoopScene",
     "JugglerScene",
@@ -125,13 +127,6 @@ def _clear_scenes(meshcat: Meshcat, prefix: str) -> None:
     SCENE_PREFIXES.add(prefix)
     for path in sorted(SCENE_PREFIXES):
         meshcat.Delete(path)
-
-
-def _check_vector(name: str, value, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.size != size or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be {size} finite numbers, got {arr.tolist()}")
-    return arr
 
 
 class _TracePool:
@@ -249,7 +244,7 @@ class HoopScene:
         """
         from .hoop.plant import Mode
 
-        theta, _, psi, _, r, _, phi, _ = _check_vector("state", state, 8)
+        theta, _, psi, _, r, _, phi, _ = check_finite_vector("state", state, 8)
         try:
             mode = Mode(int(round(float(np.asarray(mode).reshape(-1)[0]))))
         except ValueError:
@@ -334,8 +329,8 @@ class JugglerScene:
         reference : array_like, shape (2,)
             r1 reference ball height, r2 its velocity.
         """
-        x11, _, x21, _ = _check_vector("state", state, 4)
-        r1, _ = _check_vector("reference", reference, 2)
+        x11, _, x21, _ = check_finite_vector("state", state, 4)
+        r1, _ = check_finite_vector("reference", reference, 2)
         m, t, R = self.meshcat, float(time), self.ball_radius
         m.SetTransform(f"{self.prefix}/piston", _planar(0.0, 0.0, x21), t)
         m.SetTransform(f"{self.prefix}/ball", _planar(0.0, 0.0, x11 + R, depth=-0.01), t)

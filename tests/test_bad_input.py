@@ -96,9 +96,9 @@ KAPPA = dict(r1_star=0.0, r2_star=1.0, period=0.2, delta=0.1, a=P.a, b=P.b, g_u=
     (lambda: H.HardwareConfig(compensation_substeps=0), "compensation_substeps must be an integer >= 1"),
     (lambda: H.HardwareConfig().replace(motor_time_constant=0), "motor_time_constant must be"),
     # robustness validates before planning: not 100 "failed" trials after minutes of work
-    (lambda: H.robustness("task1", dropout_probability=NAN), "dropout_probability must be in [0, 1)"),
-    (lambda: H.robustness("task1", mismatch="x"), "mismatch must be a number"),
-    (lambda: H.robustness("task1", config="x"), "config must be a HardwareConfig"),
+    (lambda: H.robustness(H.LOOP, dropout_probability=NAN), "dropout_probability must be in [0, 1)"),
+    (lambda: H.robustness(H.LOOP, mismatch="x"), "mismatch must be a number"),
+    (lambda: H.robustness(H.LOOP, config="x"), "config must be a HardwareConfig"),
     # the juggler
     (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "period": 0.0}), "kappa_c: period must be"),
     (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "period": NAN}), "kappa_c: period must be"),

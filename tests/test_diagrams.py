@@ -9,26 +9,12 @@ import pytest
 from drake_hoop.app import pictures as diagrams
 
 
-def _build_or_skip(name):
-    """Build a loop; skip only while the module that builds it is not in the package yet."""
-    try:
-        return diagrams.build_diagram(name)
-    except ModuleNotFoundError as err:
-        if err.name and err.name.startswith("drake_hoop"):
-            pytest.skip(f"{name}: {err.name} is not written yet")
-        raise
-    except ImportError as err:
-        if "drake_hoop" in str(err):
-            pytest.skip(f"{name}: {err}")
-        raise
-
-
 def test_normalised_source_does_not_depend_on_earlier_systems():
     from pydrake.systems.primitives import ConstantVectorSource
 
-    first = diagrams.graphviz_source(_build_or_skip("juggler_ideal"))
+    first = diagrams.graphviz_source(diagrams.build_diagram("juggler_ideal"))
     _ = [ConstantVectorSource([1.0]) for _ in range(7)]  # shifts Drake's system ids
-    second = diagrams.graphviz_source(_build_or_skip("juggler_ideal"))
+    second = diagrams.graphviz_source(diagrams.build_diagram("juggler_ideal"))
     assert first == second
     assert "s1" not in first.split("\n", 1)[0] and first.startswith("digraph _1 {")
     assert "name=plant" in first and "name=controller" in first
@@ -46,7 +32,7 @@ def test_normalize_renumbers_ids_in_order():
 def test_committed_picture_matches_the_built_diagram(name):
     dot_path = diagrams.DEFAULT_DIR / f"{name}.dot"
     svg_path = diagrams.DEFAULT_DIR / f"{name}.svg"
-    built = diagrams.graphviz_source(_build_or_skip(name))
+    built = diagrams.graphviz_source(diagrams.build_diagram(name))
     assert dot_path.exists() and svg_path.exists(), f"run `make diagrams` to draw {name}"
     assert dot_path.read_text(encoding="utf-8") == built, (
         f"diagrams/{name}.dot is out of date with the code: run `make diagrams` and commit")

@@ -1,4 +1,4 @@
-"""The hardware loop in simulation (issue 5): camera, motor, EKF, Task 1/2 through the loop, robustness."""
+"""The rig loop in simulation: camera, motor, EKF, both tasks through the loop, robustness."""
 
 from __future__ import annotations
 
@@ -11,9 +11,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
-from drake_hoop.hoop.camera import Camera, psi_noise_std
-from drake_hoop.hoop.estimation import DelayCompensatedEKF, rolling_step
-from drake_hoop.hoop.motor import DEFAULT_MOTOR_TIME_CONSTANT, Motor, SpeedCommandIntegrator
+from drake_hoop.hoop.rig.camera import Camera, psi_noise_std
+from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_step
+from drake_hoop.hoop.rig.motor import DEFAULT_MOTOR_TIME_CONSTANT, Motor, SpeedCommandIntegrator
+from drake_hoop.hoop import LOOP, THROW
 from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.plant import HoopPlant, Mode
 from drake_hoop.hoop.simulate import FunctionSource
@@ -277,9 +278,9 @@ def loop_plan():
 
 @pytest.fixture(scope="module")
 def task1_runs(loop_plan):
-    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
-    return {comp: run_hardware("task1", loop_plan, HardwareConfig(compensate_delay=comp, seed=0))
+    return {comp: run_hardware(LOOP, loop_plan, HardwareConfig(compensate_delay=comp, seed=0))
             for comp in (True, False)}
 
 
@@ -306,10 +307,10 @@ def test_turning_compensation_off_makes_tracking_worse(task1_runs):
 
 
 def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
-    from drake_hoop.hoop.hardware import HardwareConfig, build_hardware_diagram
+    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
 
     seen = {}
-    diagram, parts = build_hardware_diagram("task1", loop_plan,
+    diagram, parts = build_hardware_diagram(LOOP, loop_plan,
                                             builder_hook=lambda b, p: seen.update(p))
     for name in ("plant", "camera", "ekf", "controller", "speed_command", "motor"):
         assert name in seen and name in parts
@@ -318,9 +319,9 @@ def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
         assert name in dot
     # The EKF's motor model is the motor's own time constant (one setting), or off.
     config = HardwareConfig(motor_time_constant=0.02)
-    _, parts = build_hardware_diagram("task1", loop_plan, config)
+    _, parts = build_hardware_diagram(LOOP, loop_plan, config)
     assert parts["ekf"].motor_time_constant == parts["motor"].time_constant == 0.02
-    _, parts = build_hardware_diagram("task1", loop_plan,
+    _, parts = build_hardware_diagram(LOOP, loop_plan,
                                       config.replace(estimator_motor_model=False))
     assert parts["ekf"].motor_time_constant is None
     with pytest.raises(ValueError, match="task"):
@@ -336,11 +337,12 @@ def test_without_compensation_the_loop_fails_at_40_ms_where_the_compensated_one_
 
 
 def test_balancing_probe_on_the_inner_hoop_through_the_loop(loop_plan):
-    from drake_hoop.hoop.control import make_balance_controller
-    from drake_hoop.hoop.hardware import HardwareConfig, balance_outcome, run_hardware
+    from drake_hoop.hoop import make_balance_controller
+    from drake_hoop.hoop.loops import balance_outcome
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
     _, summary = run_hardware(
-        "task2", loop_plan, HardwareConfig(), x0=[0.0, 0.0, math.pi + 0.05, 0.0], t_final=2.0,
+        THROW, loop_plan, HardwareConfig(), x0=[0.0, 0.0, math.pi + 0.05, 0.0], t_final=2.0,
         controller=make_balance_controller(HoopParams(), period=T), success=balance_outcome,
         initial_mode=Mode.INNER)
     assert summary["success"], summary["failure_reason"]
@@ -348,7 +350,7 @@ def test_balancing_probe_on_the_inner_hoop_through_the_loop(loop_plan):
 
 # -- robustness ---------------------------------------------------------------------------------------
 def test_perturbations_are_seeded_and_within_five_percent():
-    from drake_hoop.hoop.hardware import draw_perturbation
+    from drake_hoop.hoop.rig import draw_perturbation
 
     draws = [draw_perturbation(7, i) for i in range(50)]
     assert draws == [draw_perturbation(7, i) for i in range(50)]
@@ -361,7 +363,10 @@ def test_perturbations_are_seeded_and_within_five_percent():
 def test_robustness_runs_trials_in_processes_with_a_progress_bar(loop_plan, capsys):
     from drake_hoop.hoop import robustness
 
-    result = robustness("task1", trials=4, seed=1, processes=2, plan=loop_plan)
+    from drake_hoop.app.tasks import ProgressBar
+
+    result = robustness(LOOP, trials=4, seed=1, processes=2, plan=loop_plan,
+                        on_trial=ProgressBar(4, "robustness task1").update)
     assert result["trials"] == 4 and len(result["outcomes"]) == 4
     assert result["success_rate"] == result["successes"] / 4
     assert result["success_rate"] >= 0.75
@@ -378,7 +383,7 @@ def test_robustness_rejects_bad_arguments(kwargs, word):
     from drake_hoop.hoop import robustness
 
     with pytest.raises(ValueError, match=word):
-        robustness("task1", **kwargs)
+        robustness(LOOP, **kwargs)
     with pytest.raises(ValueError, match="task"):
         robustness("task9")
 
@@ -405,9 +410,9 @@ def throw_plan():
 
 
 def test_task2_through_the_full_loop_lands_and_balances_at_40_ms(throw_plan):
-    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
-    trajectory, summary = run_hardware("task2", throw_plan, HardwareConfig())
+    trajectory, summary = run_hardware(THROW, throw_plan, HardwareConfig())
     assert summary["success"], summary["failure_reason"]
     task = summary["task_summary"]
     assert task["landed"] and task["stayed_on_inner"]
@@ -422,9 +427,9 @@ def test_task2_through_the_full_loop_balances_at_100_ms(throw_plan):
     # model, the seed-0 sweep balances at 0-60, 100 and 120 ms and fails at 80 ms and from
     # 140 ms (without the motor model it first fails at 120 ms; the continuous design held for
     # 20 ms: at 80 ms).
-    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
-    _, summary = run_hardware("task2", throw_plan, HardwareConfig(latency_periods=5))
+    _, summary = run_hardware(THROW, throw_plan, HardwareConfig(latency_periods=5))
     assert summary["success"], summary["failure_reason"]
 
 
@@ -433,13 +438,13 @@ def test_task2_balancing_needs_more_than_the_plans_u_max(throw_plan):
     # controllers saturated at the plan's 100 rad/s^2 the ball lands on the inner hoop at 40 ms
     # latency but falls off it. With the EKF's motor model (the default) it balances at 0-60 ms
     # (seeds 0-2) and falls off from 80 ms.
-    from drake_hoop.hoop.hardware import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
-    _, summary = run_hardware("task2", throw_plan, HardwareConfig(
+    _, summary = run_hardware(THROW, throw_plan, HardwareConfig(
         controller_u_max=100.0, estimator_motor_model=False))
     assert summary["task_summary"]["landed"]
     assert not summary["success"] and "fell off" in summary["failure_reason"]
-    _, summary = run_hardware("task2", throw_plan, HardwareConfig(controller_u_max=100.0))
+    _, summary = run_hardware(THROW, throw_plan, HardwareConfig(controller_u_max=100.0))
     assert summary["success"], summary["failure_reason"]
 
 
@@ -447,11 +452,11 @@ def test_the_ekf_motor_model_lands_task2_closer_and_saves_a_robustness_trial(thr
     # Measured (seed 0): at 40 ms the ball lands 0.066 rad off the top without the motor model,
     # 0.011 rad with it; robustness("task2", 100 trials, seed 0) 74/100 without, 81/100 with
     # (9 trials saved, 31 and 35 lost). Trial 8 is one of the saved ones.
-    from drake_hoop.hoop.hardware import HardwareConfig, draw_perturbation, run_hardware
+    from drake_hoop.hoop.rig import HardwareConfig, draw_perturbation, run_hardware
 
     landing = {}
     for model in (False, True):
-        _, summary = run_hardware("task2", throw_plan,
+        _, summary = run_hardware(THROW, throw_plan,
                                   HardwareConfig(estimator_motor_model=model))
         assert summary["success"], summary["failure_reason"]
         landing[model] = abs(summary["task_summary"]["landing_psi"] - math.pi)
@@ -462,8 +467,8 @@ def test_the_ekf_motor_model_lands_task2_closer_and_saves_a_robustness_trial(thr
                                       Rb=throw_plan.params.Rb * p["Rb_factor"])
     trial = HardwareConfig(plant_params=truth, seed=p["camera_seed"],
                            dropout_probability=p["dropout_probability"])
-    _, without = run_hardware("task2", throw_plan, trial.replace(estimator_motor_model=False))
-    _, with_model = run_hardware("task2", throw_plan, trial)
+    _, without = run_hardware(THROW, throw_plan, trial.replace(estimator_motor_model=False))
+    _, with_model = run_hardware(THROW, throw_plan, trial)
     assert not without["success"] and "fell off" in without["failure_reason"]
     assert with_model["success"], with_model["failure_reason"]
 
@@ -471,7 +476,7 @@ def test_the_ekf_motor_model_lands_task2_closer_and_saves_a_robustness_trial(thr
 def test_run_task_hardware_writes_the_png_and_returns_the_block(throw_plan, tmp_path):
     from types import SimpleNamespace
 
-    from drake_hoop.hoop.hardware import run_task_hardware
+    from drake_hoop.app.tasks import run_task_hardware
 
     block = run_task_hardware("task2", throw_plan, SimpleNamespace(seed=3), tmp_path)
     assert (tmp_path / "task2_hardware.png").stat().st_size > 10_000

@@ -41,7 +41,7 @@ def runs(plan, design):
 
     def get(feedback, psi0):
         if (feedback, psi0) not in cache:
-            cache[feedback, psi0] = run_loop(plan, feedback, x0=[0, 0, psi0, 0], design=design)
+            cache[feedback, psi0] = run_loop(plan, feedback=feedback, x0=[0, 0, psi0, 0], design=design)
         return cache[feedback, psi0]
 
     return get
@@ -169,7 +169,7 @@ def fast_plan():
 
 @pytest.mark.parametrize("feedback", [False, True])
 def test_from_psi0_005_feedforward_drops_the_fast_loop_and_feedback_completes(fast_plan, feedback):
-    trajectory, summary = run_loop(fast_plan, feedback, x0=[0, 0, 0.05, 0])
+    trajectory, summary = run_loop(fast_plan, feedback=feedback, x0=[0, 0, 0.05, 0])
     if feedback:
         assert summary["completed_loop"] and not summary["left_hoop"]
         assert abs(summary["final_error"]["psi"]) < 0.01
@@ -193,7 +193,7 @@ def test_from_psi0_005_feedforward_strays_far_more_than_feedback(plan, runs):
 
 
 def test_sampled_controller_at_50_hz_still_completes(plan, design):
-    trajectory, summary = run_loop(plan, True, period=0.02, design=design)
+    trajectory, summary = run_loop(plan, feedback=True, period=0.02, design=design)
     assert summary["completed_loop"] and not summary["left_hoop"]
     u = trajectory.signals["u"][:, 0]
     sel = (trajectory.t > 0.011) & (trajectory.t < 0.019)

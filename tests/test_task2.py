@@ -214,7 +214,7 @@ def test_sampled_throw_lands_on_the_top_within_a_milliradian(plan):
 
 
 def test_sampled_design_needs_its_own_period(plan):
-    from drake_hoop.hoop.control import TrajectoryStabilizer, design_sampled_tvlqr
+    from drake_hoop.hoop import TrajectoryStabilizer, design_sampled_tvlqr
 
     design = design_sampled_tvlqr(plan, 0.02)
     assert design.period == 0.02 and design.u_samples.size == math.ceil(plan.Tf / 0.02)

@@ -78,6 +78,9 @@ def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    import matplotlib
+
+    matplotlib.use("Agg")  # commands write figures to files; no window
     from ..hoop.planning import PlanningError
 
     try:

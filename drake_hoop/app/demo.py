@@ -16,8 +16,6 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import html
-import importlib
-import json
 import math
 import os
 import pathlib
@@ -27,6 +25,11 @@ import time
 import traceback
 
 import numpy as np
+
+from .cli import stage as progress
+from .io import output_dir, quick_mode, write_json
+from .tasks import run_task1_outputs, run_task2_outputs
+from ..viz import write_replays
 
 __all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_index"]
 
@@ -45,7 +48,7 @@ class Stage:
     diagrams : tuple of str
         Names of `drake_hoop.app.pictures.DIAGRAMS` pictured in this section.
     status : str
-        ``"done"``, ``"failed"``, ``"unavailable"`` (its module is not installed) or ``"skipped"``.
+        ``"done"``, ``"failed"`` or ``"skipped"``.
     seconds : float
     summary : dict
         Numbers shown in the table (nested dicts are flattened).
@@ -86,7 +89,7 @@ def _stages() -> list[Stage]:
               "frames and up to 5 % error in the ball's I, b and Rb (the controllers keep the "
               "nominal model)."),
         Stage("juggler", "The 1-DOF juggler and its system ID",
-              "Paper 001: the hybrid controller bounces the ball on the piston so that it tracks "
+              "The juggler paper: the hybrid controller bounces the ball on the piston so that it tracks "
               "the reference (the translucent ghost), then the apparatus parameters are "
               "identified from the runs.", ("juggler_ideal", "juggler_hardware")),
     ]
@@ -114,12 +117,10 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
                         "events": "; ".join(events)}}
 
 
-def _stage_task(number: int):
+def _stage_task(run_outputs):
     def run(out: pathlib.Path, quick: bool) -> dict:
-        module = "drake_hoop.hoop.control"
         # The hardware loop rides along in the same stage (its block lands in the task's JSON).
-        return _call_output_function(module, f"run_task{number}_outputs", out, quick,
-                                     loop="hardware")
+        return run_outputs(out, quick=quick, loop="hardware")
     return run
 
 
@@ -129,12 +130,12 @@ ROBUSTNESS_PROCESSES = (1, 2)
 
 
 def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
-    try:
-        from ..hoop.hardware import robustness, write_json
-    except ImportError as err:
-        raise _Unavailable(f"drake_hoop.hoop.hardware: {err}") from None
-    result = robustness("task1", trials=ROBUSTNESS_TRIALS[not quick],
-                        processes=ROBUSTNESS_PROCESSES[not quick], progress=False)
+    from ..hoop.rig import robustness
+    from ..hoop.tasks import LOOP
+
+    result = robustness(LOOP, trials=ROBUSTNESS_TRIALS[not quick],
+                        processes=ROBUSTNESS_PROCESSES[not quick])
+    result["task"] = "task1"
     path = out / "robustness.json"
     write_json(path, result)
     summary = {k: result[k] for k in ("task", "trials", "successes", "success_rate", "mismatch",
@@ -146,29 +147,14 @@ def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
 
 
 def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
-    return _call_output_function("drake_hoop.app.juggler", "run_demo", out, quick)
+    from .juggler import run_demo as run_juggler_demo
 
-
-class _Unavailable(Exception):
-    """The module of a stage is not there (a topic still being written)."""
-
-
-def _call_output_function(module_name: str, function: str, out: pathlib.Path, quick: bool,
-                          **options) -> dict:
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as err:
-        if err.name and module_name.startswith(err.name):
-            raise _Unavailable(f"module {module_name} is not installed") from None
-        raise
-    run = getattr(module, function, None)
-    if run is None:
-        raise _Unavailable(f"{module_name}.{function} does not exist")
-    result = run(out, quick=quick, **options)
+    result = run_juggler_demo(out, quick=quick)
     return result if isinstance(result, dict) else {"summary": {"result": result}}
 
 
-_RUNNERS = {"drop": _stage_drop, "task1": _stage_task(1), "task2": _stage_task(2),
+_RUNNERS = {"drop": _stage_drop, "task1": _stage_task(run_task1_outputs),
+            "task2": _stage_task(run_task2_outputs),
             "hardware": _stage_hardware, "juggler": _stage_juggler}
 
 
@@ -343,17 +329,12 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
     list of Stage
         The stages with their status, summary and files.
     """
-    from .cli import stage as progress
-
     stream = stream or sys.stdout
-    out = pathlib.Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
     only = set(only) if only else set(STAGES)
     unknown = only - set(STAGES)
     if unknown:
         raise ValueError(f"unknown stage(s) {sorted(unknown)}; stages are {', '.join(STAGES)}")
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_dir(out_dir)
     start = time.perf_counter()
     stages = _stages()
     for stage in stages:
@@ -363,31 +344,18 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
         folder = out / stage.key
         folder.mkdir(exist_ok=True)
         began = time.perf_counter()
-        unavailable = None
         try:
             with progress(stage.key, stream):
-                try:
-                    result = _RUNNERS[stage.key](folder, quick) or {}
-                except _Unavailable as err:
-                    unavailable = err
-                else:
-                    from ..viz import write_replays
-
-                    write_replays(folder, recursive=True)
+                result = _RUNNERS[stage.key](folder, quick) or {}
+                write_replays(folder, recursive=True)
         except Exception:  # shown on the page; the demo carries on with the next stage
             stage.status, stage.error = "failed", traceback.format_exc(limit=6)
             print(stage.error, file=stream, flush=True)
         else:
-            if unavailable is not None:
-                stage.status, stage.error = "unavailable", str(unavailable)
-                print(f"  {stage.key}: not run, {unavailable}", file=stream, flush=True)
-                if not any(folder.iterdir()):
-                    folder.rmdir()
-                continue
             stage.status = "done"
             stage.summary = result.get("summary", {k: v for k, v in result.items() if k != "files"})
             stage.files = _files_of(result, folder)
-            (folder / "summary.json").write_text(json.dumps(stage.summary, indent=2, default=str))
+            write_json(folder / "summary.json", stage.summary)
         stage.seconds = time.perf_counter() - began
     with progress("diagrams", stream):
         _copy_diagrams(out / "diagrams", stream)
@@ -399,7 +367,7 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
 
 def run_demo(args) -> int:
     """``drake-hoop demo``: the full demo; exit code 1 if a stage failed."""
-    quick = bool(args.quick) or os.environ.get("DRAKE_HOOP_QUICK") == "1"
+    quick = quick_mode(args.quick)
     stages = run_full_demo(args.out, quick=quick, only=args.only)
     failed = [s.key for s in stages if s.status == "failed"]
     if failed:

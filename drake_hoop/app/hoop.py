@@ -1,26 +1,28 @@
-"""Subcommands of ``drake-hoop`` for the double hoop: ``drop`` (and the tasks, registered below)."""
+"""Subcommands of ``drake-hoop`` for the double hoop: ``drop``, ``task1``, ``task2`` and
+``robustness``.
+
+The task names ``task1`` (the loop, `drake_hoop.hoop.LOOP`) and ``task2`` (the throw,
+`drake_hoop.hoop.THROW`) live here only; the files and the progress lines of the tasks are
+written by `drake_hoop.app.tasks`.
+"""
 
 from __future__ import annotations
 
-import pathlib
+import argparse
 
 import numpy as np
 
 from .cli import stage
+from .io import output_dir as _out_dir
+from .io import quick_mode, write_json
+from .tasks import TASKS, ProgressBar, run_task1_outputs, run_task2_outputs
 from ..hoop.figures import plot_drop
 from ..hoop.params import HoopParams
 from ..hoop.plant import Mode
+from ..hoop.rig import HardwareConfig, robustness
 from ..hoop.simulate import simulate_hoop
 
-__all__ = ["register", "run_drop", "run_task1", "run_task2"]
-
-
-def _out_dir(path) -> pathlib.Path:
-    out = pathlib.Path(path)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
-    return out
+__all__ = ["register", "run_drop", "run_task1", "run_task2", "run_robustness_command"]
 
 
 def run_drop(args) -> int:
@@ -40,8 +42,6 @@ def run_drop(args) -> int:
 
 
 def _finite(text: str) -> float:
-    import argparse
-
     try:
         value = float(text)
     except ValueError:
@@ -52,8 +52,6 @@ def _finite(text: str) -> float:
 
 
 def _nonnegative(text: str) -> float:
-    import argparse
-
     value = _finite(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
@@ -61,8 +59,6 @@ def _nonnegative(text: str) -> float:
 
 
 def _positive(text: str) -> float:
-    import argparse
-
     value = _finite(text)
     if value <= 0:
         raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}")
@@ -71,8 +67,6 @@ def _positive(text: str) -> float:
 
 def _at_most(base, limit: float):
     """The parser ``base`` that also rejects values of magnitude above ``limit``."""
-    import argparse
-
     def parse(text: str) -> float:
         value = base(text)
         if abs(value) > limit:
@@ -95,35 +89,36 @@ T_MAX_MAX = 30.0
 KNOTS_MAX = 401
 
 
-def _knots(text: str) -> int:
-    import argparse
+def _count(minimum: int, maximum: int | None = None):
+    """The parser of an integer in [``minimum``, ``maximum``]."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"expected an integer >= {minimum}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"expected an integer >= {minimum}, got {text!r}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"expected an integer <= {maximum}, got {text!r}")
+        return value
 
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 5, got {text!r}") from None
-    if value < 5:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 5, got {text!r}")
-    if value > KNOTS_MAX:
-        raise argparse.ArgumentTypeError(f"expected an integer <= {KNOTS_MAX}, got {text!r}")
-    return value
+    return parse
 
 
 def _add_task_options(p) -> None:
     """Options shared by ``task1`` and ``task2``."""
     p.add_argument("--out", default="out", help="output directory")
     p.add_argument("--loop", choices=("ideal", "hardware"), default="ideal",
-                   help="ideal: continuous full-state feedback; hardware: the sampled loop of "
-                        "drake_hoop.hoop.hardware")
+                   help="ideal: continuous full-state feedback; hardware: the sampled rig loop "
+                        "of drake_hoop.hoop.rig")
     p.add_argument("--meshcat", action="store_true", help="attach a Meshcat visualiser")
     p.add_argument("--quick", action="store_true", help="coarse, fast settings")
 
 
 def run_task1(args) -> int:
-    """``drake-hoop task1``: plan and stabilise the loop-the-loop, write the files of issue 3."""
-    from ..hoop.control import run_task1_outputs
-
-    result = run_task1_outputs(_out_dir(args.out), quick=args.quick, u_max=args.u_max,
+    """``drake-hoop task1``: plan and stabilise the loop-the-loop, write its files."""
+    result = run_task1_outputs(_out_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
                                t_max=args.t_max, knots=args.knots, psi0=args.psi0,
                                loop=args.loop, meshcat=args.meshcat, args=args)
     s = result["summary"]
@@ -135,10 +130,8 @@ def run_task1(args) -> int:
 
 
 def run_task2(args) -> int:
-    """``drake-hoop task2``: throw the ball onto the inner hoop and balance it, write issue 4's files."""
-    from ..hoop.control import run_task2_outputs
-
-    result = run_task2_outputs(_out_dir(args.out), quick=args.quick, u_max=args.u_max,
+    """``drake-hoop task2``: throw the ball onto the inner hoop and balance it, write its files."""
+    result = run_task2_outputs(_out_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
                                t_max=args.t_max, knots=args.knots, psi0=args.psi0,
                                loop=args.loop, meshcat=args.meshcat, args=args)
     s = result["summary"]
@@ -161,7 +154,7 @@ def _register_tasks(subparsers) -> None:
         p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
         p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
                        help=f"bound on the {time_name}, s (<= {T_MAX_MAX:g})")
-        p.add_argument("--knots", type=_knots, default=None,
+        p.add_argument("--knots", type=_count(5, KNOTS_MAX), default=None,
                        help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
         p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=psi0, help=psi0_help)
         _add_task_options(p)
@@ -181,7 +174,43 @@ def register(subparsers) -> None:
                    help=f"duration, s (in [0, {DROP_T_MAX:g}])")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=run_drop)
-    from ..hoop.hardware import register_robustness  # issue 5: drake-hoop robustness task1|task2
-
-    register_robustness(subparsers)
+    _register_robustness(subparsers)
     _register_tasks(subparsers)
+
+
+def run_robustness_command(args) -> int:
+    """``drake-hoop robustness task1|task2``: the sweep, written to ``DIR/robustness.json``."""
+    out = _out_dir(args.out)
+    config = HardwareConfig(latency_periods=args.latency_periods,
+                            compensate_delay=not args.no_compensation)
+    bar = ProgressBar(args.trials, f"robustness {args.task}")
+    result = robustness(TASKS[args.task], trials=args.trials, seed=args.seed,
+                        processes=args.processes, config=config, on_trial=bar.update)
+    result["task"] = args.task
+    write_json(out / "robustness.json", result)
+    failures = [o for o in result["outcomes"] if not o["success"]]
+    print(f"  {args.task}: success rate {result['success_rate']:.2f} "
+          f"({result['successes']}/{result['trials']}, seed {args.seed}) "
+          f"in {result['seconds']:.0f} s")
+    for o in failures[:5]:
+        print(f"  trial {o['perturbation']['trial']}: {o['failure_reason']}")
+    print(f"wrote {out / 'robustness.json'}")
+    return 0
+
+
+def _register_robustness(subparsers) -> None:
+    """Add ``robustness`` to the ``drake-hoop`` subcommands."""
+    p = subparsers.add_parser(
+        "robustness", help="Monte Carlo of the hardware loop: noise, 5 %% dropped frames, "
+                           "I, b, Rb off by up to 5 %%")
+    p.add_argument("task", choices=tuple(TASKS), help="which task to run through the hardware loop")
+    p.add_argument("--trials", type=_count(1), default=100, help="number of trials (100)")
+    p.add_argument("--seed", type=_count(0), default=0, help="seed of the sweep (0)")
+    p.add_argument("--processes", type=_count(1), default=None,
+                   help="worker processes (all cores by default)")
+    p.add_argument("--latency-periods", type=_count(0), default=2,
+                   help="camera latency in 20 ms periods (2)")
+    p.add_argument("--no-compensation", action="store_true",
+                   help="turn the EKF's delay compensation (33)-(34) off")
+    p.add_argument("--out", default="out", help="output directory")
+    p.set_defaults(func=run_robustness_command)

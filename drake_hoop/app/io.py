@@ -52,7 +52,7 @@ def output_dir(path) -> pathlib.Path:
         raise ValueError("--out must name a folder, got an empty path")
     out = pathlib.Path(path)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} exists and is not a folder")
+        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:

@@ -19,6 +19,13 @@ import shutil
 import subprocess
 import sys
 
+from .cli import stage
+from ..hoop.loops import build_loop_diagram, build_throw_diagram
+from ..hoop.planning import plan_loop, plan_throw
+from ..hoop.rig import build_hardware_diagram
+from ..hoop.tasks import LOOP, THROW
+from ..juggler.diagrams import build_juggler_diagram
+
 __all__ = ["DIAGRAMS", "DEFAULT_DIR", "build_diagram", "graphviz_source", "normalize_graphviz",
            "write_diagram", "write_all", "check_all", "main"]
 
@@ -32,46 +39,32 @@ MAX_DEPTH = 2
 
 def _task1_plan():
     """The default Task-1 plan (about a second to solve); the picture shows only the structure."""
-    from ..hoop.planning import plan_loop
-
     return plan_loop()
 
 
 def _task1_ideal():
-    from ..hoop.control import build_loop_diagram
-
     return build_loop_diagram(_task1_plan())[0]
 
 
 def _task1_hardware():
-    from ..hoop.hardware import build_hardware_diagram
-
-    return build_hardware_diagram("task1", _task1_plan())[0]
+    return build_hardware_diagram(LOOP, _task1_plan())[0]
 
 
 def _task2_plan():
     """The default Task-2 plan; the picture shows only the structure."""
-    from ..hoop.planning import plan_throw
-
     return plan_throw()
 
 
 def _task2_ideal():
-    from ..hoop.control import build_throw_diagram
-
     return build_throw_diagram(_task2_plan())[0]
 
 
 def _task2_hardware():
-    from ..hoop.hardware import build_hardware_diagram
-
-    return build_hardware_diagram("task2", _task2_plan())[0]
+    return build_hardware_diagram(THROW, _task2_plan())[0]
 
 
 def _juggler(layer):
     def build():
-        from ..juggler.diagrams import build_juggler_diagram
-
         return build_juggler_diagram(layer=layer)[0]
     return build
 
@@ -176,8 +169,6 @@ def write_diagram(name: str, out_dir=DEFAULT_DIR) -> tuple[pathlib.Path, pathlib
 
 def write_all(out_dir=DEFAULT_DIR, names=None, stream=None) -> list[pathlib.Path]:
     """Write the pictures of ``names`` (default all of `DIAGRAMS`); returns the SVG paths."""
-    from .cli import stage
-
     written = []
     for name in names or DIAGRAMS:
         with stage(f"diagram {name}", stream):

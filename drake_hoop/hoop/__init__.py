@@ -1,34 +1,21 @@
-"""The ball in a double hoop (paper 000): hybrid plant, simulation, planning and control."""
+"""The ball in a double hoop: hybrid plant, simulation, planning, control, the two tasks and the
+rig loop."""
 
-from .control import (
-    ModeSupervisor,
-    StationaryLqr,
-    TrajectoryStabilizer,
-    build_loop_diagram,
-    design_loop_tvlqr,
-    design_tvlqr,
-    loop_summary,
-    make_balance_controller,
-    make_loop_controller,
-    run_loop,
-    run_task1_outputs,
-    run_task2_outputs,
-    run_throw,
-    run_balance,
-    throw_summary,
-    add_throw_controllers,
-    build_throw_diagram,
-)
+from .controllers import (ModeSupervisor, StationaryLqr, TrajectoryStabilizer,
+                          make_balance_controller, make_loop_controller)
 from .dynamics import RollingBall, RollingBall_
+from .loops import (add_throw_controllers, build_loop_diagram, build_throw_diagram, loop_summary,
+                    run_balance, run_loop, run_throw, throw_summary)
+from .lqr import (StationaryDesign, TvlqrDesign, design_balance_lqr, design_hold_lqr,
+                  design_loop_tvlqr, design_sampled_tvlqr, design_throw_tvlqr, design_tvlqr)
 from .params import Hoop, HoopParams, rolling_coefficients
 from .planning import PlannedThrow, PlannedTrajectory, PlanningError, plan_loop, plan_throw
-from .throw import release_state, theta_dot_des
 from .plant import OUTPUT_NAMES, HoopPlant, Mode
+from .rig import (Camera, DelayCompensatedEKF, HardwareConfig, Motor, SpeedCommandIntegrator,
+                  build_hardware_diagram, latency_sweep, robustness, run_hardware)
 from .simulate import simulate_hoop
-from .camera import Camera
-from .estimation import DelayCompensatedEKF
-from .motor import Motor, SpeedCommandIntegrator
-from .hardware import HardwareConfig, build_hardware_diagram, latency_sweep, robustness, run_hardware
+from .tasks import LOOP, THROW, LoopTask, ThrowTask
+from .throw import release_state, theta_dot_des
 
 __all__ = [
     "Hoop",
@@ -40,7 +27,42 @@ __all__ = [
     "RollingBall_",
     "rolling_coefficients",
     "simulate_hoop",
-    # the hardware loop (issue 5)
+    # the two tasks
+    "LOOP",
+    "THROW",
+    "LoopTask",
+    "ThrowTask",
+    "PlannedTrajectory",
+    "PlannedThrow",
+    "PlanningError",
+    "plan_loop",
+    "plan_throw",
+    "release_state",
+    "theta_dot_des",
+    # controller designs and systems
+    "TvlqrDesign",
+    "StationaryDesign",
+    "design_tvlqr",
+    "design_loop_tvlqr",
+    "design_sampled_tvlqr",
+    "design_throw_tvlqr",
+    "design_hold_lqr",
+    "design_balance_lqr",
+    "StationaryLqr",
+    "TrajectoryStabilizer",
+    "ModeSupervisor",
+    "make_loop_controller",
+    "make_balance_controller",
+    # the ideal loops
+    "add_throw_controllers",
+    "build_loop_diagram",
+    "build_throw_diagram",
+    "run_loop",
+    "run_throw",
+    "run_balance",
+    "loop_summary",
+    "throw_summary",
+    # the rig loop
     "Camera",
     "DelayCompensatedEKF",
     "Motor",
@@ -50,29 +72,4 @@ __all__ = [
     "run_hardware",
     "latency_sweep",
     "robustness",
-    # Tasks 1 and 2 (issues 3 and 4): planning and control
-    "PlannedTrajectory",
-    "PlannedThrow",
-    "PlanningError",
-    "plan_loop",
-    "plan_throw",
-    "release_state",
-    "theta_dot_des",
-    "design_tvlqr",
-    "design_loop_tvlqr",
-    "StationaryLqr",
-    "TrajectoryStabilizer",
-    "ModeSupervisor",
-    "make_loop_controller",
-    "make_balance_controller",
-    "add_throw_controllers",
-    "build_loop_diagram",
-    "build_throw_diagram",
-    "run_loop",
-    "run_throw",
-    "run_balance",
-    "loop_summary",
-    "throw_summary",
-    "run_task1_outputs",
-    "run_task2_outputs",
 ]

@@ -30,6 +30,8 @@ __all__ = [
     "TOUCHDOWN_MODELS",
     "spin_angle",
     "spin_rate",
+    "ballistic",
+    "wrap_angle",
     "RollingBall_",
     "RollingBall",
 ]
@@ -54,6 +56,32 @@ def rolling_derivatives(x, u, coeffs: RollingCoefficients):
     c = coeffs
     psi_ddot = (-c.b * x[3] - c.c * sin(x[2]) - c.d * x[1] + c.e * u) / c.a
     return np.array([x[1], u, x[3], psi_ddot])
+
+
+def ballistic(x, y, vx, vy, g: float, t):
+    """The free fall (9) in closed form: position and velocity ``t`` seconds on.
+
+    Gravity ``g`` points along +x (down, see docs/modelling.md, "Conventions").
+
+    Parameters
+    ----------
+    x, y, vx, vy : float
+        Ball centre (m) and its velocity (m/s) now.
+    g : float
+        Gravitational acceleration, m/s^2.
+    t : float or ndarray
+        Time ahead, s.
+
+    Returns
+    -------
+    (x, y, vx, vy) : floats or ndarrays
+    """
+    return x + vx * t + g * t * t / 2, y + vy * t, vx + g * t, vy
+
+
+def wrap_angle(angle):
+    """``angle`` wrapped to [-pi, pi) (floats or arrays)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 def leave_guard(psi, psi_dot, coeffs: RollingCoefficients):

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .plant import Mode
+from .rig.camera import tick_index
 
-from .plant import Mode  # noqa: E402
-
-__all__ = ["plot_drop", "draw_hoops", "MODE_COLORS", "plot_task1", "plot_task2", "PLAN_COLORS"]
+__all__ = ["plot_drop", "draw_hoops", "ball_xy", "MODE_COLORS", "plot_task1", "plot_task2",
+           "plot_hardware", "PLAN_COLORS"]
 
 #: One colour per mode, shared by every figure and the Meshcat views.
 MODE_COLORS = {Mode.OUTER: "tab:blue", Mode.FREE: "tab:red", Mode.INNER: "tab:green"}
@@ -47,6 +45,8 @@ def plot_drop(trajectory, params, path=None):
     path : str or Path, optional
         Where to save the PNG; the figure is returned either way.
     """
+    import matplotlib.pyplot as plt
+
     fig = plt.figure(figsize=(10, 5.5), layout="constrained")
     grid = fig.add_gridspec(3, 2, width_ratios=[1.6, 1])
     axes = [fig.add_subplot(grid[i, 0]) for i in range(3)]
@@ -117,6 +117,8 @@ def _time_plots(fig, grid, plan, runs, instants):
 
 def _strip(fig, grid_row, plan, runs, instants, params):
     """A row of hoop drawings with the ball of the plan and of each run at ``instants``."""
+    import matplotlib.pyplot as plt
+
     t_plan, x_plan, r_plan = _plan_states(plan)
     sub = grid_row.subgridspec(1, len(instants))
     for k, tq in enumerate(instants):
@@ -147,9 +149,11 @@ def _travel_instants(plan, count):
     return [float(np.interp(s, travel, t)) for s in np.linspace(0.0, travel[-1], count)]
 
 
-def _save(fig, path):
+def _save(fig, path, dpi=120):
+    import matplotlib.pyplot as plt
+
     if path is not None:
-        fig.savefig(path, dpi=120)
+        fig.savefig(path, dpi=dpi)
         plt.close(fig)
     return fig
 
@@ -169,6 +173,8 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None):
     instants : sequence of float, optional
         Times of the strip (seven, evenly spaced in the ball's travel, by default).
     """
+    import matplotlib.pyplot as plt
+
     instants = list(_travel_instants(plan, 7) if instants is None else instants)
     fig = plt.figure(figsize=(11, 8), layout="constrained")
     grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.9])
@@ -207,6 +213,8 @@ def plot_task2(plan, closed_loop, path=None, instants=None):
         Five instants evenly spaced in the ball's travel over the plan and one just after the
         landing by default.
     """
+    import matplotlib.pyplot as plt
+
     landing = [t for t, a, b in closed_loop.events if b == Mode.INNER]
     if instants is None:
         instants = _travel_instants(plan, 5)
@@ -222,3 +230,69 @@ def plot_task2(plan, closed_loop, path=None, instants=None):
     _strip(fig, grid[2, :], plan, runs, instants, plan.params)
     fig.suptitle("Task 2, throw onto the inner hoop: plan (to the release) and closed loop")
     return _save(fig, path)
+
+
+def plot_hardware(trajectory, summary: dict, path=None, plan=None):
+    """The rig loop's figure: psi (truth, camera frames, the EKF's compensated estimate, the
+    plan), the estimate's error against the noise band, commanded and delivered u, true and
+    estimated mode.
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        A `run_hardware` run.
+    summary : dict
+        Its summary.
+    path : str or Path, optional
+        PNG to write; the figure is returned either way.
+    plan : optional
+        The nominal trajectory to draw.
+    """
+    import matplotlib.pyplot as plt
+
+    t = trajectory.t
+    T = summary["period_s"]
+    lag = summary["latency_periods"] if summary["compensate_delay"] else 0
+    fig, axes = plt.subplots(4, 1, figsize=(9, 9), sharex=True, layout="constrained")
+    ax = axes[0]
+    ax.plot(t, trajectory.column("psi"), color="k", lw=1.2, label="true psi")
+    valid = trajectory.signals["frame_valid"][:, 0] > 0.5
+    ax.plot(t[valid], trajectory.signals["psi_measured"][valid, 0], ".", ms=2, color="tab:orange",
+            label=f"camera frame ({summary['latency_s'] * 1e3:.0f} ms late)")
+    ax.plot(t, trajectory.signals["x_hat"][:, 2], color="tab:blue", lw=1, label="EKF x[k]")
+    if plan is not None:
+        tp, xp, _ = plan.sample(0.01)
+        ax.plot(tp, xp[:, 2], "--", color="0.5", lw=1, label="plan psi*")
+    ax.set_ylabel("psi [rad]")
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(f"{summary['task']} through the hardware loop: "
+                 f"{'success' if summary['success'] else 'FAILED: ' + summary['failure_reason']}",
+                 fontsize=10)
+    ax = axes[1]
+    est = summary.get("estimation", {})
+    sigma = est.get("sigma_psi", float("nan"))
+    ticks = np.array([tick_index(ti, T) for ti in t])
+    psi_frame_time = np.interp((ticks - lag) * T, t, trajectory.column("psi"))
+    ax.plot(t, (trajectory.signals["x_delayed"][:, 2] - psi_frame_time) / sigma, color="tab:blue",
+            lw=0.8, label="filtered x[k-L] - truth")
+    psi_tick_time = np.interp(ticks * T, t, trajectory.column("psi"))
+    ax.plot(t, (trajectory.signals["x_hat"][:, 2] - psi_tick_time) / sigma,
+            color="tab:purple", lw=0.8, alpha=0.7, label="compensated x[k] - truth")
+    ax.axhline(3, color="r", lw=0.8, ls=":")
+    ax.axhline(-3, color="r", lw=0.8, ls=":", label="3 sigma")
+    ax.set_ylim(-10, 10)
+    ax.set_ylabel("psi error [sigma]")
+    ax.legend(fontsize=8, loc="upper right")
+    ax = axes[2]
+    ax.plot(t, trajectory.signals["u_command"][:, 0], color="tab:green", lw=1, label="u commanded")
+    ax.plot(t, trajectory.signals["u_motor"][:, 0], color="k", lw=0.8, label="motor theta_ddot")
+    ax.set_ylabel("u [rad/s^2]")
+    ax.legend(fontsize=8)
+    ax = axes[3]
+    ax.step(t, trajectory.mode, where="post", color="k", label="true mode")
+    ax.step(t, trajectory.signals["mode_hat"][:, 0] + 0.05, where="post", color="tab:blue",
+            label="estimated mode")
+    ax.set_yticks([m.value for m in Mode], [m.name for m in Mode])
+    ax.set_xlabel("t [s]")
+    ax.legend(fontsize=8)
+    return _save(fig, path, dpi=110)

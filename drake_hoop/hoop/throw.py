@@ -27,9 +27,8 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
-from .dynamics import spin_angle, spin_rate, touchdown_psi_dot
+from .dynamics import ballistic, spin_angle, spin_rate, touchdown_psi_dot
 from .params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
@@ -122,7 +121,8 @@ def free_flight(psi, psi_dot, params: HoopParams, t):
     rho = params.Ro - params.Rb
     x0, y0 = rho * math.cos(psi), rho * math.sin(psi)
     vx, vy = -rho * math.sin(psi) * psi_dot, rho * math.cos(psi) * psi_dot
-    return x0 + vx * t + params.g * t**2 / 2, y0 + vy * t
+    x, y, _, _ = ballistic(x0, y0, vx, vy, params.g, t)
+    return x, y
 
 
 def _miss(psi, params, direction):
@@ -158,6 +158,8 @@ def release_state(params: HoopParams | None = None, direction: int = 1) -> Relea
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     eps = 1e-6
     # Solve on (pi/2, pi) for direction +1; the other direction is its mirror image psi -> -psi.
+    from scipy.optimize import brentq  # scipy.optimize loads argparse; only when solving
+
     psi_pos = brentq(lambda s: _miss(s, params, 1), math.pi / 2 + eps, math.pi - eps, xtol=1e-15)
     psi = direction * psi_pos
     psi_dot = _boundary_rate(psi, params, direction)

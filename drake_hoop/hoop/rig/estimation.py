@@ -59,11 +59,12 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..checks import check_finite_vector, check_positive
+from ...checks import check_finite_vector, check_positive
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
-from .dynamics import leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot
-from .params import Hoop, HoopParams, rolling_coefficients
-from .plant import Mode
+from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
+                        wrap_angle)
+from ..params import Hoop, HoopParams, rolling_coefficients
+from ..plant import Mode
 
 __all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
            "rolling_step"]
@@ -205,10 +206,6 @@ class EstimatorMemory:
     def copy(self) -> "EstimatorMemory":
         """A deep copy."""
         return EstimatorMemory.unpack(self.pack())
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class DelayCompensatedEKF(LeafSystem):
@@ -425,14 +422,12 @@ class DelayCompensatedEKF(LeafSystem):
         return Mode.FREE
 
     def _free_fall(self, flight, s):
-        px, py, vx, vy, phi_dot = flight
-        g = self.params.g
-        return np.array([px + vx * s + 0.5 * g * s * s, py + vy * s, vx + g * s, vy, phi_dot])
+        return np.array([*ballistic(*flight[:4], self.params.g, s), flight[4]])
 
     def _flight_x(self, x, flight_before, flight, theta, theta_dot):
         """[theta, theta_dot, psi, psi_dot] of a flight state (psi kept unwrapped)."""
         px, py, vx, vy = flight[:4]
-        psi = x[2] + _wrap(math.atan2(py, px) - math.atan2(flight_before[1], flight_before[0]))
+        psi = x[2] + wrap_angle(math.atan2(py, px) - math.atan2(flight_before[1], flight_before[0]))
         return np.array([theta, theta_dot, psi, (px * vy - py * vx) / (px**2 + py**2)])
 
     def _takeoff(self, mode, x, P):

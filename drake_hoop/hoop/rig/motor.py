@@ -14,10 +14,9 @@ reached only by feedback transients.
 
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..checks import check_positive
+from ...checks import check_finite, check_positive
 
 __all__ = ["SpeedCommandIntegrator", "Motor", "DEFAULT_MOTOR_TIME_CONSTANT",
            "DEFAULT_MOTOR_MAX_ACCELERATION"]
@@ -27,15 +26,6 @@ DEFAULT_MOTOR_TIME_CONSTANT = 0.01
 #: Largest angular acceleration the motor delivers, rad/s^2.
 DEFAULT_MOTOR_MAX_ACCELERATION = 300.0
 
-
-def _finite(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not np.isfinite(v):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return v
 
 
 class SpeedCommandIntegrator(LeafSystem):
@@ -58,7 +48,7 @@ class SpeedCommandIntegrator(LeafSystem):
 
     def __init__(self, initial_speed: float = 0.0):
         super().__init__()
-        self.initial_speed = _finite("initial_speed", initial_speed)
+        self.initial_speed = check_finite("initial_speed", initial_speed)
         self.DeclareVectorInputPort("hoop_acceleration", 1)
         self.DeclareContinuousState(BasicVector([self.initial_speed]))
         self.DeclareVectorOutputPort(
@@ -68,7 +58,7 @@ class SpeedCommandIntegrator(LeafSystem):
 
     def set_speed(self, context, speed: float) -> None:
         """Set theta_dot_des in this system's ``context``."""
-        context.SetContinuousState([_finite("speed", speed)])
+        context.SetContinuousState([check_finite("speed", speed)])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         derivatives.get_mutable_vector().SetAtIndex(0, self.get_input_port(0).Eval(context)[0])
@@ -104,7 +94,7 @@ class Motor(LeafSystem):
         super().__init__()
         self.time_constant = check_positive("time_constant", time_constant)
         self.max_acceleration = check_positive("max_acceleration", max_acceleration)
-        self.initial_speed = _finite("initial_speed", initial_speed)
+        self.initial_speed = check_finite("initial_speed", initial_speed)
         self.DeclareVectorInputPort("speed_command", 1)
         self.DeclareContinuousState(BasicVector([self.initial_speed]))
         self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_acceleration)
@@ -115,7 +105,7 @@ class Motor(LeafSystem):
 
     def set_speed(self, context, speed: float) -> None:
         """Set omega in this system's ``context``."""
-        context.SetContinuousState([_finite("speed", speed)])
+        context.SetContinuousState([check_finite("speed", speed)])
 
     def acceleration(self, context) -> float:
         """The delivered theta_ddot for ``context``, rad/s^2."""

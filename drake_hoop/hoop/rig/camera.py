@@ -24,7 +24,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..checks import check_integer, check_positive, check_probability
+from ...checks import check_integer, check_positive, check_probability
 
 __all__ = ["Camera", "tick_index", "psi_noise_std", "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
 

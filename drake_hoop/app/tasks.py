@@ -1,0 +1,194 @@
+"""The files of ``drake-hoop task1|task2`` and of the demo's task stages.
+
+`run_task1_outputs` and `run_task2_outputs` plan, design, run and write; `run_task_hardware` adds
+the ``--loop hardware`` block; `ProgressBar` draws the Monte Carlo's progress on stderr. The
+command-line names of the tasks, ``task1`` and ``task2``, map to the task objects in `TASKS`.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from .cli import stage
+from .io import output_dir, save_npz, write_json
+from ..hoop.figures import plot_hardware, plot_task1, plot_task2
+from ..hoop.lqr import design_loop_tvlqr, design_tvlqr
+from ..hoop.loops import run_loop, run_throw
+from ..hoop.planning import plan_loop, plan_throw
+from ..hoop.rig import HardwareConfig, run_hardware
+from ..hoop.tasks import LOOP, THROW
+
+__all__ = ["TASKS", "ProgressBar", "run_task1_outputs", "run_task2_outputs", "run_task_hardware"]
+
+#: The tasks by their command-line names.
+TASKS = {"task1": LOOP, "task2": THROW}
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr; `update` takes a Monte Carlo trial's outcome."""
+
+    def __init__(self, total: int, label: str, stream=None, width: int = 30):
+        self.total, self.label, self.width = total, label, width
+        self.stream = stream if stream is not None else sys.stderr
+        self.start, self.done, self.ok = time.perf_counter(), 0, 0
+
+    def update(self, outcome: dict) -> None:
+        """Count one finished trial and redraw the bar."""
+        self.done += 1
+        self.ok += bool(outcome["success"])
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed / self.done * (self.total - self.done)
+        filled = int(self.width * self.done / self.total)
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] "
+                          f"{self.done}/{self.total} ok {self.ok} "
+                          f"elapsed {elapsed:5.0f} s eta {eta:5.0f} s")
+        if self.done == self.total:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _meshcat_hook(enabled: bool):
+    """The builder hook attaching Meshcat, or None when it is off."""
+    if not enabled:
+        return None
+    from ..viz import attach_meshcat
+
+    return attach_meshcat
+
+
+def run_task_hardware(task_name: str, plan, args, out_dir) -> dict:
+    """``drake-hoop task1|task2 --loop hardware``: run the rig loop, write its PNG and record.
+
+    Reads optional ``args`` attributes: ``latency_periods`` (2), ``seed`` (0),
+    ``no_compensation`` (False), ``dropout`` (0). Writes ``<task>_hardware.png`` (estimate against
+    truth) and ``<task>_hardware.npz`` into ``out_dir``.
+
+    Returns
+    -------
+    dict
+        The `drake_hoop.hoop.rig.loop.hardware_summary` block (the task JSON's ``"hardware"``),
+        with ``png`` and ``npz`` paths.
+    """
+    out = output_dir(out_dir)
+    config = HardwareConfig(latency_periods=int(getattr(args, "latency_periods", 2) or 2),
+                            seed=int(getattr(args, "seed", 0) or 0),
+                            compensate_delay=not bool(getattr(args, "no_compensation", False)),
+                            dropout_probability=float(getattr(args, "dropout", 0.0) or 0.0))
+    trajectory, summary = run_hardware(TASKS[task_name], plan, config)
+    summary["task"] = task_name
+    if trajectory is not None:
+        png, npz = out / f"{task_name}_hardware.png", out / f"{task_name}_hardware.npz"
+        plot_hardware(trajectory, summary, png, plan=plan)
+        trajectory.save_npz(npz)
+        summary.update(png=str(png), npz=str(npz))
+    return summary
+
+
+def _knots(opts, quick):
+    return opts.get("knots") or (31 if quick else 51)
+
+
+def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
+    """Task 1 end to end: plan, TVLQR, FB and FF runs, and their files.
+
+    Writes ``task1.json``, ``task1_plan.npz``, ``task1_feedback.npz``, ``task1_feedforward.npz`` and
+    ``task1.png`` (the analogue of the hoop paper's figure 6) into ``out_dir``, printing a
+    progress line per stage.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        Output directory (created).
+    quick : bool
+        Fewer knots (31) for a fast run (notebooks, smoke tests).
+    **opts
+        ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0.05 rad: the initial
+        ball angle of both runs, the paper's perturbed start), ``loop`` ("ideal" or "hardware"),
+        ``meshcat`` (bool), ``args`` (the parsed CLI arguments, handed to the hardware loop).
+
+    Returns
+    -------
+    dict
+        ``summary`` (the content of task1.json) and ``files`` (name -> path).
+    """
+    out = output_dir(out_dir)
+    psi0 = float(opts.get("psi0", 0.05))
+    x0 = [0.0, 0.0, psi0, 0.0]
+    with stage("planning"):
+        plan = plan_loop(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
+                         knots=_knots(opts, quick))
+    with stage("TVLQR"):
+        design = design_loop_tvlqr(plan)
+    with stage("simulation (feedback)"):
+        fb, fb_summary = run_loop(plan, feedback=True, x0=x0, design=design,
+                                  builder_hook=_meshcat_hook(opts.get("meshcat", False)))
+    with stage("simulation (feedforward)"):
+        ff, ff_summary = run_loop(plan, feedback=False, x0=x0, design=design)
+    summary = {"plan": plan.summary(), "psi0": psi0, "feedback": fb_summary,
+               "feedforward": ff_summary}
+    if opts.get("loop", "ideal") == "hardware":
+        with stage("hardware loop"):
+            summary["hardware"] = run_task_hardware("task1", plan, opts.get("args"), out)
+    files = {"json": out / "task1.json", "plan": out / "task1_plan.npz",
+             "feedback": out / "task1_feedback.npz", "feedforward": out / "task1_feedforward.npz",
+             "figure": out / "task1.png"}
+    save_npz(files["plan"], **plan.npz_arrays())
+    fb.save_npz(files["feedback"])
+    ff.save_npz(files["feedforward"])
+    with stage("figure"):
+        plot_task1(plan, fb, ff, files["figure"])
+    write_json(files["json"], summary)
+    return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}
+
+
+def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
+    """Task 2 end to end: release state, throw plan, closed loop, and their files.
+
+    Writes ``task2.json``, ``task2_plan.npz``, ``task2_closed_loop.npz`` and ``task2.png`` (the
+    analogue of the hoop paper's figure 7) into ``out_dir``, printing a progress line per stage.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    quick : bool
+        Fewer knots (31).
+    **opts
+        ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0: initial ball
+        angle), ``t_after_landing`` (5 s of balancing after the predicted landing; 2.5 if quick),
+        ``direction`` (+1), ``loop``, ``meshcat``, ``args`` as in `run_task1_outputs`.
+
+    Returns
+    -------
+    dict
+        ``summary`` (the content of task2.json) and ``files`` (name -> path).
+    """
+    out = output_dir(out_dir)
+    psi0 = float(opts.get("psi0", 0.0))
+    with stage("planning"):
+        plan = plan_throw(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
+                          knots=_knots(opts, quick), direction=opts.get("direction", 1))
+    with stage("TVLQR"):
+        design = design_tvlqr(plan)
+    t_after = float(opts.get("t_after_landing", 2.5 if quick else 5.0))
+    with stage("simulation (closed loop)"):
+        closed, closed_summary = run_throw(
+            plan, x0=[0.0, 0.0, psi0, 0.0], t_final=plan.landing.time + t_after, design=design,
+            builder_hook=_meshcat_hook(opts.get("meshcat", False)))
+    plan_block = plan.summary()
+    summary = {"plan": {k: plan_block[k] for k in plan_block
+                        if k not in ("release", "theta_dot_des", "predicted_landing")},
+               "release": plan_block["release"], "theta_dot_des": plan.theta_dot_des,
+               "predicted_landing": plan_block["predicted_landing"], "psi0": psi0,
+               "closed_loop": closed_summary}
+    if opts.get("loop", "ideal") == "hardware":
+        with stage("hardware loop"):
+            summary["hardware"] = run_task_hardware("task2", plan, opts.get("args"), out)
+    files = {"json": out / "task2.json", "plan": out / "task2_plan.npz",
+             "closed_loop": out / "task2_closed_loop.npz", "figure": out / "task2.png"}
+    save_npz(files["plan"], **plan.npz_arrays())
+    closed.save_npz(files["closed_loop"])
+    with stage("figure"):
+        plot_task2(plan, closed, files["figure"])
+    write_json(files["json"], summary)
+    return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}

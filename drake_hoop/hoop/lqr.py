@@ -1,0 +1,384 @@
+"""Controller designs for the double hoop: the TVLQR (26)-(31) along a plan and stationary LQRs.
+
+Designs are plain data (gains, Riccati solutions, weights); the Drake systems that apply them live
+in `drake_hoop.hoop.controllers`. Weights are on [theta, theta_dot, psi, psi_dot] for the TVLQR and
+on the reduced [theta_dot, psi, psi_dot] for the stationary LQRs (theta is a pure integrator that
+neither task needs regulated).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.systems.controllers import (
+    FiniteHorizonLinearQuadraticRegulator,
+    FiniteHorizonLinearQuadraticRegulatorOptions,
+    LinearQuadraticRegulator,
+)
+from pydrake.systems.primitives import Linearize
+from pydrake.trajectories import PiecewisePolynomial
+
+from ..checks import check_matrix, check_positive
+from .dynamics import RollingBall_, rolling_derivatives
+from .params import Hoop, HoopParams, rolling_coefficients
+from .planning import PlannedTrajectory
+
+__all__ = [
+    "DEFAULT_Q",
+    "DEFAULT_R",
+    "DEFAULT_HOLD_Q",
+    "DEFAULT_BALANCE_Q",
+    "DEFAULT_THROW_QF",
+    "TICK_TOLERANCE",
+    "StationaryDesign",
+    "TvlqrDesign",
+    "linearize_rolling",
+    "design_stationary_lqr",
+    "design_hold_lqr",
+    "design_balance_lqr",
+    "design_tvlqr",
+    "design_loop_tvlqr",
+    "design_sampled_tvlqr",
+    "design_throw_tvlqr",
+]
+
+#: TVLQR state weight Q of (30) on [theta, theta_dot, psi, psi_dot]. theta is not a task
+#: variable, so it is weighted lightly; the ball's angle most.
+DEFAULT_Q = np.diag([0.1, 1.0, 100.0, 1.0])
+#: Input weight R of (29)-(30) (u in rad/s^2).
+DEFAULT_R = np.array([[0.01]])
+#: Stationary LQR at the bottom of the outer hoop, weights on [theta_dot, psi, psi_dot]
+#: (theta is left free: it is an integrator the hold need not regulate).
+DEFAULT_HOLD_Q = np.diag([1.0, 100.0, 10.0])
+#: Stationary LQR at the top of the inner hoop, weights on [theta_dot, psi, psi_dot].
+DEFAULT_BALANCE_Q = np.diag([0.1, 100.0, 1.0])
+
+
+@dataclasses.dataclass
+class StationaryDesign:
+    """A stationary LQR at an equilibrium of a rolling mode: u = u_eq - K (x - x_eq).
+
+    Attributes
+    ----------
+    params : HoopParams
+    hoop : Hoop
+    x_eq : ndarray (4,)
+    u_eq : float
+    K : ndarray (1, 4)
+        The gain on the full state (zero on theta).
+    S : ndarray (3, 3)
+        The Riccati solution on the reduced state [theta_dot, psi, psi_dot].
+    A, B : ndarray
+        The full linearisation (4x4, 4x1).
+    """
+
+    params: HoopParams
+    hoop: Hoop
+    x_eq: np.ndarray
+    u_eq: float
+    K: np.ndarray
+    S: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+
+
+def design_stationary_lqr(params: HoopParams, hoop: Hoop, psi_eq: float, Q=None,
+                          R=None) -> StationaryDesign:
+    """`LinearQuadraticRegulator` on the linearisation of `RollingBall_` at rest at ``psi_eq``.
+
+    The design uses the reduced state [theta_dot, psi, psi_dot]: theta is a pure integrator and
+    leaving it out keeps the Riccati equation detectable.
+
+    Parameters
+    ----------
+    params : HoopParams
+    hoop : Hoop
+        The hoop the ball rolls on (OUTER for the hold, INNER for balancing).
+    psi_eq : float
+        Equilibrium angle (0 or -2 pi at the bottom of the outer hoop, pi on top of the inner).
+    Q : array (3, 3), optional
+        Weights on [theta_dot, psi, psi_dot]; `DEFAULT_HOLD_Q` by default.
+    R : array (1, 1), optional
+        `DEFAULT_R` by default.
+
+    Returns
+    -------
+    StationaryDesign
+    """
+    hoop = Hoop(hoop)
+    Q = check_matrix("Q", DEFAULT_HOLD_Q if Q is None else Q, 3)
+    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
+    x_eq = np.array([0.0, 0.0, float(psi_eq), 0.0])
+    A, B = linearize_rolling(params, hoop, x_eq, 0.0)
+    K3, S = LinearQuadraticRegulator(A[1:, 1:], B[1:], Q, R)
+    return StationaryDesign(params=params, hoop=hoop, x_eq=x_eq, u_eq=0.0,
+                            K=np.hstack([[[0.0]], K3]), S=S, A=A, B=B)
+
+
+def design_hold_lqr(plan: PlannedTrajectory, Q=None, R=None) -> StationaryDesign:
+    """The Task-1 hold: `design_stationary_lqr` on the outer hoop at the plan's end angle."""
+    return design_stationary_lqr(plan.params, Hoop.OUTER, plan.x_final[2], Q, R)
+
+
+def design_balance_lqr(params: HoopParams | None = None, Q=None, R=None) -> StationaryDesign:
+    """The Task-2 balance: `design_stationary_lqr` on top of the inner hoop ((11) at psi = pi).
+
+    ``Q`` defaults to `DEFAULT_BALANCE_Q`.
+    """
+    params = params if params is not None else HoopParams()
+    return design_stationary_lqr(params, Hoop.INNER, math.pi,
+                                 DEFAULT_BALANCE_Q if Q is None else Q, R)
+
+
+def linearize_rolling(params: HoopParams, hoop: Hoop, x, u):
+    """A, B of (27)-(28) for `RollingBall_` on ``hoop`` at ``(x, u)``.
+
+    Returns
+    -------
+    (ndarray (4, 4), ndarray (4, 1))
+    """
+    system = RollingBall_[float](params, Hoop(hoop))
+    context = system.CreateDefaultContext()
+    context.SetContinuousState(np.asarray(x, dtype=float))
+    system.get_input_port(0).FixValue(context, [float(u)])
+    linear = Linearize(system, context, equilibrium_check_tolerance=1e9)
+    return linear.A(), linear.B()
+
+
+
+@dataclasses.dataclass
+class TvlqrDesign:
+    """The TVLQR of (26)-(31) along a plan: u = u*(t) - K(t) (x - x*(t)) - k0(t).
+
+    Attributes
+    ----------
+    plan : PlannedTrajectory
+    K : Trajectory
+        Gain K(t) = R^-1 B(t)^T S(t) of (29).
+    k0 : Trajectory
+        Affine correction for the plan's small dynamics defect (zero for an exact plan).
+    S : Trajectory
+        Riccati solution S(t) of (30).
+    Q, R, Qf : ndarray
+    period : float or None
+        None for the continuous design of (30); the sampling period T for a `design_sampled_tvlqr`
+        design, whose K, k0 and S are then held from tick to tick and whose nominal input is
+        ``u_samples`` instead of u*(t).
+    hold : StationaryDesign or None
+        The stationary LQR that takes over after Tf (the Task-1 hold), or None (coast).
+    u_samples : ndarray or None
+        The sampled design's nominal input at the ticks t_k = k T <= Tf: the mean of u* over
+        [t_k, min(t_k + T, Tf)] (the held input that gives the plan's theta_dot at the next tick).
+    """
+
+    plan: PlannedTrajectory
+    K: object
+    k0: object
+    S: object
+    Q: np.ndarray
+    R: np.ndarray
+    Qf: np.ndarray
+    period: float | None = None
+    u_samples: np.ndarray | None = None
+    K_samples: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    k0_samples: np.ndarray | None = dataclasses.field(default=None, repr=False)
+    hold: StationaryDesign | None = None
+
+    def sample_law(self, t: float, x) -> float:
+        """The sampled design's unsaturated command at the tick nearest ``t`` (t <= Tf)."""
+        k = min(int(round(t / self.period)), len(self.u_samples) - 1)
+        dx = np.asarray(x, dtype=float) - self.plan.x_traj.value(k * self.period).ravel()
+        return float(self.u_samples[k] - self.K_samples[k] @ dx - self.k0_samples[k])
+
+
+def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesign:
+    """Solve the differential Riccati equation (30) along ``plan`` on `RollingBall_` (OUTER).
+
+    Uses `FiniteHorizonLinearQuadraticRegulator` with x0 = x*(t), u0 = u*(t).
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    Q : array (4, 4), optional
+        `DEFAULT_Q` by default.
+    R : array (1, 1), optional
+        `DEFAULT_R` by default.
+    Qf : array (4, 4), optional
+        Final cost S(Tf). The paper uses Q; the default here is Q plus the cost-to-go of the
+        hold LQR at the end state when the plan ends at rest (Task 1), so the hand-over is smooth,
+        and Q otherwise.
+
+    Returns
+    -------
+    TvlqrDesign
+    """
+    Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
+    Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    system = RollingBall_[float](plan.params, Hoop.OUTER)
+    context = system.CreateDefaultContext()
+    options = FiniteHorizonLinearQuadraticRegulatorOptions()
+    options.x0 = plan.x_traj
+    options.u0 = plan.u_traj
+    options.Qf = Qf
+    result = FiniteHorizonLinearQuadraticRegulator(system, context, 0.0, plan.Tf, Q, R, options)
+    return TvlqrDesign(plan=plan, K=result.K, k0=result.k0, S=result.S, Q=Q, R=R, Qf=Qf)
+
+
+def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
+                      hold: StationaryDesign | None = None) -> TvlqrDesign:
+    """The Task-1 TVLQR: `design_tvlqr` with Qf = Q + the hold LQR's cost-to-go by default.
+
+    The hold's cost-to-go as final cost makes the hand-over at Tf smooth (the hoop paper uses
+    Qf = Q).
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    Q, R, Qf : array, optional
+    hold : StationaryDesign, optional
+        The hold LQR at the end state (`design_hold_lqr` with its defaults if omitted).
+
+    Returns
+    -------
+    TvlqrDesign
+        With ``hold`` set.
+    """
+    hold = hold if hold is not None else design_hold_lqr(plan)
+    if Qf is None:
+        Qf = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float).copy()
+        Qf[1:, 1:] += hold.S
+    design = design_tvlqr(plan, Q, R, Qf)
+    design.hold = hold
+    return design
+
+
+def design_throw_tvlqr(plan, period: float | None = None, Q=None, R=None,
+                       Qf=None) -> TvlqrDesign:
+    """The Task-2 throw TVLQR: continuous (`design_tvlqr`, Qf = Q) or sampled every ``period``
+    (`design_sampled_tvlqr`, Qf = `DEFAULT_THROW_QF`).
+
+    Parameters
+    ----------
+    plan : PlannedThrow
+    period : float, optional
+        None for the continuous design, else the controller's sampling period, s.
+    Q, R, Qf : array, optional
+
+    Returns
+    -------
+    TvlqrDesign
+    """
+    if period is None:
+        return design_tvlqr(plan, Q, R, Qf)
+    return design_sampled_tvlqr(plan, period, Q, R, DEFAULT_THROW_QF if Qf is None else Qf)
+
+
+#: Default final cost at Tf of the sampled Task-2 throw TVLQR on [theta, theta_dot, psi,
+#: psi_dot]: the release state decides the landing and the flight cannot correct it, so psi,
+#: psi_dot and theta_dot weigh 10x to 100x the running Q. Much heavier end weights make the end
+#: gains chase the estimator's errors in the rig loop (docs/modelling.md, "Task 2").
+DEFAULT_THROW_QF = np.diag([0.1, 100.0, 1000.0, 100.0])
+
+
+#: Ticks closer than this to Tf count as at Tf (s).
+TICK_TOLERANCE = 1e-9
+
+
+def _rk4_with_jacobians(x, u, coeffs, dt, substeps):
+    """x(dt) from x under the held u by RK4 (``substeps`` steps), and dx(dt)/dx, dx(dt)/du.
+
+    The Jacobians come from AutoDiff evaluation of `rolling_derivatives` through the steps (the
+    ZOH discretisation of (27)-(28) along the plan, never written by hand).
+    """
+    z = InitializeAutoDiff(np.append(np.asarray(x, dtype=float), float(u))).ravel()
+    xs, uu = z[:4], z[4]
+    h = dt / substeps
+    for _ in range(substeps):
+        k1 = rolling_derivatives(xs, uu, coeffs)
+        k2 = rolling_derivatives(xs + h / 2 * k1, uu, coeffs)
+        k3 = rolling_derivatives(xs + h / 2 * k2, uu, coeffs)
+        k4 = rolling_derivatives(xs + h * k3, uu, coeffs)
+        xs = xs + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    G = ExtractGradient(xs)
+    return ExtractValue(xs).ravel(), G[:, :4], G[:, 4:5]
+
+
+def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None, Qf=None,
+                         substeps: int = 10) -> TvlqrDesign:
+    """TVLQR for a controller sampled every ``period`` with a zero-order hold, along ``plan``.
+
+    The continuous TVLQR of (29)-(31) assumes u changes continuously; held for T = 20 ms its
+    gains and the held nominal u*(t_k) leave the ball 0.2 rad/s off the plan in psi_dot late in
+    the throw. Here the plan's linearisation is discretised exactly for the hold: for each tick
+    t_k = k T <= Tf,
+
+        x_{k+1} - x*(t_{k+1}) = A_k (x_k - x*(t_k)) + B_k (u_k - u_k^ff) + d_k,
+
+    with A_k, B_k the sensitivities of an RK4 integration of the rolling model from x*(t_k) under
+    the held u_k^ff = mean of u* over the interval (the hold that keeps theta_dot on the plan),
+    and d_k the small defect of that nominal. The last interval [t_N, Tf] is shorter: the final
+    cost sits at Tf, the release. The discrete Riccati recursion with stage costs Q T, R T
+    (the sampled analogue of (30)) gives u_k = u_k^ff - K_k (x_k - x*(t_k)) - k0_k, k0_k the
+    affine correction of d_k.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+    period : float
+        Sampling period T, s.
+    Q, R : array, optional
+        `DEFAULT_Q`, `DEFAULT_R` by default (continuous-time weights; scaled by T per stage).
+    Qf : array (4, 4), optional
+        Final cost at Tf; Q by default.
+    substeps : int
+        RK4 steps per period for the discretisation.
+
+    Returns
+    -------
+    TvlqrDesign
+        With ``period`` set; K, k0, S as zero-order-hold trajectories at the ticks.
+    """
+    period = check_positive("period", period)
+    Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
+    Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    coeffs = rolling_coefficients(plan.params, Hoop.OUTER)
+    T, Tf = float(period), plan.Tf
+    # Ticks t_k < Tf; the last hold ends at Tf (see `TrajectoryStabilizer`).
+    ticks = np.arange(max(int(math.ceil((Tf - TICK_TOLERANCE) / T)), 1)) * T
+    ends = np.minimum(ticks + T, Tf)
+    breaks = np.array(plan.u_traj.get_segment_times())
+    stages = []
+    for tk, te in zip(ticks, ends):
+        dt = te - tk
+        # u* is first-order hold: the trapezoid over its breaks in the interval is exact.
+        s = np.unique(np.concatenate([[tk, te], breaks[(breaks > tk) & (breaks < te)]]))
+        u_ff = np.trapezoid([plan.u_traj.value(si)[0, 0] for si in s], s) / dt
+        n = max(1, int(math.ceil(substeps * dt / T)))
+        x_end, A, B = _rk4_with_jacobians(plan.x_traj.value(tk).ravel(), u_ff, coeffs, dt, n)
+        stages.append((A, B, x_end - plan.x_traj.value(te).ravel(), u_ff, dt / T))
+    count = len(ticks)
+    K, k0, S_list = np.zeros((count, 4)), np.zeros(count), [None] * count
+    S, s_lin = Qf.copy(), np.zeros(4)
+    for k in range(count - 1, -1, -1):
+        A, B, d, _, w = stages[k]
+        H = R * T * w + B.T @ S @ B
+        K[k] = np.linalg.solve(H, B.T @ S @ A).ravel()
+        k0[k] = np.linalg.solve(H, B.T @ (S @ d + s_lin)).item()
+        closed = A - B @ K[k][None, :]
+        s_lin = closed.T @ (S @ (d - B.ravel() * k0[k]) + s_lin) + T * w * K[k] * R.item() * k0[k]
+        S = Q * T * w + A.T @ S @ closed
+        S = (S + S.T) / 2
+        S_list[k] = S
+    # The held gains as trajectories too (for plots); the law itself indexes the tick.
+    t_hold = np.append(ticks, Tf)
+    hold = PiecewisePolynomial.ZeroOrderHold
+    return TvlqrDesign(
+        plan=plan, K=hold(t_hold, np.vstack([K, K[-1]]).T),
+        k0=hold(t_hold, np.append(k0, k0[-1])[None]), S=hold(t_hold, [*S_list, S_list[-1]]),
+        Q=Q, R=R, Qf=Qf, period=T,
+        u_samples=np.array([st[3] for st in stages]), K_samples=K, k0_samples=k0)

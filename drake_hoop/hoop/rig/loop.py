@@ -1,0 +1,485 @@
+"""The rig loop in simulation: camera, EKF, sampled controller, speed-mode motor
+(docs/modelling.md, "The rig").
+
+One `DiagramBuilder` diagram holds the chain of the real rig,
+
+    HoopPlant -> Camera -> DelayCompensatedEKF -> controller (sampled, T = 20 ms)
+              -> SpeedCommandIntegrator -> Motor -> HoopPlant,
+
+each block a Drake system of its own (`camera`, `estimation`, `motor` of this package). The
+controllers are the task's (`drake_hoop.hoop.tasks`), evaluated every T on the EKF's estimate
+instead of the true state; the Task-2 supervisor switches on the EKF's estimated mode.
+
+- `HardwareConfig`: every setting of the loop (defaults documented there).
+- `build_hardware_diagram` / `run_hardware`: one closed-loop run and its summary (success, the
+  EKF's error statistics against the camera noise, frames dropped, latency, motor constants).
+- `latency_sweep`: the latency at which the loop first fails, with and without compensation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Callable
+
+import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+
+from ...checks import (check_finite_vector, check_instance, check_integer, check_positive,
+                       check_probability)
+from ...hybrid import HybridTrajectory, simulate_hybrid
+from ..params import HoopParams
+from ..plant import HoopPlant, Mode
+from ..tasks import LoopTask, ThrowTask
+from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, psi_noise_std, tick_index
+from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
+from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, Motor,
+                    SpeedCommandIntegrator)
+
+__all__ = [
+    "HardwareConfig",
+    "build_hardware_diagram",
+    "run_hardware",
+    "hardware_summary",
+    "latency_sweep",
+    "estimation_errors",
+    "tracking_error",
+    "check_task",
+]
+
+#: The EKF's psi error is judged after this start-up time, s.
+SETTLE_TIME = 0.2
+
+
+def check_task(task):
+    """Return ``task`` if it is a task object (`LOOP` or `THROW`), else raise `ValueError`."""
+    return check_instance("task", task, (LoopTask, ThrowTask), "a task (LOOP or THROW)")
+
+
+@dataclasses.dataclass(frozen=True)
+class HardwareConfig:
+    """Settings of the simulated rig; the defaults are the paper's rig as far as it is described.
+
+    Parameters
+    ----------
+    period : float
+        Control, camera and EKF period T, s (0.02, 50 Hz: sec. 4.2).
+    latency_periods : int
+        Camera latency in periods (2: the measured 40 ms).
+    compensate_delay : bool
+        The EKF's two-step prediction (33)-(34) on (True) or off.
+    estimator_latency_periods : int, optional
+        The latency the EKF compensates; the camera's by default (a mismatch is for experiments).
+    pixel_size : float
+        Hoop-plane size of a pixel, m (0.4 mm: 640 px across 240 mm).
+    pixel_noise : float
+        Ball centroid noise, pixels per axis (1.0): psi std 4.5e-3 rad on the outer hoop.
+    dropout_probability : float
+        Probability of a lost frame (0; 0.05 in the robustness sweep).
+    outlier_probability : float
+        Probability of a wrong detection (0).
+    seed : int
+        Seed of the camera's noise, dropouts and outliers.
+    motor_time_constant : float
+        Speed-loop time constant of the motor, s (0.01).
+    motor_max_acceleration : float
+        The motor's acceleration limit, rad/s^2 (300).
+    estimator_motor_model : bool
+        The EKF predicts the hoop's speed from the commands it sent through the motor's
+        first-order lag with ``motor_time_constant`` (True, the default), or takes it as the
+        plain integral of u (False: the paper's "given by integration of the input u"). Either
+        way theta and theta_dot come from the inputs, not from a measurement (the ESC's speed is
+        not read). See `DelayCompensatedEKF`'s ``motor_time_constant``; the README carries the
+        measured effect.
+    process_noise : float
+        The EKF's psi_ddot process noise, rad/s^2 (5).
+    gate : float
+        The EKF's innovation gate, standard deviations (4).
+    flight_model : {"ballistic", "hold"}
+        The EKF in flight.
+    compensation_substeps : int
+        Euler substeps of each compensation step (1: (33)-(34) exactly).
+    plant_params : HoopParams, optional
+        The true plant; the plan's parameters (no mismatch) by default. The EKF and the
+        controllers always use the plan's.
+    initial_estimate_error : (float, float)
+        Error of the EKF's initial psi, psi_dot estimate (0, 0).
+    controller_u_max : float, optional
+        Saturation of the task's controllers. By default the plan's u_max for Task 1 and the
+        motor's limit for Task 2: balancing the ball that lands with the estimator's and the
+        motor's errors needs more than the plan's bound (see `ThrowTask.rig_u_max`).
+    """
+
+    period: float = 0.02
+    latency_periods: int = 2
+    compensate_delay: bool = True
+    estimator_latency_periods: int | None = None
+    pixel_size: float = DEFAULT_PIXEL_SIZE
+    pixel_noise: float = DEFAULT_PIXEL_NOISE
+    dropout_probability: float = 0.0
+    outlier_probability: float = 0.0
+    seed: int = 0
+    motor_time_constant: float = DEFAULT_MOTOR_TIME_CONSTANT
+    motor_max_acceleration: float = DEFAULT_MOTOR_MAX_ACCELERATION
+    estimator_motor_model: bool = True
+    process_noise: float = 5.0
+    gate: float = 4.0
+    flight_model: str = "ballistic"
+    compensation_substeps: int = 1
+    plant_params: HoopParams | None = None
+    initial_estimate_error: tuple = (0.0, 0.0)
+    controller_u_max: float | None = None
+
+    def __post_init__(self):
+        # Checked here, once, so that a bad setting fails before any planning or simulation (and
+        # is not reported as every robustness trial failing); the rules are the blocks' own.
+        for name in ("period", "pixel_size", "motor_time_constant", "motor_max_acceleration",
+                     "gate"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("pixel_noise", "process_noise"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
+        for name in ("dropout_probability", "outlier_probability"):
+            object.__setattr__(self, name, check_probability(name, getattr(self, name)))
+        for name in ("latency_periods", "seed"):
+            object.__setattr__(self, name, check_integer(name, getattr(self, name)))
+        if self.estimator_latency_periods is not None:
+            check_integer("estimator_latency_periods", self.estimator_latency_periods)
+        check_integer("compensation_substeps", self.compensation_substeps, minimum=1)
+        if self.flight_model not in FLIGHT_MODELS:
+            raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got "
+                             f"{self.flight_model!r}")
+        if self.plant_params is not None:
+            check_instance("plant_params", self.plant_params, HoopParams, "a HoopParams or None")
+        object.__setattr__(self, "initial_estimate_error", tuple(float(v) for v in (
+            check_finite_vector("initial_estimate_error", self.initial_estimate_error, 2))))
+        if self.controller_u_max is not None:
+            check_positive("controller_u_max", self.controller_u_max)
+
+    def replace(self, **changes) -> "HardwareConfig":
+        """A copy with some settings changed."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def latency_s(self) -> float:
+        """The camera latency, s."""
+        return self.latency_periods * self.period
+
+    def describe(self) -> dict:
+        """The settings as JSON-ready values (plant parameters as a dict)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, HoopParams):
+                value = dataclasses.asdict(value)
+            elif isinstance(value, tuple):
+                value = list(value)
+            out[f.name] = value
+        return out
+
+
+
+def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
+                           controller=None, builder_hook: Callable | None = None):
+    """The closed loop of the rig for ``task`` around ``plan`` in one diagram.
+
+    Parameters
+    ----------
+    task : LoopTask or ThrowTask
+        Whose controllers to use (`LOOP`: TVLQR then hold LQR; `THROW`: throw TVLQR, coasting and
+        balancing LQR under the mode supervisor), sampled every ``config.period``.
+    plan : PlannedTrajectory or the Task-2 plan
+        The nominal trajectory (its ``params`` are the model of the EKF and the controllers).
+    config : HardwareConfig, optional
+    controller : LeafSystem, optional
+        Use this sampled controller (input ``state`` (4), output ``hoop_acceleration``, output
+        depending on its state only) instead of the task's.
+    builder_hook : callable, optional
+        ``builder_hook(builder, parts)`` is called before ``Build`` (Graphviz, Meshcat, loggers);
+        it may add entries to ``parts``.
+
+    Returns
+    -------
+    (Diagram, dict)
+        The diagram and its parts: ``plant``, ``camera``, ``ekf``, ``speed_command``, ``motor``,
+        ``controller`` (and for Task 2 the throw/balance controllers and ``supervisor``),
+        ``command`` (the output port of the controller's u) and ``config``.
+    """
+    task = check_task(task)
+    config = config if config is not None else HardwareConfig()
+    model = plan.params
+    truth = config.plant_params if config.plant_params is not None else model
+    T = config.period
+    ekf_latency = (config.latency_periods if config.estimator_latency_periods is None
+                   else config.estimator_latency_periods)
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("hoop", HoopPlant(truth))
+    camera = builder.AddNamedSystem("camera", Camera(
+        period=T, latency_periods=config.latency_periods, pixel_size=config.pixel_size,
+        pixel_noise=config.pixel_noise, dropout_probability=config.dropout_probability,
+        outlier_probability=config.outlier_probability, seed=config.seed))
+    ekf = builder.AddNamedSystem("ekf", DelayCompensatedEKF(
+        model, period=T, latency_periods=ekf_latency, compensate_delay=config.compensate_delay,
+        position_noise=max(config.pixel_size * config.pixel_noise, 1e-6),
+        process_noise=config.process_noise, gate=config.gate, flight_model=config.flight_model,
+        compensation_substeps=config.compensation_substeps,
+        motor_time_constant=config.motor_time_constant if config.estimator_motor_model else None))
+    if controller is not None:
+        controller = builder.AddNamedSystem("controller", controller)
+        parts = {"controller": controller}
+        command = controller.GetOutputPort("hoop_acceleration")
+        state_inputs, mode_inputs = [controller.GetInputPort("state")], []
+    else:
+        parts = task.add_controllers(builder, plan, period=T, u_max=task.rig_u_max(config))
+        command = parts.pop("command")
+        state_inputs, mode_inputs = parts.pop("state_inputs"), parts.pop("mode_inputs")
+    integrator = builder.AddNamedSystem("speed_command", SpeedCommandIntegrator())
+    motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
+                                                  config.motor_max_acceleration))
+
+    builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
+    for name in ("psi_measured", "r_measured", "frame_valid"):
+        builder.Connect(camera.GetOutputPort(name), ekf.GetInputPort(name))
+    for port in state_inputs:
+        builder.Connect(ekf.GetOutputPort("state_estimate"), port)
+    for port in mode_inputs:
+        builder.Connect(ekf.GetOutputPort("mode_estimate"), port)
+    builder.Connect(command, integrator.GetInputPort("hoop_acceleration"))
+    builder.Connect(command, ekf.GetInputPort("hoop_acceleration"))
+    builder.Connect(integrator.GetOutputPort("speed_command"), motor.GetInputPort("speed_command"))
+    builder.Connect(motor.GetOutputPort("hoop_acceleration"), plant.GetInputPort("hoop_acceleration"))
+    parts.update(plant=plant, camera=camera, ekf=ekf, speed_command=integrator, motor=motor,
+                 command=command, config=config)
+    if builder_hook is not None:
+        builder_hook(builder, parts)
+    diagram = builder.Build()
+    diagram.set_name(f"{task.name}_hardware")
+    return diagram, parts
+
+
+def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
+    context = diagram.CreateDefaultContext()
+    plant, ekf = parts["plant"], parts["ekf"]
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, mode)
+    estimate = np.array(x0, dtype=float)
+    estimate[2:] += np.asarray(config.initial_estimate_error, dtype=float)
+    ekf.set_initial_estimate(ekf.GetMyMutableContextFromRoot(context), estimate, mode)
+    for name in ("speed_command", "motor"):
+        system = parts[name]
+        system.set_speed(system.GetMyMutableContextFromRoot(context), x0[1])
+    return context
+
+
+def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
+                 t_final: float | None = None, controller=None, builder_hook=None,
+                 success: Callable | None = None, accuracy: float = 1e-6,
+                 initial_mode: Mode = Mode.OUTER):
+    """Simulate the hardware loop once and summarise it.
+
+    Parameters
+    ----------
+    task : LoopTask or ThrowTask
+    plan : the task's plan
+    config : HardwareConfig, optional
+    x0 : array_like (4), optional
+        The plant's initial rolling state; the plan's x*(0) (rest at the bottom) by default.
+    t_final : float, optional
+        End time, s; Tf + 2 s by default.
+    controller, builder_hook
+        As in `build_hardware_diagram`.
+    success : callable, optional
+        ``success(trajectory) -> (bool, str)`` to judge a run with a custom controller; the
+        task's judge by default (see `hardware_summary`).
+    accuracy : float
+        Integrator and witness accuracy (the loop's commands are piecewise constant and the
+        motor lags, so a tighter accuracy costs steps without a visible change).
+    initial_mode : Mode
+        The plant's (and the EKF's) initial rolling mode (OUTER; INNER to probe the balancing
+        controller alone).
+
+    Returns
+    -------
+    (HybridTrajectory, dict)
+        The run, with signals ``x_hat`` (state_estimate), ``x_delayed``, ``mode_hat``,
+        ``frame_counts``, ``u_command``, ``u_motor``, ``speed_command``, ``psi_measured``,
+        ``frame_valid``, and its `hardware_summary`.
+    """
+    task = check_task(task)
+    config = config if config is not None else HardwareConfig()
+    x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+    t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
+    diagram, parts = build_hardware_diagram(task, plan, config, controller=controller,
+                                            builder_hook=builder_hook)
+    initial_mode = Mode(initial_mode)
+    if initial_mode is Mode.FREE:
+        raise ValueError("initial_mode must be OUTER or INNER, got FREE")
+    context = _initial_context(diagram, parts, x0, config, initial_mode)
+    ekf, camera = parts["ekf"], parts["camera"]
+    signals = {"x_hat": ekf.GetOutputPort("state_estimate"),
+               "x_delayed": ekf.GetOutputPort("delayed_estimate"),
+               "mode_hat": ekf.GetOutputPort("mode_estimate"),
+               "frame_counts": ekf.GetOutputPort("frame_counts"),
+               "u_command": parts["command"],
+               "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
+               "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
+               "psi_measured": camera.GetOutputPort("psi_measured"),
+               "frame_valid": camera.GetOutputPort("frame_valid")}
+    error = None
+    try:
+        trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
+                                     signals=signals, accuracy=accuracy)
+        if trajectory.termination:
+            error = f"simulation terminated: {trajectory.termination}"
+    except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
+        error = f"simulation stopped: {err}"
+        trajectory = None
+    summary = hardware_summary(task, plan, trajectory, parts, success=success, error=error)
+    return trajectory, summary
+
+
+def _per_tick(trajectory, name, period):
+    """The signal's value at each tick k (its output is piecewise constant from tick to tick)."""
+    ticks = np.array([tick_index(t, period) for t in trajectory.t])
+    keep = np.flatnonzero(np.diff(np.append(-1, ticks)) > 0)
+    return ticks[keep], trajectory.signals[name][keep]
+
+
+def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
+    """The EKF's psi errors at the control ticks, in rad and in camera noise standard deviations.
+
+    ``delayed``: the filtered x[k-L] against the true psi at the frame's time (k - L) T, the error
+    bounded by 3 sigma after `SETTLE_TIME`; ``compensated``: x[k] (after (33)-(34)) against the
+    true psi at k T, what the controller gets. Only ticks where the ball rolls on the outer hoop
+    at both times count towards sigma (the psi noise depends on the radius).
+    """
+    ekf, camera = parts["ekf"], parts["camera"]
+    T, lag = ekf.period, ekf.lag
+    ticks, x_hat = _per_tick(trajectory, "x_hat", T)
+    _, x_delayed = _per_tick(trajectory, "x_delayed", T)
+    t_now, t_frame = ticks * T, (ticks - lag) * T
+    psi = trajectory.column("psi")
+    # psi is continuous and piecewise smooth; interpolate (samples are <= 1 ms apart).
+    true_now = np.interp(t_now, trajectory.t, psi)
+    true_frame = np.interp(t_frame, trajectory.t, psi)
+    mode_now = np.interp(t_now, trajectory.t, trajectory.mode)
+    mode_frame = np.interp(np.maximum(t_frame, 0.0), trajectory.t, trajectory.mode)
+    rolling = (mode_now == Mode.OUTER) & (mode_frame == Mode.OUTER)
+    sigma = camera.psi_std(plan_rho := ekf.coeffs[Mode.OUTER].rho)
+    out = {"sigma_psi": sigma, "radius": plan_rho, "settle_time": SETTLE_TIME}
+    for name, est, truth, t in (("delayed", x_delayed[:, 2], true_frame, t_frame),
+                                ("compensated", x_hat[:, 2], true_now, t_now)):
+        use = rolling & (t >= SETTLE_TIME)
+        err = (est - truth)[use]
+        if err.size == 0:
+            out[name] = None
+            continue
+        out[name] = {"rms": float(np.sqrt(np.mean(err**2))), "max_abs": float(np.max(np.abs(err))),
+                     "rms_sigma": float(np.sqrt(np.mean(err**2)) / sigma),
+                     "max_sigma": float(np.max(np.abs(err)) / sigma),
+                     "fraction_over_3_sigma": float(np.mean(np.abs(err) > 3 * sigma)),
+                     "samples": int(err.size)}
+    return out
+
+
+def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
+    """RMS and maximum of psi - psi*(t) over the plan's [0, Tf], rad."""
+    t = trajectory.t[trajectory.t <= plan.Tf]
+    psi = trajectory.column("psi")[trajectory.t <= plan.Tf]
+    nominal = np.array([plan.x_traj.value(ti)[2, 0] for ti in t])
+    err = psi - nominal
+    return {"psi_rms": float(np.sqrt(np.mean(err**2))), "psi_max_abs": float(np.max(np.abs(err)))}
+
+
+def hardware_summary(task, plan, trajectory, parts, *, success=None, error=None) -> dict:
+    """The ``hardware`` block of the task JSON: outcome, EKF statistics, frames, latency, motor.
+
+    Parameters
+    ----------
+    task : LoopTask or ThrowTask
+        Its ``judge`` decides success (through the full loop), unless ``success`` is given.
+    plan : the task's plan
+    trajectory : HybridTrajectory or None
+    parts : dict
+        The parts of `build_hardware_diagram`.
+    success : callable, optional
+        ``success(trajectory) -> (bool, str)``.
+    error : str, optional
+        Why the run stopped early (a failed run).
+
+    Returns
+    -------
+    dict
+    """
+    config = parts["config"]
+    ekf, motor = parts["ekf"], parts["motor"]
+    block = {"task": task.name, "latency_s": config.latency_s,
+             "latency_periods": config.latency_periods, "period_s": config.period,
+             "compensate_delay": config.compensate_delay,
+             "camera": {"pixel_size_m": config.pixel_size, "pixel_noise_px": config.pixel_noise,
+                        "psi_std_outer_rad": psi_noise_std(ekf.coeffs[Mode.OUTER].rho,
+                                                           config.pixel_size, config.pixel_noise),
+                        "dropout_probability": config.dropout_probability,
+                        "outlier_probability": config.outlier_probability, "seed": config.seed},
+             "motor": {"time_constant_s": motor.time_constant,
+                       "max_acceleration": motor.max_acceleration},
+             "ekf": {"process_noise": ekf.process_noise, "gate_sigma": ekf.gate,
+                     "flight_model": ekf.flight_model, "filter_substeps": ekf.filter_substeps,
+                     "compensation_substeps": ekf.compensation_substeps,
+                     "motor_time_constant_s": ekf.motor_time_constant}}
+    if trajectory is None or error:
+        block.update(success=False, failure_reason=error or "no trajectory")
+        return block
+    if success is not None:
+        ok, reason = success(trajectory)
+        task_summary = {}
+    else:
+        ok, reason, task_summary = task.judge(trajectory, plan)
+    counts = trajectory.signals["frame_counts"][-1]
+    block.update(success=bool(ok), failure_reason=reason, task_summary=task_summary,
+                 frames={"used": int(counts[0]), "dropped": int(counts[1]),
+                         "rejected": int(counts[2]), "used_in_flight": int(counts[3])},
+                 estimation=estimation_errors(trajectory, parts),
+                 tracking=tracking_error(trajectory, plan),
+                 u_motor_max_abs=float(np.max(np.abs(trajectory.signals["u_motor"]))),
+                 events=[(float(t), Mode(a).name, Mode(b).name) for t, a, b in trajectory.events])
+    return block
+
+
+
+def latency_sweep(task, plan, latencies=range(0, 7), config: HardwareConfig | None = None,
+                  compensate=(True, False), **run_options) -> dict:
+    """Run the loop at each latency with and without compensation; find where each first fails.
+
+    Parameters
+    ----------
+    task : LoopTask or ThrowTask
+    plan : the task's plan
+    latencies : iterable of int
+        Camera latencies in periods (the EKF compensates the same latency).
+    config : HardwareConfig, optional
+        The other settings.
+    compensate : tuple of bool
+        The variants to run.
+    **run_options
+        Passed to `run_hardware`.
+
+    Returns
+    -------
+    dict
+        ``runs``: list of {latency_periods, latency_s, compensate_delay, success, failure_reason,
+        tracking_psi_rms}; ``first_failure_s``: {"compensated": s or None, "uncompensated": ...}.
+    """
+    config = config if config is not None else HardwareConfig()
+    runs, first = [], {}
+    for comp in compensate:
+        key = "compensated" if comp else "uncompensated"
+        first[key] = None
+        for L in latencies:
+            _, s = run_hardware(task, plan, config.replace(latency_periods=int(L),
+                                                                compensate_delay=comp),
+                                **run_options)
+            runs.append({"latency_periods": int(L), "latency_s": int(L) * config.period,
+                         "compensate_delay": comp, "success": s["success"],
+                         "failure_reason": s["failure_reason"],
+                         "tracking_psi_rms": s.get("tracking", {}).get("psi_rms")})
+            if not s["success"] and first[key] is None:
+                first[key] = int(L) * config.period
+    return {"task": task.name, "runs": runs, "first_failure_s": first}

@@ -1,0 +1,189 @@
+"""Seeded Monte Carlo of the rig loop: camera noise, dropped frames and model mismatch.
+
+Trials run in worker processes (Drake's Python `MonteCarloSimulation` is serial under the GIL).
+Plans hold Drake trajectories, which do not pickle; they travel to the workers as knot data.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+import time
+from typing import Callable
+
+import numpy as np
+from pydrake.trajectories import PiecewisePolynomial
+
+from ...checks import check_instance, check_integer, check_positive, check_probability
+from ..params import HoopParams
+from .loop import HardwareConfig, check_task, run_hardware
+
+__all__ = ["draw_perturbation", "robustness"]
+
+
+def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
+                      dropout_probability: float = 0.05) -> dict:
+    """The perturbation of one robustness trial, drawn from ``default_rng((seed, trial))``.
+
+    I, b and Rb of the true plant are scaled by independent factors uniform in
+    [1 - mismatch, 1 + mismatch]; the camera gets its own seed (noise, dropouts) and drops frames
+    with ``dropout_probability``.
+    """
+    rng = np.random.default_rng((int(seed), int(trial)))
+    factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
+    return {"trial": int(trial), "camera_seed": int(rng.integers(0, 2**31 - 1)),
+            "I_factor": float(factors[0]), "b_factor": float(factors[1]),
+            "Rb_factor": float(factors[2]), "dropout_probability": float(dropout_probability)}
+
+
+def _perturbed_config(base: HardwareConfig, model: HoopParams, p: dict) -> HardwareConfig:
+    truth = model.replace(I=model.I * p["I_factor"], b=model.b * p["b_factor"],
+                          Rb=model.Rb * p["Rb_factor"])
+    return base.replace(plant_params=truth, seed=p["camera_seed"],
+                        dropout_probability=p["dropout_probability"])
+
+
+def _portable(value):
+    if isinstance(value, PiecewisePolynomial):
+        breaks = np.array(value.get_segment_times())
+        degree = max(value.getSegmentPolynomialDegree(i) for i in range(value.get_number_of_segments()))
+        values = np.hstack([value.value(t) for t in breaks])
+        if degree <= 1:
+            return ("__pp_foh__", breaks, values)
+        if degree == 3:
+            slopes = np.hstack([value.derivative(1).value(t) for t in breaks])
+            return ("__pp_hermite__", breaks, values, slopes)
+        raise TypeError(f"cannot ship a PiecewisePolynomial of degree {degree}")
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        fields = {}
+        for f in dataclasses.fields(value):
+            v = getattr(value, f.name)
+            fields[f.name] = None if f.name == "model" else _portable(v)
+        return ("__dataclass__", type(value), fields)
+    if isinstance(value, dict):
+        return {k: _portable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)) and not isinstance(value, str):
+        return type(value)(_portable(v) for v in value)
+    return value
+
+
+def _restore(value):
+    if isinstance(value, tuple) and value and isinstance(value[0], str):
+        tag = value[0]
+        if tag == "__pp_foh__":
+            return PiecewisePolynomial.FirstOrderHold(value[1], value[2])
+        if tag == "__pp_hermite__":
+            return PiecewisePolynomial.CubicHermite(value[1], value[2], value[3])
+        if tag == "__dataclass__":
+            cls, fields = value[1], value[2]
+            return cls(**{k: _restore(v) for k, v in fields.items()})
+    if isinstance(value, dict):
+        return {k: _restore(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)) and not isinstance(value, str):
+        return type(value)(_restore(v) for v in value)
+    return value
+
+
+_WORKER_PLAN = None
+
+
+def _worker_init(portable_plan):
+    global _WORKER_PLAN
+    _WORKER_PLAN = _restore(portable_plan)
+
+
+def _run_trial(job):
+    task, base, perturbation = job
+    plan = _WORKER_PLAN
+    config = _perturbed_config(base, plan.params, perturbation)
+    start = time.perf_counter()
+    try:
+        _, s = run_hardware(task, plan, config)
+        outcome = {"success": s["success"], "failure_reason": s["failure_reason"],
+                   "tracking_psi_rms": s.get("tracking", {}).get("psi_rms"),
+                   "frames_dropped": s.get("frames", {}).get("dropped"),
+                   "frames_rejected": s.get("frames", {}).get("rejected")}
+    except Exception as err:  # noqa: BLE001 - a crashed trial is reported, not hidden
+        outcome = {"success": False, "failure_reason": f"{type(err).__name__}: {err}"}
+    outcome.update(perturbation=perturbation, seconds=time.perf_counter() - start)
+    return outcome
+
+
+
+def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = None, *,
+               plan=None, config: HardwareConfig | None = None, mismatch: float = 0.05,
+               dropout_probability: float = 0.05,
+               on_trial: Callable[[dict], None] | None = None) -> dict:
+    """Seeded Monte Carlo of the hardware loop: noise, dropped frames and model mismatch.
+
+    Trial i draws `draw_perturbation` ``(seed, i)``: the camera's own noise seed, 5 % dropped
+    frames, and the true plant's I, b and Rb scaled by up to +-5 %; the EKF and the controllers
+    keep the nominal model. Trials run in ``processes`` worker processes (the GIL serialises
+    threads); the result does not depend on the number of processes.
+
+    Parameters
+    ----------
+    task : LoopTask or ThrowTask
+    trials : int
+        Number of trials (>= 1).
+    seed : int
+        Seed of the whole sweep (>= 0).
+    processes : int, optional
+        Worker processes (>= 1); ``os.cpu_count()`` by default, 1 runs in this process.
+    plan : optional
+        The task's plan; ``task.plan()`` (its defaults) if omitted.
+    config : HardwareConfig, optional
+        The unperturbed settings (latency, noise, motor ...).
+    mismatch : float
+        Largest relative error of I, b and Rb (0.05).
+    dropout_probability : float
+        Probability of a dropped frame (0.05).
+    on_trial : callable, optional
+        Called with each trial's outcome as it arrives (e.g. to draw a progress bar).
+
+    Returns
+    -------
+    dict
+        ``task``, ``trials``, ``seed``, ``success_rate``, ``successes``, ``config``, ``outcomes``
+        (per trial: perturbation drawn, success, failure reason, tracking error, frames) and
+        ``seconds``.
+    """
+    task = check_task(task)
+    trials = check_integer("trials", trials, minimum=1)
+    seed = check_integer("seed", seed, minimum=0)
+    if processes is None:
+        processes = os.cpu_count() or 1
+    processes = check_integer("processes", processes, minimum=1)
+    mismatch = check_positive("mismatch", mismatch, allow_zero=True)
+    if not mismatch < 1.0:
+        raise ValueError(f"mismatch must be in [0, 1), got {mismatch!r}")
+    dropout_probability = check_probability("dropout_probability", dropout_probability)
+    config = check_instance("config", config if config is not None else HardwareConfig(),
+                            HardwareConfig, "a HardwareConfig")
+    plan = plan if plan is not None else task.plan()
+    jobs = [(task, config, draw_perturbation(seed, i, mismatch, dropout_probability))
+            for i in range(trials)]
+    start = time.perf_counter()
+    portable = _portable(plan)
+    outcomes = []
+    if processes == 1:
+        _worker_init(portable)
+        for job in jobs:
+            outcomes.append(_run_trial(job))
+            if on_trial:
+                on_trial(outcomes[-1])
+    else:
+        context = multiprocessing.get_context("spawn")
+        with context.Pool(min(processes, trials), initializer=_worker_init,
+                          initargs=(portable,)) as pool:
+            for outcome in pool.imap(_run_trial, jobs):
+                outcomes.append(outcome)
+                if on_trial:
+                    on_trial(outcome)
+    successes = sum(o["success"] for o in outcomes)
+    return {"task": task.name, "trials": trials, "seed": seed, "success_rate": successes / trials,
+            "successes": successes, "mismatch": mismatch,
+            "dropout_probability": dropout_probability, "processes": processes,
+            "config": config.describe(), "outcomes": outcomes,
+            "seconds": time.perf_counter() - start}

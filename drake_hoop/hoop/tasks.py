@@ -1,0 +1,119 @@
+"""The two tasks of the double hoop as objects: what the ideal loop, the rig loop, the Monte Carlo
+and the command line take.
+
+A task carries how to make its plan, its controller design, how to add its controllers to a
+diagram and its success judge:
+
+- `LOOP` (`LoopTask`, Task 1): roll the ball once around the outer hoop and hold it at the bottom
+  (docs/modelling.md, "Task 1").
+- `THROW` (`ThrowTask`, Task 2): throw the ball onto the top of the inner hoop and balance it
+  there (docs/modelling.md, "Task 2").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from .controllers import make_loop_controller
+from .lqr import TvlqrDesign, design_loop_tvlqr, design_throw_tvlqr
+from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run_throw
+from .planning import plan_loop, plan_throw
+
+__all__ = ["LoopTask", "ThrowTask", "LOOP", "THROW"]
+
+
+@dataclasses.dataclass(frozen=True)
+class LoopTask:
+    """Task 1: the loop-the-loop (TVLQR along the plan, then the stationary hold).
+
+    Attributes
+    ----------
+    name : str
+        ``"loop"``; names the task's diagrams (``loop_hardware``) and Monte Carlo results.
+    """
+
+    name: str = "loop"
+
+    def plan(self, **options):
+        """`plan_loop` with ``options``."""
+        return plan_loop(**options)
+
+    def design(self, plan, period: float | None = None) -> TvlqrDesign:
+        """The controller design: `design_loop_tvlqr` (a continuous design, also sampled)."""
+        return design_loop_tvlqr(plan)
+
+    def add_controllers(self, builder, plan, *, period: float | None = None,
+                        u_max: float | None = None, design: TvlqrDesign | None = None) -> dict:
+        """Add the task's controller to ``builder``.
+
+        Returns
+        -------
+        dict
+            ``controller`` (the system), ``command`` (the port of u), ``state_inputs`` and
+            ``mode_inputs`` (the input ports the caller feeds: state and mode).
+        """
+        controller = builder.AddNamedSystem("controller", make_loop_controller(
+            plan, design=design, period=period, u_max=u_max))
+        return {"controller": controller, "command": controller.GetOutputPort("hoop_acceleration"),
+                "state_inputs": [controller.GetInputPort("state")], "mode_inputs": []}
+
+    def rig_u_max(self, config) -> float | None:
+        """The controllers' saturation in the rig loop: ``config.controller_u_max`` (the plan's
+        u_max when None)."""
+        return config.controller_u_max
+
+    def run(self, plan, **options):
+        """The ideal closed loop: `run_loop` ``(plan, **options)``."""
+        return run_loop(plan, **options)
+
+    def judge(self, trajectory, plan) -> tuple[bool, str, dict]:
+        """Success, failure reason and summary of a run: `judge_loop`."""
+        return judge_loop(trajectory, plan)
+
+
+@dataclasses.dataclass(frozen=True)
+class ThrowTask:
+    """Task 2: the throw (throw TVLQR, coasting in flight, balancing LQR under the supervisor).
+
+    Attributes
+    ----------
+    name : str
+        ``"throw"``.
+    """
+
+    name: str = "throw"
+
+    def plan(self, **options):
+        """`plan_throw` with ``options``."""
+        return plan_throw(**options)
+
+    def design(self, plan, period: float | None = None) -> TvlqrDesign:
+        """The throw TVLQR for a continuous (``period=None``) or a sampled controller:
+        `design_throw_tvlqr`."""
+        return design_throw_tvlqr(plan, period)
+
+    def add_controllers(self, builder, plan, *, period: float | None = None,
+                        u_max: float | None = None, design: TvlqrDesign | None = None) -> dict:
+        """Add the throw, balance and supervisor systems (`add_throw_controllers`)."""
+        return add_throw_controllers(builder, plan, design=design, period=period, u_max=u_max)
+
+    def rig_u_max(self, config) -> float | None:
+        """The controllers' saturation in the rig loop: ``config.controller_u_max``, else the
+        motor's limit (balancing on the inner hoop needs more than the plan's bound)."""
+        if config.controller_u_max is not None:
+            return config.controller_u_max
+        return config.motor_max_acceleration
+
+    def run(self, plan, **options):
+        """The ideal closed loop: `run_throw` ``(plan, **options)``."""
+        return run_throw(plan, **options)
+
+    def judge(self, trajectory, plan) -> tuple[bool, str, dict]:
+        """Success, failure reason and summary of a run: `judge_throw`."""
+        return judge_throw(trajectory, plan)
+
+
+#: Task 1, the loop.
+LOOP = LoopTask()
+#: Task 2, the throw.
+THROW = ThrowTask()
