@@ -47,9 +47,10 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
 
 
 def check_finite(name: str, value) -> float:
-    """Return ``value`` as a float if it is a finite number (not a string), else raise `ValueError`."""
+    """Return ``value`` as a float if it is a finite number (not a string or a bool), else raise
+    `ValueError`."""
     try:
-        if isinstance(value, str):
+        if isinstance(value, (str, bool)):
             raise TypeError
         v = float(value)
     except (TypeError, ValueError):
@@ -123,13 +124,4 @@ def coerce_float_fields(params) -> None:
     """
     owner = type(params).__name__
     for f in dataclasses.fields(params):
-        value = getattr(params, f.name)
-        try:
-            if isinstance(value, bool):
-                raise TypeError
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{owner}.{f.name} must be a number, got {value!r}") from None
-        if not math.isfinite(v):
-            raise ValueError(f"{owner}.{f.name} must be finite, got {value!r}")
-        object.__setattr__(params, f.name, v)
+        object.__setattr__(params, f.name, check_finite(f"{owner}.{f.name}", getattr(params, f.name)))

@@ -275,7 +275,7 @@ class HoopScene:
 class JugglerScene:
     """The 1-DOF juggler in Meshcat: the rod, the piston, the ball and the reference ball as a ghost.
 
-    Heights are drawn to scale along the vertical rod (paper 001, Fig. 1: the ball on
+    Heights are drawn to scale along the vertical rod (the juggler paper, Fig. 1: the ball on
     [-0.01, 0.60] m, the piston on [-0.01, 0.01] m). The ball rests on the piston's top face when
     their heights are equal; the ghost is a translucent red ball at the reference height r1, drawn
     just right of the rod.

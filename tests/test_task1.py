@@ -1,4 +1,4 @@
-"""Task 1 (issue 3): the loop-the-loop plan, its TVLQR and the closed loop on the hybrid plant."""
+"""Task 1: the loop-the-loop plan, its TVLQR and the closed loop on the hybrid plant."""
 
 import json
 import math

@@ -1,4 +1,4 @@
-"""Task 2 (issue 4): release state, theta_dot_des, the throw plan, and the closed loop to the inner hoop."""
+"""Task 2: release state, theta_dot_des, the throw plan, and the closed loop to the inner hoop."""
 
 import json
 import math

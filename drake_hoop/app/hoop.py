@@ -116,31 +116,31 @@ def _add_task_options(p) -> None:
     p.add_argument("--quick", action="store_true", help="coarse, fast settings")
 
 
-def run_task1(args) -> int:
-    """``drake-hoop task1``: plan and stabilise the loop-the-loop, write its files."""
-    result = run_task1_outputs(_out_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
-                               t_max=args.t_max, knots=args.knots, psi0=args.psi0,
-                               loop=args.loop, meshcat=args.meshcat, args=args)
-    s = result["summary"]
-    print(f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
-          f"FB completed: {s['feedback']['completed_loop']}, "
-          f"FF left the hoop: {s['feedforward']['left_hoop']}")
+def _run_task(args, run_outputs, describe) -> int:
+    """Run a task's outputs with the parsed options, print ``describe(summary)`` and the files."""
+    result = run_outputs(_out_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
+                         t_max=args.t_max, knots=args.knots, psi0=args.psi0, loop=args.loop,
+                         meshcat=args.meshcat, args=args)
+    print(describe(result["summary"]))
     print("wrote " + ", ".join(result["files"].values()))
     return 0
+
+
+def run_task1(args) -> int:
+    """``drake-hoop task1``: plan and stabilise the loop-the-loop, write its files."""
+    return _run_task(args, run_task1_outputs, lambda s: (
+        f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
+        f"FB completed: {s['feedback']['completed_loop']}, "
+        f"FF left the hoop: {s['feedforward']['left_hoop']}"))
 
 
 def run_task2(args) -> int:
     """``drake-hoop task2``: throw the ball onto the inner hoop and balance it, write its files."""
-    result = run_task2_outputs(_out_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
-                               t_max=args.t_max, knots=args.knots, psi0=args.psi0,
-                               loop=args.loop, meshcat=args.meshcat, args=args)
-    s = result["summary"]
-    c = s["closed_loop"]
-    print(f"  release psi = {s['release']['psi']:.4f} rad, psi_dot = {s['release']['psi_dot']:.3f} "
-          f"rad/s, theta_dot_des = {s['theta_dot_des']:.3f} rad/s; landed: {c['landed']}, "
-          f"stayed on the inner hoop: {c['stayed_on_inner']}")
-    print("wrote " + ", ".join(result["files"].values()))
-    return 0
+    return _run_task(args, run_task2_outputs, lambda s: (
+        f"  release psi = {s['release']['psi']:.4f} rad, psi_dot = {s['release']['psi_dot']:.3f} "
+        f"rad/s, theta_dot_des = {s['theta_dot_des']:.3f} rad/s; "
+        f"landed: {s['closed_loop']['landed']}, "
+        f"stayed on the inner hoop: {s['closed_loop']['stayed_on_inner']}"))
 
 
 def _register_tasks(subparsers) -> None:

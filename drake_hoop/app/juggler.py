@@ -201,7 +201,7 @@ def _float_in(lo, hi, name):
 
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
-    p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (paper 001)")
+    p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (the juggler paper)")
     p.add_argument("--period", type=float, default=0.2, help="reference period T_r, s (>= 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
                    help="impact events from the plant, or the 1 kHz implementation layer")

@@ -37,44 +37,26 @@ DEFAULT_DIR = pathlib.Path(__file__).resolve().parents[2] / "diagrams"
 MAX_DEPTH = 2
 
 
-def _task1_plan():
-    """The default Task-1 plan (about a second to solve); the picture shows only the structure."""
-    return plan_loop()
+def _ideal(build, plan):
+    """``build(plan())``'s diagram (the default plan; the picture shows only the structure)."""
+    return lambda: build(plan())[0]
 
 
-def _task1_ideal():
-    return build_loop_diagram(_task1_plan())[0]
-
-
-def _task1_hardware():
-    return build_hardware_diagram(LOOP, _task1_plan())[0]
-
-
-def _task2_plan():
-    """The default Task-2 plan; the picture shows only the structure."""
-    return plan_throw()
-
-
-def _task2_ideal():
-    return build_throw_diagram(_task2_plan())[0]
-
-
-def _task2_hardware():
-    return build_hardware_diagram(THROW, _task2_plan())[0]
+def _rig(task):
+    """The rig loop of ``task`` around its default plan."""
+    return lambda: build_hardware_diagram(task, task.plan())[0]
 
 
 def _juggler(layer):
-    def build():
-        return build_juggler_diagram(layer=layer)[0]
-    return build
+    return lambda: build_juggler_diagram(layer=layer)[0]
 
 
 #: The closed loops drawn, by file name: a function returning the built Diagram.
 DIAGRAMS = {
-    "task1_ideal": _task1_ideal,
-    "task1_hardware": _task1_hardware,
-    "task2_ideal": _task2_ideal,
-    "task2_hardware": _task2_hardware,
+    "task1_ideal": _ideal(build_loop_diagram, plan_loop),
+    "task1_hardware": _rig(LOOP),
+    "task2_ideal": _ideal(build_throw_diagram, plan_throw),
+    "task2_hardware": _rig(THROW),
     "juggler_ideal": _juggler("ideal"),
     "juggler_hardware": _juggler("hardware"),
 }

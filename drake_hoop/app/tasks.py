@@ -13,9 +13,7 @@ import time
 from .cli import stage
 from .io import output_dir, save_npz, write_json
 from ..hoop.figures import plot_hardware, plot_task1, plot_task2
-from ..hoop.lqr import design_loop_tvlqr, design_tvlqr
 from ..hoop.loops import run_loop, run_throw
-from ..hoop.planning import plan_loop, plan_throw
 from ..hoop.rig import HardwareConfig, run_hardware
 from ..hoop.tasks import LOOP, THROW
 
@@ -85,8 +83,14 @@ def run_task_hardware(task_name: str, plan, args, out_dir) -> dict:
     return summary
 
 
-def _knots(opts, quick):
-    return opts.get("knots") or (31 if quick else 51)
+def _plan_and_design(task, opts, quick, **plan_options):
+    """Plan ``task`` with the command's options and design its controller, one stage each."""
+    with stage("planning"):
+        plan = task.plan(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
+                         knots=opts.get("knots") or (31 if quick else 51), **plan_options)
+    with stage("TVLQR"):
+        design = task.design(plan)
+    return plan, design
 
 
 def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
@@ -115,11 +119,7 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     out = output_dir(out_dir)
     psi0 = float(opts.get("psi0", 0.05))
     x0 = [0.0, 0.0, psi0, 0.0]
-    with stage("planning"):
-        plan = plan_loop(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
-                         knots=_knots(opts, quick))
-    with stage("TVLQR"):
-        design = design_loop_tvlqr(plan)
+    plan, design = _plan_and_design(LOOP, opts, quick)
     with stage("simulation (feedback)"):
         fb, fb_summary = run_loop(plan, feedback=True, x0=x0, design=design,
                                   builder_hook=_meshcat_hook(opts.get("meshcat", False)))
@@ -161,15 +161,11 @@ def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
     Returns
     -------
     dict
-        ``summary`` (the content of task2.json) and ``files`` (name -> path).
+        As `run_task1_outputs`: ``summary`` (task2.json) and ``files``.
     """
     out = output_dir(out_dir)
     psi0 = float(opts.get("psi0", 0.0))
-    with stage("planning"):
-        plan = plan_throw(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
-                          knots=_knots(opts, quick), direction=opts.get("direction", 1))
-    with stage("TVLQR"):
-        design = design_tvlqr(plan)
+    plan, design = _plan_and_design(THROW, opts, quick, direction=opts.get("direction", 1))
     t_after = float(opts.get("t_after_landing", 2.5 if quick else 5.0))
     with stage("simulation (closed loop)"):
         closed, closed_summary = run_throw(

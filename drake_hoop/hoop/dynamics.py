@@ -1,11 +1,13 @@
-"""The equations of the double hoop: rolling flow, free fall, guards and reset maps (paper 000, sec. 2).
+"""The equations of the double hoop: rolling flow, free fall, guards and reset maps.
+
+The hoop paper, sec. 2.
 
 Every function here is written once for both hoops (see `drake_hoop.hoop.params`) and, where it is
 used by the planner, the TVLQR or the EKF, works on floats, AutoDiffXd and symbolic Expressions
 alike. `RollingBall_` is the AutoDiff-ready system of one rolling mode, (23)-(24) for the outer hoop;
 the hybrid `HoopPlant` uses the same `rolling_derivatives`, so planner and plant cannot disagree.
 
-Conventions (ERRATA.md): psi is the ball's angle about the hoop centre, 0 at the bottom; theta the
+Conventions (docs/modelling.md, "Conventions"): psi is the ball's angle about the hoop centre, 0 at the bottom; theta the
 hoop's angle; u = theta_ddot; free fall in Cartesian coordinates, x pointing down = r cos psi,
 y = r sin psi.
 """
@@ -40,7 +42,7 @@ __all__ = [
 def rolling_derivatives(x, u, coeffs: RollingCoefficients):
     """Time derivative of x = [theta, theta_dot, psi, psi_dot] while rolling, (24) and its twin.
 
-    ``psi_ddot = (-b psi_dot - c sin psi - d theta_dot + e u) / a`` (ERRATA row 4 of (24)).
+    ``psi_ddot = (-b psi_dot - c sin psi - d theta_dot + e u) / a`` (row 4 of (24) as corrected in docs/modelling.md, "Rolling dynamics").
 
     Parameters
     ----------
@@ -130,8 +132,8 @@ def touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoeffic
     """Reset map (17)-(18) / (20): psi_dot just after the ball lands on a hoop.
 
     ``psi_dot+ = psi_dot- + theta_dot - s phi_dot / k``: the polar rate of the flight plus the
-    rate implied by the ball's spin (the paper's bookkeeping; ERRATA.md notes that it is not the
-    identity for a flight of zero length).
+    rate implied by the ball's spin (the paper's bookkeeping; it is not the identity for a flight
+    of zero length, docs/modelling.md, "Resets").
     """
     return psi_dot_flight + theta_dot - coeffs.side * phi_dot / coeffs.k
 

@@ -1,4 +1,4 @@
-"""Physical parameters of the ball in a double hoop (paper 000, Table 1) and the rolling coefficients.
+"""Physical parameters of the ball in a double hoop (the hoop paper, Table 1) and the rolling coefficients.
 
 The same physics serves both hoops: a ball rolling without slip on a hoop of contact radius ``R_c``
 whose centre follows a circle of rolling radius ``rho``. For the outer hoop the ball rolls inside
@@ -90,7 +90,7 @@ class RollingCoefficients:
     ----------
     a, b, c, d, e : float
         The barred coefficients of (8a)-(8e) (outer hoop) or (12a)-(12e) (inner hoop), with the
-        corrections of ERRATA.md.
+        corrections of docs/modelling.md, "Rolling dynamics".
     rho : float
         Rolling radius: distance of the ball's centre from the hoop centre (Ro - Rb or Ri + Rb), m.
     k : float

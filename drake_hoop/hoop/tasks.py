@@ -26,10 +26,8 @@ __all__ = ["LoopTask", "ThrowTask", "LOOP", "THROW"]
 class LoopTask:
     """Task 1: the loop-the-loop (TVLQR along the plan, then the stationary hold).
 
-    Attributes
-    ----------
-    name : str
-        ``"loop"``; names the task's diagrams (``loop_hardware``) and Monte Carlo results.
+    ``name`` (``"loop"``) names the task's rig diagram (``loop_hardware``) and its Monte Carlo
+    results.
     """
 
     name: str = "loop"
@@ -75,10 +73,7 @@ class LoopTask:
 class ThrowTask:
     """Task 2: the throw (throw TVLQR, coasting in flight, balancing LQR under the supervisor).
 
-    Attributes
-    ----------
-    name : str
-        ``"throw"``.
+    ``name`` is ``"throw"``.
     """
 
     name: str = "throw"

@@ -1,4 +1,6 @@
-"""The camera of the rig (paper 000, sec. 4.2): the ball's position at 50 Hz, noisy, two frames late.
+"""The camera of the rig: the ball's position at 50 Hz, noisy, two frames late.
+
+The hoop paper, sec. 4.2.
 
 The real rig films the hoop with a Raspberry Pi camera module and finds the ball with OpenCV at
 50 Hz; the measured psi reaches the controller about two control periods (40 ms) after the image was

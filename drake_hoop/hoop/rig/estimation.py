@@ -1,4 +1,4 @@
-"""The rig's state estimator (paper 000, sec. 4.2): a mode-aware EKF with two-step delay compensation.
+"""The rig's state estimator (the hoop paper, sec. 4.2): a mode-aware EKF with two-step delay compensation.
 
 Drake has no EKF, so `DelayCompensatedEKF` is a discrete `LeafSystem` at the control period T.
 The paper's scheme, for a camera whose frames arrive L = 2 periods late: at control step k the
@@ -40,7 +40,7 @@ Choices (the paper leaves them open):
   by more than ``contact_tolerance`` (a ball that has just taken off is still within millimetres
   of its hoop, where the camera cannot tell). A take-off that the camera contradicts within
   ``revert_periods`` periods is undone without a touchdown reset (that reset is not the identity
-  for a zero-length flight, ERRATA.md).
+  for a zero-length flight; docs/modelling.md, "Resets").
 - Gate: a frame whose innovation exceeds ``gate`` standard deviations (Mahalanobis distance with
   the predicted innovation covariance) is skipped and counted; after
   ``max_consecutive_rejections`` rejections in a row the filter takes the next frame as the truth

@@ -1,4 +1,6 @@
-"""The hoop's drive in speed mode (paper 000, sec. 4.1): u integrated into a speed command, a lagging motor.
+"""The hoop's drive in speed mode: u integrated into a speed command, a lagging motor.
+
+The hoop paper, sec. 4.1.
 
 The rig's BLDC motor runs under a PearControl ESC3 regulator in speed mode. The controllers of
 Tasks 1 and 2 output u = theta_ddot, so the paper integrates u numerically into the speed command
@@ -27,8 +29,24 @@ DEFAULT_MOTOR_TIME_CONSTANT = 0.01
 DEFAULT_MOTOR_MAX_ACCELERATION = 300.0
 
 
+class _SpeedState(LeafSystem):
+    """A system whose one continuous state is a speed, rad/s, also an output (state only)."""
 
-class SpeedCommandIntegrator(LeafSystem):
+    def __init__(self, initial_speed: float, output_name: str):
+        super().__init__()
+        self.initial_speed = check_finite("initial_speed", initial_speed)
+        self.DeclareContinuousState(BasicVector([self.initial_speed]))
+        self.DeclareVectorOutputPort(
+            output_name, BasicVector(1),
+            lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
+            prerequisites_of_calc={self.all_state_ticket()})
+
+    def set_speed(self, context, speed: float) -> None:
+        """Set the speed in this system's ``context``."""
+        context.SetContinuousState([check_finite("speed", speed)])
+
+
+class SpeedCommandIntegrator(_SpeedState):
     """theta_dot_des(t) = theta_dot_0 + integral of u: the paper's speed command (sec. 4.1).
 
     The integration is exact (continuous state), so a zero-order-held u becomes a piecewise-linear
@@ -47,24 +65,14 @@ class SpeedCommandIntegrator(LeafSystem):
     """
 
     def __init__(self, initial_speed: float = 0.0):
-        super().__init__()
-        self.initial_speed = check_finite("initial_speed", initial_speed)
+        super().__init__(initial_speed, "speed_command")
         self.DeclareVectorInputPort("hoop_acceleration", 1)
-        self.DeclareContinuousState(BasicVector([self.initial_speed]))
-        self.DeclareVectorOutputPort(
-            "speed_command", BasicVector(1),
-            lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
-            prerequisites_of_calc={self.all_state_ticket()})
-
-    def set_speed(self, context, speed: float) -> None:
-        """Set theta_dot_des in this system's ``context``."""
-        context.SetContinuousState([check_finite("speed", speed)])
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         derivatives.get_mutable_vector().SetAtIndex(0, self.get_input_port(0).Eval(context)[0])
 
 
-class Motor(LeafSystem):
+class Motor(_SpeedState):
     """The hoop motor in speed mode: first-order speed lag with an acceleration limit.
 
     ``theta_ddot = clip((theta_dot_des - omega) / time_constant, -max_acceleration,
@@ -91,21 +99,11 @@ class Motor(LeafSystem):
     def __init__(self, time_constant: float = DEFAULT_MOTOR_TIME_CONSTANT,
                  max_acceleration: float = DEFAULT_MOTOR_MAX_ACCELERATION,
                  initial_speed: float = 0.0):
-        super().__init__()
         self.time_constant = check_positive("time_constant", time_constant)
         self.max_acceleration = check_positive("max_acceleration", max_acceleration)
-        self.initial_speed = check_finite("initial_speed", initial_speed)
+        super().__init__(initial_speed, "speed")
         self.DeclareVectorInputPort("speed_command", 1)
-        self.DeclareContinuousState(BasicVector([self.initial_speed]))
         self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_acceleration)
-        self.DeclareVectorOutputPort(
-            "speed", BasicVector(1),
-            lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
-            prerequisites_of_calc={self.all_state_ticket()})
-
-    def set_speed(self, context, speed: float) -> None:
-        """Set omega in this system's ``context``."""
-        context.SetContinuousState([check_finite("speed", speed)])
 
     def acceleration(self, context) -> float:
         """The delivered theta_ddot for ``context``, rad/s^2."""
