@@ -236,7 +236,7 @@ def test_replay_hoop_from_record_and_bad_input(tmp_path):
     with pytest.raises(ValueError, match="does not exist"):
         viz.write_replay(tmp_path / "missing" / "a.html")
     scene = viz.HoopScene(viz.get_meshcat())
-    with pytest.raises(ValueError, match="state must be 8"):
+    with pytest.raises(ValueError, match="state must have 8 entries"):
         scene.draw(0.0, [0.0] * 4, 1)
     with pytest.raises(ValueError, match="mode must be 1, 2 or 3"):
         scene.draw(0.0, [0.0] * 4 + [0.08, 0, 0, 0], 7)

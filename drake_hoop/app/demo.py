@@ -27,7 +27,7 @@ import traceback
 import numpy as np
 
 from .cli import stage as progress
-from .io import output_dir, quick_mode, write_json
+from .io import output_dir, quick_mode, save_figure, save_npz, write_json
 from .tasks import run_task1_outputs, run_task2_outputs
 from ..viz import write_replays
 
@@ -110,8 +110,8 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
     t_final = 0.6 if quick else 1.5
     trajectory = simulate_hoop([0.0, 0.0, 2.6, 3.0], Mode.OUTER, u=0.0, t_final=t_final,
                                params=params)
-    trajectory.save_npz(out / "drop.npz")
-    plot_drop(trajectory, params, out / "drop.png")
+    save_npz(out / "drop.npz", **trajectory.arrays())
+    save_figure(plot_drop(trajectory, params), out / "drop.png")
     events = [f"t = {t:.4f} s: {Mode(a).name} -> {Mode(b).name}" for t, a, b in trajectory.events]
     return {"summary": {"t_final_s": t_final, "mode_changes": len(events),
                         "events": "; ".join(events)}}

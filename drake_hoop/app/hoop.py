@@ -14,7 +14,7 @@ import numpy as np
 
 from .cli import stage
 from .io import output_dir as _out_dir
-from .io import quick_mode, write_json
+from .io import quick_mode, save_figure, save_npz, write_json
 from .tasks import TASKS, ProgressBar, run_task1_outputs, run_task2_outputs
 from ..hoop.figures import plot_drop
 from ..hoop.params import HoopParams
@@ -34,9 +34,9 @@ def run_drop(args) -> int:
                                    u=args.u, t_final=args.t_final, params=params)
     for t, a, b in trajectory.events:
         print(f"  t = {t:.6f} s: {Mode(a).name} -> {Mode(b).name}")
-    trajectory.save_npz(out / "drop.npz")
+    save_npz(out / "drop.npz", **trajectory.arrays())
     with stage("figure"):
-        plot_drop(trajectory, params, out / "drop.png")
+        save_figure(plot_drop(trajectory, params), out / "drop.png")
     print(f"wrote {out / 'drop.npz'} and {out / 'drop.png'}")
     return 0
 

@@ -11,7 +11,7 @@ import sys
 import time
 
 from .cli import stage
-from .io import output_dir, save_npz, write_json
+from .io import output_dir, save_figure, save_npz, write_json
 from ..hoop.figures import plot_hardware, plot_task1, plot_task2
 from ..hoop.loops import run_loop, run_throw
 from ..hoop.rig import HardwareConfig, run_hardware
@@ -77,8 +77,8 @@ def run_task_hardware(task_name: str, plan, args, out_dir) -> dict:
     summary["task"] = task_name
     if trajectory is not None:
         png, npz = out / f"{task_name}_hardware.png", out / f"{task_name}_hardware.npz"
-        plot_hardware(trajectory, summary, png, plan=plan)
-        trajectory.save_npz(npz)
+        save_figure(plot_hardware(trajectory, summary, plan=plan), png, dpi=110)
+        save_npz(npz, **trajectory.arrays())
         summary.update(png=str(png), npz=str(npz))
     return summary
 
@@ -134,10 +134,10 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
              "feedback": out / "task1_feedback.npz", "feedforward": out / "task1_feedforward.npz",
              "figure": out / "task1.png"}
     save_npz(files["plan"], **plan.npz_arrays())
-    fb.save_npz(files["feedback"])
-    ff.save_npz(files["feedforward"])
+    save_npz(files["feedback"], **fb.arrays())
+    save_npz(files["feedforward"], **ff.arrays())
     with stage("figure"):
-        plot_task1(plan, fb, ff, files["figure"])
+        save_figure(plot_task1(plan, fb, ff), files["figure"])
     write_json(files["json"], summary)
     return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}
 
@@ -183,8 +183,8 @@ def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
     files = {"json": out / "task2.json", "plan": out / "task2_plan.npz",
              "closed_loop": out / "task2_closed_loop.npz", "figure": out / "task2.png"}
     save_npz(files["plan"], **plan.npz_arrays())
-    closed.save_npz(files["closed_loop"])
+    save_npz(files["closed_loop"], **closed.arrays())
     with stage("figure"):
-        plot_task2(plan, closed, files["figure"])
+        save_figure(plot_task2(plan, closed), files["figure"])
     write_json(files["json"], summary)
     return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}

@@ -32,12 +32,14 @@ DEFAULT_MOTOR_MAX_ACCELERATION = 300.0
 class _SpeedState(LeafSystem):
     """A system whose one continuous state is a speed, rad/s, also an output (state only)."""
 
-    def __init__(self, initial_speed: float, output_name: str):
+    def __init__(self, initial_speed: float):
         super().__init__()
         self.initial_speed = check_finite("initial_speed", initial_speed)
         self.DeclareContinuousState(BasicVector([self.initial_speed]))
+
+    def _declare_speed_output(self, name: str) -> None:
         self.DeclareVectorOutputPort(
-            output_name, BasicVector(1),
+            name, BasicVector(1),
             lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
             prerequisites_of_calc={self.all_state_ticket()})
 
@@ -65,8 +67,9 @@ class SpeedCommandIntegrator(_SpeedState):
     """
 
     def __init__(self, initial_speed: float = 0.0):
-        super().__init__(initial_speed, "speed_command")
+        super().__init__(initial_speed)
         self.DeclareVectorInputPort("hoop_acceleration", 1)
+        self._declare_speed_output("speed_command")
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         derivatives.get_mutable_vector().SetAtIndex(0, self.get_input_port(0).Eval(context)[0])
@@ -101,9 +104,10 @@ class Motor(_SpeedState):
                  initial_speed: float = 0.0):
         self.time_constant = check_positive("time_constant", time_constant)
         self.max_acceleration = check_positive("max_acceleration", max_acceleration)
-        super().__init__(initial_speed, "speed")
+        super().__init__(initial_speed)
         self.DeclareVectorInputPort("speed_command", 1)
         self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_acceleration)
+        self._declare_speed_output("speed")
 
     def acceleration(self, context) -> float:
         """The delivered theta_ddot for ``context``, rad/s^2."""
