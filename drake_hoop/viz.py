@@ -318,12 +318,10 @@ class JugglerScene:
         """Nothing to forget between runs (kept for symmetry with `HoopScene`)."""
 
     def draw(self, time: float, state, reference) -> None:
-        """Draw the instant ``time`` (also recorded at that time if Meshcat is recording).
+        """Draw the instant ``time``, s, as `HoopScene.draw` does (recorded when Meshcat records).
 
         Parameters
         ----------
-        time : float
-            Simulation time, s.
         state : array_like, shape (4,)
             x11 ball height, x12 ball velocity, x21 piston height, x22 piston velocity (m, m/s).
         reference : array_like, shape (2,)
