@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 __all__ = [
+    "check_choice",
     "check_finite",
     "check_finite_vector",
     "check_matrix",
@@ -44,6 +45,13 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr
+
+
+def check_choice(name: str, value, choices):
+    """Return ``value`` if it is one of ``choices``, else raise `ValueError` listing them."""
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return value
 
 
 def check_finite(name: str, value) -> float:

@@ -59,7 +59,7 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import check_finite_vector, check_positive
+from ...checks import check_choice, check_finite_vector, check_integer, check_positive
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
@@ -291,10 +291,7 @@ class DelayCompensatedEKF(LeafSystem):
         super().__init__()
         self.params = params if params is not None else HoopParams()
         self.period = check_positive("period", period)
-        if isinstance(latency_periods, bool) or not isinstance(latency_periods, (int, np.integer)) \
-                or latency_periods < 0:
-            raise ValueError(f"latency_periods must be an integer >= 0, got {latency_periods!r}")
-        self.latency_periods = int(latency_periods)
+        self.latency_periods = check_integer("latency_periods", latency_periods)
         self.compensate_delay = bool(compensate_delay)
         #: The number of predictions from the filtered estimate to the output (L or 0).
         self.lag = self.latency_periods if self.compensate_delay else 0
@@ -314,15 +311,12 @@ class DelayCompensatedEKF(LeafSystem):
                             ("filter_substeps", filter_substeps),
                             ("compensation_substeps", compensation_substeps),
                             ("revert_periods", revert_periods)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            check_integer(name, value, minimum=1)
         self.max_consecutive_rejections = int(max_consecutive_rejections)
         self.filter_substeps = int(filter_substeps)
         self.compensation_substeps = int(compensation_substeps)
         self.revert_periods = int(revert_periods)
-        if flight_model not in FLIGHT_MODELS:
-            raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got {flight_model!r}")
-        self.flight_model = flight_model
+        self.flight_model = check_choice("flight_model", flight_model, FLIGHT_MODELS)
         self.contact_tolerance = check_positive("contact_tolerance", contact_tolerance)
         self.motor_time_constant = (None if motor_time_constant is None else
                                     check_positive("motor_time_constant", motor_time_constant))

@@ -24,8 +24,8 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from ...checks import (check_finite_vector, check_instance, check_integer, check_positive,
-                       check_probability)
+from ...checks import (check_choice, check_finite_vector, check_instance, check_integer,
+                       check_positive, check_probability)
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from ..params import HoopParams
 from ..plant import HoopPlant, Mode
@@ -144,9 +144,7 @@ class HardwareConfig:
         if self.estimator_latency_periods is not None:
             check_integer("estimator_latency_periods", self.estimator_latency_periods)
         check_integer("compensation_substeps", self.compensation_substeps, minimum=1)
-        if self.flight_model not in FLIGHT_MODELS:
-            raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got "
-                             f"{self.flight_model!r}")
+        check_choice("flight_model", self.flight_model, FLIGHT_MODELS)
         if self.plant_params is not None:
             check_instance("plant_params", self.plant_params, HoopParams, "a HoopParams or None")
         object.__setattr__(self, "initial_estimate_error", tuple(float(v) for v in (
