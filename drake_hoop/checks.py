@@ -21,6 +21,7 @@ __all__ = [
     "check_finite_vector",
     "check_instance",
     "check_integer",
+    "check_matrix",
     "check_positive",
     "check_probability",
     "coerce_float_fields",
@@ -38,7 +39,7 @@ def check_finite_number(name: str, value) -> float:
     """Return ``value`` as a float if it is a finite real number, else raise `ValueError`."""
     v = _real(name, value, "a finite number")
     if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
+        raise ValueError(f"{name} must be finite, got {value!r}")
     return v
 
 
@@ -63,6 +64,22 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist()}")
     return arr
+
+
+def check_matrix(name: str, value, size: int) -> np.ndarray:
+    """Return ``value`` as a finite ``size`` x ``size`` float matrix (a 1 x 1 one also from a
+    number), else raise `ValueError`."""
+    try:
+        matrix = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a {size}x{size} matrix of numbers, got {value!r}") from None
+    if size == 1 and matrix.size == 1:
+        matrix = matrix.reshape(1, 1)
+    if matrix.shape != (size, size):
+        raise ValueError(f"{name} must be {size}x{size}, got shape {matrix.shape}")
+    if not np.all(np.isfinite(matrix)):
+        raise ValueError(f"{name} must be finite, got {matrix.tolist()}")
+    return matrix
 
 
 def check_positive(name: str, value, allow_zero: bool = False) -> float:
@@ -99,11 +116,11 @@ def check_choice(name: str, value, choices):
     return value
 
 
-def check_instance(name: str, value, cls):
-    """Return ``value`` if it is an instance of ``cls``, else raise `ValueError` naming both."""
-    if not isinstance(value, cls):
-        names = " or ".join(c.__name__ for c in (cls if isinstance(cls, tuple) else (cls,)))
-        raise ValueError(f"{name} must be a {names}, got {type(value).__name__}: {value!r}")
+def check_instance(name: str, value, types, allowed: str):
+    """Return ``value`` if it is an instance of ``types``, else raise `ValueError` saying that
+    ``name`` must be ``allowed`` (e.g. "a HardwareConfig")."""
+    if not isinstance(value, types):
+        raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return value
 
 

@@ -36,6 +36,8 @@ from pydrake.geometry import Box, Meshcat, MeshcatAnimation, MeshcatParams, Rgba
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from .checks import check_finite_vector
+
 __all__ = [
     "HoopScene",
     "JugglerScene",
@@ -125,13 +127,6 @@ def _clear_scenes(meshcat: Meshcat, prefix: str) -> None:
     SCENE_PREFIXES.add(prefix)
     for path in sorted(SCENE_PREFIXES):
         meshcat.Delete(path)
-
-
-def _check_vector(name: str, value, size: int) -> np.ndarray:
-    arr = np.asarray(value, dtype=float).reshape(-1)
-    if arr.size != size or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be {size} finite numbers, got {arr.tolist()}")
-    return arr
 
 
 class _TracePool:
@@ -249,7 +244,7 @@ class HoopScene:
         """
         from .hoop.plant import Mode
 
-        theta, _, psi, _, r, _, phi, _ = _check_vector("state", state, 8)
+        theta, _, psi, _, r, _, phi, _ = check_finite_vector("state", state, 8)
         try:
             mode = Mode(int(round(float(np.asarray(mode).reshape(-1)[0]))))
         except ValueError:
@@ -280,7 +275,7 @@ class HoopScene:
 class JugglerScene:
     """The 1-DOF juggler in Meshcat: the rod, the piston, the ball and the reference ball as a ghost.
 
-    Heights are drawn to scale along the vertical rod (paper 001, Fig. 1: the ball on
+    Heights are drawn to scale along the vertical rod (the juggler paper, Fig. 1: the ball on
     [-0.01, 0.60] m, the piston on [-0.01, 0.01] m). The ball rests on the piston's top face when
     their heights are equal; the ghost is a translucent red ball at the reference height r1, drawn
     just right of the rod.
@@ -323,19 +318,17 @@ class JugglerScene:
         """Nothing to forget between runs (kept for symmetry with `HoopScene`)."""
 
     def draw(self, time: float, state, reference) -> None:
-        """Draw the instant ``time`` (also recorded at that time if Meshcat is recording).
+        """Draw the instant ``time``, s, as `HoopScene.draw` does (recorded when Meshcat records).
 
         Parameters
         ----------
-        time : float
-            Simulation time, s.
         state : array_like, shape (4,)
             x11 ball height, x12 ball velocity, x21 piston height, x22 piston velocity (m, m/s).
         reference : array_like, shape (2,)
             r1 reference ball height, r2 its velocity.
         """
-        x11, _, x21, _ = _check_vector("state", state, 4)
-        r1, _ = _check_vector("reference", reference, 2)
+        x11, _, x21, _ = check_finite_vector("state", state, 4)
+        r1, _ = check_finite_vector("reference", reference, 2)
         m, t, R = self.meshcat, float(time), self.ball_radius
         m.SetTransform(f"{self.prefix}/piston", _planar(0.0, 0.0, x21), t)
         m.SetTransform(f"{self.prefix}/ball", _planar(0.0, 0.0, x11 + R, depth=-0.01), t)

@@ -1,4 +1,4 @@
-"""The app layer: the ``drake-hoop`` command line, the demo page, the diagram pictures and the
-output files. Only this layer parses arguments, prints progress or writes files."""
+"""The application layer: the ``drake-hoop`` command line, its hoop and juggler commands, the demo,
+the diagram pictures and the one place that writes files (`drake_hoop.app.io`)."""
 
 __all__: list[str] = []

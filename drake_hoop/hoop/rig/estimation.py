@@ -1,4 +1,4 @@
-"""The rig's state estimator (paper 000, sec. 4.2): a mode-aware EKF with two-step delay compensation.
+"""The rig's state estimator (the hoop paper, sec. 4.2): a mode-aware EKF with two-step delay compensation.
 
 Drake has no EKF, so `DelayCompensatedEKF` is a discrete `LeafSystem` at the control period T.
 The paper's scheme, for a camera whose frames arrive L = 2 periods late: at control step k the
@@ -40,7 +40,7 @@ Choices (the paper leaves them open):
   by more than ``contact_tolerance`` (a ball that has just taken off is still within millimetres
   of its hoop, where the camera cannot tell). A take-off that the camera contradicts within
   ``revert_periods`` periods is undone without a touchdown reset (that reset is not the identity
-  for a zero-length flight, ERRATA.md).
+  for a zero-length flight; docs/modelling.md, "Resets").
 - Gate: a frame whose innovation exceeds ``gate`` standard deviations (Mahalanobis distance with
   the predicted innovation covariance) is skipped and counted; after
   ``max_consecutive_rejections`` rejections in a row the filter takes the next frame as the truth
@@ -59,11 +59,12 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..checks import check_finite_vector, check_positive
+from ...checks import check_choice, check_finite_vector, check_integer, check_positive
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
-from .dynamics import leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot
-from .params import Hoop, HoopParams, rolling_coefficients
-from .plant import Mode
+from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
+                        wrap_angle)
+from ..params import Hoop, HoopParams, rolling_coefficients
+from ..plant import Mode
 
 __all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
            "rolling_step"]
@@ -207,10 +208,6 @@ class EstimatorMemory:
         return EstimatorMemory.unpack(self.pack())
 
 
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
-
-
 class DelayCompensatedEKF(LeafSystem):
     """Discrete, mode-aware EKF of the ball and hoop with L-step delay compensation (33)-(34).
 
@@ -294,10 +291,7 @@ class DelayCompensatedEKF(LeafSystem):
         super().__init__()
         self.params = params if params is not None else HoopParams()
         self.period = check_positive("period", period)
-        if isinstance(latency_periods, bool) or not isinstance(latency_periods, (int, np.integer)) \
-                or latency_periods < 0:
-            raise ValueError(f"latency_periods must be an integer >= 0, got {latency_periods!r}")
-        self.latency_periods = int(latency_periods)
+        self.latency_periods = check_integer("latency_periods", latency_periods)
         self.compensate_delay = bool(compensate_delay)
         #: The number of predictions from the filtered estimate to the output (L or 0).
         self.lag = self.latency_periods if self.compensate_delay else 0
@@ -317,15 +311,12 @@ class DelayCompensatedEKF(LeafSystem):
                             ("filter_substeps", filter_substeps),
                             ("compensation_substeps", compensation_substeps),
                             ("revert_periods", revert_periods)):
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+            check_integer(name, value, minimum=1)
         self.max_consecutive_rejections = int(max_consecutive_rejections)
         self.filter_substeps = int(filter_substeps)
         self.compensation_substeps = int(compensation_substeps)
         self.revert_periods = int(revert_periods)
-        if flight_model not in FLIGHT_MODELS:
-            raise ValueError(f"flight_model must be one of {FLIGHT_MODELS}, got {flight_model!r}")
-        self.flight_model = flight_model
+        self.flight_model = check_choice("flight_model", flight_model, FLIGHT_MODELS)
         self.contact_tolerance = check_positive("contact_tolerance", contact_tolerance)
         self.motor_time_constant = (None if motor_time_constant is None else
                                     check_positive("motor_time_constant", motor_time_constant))
@@ -425,14 +416,12 @@ class DelayCompensatedEKF(LeafSystem):
         return Mode.FREE
 
     def _free_fall(self, flight, s):
-        px, py, vx, vy, phi_dot = flight
-        g = self.params.g
-        return np.array([px + vx * s + 0.5 * g * s * s, py + vy * s, vx + g * s, vy, phi_dot])
+        return np.array([*ballistic(*flight[:4], self.params.g, s), flight[4]])
 
     def _flight_x(self, x, flight_before, flight, theta, theta_dot):
         """[theta, theta_dot, psi, psi_dot] of a flight state (psi kept unwrapped)."""
         px, py, vx, vy = flight[:4]
-        psi = x[2] + _wrap(math.atan2(py, px) - math.atan2(flight_before[1], flight_before[0]))
+        psi = x[2] + wrap_angle(math.atan2(py, px) - math.atan2(flight_before[1], flight_before[0]))
         return np.array([theta, theta_dot, psi, (px * vy - py * vx) / (px**2 + py**2)])
 
     def _takeoff(self, mode, x, P):

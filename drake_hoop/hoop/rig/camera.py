@@ -1,4 +1,6 @@
-"""The camera of the rig (paper 000, sec. 4.2): the ball's position at 50 Hz, noisy, two frames late.
+"""The camera of the rig: the ball's position at 50 Hz, noisy, two frames late.
+
+The hoop paper, sec. 4.2.
 
 The real rig films the hoop with a Raspberry Pi camera module and finds the ball with OpenCV at
 50 Hz; the measured psi reaches the controller about two control periods (40 ms) after the image was
@@ -24,7 +26,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..checks import check_integer, check_positive, check_probability
+from ...checks import check_integer, check_positive, check_probability
 
 __all__ = ["Camera", "tick_index", "psi_noise_std", "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
 
