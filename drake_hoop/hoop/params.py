@@ -4,16 +4,29 @@ The same physics serves both hoops: a ball rolling without slip on a hoop of con
 whose centre follows a circle of rolling radius ``rho``. For the outer hoop the ball rolls inside
 (``rho = Ro - Rb``, ``R_c = Ro``, side ``s = +1``); for the inner hoop it rolls on the outside
 (``rho = Ri + Rb``, ``R_c = Ri``, ``s = -1``, the spin angle has the opposite orientation).
-`rolling_coefficients` returns the coefficients of (7)/(8) or (11)/(12) for either.
+`rolling_coefficients` returns the coefficients of (7)/(8) or (11)/(12) for either; an identified
+gravity coefficient (``HoopParams.c_o`` / ``c_i``) replaces ``m g rho`` of (8c) / (12c) there, so
+the plant, the planners, the controllers and the EKF all see it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import enum
-from ..checks import coerce_float_fields
+
+import numpy as np
+from ..checks import check_positive
 
 __all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
+
+
+#: Fields that may be None (then the model's own formula is used).
+_OPTIONAL_FIELDS = ("c_o", "c_i")
+
+# The rig's measured geometry and friction and identified outer gravity coefficient (SI units).
+_RIG_RB, _RIG_RO, _RIG_RI = 7.691e-3, 95.846e-3, 43.846e-3
+_RIG_B = 1.3954e-6
+_RIG_C_O = 0.0298
 
 
 @dataclasses.dataclass(frozen=True)
@@ -36,13 +49,21 @@ class HoopParams:
         Rolling friction of the ball, N m s (1.4e-6); may be 0.
     g : float
         Gravitational acceleration, m/s^2 (9.81).
+    c_o : float, optional
+        Gravity coefficient of the outer hoop, N m: overrides ``m g (Ro - Rb)`` of (8c) (an
+        identified value absorbs what the model leaves out). None (the default) keeps (8c).
+    c_i : float, optional
+        Gravity coefficient of the inner hoop, N m: overrides ``m g (Ri + Rb)`` of (12c); None
+        keeps (12c).
+
+    A copy made with `replace` keeps the overrides unless they are changed too.
 
     Raises
     ------
     ValueError
-        If a value is not finite and positive (``b`` may be 0), if the ball does not fit between the
-        hoops (``Ri + 2 Rb < Ro``) or if ``Rb >= Ri``. The message names the field, its value and the
-        rule.
+        If a value is not a number (strings and bools are not), not finite, or not positive
+        (``b`` may be 0), if the ball does not fit between the hoops (``Ri + 2 Rb < Ro``) or if
+        ``Rb >= Ri``. The message names the field, its value and the rule.
     """
 
     Ro: float = 0.0958
@@ -52,16 +73,18 @@ class HoopParams:
     m: float = 0.032
     b: float = 1.4e-6
     g: float = 9.81
+    c_o: float | None = None
+    c_i: float | None = None
 
     def __post_init__(self):
-        coerce_float_fields(self)
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if f.name == "b":
-                if v < 0:
-                    raise ValueError(f"HoopParams.b must be >= 0 (friction), got {v!r}")
-            elif v <= 0:
-                raise ValueError(f"HoopParams.{f.name} must be > 0, got {v!r}")
+            if v is None and f.name in _OPTIONAL_FIELDS:
+                continue
+            if isinstance(v, (bool, np.bool_, str, bytes)):  # float() would accept these
+                raise ValueError(f"HoopParams.{f.name} must be a number, got {v!r}")
+            object.__setattr__(self, f.name, check_positive(f"HoopParams.{f.name}", v,
+                                                            allow_zero=f.name == "b"))
         if not self.Ri + 2 * self.Rb < self.Ro:
             raise ValueError(
                 f"the ball must fit between the hoops: Ri + 2 Rb < Ro, got Ri={self.Ri}, "
@@ -73,6 +96,16 @@ class HoopParams:
     def replace(self, **changes) -> "HoopParams":
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def identified(cls) -> "HoopParams":
+        """The authors' rig as identified: measured geometry and friction, identified ``c_o``.
+
+        The ball radius, the hoop radii and the friction ``b`` are the rig's measured values and
+        the outer hoop's gravity coefficient ``c_o`` its identified one (above ``m g (Ro - Rb)``);
+        I, m, g are Table 1's and ``c_i`` keeps (12c) (docs/modelling.md, "The rig").
+        """
+        return cls(Ro=_RIG_RO, Ri=_RIG_RI, Rb=_RIG_RB, b=_RIG_B, c_o=_RIG_C_O)
 
 
 class Hoop(enum.Enum):
@@ -121,7 +154,8 @@ def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
     """The coefficients of the rolling model (7)/(8) or (11)/(12), one formula for both hoops.
 
     With rolling radius ``rho``, spin ratio ``k = R_c / Rb`` and side ``s`` (+1 outer, -1 inner):
-    ``a = m rho^2 + I k^2``, ``b = b k^2``, ``c = m g rho``, ``d = -b``, ``e = I k (k + s)``.
+    ``a = m rho^2 + I k^2``, ``b = b k^2``, ``c = m g rho``, ``d = -b``, ``e = I k (k + s)``;
+    ``c`` is ``params.c_o`` (outer) or ``params.c_i`` (inner) instead when that is set.
 
     Parameters
     ----------
@@ -135,14 +169,14 @@ def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
     hoop = Hoop(hoop)
     p = params
     if hoop is Hoop.OUTER:
-        rho, k, side = p.Ro - p.Rb, p.Ro / p.Rb, +1
+        rho, k, side, gravity = p.Ro - p.Rb, p.Ro / p.Rb, +1, p.c_o
     else:
-        rho, k, side = p.Ri + p.Rb, p.Ri / p.Rb, -1
+        rho, k, side, gravity = p.Ri + p.Rb, p.Ri / p.Rb, -1, p.c_i
     friction = p.b * k**2
     return RollingCoefficients(
         a=p.m * rho**2 + p.I * k**2,
         b=friction,
-        c=p.m * p.g * rho,
+        c=p.m * p.g * rho if gravity is None else gravity,
         d=-friction,
         e=p.I * k * (k + side),
         rho=rho,
