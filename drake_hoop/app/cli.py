@@ -28,6 +28,7 @@ __all__ = ["main", "OnelineParser", "stage"]
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = [
     "drake_hoop.app.hoop",
+    "drake_hoop.app.hoop_sysid",
     "drake_hoop.app.juggler",
     "drake_hoop.app.demo",
 ]
