@@ -82,14 +82,14 @@ def test_experiment_rejects_bad_arguments(kwargs, match):
 
 @pytest.fixture(scope="module")
 def chirp_run():
-    """A 10 s chirp on Table 1 and its fit (shared by the fast checks of the record and result)."""
-    record = simulate_hoop_experiment(HoopParams(), "chirp", 10.0, seed=0)
+    """A short chirp on Table 1 and its fit (shared by the checks of the record and result)."""
+    record = simulate_hoop_experiment(HoopParams(), "chirp", MIN_DURATION, seed=0)
     return record, identify_hoop(record)
 
 
 def test_record_is_what_a_rig_logs(chirp_run):
     record, _ = chirp_run
-    n = 500  # 10 s at 50 Hz
+    n = 250  # 5 s at 50 Hz
     for name in ("t", "commanded_acceleration", "hoop_speed", "psi_measured"):
         assert getattr(record, name).shape == (n,)
     assert np.allclose(np.diff(record.t), 0.02)
@@ -206,6 +206,7 @@ def test_truths_are_recovered_within_two_standard_errors_at_a_stated_rate(excita
 
 
 # -- the command ------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_command_writes_the_table_and_the_figure(tmp_path, capsys):
     from drake_hoop.app.cli import main
 
@@ -223,17 +224,22 @@ def test_command_writes_the_table_and_the_figure(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--duration", "1"], "duration in [5, 120]"), (["--duration", "x"], "number of seconds"),
-    (["--duration", "inf"], "duration in"), (["--seed", "-2"], "integer >= 0"),
-    (["--excitation", "sine"], "invalid choice"),
+    (["--duration", "1"], "duration must be in [5, 120] s"),
+    (["--duration", "inf"], "duration must be finite"),
+    (["--duration", "x"], "invalid float value"), (["--seed", "-2"], "seed must be an integer >= 0"),
+    (["--seed", "1.5"], "invalid int value"), (["--excitation", "sine"], "invalid choice"),
 ])
 def test_command_rejects_bad_arguments(tmp_path, capsys, argv, match):
     from drake_hoop.app.cli import main
 
-    with pytest.raises(SystemExit) as exit_:
-        main(["hoop-sysid", "--out", str(tmp_path), *argv])
-    assert exit_.value.code == 2
-    assert match in capsys.readouterr().err
+    try:
+        code = main(["hoop-sysid", "--out", str(tmp_path / "out"), *argv])
+    except SystemExit as exit_:  # argparse's own rejections
+        code = exit_.code
+    assert code == 2
+    err = capsys.readouterr().err
+    assert match in err and err.startswith("drake-hoop hoop-sysid: error:")
+    assert len(err.strip().splitlines()) == 1
 
 
 def test_command_lists_the_duration_bounds_in_help(capsys):

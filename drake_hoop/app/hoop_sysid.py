@@ -6,9 +6,7 @@ Writes ``hoop_sysid.json`` (the table, the settings, the identified parameters),
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import math
 from pathlib import Path
 
 import numpy as np
@@ -68,6 +66,8 @@ def write_hoop_sysid_outputs(result, out: Path, *, figure: bool = True) -> list:
 
 def hoop_sysid(args) -> int:
     """The ``hoop-sysid`` subcommand: simulate the run, fit, write the table and the figure."""
+    # Bad values (a duration out of its range, a negative seed) are the library's ValueErrors:
+    # the command line reports them as bad input (exit 2).
     out = output_dir(args.out)
     with stage(f"simulate the {args.excitation} identification run ({args.duration:g} s)"):
         record = simulate_hoop_experiment(HoopParams.identified(), args.excitation,
@@ -83,27 +83,6 @@ def hoop_sysid(args) -> int:
     return 0
 
 
-def _duration(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not (math.isfinite(value) and MIN_DURATION <= value <= MAX_DURATION):
-        raise argparse.ArgumentTypeError(
-            f"expected a duration in [{MIN_DURATION:g}, {MAX_DURATION:g}] s, got {text!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
-    return value
-
-
 def register(subparsers) -> None:
     """Add ``hoop-sysid`` to the ``drake-hoop`` command line."""
     p = subparsers.add_parser(
@@ -114,9 +93,9 @@ def register(subparsers) -> None:
                     "hoop_sysid.md and hoop_sysid.png.")
     p.add_argument("--excitation", choices=EXCITATIONS, default="chirp",
                    help="hoop acceleration excitation (default chirp)")
-    p.add_argument("--duration", type=_duration, default=20.0,
+    p.add_argument("--duration", type=float, default=20.0,
                    help=f"length of the run, s, in [{MIN_DURATION:g}, {MAX_DURATION:g}] "
                         "(default 20)")
-    p.add_argument("--seed", type=_seed, default=0, help="camera noise (and PRBS) seed, >= 0")
+    p.add_argument("--seed", type=int, default=0, help="camera noise (and PRBS) seed, >= 0")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=hoop_sysid)
