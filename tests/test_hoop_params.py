@@ -100,7 +100,7 @@ def test_the_override_reaches_the_plant_and_the_autodiff_model(hoop):
 
 
 def test_the_override_reaches_the_ekf_model():
-    from drake_hoop.hoop.estimation import DelayCompensatedEKF
+    from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF
 
     params = HoopParams(c_o=0.05)
     ekf = DelayCompensatedEKF(params)

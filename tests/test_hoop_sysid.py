@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from drake_hoop.hoop import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.hardware import HardwareConfig
+from drake_hoop.hoop.rig.loop import HardwareConfig
 from drake_hoop.hoop.sysid import (DEFAULT_AMPLITUDE, EXCITATIONS, MAX_DURATION, MIN_DURATION,
                                    HoopExperiment, excitation_signal, format_table, identify_hoop,
                                    simulate_hoop_experiment, table_rows)
@@ -260,8 +260,8 @@ def test_identified_params_plan_task_1_that_runs_on_the_true_plant():
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import MatrixGain
 
-    from drake_hoop.hoop import HoopPlant, loop_summary, make_loop_controller, plan_loop
-    from drake_hoop.hoop.hardware import run_hardware
+    from drake_hoop.hoop import LOOP, HoopPlant, loop_summary, make_loop_controller, plan_loop
+    from drake_hoop.hoop.rig.loop import run_hardware
     from drake_hoop.hybrid import simulate_hybrid
 
     truth = HoopParams.identified()
@@ -287,5 +287,5 @@ def test_identified_params_plan_task_1_that_runs_on_the_true_plant():
                                          accuracy=1e-6, max_step=0.01), plan.x_final[2])
     assert ideal["completed_loop"], ideal
 
-    _, rig = run_hardware("task1", plan, HardwareConfig(plant_params=truth))
+    _, rig = run_hardware(LOOP, plan, HardwareConfig(plant_params=truth))
     assert rig["success"], rig

@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import enum
 
-import numpy as np
 from ..checks import check_positive
 
 __all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
@@ -81,8 +80,6 @@ class HoopParams:
             v = getattr(self, f.name)
             if v is None and f.name in _OPTIONAL_FIELDS:
                 continue
-            if isinstance(v, (bool, np.bool_, str, bytes)):  # float() would accept these
-                raise ValueError(f"HoopParams.{f.name} must be a number, got {v!r}")
             object.__setattr__(self, f.name, check_positive(f"HoopParams.{f.name}", v,
                                                             allow_zero=f.name == "b"))
         if not self.Ri + 2 * self.Rb < self.Ro:

@@ -37,11 +37,11 @@ from scipy.signal import chirp, max_len_seq, savgol_filter
 
 from ..checks import check_integer, check_positive
 from ..hybrid import simulate_hybrid
-from .camera import Camera
-from .hardware import HardwareConfig
-from .motor import Motor, SpeedCommandIntegrator
 from .params import Hoop, HoopParams, rolling_coefficients
 from .plant import HoopPlant, Mode
+from .rig.camera import Camera
+from .rig.loop import HardwareConfig
+from .rig.motor import Motor, SpeedCommandIntegrator
 
 __all__ = [
     "EXCITATIONS",
@@ -152,7 +152,7 @@ def excitation_signal(excitation: str, n_ticks: int, period: float, amplitude: f
         raise ValueError(f"excitation must be one of {EXCITATIONS}, got {excitation!r}")
     n_ticks = check_integer("n_ticks", n_ticks, minimum=1)
     period = check_positive("period", period)
-    amplitude = _check_amount("amplitude", amplitude, allow_zero=True)
+    amplitude = check_positive("amplitude", amplitude, allow_zero=True)
     seed = check_integer("seed", seed)
     t = np.arange(n_ticks) * period
     if excitation == "chirp":
@@ -169,15 +169,8 @@ def excitation_signal(excitation: str, n_ticks: int, period: float, amplitude: f
     return u
 
 
-def _check_amount(name, value, allow_zero=False) -> float:
-    """`check_positive`, refusing strings and bools too (float() would take them)."""
-    if isinstance(value, (str, bytes, bool, np.bool_)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    return check_positive(name, value, allow_zero=allow_zero)
-
-
 def _check_duration(duration) -> float:
-    duration = _check_amount("duration", duration)
+    duration = check_positive("duration", duration)
     if not MIN_DURATION <= duration <= MAX_DURATION:
         raise ValueError(f"duration must be in [{MIN_DURATION:g}, {MAX_DURATION:g}] s, got "
                          f"{duration!r}")
