@@ -871,7 +871,7 @@ def run_throw(plan, t_final: float = 6.0, x0=None, feedback: bool = True, **diag
 
 
 def run_balance(params: HoopParams | None = None, psi_offset: float = 0.1, t_final: float = 3.0,
-                psi_dot0: float = 0.0, **lqr_options):
+                psi_dot0: float = 0.0, x0=None, **lqr_options):
     """The balancing LQR alone: the ball starts on the inner hoop ``psi_offset`` from its top.
 
     Parameters
@@ -883,6 +883,9 @@ def run_balance(params: HoopParams | None = None, psi_offset: float = 0.1, t_fin
         Duration, s.
     psi_dot0 : float
         Initial ball rate, rad/s.
+    x0 : array_like (4,), optional
+        The full initial state [theta, theta_dot, psi, psi_dot] on the inner hoop; when given,
+        ``psi_offset`` and ``psi_dot0`` are ignored.
     **lqr_options
         Passed to `make_balance_controller` (Q, R, u_max, period).
 
@@ -892,8 +895,12 @@ def run_balance(params: HoopParams | None = None, psi_offset: float = 0.1, t_fin
         The run and ``{"stayed_on_inner", "final_psi_error", "worst_psi_error_last_1s"}``.
     """
     params = params if params is not None else HoopParams()
-    psi_offset = check_finite_vector("psi_offset", psi_offset, 1)[0]
-    psi_dot0 = check_finite_vector("psi_dot0", psi_dot0, 1)[0]
+    if x0 is None:
+        psi_offset = check_finite_vector("psi_offset", psi_offset, 1)[0]
+        psi_dot0 = check_finite_vector("psi_dot0", psi_dot0, 1)[0]
+        x0 = [0.0, 0.0, math.pi + psi_offset, psi_dot0]
+    else:
+        x0 = check_finite_vector("x0", x0, 4)
     t_final = check_positive("t_final", t_final, allow_zero=True)
     builder = DiagramBuilder()
     plant, selector = _add_plant_and_selector(builder, params)
@@ -903,7 +910,7 @@ def run_balance(params: HoopParams | None = None, psi_offset: float = 0.1, t_fin
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
-                            [0.0, 0.0, math.pi + psi_offset, psi_dot0], Mode.INNER)
+                            x0, Mode.INNER)
     trajectory = simulate_hybrid(diagram, plant, t_final, context=context,
                                  signals={"u": lqr.GetOutputPort("hoop_acceleration")})
     error = np.array([_wrap(p - math.pi) for p in trajectory.column("psi")])
