@@ -170,19 +170,29 @@ def _guard_bound(c, sgn: int):
     return G
 
 
-def _level_bounds(S3, K3, u_max, G, c, sgn, contact_margin):
-    """Closed-form upper bounds on rho: contact on the ellipse, y_max < pi/2."""
+def _level_bound(S3, c, sgn: int, contact_margin: float) -> float:
+    """Closed-form upper bound on rho: the contact condition on the ellipse and y_max <= pi/2."""
+    G = _guard_bound(c, sgn)
     Sinv = np.linalg.inv(S3)
     free = c.side * sgn * c.g - contact_margin * c.g  # needs z' G z <= free on the ellipse
     L = np.linalg.cholesky(Sinv)
     g_max = np.max(np.linalg.eigvalsh(L.T @ G @ L))
     contact = free / g_max if g_max > 0 else np.inf
     extent = (math.pi / 2) ** 2 / Sinv[1, 1]
-    return min(contact, extent), Sinv
+    return float(min(contact, extent))
 
 
 def _sos_feasible(S3, K3, u_max, parts, rho, eps, contact_margin, solver_class):
     """One SOS feasibility program at level rho in scaled variables (V = rho |zh|^2)."""
+    # numpy checks the FP flags after an object-array matmul; the symbolic arithmetic can leave
+    # an "invalid" flag set although every coefficient is finite.
+    with np.errstate(invalid="ignore"):
+        prog = _sos_program(S3, K3, u_max, parts, rho, eps, contact_margin)
+    return solver_class().Solve(prog).is_success()
+
+
+def _sos_program(S3, K3, u_max, parts, rho, eps, contact_margin):
+    """The `MathematicalProgram` of `_sos_feasible`."""
     A, B, D, c, sgn = parts
     prog = MathematicalProgram()
     zh = prog.NewIndeterminates(3, "z")
@@ -197,17 +207,12 @@ def _sos_feasible(S3, K3, u_max, parts, rho, eps, contact_margin, solver_class):
     one_minus_v = 1.0 - zh @ zh
     sector = ((z[1] - s) * (s - alpha * z[1])) / y_max**2
     command = -(K3 @ z)
-    pieces = [(command, 1.0 - (command / u_max) ** 2, False),
-              (u_max, (command - u_max) / u_max, True),
-              (-u_max, (-command - u_max) / u_max, True)]
-    for u, region, affine in pieces:
+    pieces = [(command, 1.0 - (command / u_max) ** 2),  # linear: |K z| <= u_max
+              (u_max, (command - u_max) / u_max),  # saturated high
+              (-u_max, (-command - u_max) / u_max)]  # saturated low
+    for u, region in pieces:
         vdot = 2.0 * z @ S3 @ (A @ z + B * u + D * s) / rho
-        multipliers = []
-        for _ in range(3):
-            degree_basis = 2 if affine else 2
-            poly, _gram = prog.NewSosPolynomial(indets, degree_basis)
-            multipliers.append(poly)
-        lam, mu, sig = multipliers
+        lam, mu, sig = (prog.NewSosPolynomial(indets, 2)[0] for _ in range(3))
         condition = (Polynomial(-vdot - eps * (zh @ zh), indets) - lam * Polynomial(one_minus_v, indets)
                      - mu * Polynomial(region, indets) - sig * Polynomial(sector, indets))
         prog.AddSosConstraint(condition)
@@ -218,7 +223,7 @@ def _sos_feasible(S3, K3, u_max, parts, rho, eps, contact_margin, solver_class):
     free = c.side * sgn * c.g - contact_margin * c.g
     contact = Polynomial((free - z @ G @ z) / c.g, indets) - lam_c * Polynomial(one_minus_v, indets)
     prog.AddSosConstraint(contact)
-    return solver_class().Solve(prog).is_success()
+    return prog
 
 
 def _pick_solver(solver):
@@ -262,8 +267,7 @@ def certify_region(lqr: StationaryLqr, params: HoopParams, name: str, *, lqr_opt
     S3, K3, u_max = np.asarray(lqr.S), np.asarray(lqr.K)[0, 1:], lqr.u_max
     parts = _closed_loop_parts(lqr, params)
     start = time.perf_counter()
-    upper, _ = _level_bounds(S3, K3, u_max, _guard_bound(parts[3], parts[4]), parts[3], parts[4],
-                             contact_margin)
+    upper = _level_bound(S3, parts[3], parts[4], contact_margin)
     tried = []
     lo, hi = 0.0, upper
     if _sos_feasible(S3, K3, u_max, parts, hi, eps, contact_margin, solver_class):
