@@ -136,7 +136,8 @@ def test_the_funnel_contains_the_plan_and_runs_from_inside_complete_the_loop():
     plan = plan_loop(knots=31)
     funnel = loop_funnel(plan, samples=2, iterations=2, rho_start=4.0)
     assert funnel.rho0 > 0 and funnel.rho(0.0) == funnel.rho0
-    assert funnel.contains(0.0, funnel.x_nominal(0.0)) and funnel.contains(1.0, funnel.x_nominal(1.0))
+    assert funnel.contains(0.0, funnel.x_nominal(0.0))
+    assert funnel.contains(1.0, funnel.x_nominal(1.0))
     assert np.all(funnel.levels >= funnel.rho0)
     assert 0 < funnel.confidence["failure_fraction_bound"] < 1
     states = sample_ellipsoid(funnel.x_nominal(0.0), funnel.S(0.0), funnel.rho0, 2,

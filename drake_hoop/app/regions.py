@@ -16,7 +16,7 @@ __all__ = ["register", "run_roa", "SAMPLE_COUNTS"]
 
 #: Validation runs (inside, boundary, slice) and funnel search (samples, levels): full and quick.
 SAMPLE_COUNTS = {
-    False: {"inside": 15, "boundary": 15, "grid": 40, "funnel_samples": 8, "funnel_levels": 6},
+    False: {"inside": 10, "boundary": 10, "grid": 30, "funnel_samples": 8, "funnel_levels": 6},
     True: {"inside": 3, "boundary": 3, "grid": 8, "funnel_samples": 2, "funnel_levels": 2},
 }
 

@@ -8,7 +8,7 @@ regulates), so S is zero on theta and every region is a cylinder along theta; th
 z = [theta_dot, psi - psi_eq, psi_dot] is autonomous. `balance_region` and `hold_region` certify
 the largest level rho (bisection) for which, on ``{V <= rho}``:
 
-- ``dV/dt < -eps |z|^2`` for the exact closed loop. The rolling dynamics
+- ``dV/dt <= -eps V`` for the exact closed loop. The rolling dynamics
   (docs/modelling.md, "Rolling dynamics") are linear in z and in s = sin(psi - psi_eq) (at an
   equilibrium sin psi = cos(psi_eq) s); s becomes an indeterminate bounded by the sector
   ``(y - s)(s - alpha y) >= 0`` with ``alpha = sin(y_max) / y_max``, which holds for every
@@ -41,8 +41,8 @@ from pydrake.solvers import ClarabelSolver, CsdpSolver, MathematicalProgram, Scs
 from pydrake.symbolic import Polynomial, Variables
 
 from ..checks import check_finite_vector, check_integer, check_positive, check_probability
-from .control import StationaryLqr, make_balance_controller, run_balance, run_loop
-from .control import DEFAULT_HOLD_Q, design_loop_tvlqr
+from .control import (StationaryLqr, design_loop_tvlqr, make_balance_controller, run_balance,
+                      run_loop)
 from .params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
@@ -213,7 +213,8 @@ def _sos_program(S3, K3, u_max, parts, rho, eps, contact_margin):
     for u, region in pieces:
         vdot = 2.0 * z @ S3 @ (A @ z + B * u + D * s) / rho
         lam, mu, sig = (prog.NewSosPolynomial(indets, 2)[0] for _ in range(3))
-        condition = (Polynomial(-vdot - eps * (zh @ zh), indets) - lam * Polynomial(one_minus_v, indets)
+        condition = (Polynomial(-vdot - eps * (zh @ zh), indets)
+                     - lam * Polynomial(one_minus_v, indets)
                      - mu * Polynomial(region, indets) - sig * Polynomial(sector, indets))
         prog.AddSosConstraint(condition)
     # Contact: guard <= -margin g on the ellipse (S-lemma, exact for quadratics).
@@ -250,7 +251,7 @@ def certify_region(lqr: StationaryLqr, params: HoopParams, name: str, *, lqr_opt
     contact_margin : float
         The release guard must stay below ``-contact_margin g`` on the region (0 <= margin < 1).
     eps : float
-        Decrease rate: dV/dt <= -eps rho |zh|^2 in the scaled variables.
+        Decrease rate: dV/dt <= -eps V on the region.
     iterations : int
         Bisection steps after the closed-form upper bound was tried.
     solver : {"Clarabel", "CSDP", "SCS"}, optional
@@ -292,7 +293,9 @@ def certify_region(lqr: StationaryLqr, params: HoopParams, name: str, *, lqr_opt
 def balance_region(params: HoopParams | None = None, *, contact_margin: float = 0.05,
                    solver: str | None = None, iterations: int = 12,
                    **lqr_options) -> RegionOfAttraction:
-    """The certified region of the balancing LQR on top of the inner hoop (`make_balance_controller`).
+    """The certified region of the balancing LQR on top of the inner hoop.
+
+    The LQR is `make_balance_controller`'s.
 
     Parameters
     ----------
@@ -327,15 +330,14 @@ def hold_region(params: HoopParams | None = None, *, contact_margin: float = 0.0
     contact_margin, solver, iterations
         See `certify_region`.
     Q, R, u_max
-        The `StationaryLqr` design (`DEFAULT_HOLD_Q` by default), as in Task 1's hold.
+        The `StationaryLqr` design (its default hold weights), as in Task 1's hold.
 
     Returns
     -------
     RegionOfAttraction
     """
     params = params if params is not None else HoopParams()
-    lqr = StationaryLqr(params, Hoop.OUTER, 0.0, DEFAULT_HOLD_Q if Q is None else Q, R,
-                        u_max=u_max)
+    lqr = StationaryLqr(params, Hoop.OUTER, 0.0, Q, R, u_max=u_max)
     return certify_region(lqr, params, "hold", lqr_options={"Q": Q, "R": R, "u_max": u_max},
                           contact_margin=contact_margin, solver=solver, iterations=iterations)
 
@@ -384,8 +386,7 @@ def _simulate_region(region: RegionOfAttraction, x0, t_final: float):
     from .plant import HoopPlant, Mode
 
     options = region.lqr_options
-    lqr = StationaryLqr(region.params, Hoop.OUTER, region.x_eq[2],
-                        DEFAULT_HOLD_Q if options.get("Q") is None else options["Q"],
+    lqr = StationaryLqr(region.params, Hoop.OUTER, region.x_eq[2], options.get("Q"),
                         options.get("R"), u_max=region.u_max)
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("hoop", HoopPlant(region.params))
@@ -402,22 +403,23 @@ def _simulate_region(region: RegionOfAttraction, x0, t_final: float):
 
 
 def validate_region(region: RegionOfAttraction, *, inside: int = 20, boundary: int = 20,
-                    grid: int = 40, spread: float = 2.5, t_final: float = 3.0,
+                    grid: int = 40, spread: float = 2.0, t_final: float = 3.0,
                     tolerance: float = 1e-2, seed: int = 0) -> dict:
     """Simulate the hybrid plant from samples inside, on and beyond the certified set.
 
     A run converged when the ball never left its hoop and ``V(x(t_final)) <= tolerance rho``.
-    The "slice" samples are uniform in the (psi, psi_dot) box at theta_dot = 0 reaching
-    ``spread`` times the ellipse's extent; their converged ones estimate the true region, and
-    ``coverage`` is the fraction of those that the certificate contains.
+    The "slice" samples are uniform in the (psi, psi_dot) plane at theta_dot = 0 inside the
+    certified ellipse's section scaled by ``spread`` (V <= spread^2 rho); their converged ones
+    estimate the true region there, and ``coverage`` is the fraction of those that the
+    certificate contains.
 
     Parameters
     ----------
     region : RegionOfAttraction
     inside, boundary, grid : int
-        Sample counts: in the volume, on the surface V = rho, in the slice box.
+        Sample counts: in the volume, on the surface V = rho, in the scaled slice.
     spread : float
-        Half-width of the slice box over the ellipse's extent (> 1).
+        Scale of the slice's sampled ellipse over the certified one (> 1).
     t_final : float
         Length of each run, s.
     tolerance : float
@@ -435,7 +437,7 @@ def validate_region(region: RegionOfAttraction, *, inside: int = 20, boundary: i
         check_integer(name, value, minimum=0)
     spread = check_positive("spread", spread)
     if spread <= 1.0:
-        raise ValueError(f"spread must be > 1 (the box reaches beyond the ellipse), got {spread!r}")
+        raise ValueError(f"spread must be > 1 (the samples reach beyond the region), got {spread!r}")
     t_final = check_positive("t_final", t_final)
     tolerance = check_positive("tolerance", tolerance)
     if not region.certified:
@@ -447,11 +449,9 @@ def validate_region(region: RegionOfAttraction, *, inside: int = 20, boundary: i
         "boundary": sample_ellipsoid(region.x_eq, region.S, region.rho, boundary, rng,
                                      boundary=True, free=(0,)),
     }
-    extent = np.sqrt(region.rho * np.diag(np.linalg.inv(region.S[1:, 1:])))
-    box = np.tile(region.x_eq, (grid, 1))
-    box[:, 2] += spread * extent[1] * rng.uniform(-1.0, 1.0, grid)
-    box[:, 3] += spread * extent[2] * rng.uniform(-1.0, 1.0, grid)
-    kinds["slice"] = box
+    # The slice theta_dot = 0: uniform in the ellipse V <= spread^2 rho of (psi, psi_dot).
+    kinds["slice"] = sample_ellipsoid(region.x_eq, region.S, spread**2 * region.rho, grid, rng,
+                                      free=(0, 1))
     samples, counts = [], {}
     for kind, states in kinds.items():
         converged = 0
