@@ -565,8 +565,9 @@ def loop_funnel(plan, design=None, *, samples: int = 8, iterations: int = 6,
     Boundary states of ``{V(0, x) <= rho0}`` are simulated with `run_loop` (TVLQR, then the hold
     LQR). rho0 grows by 4x from ``rho_start`` while every sample completes the loop, then is
     bisected (geometrically) between the last success and the first failure; the largest
-    all-success level is kept. rho(t) is the maximum of V(t, x_i(t)) over that level's runs
-    (so rho(0) = rho0), on a grid over [0, Tf].
+    all-success level is kept. rho(t) = max(rho0, max_i V(t, x_i(t))) over that level's runs, on
+    a grid over [0, Tf] (rho(0) = rho0): where the runs contract, the level is kept at rho0
+    rather than shrunk to the few sampled trajectories.
 
     Parameters
     ----------
