@@ -31,6 +31,7 @@ COMMAND_MODULES = [
     "drake_hoop.app.hoop_sysid",
     "drake_hoop.app.juggler",
     "drake_hoop.app.demo",
+    "drake_hoop.app.regions",
 ]
 
 

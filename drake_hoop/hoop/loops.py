@@ -363,7 +363,7 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
 
 
 def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
-                t_final: float = 3.0, psi_dot0: float = 0.0, Q=None, R=None,
+                t_final: float = 3.0, psi_dot0: float = 0.0, x0=None, Q=None, R=None,
                 u_max: float = 100.0, period: float | None = None):
     """The balancing LQR alone: the ball starts on the inner hoop ``psi_offset`` from its top.
 
@@ -376,6 +376,9 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
         Duration, s.
     psi_dot0 : float
         Initial ball rate, rad/s.
+    x0 : array_like (4,), optional
+        The full initial state [theta, theta_dot, psi, psi_dot] on the inner hoop; when given,
+        ``psi_offset`` and ``psi_dot0`` are not used.
     Q, R, u_max, period
         As in `make_balance_controller`.
 
@@ -385,8 +388,12 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
         The run and ``{"stayed_on_inner", "final_psi_error", "worst_psi_error_last_1s"}``.
     """
     params = params if params is not None else HoopParams()
-    psi_offset = check_finite_number("psi_offset", psi_offset)
-    psi_dot0 = check_finite_number("psi_dot0", psi_dot0)
+    if x0 is None:
+        psi_offset = check_finite_number("psi_offset", psi_offset)
+        psi_dot0 = check_finite_number("psi_dot0", psi_dot0)
+        x0 = [0.0, 0.0, math.pi + psi_offset, psi_dot0]
+    else:
+        x0 = check_finite_vector("x0", x0, 4)
     t_final = check_positive("t_final", t_final, allow_zero=True)
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, params)
@@ -396,8 +403,7 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
     builder.Connect(lqr.GetOutputPort("hoop_acceleration"), plant.GetInputPort("hoop_acceleration"))
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
-    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
-                            [0.0, 0.0, math.pi + psi_offset, psi_dot0], Mode.INNER)
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.INNER)
     trajectory = simulate_hybrid(diagram, plant, t_final, context=context,
                                  signals={"u": lqr.GetOutputPort("hoop_acceleration")})
     error = wrap_angle(trajectory.column("psi") - math.pi)
