@@ -16,6 +16,8 @@ __all__ = [
     "check_positive",
     "check_integer",
     "check_probability",
+    "check_bool",
+    "check_choice",
     "coerce_float_fields",
 ]
 
@@ -56,12 +58,29 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
     return v
 
 
-def check_integer(name: str, value, minimum: int = 0) -> int:
-    """Return ``value`` as an int if it is an integer >= ``minimum`` (not a bool), else raise
-    `ValueError`."""
+def check_integer(name: str, value, minimum: int = 0, maximum: int | None = None) -> int:
+    """Return ``value`` as an int if it is an integer >= ``minimum`` (and <= ``maximum`` when
+    given; not a bool), else raise `ValueError`."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{name} must be an integer in [{minimum}, {maximum}], got {value!r}")
     return int(value)
+
+
+def check_bool(name: str, value) -> bool:
+    """Return ``value`` if it is a bool (numpy's too), else raise `ValueError` ("no" is not a bool)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+def check_choice(name: str, value, choices) -> object:
+    """Return ``value`` if it is one of ``choices``, else raise `ValueError` listing them."""
+    # Same type too: True is not the choice 1, and 1.0 is not "1".
+    if not any(type(value) is type(c) and value == c for c in choices):
+        raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
+    return value
 
 
 def check_probability(name: str, value) -> float:

@@ -30,6 +30,7 @@ COMMAND_MODULES = [
     "drake_hoop.app.hoop",
     "drake_hoop.app.juggler",
     "drake_hoop.app.demo",
+    "drake_hoop.app.campaign",
 ]
 
 
