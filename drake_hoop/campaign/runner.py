@@ -13,6 +13,8 @@ import contextlib
 import dataclasses
 import logging
 import os
+import signal
+import threading
 import time
 from typing import Callable
 
@@ -99,7 +101,7 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
     if client is not None:
         yield client
         return
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     if scheduler is not None:
         if not isinstance(scheduler, str) or "://" not in scheduler and ":" not in scheduler:
@@ -114,10 +116,23 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
         return
     workers = os.cpu_count() or 1 if workers is None else workers
     workers = check_integer("workers", workers, minimum=1, maximum=MAX_WORKERS)
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None, silence_logs=logging.ERROR) as cluster, \
-            Client(cluster) as made:
+    with _local_cluster(workers) as cluster, Client(cluster) as made:
         yield made
+
+
+def _local_cluster(workers):
+    """A local cluster whose worker processes ignore Ctrl-C: it reaches the whole process group,
+    and the caller, not each worker, stops the campaign (and the cluster with it)."""
+    from distributed import LocalCluster
+
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:  # the spawned workers inherit the ignored SIGINT
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=logging.ERROR)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
 
 
 def _done_rows(settings, done) -> dict:
@@ -251,6 +266,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
     """
     from ..hoop.hardware import HardwareConfig
 
+    if processes is not None:
+        check_integer("processes", processes, minimum=1, maximum=MAX_WORKERS)
     config = config if config is not None else HardwareConfig()
     if not isinstance(config, HardwareConfig):
         raise ValueError(f"config must be a HardwareConfig, got {config!r}")
