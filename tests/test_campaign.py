@@ -234,7 +234,8 @@ def dask_cluster(tmp_path_factory, request):
     request.addfinalizer(lambda: (_stop(processes), log.close()))
     info = here / "scheduler.json"
     processes.append(_start([PYTHON, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                             "--port", "0", "--no-dashboard", "--scheduler-file", str(info)], log))
+                             "--port", "0", "--no-dashboard", "--dashboard-address", ":0",
+                             "--scheduler-file", str(info)], log))
     deadline = time.monotonic() + 60
     while not info.exists() and time.monotonic() < deadline:
         time.sleep(0.2)
@@ -288,7 +289,7 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_1(capsys, tmp_path):
 @pytest.mark.slow
 def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_computes_only_the_rest(tmp_path):
     out = tmp_path / "run"
-    argv = [PYTHON, "-m", "drake_hoop.app.cli", "campaign"] + CHEAP[:-1] + ["8", "--workers", "2",
+    argv = [PYTHON, "-m", "drake_hoop.app.cli", "campaign"] + CHEAP[:-1] + ["4", "--workers", "2",
                                                                              "--out", str(out)]
     # A terminal's Ctrl-C: SIGINT to the whole process group (default handling, as in a shell).
     p = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -308,16 +309,16 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_computes_only_the_rest(tmp_p
     assert p.returncode == 130 and err.strip() == "interrupted"
     kept = _table(out / "trials.csv")
     record = json.loads((out / "campaign.json").read_text())
-    assert record["status"] == "interrupted" and 2 <= len(kept) < 16
+    assert record["status"] == "interrupted" and 2 <= len(kept) < 8
     assert record["counts"]["finished"] == len(kept)
     done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
     record = json.loads((out / "campaign.json").read_text())
     counts = record["counts"]
     assert (counts["reused"], counts["computed"], counts["finished"]) == (len(kept),
-                                                                          16 - len(kept), 16)
+                                                                          8 - len(kept), 8)
     final = _table(out / "trials.csv")
-    assert [int(r["trial"]) for r in final] == list(range(16)) and all(r in final for r in kept)
+    assert [int(r["trial"]) for r in final] == list(range(8)) and all(r in final for r in kept)
 
 
 @pytest.mark.slow

@@ -122,14 +122,15 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
 
 def _local_cluster(workers):
     """A local cluster whose worker processes ignore Ctrl-C: it reaches the whole process group,
-    and the caller, not each worker, stops the campaign (and the cluster with it)."""
+    and the caller, not each worker, stops the campaign (and the cluster with it). The
+    scheduler's HTTP routes take a free port (the default 8787 may be another cluster's)."""
     from distributed import LocalCluster
 
     main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:  # the spawned workers inherit the ignored SIGINT
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=logging.ERROR)
+                            dashboard_address=":0", silence_logs=logging.ERROR)
     finally:
         if previous is not None:
             signal.signal(signal.SIGINT, previous)
