@@ -346,3 +346,39 @@ def test_run_robustness_campaign_rejects_bad_arguments_before_planning(kwargs, w
 
     with pytest.raises(ValueError, match=word):
         run_robustness_campaign("task1", **kwargs)
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_trial_costs_that_trial_not_the_campaign(dask_cluster, tmp_path):
+    from distributed import Client
+
+    from drake_hoop.campaign import run_campaign
+
+    address, workers = dask_cluster
+    log = open(tmp_path / "doomed.log", "w")
+    doomed = _start([PYTHON, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
+                     "--name", "doomed", "--no-dashboard", "--host", "127.0.0.1"], log)
+    killed = []
+    try:
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(3, timeout=120)
+            third = (set(client.scheduler_info()["workers"]) - set(workers)).pop()
+
+            def kill_on_first_row(row):  # the doomed worker is busy then: 3 workers, 6 trials
+                if not killed:
+                    busy = client.processing().get(third, ())
+                    killed.append(len(busy))
+                    os.killpg(doomed.pid, signal.SIGKILL)
+
+            settings = CHEAP_SETTINGS.replace(seed=5)
+            result = run_campaign(settings, client=client, on_row=kill_on_first_row)
+    finally:
+        _stop([doomed])
+        log.close()
+    assert killed and killed[0] >= 1  # it died holding a trial
+    assert [r["trial"] for r in result.rows] == list(range(6))
+    assert not any(r["failure_reason"].startswith("lost") for r in result.rows)
+    expected = [run_trial(settings, i, {"key": None}) for i in range(6)]
+    strip = lambda rows: [{k: v for k, v in r.items() if k not in ("wall_s", "worker")}  # noqa
+                          for r in rows]
+    assert strip(result.rows) == strip(expected)
