@@ -308,32 +308,29 @@ def run_robustness_command(args) -> int:
 
 
 # -- options ------------------------------------------------------------------------------------
-def _integer(minimum, maximum):
+def _bounded(convert, what, minimum, maximum):
+    """The argparse type of a ``convert``-ible value in [minimum, maximum] (NaN fails too)."""
+    bounds = f"[{minimum:g}, {maximum:g}]" if convert is float else f"[{minimum}, {maximum}]"
+
     def parse(text):
         try:
-            value = int(text)
+            value = convert(text)
         except ValueError:
             value = None
         if value is None or not minimum <= value <= maximum:
             raise argparse.ArgumentTypeError(
-                f"expected an integer in [{minimum}, {maximum}], got {text!r}")
+                f"expected {what} in {bounds}, got {text!r}")
         return value
 
     return parse
+
+
+def _integer(minimum, maximum):
+    return _bounded(int, "an integer", minimum, maximum)
 
 
 def _number(minimum, maximum):
-    def parse(text):
-        try:
-            value = float(text)
-        except ValueError:
-            value = None
-        if value is None or not minimum <= value <= maximum:  # NaN fails too
-            raise argparse.ArgumentTypeError(
-                f"expected a number in [{minimum:g}, {maximum:g}], got {text!r}")
-        return value
-
-    return parse
+    return _bounded(float, "a number", minimum, maximum)
 
 
 def _list_of(item):
