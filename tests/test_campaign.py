@@ -382,3 +382,22 @@ def test_a_worker_killed_mid_trial_costs_that_trial_not_the_campaign(dask_cluste
     strip = lambda rows: [{k: v for k, v in r.items() if k not in ("wall_s", "worker")}  # noqa
                           for r in rows]
     assert strip(result.rows) == strip(expected)
+
+
+@pytest.mark.slow
+def test_the_robustness_shorthand_writes_the_campaign_and_robustness_json(tmp_path, capsys):
+    from drake_hoop.app.campaign import register_robustness
+    from drake_hoop.app.cli import OnelineParser
+
+    parser = OnelineParser(prog="drake-hoop")
+    register_robustness(parser.add_subparsers(dest="command", parser_class=OnelineParser))
+    args = parser.parse_args(["robustness", "task1", "--trials", "1", "--seed", "2",
+                              "--processes", "1", "--out", str(tmp_path)])
+    assert args.func(args) == 0
+    data = json.loads((tmp_path / "robustness.json").read_text())
+    assert data["trials"] == 1 and 0.0 <= data["success_rate"] <= 1.0
+    outcome = data["outcomes"][0]
+    assert {"success", "failure_reason", "perturbation"} <= set(outcome)
+    assert outcome["perturbation"]["trial"] == 0
+    record = json.loads((tmp_path / "campaign.json").read_text())
+    assert record["settings"]["kind"] == "robustness" and record["counts"]["computed"] == 1

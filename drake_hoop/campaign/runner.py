@@ -197,7 +197,8 @@ def _compute(dask, settings, context, missing, on_row, retries) -> list:
 
     threads = sum(dask.nthreads().values()) or 1
     window = max(16, _WINDOW_PER_THREAD * threads)
-    shared = dask.scatter(context, broadcast=True)
+    # In a list: a scattered dict would become one Dask key per entry, named by its keys.
+    [shared] = dask.scatter([context], broadcast=True)
     token = settings.token()
     queue = iter(missing)
     index_of, rows = {}, []
