@@ -328,8 +328,8 @@ def test_run_robustness_campaign_gives_robustness_outcomes(loop_plan):
 
     seen = []
     result = run_robustness_campaign("task1", trials=2, seed=1, processes=2, plan=loop_plan,
-                                     progress=lambda done, total, ok: seen.append((done, total)))
-    assert seen == [(1, 2), (2, 2)]
+                                     progress=lambda row: seen.append(row["trial"]))
+    assert sorted(seen) == [0, 1]
     assert result["trials"] == 2 and result["success_rate"] == result["successes"] / 2
     assert [o["perturbation"] for o in result["outcomes"]] == [draw_perturbation(1, i)
                                                                for i in range(2)]

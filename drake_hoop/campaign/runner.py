@@ -254,7 +254,7 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
     mismatch, dropout_probability : float
         The perturbation's largest relative error of I, b, Rb and its frame-drop probability.
     progress : callable, optional
-        ``progress(done, total, successes)`` after each trial.
+        ``progress(row)`` with each trial's row as it finishes (``row["success"]``, ...).
     client, scheduler
         Run on an existing Dask cluster instead (see `run_campaign`).
 
@@ -278,16 +278,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
                                 latency_periods=config.latency_periods,
                                 compensate_delay=config.compensate_delay,
                                 hardware=hardware_overrides(config))
-    counts = {"done": 0, "ok": 0}
-
-    def report(row):
-        counts["done"] += 1
-        counts["ok"] += bool(row["success"])
-        if progress is not None:
-            progress(counts["done"], settings.total_trials, counts["ok"])
-
     result = run_campaign(settings, client=client, scheduler=scheduler, workers=processes,
-                          plan=plan, on_row=report)
+                          plan=plan, on_row=progress)
     outcomes = [_outcome(row) for row in result.rows]
     successes = sum(o["success"] for o in outcomes)
     return {"task": task, "trials": settings.trials, "seed": settings.seed,
