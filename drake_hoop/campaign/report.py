@@ -118,7 +118,8 @@ def summarize(settings: CampaignSettings, rows) -> dict:
         mine = [r for r in rows if r["trial"] % len(points) == number]
         group = dict(point, **_rate(mine))
         if settings.kind == "juggle":
-            errors = [r["max_timing_error_s"] for r in mine if r["max_timing_error_s"] is not None]
+            errors = [r["max_timing_error_s"] for r in mine
+                      if r.get("max_timing_error_s") is not None]
             group["worst_timing_error_s"] = max(errors) if errors else None
         groups.append(group)
     failures = {}

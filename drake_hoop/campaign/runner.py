@@ -21,7 +21,7 @@ from typing import Callable
 from ..checks import check_integer
 from .report import summarize
 from .settings import CampaignSettings
-from .trials import hardware_overrides, prepare_context, run_trial, trial_inputs
+from .trials import OUTPUT_COLUMNS, hardware_overrides, prepare_context, run_trial, trial_inputs
 
 __all__ = ["CampaignResult", "MAX_WORKERS", "run_campaign", "run_robustness_campaign",
            "dask_client"]
@@ -82,7 +82,7 @@ def _lost_row(settings, index, err) -> dict:
     """The row of a trial that Dask could not finish (its workers died every attempt)."""
     return {"trial": index, "success": False, "wall_s": None, "worker": "",
             "failure_reason": " ".join(f"lost: {type(err).__name__}: {err}".split())[:500],
-            **trial_inputs(settings, index)}
+            **trial_inputs(settings, index), **dict.fromkeys(OUTPUT_COLUMNS[settings.kind])}
 
 
 @contextlib.contextmanager
@@ -197,8 +197,9 @@ def _compute(dask, settings, context, missing, on_row, retries) -> list:
 
     threads = sum(dask.nthreads().values()) or 1
     window = max(16, _WINDOW_PER_THREAD * threads)
-    # In a list: a scattered dict would become one Dask key per entry, named by its keys.
-    [shared] = dask.scatter([context], broadcast=True)
+    # In a list (a scattered dict is one Dask key per entry, named by its keys), under a fresh key
+    # (by content, a rerun on the same client would share the key the last run is releasing).
+    [shared] = dask.scatter([context], broadcast=True, hash=False)
     token = settings.token()
     queue = iter(missing)
     index_of, rows = {}, []
