@@ -26,11 +26,15 @@ def _settings(trials_per_point: int) -> CampaignSettings:
                             trials=trials_per_point, seed=11)
 
 
-def _plain_loop(settings) -> float:
+def _plain_loop(settings) -> tuple:
     start = time.perf_counter()
-    for index in range(settings.total_trials):
-        run_trial(settings, index, {"key": None})
-    return time.perf_counter() - start
+    rows = [run_trial(settings, index, {"key": None}) for index in range(settings.total_trials)]
+    return time.perf_counter() - start, _mean_wall(rows)
+
+
+def _mean_wall(rows) -> float:
+    """Mean of the trials' own wall time (measured inside the trial function), s."""
+    return sum(r["wall_s"] for r in rows) / len(rows)
 
 
 def _round_trip(client, settings, tasks: int = 400) -> tuple:
@@ -61,7 +65,7 @@ def _on_dask(settings, workers: int) -> tuple:
     lost = [r["failure_reason"] for r in result.rows if r["failure_reason"].startswith("lost")]
     if result.computed != settings.total_trials or lost:
         raise RuntimeError(f"{result.computed} of {settings.total_trials} trials; lost: {lost}")
-    return elapsed, round_trip
+    return elapsed, round_trip, _mean_wall(result.rows)
 
 
 def main(argv=None) -> int:
@@ -70,9 +74,9 @@ def main(argv=None) -> int:
     settings = _settings(max(1, trials // 2))
     n = settings.total_trials
     run_trial(settings, 0, {"key": None})  # this process's imports, outside the clock
-    plain = _plain_loop(settings)
-    one, (dask_task, plain_task) = _on_dask(settings, 1)
-    two, _ = _on_dask(settings, 2)
+    plain, plain_trial = _plain_loop(settings)
+    one, (dask_task, plain_task), one_trial = _on_dask(settings, 1)
+    two, _, two_trial = _on_dask(settings, 2)
     print(f"{n} juggle trials (hardware layer, 3 periods each)")
     print(f"  plain loop      {plain:7.2f} s  {n / plain:6.2f} trials/s  (baseline)")
     print(f"  Dask, 1 worker  {one:7.2f} s  {n / one:6.2f} trials/s  ratio {plain / one:.2f}")
@@ -81,6 +85,8 @@ def main(argv=None) -> int:
     print(f"  speed-up 2 workers / 1 worker: {speedup:.2f} (target >= {SPEEDUP_TARGET})")
     print(f"  Dask overhead per trial (1 worker - plain loop): {(one - plain) / n * 1e3:+.1f} ms "
           f"of {plain / n * 1e3:.0f} ms per trial")
+    print(f"  the trials' own time, mean: plain {plain_trial * 1e3:.0f} ms, 1 worker "
+          f"{one_trial * 1e3:.0f} ms, 2 workers {two_trial * 1e3:.0f} ms")
     print(f"  Dask round trip of a near-empty task: {dask_task * 1e3:.2f} ms against "
           f"{plain_task * 1e3:.3f} ms in a plain loop (ratio {dask_task / plain_task:.0f})")
     return 0 if speedup >= SPEEDUP_TARGET else 1
