@@ -33,7 +33,7 @@ def run_cli(argv, capsys):
     (["task2", "--knots", "2"], "--knots: expected an integer >= 5"),
     (["task1", "--t-max", "0"], "--t-max: expected a number > 0"),
     (["robustness", "task3"], "invalid choice: 'task3'"),
-    (["robustness", "task1", "--trials", "0"], "--trials: expected an integer >= 1"),
+    (["robustness", "task1", "--trials", "0"], "--trials: expected an integer in [1, 100000]"),
     (["juggle", "--periods", "0"], "n_periods must be an integer >= 1, got 0"),
     (["juggle", "--period", "1"], "T_r must be <= 0.692 s"),
     (["juggle", "--period", "1e6"], "above the rod"),

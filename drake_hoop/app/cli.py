@@ -32,6 +32,7 @@ COMMAND_MODULES = [
     "drake_hoop.app.juggler",
     "drake_hoop.app.demo",
     "drake_hoop.app.regions",
+    "drake_hoop.app.campaign",
 ]
 
 

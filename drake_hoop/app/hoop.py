@@ -12,17 +12,17 @@ import argparse
 
 import numpy as np
 
+from .campaign import register_robustness
 from .cli import stage
 from .io import output_dir as _out_dir
-from .io import quick_mode, save_figure, save_npz, write_json
-from .tasks import TASKS, ProgressBar, run_task1_outputs, run_task2_outputs
+from .io import quick_mode, save_figure, save_npz
+from .tasks import run_task1_outputs, run_task2_outputs
 from ..hoop.figures import plot_drop
 from ..hoop.params import HoopParams
 from ..hoop.plant import Mode
-from ..hoop.rig import HardwareConfig, robustness
 from ..hoop.simulate import simulate_hoop
 
-__all__ = ["register", "run_drop", "run_task1", "run_task2", "run_robustness_command"]
+__all__ = ["register", "run_drop", "run_task1", "run_task2"]
 
 
 def run_drop(args) -> int:
@@ -174,43 +174,7 @@ def register(subparsers) -> None:
                    help=f"duration, s (in [0, {DROP_T_MAX:g}])")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=run_drop)
-    _register_robustness(subparsers)
+    register_robustness(subparsers)  # the shorthand of `campaign robustness`
     _register_tasks(subparsers)
 
 
-def run_robustness_command(args) -> int:
-    """``drake-hoop robustness task1|task2``: the sweep, written to ``DIR/robustness.json``."""
-    out = _out_dir(args.out)
-    config = HardwareConfig(latency_periods=args.latency_periods,
-                            compensate_delay=not args.no_compensation)
-    bar = ProgressBar(args.trials, f"robustness {args.task}")
-    result = robustness(TASKS[args.task], trials=args.trials, seed=args.seed,
-                        processes=args.processes, config=config, on_trial=bar.update)
-    result["task"] = args.task
-    write_json(out / "robustness.json", result)
-    failures = [o for o in result["outcomes"] if not o["success"]]
-    print(f"  {args.task}: success rate {result['success_rate']:.2f} "
-          f"({result['successes']}/{result['trials']}, seed {args.seed}) "
-          f"in {result['seconds']:.0f} s")
-    for o in failures[:5]:
-        print(f"  trial {o['perturbation']['trial']}: {o['failure_reason']}")
-    print(f"wrote {out / 'robustness.json'}")
-    return 0
-
-
-def _register_robustness(subparsers) -> None:
-    """Add ``robustness`` to the ``drake-hoop`` subcommands."""
-    p = subparsers.add_parser(
-        "robustness", help="Monte Carlo of the hardware loop: noise, 5 %% dropped frames, "
-                           "I, b, Rb off by up to 5 %%")
-    p.add_argument("task", choices=tuple(TASKS), help="which task to run through the hardware loop")
-    p.add_argument("--trials", type=_count(1), default=100, help="number of trials (100)")
-    p.add_argument("--seed", type=_count(0), default=0, help="seed of the sweep (0)")
-    p.add_argument("--processes", type=_count(1), default=None,
-                   help="worker processes (all cores by default)")
-    p.add_argument("--latency-periods", type=_count(0), default=2,
-                   help="camera latency in 20 ms periods (2)")
-    p.add_argument("--no-compensation", action="store_true",
-                   help="turn the EKF's delay compensation (33)-(34) off")
-    p.add_argument("--out", default="out", help="output directory")
-    p.set_defaults(func=run_robustness_command)

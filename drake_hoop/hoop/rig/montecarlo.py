@@ -7,9 +7,7 @@ Plans hold Drake trajectories, which do not pickle; they travel to the workers a
 from __future__ import annotations
 
 import dataclasses
-import multiprocessing
 import os
-import time
 from typing import Callable
 
 import numpy as np
@@ -17,9 +15,9 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from ...checks import check_instance, check_integer, check_positive, check_probability
 from ..params import HoopParams
-from .loop import HardwareConfig, check_task, run_hardware
+from .loop import HardwareConfig, check_task
 
-__all__ = ["draw_perturbation", "robustness"]
+__all__ = ["draw_perturbation", "perturbed_config", "portable_plan", "restore_plan", "robustness"]
 
 
 def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
@@ -37,14 +35,18 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
             "Rb_factor": float(factors[2]), "dropout_probability": float(dropout_probability)}
 
 
-def _perturbed_config(base: HardwareConfig, model: HoopParams, p: dict) -> HardwareConfig:
+def perturbed_config(base: HardwareConfig, model: HoopParams, p: dict) -> HardwareConfig:
+    """``base`` with the true plant of perturbation ``p`` (a `draw_perturbation` result) around
+    ``model``, and its camera seed and frame-drop probability."""
     truth = model.replace(I=model.I * p["I_factor"], b=model.b * p["b_factor"],
                           Rb=model.Rb * p["Rb_factor"])
     return base.replace(plant_params=truth, seed=p["camera_seed"],
                         dropout_probability=p["dropout_probability"])
 
 
-def _portable(value):
+def portable_plan(value):
+    """A plan (or any value holding trajectories) as plain picklable data: Drake trajectories do
+    not pickle. `restore_plan` inverts it."""
     if isinstance(value, PiecewisePolynomial):
         breaks = np.array(value.get_segment_times())
         degree = max(value.getSegmentPolynomialDegree(i) for i in range(value.get_number_of_segments()))
@@ -59,16 +61,17 @@ def _portable(value):
         fields = {}
         for f in dataclasses.fields(value):
             v = getattr(value, f.name)
-            fields[f.name] = None if f.name == "model" else _portable(v)
+            fields[f.name] = None if f.name == "model" else portable_plan(v)
         return ("__dataclass__", type(value), fields)
     if isinstance(value, dict):
-        return {k: _portable(v) for k, v in value.items()}
+        return {k: portable_plan(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)) and not isinstance(value, str):
-        return type(value)(_portable(v) for v in value)
+        return type(value)(portable_plan(v) for v in value)
     return value
 
 
-def _restore(value):
+def restore_plan(value):
+    """The value `portable_plan` made, with its trajectories rebuilt."""
     if isinstance(value, tuple) and value and isinstance(value[0], str):
         tag = value[0]
         if tag == "__pp_foh__":
@@ -77,38 +80,12 @@ def _restore(value):
             return PiecewisePolynomial.CubicHermite(value[1], value[2], value[3])
         if tag == "__dataclass__":
             cls, fields = value[1], value[2]
-            return cls(**{k: _restore(v) for k, v in fields.items()})
+            return cls(**{k: restore_plan(v) for k, v in fields.items()})
     if isinstance(value, dict):
-        return {k: _restore(v) for k, v in value.items()}
+        return {k: restore_plan(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)) and not isinstance(value, str):
-        return type(value)(_restore(v) for v in value)
+        return type(value)(restore_plan(v) for v in value)
     return value
-
-
-_WORKER_PLAN = None
-
-
-def _worker_init(portable_plan):
-    global _WORKER_PLAN
-    _WORKER_PLAN = _restore(portable_plan)
-
-
-def _run_trial(job):
-    task, base, perturbation = job
-    plan = _WORKER_PLAN
-    config = _perturbed_config(base, plan.params, perturbation)
-    start = time.perf_counter()
-    try:
-        _, s = run_hardware(task, plan, config)
-        outcome = {"success": s["success"], "failure_reason": s["failure_reason"],
-                   "tracking_psi_rms": s.get("tracking", {}).get("psi_rms"),
-                   "frames_dropped": s.get("frames", {}).get("dropped"),
-                   "frames_rejected": s.get("frames", {}).get("rejected")}
-    except Exception as err:  # noqa: BLE001 - a crashed trial is reported, not hidden
-        outcome = {"success": False, "failure_reason": f"{type(err).__name__}: {err}"}
-    outcome.update(perturbation=perturbation, seconds=time.perf_counter() - start)
-    return outcome
-
 
 
 def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = None, *,
@@ -119,8 +96,9 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
 
     Trial i draws `draw_perturbation` ``(seed, i)``: the camera's own noise seed, 5 % dropped
     frames, and the true plant's I, b and Rb scaled by up to +-5 %; the EKF and the controllers
-    keep the nominal model. Trials run in ``processes`` worker processes (the GIL serialises
-    threads); the result does not depend on the number of processes.
+    keep the nominal model. The trials run as a robustness campaign
+    (`drake_hoop.campaign.run_robustness_campaign`) on a local Dask cluster of ``processes``
+    workers; the result does not depend on the number of workers.
 
     Parameters
     ----------
@@ -161,29 +139,9 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     dropout_probability = check_probability("dropout_probability", dropout_probability)
     config = check_instance("config", config if config is not None else HardwareConfig(),
                             HardwareConfig, "a HardwareConfig")
-    plan = plan if plan is not None else task.plan()
-    jobs = [(task, config, draw_perturbation(seed, i, mismatch, dropout_probability))
-            for i in range(trials)]
-    start = time.perf_counter()
-    portable = _portable(plan)
-    outcomes = []
-    if processes == 1:
-        _worker_init(portable)
-        for job in jobs:
-            outcomes.append(_run_trial(job))
-            if on_trial:
-                on_trial(outcomes[-1])
-    else:
-        context = multiprocessing.get_context("spawn")
-        with context.Pool(min(processes, trials), initializer=_worker_init,
-                          initargs=(portable,)) as pool:
-            for outcome in pool.imap(_run_trial, jobs):
-                outcomes.append(outcome)
-                if on_trial:
-                    on_trial(outcome)
-    successes = sum(o["success"] for o in outcomes)
-    return {"task": task.name, "trials": trials, "seed": seed, "success_rate": successes / trials,
-            "successes": successes, "mismatch": mismatch,
-            "dropout_probability": dropout_probability, "processes": processes,
-            "config": config.describe(), "outcomes": outcomes,
-            "seconds": time.perf_counter() - start}
+    from ...campaign import run_robustness_campaign  # the campaign layer runs the trials
+
+    result = run_robustness_campaign(task, trials, seed, processes, plan=plan, config=config,
+                                     mismatch=mismatch, dropout_probability=dropout_probability,
+                                     progress=on_trial)
+    return dict(result, task=task.name)
