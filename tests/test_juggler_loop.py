@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
-from drake_hoop.juggler.diagrams import TRACKING_BOUNDS, run_summary, tracking_start
+from drake_hoop.juggler.loop import TRACKING_BOUNDS, run_summary, tracking_start
 
 N_PERIODS = 6
 
@@ -54,7 +54,7 @@ def test_clipped_ramp_is_worse_than_the_planned_reference_at_0_4(ideal_runs):
     ramp = run_juggler(JugglerSetup(period=0.4, policy="clipped_ramp"), n_periods=N_PERIODS)
     dt_ramp, dv_ramp = _from_third(ramp)
     dt_plan, dv_plan = _from_third(ideal_runs[0.4])
-    assert np.abs(dt_ramp).max() > 2e-3  # the errata: at 0.4 s the clipped ramp does not settle
+    assert np.abs(dt_ramp).max() > 2e-3  # at 0.4 s the clipped ramp does not settle
     assert np.abs(dt_ramp).max() > 10 * np.abs(dt_plan).max()
 
 
@@ -79,7 +79,7 @@ def test_restitution_mismatch_offset_and_its_removal_by_estimation():
             for est in (False, True)}
     fixed = run_summary(runs[False])["steady_timing_offset_s"]
     estimated = run_summary(runs[True])["steady_timing_offset_s"]
-    assert abs(fixed) > 0.010  # the errata's 15 to 35 ms
+    assert abs(fixed) > 0.010  # an offset of tens of ms
     assert abs(estimated) < 0.1 * abs(fixed)
     assert runs[True].trajectory.signals["restitution"][-1, 0] == pytest.approx(0.70, abs=0.01)
 

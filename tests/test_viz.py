@@ -262,7 +262,7 @@ def test_every_cli_run_writes_a_replay(tmp_path, capsys):
 def test_attach_meshcat_to_the_juggler_loop(tmp_path):
     import functools
 
-    from drake_hoop.juggler.diagrams import build_juggler_diagram
+    from drake_hoop.juggler.loop import build_juggler_diagram
 
     hook = functools.partial(viz.attach_meshcat, meshcat=viz.replay_meshcat(), live=False)
     diagram, parts = build_juggler_diagram("ideal", builder_hook=hook)

@@ -15,9 +15,12 @@ import numpy as np
 from .cli import stage
 from .io import jsonable as _jsonable
 from .io import output_dir as _out_dir
-from .io import save_npz, write_json, write_text
-from ..juggler.diagrams import JugglerSetup, run_juggler, run_summary
+from .io import save_figure, save_npz, write_json, write_text
+from ..juggler.loop import JugglerSetup, run_juggler, run_summary
 from ..juggler.params import JugglerParams
+
+#: Upper bound of ``juggle --periods`` (a run of this many periods takes well under a minute).
+MAX_PERIODS = 400
 
 __all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "write_sysid_outputs"]
 
@@ -35,24 +38,27 @@ def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: di
     files.append(str(path))
     tr = run.trajectory
     path = out / "juggle.npz"
-    save_npz(path, t=tr.t, x=tr.state, z=tr.signals["z"], r=tr.signals["reference"], j=tr.j,
-             mode=tr.mode, piston_reference=tr.signals["piston_reference"],
-             impact_times=np.array([r["t"] for r in run.impacts]),
-             reference_impact_times=run.reference_impacts,
-             # The same record under the names of HybridTrajectory.save_npz, which the demo's
-             # Meshcat replay recognises.
-             state=tr.state, signal_reference=tr.signals["reference"])
+    arrays = dict(t=tr.t, x=tr.state, z=tr.signals["z"], r=tr.signals["reference"], j=tr.j,
+                  mode=tr.mode, piston_reference=tr.signals["piston_reference"],
+                  impact_times=np.array([r["t"] for r in run.impacts]),
+                  reference_impact_times=run.reference_impacts)
+    for name in ("bounce_signal", "bounce_detected", "piston_estimate"):
+        if name in tr.signals:
+            arrays[name] = tr.signals[name]
+    save_npz(path, **arrays)
     files.append(str(path))
     if figures:
-        files.append(figs.save(figs.tracking_figure(run), out / "juggle_tracking.png"))
-        files.append(figs.save(figs.zoom_figure(run), out / "juggle_zoom.png"))
-        files.append(figs.save(figs.piston_figure(run), out / "juggle_piston.png"))
-        files.append(figs.save(figs.friction_effect_figure(run.setup.plant_params),
-                               out / "juggle_friction.png"))
+        named = [(figs.tracking_figure(run), "juggle_tracking.png"),
+                 (figs.zoom_figure(run), "juggle_zoom.png"),
+                 (figs.piston_figure(run), "juggle_piston.png"),
+                 (figs.friction_effect_figure(run.setup.plant_params), "juggle_friction.png")]
         runs = {f"{run.setup.policy}": run}
         runs.update(extra_runs or {})
-        files.append(figs.save(figs.impact_error_figure(runs, "Impact errors against the reference"),
-                               out / "juggle_errors.png"))
+        named.append((figs.impact_error_figure(runs, "Impact errors against the reference"),
+                      "juggle_errors.png"))
+        if "bounce_signal" in tr.signals:
+            named.append((figs.bounce_figure(run), "juggle_bounces.png"))
+        files += [str(save_figure(fig, out / name)) for fig, name in named]
     return files
 
 
@@ -73,7 +79,7 @@ def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> lis
                f"{len(data.drops)} drops.\n\n" + format_table(result))
     files.append(str(path))
     if figures:
-        files.append(figs.save(figs.sysid_figure(data, result), out / "sysid.png"))
+        files.append(str(save_figure(figs.sysid_figure(data, result), out / "sysid.png")))
     return files
 
 
@@ -153,7 +159,7 @@ def run_demo(out_dir, quick: bool = False) -> dict:
         summary["ideal_0.2_clipped_ramp"] = run_summary(ramp)
     with stage("juggle: implementation layer, T_r = 0.2 s"):
         hw = run_juggler(JugglerSetup(period=0.2, layer="hardware"), n_periods=n)
-        files.append(figs.save(figs.tracking_figure(hw), out / "juggle_hardware_tracking.png"))
+        files.append(str(save_figure(figs.tracking_figure(hw), out / "juggle_hardware_tracking.png")))
         summary["hardware_0.2"] = run_summary(hw)
     with stage("juggle: restitution 0.70 against 0.742, without and with estimation"):
         truth = JugglerParams(e=0.70)
@@ -165,11 +171,12 @@ def run_demo(out_dir, quick: bool = False) -> dict:
             label = "estimated e" if est else "assumed e = 0.742"
             runs[label] = r
             summary["restitution_" + ("estimated" if est else "fixed")] = run_summary(r)
-        files.append(figs.save(figs.impact_error_figure(runs, "True e = 0.70"),
-                               out / "juggle_restitution.png"))
+        files.append(str(save_figure(figs.impact_error_figure(runs, "True e = 0.70"),
+                                     out / "juggle_restitution.png")))
     with stage("ramp responses (figures 5, 6)"):
         pd_only, pid = ramp_response(False), ramp_response(True)
-        files.append(figs.save(figs.ramp_response_figure(pd_only, pid), out / "juggle_ramps.png"))
+        files.append(str(save_figure(figs.ramp_response_figure(pd_only, pid),
+                                     out / "juggle_ramps.png")))
         summary["ramp"] = dict(pd_max_position_error_m=pd_only["max_position_error"],
                                pid_max_position_error_m=pid["max_position_error"],
                                pd_max_velocity_error_m_s=pd_only["max_velocity_error"],
@@ -201,7 +208,7 @@ def _float_in(lo, hi, name):
 
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
-    p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (paper 001)")
+    p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (the juggler paper)")
     p.add_argument("--period", type=float, default=0.2, help="reference period T_r, s (>= 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
                    help="impact events from the plant, or the 1 kHz implementation layer")

@@ -70,7 +70,7 @@ def _task2_hardware():
 
 def _juggler(layer):
     def build():
-        from ..juggler.diagrams import build_juggler_diagram
+        from ..juggler.loop import build_juggler_diagram
 
         return build_juggler_diagram(layer=layer)[0]
     return build

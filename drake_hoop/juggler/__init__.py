@@ -1,4 +1,7 @@
-"""The 1-DOF juggler of paper 001 (Tian, Koessler, Sanfelice): a ball on a rod bounced by a piston.
+"""The 1-DOF juggler (Tian, Koessler, Sanfelice): a ball on a rod bounced by a piston.
+
+Conventions, impact law, controller and reference: docs/modelling.md, sections "Juggler conventions",
+"Juggler impact and controller", "Juggler reference" and "Juggler choices".
 
 Modules
 -------
@@ -18,15 +21,15 @@ hardware
     filter, internal PD actuator, external PID; `ramp_response` (figures 5, 6).
 sysid
     Identification of a_fu, a_fd, e from simulated motion capture (section IV-A, Table I).
-diagrams
-    `build_juggler_diagram`, `run_juggler`, `impact_table`, `run_summary`.
+loop
+    The closed loop: `build_juggler_diagram`, `run_juggler`, `impact_table`, `run_summary`.
 figures
     The paper's figures 4-7, 9, 10 and the comparisons.
 """
 
 from .ballistics import kappa_c
 from .controller import HybridTrackingController, SampledTrackingController, plan_piston_reference
-from .diagrams import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
+from .loop import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
                        run_summary)
 from .hardware import ramp_response
 from .params import JugglerParams, consistent_post_impact_speed

@@ -1,7 +1,7 @@
 """Closed forms of the ball's flow (1) and of the planning quantities of kappa_c (13)-(16).
 
 Between impacts the ball flies with the piecewise constant acceleration of (1): ``-g_u`` while it rises
-(x12 > 0) and ``-g_d`` while it falls (ERRATA.md notation). Everything here is an exact solution of that
+(x12 > 0) and ``-g_d`` while it falls (docs/modelling.md, "Juggler conventions"). Everything here is an exact solution of that
 flow; the tests check each one against Drake's integration of the plant.
 """
 
@@ -67,9 +67,9 @@ def _drop_from_apex(x11, x12, height, g_u, g_d):
 
 
 def time_to_descend_to(x11: float, x12: float, height: float, g_u: float, g_d: float) -> float:
-    """Time until the freely flying ball next comes *down* through ``height`` (t1~ of (15), errata form).
+    """Time until the freely flying ball next comes *down* through ``height`` (t1~ of (15), corrected form).
 
-    For ``x12 = v0 > 0`` this is ``v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 height)/g_d)`` (ERRATA.md); for a
+    For ``x12 = v0 > 0`` this is ``v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 height)/g_d)`` (docs/modelling.md, "Juggler impact and controller"); for a
     falling ball, ``(sqrt(x12^2 + 2 g_d (x11 - height)) + x12) / g_d``.
 
     Raises
@@ -116,7 +116,7 @@ def launch_speed_for_flight_time(duration: float, h0: float, h1: float, g_u: flo
 
 
 def time_to_reference_impact(r2: float, r2_star: float, g_u: float, g_d: float) -> float:
-    """T' of section III-A (ERRATA.md form): time until the reference's next impact.
+    """T' of section III-A (docs/modelling.md, "Juggler reference"): time until the reference's next impact.
 
     ``T' = r2/g_u + r2*/sqrt(g_u g_d)`` if r2 > 0 and ``r2/g_d + r2*/sqrt(g_u g_d)`` if r2 <= 0, valid for a
     reference on its periodic orbit (apex ``r1* + r2*^2 / (2 g_u)``), which `BouncingReference` is.
@@ -126,7 +126,7 @@ def time_to_reference_impact(r2: float, r2_star: float, g_u: float, g_d: float) 
 
 
 def next_reference_impact(t_prime: float, period: float, t1: float, delta: float) -> float:
-    """t2~ of (16) (ERRATA.md): the first ``T' + k T_r`` at or after ``t1 + delta``.
+    """t2~ of (16) (docs/modelling.md, "Juggler impact and controller"): the first ``T' + k T_r`` at or after ``t1 + delta``.
 
     At equality the later candidate is never needed: the earlier one is returned.
     """
@@ -161,7 +161,7 @@ class KappaC(NamedTuple):
 
 def kappa_c(x11: float, x12: float, z2: float, r2: float, *, r1_star: float, r2_star: float,
             period: float, delta: float, a: float, b: float, g_u: float, g_d: float) -> KappaC:
-    """The controller's jump map kappa_c, equations (13)-(16) as corrected in ERRATA.md.
+    """The controller's jump map kappa_c, equations (13)-(16) as corrected in docs/modelling.md, "Juggler impact and controller".
 
     Evaluated at the current impact from the pre-impact ball state (x11, x12) and the piston speed
     ``z2``; ``r2`` is the reference's velocity at that instant.

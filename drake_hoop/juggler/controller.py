@@ -1,8 +1,8 @@
 """The hybrid tracking controller H_c (section III-A): virtual piston z, its reset kappa_c, and the
 piston tracking law, plus the stroke-respecting piston reference and an online restitution estimate.
 
-Piston reference (not in the paper, ERRATA.md). The paper's virtual piston is the ramp
-``z1(t) = z1* + z2* (t - T0)`` of (11)-(13); it starts about 50 mm below the impact height at T_r = 0.2 s,
+Piston reference (not in the paper; docs/modelling.md, "Juggler choices"). The paper's virtual piston is the ramp
+``z1(t) = z1* + z2* (t - T0)`` of (11)-(13); it starts several centimetres below the impact height,
 far outside the +-10 mm stroke. The controller keeps z (it is the paper's state and an output) but by
 default the piston tracks a *planned* reference that meets the same impact condition
 ``(p, p_dot)(T_n) = (r1*, z2*) = (z1(T_n), z2(T_n))`` inside the stroke:
@@ -14,7 +14,7 @@ default the piston tracks a *planned* reference that meets the same impact condi
 5. ``hold``.
 
 Every segment stays inside the stroke less a margin. Policies ``"ramp"`` (the paper literally) and
-``"clipped_ramp"`` (the ramp clipped to the stroke, ERRATA.md) are kept for comparison.
+``"clipped_ramp"`` (the ramp clipped to the stroke) are kept for comparison.
 """
 
 from __future__ import annotations

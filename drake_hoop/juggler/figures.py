@@ -1,6 +1,8 @@
 """Figures of the juggler: analogues of the paper's figures 4-7, 9 and 10, and the comparisons added here.
 
-Every function returns a `matplotlib.figure.Figure` built from package results; `save` writes one.
+Every function returns a `matplotlib.figure.Figure` built from package results; the app layer saves it
+(`drake_hoop.app.io.save_figure`). pyplot is imported inside each function and the backend is left
+to the caller.
 """
 
 from __future__ import annotations
@@ -10,24 +12,8 @@ import numpy as np
 from .ballistics import flight_state
 from .params import JugglerParams
 
-__all__ = ["friction_effect_figure", "tracking_figure", "zoom_figure", "piston_figure",
-           "ramp_response_figure", "impact_error_figure", "sysid_figure", "save"]
-
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def save(fig, path) -> str:
-    """Write ``fig`` to ``path`` (PNG, 120 dpi), close it, return the path as a string."""
-    fig.savefig(path, dpi=120, bbox_inches="tight")
-    _plt().close(fig)
-    return str(path)
+__all__ = ["friction_effect_figure", "tracking_figure", "bounce_figure", "zoom_figure", "piston_figure",
+           "ramp_response_figure", "impact_error_figure", "sysid_figure"]
 
 
 def friction_effect_figure(params: JugglerParams | None = None, period: float = 0.4,
@@ -38,7 +24,8 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
     comes back after ``v K`` instead, so its impacts drift ahead of the reference's.
     """
     p = params if params is not None else JugglerParams()
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     v = p.gamma * period / 2
     t = np.linspace(0, n_bounces * period, 2000)
     ref = np.array([v * (s % period) - 0.5 * p.gamma * (s % period) ** 2 for s in t])
@@ -57,7 +44,8 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
 
 def tracking_figure(run, title: str | None = None):
     """Figure 7: reference r1 and ball height x11 over the run, with the piston."""
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     tr = run.trajectory
     fig, ax = plt.subplots(figsize=(8, 3.2))
     ax.plot(tr.t, tr.signals["reference"][:, 0], "r--", label="reference $r_1$")
@@ -70,9 +58,35 @@ def tracking_figure(run, title: str | None = None):
     return fig
 
 
+def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
+    """Figure 8: the bounce signal, the detector's thresholded output and the true impact times.
+
+    Needs an implementation-layer run (signals ``bounce_signal`` and ``bounce_detected``).
+    """
+    import matplotlib.pyplot as plt
+
+    tr = run.trajectory
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True)
+    top.plot(tr.t, tr.signals["bounce_signal"][:, 0], lw=0.6, label="bounce signal (V)")
+    for level in thresholds:
+        top.axhline(level, color="0.5", lw=0.6, ls=":")
+    top.set_ylabel("V")
+    top.legend(fontsize=8, loc="upper right")
+    bottom.step(tr.t, tr.signals["bounce_detected"][:, 0], where="post", lw=0.8,
+                label="outside the thresholds")
+    for row in run.impacts:
+        bottom.axvline(row["t"], color="r", lw=0.5, alpha=0.6)
+    bottom.set_ylabel("detector")
+    bottom.set_xlabel("t (s)")
+    bottom.legend(fontsize=8, loc="upper right")
+    top.set_title(f"Bounce signal and detection, T_r = {run.setup.period} s (fig. 8; red: impacts)")
+    return fig
+
+
 def zoom_figure(run, n_impacts: int = 3):
     """Figure 9: close-up of the first impacts, ball against reference."""
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     tr = run.trajectory
     times = [r["t"] for r in run.impacts[:n_impacts]]
     t_end = (times[-1] if times else tr.t[-1]) + 0.5 * run.setup.period
@@ -93,7 +107,8 @@ def zoom_figure(run, n_impacts: int = 3):
 def piston_figure(run, params: JugglerParams | None = None):
     """Figure 10: piston, the reference it tracks, and the paper's ramp z1, against the stroke."""
     p = params if params is not None else run.setup.plant_params
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     tr = run.trajectory
     fig, ax = plt.subplots(figsize=(8, 3.2))
     ax.plot(tr.t, 1e3 * tr.signals["z"][:, 0], color="0.6", lw=0.8, label="ramp $z_1$ (11)-(13)")
@@ -112,7 +127,8 @@ def piston_figure(run, params: JugglerParams | None = None):
 
 def ramp_response_figure(pd_only: dict, with_pid: dict):
     """Figures 5 and 6: position and velocity response to a ramp, internal PD against the PID."""
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
     for col, (res, name) in enumerate(((pd_only, "internal PD (fig. 5)"),
                                        (with_pid, "external PID (fig. 6)"))):
@@ -130,7 +146,8 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
 
 def impact_error_figure(runs: dict, title: str = "Impact errors"):
     """Timing and post-impact speed error per impact for several labelled runs."""
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
     for label, run in runs.items():
         idx = [r["index"] for r in run.impacts]
@@ -152,7 +169,8 @@ def sysid_figure(data, result):
     """One recording with its fitted arcs, and the per-arc estimates against the truth."""
     from .sysid import fit_arcs
 
-    plt = _plt()
+    import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
     t, h = data.drops[0]
     axes[0].plot(t, 1e3 * h, ".", ms=2, color="0.5", label="200 Hz samples")

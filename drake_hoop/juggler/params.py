@@ -1,8 +1,8 @@
-"""Parameters of the bouncing-ball apparatus (paper 001, section II and Table I).
+"""Parameters of the bouncing-ball apparatus (section II and Table I of the juggler paper).
 
-Conventions of ERRATA.md: heights up, gravity ``gamma``; ``g_u = gamma - a_fu`` is the deceleration of a
+Conventions (docs/modelling.md, "Juggler conventions"): heights up, gravity ``gamma``; ``g_u = gamma - a_fu`` is the deceleration of a
 rising ball and ``g_d = gamma - a_fd`` the acceleration of a falling one (both > 0). The piston mass
-``m_p`` is not in the paper: 0.3 kg is an assumption (ERRATA.md), and only the impact coefficient ``a``
+``m_p`` is not in the paper: 0.3 kg is an assumption (docs/modelling.md, "Juggler choices"), and only the impact coefficient ``a``
 of the ball depends on it.
 """
 
@@ -25,7 +25,7 @@ class JugglerParams:
     m_b : float
         Ball mass, kg (0.0233, section II).
     m_p : float
-        Piston mass, kg. **Assumed** 0.3 kg: the paper does not give it (ERRATA.md).
+        Piston mass, kg. **Assumed** 0.3 kg: the paper does not give it (docs/modelling.md, "Juggler choices").
     a_fu : float
         Friction acceleration ``f_r / m_b`` while the ball rises, m/s^2 (-0.712, Table I); must be < 0.
     a_fd : float
@@ -81,7 +81,7 @@ class JugglerParams:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
-    # -- derived quantities (ERRATA.md) --------------------------------------------------------------
+    # -- derived quantities (docs/modelling.md, "Juggler conventions") --------------------------------------------------------------
     @property
     def g_u(self) -> float:
         """Deceleration of a rising ball, ``gamma - a_fu`` (m/s^2)."""
@@ -134,7 +134,7 @@ def impact_coefficients(lam: float, e: float) -> tuple[float, float]:
 
 
 def consistent_post_impact_speed(params: JugglerParams, period: float) -> float:
-    """``r2* = T_r / K``: the reference's post-impact speed whose flight lasts exactly ``T_r`` (ERRATA.md).
+    """``r2* = T_r / K``: the reference's post-impact speed whose flight lasts exactly ``T_r`` (docs/modelling.md, "Juggler reference").
 
     Parameters
     ----------
@@ -145,7 +145,7 @@ def consistent_post_impact_speed(params: JugglerParams, period: float) -> float:
     Returns
     -------
     float
-        r2*, m/s (1.0264 for 0.2 s with the nominal parameters).
+        r2*, m/s .
     """
     if not (isinstance(period, (int, float)) and math.isfinite(period) and period > 0):
         raise ValueError(f"period T_r must be a finite number > 0 s, got {period!r}")

@@ -1,4 +1,4 @@
-"""The juggler as a Drake hybrid system: ball on a rod, piston below it (paper 001, (1)-(10)).
+"""The juggler as a Drake hybrid system: ball on a rod, piston below it (equations (1)-(10) of the juggler paper).
 
 Continuous state ``x = [x11, x12, x21, x22]`` (ball height and velocity, piston height and velocity).
 The discrete mode is the ball's regime: ``RISING`` and ``FALLING`` are the two branches of the friction
@@ -85,7 +85,7 @@ class JugglerPlant(HybridLeafSystem):
         Nominal Table I values by default.
     rest_speed : float
         An impact whose post-impact relative speed is below this (m/s) puts the ball at rest on the
-        piston (the remaining bounces would accumulate, Zeno). 0.02 m/s is a bounce of ~20 um.
+        piston (the remaining bounces would accumulate, Zeno). The default is a bounce of a few tens of micrometres.
     min_flight_time : float
         An impact less than this after the previous one also puts the ball at rest, s.
     hold_ball : bool

@@ -1,7 +1,7 @@
 """The reference generator H_r: a virtual ball bouncing periodically at the impact height r1*.
 
 The reference flows with the ball's own friction model (1) and jumps, when it comes down through r1*,
-to (r1*, r2*). Its period is T_r exactly only if ``r2* = T_r / K`` (ERRATA.md), so r2* is derived from
+to (r1*, r2*). Its period is T_r exactly only if ``r2* = T_r / K`` (docs/modelling.md, "Juggler reference"), so r2* is derived from
 the period here rather than chosen.
 """
 
@@ -64,7 +64,7 @@ class BouncingReference(HybridLeafSystem):
         The friction model it flows with (and K).
     period : float
         T_r, s (>= 0.1 s, the bounce detector's limit, section IV-D; at most the period whose
-        apex ``r1* + r2*^2 / (2 g_u)`` reaches the top of the rod, about 0.69 s).
+        apex ``r1* + r2*^2 / (2 g_u)`` reaches the top of the rod).
     r1_star : float
         Impact height, m; inside the piston stroke.
     first_impact_time : float

@@ -262,7 +262,7 @@ def impact_table(traj: HybridTrajectory, reference_impacts, r2_star: float) -> l
     return rows
 
 
-#: (timing, speed) bounds of tracking: the issue's for the ideal loop; for the implementation layer,
+#: (timing, speed) bounds of tracking: the tracking bounds for the ideal loop; for the implementation layer,
 #: looser ones that cover its detection latency (up to 1 sample either way) and estimate noise.
 TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (0.015, 0.07)}
 
