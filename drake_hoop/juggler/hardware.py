@@ -20,7 +20,6 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
-from scipy.signal import savgol_coeffs
 
 from ..checks import check_positive
 from .params import JugglerParams
@@ -201,6 +200,9 @@ class SavitzkyGolayVelocityEstimator(LeafSystem):
             raise ValueError(f"need 0 < polyorder < window, got polyorder={polyorder}, window={window}")
         self.window, self.polyorder = int(window), int(polyorder)
         self.period = check_positive("period", period)
+        # scipy.signal pulls in numpy.f2py (and argparse): load it only when a filter is built.
+        from scipy.signal import savgol_coeffs
+
         self.position_coeffs = savgol_coeffs(self.window, self.polyorder, deriv=0,
                                              pos=self.window - 1, use="dot")
         self.velocity_coeffs = savgol_coeffs(self.window, self.polyorder, deriv=1, delta=self.period,

@@ -37,7 +37,11 @@ class JugglerParams:
     x21_min, x21_max : float
         Piston stroke, m ([-0.01, 0.01], section II); hard stops of the plant.
     x11_min, x11_max : float
-        Length of the rod available to the ball, m ([-0.01, 0.60]).
+        Length of the rod available to the ball, m ([-0.01, 0.60]); the set X of (3). A ball that
+        reaches ``x11_max`` ends the run (the plant reports termination).
+    u_max : float
+        Force limit of the actuator, N (> 0): the plant saturates its force input to
+        ``[-u_max, u_max]``. Not in the paper (docs/modelling.md, "Juggler choices").
 
     Raises
     ------
@@ -57,12 +61,14 @@ class JugglerParams:
     x21_max: float = 0.01
     x11_min: float = -0.01
     x11_max: float = 0.60
+    u_max: float = 100.0
 
     def __post_init__(self):
         coerce_float_fields(self)
         rules = [
             ("m_b", self.m_b > 0, "> 0 (a mass)"),
             ("m_p", self.m_p > 0, "> 0 (a mass)"),
+            ("u_max", self.u_max > 0, "> 0 (a force limit, N)"),
             ("gamma", self.gamma > 0, "> 0 (gravity points down)"),
             ("a_fu", self.a_fu < 0, "< 0 (friction opposes a rising ball)"),
             ("a_fd", self.a_fd > 0, "> 0 (friction opposes a falling ball)"),

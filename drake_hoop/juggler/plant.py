@@ -15,6 +15,8 @@ import numpy as np
 from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpdateEvent,
                                        WitnessFunctionDirection)
 
+_RISING, _FALLING, _RESTING = 0, 1, 2  # JugglerMode values as plain ints for the hot path
+
 from ..hybrid import HybridLeafSystem
 from ..checks import check_finite_vector, check_positive
 from .params import JugglerParams
@@ -76,8 +78,18 @@ class JugglerPlant(HybridLeafSystem):
     ``impact`` (flight): x21 - x11 - reset (9). ``friction_switch`` (RISING): -x12, the apex, switches
     the friction branch. ``upper_stop`` / ``lower_stop`` (free piston): x21 - x21_max, x21_min - x21 -
     the piston stops dead. ``stop_release`` (piston on a stop): the force pulling it away. ``separation``
-    (RESTING): the piston accelerating downward faster than gravity. Each is negative while its mode is
-    valid, hence the direction negative-then-non-negative throughout.
+    (RESTING): the piston accelerating downward faster than the free ball would (``g_u`` moving up,
+    ``g_d`` moving down: friction acts on the free ball). ``rod_top`` (flight): x11 - x11_max, ends the
+    run (the set X of (3)). Each is negative while its mode is valid, hence the direction
+    negative-then-non-negative throughout.
+
+    A witness that is already non-negative when its mode starts never triggers, so the states where
+    that matters are checked directly: at initialization, a flying ball inside the jump set D of (5)
+    (on the piston and not moving away from it) gets the impact (9) and a resting ball whose
+    separation condition holds is released; an impact that would put the ball at rest while the
+    piston is already pulled away faster than the free ball falls leaves it in flight instead.
+
+    The force input is saturated to ``[-u_max, u_max]`` (`JugglerParams.u_max`).
 
     Parameters
     ----------
@@ -124,6 +136,10 @@ class JugglerPlant(HybridLeafSystem):
         self._w_lower = witness("lower_stop", self._lower_stop_guard, self._on_lower_stop)
         self._w_release = witness("stop_release", self._release_guard, self._on_release)
         self._w_separation = witness("separation", self._separation_guard, self._on_separation)
+        self._w_rod_top = witness("rod_top", self._rod_top_guard, self._on_rod_top)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._check_contact)
+        p = self.params
+        self._mass = {False: p.m_p, True: p.m_p + p.m_b}
 
     # -- set-up ----------------------------------------------------------------------------------------
     def set_initial_state(self, context, x0, resting: bool = False) -> None:
@@ -162,45 +178,60 @@ class JugglerPlant(HybridLeafSystem):
         return context.get_continuous_state_vector().CopyToVector()
 
     def _stop(self, context) -> int:
-        return int(round(context.get_discrete_state(self._stop_index).GetAtIndex(0)))
+        return int(context.get_discrete_state(self._stop_index).GetAtIndex(0))
+
+    def _mode(self, context) -> int:
+        return int(context.get_discrete_state(self._mode_index).GetAtIndex(0))
 
     def _force(self, context) -> float:
-        u = float(self.get_input_port(0).Eval(context)[0])
+        u = self.get_input_port(0).Eval(context)[0]
         if not math.isfinite(u):
             raise ValueError(f"JugglerPlant: the piston force input is not finite ({u!r}) at "
                              f"t = {context.get_time():.6f} s")
-        return u
+        u_max = self.params.u_max
+        return u_max if u > u_max else (-u_max if u < -u_max else float(u))
 
-    def _piston_load(self, context) -> float:
-        """Net force on what the piston carries (the ball's weight while it rests; friction neglected)."""
+    def _free_ball_deceleration(self, velocity: float) -> float:
+        """|acceleration| of the free ball moving at ``velocity``: g_u rising, g_d falling, (1)."""
+        return self.params.g_u if velocity > 0 else self.params.g_d
+
+    def _piston_load(self, context, mode=None, velocity=None) -> float:
+        """Net force on what the piston carries: while the ball rests, its weight and its friction."""
         u = self._force(context)
-        if self.mode_of(context) == JugglerMode.RESTING:
-            return u - self.params.m_b * self.params.gamma
+        mode = self._mode(context) if mode is None else mode
+        if mode == _RESTING:
+            if velocity is None:
+                velocity = context.get_continuous_state_vector().GetAtIndex(3)
+            return u - self.params.m_b * self._free_ball_deceleration(velocity)
         return u
 
-    def _piston_mass(self, context) -> float:
-        p = self.params
-        return p.m_p + p.m_b if self.mode_of(context) == JugglerMode.RESTING else p.m_p
+    def _piston_mass(self, context, mode=None) -> float:
+        mode = self._mode(context) if mode is None else mode
+        return self._mass[mode == _RESTING]
 
     # -- flow (1)-(2) ----------------------------------------------------------------------------------
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = self._x(context)
-        mode = self.mode_of(context)
+        xc = context.get_continuous_state_vector()
+        mode = self._mode(context)
         p = self.params
-        stop = self._stop(context)
-        load = self._piston_load(context)
-        if stop != 0:
+        if context.get_discrete_state(self._stop_index).GetAtIndex(0) != 0:
             piston_acc, piston_vel = 0.0, 0.0  # held by its stop until the release witness fires
         else:
-            piston_acc, piston_vel = load / self._piston_mass(context), x[3]
-        if mode == JugglerMode.RESTING:
+            piston_vel = xc.GetAtIndex(3)
+            piston_acc = (self._piston_load(context, mode, piston_vel)
+                          / self._mass[mode == _RESTING])
+        out = derivatives.get_mutable_vector()
+        if mode == _RESTING:
             ball_vel, ball_acc = piston_vel, piston_acc
         elif self.hold_ball:
             ball_vel, ball_acc = 0.0, 0.0
         else:
-            a_f = p.a_fu if mode == JugglerMode.RISING else p.a_fd
-            ball_vel, ball_acc = x[1], -p.gamma + a_f
-        derivatives.get_mutable_vector().SetFromVector([ball_vel, ball_acc, piston_vel, piston_acc])
+            ball_vel = xc.GetAtIndex(1)
+            ball_acc = -p.g_u if mode == _RISING else -p.g_d
+        out.SetAtIndex(0, ball_vel)
+        out.SetAtIndex(1, ball_acc)
+        out.SetAtIndex(2, piston_vel)
+        out.SetAtIndex(3, piston_acc)
 
     # -- outputs ---------------------------------------------------------------------------------------
     def recorded_vector(self, context) -> np.ndarray:
@@ -217,50 +248,81 @@ class JugglerPlant(HybridLeafSystem):
         output.SetFromVector(context.get_discrete_state(self._impact_index).CopyToVector())
 
     def _calc_mode(self, context, output):
-        output.SetAtIndex(0, float(self.mode_of(context)))
+        output.SetAtIndex(0, context.get_discrete_state(self._mode_index).GetAtIndex(0))
 
     # -- guards ----------------------------------------------------------------------------------------
     def DoGetWitnessFunctions(self, context):
-        mode = self.mode_of(context)
-        stop = self._stop(context)
-        out = []
-        if mode != JugglerMode.RESTING and not self.hold_ball:
-            out.append(self._w_impact)
-            if mode == JugglerMode.RISING:
-                out.append(self._w_apex)
-        if mode == JugglerMode.RESTING:
-            out.append(self._w_separation)
-        out.extend([self._w_upper, self._w_lower] if stop == 0 else [self._w_release])
+        mode = self._mode(context)
+        free = self._stop(context) == 0
+        key = (mode, free)
+        out = self._witness_sets.get(key) if hasattr(self, "_witness_sets") else None
+        if out is None:
+            out = []
+            if mode != _RESTING and not self.hold_ball:
+                out += [self._w_impact, self._w_rod_top]
+                if mode == _RISING:
+                    out.append(self._w_apex)
+            if mode == _RESTING:
+                out.append(self._w_separation)
+            out += [self._w_upper, self._w_lower] if free else [self._w_release]
+            self.__dict__.setdefault("_witness_sets", {})[key] = out
         return out
 
     def _impact_guard(self, context) -> float:
         # Jump set D (5): x11 <= x21; negative while the ball is above the piston.
-        if self.mode_of(context) == JugglerMode.RESTING or self.hold_ball:
+        if self.hold_ball or self._mode(context) == _RESTING:
             return -1.0
-        x = self._x(context)
-        return x[2] - x[0]
+        xc = context.get_continuous_state_vector()
+        return xc.GetAtIndex(2) - xc.GetAtIndex(0)
 
     def _apex_guard(self, context) -> float:
         # Friction switch of (1) at x12 = 0; negative while the ball rises.
-        return -self._x(context)[1]
+        return -context.get_continuous_state_vector().GetAtIndex(1)
+
+    def _rod_top_guard(self, context) -> float:
+        return context.get_continuous_state_vector().GetAtIndex(0) - self.params.x11_max
 
     def _upper_stop_guard(self, context) -> float:
-        return self._x(context)[2] - self.params.x21_max
+        return context.get_continuous_state_vector().GetAtIndex(2) - self.params.x21_max
 
     def _lower_stop_guard(self, context) -> float:
-        return self.params.x21_min - self._x(context)[2]
+        return self.params.x21_min - context.get_continuous_state_vector().GetAtIndex(2)
 
     def _release_guard(self, context) -> float:
         # Negative while the load presses the piston into its stop; the piston leaves when it pulls away.
         return -self._stop(context) * self._piston_load(context) - _STOP_RELEASE_FORCE_N
 
     def _separation_guard(self, context) -> float:
-        # The contact force m_b (x'' + gamma) vanishes when the piston accelerates down faster than
-        # gravity; negative while the piston supports the ball.
-        stop = self._stop(context)
-        load = self._piston_load(context)
-        acc = 0.0 if stop != 0 else load / self._piston_mass(context)
-        return -(acc + self.params.gamma)
+        # The contact force m_b (x'' + g) vanishes when the piston accelerates down faster than the
+        # free ball would (g = g_u moving up, g_d moving down); negative while the piston supports it.
+        v = context.get_continuous_state_vector().GetAtIndex(3)
+        if self._stop(context) != 0:
+            acc = 0.0
+        else:
+            acc = self._piston_load(context, _RESTING, v) / self._mass[True]
+        return -(acc + self._free_ball_deceleration(v))
+
+    def _separates(self, context, velocity: float) -> bool:
+        """Whether a ball resting on the free piston at ``velocity`` would be left behind at once."""
+        g = self._free_ball_deceleration(velocity)
+        acc = (self._force(context) - self.params.m_b * g) / self._mass[True]
+        return acc + g < 0
+
+    def _check_contact(self, context, state):
+        """Jumps whose witness would start at zero: a flying ball inside D, a resting ball let go."""
+        mode = self._mode(context)
+        if self.hold_ball:
+            return EventStatus.DidNothing()
+        xc = context.get_continuous_state_vector()
+        if mode == _RESTING:
+            if self._separation_guard(context) > 0:
+                return self._on_separation(context, None, state)
+            return EventStatus.DidNothing()
+        x11, x12, x21, x22 = (xc.GetAtIndex(i) for i in range(4))
+        # Inside D (5) and not just touching with equal speeds (a ball separating from the piston).
+        if x11 <= x21 and x12 <= x22 and (x11 < x21 or x12 < x22):
+            return self._on_impact(context, None, state)
+        return EventStatus.DidNothing()
 
     # -- resets ----------------------------------------------------------------------------------------
     def _commit(self, context, state, x_new, to_mode, stop=None):
@@ -294,6 +356,8 @@ class JugglerPlant(HybridLeafSystem):
             common = 0.0 if stop == -1 else (p.m_b * x[1] + p.m_p * x[3]) / (p.m_b + p.m_p)
             new[1] = new[3] = common
             to_mode = JugglerMode.RESTING
+            if new_stop == 0 and self._separates(context, common):
+                to_mode = JugglerMode.RISING if common > 0 else JugglerMode.FALLING
         else:
             to_mode = JugglerMode.RISING if new[1] > 0 else JugglerMode.FALLING
         state.get_mutable_discrete_state(self._impact_index).SetFromVector(
@@ -345,3 +409,8 @@ class JugglerPlant(HybridLeafSystem):
         x = self._x(context)
         to_mode = JugglerMode.RISING if x[1] > 0 else JugglerMode.FALLING
         return self._commit(context, state, x, to_mode)
+
+    def _on_rod_top(self, context, event, state):
+        return EventStatus.ReachedTermination(
+            self, f"the ball reached the top of the rod (x11_max = {self.params.x11_max} m) at "
+                  f"t = {context.get_time():.6f} s")

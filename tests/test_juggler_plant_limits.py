@@ -1,0 +1,95 @@
+"""Plant edge cases of the juggler against closed forms: a ball starting inside the jump set D (5), a
+resting ball whose separation condition holds, the rod top and the force limit (the set X of (3))."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_hoop.hybrid import simulate_hybrid
+from drake_hoop.juggler import JugglerMode, JugglerParams, JugglerPlant, impact_map
+from drake_hoop.juggler.ballistics import flight_state
+
+P = JugglerParams()
+
+
+def _run(x0, force, t_final, resting=False, params=P):
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(JugglerPlant(params))
+    source = builder.AddSystem(ConstantVectorSource([force]))
+    builder.Connect(source.get_output_port(), plant.get_input_port(0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, resting=resting)
+    return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=1e-10)
+
+
+@pytest.mark.parametrize("x0", [[0.0, 0.0, 0.0, 0.2], [0.005, -0.3, 0.005, 0.1],
+                                [-0.004, -1.0, -0.004, -0.2]])
+def test_ball_starting_inside_the_jump_set_gets_the_impact_at_once(x0):
+    """Closed form: the impact map R of (8) at t = 0, then free flight (1) and a coasting piston."""
+    t_final = 0.01  # before the coasting piston reaches a stop
+    tr = _run(x0, 0.0, t_final)
+    assert tr.events[0][0] == 0.0 and tr.events[0][2] in (JugglerMode.RISING, JugglerMode.FALLING)
+    x12p, x22p = impact_map(x0[1], x0[3], P)
+    gap = tr.column("x11") - tr.column("x21")
+    assert gap.min() >= -1e-9  # the ball never passes through the piston
+    # No further impact within t_final: the ball leaves faster than the coasting piston.
+    t = tr.t[-1]
+    x11, x12 = flight_state(x0[0], x12p, t, P.g_u, P.g_d)
+    assert tr.state[-1, 0] == pytest.approx(x11, abs=1e-9)
+    assert tr.state[-1, 1] == pytest.approx(x12, abs=1e-9)
+    assert tr.state[-1, 2] == pytest.approx(x0[2] + x22p * t, abs=1e-9)
+
+
+@pytest.mark.parametrize("piston_acc, released", [(-9.7, True), (-9.6, True), (-9.4, False)])
+def test_resting_ball_is_released_when_the_piston_outruns_the_falling_ball(piston_acc, released):
+    """A falling free ball accelerates at g_d = gamma - a_fd (friction), not gamma: a piston pulled
+    down faster than g_d leaves it behind at once. Closed forms: released, ball at -g_d t^2 / 2 and
+    piston at piston_acc t^2 / 2; held, both at the shared acceleration (u - m_b g_d) / (m_p + m_b)."""
+    assert -P.gamma < -9.6 < -P.g_d < -9.4  # the middle case separates only with friction
+    t_final = 0.03
+    tr = _run([0.0, 0.0, 0.0, 0.0], piston_acc * P.m_p, t_final, resting=True)
+    t = tr.t[-1]
+    if released:
+        assert tr.mode[-1] == JugglerMode.FALLING and tr.events[0][0] == 0.0
+        assert tr.state[-1, 0] == pytest.approx(-0.5 * P.g_d * t * t, abs=1e-9)
+        assert tr.state[-1, 2] == pytest.approx(0.5 * piston_acc * t * t, abs=1e-9)
+    else:
+        assert tr.mode[-1] == JugglerMode.RESTING
+        shared = (piston_acc * P.m_p - P.m_b * P.g_d) / (P.m_p + P.m_b)
+        assert tr.state[-1, 0] == pytest.approx(0.5 * shared * t * t, abs=1e-9)
+        assert tr.state[-1, 0] == tr.state[-1, 2]
+
+
+@pytest.mark.parametrize("speed", [3.0, 3.5])
+def test_ball_reaching_the_rod_top_ends_the_run(speed):
+    """Closed form of the crossing time: x11_max = h0 + v t - g_u t^2 / 2."""
+    h0 = 0.3
+    tr = _run([h0, speed, 0.0, 0.0], 0.0, 1.0)
+    t_top = (speed - math.sqrt(speed**2 - 2 * P.g_u * (P.x11_max - h0))) / P.g_u
+    assert tr.termination is not None and "top of the rod" in tr.termination
+    assert tr.t[-1] == pytest.approx(t_top, abs=1e-8)
+    assert tr.column("x11").max() <= P.x11_max + 1e-9
+
+
+@pytest.mark.parametrize("force", [1e4, -1e4, 12e3])
+def test_force_input_is_saturated_at_u_max(force):
+    """Closed form: the piston accelerates at sign(u) u_max / m_p until it reaches its stop."""
+    t_final = 0.005
+    tr = _run([0.5, 0.0, 0.0, 0.0], force, t_final)
+    acc = math.copysign(P.u_max, force) / P.m_p
+    t = tr.t[-1]
+    t_stop = math.sqrt(2 * P.x21_max / abs(acc))
+    if t < t_stop:
+        assert tr.state[-1, 2] == pytest.approx(0.5 * acc * t * t, abs=1e-9)
+    else:
+        assert abs(tr.state[-1, 2]) == pytest.approx(P.x21_max, abs=1e-9)
+
+
+@pytest.mark.parametrize("value", [0.0, -5.0, float("nan")])
+def test_u_max_must_be_positive(value):
+    with pytest.raises(ValueError, match="u_max"):
+        JugglerParams(u_max=value)
