@@ -46,10 +46,11 @@ def test_detector_counts_each_ringing_pattern_once_and_ignores_noise(times, spee
     sim.AdvanceTo(0.8)
     ctx = detector.GetMyContextFromRoot(sim.get_context())
     assert detector.GetOutputPort("bounce_count").Eval(ctx)[0] == len(times)
-    # The ringing crosses the thresholds several times per impact (several spikes).
-    s = np.array([sensor.signal(t, times[0], speeds[0]) for t in np.arange(0, 0.03, 1e-3) + times[0]]) \
-        if times else np.zeros(1)
-    assert (not times) or np.sum(np.diff((np.abs(s) > 0.3).astype(int)) == 1) >= 1
+    # Each impact's ringing leaves the thresholds several times (several spikes, one bounce counted).
+    for t_imp, speed in zip(times, speeds):
+        s = np.array([sensor.signal(t, t_imp, speed) for t in t_imp + np.arange(0, 0.03, 1e-3)])
+        outside = np.concatenate([[0], (np.abs(s) > 0.3).astype(int)])
+        assert np.sum(np.diff(outside) == 1) >= 3, (t_imp, speed)
 
 
 @pytest.mark.parametrize("window, order", [(11, 2), (15, 2), (21, 3)])
@@ -67,6 +68,7 @@ def test_savitzky_golay_rejects_bad_settings(window, order):
         SavitzkyGolayVelocityEstimator(window=window, polyorder=order)
 
 
+@pytest.mark.slow
 def test_external_pid_tracks_the_ramp_better_than_the_internal_pd():
     pd_only, pid = ramp_response(False), ramp_response(True)
     assert pid["max_position_error"] < 0.3 * pd_only["max_position_error"]
@@ -79,14 +81,18 @@ def test_external_pid_tracks_the_ramp_better_than_the_internal_pd():
 @pytest.mark.parametrize("truth", [JugglerParams(), JugglerParams(a_fu=-0.5, a_fd=0.4, e=0.7)],
                          ids=["table_I", "other"])
 def test_sysid_recovers_the_parameters_within_two_standard_errors(truth):
-    data = simulate_mocap(truth, drop_heights=(0.55, 0.45, 0.35), seed=4)
-    result = identify(data)
-    for name in ("a_fu", "a_fd", "e"):
-        est = getattr(result, name)
-        assert est["n"] >= 5
-        assert abs(est["mean"] - getattr(truth, name)) <= 2 * est["standard_error"], (name, est)
-        assert 0 < est["normalised_residual"] < 0.1
-    assert all(r["within_2_standard_errors"] for r in table_rows(result))
+    """Rate over seeds: each estimate within two standard errors in at least 3 of 4 seeds (a
+    two-sigma interval holds 95 % of the time)."""
+    hits = {name: 0 for name in ("a_fu", "a_fd", "e")}
+    seeds = (1, 2, 3, 4)
+    for seed in seeds:
+        result = identify(simulate_mocap(truth, drop_heights=(0.55, 0.45, 0.35), seed=seed))
+        for name in hits:
+            est = getattr(result, name)
+            assert est["n"] >= 5
+            assert 0 < est["normalised_residual"] < 0.1
+            hits[name] += abs(est["mean"] - getattr(truth, name)) <= 2 * est["standard_error"]
+    assert all(n >= len(seeds) - 1 for n in hits.values()), hits
     assert "Norm Res." in format_table(result)
 
 

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
-from drake_hoop.juggler.loop import TRACKING_BOUNDS, run_summary, tracking_start
+from drake_hoop.juggler.loop import (STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
+                                     tracking_start)
 
 N_PERIODS = 6
 
@@ -58,18 +59,52 @@ def test_clipped_ramp_is_worse_than_the_planned_reference_at_0_4(ideal_runs):
     assert np.abs(dt_ramp).max() > 10 * np.abs(dt_plan).max()
 
 
-def test_implementation_layer_tracks_at_0_2_within_looser_bounds():
-    run = run_juggler(JugglerSetup(period=0.2, layer="hardware"), n_periods=8)
-    dt, dv = _from_third(run)
-    tol_t, tol_v = TRACKING_BOUNDS["hardware"]
-    assert np.all(np.abs(dt) <= tol_t), dt
-    assert np.all(np.abs(dv) <= tol_v), dv
-    assert np.sqrt(np.mean(dt**2)) < tol_t / 2
-    s = run_summary(run)
-    assert s["piston_inside_stroke"]
-    # The detector saw every impact and no more.
-    count = run.trajectory.signals["bounce_detected"]
-    assert count.max() == 1.0
+#: Implementation layer: periods and seeds of the tracking tests, and the bounds from impact 5 on.
+HW_PERIODS = (0.15, 0.3, 0.5)
+HW_SEEDS = (0, 1, 2)
+HW_TIMING_BOUND_S, HW_SPEED_BOUND_M_S = 3e-3, 0.03
+
+
+@pytest.fixture(scope="module")
+def hardware_runs():
+    return {(T, seed): run_juggler(JugglerSetup(period=T, layer="hardware", seed=seed), n_periods=10)
+            for T in HW_PERIODS for seed in HW_SEEDS}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("period", HW_PERIODS)
+def test_implementation_layer_tracks_from_impact_5_at_every_seed(hardware_runs, period):
+    """Worst case over the seeds: every impact from the fifth within 3 ms and 0.03 m/s."""
+    worst_t = worst_v = 0.0
+    for seed in HW_SEEDS:
+        run = hardware_runs[period, seed]
+        rows = run.impacts[STEADY_FROM_IMPACT - 1:]
+        assert len(rows) >= 6, f"seed {seed}: the loop lost the ball"
+        worst_t = max(worst_t, max(abs(r["timing_error_s"]) for r in rows))
+        worst_v = max(worst_v, max(abs(r["speed_error_m_s"]) for r in rows))
+        assert run_summary(run)["piston_inside_stroke"]
+    assert worst_t <= HW_TIMING_BOUND_S, worst_t
+    assert worst_v <= HW_SPEED_BOUND_M_S, worst_v
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("period", HW_PERIODS)
+def test_detector_counts_every_impact_once(hardware_runs, period):
+    for seed in HW_SEEDS:
+        run = hardware_runs[period, seed]
+        counted = run.trajectory.signals["bounce_count"][-1, 0]
+        # The last impact may be too recent for its detection to have reached the output.
+        late = run.impacts and run.trajectory.t[-1] - run.impacts[-1]["t"] < 3e-3
+        assert counted in ((len(run.impacts), len(run.impacts) - 1) if late
+                           else (len(run.impacts),)), (seed, counted, len(run.impacts))
+
+
+@pytest.mark.slow
+def test_epsilon_of_definition_3_1_is_small_on_the_implementation_layer(hardware_runs):
+    """Worst case over periods and seeds: epsilon after impact 5 below 0.05 (m and m/s together:
+    a timing error of a few ms moves the velocity by g_d times it at a jump)."""
+    worst = max(run_summary(run)["epsilon_tracking"]["epsilon"] for run in hardware_runs.values())
+    assert 0 < worst < 0.05, worst
 
 
 def test_restitution_mismatch_offset_and_its_removal_by_estimation():

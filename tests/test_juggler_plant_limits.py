@@ -48,7 +48,7 @@ def test_ball_starting_inside_the_jump_set_gets_the_impact_at_once(x0):
 def test_resting_ball_is_released_when_the_piston_outruns_the_falling_ball(piston_acc, released):
     """A falling free ball accelerates at g_d = gamma - a_fd (friction), not gamma: a piston pulled
     down faster than g_d leaves it behind at once. Closed forms: released, ball at -g_d t^2 / 2 and
-    piston at piston_acc t^2 / 2; held, both at the shared acceleration (u - m_b g_d) / (m_p + m_b)."""
+    piston at piston_acc t^2 / 2; held, both at the shared acceleration (u - m_b gamma) / (m_p + m_b)."""
     assert -P.gamma < -9.6 < -P.g_d < -9.4  # the middle case separates only with friction
     t_final = 0.03
     tr = _run([0.0, 0.0, 0.0, 0.0], piston_acc * P.m_p, t_final, resting=True)
@@ -59,7 +59,7 @@ def test_resting_ball_is_released_when_the_piston_outruns_the_falling_ball(pisto
         assert tr.state[-1, 2] == pytest.approx(0.5 * piston_acc * t * t, abs=1e-9)
     else:
         assert tr.mode[-1] == JugglerMode.RESTING
-        shared = (piston_acc * P.m_p - P.m_b * P.g_d) / (P.m_p + P.m_b)
+        shared = (piston_acc * P.m_p - P.m_b * P.gamma) / (P.m_p + P.m_b)
         assert tr.state[-1, 0] == pytest.approx(0.5 * shared * t * t, abs=1e-9)
         assert tr.state[-1, 0] == tr.state[-1, 2]
 

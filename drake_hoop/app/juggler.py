@@ -7,6 +7,7 @@
 
 from __future__ import annotations
 
+import argparse
 import math
 from pathlib import Path
 
@@ -91,7 +92,8 @@ def juggle(args) -> int:
     with stage("set up"):
         setup = JugglerSetup(period=args.period, layer=args.layer, plant_params=plant_params,
                              controller_params=JugglerParams(), policy=args.policy,
-                             estimate_restitution=args.estimate_restitution, seed=args.seed)
+                             estimate_restitution=args.estimate_restitution, seed=args.seed,
+                             delta=args.delta)
     with stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
         hook = None
         if getattr(args, "meshcat", False):
@@ -107,6 +109,9 @@ def juggle(args) -> int:
     with stage("write outputs"):
         files = write_juggle_outputs(run, out, extra_runs=extra)
     s = run_summary(run)
+    eps = s["epsilon_tracking"]["epsilon"]
+    print(f"epsilon-tracking after impact 5: epsilon = {eps:.4g}" if eps is not None else
+          "fewer than 5 impacts: no epsilon")
     print(f"tracking from impact {s['tracking_from_impact']} (bounds {s['bounds']}); "
           f"piston range {s['piston_range_m'][0] * 1e3:.2f} to {s['piston_range_m'][1] * 1e3:.2f} mm; "
           f"steady timing offset {s['steady_timing_offset_s'] * 1e3:.2f} ms")
@@ -194,22 +199,29 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     return dict(summary=_jsonable(summary), files=files)
 
 
-def _float_in(lo, hi, name):
+def _number_in(kind, lo, hi, name):
+    """An argparse type: a ``kind`` (float or int) in [lo, hi]; a one-line error otherwise."""
     def parse(text):
         try:
-            v = float(text)
+            v = kind(text)
         except ValueError:
-            raise ValueError(f"{name} must be a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(
+                f"{name} must be {'an integer' if kind is int else 'a number'}, got {text!r}") from None
         if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"{name} must be in [{lo}, {hi}], got {text!r}")
+            raise argparse.ArgumentTypeError(f"{name} must be in [{lo}, {hi}], got {text!r}")
         return v
+    parse.__name__ = name
     return parse
 
 
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
     p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (the juggler paper)")
-    p.add_argument("--period", type=float, default=0.2, help="reference period T_r, s (>= 0.1)")
+    p.add_argument("--period", type=_number_in(float, 0.1, 0.69, "--period"), default=0.2,
+                   help="reference period T_r, s, in [0.1, 0.69] (0.1 needs --delta below 0.1)")
+    p.add_argument("--delta", type=_number_in(float, 1e-3, 0.69, "--delta"), default=0.1,
+                   help="delta of (16): minimum time after the next impact to the one after, s "
+                        "(< the period; default 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
                    help="impact events from the plant, or the 1 kHz implementation layer")
     p.add_argument("--restitution-true", type=float, default=None,
@@ -218,10 +230,12 @@ def register(subparsers) -> None:
                    help="estimate the restitution online from the impacts")
     p.add_argument("--policy", choices=("planned", "clipped_ramp", "ramp"), default="planned",
                    help="piston reference")
-    p.add_argument("--periods", type=int, default=10, help="periods to simulate after the drop")
+    p.add_argument("--periods", type=_number_in(int, 1, MAX_PERIODS, "--periods"), default=10,
+                   help=f"periods to simulate after the drop, 1 to {MAX_PERIODS}")
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer)")
+    p.add_argument("--seed", type=_number_in(int, 0, 2**31 - 1, "--seed"), default=0,
+                   help="noise seed (hardware layer)")
     p.add_argument("--meshcat", action="store_true",
                    help="watch the run live in Meshcat (prints the URL; plays in real time)")
     p.add_argument("--out", required=True, help="output directory")

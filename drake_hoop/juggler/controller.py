@@ -9,9 +9,11 @@ default the piston tracks a *planned* reference that meets the same impact condi
 
 1. ``brake``: from the post-impact piston state, a constant deceleration to rest;
 2. ``reposition``: a cubic with zero end speeds to a parking point behind the impact height;
-3. ``strike``: a constant acceleration from rest that reaches r1* at speed z2* exactly at T_n;
-4. ``follow_through``: a constant deceleration to rest inside the stroke (used if the ball is late);
-5. ``hold``.
+3. ``strike``: a constant acceleration from rest up to the speed z2*;
+4. ``cruise``: constant speed z2* through r1* at T_n, a few milliseconds on each side, so that a ball
+   a little early or late meets the piston at the planned speed;
+5. ``follow_through``: a constant deceleration to rest inside the stroke;
+6. ``hold``.
 
 Every segment stays inside the stroke less a margin. Policies ``"ramp"`` (the paper literally) and
 ``"clipped_ramp"`` (the ramp clipped to the stroke) are kept for comparison.
@@ -25,10 +27,10 @@ import numpy as np
 from pydrake.systems.framework import (BasicVector, EventStatus, LeafSystem,
                                        UnrestrictedUpdateEvent, WitnessFunctionDirection)
 
-from ..checks import check_positive
+from ..checks import check_integer, check_positive
 from .ballistics import descending_speed_at, kappa_c, launch_speed_for_flight_time
 from .params import JugglerParams, impact_coefficients
-from .reference import BouncingReference
+from .reference import BouncingReference, reference_state_at
 
 __all__ = [
     "POLICIES",
@@ -37,6 +39,8 @@ __all__ = [
     "ramp_plan",
     "hold_plan",
     "evaluate_plan",
+    "plan_rows",
+    "evaluate_rows",
     "RestitutionEstimator",
     "HybridTrackingController",
     "SampledTrackingController",
@@ -45,7 +49,7 @@ __all__ = [
 POLICIES = ("planned", "clipped_ramp", "ramp")
 #: Segments of a piston plan; a plan is an array (N_SEGMENTS, 5) of rows [t_start, c0, c1, c2, c3]
 #: holding ``p(t) = c0 + c1 s + c2 s^2 + c3 s^3`` with ``s = t - t_start`` until the next row's start.
-N_SEGMENTS = 5
+N_SEGMENTS = 7
 _UNUSED = 1e30
 
 
@@ -74,7 +78,7 @@ def _hermite(t0, p0, v0, p1, v1, duration):
 
 
 def plan_piston_reference(t0: float, p0: float, v0: float, t_hit: float, p_hit: float, v_hit: float,
-                          lower: float, upper: float) -> np.ndarray:
+                          lower: float, upper: float, max_cruise: float = 6e-3) -> np.ndarray:
     """Plan a piston reference inside ``[lower, upper]`` that is at ``(p_hit, v_hit)`` at ``t_hit``.
 
     Segments brake / reposition / strike / follow-through / hold (module docstring). The strike uses
@@ -93,6 +97,8 @@ def plan_piston_reference(t0: float, p0: float, v0: float, t_hit: float, p_hit: 
         Required piston state at T_n: (z1(T_n), z2(T_n)) = (r1*, z2*) of (13)-(14).
     lower, upper : float
         Allowed range (the stroke less a margin), m; ``lower < p_hit < upper``.
+    max_cruise : float
+        Longest stretch of constant speed v_hit before and after T_n, s (less if the room is short).
 
     Returns
     -------
@@ -110,11 +116,17 @@ def plan_piston_reference(t0: float, p0: float, v0: float, t_hit: float, p_hit: 
     span = t_hit - t0
     side = 1.0 if v_hit >= 0 else -1.0
     speed = abs(v_hit)
-    # Strike: from rest at p_hit - side d3 with constant acceleration side A3.
     room_behind = (p_hit - lower) if side > 0 else (upper - p_hit)
-    d3 = min(room_behind, 0.5 * speed * 0.4 * span)
+    room_after = max((upper - p_hit) if side > 0 else (p_hit - lower), 1e-6)
+    # Cruise at v_hit on both sides of T_n: a ball a little early or late meets the piston at the
+    # planned speed (no acceleration reverses at the impact).
+    cruise = 0.0
+    if speed > 0:
+        cruise = min(max_cruise, 0.3 * room_behind / speed, 0.3 * room_after / speed, 0.1 * span)
+    # Strike: from rest at park with constant acceleration side A3 up to the cruise.
+    d3 = min(room_behind - speed * cruise, 0.5 * speed * 0.4 * span)
     tau3 = 2.0 * d3 / speed if speed > 0 else 0.0
-    park = p_hit - side * d3
+    park = p_hit - side * (d3 + speed * cruise)
     # Brake: constant deceleration to rest within the room ahead and 30 % of the time.
     if abs(v0) > 0:
         room_ahead = max((upper - p0) if v0 > 0 else (p0 - lower), 1e-6)
@@ -123,26 +135,53 @@ def plan_piston_reference(t0: float, p0: float, v0: float, t_hit: float, p_hit: 
     else:
         dec, tau1 = 0.0, 0.0
     p1 = p0 + 0.5 * v0 * tau1
-    tau2 = span - tau1 - tau3
+    tau2 = span - tau1 - tau3 - cruise
     rows = []
     if tau2 >= 0.1 * span:
         if tau1 > 0:
             rows.append([t0, p0, v0, -0.5 * math.copysign(dec, v0), 0.0])
         rows.append(_hermite(t0 + tau1, p1, 0.0, park, 0.0, tau2))
         if tau3 > 0:
-            rows.append([t_hit - tau3, park, 0.0, 0.5 * side * speed / tau3, 0.0])
+            rows.append([t_hit - cruise - tau3, park, 0.0, 0.5 * side * speed / tau3, 0.0])
+        if cruise > 0:
+            rows.append([t_hit - cruise, p_hit - v_hit * cruise, v_hit, 0.0, 0.0])
     else:
+        cruise = 0.0
         rows.append(_hermite(t0, p0, v0, p_hit, v_hit, span))
     # Follow-through: decelerate to rest within the room ahead of the impact point.
-    room_after = max((upper - p_hit) if side > 0 else (p_hit - lower), 1e-6)
     if speed > 0:
-        dec4 = speed * speed / (2.0 * room_after)
+        t_end = t_hit + cruise
+        left = room_after - speed * cruise
+        dec4 = speed * speed / (2.0 * left)
         tau4 = speed / dec4
-        rows.append([t_hit, p_hit, v_hit, -0.5 * side * dec4, 0.0])
-        rows.append([t_hit + tau4, p_hit + side * room_after, 0.0, 0.0, 0.0])
+        rows.append([t_end, p_hit + v_hit * cruise, v_hit, -0.5 * side * dec4, 0.0])
+        rows.append([t_end + tau4, p_hit + side * room_after, 0.0, 0.0, 0.0])
     else:
         rows.append([t_hit, p_hit, 0.0, 0.0, 0.0])
     return _plan(rows)
+
+
+def plan_rows(plan) -> tuple:
+    """The used rows of a plan as tuples of floats (for `evaluate_rows`)."""
+    rows = np.asarray(plan, dtype=float).reshape(N_SEGMENTS, 5)
+    return tuple(tuple(float(v) for v in row) for row in rows if row[0] < _UNUSED)
+
+
+def evaluate_rows(rows: tuple, t: float, lower: float | None = None,
+                  upper: float | None = None) -> tuple:
+    """`evaluate_plan` on the rows of `plan_rows`: ``(p, p_dot, p_ddot)`` at ``t``."""
+    row = rows[0]
+    for candidate in rows[1:]:
+        if candidate[0] <= t:
+            row = candidate
+    t_start, c0, c1, c2, c3 = row
+    s = t - t_start if t_start > -_UNUSED else 0.0
+    p = c0 + s * (c1 + s * (c2 + s * c3))
+    if lower is not None and p < lower:
+        return lower, 0.0, 0.0
+    if upper is not None and p > upper:
+        return upper, 0.0, 0.0
+    return p, c1 + s * (2 * c2 + 3 * c3 * s), 2 * c2 + 6 * c3 * s
 
 
 def evaluate_plan(plan: np.ndarray, t: float, lower: float | None = None,
@@ -254,6 +293,22 @@ class _TrackingLogic:
         #: Impacts at which kappa_c had no solution (counted, not hidden; see `plan_at_impact`).
         self.plan_failures = 0
 
+    def _declare_reference_start(self):
+        """Discrete state and output ``reference_start``: time of the first impact seen, -1 before."""
+        self._start_index = self.DeclareDiscreteState(BasicVector([-1.0]))
+        self.DeclareStateOutputPort("reference_start", self._start_index)
+
+    def reference_start(self, context) -> float:
+        """When the triggered reference started (the first impact seen), s; -1 before it."""
+        return context.get_discrete_state(self._start_index).GetAtIndex(0)
+
+    def _reference_speed(self, context, state, t: float) -> float:
+        """r2 for kappa_c at an impact at ``t``; the first impact seen starts the reference there."""
+        if self.reference_start(context) < 0:
+            state.get_mutable_discrete_state(self._start_index).SetAtIndex(0, t)
+            return self.r2_star  # just after the reference's first jump: T' = T_r
+        return float(self.get_input_port(self._reference_input).Eval(context)[1])
+
     def restitution(self, memo) -> float:
         """The e the controller plans with: the estimate if enabled, else ``params.e``."""
         if self.estimate_restitution:
@@ -348,15 +403,19 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         hold = self.r1_star if hold_position is None else float(hold_position)
         self.k1 = params.m_p * omega**2
         self.k2 = 2 * zeta * params.m_p * omega
-        self.DeclareContinuousState(BasicVector([hold, 0.0]), 0, 0, 2)
+        # z of (11) flows as a ramp: kept as its value z1 at the last reset time t_z and its slope z2.
+        self._z_index = self.DeclareDiscreteState(BasicVector([hold, 0.0, 0.0]))
         self._plan_index = self.DeclareDiscreteState(hold_plan(hold).reshape(-1))
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
+        self._declare_reference_start()
         self.DeclareVectorInputPort("plant_state", 4)
         self.DeclareVectorInputPort("impact_guard", 1)
-        self.DeclareVectorInputPort("reference", 2)
+        self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
         state_only = {self.all_state_ticket()}
         self.DeclareVectorOutputPort("force", 1, self._calc_force)
-        self.DeclareVectorOutputPort("z", 2, self._calc_z, prerequisites_of_calc=state_only)
+        self.DeclareVectorOutputPort("z", 2, self._calc_z,
+                                     prerequisites_of_calc={self.all_state_ticket(),
+                                                            self.time_ticket()})
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc_piston_reference,
                                      prerequisites_of_calc={self.all_state_ticket(),
                                                             self.time_ticket()})
@@ -365,23 +424,29 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         self._w_impact = self.MakeWitnessFunction(
             "impact", WitnessFunctionDirection.kNegativeThenNonNegative, self._guard,
             UnrestrictedUpdateEvent(self._on_impact))
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        z2 = context.get_continuous_state_vector().GetAtIndex(1)
-        derivatives.get_mutable_vector().SetFromVector([z2, 0.0])  # (11)
+        self._witnesses = [self._w_impact]
+        self._plan_cache = (None, None)
 
     def DoGetWitnessFunctions(self, context):
-        return [self._w_impact]
+        return self._witnesses
 
     def _guard(self, context) -> float:
         # The plant's jump set D (5), seen through its impact_guard output.
-        return float(self.get_input_port(1).Eval(context)[0])
+        return self.get_input_port(1).Eval(context)[0]
 
     def _plan(self, context):
         return context.get_discrete_state(self._plan_index).CopyToVector()
 
     def _reference_now(self, context):
-        return self.reference_at(self._plan(context), context.get_time())
+        # The plan changes only at impacts: keep its rows as Python floats between them.
+        value = context.get_discrete_state(self._plan_index)
+        key = (value.GetAtIndex(0), value.GetAtIndex(1), value.GetAtIndex(5), value.GetAtIndex(6))
+        cached_key, rows = self._plan_cache
+        if key != cached_key:
+            rows = plan_rows(value.CopyToVector())
+            self._plan_cache = (key, rows)
+        lower, upper = (None, None) if self.policy == "ramp" else (self.lower, self.upper)
+        return evaluate_rows(rows, context.get_time(), lower, upper)
 
     def _calc_force(self, context, output):
         x = self.get_input_port(0).Eval(context)
@@ -390,7 +455,8 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         output.SetAtIndex(0, ff + self.k1 * (p - x[2]) + self.k2 * (v - x[3]))
 
     def _calc_z(self, context, output):
-        output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
+        z1, z2, t_z = context.get_discrete_state(self._z_index).CopyToVector()
+        output.SetFromVector([z1 + z2 * (context.get_time() - t_z), z2])
 
     def _calc_piston_reference(self, context, output):
         output.SetFromVector(self._reference_now(context))
@@ -401,83 +467,94 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     def _on_impact(self, context, event, state):
         t = context.get_time()
         x = self.get_input_port(0).Eval(context)
-        r = self.get_input_port(2).Eval(context)
+        r2 = self._reference_speed(context, state, t)
         memo = context.get_discrete_state(self._memo_index).CopyToVector()
         memo = self.estimator.update(memo, t, x[2], x[3], x[1])
         e = self.restitution(memo)
-        kc, plan, _ = self.plan_at_impact(t, x[0], x[1], x[3], r[1], e)
-        z = [kc.z1_star, kc.z2_star] if kc is not None else [self.r1_star, 0.0]
-        state.get_mutable_continuous_state().SetFromVector(z)  # (12)
+        kc, plan, _ = self.plan_at_impact(t, x[0], x[1], x[3], r2, e)
+        z = [kc.z1_star, kc.z2_star, t] if kc is not None else [self.r1_star, 0.0, t]
+        state.get_mutable_discrete_state(self._z_index).SetFromVector(z)  # (12)
         state.get_mutable_discrete_state(self._plan_index).SetFromVector(plan.reshape(-1))
         state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
         return EventStatus.Succeeded()
 
 
 class SampledTrackingController(LeafSystem, _TrackingLogic):
-    """H_c as run on the hardware: sampled (1 kHz), triggered by the bounce detector (section IV-B).
+    """H_c as run on the rig: sampled (1 kHz), triggered by the bounce detector (sections IV-B, IV-D).
 
-    It never sees the ball. At a detected bounce it takes the impact time as the detection time less
-    the known pipeline latency, the impact height and the pre-impact piston speed from the piston
-    estimate a few samples back (before the impact disturbed it) carried forward along the piston plan
-    to the impact, and the ball's pre-impact speed from
-    the flight since the last impact (flow (1) from the launch speed that the measured flight time
-    implies, or the drop it was told about for the first impact). Then kappa_c and the piston plan as
-    in `HybridTrackingController`; z is discrete here (the sampled (11) is exact for a ramp).
+    It never sees the ball and is not told where the ball was dropped from. At a detected bounce it
+    takes the impact time as the detection time less the known pipeline latency. The piston at the
+    impact comes from fusing the encoder with the controller's own plan: the encoder's deviation from
+    the planned position over the last samples before the impact is fitted by a Savitzky-Golay
+    polynomial (``scipy.signal.savgol_coeffs``) and extrapolated to the impact; the piston's height
+    and speed are the plan's plus that deviation. The plan's kinks (the strike's start, the reversal
+    at the impact) are thus never differentiated. The ball's pre-impact speed follows from the flight
+    since the previous bounce (flow (1) from the launch speed the measured flight time implies).
+
+    The first bounce starts the reference (output ``reference_start``) and the piston waits at r1*
+    for the second: from then on kappa_c and the piston plan as in `HybridTrackingController`; z is
+    discrete here (the sampled (11) is exact for a ramp).
 
     Ports
     -----
     input ``bounce_count`` (1): number of bounces the detector has seen.
-    input ``piston_estimate`` (2): piston position (m) and velocity (m/s) from the Savitzky-Golay filter.
+    input ``piston_position`` (1): the encoder's sampled piston position, m.
     input ``reference`` (2): r1 (m), r2 (m/s).
-    output ``piston_reference`` (3): p, p_dot, p_ddot (m, m/s, m/s^2). State and time.
+    output ``piston_reference`` (3): p, p_dot (m, m/s) now and the mean p_ddot over the coming
+    sample (m/s^2). State and time.
     output ``z`` (2): virtual piston (m, m/s). State only.
     output ``restitution`` (1): the e planned with. State only.
+    output ``reference_start`` (1): time of the first detected impact, s (-1 before). State only.
 
     Parameters
     ----------
     params, reference, delta, policy, margin, estimate_restitution
         As `HybridTrackingController`.
-    drop_height : float
-        Height the ball is released from at rest (m): the model of the ball before the first impact.
     period : float
-        Sample period, s (1 ms).
+        Sample period, s.
     latency : float
         Mean delay from an impact to its detection reaching this controller, s.
     lookback : int
-        Samples back to take the pre-impact piston state from.
-    estimate_delay : float
-        Age of the piston estimate when it arrives (encoder and filter samples), s.
+        Newest encoder samples left out of the fit (taken after the impact), samples.
+    window, polyorder : int
+        Savitzky-Golay window (samples) and polynomial order of the deviation fit. With order 0 (the
+        default) the deviation's mean corrects the height and the speed is the plan's: the servo
+        tracks the plan's speed more closely than a derivative of the noisy encoder can tell.
     hold_position : float, optional
-        Where the piston waits for the first impact, m (default r1*).
+        Where the piston waits for the first impacts, m (default r1*).
     """
 
-    def __init__(self, params: JugglerParams, reference: BouncingReference, *, drop_height: float,
-                 delta: float = 0.1, policy: str = "planned", margin: float = 1e-3,
-                 estimate_restitution: bool = False, period: float = 1e-3,
-                 latency: float = 2.5e-3, lookback: int = 2, estimate_delay: float = 2e-3,
-                 hold_position: float | None = None):
+    def __init__(self, params: JugglerParams, reference: BouncingReference, *, delta: float = 0.1,
+                 policy: str = "planned", margin: float = 1e-3, estimate_restitution: bool = False,
+                 period: float = 1e-3, latency: float = 2.5e-3, lookback: int = 2,
+                 window: int = 9, polyorder: int = 0, hold_position: float | None = None):
+        from scipy.signal import savgol_coeffs  # scipy.signal is heavy: load it with the system
+
         LeafSystem.__init__(self)
         self._setup(params, reference, delta, 1.0, 1.0, policy, margin, estimate_restitution, True)
         self.sample_period = check_positive("period", period)
         self.latency = check_positive("latency", latency, allow_zero=True)
-        self.lookback = int(lookback)
-        self.estimate_delay = check_positive("estimate_delay", estimate_delay, allow_zero=True)
-        if not 1 <= self.lookback <= 20:
-            raise ValueError(f"lookback must be an integer in [1, 20] samples, got {lookback!r}")
-        self.drop_height = float(drop_height)
-        if not params.x21_max < self.drop_height <= params.x11_max:
-            raise ValueError(f"drop_height = {drop_height!r} m must be above the stroke and on the rod "
-                             f"({params.x21_max}, {params.x11_max}]")
+        self.lookback = check_integer("lookback", lookback, minimum=1)
+        self.window = check_integer("window", window, minimum=2)
+        self.polyorder = check_integer("polyorder", polyorder, minimum=0)
+        if not self.polyorder < self.window:
+            raise ValueError(f"polyorder must be < window = {window}, got {polyorder!r}")
+        self._fit_position = savgol_coeffs(self.window, self.polyorder, pos=self.window - 1,
+                                           use="dot")
+        self._fit_velocity = savgol_coeffs(self.window, self.polyorder, deriv=1,
+                                           delta=self.sample_period, pos=self.window - 1, use="dot")
         hold = self.r1_star if hold_position is None else float(hold_position)
         self._z_index = self.DeclareDiscreteState(BasicVector([hold, 0.0]))
         self._plan_index = self.DeclareDiscreteState(hold_plan(hold).reshape(-1))
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
-        # Ball model [t_launch, h_launch, w_launch] and bounces seen.
-        self._ball_index = self.DeclareDiscreteState(BasicVector([0.0, self.drop_height, 0.0, 0.0]))
-        self._history_index = self.DeclareDiscreteState(np.zeros(2 * (self.lookback + 1)))
+        self._declare_reference_start()
+        # Ball model [t_launch, h_launch, w_launch (nan: unknown), bounces seen].
+        self._ball_index = self.DeclareDiscreteState(BasicVector([0.0, 0.0, np.nan, 0.0]))
+        # Encoder deviation from the plan, oldest first.
+        self._history_index = self.DeclareDiscreteState(np.zeros(self.window + self.lookback))
         self.DeclareVectorInputPort("bounce_count", 1)
-        self.DeclareVectorInputPort("piston_estimate", 2)
-        self.DeclareVectorInputPort("reference", 2)
+        self.DeclareVectorInputPort("piston_position", 1)
+        self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
         state_only = {self.all_state_ticket()}
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc_piston_reference,
                                      prerequisites_of_calc={self.all_state_ticket(),
@@ -488,8 +565,13 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.sample_period, 0.0, self._tick)
 
     def _calc_piston_reference(self, context, output):
+        # The servo holds each command for a sample: give it the plan's mean acceleration over the
+        # coming sample, so that a segment boundary inside it is not a full-sample step.
         plan = context.get_discrete_state(self._plan_index).CopyToVector()
-        output.SetFromVector(self.reference_at(plan, context.get_time()))
+        t = context.get_time()
+        now = self.reference_at(plan, t)
+        ahead = self.reference_at(plan, t + self.sample_period)
+        output.SetFromVector([now[0], now[1], (ahead[1] - now[1]) / self.sample_period])
 
     def _calc_z(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._z_index).CopyToVector())
@@ -497,53 +579,71 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
     def _calc_restitution(self, context, output):
         output.SetAtIndex(0, self.restitution(context.get_discrete_state(self._memo_index).CopyToVector()))
 
+    def piston_at_impact(self, history, plan, t: float, t_imp: float) -> tuple:
+        """Piston height and speed at ``t_imp`` from the deviation history at tick ``t`` and the plan."""
+        dt = self.sample_period
+        fit = history[:self.window]
+        t_last = t - dt * (self.lookback + 1)  # sample time of the newest sample in the fit
+        dev = float(self._fit_position @ fit)
+        dev_speed = float(self._fit_velocity @ fit)
+        dev += dev_speed * (t_imp - t_last)
+        ref = self.reference_at(plan, t_imp)
+        return ref[0] + dev, ref[1] + dev_speed
+
     def _tick(self, context, state):
         t = context.get_time()
         dt = self.sample_period
-        p = self.params
         z = context.get_discrete_state(self._z_index).CopyToVector()
         z[0] += z[1] * dt
-        history = context.get_discrete_state(self._history_index).CopyToVector().reshape(-1, 2)
-        history = np.vstack([history[1:], self.get_input_port(1).Eval(context)])
+        plan = context.get_discrete_state(self._plan_index).CopyToVector()
+        # The encoder's output now is its sample of one period ago: compare it with the plan then.
+        measured = self.get_input_port(1).Eval(context)[0]
+        history = context.get_discrete_state(self._history_index).CopyToVector()
+        history = np.append(history[1:], measured - self.reference_at(plan, t - dt)[0])
         ball = context.get_discrete_state(self._ball_index).CopyToVector()
         count = float(self.get_input_port(0).Eval(context)[0])
         if count > ball[3]:
-            t_imp = t - self.latency
-            # The estimate lookback samples back describes the piston estimate_delay earlier still,
-            # before the impact. Carry its deviation from the plan forward to the impact along the plan.
-            pos_back, vel_back = history[0]
-            t_back = t - self.lookback * dt - self.estimate_delay
-            old_plan = context.get_discrete_state(self._plan_index).CopyToVector()
-            ref_back = self.reference_at(old_plan, t_back)
-            ref_imp = self.reference_at(old_plan, t_imp)
-            vel_back = ref_imp[1] + (vel_back - ref_back[1])
-            h = ref_imp[0] + (pos_back - ref_back[0]) + (vel_back - ref_imp[1]) * (t_imp - t_back)
-            t_launch, h_launch, w_launch = ball[:3]
-            first = ball[3] == 0
-            if not first:
-                # The flight just ended tells the speed it started with better than the plan did.
-                try:
-                    w_launch = launch_speed_for_flight_time(t_imp - t_launch, h_launch, h,
-                                                            p.g_u, p.g_d)
-                except ValueError:
-                    pass
-            try:
-                v_pre = descending_speed_at(h_launch, w_launch, h, p.g_u, p.g_d)
-            except ValueError:
-                v_pre = -0.1  # the model says the ball cannot be here; assume a slow touch
-            memo = context.get_discrete_state(self._memo_index).CopyToVector()
-            memo = self.estimator.update(memo, t_imp, h, vel_back, v_pre if first else float("nan"))
-            e = self.restitution(memo)
-            r = self.get_input_port(2).Eval(context)
-            kc, plan, w = self.plan_at_impact(t_imp, h, v_pre, vel_back, r[1], e)
-            if kc is not None:
-                z = np.array([kc.z1_star + kc.z2_star * (t - t_imp), kc.z2_star])
-            else:
-                z = np.array([self.r1_star, 0.0])
-            ball = np.array([t_imp, h, w, count])
+            z, plan, ball = self._on_bounce(context, state, t, plan, history, ball, count)
             state.get_mutable_discrete_state(self._plan_index).SetFromVector(plan.reshape(-1))
-            state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
         state.get_mutable_discrete_state(self._z_index).SetFromVector(z)
         state.get_mutable_discrete_state(self._ball_index).SetFromVector(ball)
-        state.get_mutable_discrete_state(self._history_index).SetFromVector(history.reshape(-1))
+        state.get_mutable_discrete_state(self._history_index).SetFromVector(history)
         return EventStatus.Succeeded()
+
+    def _on_bounce(self, context, state, t, plan, history, ball, count):
+        """A detected bounce: estimate the impact, run kappa_c, re-plan; returns (z, plan, ball)."""
+        p = self.params
+        t_imp = t - self.latency
+        h, piston_speed = self.piston_at_impact(history, plan, t, t_imp)
+        if self.reference_start(context) >= 0:
+            # The reference port is read at the tick, a latency after the impact: kappa_c needs r2
+            # at the impact, which the closed form of the (triggered) reference gives.
+            r2 = float(reference_state_at(
+                t_imp, r1_star=self.r1_star, r2_star=self.r2_star, period=self.period,
+                first_impact_time=self.reference_start(context), g_u=p.g_u, g_d=p.g_d)[1])
+        else:
+            r2 = self._reference_speed(context, state, t_imp)
+        t_launch, h_launch, w_launch = ball[:3]
+        first = ball[3] == 0
+        v_pre = float("nan")
+        if not first:
+            # The flight just ended tells the speed it started with better than the plan did.
+            try:
+                w_launch = launch_speed_for_flight_time(t_imp - t_launch, h_launch, h, p.g_u, p.g_d)
+                v_pre = descending_speed_at(h_launch, w_launch, h, p.g_u, p.g_d)
+            except ValueError:
+                v_pre = float("nan")
+        memo = context.get_discrete_state(self._memo_index).CopyToVector()
+        memo = self.estimator.update(memo, t_imp, h, piston_speed)
+        state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
+        if not math.isfinite(v_pre):
+            # The ball's speed is unknown (the first bounce): wait at r1* for the next one.
+            return np.array([self.r1_star, 0.0]), hold_plan(self.r1_star, t), \
+                np.array([t_imp, h, np.nan, count])
+        kc, new_plan, w = self.plan_at_impact(t_imp, h, v_pre, piston_speed, r2,
+                                              self.restitution(memo))
+        if kc is not None:
+            z = np.array([kc.z1_star + kc.z2_star * (t - t_imp), kc.z2_star])
+        else:
+            z = np.array([self.r1_star, 0.0])
+        return z, new_plan, np.array([t_imp, h, w, count])

@@ -6,9 +6,10 @@
 * `SavitzkyGolayVelocityEstimator`: a causal Savitzky-Golay fit giving piston position and velocity
   (IV-B.3). The coefficients come from `scipy.signal.savgol_coeffs`: a well-kept library computes them
   better than code of our own would.
-* `PistonActuator`: the apparatus' weak internal PD, position command in, force out (IV-B.4).
-* `PistonPID`: the external controller on position and velocity errors that drives the internal PD's
-  command (IV-B.4), here with feedforward of the reference through the internal PD's known gains.
+* `PistonActuator`: the apparatus' internal high-bandwidth PD, position command in, force out
+  (IV-B.4); alone it lags a ramp (figure 5).
+* `PistonPID`: the external position PID and velocity PID that drive the internal PD's command
+  (IV-B.4), here with feedforward of the reference through the internal PD's known gains.
 
 All sampled blocks run at 1 kHz; each output is the block's state, so a signal crossing k blocks is
 k samples late, as in a sampled implementation.
@@ -224,8 +225,8 @@ class SavitzkyGolayVelocityEstimator(LeafSystem):
 class PistonActuator(LeafSystem):
     """The apparatus' internal PD: ``u = k (command - x21) - d x22`` (section IV-B.4, figure 5).
 
-    ``k = m_p omega^2``, ``d = 2 zeta m_p omega``; "weak": omega = 40 rad/s, zeta = 0.4 by default (a
-    0.1 m/s ramp lags by 2 zeta v / omega = 2 mm).
+    ``k = m_p omega^2``, ``d = 2 zeta m_p omega``: a high-bandwidth loop (the paper's words) whose
+    damping acts on the velocity alone, so a ramp of speed v lags by ``2 zeta v / omega`` (figure 5).
 
     Ports
     -----
@@ -234,7 +235,7 @@ class PistonActuator(LeafSystem):
     output ``force`` (1): u, N.
     """
 
-    def __init__(self, params: JugglerParams, *, omega: float = 40.0, zeta: float = 0.4):
+    def __init__(self, params: JugglerParams, *, omega: float = 100.0, zeta: float = 0.6):
         super().__init__()
         self.omega = check_positive("omega", omega)
         self.zeta = check_positive("zeta", zeta)
@@ -251,36 +252,39 @@ class PistonActuator(LeafSystem):
 
 
 class PIDGains:
-    """Gains of `PistonPID` (per unit of position command).
+    """Gains of `PistonPID`: one PID on the position error, one on the velocity error (IV-B.4).
 
     Parameters
     ----------
-    kp, ki : float
-        Position error: proportional (1) and integral (1/s).
-    kv, kvi : float
-        Velocity error: proportional (s) and integral (1).
+    kp, ki, kd : float
+        Position loop: proportional (1), integral (1/s), derivative (s).
+    kv, kvi, kvd : float
+        Velocity loop: proportional (s), integral (1), derivative (s^2).
     """
 
-    def __init__(self, kp: float = 3.0, ki: float = 30.0, kv: float = 0.05, kvi: float = 0.0):
-        for name, v in dict(kp=kp, ki=ki, kv=kv, kvi=kvi).items():
-            check_positive(name, v, allow_zero=True)
-        self.kp, self.ki, self.kv, self.kvi = float(kp), float(ki), float(kv), float(kvi)
+    def __init__(self, kp: float = 0.1, ki: float = 5.0, kd: float = 0.0, kv: float = 0.0,
+                 kvi: float = 0.0, kvd: float = 0.0):
+        values = dict(kp=kp, ki=ki, kd=kd, kv=kv, kvi=kvi, kvd=kvd)
+        for name, v in values.items():
+            setattr(self, name, check_positive(name, v, allow_zero=True))
 
 
 class PistonPID(LeafSystem):
-    """The external position + velocity PID of section IV-B.4, sampled.
+    """The external controller of section IV-B.4: a position PID and a velocity PID, sampled.
 
-    ``command = p + kp e_p + ki int e_p + kv e_v + kvi int e_v + (d p_dot + m_p p_ddot) / k`` with
-    ``e_p = p - x21_est``, ``e_v = p_dot - x22_est``; the last term feeds the reference through the
-    internal PD's gains k, d. The estimate arrives ``estimate_delay`` late (encoder, then filter) and is
-    moved forward by its own velocity before the comparison. With ``enabled=False`` the command is the reference position alone: the
-    internal PD by itself (figure 5).
+    ``command = p + PID_p(e_p) + PID_v(e_v) + (d p_dot + m_p p_ddot) / k`` with ``e_p = p - x21_est``,
+    ``e_v = p_dot - x22_est``; each PID is ``k_P e + k_I int e + k_D de/dt`` (backward differences).
+    The last term feeds the reference through the internal drive's gains k, d. The command is held
+    for one sample, so the reference is taken half a sample ahead (the plan's own Taylor step), which
+    removes the hold's lag. The estimate arrives ``estimate_delay`` late (encoder, then filter): the
+    errors compare it with the reference of that long ago (kept in a short buffer). With ``enabled=False`` the command is
+    the reference position alone: the internal drive by itself (figure 5).
 
     Ports
     -----
     input ``piston_reference`` (3): p, p_dot, p_ddot (m, m/s, m/s^2).
     input ``piston_estimate`` (2): position (m), velocity (m/s).
-    output ``command`` (1): position command to the internal PD, m. State only.
+    output ``command`` (1): position command to the internal drive, m. State only.
     """
 
     def __init__(self, params: JugglerParams, actuator: PistonActuator, gains: PIDGains | None = None,
@@ -294,7 +298,13 @@ class PistonPID(LeafSystem):
         self.period = check_positive("period", period)
         self.DeclareVectorInputPort("piston_reference", 3)
         self.DeclareVectorInputPort("piston_estimate", 2)
-        self._integrals = self.DeclareDiscreteState(2)
+        # [int e_p, int e_v, previous e_p, previous e_v]
+        self._integrals = self.DeclareDiscreteState(4)
+        # The reference's (p, p_dot) of the last samples, newest last: the estimate describes the
+        # piston estimate_delay ago and is compared with the reference of that time.
+        self._lag = max(int(round(self.estimate_delay / self.period)), 0)
+        self._past = self.DeclareDiscreteState(
+            np.tile([float(initial_command), 0.0], self._lag + 1))
         self._command = self.DeclareDiscreteState(BasicVector([float(initial_command)]))
         self.DeclareStateOutputPort("command", self._command)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
@@ -304,19 +314,22 @@ class PistonPID(LeafSystem):
         if not self.enabled:
             discrete_state.get_mutable_vector(self._command).SetAtIndex(0, p)
             return
+        half = 0.5 * self.period
+        p_ahead, v_ahead = p + half * (v + 0.5 * half * a), v + half * a
         pos, vel = self.get_input_port(1).Eval(context)
-        # The estimate describes the piston estimate_delay ago (encoder and filter samples):
-        # bring it to now before comparing, or the PID fights its own measurement lag.
-        pos += vel * self.estimate_delay
-        ep, ev = p - pos, v - vel
-        ip, iv = context.get_discrete_state(self._integrals).CopyToVector()
+        past = np.append(context.get_discrete_state(self._past).CopyToVector()[2:], [p, v])
+        # Compare like with like: the estimate with the reference of estimate_delay ago.
+        ep, ev = past[0] - pos, past[1] - vel
+        ip, iv, ep_prev, ev_prev = context.get_discrete_state(self._integrals).CopyToVector()
         ip += ep * self.period
         iv += ev * self.period
         g = self.gains
-        cmd = p + g.kp * ep + g.ki * ip + g.kv * ev + g.kvi * iv
+        cmd = (p_ahead + g.kp * ep + g.ki * ip + g.kd * (ep - ep_prev) / self.period
+               + g.kv * ev + g.kvi * iv + g.kvd * (ev - ev_prev) / self.period)
         if self.feedforward:
-            cmd += (self.d * v + self.m_p * a) / self.k
-        discrete_state.get_mutable_vector(self._integrals).SetFromVector([ip, iv])
+            cmd += (self.d * v_ahead + self.m_p * a) / self.k
+        discrete_state.get_mutable_vector(self._integrals).SetFromVector([ip, iv, ep, ev])
+        discrete_state.get_mutable_vector(self._past).SetFromVector(past)
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, cmd)
 
 
@@ -359,8 +372,8 @@ def add_implementation_layer(builder, plant, controller, params: JugglerParams, 
     builder.Connect(detector.GetOutputPort("bounce_count"), controller.GetInputPort("bounce_count"))
     servo = add_piston_servo(builder, plant, params, controller.GetOutputPort("piston_reference"),
                              seed=seed, pid_enabled=pid_enabled, initial_position=initial_position)
-    builder.Connect(servo["savitzky_golay"].GetOutputPort("piston_estimate"),
-                    controller.GetInputPort("piston_estimate"))
+    builder.Connect(servo["piston_encoder"].GetOutputPort("position"),
+                    controller.GetInputPort("piston_position"))
     return dict(bounce_sensor=sensor, bounce_detector=detector, **servo)
 
 

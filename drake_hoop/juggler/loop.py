@@ -15,14 +15,15 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..checks import check_integer, check_positive
-from .ballistics import time_to_descend_to
+from .ballistics import flight_state, time_to_descend_to
 from .controller import HybridTrackingController, SampledTrackingController
 from .params import JugglerParams
 from .plant import JugglerPlant
 from .reference import BouncingReference
 
 __all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
-           "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary"]
+           "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary",
+           "epsilon_tracking", "STEADY_FROM_IMPACT"]
 
 LAYERS = ("ideal", "hardware")
 
@@ -101,7 +102,7 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     ``reference.reference -> controller.reference``, ``controller.force -> plant.force``.
 
     Hardware: ``plant.impacts -> bounce_sensor -> bounce_detector -> controller.bounce_count``;
-    ``plant.state -> piston_encoder -> savitzky_golay -> controller.piston_estimate`` and ``-> pid``;
+    ``plant.state -> piston_encoder -> controller.piston_position`` and ``-> savitzky_golay -> pid``;
     ``controller.piston_reference -> pid -> actuator (internal PD) -> plant.force``.
 
     Parameters
@@ -128,9 +129,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     p = setup.plant_params
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", JugglerPlant(p))
-    t_first = first_impact_time(p, setup.drop_height, setup.r1_star)
     reference = builder.AddNamedSystem("reference", BouncingReference(
-        setup.believed, period=setup.period, r1_star=setup.r1_star, first_impact_time=t_first))
+        setup.believed, period=setup.period, r1_star=setup.r1_star, triggered=True))
     parts = dict(plant=plant, reference=reference)
     if setup.layer == "ideal":
         ctrl = builder.AddNamedSystem("controller", HybridTrackingController(
@@ -144,11 +144,12 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     else:
         from .hardware import add_implementation_layer
         ctrl = builder.AddNamedSystem("controller", SampledTrackingController(
-            setup.believed, reference, drop_height=setup.drop_height, delta=setup.delta,
+            setup.believed, reference, delta=setup.delta,
             policy=setup.policy, estimate_restitution=setup.estimate_restitution))
         parts["controller"] = ctrl
         parts.update(add_implementation_layer(builder, plant, ctrl, setup.believed, seed=setup.seed))
         builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
+    builder.Connect(ctrl.GetOutputPort("reference_start"), reference.GetInputPort("start_time"))
     if builder_hook is not None:
         builder_hook(builder, parts)
     diagram = builder.Build()
@@ -172,6 +173,8 @@ class JugglerRun:
         The reference's impact times, s.
     r2_star : float
         The reference's post-impact speed, m/s.
+    reference_start : float
+        When the (triggered) reference started, s; -1 if it never did.
     """
 
     setup: JugglerSetup
@@ -179,6 +182,16 @@ class JugglerRun:
     impacts: list
     reference_impacts: np.ndarray
     r2_star: float
+    reference_start: float = -1.0
+
+    def reference_state(self, t: float) -> tuple:
+        """The reference (r1, r2) of this run at time ``t`` (closed form; (r1*, 0) before its start)."""
+        s = self.setup
+        if self.reference_start < 0 or t < self.reference_start:
+            return s.r1_star, 0.0
+        p = s.believed
+        return flight_state(s.r1_star, self.r2_star, (t - self.reference_start) % s.period,
+                            p.g_u, p.g_d)
 
 
 def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None, *,
@@ -209,7 +222,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     diagram, parts = build_juggler_diagram(setup.layer, setup, builder_hook=builder_hook)
     plant, reference, ctrl = parts["plant"], parts["reference"], parts["controller"]
     if t_final is None:
-        t_final = reference.first_impact_time + (n_periods + 0.5) * setup.period
+        # The run's length only: the controller is not told the drop height.
+        t_final = (first_impact_time(setup.plant_params, setup.drop_height, setup.r1_star)
+                   + (n_periods + 0.5) * setup.period)
     t_final = check_positive("t_final", t_final)
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
@@ -220,12 +235,15 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     if "bounce_sensor" in parts:
         signals["bounce_signal"] = parts["bounce_sensor"].GetOutputPort("bounce_signal")
         signals["bounce_detected"] = parts["bounce_detector"].GetOutputPort("outside")
+        signals["bounce_count"] = parts["bounce_detector"].GetOutputPort("bounce_count")
         signals["piston_estimate"] = parts["savitzky_golay"].GetOutputPort("piston_estimate")
     traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals,
                            accuracy=accuracy)
-    ref_times = reference.impact_times(t_final)
+    start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
+    ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
+                 else np.zeros(0))
     return JugglerRun(setup, traj, impact_table(traj, ref_times, reference.r2_star),
-                      ref_times, reference.r2_star)
+                      ref_times, reference.r2_star, float(start))
 
 
 def impact_table(traj: HybridTrajectory, reference_impacts, r2_star: float) -> list:
@@ -262,9 +280,75 @@ def impact_table(traj: HybridTrajectory, reference_impacts, r2_star: float) -> l
     return rows
 
 
-#: (timing, speed) bounds of tracking: the tracking bounds for the ideal loop; for the implementation layer,
-#: looser ones that cover its detection latency (up to 1 sample either way) and estimate noise.
-TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (0.015, 0.07)}
+#: (timing, speed) bounds of tracking: for the ideal loop; for the implementation layer, looser
+#: ones that cover its detection (a sample either way) and estimate noise.
+TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (3e-3, 0.03)}
+#: The impact from which the steady-state errors and epsilon are reported (the implementation layer
+#: needs two bounces to learn the ball's speed and three more to converge).
+STEADY_FROM_IMPACT = 5
+
+
+def _on_grid(t, j, values, grid):
+    """``values`` at the ``grid`` times, interpolated linearly within each arc (never across a jump)."""
+    i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
+    nxt = np.minimum(i + 1, len(t) - 1)
+    same_arc = (j[nxt] == j[i]) & (t[nxt] > t[i])
+    span = np.where(same_arc, t[nxt] - t[i], 1.0)
+    w = np.where(same_arc, (grid - t[i]) / span, 0.0)[:, None]
+    return values[i] * (1 - w) + values[nxt] * w
+
+
+def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1e-4) -> float:
+    """The smallest epsilon of Definition 3.1 for which the ball and the reference are epsilon-close
+    after ``t_from``: every (t, x1) has a reference point (t', r) with ``|t - t'| <= eps`` and
+    ``|x1 - r| <= eps`` (Euclidean norm of height, m, and velocity, m/s), and the other way round.
+
+    Both arcs are read on a grid of ``resolution`` seconds, so time shifts are resolved to that step
+    and epsilon to about ``g_d * resolution`` (a velocity error across a jump); the last ``eps`` of the
+    record (where the window would run past it) is left out.
+
+    Parameters
+    ----------
+    t, j : ndarray (n,)
+        Sample times (jump instants twice) and jump counters of the ball's record.
+    ball : ndarray (n, 2)
+        x1 = (x11, x12) at those samples.
+    reference : callable
+        ``reference(t)`` -> (r1, r2), the reference's closed form (post-jump at its jump times).
+    t_from : float
+        T of the definition, s.
+    resolution : float
+        Grid step, s.
+    """
+    t = np.asarray(t, dtype=float)
+    grid = np.arange(t_from, t[-1], resolution)
+    if grid.size < 2:
+        return float("nan")
+    x1 = _on_grid(t, np.asarray(j), np.asarray(ball, dtype=float), grid)
+    r = np.array([reference(tg) for tg in grid], dtype=float)
+
+    def close(eps):
+        k = int(eps // resolution)
+        best_a = np.full(grid.size, np.inf)
+        best_b = np.full(grid.size, np.inf)
+        for shift in range(-k, k + 1):
+            lo, hi = max(0, -shift), min(grid.size, grid.size - shift)
+            d = np.linalg.norm(x1[lo:hi] - r[lo + shift:hi + shift], axis=1)
+            best_a[lo:hi] = np.minimum(best_a[lo:hi], d)
+            best_b[lo + shift:hi + shift] = np.minimum(best_b[lo + shift:hi + shift], d)
+        # Grid points within k of the window's end have fewer candidates: ignore the last k.
+        end = grid.size - k if k > 0 else grid.size
+        return bool(np.all(best_a[:end] <= eps) and np.all(best_b[:end] <= eps))
+
+    lo, hi = 0.0, 0.02
+    while not close(hi):
+        hi *= 2.0
+        if hi > 10.0:
+            return float("inf")
+    for _ in range(14):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if close(mid) else (mid, hi)
+    return hi
 
 
 def tracking_start(impacts: list, timing_tol: float, speed_tol: float) -> int | None:
@@ -288,7 +372,8 @@ def tracking_start(impacts: list, timing_tol: float, speed_tol: float) -> int | 
 
 
 def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
-    """Numbers of a run for reports: tracking start, errors from the third impact, piston range."""
+    """Numbers of a run for reports: tracking start, errors from the third and the fifth impact, the
+    epsilon of Definition 3.1 reached after the fifth impact (`epsilon_tracking`), piston range."""
     layer = run.setup.layer
     tol_t, tol_v = TRACKING_BOUNDS[layer]
     imp = run.impacts
@@ -296,6 +381,12 @@ def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
     x21 = run.trajectory.column("x21")
     p = run.setup.plant_params
     steady = imp[-n_steady:] if len(imp) >= n_steady else imp
+    settled = imp[STEADY_FROM_IMPACT - 1:]
+    tr = run.trajectory
+    eps = None
+    if settled:
+        ball = np.column_stack([tr.column("x11"), tr.column("x12")])
+        eps = epsilon_tracking(tr.t, tr.j, ball, run.reference_state, settled[0]["t"])
     return dict(
         period=run.setup.period, layer=layer, policy=run.setup.policy,
         restitution_true=p.e, restitution_assumed=run.setup.believed.e,
@@ -309,5 +400,11 @@ def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
         steady_timing_offset_s=float(np.mean([r["timing_error_s"] for r in steady])) if steady else None,
         piston_range_m=[float(x21.min()), float(x21.max())],
         stroke_m=[p.x21_min, p.x21_max],
+        max_abs_timing_error_from_impact_5_s=max((abs(r["timing_error_s"]) for r in settled),
+                                                 default=None),
+        max_abs_speed_error_from_impact_5_m_s=max((abs(r["speed_error_m_s"]) for r in settled),
+                                                  default=None),
+        epsilon_tracking=dict(epsilon=eps, after_impact=STEADY_FROM_IMPACT,
+                              after_t_s=settled[0]["t"] if settled else None),
         piston_inside_stroke=bool(x21.min() >= p.x21_min - 1e-9 and x21.max() <= p.x21_max + 1e-9),
     )

@@ -196,13 +196,15 @@ class JugglerPlant(HybridLeafSystem):
         return self.params.g_u if velocity > 0 else self.params.g_d
 
     def _piston_load(self, context, mode=None, velocity=None) -> float:
-        """Net force on what the piston carries: while the ball rests, its weight and its friction."""
+        """Net force on what the piston carries: while the ball rests, its weight.
+
+        The rod's friction on a resting ball is left out: it would switch sign with the piston's
+        velocity and make the flow discontinuous where a held piston sits still.
+        """
         u = self._force(context)
         mode = self._mode(context) if mode is None else mode
         if mode == _RESTING:
-            if velocity is None:
-                velocity = context.get_continuous_state_vector().GetAtIndex(3)
-            return u - self.params.m_b * self._free_ball_deceleration(velocity)
+            return u - self.params.m_b * self.params.gamma
         return u
 
     def _piston_mass(self, context, mode=None) -> float:
@@ -304,9 +306,8 @@ class JugglerPlant(HybridLeafSystem):
 
     def _separates(self, context, velocity: float) -> bool:
         """Whether a ball resting on the free piston at ``velocity`` would be left behind at once."""
-        g = self._free_ball_deceleration(velocity)
-        acc = (self._force(context) - self.params.m_b * g) / self._mass[True]
-        return acc + g < 0
+        acc = (self._force(context) - self.params.m_b * self.params.gamma) / self._mass[True]
+        return acc + self._free_ball_deceleration(velocity) < 0
 
     def _check_contact(self, context, state):
         """Jumps whose witness would start at zero: a flying ball inside D, a resting ball let go."""

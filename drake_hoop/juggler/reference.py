@@ -3,6 +3,11 @@
 The reference flows with the ball's own friction model (1) and jumps, when it comes down through r1*,
 to (r1*, r2*). Its period is T_r exactly only if ``r2* = T_r / K`` (docs/modelling.md, "Juggler reference"), so r2* is derived from
 the period here rather than chosen.
+
+In the closed loops the reference is *triggered* (``triggered=True``), as on the rig: it has no
+state of its own and starts at the first impact the controller sees (the controller's
+``reference_start`` output, the time of that impact); before it the output is (r1*, 0). Its flow is
+then the closed form `reference_state_at`, exact and free of witness isolation.
 """
 
 from __future__ import annotations
@@ -68,12 +73,16 @@ class BouncingReference(HybridLeafSystem):
     r1_star : float
         Impact height, m; inside the piston stroke.
     first_impact_time : float
-        When the reference jumps first (the runs put it at the ball's first impact, as the paper starts
-        its reference there); the default state at t = 0 is the orbit's state at that phase.
+        When the reference jumps first; the default state at t = 0 is the orbit's state at that phase.
+        Ignored when ``triggered``.
+    triggered : bool
+        No state: input ``start_time`` (1, s; negative before the start) sets the first impact and the
+        output is the closed form (module docstring). Output ``reference`` then depends on time and
+        that input.
     """
 
     def __init__(self, params: JugglerParams | None = None, *, period: float = 0.2,
-                 r1_star: float = 0.0, first_impact_time: float = 0.0):
+                 r1_star: float = 0.0, first_impact_time: float = 0.0, triggered: bool = False):
         params = params if params is not None else JugglerParams()
         if not isinstance(params, JugglerParams):
             raise ValueError(f"params must be a JugglerParams, got {type(params).__name__}")
@@ -100,6 +109,12 @@ class BouncingReference(HybridLeafSystem):
         super().__init__(initial_mode=RISING if x0[1] > 0 else FALLING, state_names=("r1", "r2"))
         self.params, self.period, self.r1_star, self.r2_star = params, period, r1_star, r2_star
         self.first_impact_time = float(first_impact_time)
+        self.triggered = bool(triggered)
+        if self.triggered:
+            self.DeclareVectorInputPort("start_time", 1)
+            self.DeclareVectorOutputPort("reference", 2, self._calc_triggered)
+            self._w_impact = self._w_apex = None
+            return
         self.DeclareContinuousState(BasicVector(x0), 0, 0, 2)
         self.DeclareVectorOutputPort("reference", 2, self._calc_reference,
                                      prerequisites_of_calc={self.all_state_ticket()})
@@ -116,19 +131,43 @@ class BouncingReference(HybridLeafSystem):
         return reference_state_at(t, r1_star=self.r1_star, r2_star=self.r2_star, period=self.period,
                                   first_impact_time=self.first_impact_time, g_u=p.g_u, g_d=p.g_d)
 
-    def impact_times(self, t_end: float, t_start: float = 0.0) -> np.ndarray:
-        """The reference's impact times in ``[t_start, t_end]``, s."""
-        k0 = math.ceil((t_start - self.first_impact_time) / self.period - 1e-9)
-        k1 = math.floor((t_end - self.first_impact_time) / self.period + 1e-9)
-        return self.first_impact_time + self.period * np.arange(k0, k1 + 1)
+    def impact_times(self, t_end: float, t_start: float = 0.0,
+                     first_impact_time: float | None = None) -> np.ndarray:
+        """The reference's impact times in ``[t_start, t_end]``, s.
+
+        ``first_impact_time`` (default the constructor's) is the start of a triggered reference;
+        a triggered reference has no impact before it.
+        """
+        first = self.first_impact_time if first_impact_time is None else float(first_impact_time)
+        if self.triggered and first_impact_time is not None:
+            t_start = max(t_start, first)
+        k0 = math.ceil((t_start - first) / self.period - 1e-9)
+        k1 = math.floor((t_end - first) / self.period + 1e-9)
+        return first + self.period * np.arange(k0, k1 + 1)
+
+    def _calc_triggered(self, context, output):
+        start = self.get_input_port(0).Eval(context)[0]
+        t = context.get_time()
+        if start < 0 or t < start:
+            output.SetAtIndex(0, self.r1_star)
+            output.SetAtIndex(1, 0.0)
+            return
+        p = self.params
+        r1, r2 = flight_state(self.r1_star, self.r2_star, (t - start) % self.period, p.g_u, p.g_d)
+        output.SetAtIndex(0, r1)
+        output.SetAtIndex(1, r2)
 
     def set_initial_state(self, context, t: float = 0.0) -> None:
-        """Put the reference on its orbit at time ``t`` in its own ``context``."""
+        """Put the reference on its orbit at time ``t`` in its own ``context`` (not if triggered)."""
+        if self.triggered:
+            return
         x = self.state_at(t)
         context.SetContinuousState(x)
         self.set_mode(context, RISING if x[1] > 0 else FALLING, 0)
 
     def DoCalcTimeDerivatives(self, context, derivatives):
+        if self.triggered:
+            return
         r2 = context.get_continuous_state_vector().GetAtIndex(1)
         p = self.params
         acc = -p.g_u if self.mode_of(context) == RISING else -p.g_d
@@ -136,12 +175,16 @@ class BouncingReference(HybridLeafSystem):
 
     def recorded_vector(self, context) -> np.ndarray:
         """[r1, r2]."""
+        if self.triggered:
+            return np.array(self.get_output_port(0).Eval(context), dtype=float)
         return context.get_continuous_state_vector().CopyToVector()
 
     def _calc_reference(self, context, output):
         output.SetFromVector(context.get_continuous_state_vector().CopyToVector())
 
     def DoGetWitnessFunctions(self, context):
+        if self.triggered:
+            return []
         return [self._w_apex] if self.mode_of(context) == RISING else [self._w_impact]
 
     def _impact_guard(self, context) -> float:
