@@ -31,6 +31,24 @@ def test_juggle_writes_json_npz_and_pngs(tmp_path, capsys, extra):
         assert (tmp_path / name).read_bytes().startswith(b"\x89PNG")
 
 
+def test_juggle_at_the_shortest_period_runs_with_a_shorter_delta(tmp_path, capsys):
+    assert main(["juggle", "--period", "0.1", "--delta", "0.05", "--periods", "8",
+                 "--out", str(tmp_path)]) == 0
+    report = json.loads((tmp_path / "juggle.json").read_text())
+    assert report["max_abs_timing_error_from_impact_5_s"] < 1e-4
+
+
+def test_hardware_npz_holds_the_bounce_signal_and_detection(tmp_path, capsys):
+    assert main(["juggle", "--layer", "hardware", "--periods", "6", "--out", str(tmp_path)]) == 0
+    with np.load(tmp_path / "juggle.npz") as data:
+        assert data["bounce_signal"].shape == data["bounce_detected"].shape == (len(data["t"]), 1)
+        assert set(np.unique(data["bounce_detected"])) <= {0.0, 1.0}
+        assert "state" not in data.files and "signal_reference" not in data.files  # one key set
+    assert (tmp_path / "juggle_bounces.png").read_bytes().startswith(b"\x89PNG")
+    report = json.loads((tmp_path / "juggle.json").read_text())
+    assert report["epsilon_tracking"]["after_impact"] == 5
+
+
 def test_sysid_writes_the_table(tmp_path, capsys):
     assert main(["sysid", "--out", str(tmp_path)]) == 0
     rows = json.loads((tmp_path / "sysid.json").read_text())["table"]
@@ -39,13 +57,25 @@ def test_sysid_writes_the_table(tmp_path, capsys):
     assert "Std Dev" in (tmp_path / "sysid.md").read_text()
 
 
+def _exit_code(argv):
+    """main's return value, or the code of the SystemExit with which argparse rejects an argument."""
+    try:
+        return main(argv)
+    except SystemExit as stop:
+        return stop.code
+
+
 @pytest.mark.parametrize("argv, says", [
     (["juggle", "--period", "0.05"], "0.1"),
+    (["juggle", "--period", "1e154"], "--period"),
+    (["juggle", "--periods", "100000"], "--periods"),
+    (["juggle", "--periods", "2.5"], "integer"),
+    (["juggle", "--period", "0.1"], "delta"),
     (["juggle", "--period", "0.2", "--restitution-true", "1.7"], "JugglerParams.e"),
     (["sysid", "--rate", "-3"], "rate"),
 ])
 def test_bad_values_give_one_line_and_exit_code_2(tmp_path, capsys, argv, says):
-    assert main([*argv, "--out", str(tmp_path)]) == 2
+    assert _exit_code([*argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip()
     assert says in err and len(err.splitlines()) == 1
 

@@ -78,6 +78,7 @@ def test_external_pid_tracks_the_ramp_better_than_the_internal_pd():
 
 
 # -- system identification ---------------------------------------------------------------------------
+@pytest.mark.slow
 @pytest.mark.parametrize("truth", [JugglerParams(), JugglerParams(a_fu=-0.5, a_fd=0.4, e=0.7)],
                          ids=["table_I", "other"])
 def test_sysid_recovers_the_parameters_within_two_standard_errors(truth):

@@ -110,8 +110,9 @@ def juggle(args) -> int:
         files = write_juggle_outputs(run, out, extra_runs=extra)
     s = run_summary(run)
     eps = s["epsilon_tracking"]["epsilon"]
-    print(f"epsilon-tracking after impact 5: epsilon = {eps:.4g}" if eps is not None else
-          "fewer than 5 impacts: no epsilon")
+    print(f"epsilon-tracking after impact 5: epsilon = {eps:.4g}"
+          if eps is not None and math.isfinite(eps) else
+          "epsilon-tracking: the run is too short after impact 5 (use more --periods)")
     print(f"tracking from impact {s['tracking_from_impact']} (bounds {s['bounds']}); "
           f"piston range {s['piston_range_m'][0] * 1e3:.2f} to {s['piston_range_m'][1] * 1e3:.2f} mm; "
           f"steady timing offset {s['steady_timing_offset_s'] * 1e3:.2f} ms")

@@ -293,6 +293,20 @@ class _TrackingLogic:
         #: Impacts at which kappa_c had no solution (counted, not hidden; see `plan_at_impact`).
         self.plan_failures = 0
 
+    def plan_value(self, context, t: float) -> tuple:
+        """(p, p_dot, p_ddot) of the plan in ``context`` at time ``t`` under the policy.
+
+        The plan changes only at impacts: its rows are kept as Python floats between them.
+        """
+        value = context.get_discrete_state(self._plan_index)
+        key = (value.GetAtIndex(0), value.GetAtIndex(1), value.GetAtIndex(5), value.GetAtIndex(6))
+        cached_key, rows = self.__dict__.get("_plan_cache", (None, None))
+        if key != cached_key:
+            rows = plan_rows(value.CopyToVector())
+            self._plan_cache = (key, rows)
+        lower, upper = (None, None) if self.policy == "ramp" else (self.lower, self.upper)
+        return evaluate_rows(rows, t, lower, upper)
+
     def _declare_reference_start(self):
         """Discrete state and output ``reference_start``: time of the first impact seen, -1 before."""
         self._start_index = self.DeclareDiscreteState(BasicVector([-1.0]))
@@ -425,7 +439,6 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
             "impact", WitnessFunctionDirection.kNegativeThenNonNegative, self._guard,
             UnrestrictedUpdateEvent(self._on_impact))
         self._witnesses = [self._w_impact]
-        self._plan_cache = (None, None)
 
     def DoGetWitnessFunctions(self, context):
         return self._witnesses
@@ -438,15 +451,7 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         return context.get_discrete_state(self._plan_index).CopyToVector()
 
     def _reference_now(self, context):
-        # The plan changes only at impacts: keep its rows as Python floats between them.
-        value = context.get_discrete_state(self._plan_index)
-        key = (value.GetAtIndex(0), value.GetAtIndex(1), value.GetAtIndex(5), value.GetAtIndex(6))
-        cached_key, rows = self._plan_cache
-        if key != cached_key:
-            rows = plan_rows(value.CopyToVector())
-            self._plan_cache = (key, rows)
-        lower, upper = (None, None) if self.policy == "ramp" else (self.lower, self.upper)
-        return evaluate_rows(rows, context.get_time(), lower, upper)
+        return self.plan_value(context, context.get_time())
 
     def _calc_force(self, context, output):
         x = self.get_input_port(0).Eval(context)
@@ -567,11 +572,12 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
     def _calc_piston_reference(self, context, output):
         # The servo holds each command for a sample: give it the plan's mean acceleration over the
         # coming sample, so that a segment boundary inside it is not a full-sample step.
-        plan = context.get_discrete_state(self._plan_index).CopyToVector()
         t = context.get_time()
-        now = self.reference_at(plan, t)
-        ahead = self.reference_at(plan, t + self.sample_period)
-        output.SetFromVector([now[0], now[1], (ahead[1] - now[1]) / self.sample_period])
+        p, v, _ = self.plan_value(context, t)
+        v_ahead = self.plan_value(context, t + self.sample_period)[1]
+        output.SetAtIndex(0, p)
+        output.SetAtIndex(1, v)
+        output.SetAtIndex(2, (v_ahead - v) / self.sample_period)
 
     def _calc_z(self, context, output):
         output.SetFromVector(context.get_discrete_state(self._z_index).CopyToVector())

@@ -11,6 +11,7 @@ import dataclasses
 import math
 
 import numpy as np
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
@@ -23,7 +24,7 @@ from .reference import BouncingReference
 
 __all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
            "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary",
-           "epsilon_tracking", "STEADY_FROM_IMPACT"]
+           "epsilon_tracking", "STEADY_FROM_IMPACT", "DEFAULT_ACCURACY"]
 
 LAYERS = ("ideal", "hardware")
 
@@ -194,8 +195,13 @@ class JugglerRun:
                             p.g_u, p.g_d)
 
 
+#: Integrator and witness accuracy of `run_juggler` per layer: the loosest whose impact times stay
+#: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it).
+DEFAULT_ACCURACY = {"ideal": 1e-5, "hardware": 1e-6}
+
+
 def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None, *,
-                n_periods: int = 10, accuracy: float = 1e-6, builder_hook=None,
+                n_periods: int = 10, accuracy: float | None = None, builder_hook=None,
                 **overrides) -> JugglerRun:
     """Simulate the closed loop from the drop and tabulate its impacts.
 
@@ -207,9 +213,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         End time, s; default the first impact plus ``n_periods`` periods and a little.
     n_periods : int
         Periods to simulate after the first impact when ``t_final`` is not given (>= 1).
-    accuracy : float
-        Integrator and witness accuracy; 1e-6 isolates impact times to well under a microsecond and
-        is four times faster than `simulate_hybrid`'s 1e-8.
+    accuracy : float, optional
+        Integrator and witness accuracy; default `DEFAULT_ACCURACY` of the layer. The ideal loop
+        is recorded every 5 ms at most (the integrator's step), the implementation layer every 1 ms.
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
@@ -237,8 +243,15 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         signals["bounce_detected"] = parts["bounce_detector"].GetOutputPort("outside")
         signals["bounce_count"] = parts["bounce_detector"].GetOutputPort("bounce_count")
         signals["piston_estimate"] = parts["savitzky_golay"].GetOutputPort("piston_estimate")
-    traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals,
-                           accuracy=accuracy)
+    if accuracy is None:
+        accuracy = DEFAULT_ACCURACY[setup.layer]
+    accuracy = check_positive("accuracy", accuracy)
+    simulator = Simulator(diagram, context)
+    # Third-order Runge-Kutta with error control; the sampled layer's events cap its steps at 1 ms.
+    max_step = 5e-3 if setup.layer == "ideal" else 1e-3
+    ResetIntegratorFromFlags(simulator, "runge_kutta3", max_step)
+    traj = simulate_hybrid(diagram, plant, t_final, signals=signals, accuracy=accuracy,
+                           max_step=max_step, simulator=simulator)
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
                  else np.zeros(0))
@@ -288,6 +301,10 @@ TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (3e-3, 0.03)}
 STEADY_FROM_IMPACT = 5
 
 
+class _RecordTooShort(Exception):
+    """The window of a candidate epsilon covers the whole record."""
+
+
 def _on_grid(t, j, values, grid):
     """``values`` at the ``grid`` times, interpolated linearly within each arc (never across a jump)."""
     i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
@@ -329,6 +346,8 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
 
     def close(eps):
         k = int(eps // resolution)
+        if 2 * k + 1 >= grid.size:
+            raise _RecordTooShort
         best_a = np.full(grid.size, np.inf)
         best_b = np.full(grid.size, np.inf)
         for shift in range(-k, k + 1):
@@ -341,13 +360,14 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
         return bool(np.all(best_a[:end] <= eps) and np.all(best_b[:end] <= eps))
 
     lo, hi = 0.0, 0.02
-    while not close(hi):
-        hi *= 2.0
-        if hi > 10.0:
-            return float("inf")
-    for _ in range(14):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if close(mid) else (mid, hi)
+    try:
+        while not close(hi):
+            hi *= 2.0
+        for _ in range(14):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if close(mid) else (mid, hi)
+    except _RecordTooShort:
+        return float("nan")  # the record after t_from is too short for such an epsilon
     return hi
 
 

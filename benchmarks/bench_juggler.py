@@ -1,0 +1,55 @@
+"""Speed of the juggler's closed loops: real-time factor (simulated s / wall s) and accuracy.
+
+Rows, at T_r = 0.2 s over ``N_PERIODS`` periods: the ideal loop and the implementation layer as
+`drake_hoop.juggler.run_juggler` runs them (its default accuracy per layer), the same loop at
+accuracy 1e-10 as the baseline, the ratio of the two real-time factors, and the largest difference
+of impact times between the run and its baseline (the accuracy the default keeps; the target is
+1e-6 s). The targets of the real-time factor (ideal >= 50, implementation layer >= 10) are printed
+beside the measurement; the exit code is 0 when the impact times agree, whether or not the speed
+targets are met (speed varies with the machine's load). Run: ``python benchmarks/bench_juggler.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from drake_hoop.juggler import JugglerSetup, run_juggler
+
+N_PERIODS = 10
+PERIOD = 0.2
+BASELINE_ACCURACY = 1e-10
+IMPACT_TIME_TOLERANCE_S = 1e-6
+TARGETS = {"ideal": 50.0, "hardware": 10.0}
+
+
+def _timed_run(layer: str, accuracy=None):
+    start = time.perf_counter()
+    run = run_juggler(JugglerSetup(period=PERIOD, layer=layer), n_periods=N_PERIODS,
+                      accuracy=accuracy)
+    wall = time.perf_counter() - start
+    return run, run.trajectory.t[-1] / wall
+
+
+def main() -> int:
+    ok = True
+    print(f"{'loop':<10} {'RTF':>8} {'RTF@1e-10':>10} {'ratio':>7} {'target':>7} "
+          f"{'max |dt_impact| (s)':>20} impacts")
+    for layer in ("ideal", "hardware"):
+        run, rtf = _timed_run(layer)
+        base, rtf_base = _timed_run(layer, BASELINE_ACCURACY)
+        t_run = np.array([r["t"] for r in run.impacts])
+        t_base = np.array([r["t"] for r in base.impacts])
+        same_count = len(t_run) == len(t_base)
+        n = min(len(t_run), len(t_base))
+        diff = float(np.max(np.abs(t_run[:n] - t_base[:n]))) if n else float("nan")
+        ok &= same_count and diff <= IMPACT_TIME_TOLERANCE_S
+        print(f"{layer:<10} {rtf:8.2f} {rtf_base:10.3f} {rtf / rtf_base:7.1f} {TARGETS[layer]:7.0f} "
+              f"{diff:20.2e} {len(t_run)}/{len(t_base)}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
