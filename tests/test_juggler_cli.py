@@ -67,9 +67,9 @@ def _exit_code(argv):
 
 @pytest.mark.parametrize("argv, says", [
     (["juggle", "--period", "0.05"], "0.1"),
-    (["juggle", "--period", "1e154"], "--period"),
-    (["juggle", "--periods", "100000"], "--periods"),
-    (["juggle", "--periods", "2.5"], "integer"),
+    (["juggle", "--period", "1e154"], "T_r must be <="),
+    (["juggle", "--periods", "100000"], "--periods must be at most"),
+    (["juggle", "--periods", "2.5"], "int"),
     (["juggle", "--period", "0.1"], "delta"),
     (["juggle", "--period", "0.2", "--restitution-true", "1.7"], "JugglerParams.e"),
     (["sysid", "--rate", "-3"], "rate"),

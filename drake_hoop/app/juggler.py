@@ -7,7 +7,6 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 from pathlib import Path
 
@@ -86,6 +85,8 @@ def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> lis
 
 def juggle(args) -> int:
     """The ``juggle`` subcommand: one closed-loop run and its outputs."""
+    if args.periods > MAX_PERIODS:
+        raise ValueError(f"--periods must be at most {MAX_PERIODS}, got {args.periods}")
     out = _out_dir(args.out)
     true_e = args.restitution_true
     plant_params = JugglerParams() if true_e is None else JugglerParams().replace(e=true_e)
@@ -200,27 +201,13 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     return dict(summary=_jsonable(summary), files=files)
 
 
-def _number_in(kind, lo, hi, name):
-    """An argparse type: a ``kind`` (float or int) in [lo, hi]; a one-line error otherwise."""
-    def parse(text):
-        try:
-            v = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"{name} must be {'an integer' if kind is int else 'a number'}, got {text!r}") from None
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise argparse.ArgumentTypeError(f"{name} must be in [{lo}, {hi}], got {text!r}")
-        return v
-    parse.__name__ = name
-    return parse
-
-
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
     p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (the juggler paper)")
-    p.add_argument("--period", type=_number_in(float, 0.1, 0.69, "--period"), default=0.2,
-                   help="reference period T_r, s, in [0.1, 0.69] (0.1 needs --delta below 0.1)")
-    p.add_argument("--delta", type=_number_in(float, 1e-3, 0.69, "--delta"), default=0.1,
+    p.add_argument("--period", type=float, default=0.2,
+                   help="reference period T_r, s, from 0.1 (then --delta below 0.1) up to the "
+                        "period whose apex reaches the rod's top")
+    p.add_argument("--delta", type=float, default=0.1,
                    help="delta of (16): minimum time after the next impact to the one after, s "
                         "(< the period; default 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
@@ -231,12 +218,11 @@ def register(subparsers) -> None:
                    help="estimate the restitution online from the impacts")
     p.add_argument("--policy", choices=("planned", "clipped_ramp", "ramp"), default="planned",
                    help="piston reference")
-    p.add_argument("--periods", type=_number_in(int, 1, MAX_PERIODS, "--periods"), default=10,
+    p.add_argument("--periods", type=int, default=10,
                    help=f"periods to simulate after the drop, 1 to {MAX_PERIODS}")
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
-    p.add_argument("--seed", type=_number_in(int, 0, 2**31 - 1, "--seed"), default=0,
-                   help="noise seed (hardware layer)")
+    p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer), >= 0")
     p.add_argument("--meshcat", action="store_true",
                    help="watch the run live in Meshcat (prints the URL; plays in real time)")
     p.add_argument("--out", required=True, help="output directory")

@@ -97,9 +97,10 @@ class BouncingReference(HybridLeafSystem):
         if not math.isfinite(float(first_impact_time)):
             raise ValueError(f"first_impact_time must be finite, got {first_impact_time!r}")
         r2_star = consistent_post_impact_speed(params, period)
-        apex = r1_star + 0.5 * r2_star**2 / params.g_u
-        if apex > params.x11_max:
-            longest = math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
+        longest = math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
+        if period > longest:
+            ratio = min(period / longest, 1e100)  # the apex grows as the period squared
+            apex = r1_star + ratio * ratio * (params.x11_max - r1_star)
             raise ValueError(f"period T_r = {period!r} s throws the reference ball to "
                              f"{apex:.3g} m, above the rod (x11_max = {params.x11_max} m); "
                              f"T_r must be <= {longest:.3f} s")
