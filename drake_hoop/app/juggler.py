@@ -94,7 +94,7 @@ def juggle(args) -> int:
         setup = JugglerSetup(period=args.period, layer=args.layer, plant_params=plant_params,
                              controller_params=JugglerParams(), policy=args.policy,
                              estimate_restitution=args.estimate_restitution, seed=args.seed,
-                             delta=args.delta)
+                             delta=args.delta, peak_length=args.peak_length)
     with stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
         hook = None
         if getattr(args, "meshcat", False):
@@ -223,6 +223,9 @@ def register(subparsers) -> None:
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
     p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer), >= 0")
+    p.add_argument("--peak-length", type=float, default=0.1,
+                   help="bounce detector's peak length, s (hardware layer; below the period, e.g. "
+                        "0.08 at --period 0.1)")
     p.add_argument("--meshcat", action="store_true",
                    help="watch the run live in Meshcat (prints the URL; plays in real time)")
     p.add_argument("--out", required=True, help="output directory")

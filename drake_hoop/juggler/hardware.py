@@ -360,13 +360,15 @@ def add_piston_servo(builder, plant, params: JugglerParams, piston_reference, *,
 
 
 def add_implementation_layer(builder, plant, controller, params: JugglerParams, *, seed: int = 0,
-                             pid_enabled: bool = True, initial_position: float = 0.0) -> dict:
+                             pid_enabled: bool = True, initial_position: float = 0.0,
+                             peak_length: float = 0.1) -> dict:
     """Add sensor, detector, encoder, Savitzky-Golay filter, PID and actuator between plant and controller.
 
-    Connects everything but the controller's ``reference`` input. Returns the added systems by name.
+    Connects everything but the controller's ``reference`` input; ``peak_length`` is the detector's
+    (s). Returns the added systems by name.
     """
     sensor = builder.AddNamedSystem("bounce_sensor", BounceSensor(seed=seed))
-    detector = builder.AddNamedSystem("bounce_detector", BounceDetector())
+    detector = builder.AddNamedSystem("bounce_detector", BounceDetector(peak_length=peak_length))
     builder.Connect(plant.GetOutputPort("impacts"), sensor.GetInputPort("impacts"))
     builder.Connect(sensor.GetOutputPort("bounce_signal"), detector.GetInputPort("bounce_signal"))
     builder.Connect(detector.GetOutputPort("bounce_count"), controller.GetInputPort("bounce_count"))

@@ -62,6 +62,9 @@ class JugglerSetup:
         Ideal loop: natural frequency of the piston tracking law, rad/s.
     seed : int
         Noise seed of the implementation layer (>= 0).
+    peak_length : float
+        The bounce detector's peak length, s (the paper's 0.1; a period of 0.1 s needs less, since
+        detections then come about 0.1 s apart give or take a sample).
     """
 
     period: float = 0.2
@@ -75,12 +78,14 @@ class JugglerSetup:
     estimate_restitution: bool = False
     omega: float = 200.0
     seed: int = 0
+    peak_length: float = 0.1
 
     def __post_init__(self):
         if self.layer not in LAYERS:
             raise ValueError(f"layer must be one of {LAYERS}, got {self.layer!r}")
         check_positive("period", self.period)
         check_integer("seed", self.seed)
+        check_positive("peak_length", self.peak_length)
         if not isinstance(self.plant_params, JugglerParams):
             raise ValueError(f"plant_params must be a JugglerParams, got {self.plant_params!r}")
         if self.controller_params is not None and not isinstance(self.controller_params, JugglerParams):
@@ -148,7 +153,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
             setup.believed, reference, delta=setup.delta,
             policy=setup.policy, estimate_restitution=setup.estimate_restitution))
         parts["controller"] = ctrl
-        parts.update(add_implementation_layer(builder, plant, ctrl, setup.believed, seed=setup.seed))
+        parts.update(add_implementation_layer(builder, plant, ctrl, setup.believed, seed=setup.seed,
+                                              peak_length=setup.peak_length))
         builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
     builder.Connect(ctrl.GetOutputPort("reference_start"), reference.GetInputPort("start_time"))
     if builder_hook is not None:
