@@ -34,6 +34,8 @@ def _timed_run(layer: str, accuracy=None):
 
 
 def main() -> int:
+    import scipy.signal  # noqa: F401 - a one-off import the first hardware build would otherwise time
+
     ok = True
     print(f"{'loop':<10} {'RTF':>8} {'RTF@1e-10':>10} {'ratio':>7} {'target':>7} "
           f"{'max |dt_impact| (s)':>20} impacts")

@@ -88,6 +88,18 @@ def test_implementation_layer_tracks_from_impact_5_at_every_seed(hardware_runs, 
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1])
+def test_implementation_layer_at_the_shortest_period(seed):
+    """T_r = 0.1 s with delta = 0.05 s and the detector's peak length below the period."""
+    run = run_juggler(JugglerSetup(period=0.1, layer="hardware", seed=seed, delta=0.05,
+                                   peak_length=0.08), n_periods=12)
+    rows = run.impacts[STEADY_FROM_IMPACT - 1:]
+    assert len(rows) >= 6
+    assert max(abs(r["timing_error_s"]) for r in rows) <= HW_TIMING_BOUND_S
+    assert max(abs(r["speed_error_m_s"]) for r in rows) <= HW_SPEED_BOUND_M_S
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("period", HW_PERIODS)
 def test_detector_counts_every_impact_once(hardware_runs, period):
     for seed in HW_SEEDS:
