@@ -24,7 +24,7 @@ from ..hoop.loops import build_loop_diagram, build_throw_diagram
 from ..hoop.planning import plan_loop, plan_throw
 from ..hoop.rig import build_hardware_diagram
 from ..hoop.tasks import LOOP, THROW
-from ..juggler.diagrams import build_juggler_diagram
+from ..juggler.loop import build_juggler_diagram
 
 __all__ = ["DIAGRAMS", "DEFAULT_DIR", "build_diagram", "graphviz_source", "normalize_graphviz",
            "write_diagram", "write_all", "check_all", "main"]
