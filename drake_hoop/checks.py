@@ -16,6 +16,7 @@ __all__ = [
     "check_positive",
     "check_integer",
     "check_probability",
+    "check_choice",
     "coerce_float_fields",
 ]
 
@@ -73,6 +74,14 @@ def check_probability(name: str, value) -> float:
     if not (0.0 <= p < 1.0):
         raise ValueError(f"{name} must be in [0, 1), got {value!r}")
     return p
+
+
+def check_choice(name: str, value, allowed) -> str:
+    """Return ``value`` if it is one of the strings ``allowed``, else raise `ValueError`."""
+    allowed = tuple(allowed)
+    if not isinstance(value, str) or value not in allowed:
+        raise ValueError(f"{name} must be one of {', '.join(map(repr, allowed))}, got {value!r}")
+    return value
 
 
 def coerce_float_fields(params) -> None:

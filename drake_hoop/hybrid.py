@@ -14,18 +14,21 @@ isolation enabled and returns the record.
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Callable, Sequence
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from .checks import check_positive
+from .checks import check_choice, check_integer, check_positive
 
 __all__ = [
     "HybridTrajectory",
     "HybridLeafSystem",
     "simulate_hybrid",
+    "INTEGRATORS",
+    "RECORDS",
 ]
 
 
@@ -114,7 +117,7 @@ class HybridLeafSystem(LeafSystem):
         super().__init__()
         self.state_names = tuple(state_names)
         self._mode_index = self.DeclareDiscreteState(BasicVector([float(initial_mode), 0.0]))
-        self._jump_log: list | None = None
+        self._jump_log: Callable | None = None
 
     # -- mode bookkeeping ------------------------------------------------------------------------
     def mode_of(self, context) -> int:
@@ -137,11 +140,33 @@ class HybridLeafSystem(LeafSystem):
         """The vector that a `HybridTrajectory` stores for this plant."""
         raise NotImplementedError
 
+    def recorded_vectors(self, context, times, states) -> np.ndarray:
+        """`recorded_vector` at each ``times[i]`` with the continuous state ``states[i]``.
+
+        ``context`` supplies everything else (mode, jump counter, parameters) and is not
+        changed. Subclasses may override this with a vectorised form.
+        """
+        scratch = context.Clone()
+        rows = []
+        for t, x in zip(times, states):
+            scratch.SetTime(float(t))
+            scratch.SetContinuousState(x)
+            rows.append(np.array(self.recorded_vector(scratch), dtype=float))
+        return np.array(rows).reshape(len(rows), -1)
+
     def record_jump(self, t: float, from_mode: int, to_mode: int, before, after) -> None:
         """Log a jump for `simulate_hybrid`; does nothing when no run is recording."""
         if self._jump_log is not None:
-            self._jump_log.append((float(t), int(from_mode), int(to_mode),
-                                   np.array(before, dtype=float), np.array(after, dtype=float)))
+            self._jump_log(float(t), int(from_mode), int(to_mode),
+                           np.array(before, dtype=float), np.array(after, dtype=float))
+
+
+#: Integration schemes `simulate_hybrid` accepts (Drake's names, `GetIntegrationSchemes`).
+INTEGRATORS = tuple(GetIntegrationSchemes())
+#: What a run records: samples every ``sample_period`` (and at the jumps), or the jumps only.
+RECORDS = ("samples", "events")
+# Two steps join smoothly when state and slope agree to this (relative and absolute) tolerance.
+_JOIN_RTOL = 1e-9
 
 
 def simulate_hybrid(
@@ -151,16 +176,24 @@ def simulate_hybrid(
     *,
     context=None,
     accuracy: float = 1e-8,
-    max_step: float = 1e-3,
+    max_step: float | None = None,
     signals: dict | None = None,
     simulator: Simulator | None = None,
     on_step: Callable | None = None,
+    sample_period: float = 1e-3,
+    integrator: str | None = "runge_kutta5",
+    record: str = "samples",
+    max_steps: int | None = None,
+    max_wall_time: float | None = None,
+    event_tolerance: float | None = None,
 ) -> HybridTrajectory:
     """Simulate ``system`` (a diagram holding ``plant``, or the plant itself) and record it.
 
-    The integrator's accuracy is set so that witness functions isolate their events (Drake throws
-    at the first trigger otherwise), and its step is capped at ``max_step`` so that samples are at
-    most that far apart without forcing extra step boundaries the way a periodic logger would.
+    The context's accuracy is set so that witness functions isolate their events (Drake throws
+    at the first trigger otherwise) to ``event_tolerance``; the integrator's to ``accuracy``. Sampling is separate from stepping: the record holds samples
+    on the grid ``t0 + i sample_period``, interpolated from the integrator's dense output (a cubic
+    Hermite over each step, so no step boundary is forced), and the exact states just before and
+    just after every jump, at the start and at the end.
 
     Parameters
     ----------
@@ -174,14 +207,31 @@ def simulate_hybrid(
         A root context of ``system`` with the initial conditions; a default one if omitted.
     accuracy : float
         Integrator accuracy (relative), also the witness isolation accuracy.
-    max_step : float
-        Maximum integration step, s; the sample spacing.
+    max_step : float, optional
+        Maximum integration step, s; None leaves the integrator's default. A cap on the step does
+        not change the samples, which ``sample_period`` sets.
     signals : dict of str to OutputPort, optional
         Further output ports (of systems in ``system``) to sample at the same times.
     simulator : Simulator, optional
         A simulator to reuse (its context is then used).
     on_step : callable, optional
         Called as ``on_step(root_context)`` after each step (for progress output).
+    sample_period : float
+        Spacing of the recorded samples, s (``record="samples"``).
+    integrator : str or None
+        An integration scheme of `INTEGRATORS` (an error-controlled one for witness isolation;
+        the default fifth-order Runge-Kutta suits the smooth flows between jumps); None keeps
+        the simulator's integrator.
+    record : {"samples", "events"}
+        ``"events"`` keeps only the start, the pre- and post-jump samples and the end, so memory
+        does not grow with the run's length.
+    max_steps : int, optional
+        Stop after this many integration steps, with a `HybridTrajectory.termination` saying so.
+    max_wall_time : float, optional
+        Stop once this much wall-clock time (s) has passed, likewise.
+    event_tolerance : float, optional
+        Time to which witness functions isolate a jump, s; ``min(10 accuracy, 1e-8)`` by
+        default.
 
     Returns
     -------
@@ -190,106 +240,306 @@ def simulate_hybrid(
     Raises
     ------
     ValueError
-        For a non-finite or negative ``t_final``, ``accuracy`` or ``max_step``.
+        For a non-finite or negative ``t_final``, ``accuracy``, ``max_step`` or ``sample_period``,
+        an unknown ``integrator`` or ``record``, or a bad budget.
     FloatingPointError
-        At the first step whose recorded state is not finite (the run diverged).
+        At the first step whose state is not finite (the run diverged).
     """
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
-    max_step = check_positive("max_step", max_step)
+    event_tolerance = (min(10.0 * accuracy, _EVENT_TOLERANCE) if event_tolerance is None
+                       else check_positive("event_tolerance", event_tolerance))
+    max_step = None if max_step is None else check_positive("max_step", max_step)
+    sample_period = check_positive("sample_period", sample_period)
+    if integrator is not None:
+        check_choice("integrator", integrator, INTEGRATORS)
+    check_choice("record", record, RECORDS)
+    budget = _Budget(max_steps, max_wall_time)
     if simulator is None:
         simulator = Simulator(system, context) if context is not None else Simulator(system)
+    if integrator is not None:
+        ResetIntegratorFromFlags(simulator, integrator,
+                                 max_step if max_step is not None else _DEFAULT_MAX_STEP)
     root = simulator.get_mutable_context()
-    root.SetAccuracy(accuracy)
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_maximum_step_size(max_step)
-    integrator.set_target_accuracy(accuracy)
-    plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
-    signals = dict(signals or {})
-
-    times, rows, modes, jumps, extra = [], [], [], [], {k: [] for k in signals}
-
-    def sample(ctx):
-        times.append(ctx.get_time())
-        rows.append(np.array(plant.recorded_vector(plant_context), dtype=float))
-        modes.append(plant.mode_of(plant_context))
-        jumps.append(plant.jumps_of(plant_context))
-        for name, port in signals.items():
-            sys = port.get_system()
-            sub = sys.GetMyContextFromRoot(ctx) if sys is not system else ctx
-            extra[name].append(np.array(port.Eval(sub), dtype=float).reshape(-1))
+    # Drake isolates witness zeros to 0.01 * (context accuracy) * (1 s).
+    root.SetAccuracy(event_tolerance / _WITNESS_SCALE)
+    stepper = simulator.get_mutable_integrator()
+    if max_step is not None:
+        stepper.set_maximum_step_size(max_step)
+    stepper.set_target_accuracy(accuracy)
+    recorder = _Recorder(system, plant, root, stepper, dict(signals or {}),
+                         sample_period if record == "samples" else None)
 
     def monitor(ctx):
-        sample(ctx)
-        if not np.all(np.isfinite(rows[-1])):
-            # Stop at the first bad step: a reset or witness evaluated on NaN fails obscurely.
-            raise FloatingPointError(
-                f"the simulation produced a non-finite state at t = {times[-1]:.6g} s: "
-                f"{rows[-1].tolist()}")
+        recorder.on_step(ctx)
         if on_step is not None:
             on_step(ctx)
-        return EventStatus.DidNothing()
+        return budget.check(plant)
 
-    plant._jump_log = []
+    plant._jump_log = recorder.on_jump
     try:
         simulator.set_monitor(monitor)
         simulator.Initialize()
-        if not times:  # Initialize calls the monitor once; make sure of the initial sample anyway
-            sample(root)
-        j0 = plant.jumps_of(plant_context) - len(plant._jump_log)
+        recorder.start()
+        recorder.on_step(root)  # the initial sample (a repeat of the monitor's is dropped)
         status = simulator.AdvanceTo(t_final)
-        log = list(plant._jump_log)
+        recorder.on_step(root, final=True)
     finally:
         plant._jump_log = None
         simulator.clear_monitor()
-
-    record = _merge(times, rows, modes, jumps, extra, log, j0, plant.state_names)
-    bad = ~np.all(np.isfinite(record.state), axis=1)
-    if bad.any():
-        raise FloatingPointError(
-            f"the simulation produced a non-finite state at t = {record.t[bad][0]:.6g} s: "
-            f"{record.state[bad][0].tolist()}")
+        recorder.stop()
+    trajectory = recorder.trajectory()
     if status.reason() == status.ReturnReason.kReachedTerminationCondition:
-        record.termination = status.FormatMessage()
-    return record
+        trajectory.termination = status.FormatMessage()
+    return trajectory
 
 
-def _merge(times, rows, modes, jumps, extra, log, j0, names) -> HybridTrajectory:
-    """Insert the logged pre- and post-jump samples among the step samples."""
-    t = np.asarray(times, dtype=float)
-    state = np.asarray(rows, dtype=float)
-    mode = np.asarray(modes, dtype=int)
-    j = np.asarray(jumps, dtype=int)
-    ext = {k: np.asarray(v, dtype=float) for k, v in extra.items()}
-    events = [(tj, a, b) for tj, a, b, _, _ in log]
-    if not log:
-        return HybridTrajectory(t, state, mode, j, events, names, ext)
-    # Build the final sample list: step samples with counter jj, then for jump number k (counter
-    # j0+k -> j0+k+1) a pre and a post sample at its instant, placed after every step sample of
-    # counter <= j0+k taken at or before that instant.
-    out_t, out_x, out_m, out_j, out_e = [], [], [], [], {k: [] for k in ext}
-    i, n = 0, len(t)
-    for k, (tj, a, b, before, after) in enumerate(log):
-        counter = j0 + k
-        while i < n and (j[i] < counter + 1) and not (j[i] == counter and t[i] > tj):
-            _append(out_t, out_x, out_m, out_j, out_e, t[i], state[i], mode[i], j[i], ext, i)
-            i += 1
-        _append(out_t, out_x, out_m, out_j, out_e, tj, before, a, counter, ext, max(i - 1, 0))
-        _append(out_t, out_x, out_m, out_j, out_e, tj, after, b, counter + 1, ext, min(i, n - 1))
-    while i < n:
-        _append(out_t, out_x, out_m, out_j, out_e, t[i], state[i], mode[i], j[i], ext, i)
-        i += 1
-    return HybridTrajectory(np.array(out_t), np.array(out_x), np.array(out_m, dtype=int),
-                            np.array(out_j, dtype=int), events, names,
-                            {k: np.array(v) for k, v in out_e.items()})
+# The integrator's maximum step when ``max_step`` is not given (Drake's own default).
+_DEFAULT_MAX_STEP = 0.1
+# The loosest default event isolation, s, and Drake's witness isolation factor.
+_EVENT_TOLERANCE = 1e-8
+_WITNESS_SCALE = 0.01
 
 
-def _append(ts, xs, ms, js, es, t, x, m, jj, ext, src):
-    if ts and ts[-1] == t and js[-1] == jj:
-        return  # the same instant of the same arc is already recorded
-    ts.append(float(t))
-    xs.append(np.asarray(x, dtype=float))
-    ms.append(int(m))
-    js.append(int(jj))
-    for k, v in ext.items():
-        es[k].append(v[src])
+class _Budget:
+    """The step and wall-time budget of one run, checked by the monitor."""
+
+    def __init__(self, max_steps, max_wall_time):
+        self.max_steps = None if max_steps is None else check_integer("max_steps", max_steps, 1)
+        self.max_wall_time = (None if max_wall_time is None
+                              else check_positive("max_wall_time", max_wall_time))
+        self.steps = -1  # Initialize calls the monitor once
+        self.start = time.perf_counter()
+
+    def check(self, system):
+        self.steps += 1
+        if self.max_steps is not None and self.steps >= self.max_steps:
+            return EventStatus.ReachedTermination(
+                system, f"step budget reached: max_steps = {self.max_steps}")
+        if self.max_wall_time is not None and time.perf_counter() - self.start > self.max_wall_time:
+            return EventStatus.ReachedTermination(
+                system, f"wall-time budget reached: max_wall_time = {self.max_wall_time:g} s")
+        return EventStatus.DidNothing()
+
+
+class _Recorder:
+    """Collects a run's samples: grid samples from the dense output, jump and end samples.
+
+    Rows are kept in chunks (time, plant vector, mode, jump counter, signals) in time order; a
+    chunk's signals may be pending (a post-jump sample) until the next step's dense output gives
+    the state just after the jump.
+    """
+
+    def __init__(self, system, plant, root, stepper, signals, sample_period):
+        self.system, self.plant, self.root, self.stepper = system, plant, root, stepper
+        self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
+        self.signals = signals
+        self.period = sample_period
+        self.t0 = root.get_time()
+        self.next_index = 1
+        self.chunks = []
+        self.pending = []  # post-jump chunks whose signals wait for the next step
+        self.jumps_since_step = 0
+        self.previous_step = None  # (times, states, slopes, (mode, j)) of the last step
+        self.held = None  # (chunk, times) of samples that the next step may refine
+        self.events = []
+        self.dense = sample_period is not None or bool(signals)
+        self.scratch = root.Clone() if self.dense else None
+        if self.scratch is not None:
+            self.scratch_plant = (plant.GetMyContextFromRoot(self.scratch) if plant is not system
+                                  else self.scratch)
+            self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
+                                  for name, port in signals.items()]
+        self.root_ports = [(name, port, _subcontext(system, port, root))
+                           for name, port in signals.items()]
+
+    # -- hooks -------------------------------------------------------------------------------------
+    def on_jump(self, t, from_mode, to_mode, before, after):
+        """Called by `HybridLeafSystem.record_jump` inside a reset (the root is still pre-jump)."""
+        self.events.append((t, from_mode, to_mode))
+        j = self.plant.jumps_of(self.plant_context) + self.jumps_since_step
+        self.jumps_since_step += 1
+        pre = self._point(t, before, from_mode, j, self._eval(self.root_ports))
+        self._add(pre)
+        post = self._point(t, after, to_mode, j + 1, None)
+        if self._add(post):
+            self.pending.append(post)
+
+    def on_step(self, ctx, final=False):
+        """Called after every step: grid samples of the step, pending post-jump signals."""
+        t = ctx.get_time()
+        self.jumps_since_step = 0
+        x = ctx.get_continuous_state_vector().CopyToVector()
+        if not np.isfinite(x.sum()):
+            # Stop at the first bad step: a reset or witness evaluated on NaN fails obscurely.
+            raise FloatingPointError(
+                f"the simulation produced a non-finite state at t = {t:.6g} s: "
+                f"{np.asarray(self.plant.recorded_vector(self.plant_context)).tolist()}")
+        arc = self._last_step() if self.dense else None
+        if self.scratch is not None and (self.pending or (
+                self.period is not None and self.t0 + self.next_index * self.period <= t)):
+            self._refresh_scratch()
+        for chunk in self.pending:
+            values = (self._eval(self.root_ports) if arc is None else
+                      self._eval_state(arc[0][0], arc[1][0]))
+            chunk[4] = {k: v.reshape(1, -1) for k, v in values.items()}
+        self.pending = []
+        if self.period is not None and arc is not None:
+            self._grid_samples(t, arc)
+        if final or not self.chunks:
+            self._add(self._point(t, self.plant.recorded_vector(self.plant_context),
+                                  self.plant.mode_of(self.plant_context),
+                                  self.plant.jumps_of(self.plant_context),
+                                  self._eval(self.root_ports)))
+
+    def start(self):
+        """Start the dense output (the integrator must be initialised)."""
+        if self.dense:
+            self.stepper.StartDenseIntegration()
+
+    def stop(self):
+        if self.dense and self.stepper.get_dense_output() is not None:
+            self.stepper.StopDenseIntegration()
+
+    # -- sampling ----------------------------------------------------------------------------------
+    def _last_step(self):
+        """Interpolation nodes (times, states, slopes) of the step just taken, or None.
+
+        The dense output is restarted every step, so it holds exactly this step's cubic Hermite
+        segment and memory stays bounded.
+        """
+        if self.stepper.get_dense_output() is None:
+            return None
+        segment = self.stepper.StopDenseIntegration()
+        self.stepper.StartDenseIntegration()
+        if segment.get_number_of_segments() == 0:
+            return None
+        ta, tb = segment.start_time(), segment.end_time()
+        return (np.array([ta, tb]), np.vstack([segment.value(ta).ravel(), segment.value(tb).ravel()]),
+                np.vstack([segment.EvalDerivative(ta, 1).ravel(),
+                           segment.EvalDerivative(tb, 1).ravel()]))
+
+    def _joined(self, arc, key):
+        """The nodes of the previous step and this one if they join smoothly, else None.
+
+        They join when the arc (mode, jump counter) is the same and state and slope agree at
+        the shared instant (no jump, no discrete update there); the three nodes then give a
+        quintic Hermite interpolant instead of the step's own cubic.
+        """
+        previous = self.previous_step
+        if (previous is None or previous[3] != key or previous[0][1] != arc[0][0]
+                or not _close(previous[1][1], arc[1][0]) or not _close(previous[2][1], arc[2][0])):
+            return None
+        return tuple(np.concatenate([previous[i][:1], arc[i]]) for i in range(3))
+
+    def _grid_samples(self, t, arc):
+        """Samples of the grid times in this step; a step that does not join the previous one
+        is recorded with its cubic and refined when the next step joins it."""
+        mode, j = self.plant.mode_of(self.plant_context), self.plant.jumps_of(self.plant_context)
+        joined = self._joined(arc, (mode, j))
+        held, self.held = self.held, None
+        if held is not None and joined is not None:  # refine the previous step's samples
+            chunk, times = held
+            chunk[1] = self._rows(times, _hermite(*joined, times))
+        last = int(np.floor((t - self.t0) / self.period * (1 + 1e-12)))
+        chunk = None
+        if last >= self.next_index:
+            times = self.t0 + self.period * np.arange(self.next_index, last + 1)
+            self.next_index = last + 1
+            states = _hermite(*(joined if joined is not None else arc), times)
+            values = None
+            if self.signals:
+                per_sample = [self._eval_state(ti, xi) for ti, xi in zip(times, states)]
+                values = {name: np.array([v[name] for v in per_sample]) for name in self.signals}
+            n = len(times)
+            chunk = [times, self._rows(times, states), np.full(n, mode), np.full(n, j), values]
+            if self._add(chunk) and joined is None:
+                self.held = (chunk, times)
+        self.previous_step = (*arc, (mode, j))
+
+    def _rows(self, times, states):
+        plant_states = states[:, self.plant_slice] if self.plant is not self.system else states
+        rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
+        return np.asarray(rows, dtype=float).reshape(len(times), -1)
+
+    def _refresh_scratch(self):
+        self.scratch.SetTimeStateAndParametersFrom(self.root)
+        if not hasattr(self, "plant_slice") and self.plant is not self.system:
+            n = self.scratch.num_continuous_states()
+            self.scratch.SetContinuousState(np.arange(n, dtype=float))
+            self.plant_slice = (self.scratch_plant.get_continuous_state_vector()
+                                .CopyToVector().astype(int))
+            self.scratch.SetTimeStateAndParametersFrom(self.root)
+
+    def _eval_state(self, t, x):
+        self.scratch.SetTime(t)
+        self.scratch.SetContinuousState(x)
+        return self._eval(self.scratch_ports)
+
+    @staticmethod
+    def _eval(ports):
+        return {name: np.array(port.Eval(sub), dtype=float).reshape(-1) for name, port, sub in ports}
+
+    # -- storage -----------------------------------------------------------------------------------
+    @staticmethod
+    def _point(t, vector, mode, j, values):
+        row = np.asarray(vector, dtype=float).reshape(1, -1)
+        values = None if values is None else {k: v.reshape(1, -1) for k, v in values.items()}
+        return [np.array([float(t)]), row, np.array([int(mode)]), np.array([int(j)]), values]
+
+    def _add(self, chunk):
+        """Append ``chunk``, dropping a leading row that repeats the last (t, j); True if kept."""
+        if self.chunks:
+            last = self.chunks[-1]
+            if chunk[0][0] == last[0][-1] and chunk[3][0] == last[3][-1]:
+                if last[4] is None and chunk[4] is not None and last in self.pending:
+                    last[4] = {k: v[:1] for k, v in chunk[4].items()}
+                    self.pending.remove(last)
+                chunk = [c[1:] for c in chunk[:4]] + [
+                    None if chunk[4] is None else {k: v[1:] for k, v in chunk[4].items()}]
+                if len(chunk[0]) == 0:
+                    return False
+        self.chunks.append(chunk)
+        return True
+
+    def trajectory(self) -> HybridTrajectory:
+        chunks = self.chunks
+        t = np.concatenate([c[0] for c in chunks])
+        state = np.concatenate([c[1] for c in chunks])
+        # Every chunk has its signals by now: a post-jump chunk gets them at the next step.
+        values = {name: np.concatenate([c[4][name] for c in chunks]) for name in self.signals}
+        return HybridTrajectory(t, state, np.concatenate([c[2] for c in chunks]).astype(int),
+                                np.concatenate([c[3] for c in chunks]).astype(int),
+                                list(self.events), self.plant.state_names, values)
+
+
+def _close(a, b) -> bool:
+    return bool(np.max(np.abs(a - b) - _JOIN_RTOL * (1.0 + np.abs(b)), initial=-1.0) <= 0.0)
+
+
+def _hermite(nodes, values, slopes, times) -> np.ndarray:
+    """The Hermite interpolant through ``values`` and ``slopes`` at ``nodes``, at ``times``.
+
+    Newton's divided differences on the doubled nodes; ``values`` and ``slopes`` have one row
+    per node. Returns one row per time.
+    """
+    z = np.repeat(nodes, 2)
+    table = np.repeat(values, 2, axis=0)
+    first = np.empty((len(z) - 1, values.shape[1]))
+    for i in range(len(z) - 1):
+        first[i] = slopes[i // 2] if i % 2 == 0 else (table[i + 1] - table[i]) / (z[i + 1] - z[i])
+    coefficients = [table[0], first[0]]
+    column = first
+    for order in range(2, len(z)):
+        column = (column[1:] - column[:-1]) / (z[order:] - z[:-order])[:, None]
+        coefficients.append(column[0])
+    dt = np.asarray(times, dtype=float)[:, None]
+    result = np.broadcast_to(coefficients[-1], (len(dt), values.shape[1])).copy()
+    for k in range(len(coefficients) - 2, -1, -1):
+        result = coefficients[k] + (dt - z[k]) * result
+    return result
+
+
+def _subcontext(system, port, root):
+    owner = port.get_system()
+    return owner.GetMyContextFromRoot(root) if owner is not system else root

@@ -55,6 +55,9 @@ HoopState = namedview("HoopState", ["theta", "theta_dot", "psi", "psi_dot", "px"
 # this far off the hoop lets that witness start strictly negative, so it cannot re-trigger at once.
 _TAKEOFF_NUDGE_M = 1e-9
 
+# The modes as the floats stored in the discrete state (the hot path compares these).
+_OUTER, _FREE, _INNER = float(1), float(2), float(3)
+
 
 class HoopPlant(HybridLeafSystem):
     """The ball in a double hoop as a hybrid Drake system.
@@ -119,6 +122,7 @@ class HoopPlant(HybridLeafSystem):
             ],
             Mode.INNER: [witness("inner_hoop_release", self._inner_release_guard, self._release)],
         }
+        self._cache_coefficients()
 
     # -- state set-up ------------------------------------------------------------------------------
     def set_initial_state(self, context, x0, mode: Mode = Mode.OUTER) -> None:
@@ -157,72 +161,117 @@ class HoopPlant(HybridLeafSystem):
         self.set_mode(context, mode, 0)
 
     # -- flow ----------------------------------------------------------------------------------------
+    # The hot path (derivatives, guards, outputs) reads the mode as a float and uses the per-mode
+    # float tuples of `_cache_coefficients`: no enum, view or coefficient object per call.
+    def _cache_coefficients(self):
+        self._input = self.get_input_port(0)
+        self._g = float(self.params.g)
+        flows = {}
+        for mode, c in self.coeffs.items():
+            # psi_ddot = (-b psi_dot - c sin psi - d theta_dot + e u) / a, as `rolling_derivatives`.
+            flows[float(mode)] = (c.a, c.b, c.c, c.d, c.e, c.side, c.g, c.rho, c.k)
+        self._flows = flows
+        self._witnesses_by_value = {float(m): w for m, w in self._witnesses.items()}
+
+    def _mode_value(self, context) -> float:
+        return context.get_discrete_state(self._mode_index)[0]
+
     def DoCalcTimeDerivatives(self, context, derivatives):
-        s = HoopState(context.get_continuous_state_vector().CopyToVector())
-        u = self.get_input_port(0).Eval(context)[0]
-        mode = Mode(self.mode_of(context))
-        d = HoopState(np.zeros(len(HoopState._fields)))
-        if mode is Mode.FREE:
+        x = context.get_continuous_state_vector().CopyToVector()
+        u = self._input.Eval(context)[0]
+        mode = context.get_discrete_state(self._mode_index)[0]
+        if mode == _FREE:
             # (9): x_ddot = g, y_ddot = 0; the hoop is still driven; psi integrates the polar rate.
-            d.theta, d.theta_dot = s.theta_dot, u
-            d.psi = self._polar_rate(s)
-            d.px, d.py, d.vx, d.vy = s.vx, s.vy, self.params.g, 0.0
-            d.phi = s.phi_dot
+            px, py, vx, vy = x[4], x[5], x[6], x[7]
+            d = (x[1], u, (px * vy - py * vx) / (px * px + py * py), 0.0,
+                 vx, vy, self._g, 0.0, x[9], 0.0)
         else:
-            d[:4] = rolling_derivatives(s[:4], u, self.coeffs[mode])
-        derivatives.get_mutable_vector().SetFromVector(d[:])
+            a, b, c, dd, e = self._flows[mode][:5]
+            psi_ddot = (-b * x[3] - c * math.sin(x[2]) - dd * x[1] + e * u) / a
+            d = (x[1], u, x[3], psi_ddot, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+        derivatives.SetFromVector(d)
 
     @staticmethod
     def _polar_rate(s) -> float:
         return (s.px * s.vy - s.py * s.vx) / (s.px**2 + s.py**2)
 
     # -- outputs ---------------------------------------------------------------------------------------
+    def _output_from(self, x, mode: float) -> list:
+        """The ``state`` output (a list of 8 floats) of continuous state ``x`` in ``mode``."""
+        if mode == _FREE:
+            px, py, vx, vy = x[4], x[5], x[6], x[7]
+            r2 = px * px + py * py
+            r = math.sqrt(r2)
+            return [x[0], x[1], x[2], (px * vy - py * vx) / r2, r, (px * vx + py * vy) / r,
+                    x[8], x[9]]
+        side, k, rho = self._flows[mode][5], self._flows[mode][8], self._flows[mode][7]
+        # phi and phi_dot by (15c)-(15d) / (21c)-(21d), as `spin_angle` and `spin_rate`.
+        return [x[0], x[1], x[2], x[3], rho, 0.0, side * k * (x[0] - x[2]),
+                side * ((k + side) * x[1] - k * x[3])]
+
     def output_vector(self, context) -> np.ndarray:
         """The 8-vector of the ``state`` output for ``context``."""
-        s = HoopState(context.get_continuous_state_vector().CopyToVector())
-        mode = Mode(self.mode_of(context))
-        if mode is Mode.FREE:
-            r = math.hypot(s.px, s.py)
-            r_dot = (s.px * s.vx + s.py * s.vy) / r
-            return np.array([s.theta, s.theta_dot, s.psi, self._polar_rate(s), r, r_dot,
-                             s.phi, s.phi_dot])
-        c = self.coeffs[mode]
-        return np.array([s.theta, s.theta_dot, s.psi, s.psi_dot, c.rho, 0.0,
-                         spin_angle(s.theta, s.psi, c), spin_rate(s.theta_dot, s.psi_dot, c)])
+        return np.array(self._output_from(context.get_continuous_state_vector().CopyToVector(),
+                                          self._mode_value(context)))
 
     recorded_vector = output_vector
 
+    def recorded_vectors(self, context, times, states) -> np.ndarray:
+        """`recorded_vector` of many continuous states (rows of ``states``) in the mode of
+        ``context``, vectorised (the output depends on the state only)."""
+        x = np.asarray(states, dtype=float).reshape(-1, len(HoopState._fields))
+        out = np.empty((x.shape[0], 8))
+        out[:, :4] = x[:, :4]
+        mode = self._mode_value(context)
+        if mode == _FREE:
+            px, py, vx, vy = x[:, 4], x[:, 5], x[:, 6], x[:, 7]
+            r2 = px * px + py * py
+            r = np.sqrt(r2)
+            out[:, 3] = (px * vy - py * vx) / r2
+            out[:, 4], out[:, 5] = r, (px * vx + py * vy) / r
+            out[:, 6:] = x[:, 8:10]
+        else:
+            side, rho, k = self._flows[mode][5], self._flows[mode][7], self._flows[mode][8]
+            out[:, 4], out[:, 5] = rho, 0.0
+            out[:, 6] = side * k * (x[:, 0] - x[:, 2])
+            out[:, 7] = side * ((k + side) * x[:, 1] - k * x[:, 3])
+        return out
+
     def _calc_state(self, context, output):
-        output.SetFromVector(self.output_vector(context))
+        output.SetFromVector(self._output_from(context.get_continuous_state_vector().CopyToVector(),
+                                               self._mode_value(context)))
 
     def _calc_mode(self, context, output):
-        output.SetAtIndex(0, float(self.mode_of(context)))
+        output.SetAtIndex(0, self._mode_value(context))
 
     # -- guards ------------------------------------------------------------------------------------------
     def DoGetWitnessFunctions(self, context):
-        return self._witnesses[Mode(self.mode_of(context))]
+        return self._witnesses_by_value[self._mode_value(context)]
 
     def _rolling_guard(self, context, mode):
-        s = HoopState(context.get_continuous_state_vector().CopyToVector())
-        return leave_guard(s.psi, s.psi_dot, self.coeffs[mode])
+        # gamma_1 (14) / gamma_4, as `leave_guard`: -s (g cos psi + rho psi_dot^2).
+        x = context.get_continuous_state_vector()
+        flow = self._flows[mode]
+        psi_dot = x[3]
+        return -flow[5] * (flow[6] * math.cos(x[2]) + flow[7] * psi_dot * psi_dot)
 
     def _outer_release_guard(self, context):
-        return self._rolling_guard(context, Mode.OUTER)
+        return self._rolling_guard(context, _OUTER)
 
     def _inner_release_guard(self, context):
-        return self._rolling_guard(context, Mode.INNER)
+        return self._rolling_guard(context, _INNER)
 
     def _radius(self, context):
-        s = HoopState(context.get_continuous_state_vector().CopyToVector())
-        return math.hypot(s.px, s.py)
+        x = context.get_continuous_state_vector()
+        return math.hypot(x[4], x[5])
 
     def _outer_touchdown_guard(self, context):
         # gamma_2 (16): r - (Ro - Rb), negative in flight.
-        return self._radius(context) - self.coeffs[Mode.OUTER].rho
+        return self._radius(context) - self._flows[_OUTER][7]
 
     def _inner_touchdown_guard(self, context):
         # gamma_3 (19): (Ri + Rb) - r, negative in flight.
-        return self.coeffs[Mode.INNER].rho - self._radius(context)
+        return self._flows[_INNER][7] - self._radius(context)
 
     # -- resets --------------------------------------------------------------------------------------------
     def _write(self, context, state, s, from_mode, to_mode, before):
@@ -236,10 +285,7 @@ class HoopPlant(HybridLeafSystem):
 
     def _output_of(self, s, mode):
         """The ``state`` output of continuous state ``s`` in ``mode`` (for the jump log)."""
-        scratch = self.CreateDefaultContext()
-        scratch.SetContinuousState(s[:])
-        self.set_mode(scratch, mode)
-        return self.output_vector(scratch)
+        return np.array(self._output_from(s[:], float(mode)))
 
     def _takeoff_state(self, s, mode):
         """Reset (15) / (21) applied to continuous state ``s`` rolling in ``mode``."""

@@ -67,8 +67,8 @@ def parse_mode(mode) -> Mode:
     raise ValueError(f"unknown mode {mode!r}; allowed: {allowed}")
 
 
-def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy=1e-8,
-                  touchdown="paper") -> HybridTrajectory:
+def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy=1e-9,
+                  touchdown="paper", **run_options) -> HybridTrajectory:
     """Simulate the hybrid hoop plant from ``x0`` under the open-loop input ``u``.
 
     Parameters
@@ -84,15 +84,21 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
         Duration, s (>= 0).
     params : HoopParams, optional
     accuracy : float
-        Integrator and witness-isolation accuracy.
+        Integrator accuracy (the fifth-order Runge-Kutta's by default; at this default the
+        energy of a frictionless roll is kept to better than 1e-8 relative).
     touchdown : {"paper", "no_slip"}
         The touchdown reset map (see `HoopPlant`).
+    **run_options
+        Passed to `drake_hoop.hybrid.simulate_hybrid`: ``sample_period`` (1 ms by default),
+        ``record`` (``"events"`` keeps only the jumps and the ends), ``integrator``,
+        ``max_step``, ``event_tolerance``, ``max_steps``, ``max_wall_time`` (a budget that ends
+        the run with a ``termination``).
 
     Returns
     -------
     HybridTrajectory
-        Samples at most 1 ms apart, with the instants just before and after each jump; ``state``
-        holds the plant's 8-vector output.
+        Samples every ``sample_period``, with the instants just before and after each jump;
+        ``state`` holds the plant's 8-vector output.
     """
     mode = parse_mode(mode)
     size = 8 if mode is Mode.FREE else 4
@@ -106,4 +112,5 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, mode)
-    return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=accuracy)
+    return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=accuracy,
+                           **run_options)
