@@ -230,8 +230,8 @@ def simulate_hybrid(
     max_wall_time : float, optional
         Stop once this much wall-clock time (s) has passed, likewise.
     event_tolerance : float, optional
-        Time to which witness functions isolate a jump, s; ``min(10 accuracy, 1e-8)`` by
-        default.
+        Time to which witness functions isolate a jump, s; ``min(accuracy, 1e-9)`` by default
+        (jumps then land within a few nanoseconds, and so do states after a chain of them).
 
     Returns
     -------
@@ -247,7 +247,7 @@ def simulate_hybrid(
     """
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
-    event_tolerance = (min(10.0 * accuracy, _EVENT_TOLERANCE) if event_tolerance is None
+    event_tolerance = (min(accuracy, _EVENT_TOLERANCE) if event_tolerance is None
                        else check_positive("event_tolerance", event_tolerance))
     max_step = None if max_step is None else check_positive("max_step", max_step)
     sample_period = check_positive("sample_period", sample_period)
@@ -297,7 +297,7 @@ def simulate_hybrid(
 # The integrator's maximum step when ``max_step`` is not given (Drake's own default).
 _DEFAULT_MAX_STEP = 0.1
 # The loosest default event isolation, s, and Drake's witness isolation factor.
-_EVENT_TOLERANCE = 1e-8
+_EVENT_TOLERANCE = 1e-9
 _WITNESS_SCALE = 0.01
 
 

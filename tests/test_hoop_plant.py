@@ -248,3 +248,67 @@ def test_touchdown_model_is_selectable_and_validated():
     assert after[0] != pytest.approx(after[1])
     with pytest.raises(ValueError, match="touchdown must be one of"):
         HoopPlant(touchdown="sticky")
+
+
+DROPS = [(2.0, 0.0), (2.6, 3.0), (-2.3, 0.5), (3.0, -4.0)]
+
+
+@pytest.mark.parametrize("psi0, psi_dot0", DROPS)
+@pytest.mark.parametrize("options", [dict(), dict(record="events"), dict(sample_period=0.02)])
+def test_drop_events_and_end_match_a_run_at_accuracy_1e_10(psi0, psi_dot0, options):
+    """Event times within 1e-6 s and the final state within 1e-5 of the accuracy-1e-10 run.
+
+    0.3 s: the take-off, the landing and what follows it (after many bounces the motion is
+    chaotic and nanosecond differences in the event times grow)."""
+    x0 = [0, 0, psi0, psi_dot0]
+    reference = simulate_hoop(x0, t_final=0.3, accuracy=1e-10)
+    tr = simulate_hoop(x0, t_final=0.3, **options)
+    assert [e[1:] for e in tr.events] == [e[1:] for e in reference.events]
+    np.testing.assert_allclose([e[0] for e in tr.events], [e[0] for e in reference.events],
+                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(tr.state[-1], reference.state[-1], rtol=0, atol=1e-5)
+    assert tr.t[-1] == reference.t[-1] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("t_final", [0.5, 3.0])
+def test_events_record_does_not_grow_with_the_run(t_final):
+    tr = simulate_hoop([0, 0, 0.3, 0.0], t_final=t_final, record="events")
+    assert not tr.events and len(tr) == 2  # the start and the end only
+    full = simulate_hoop([0, 0, 0.3, 0.0], t_final=t_final)
+    np.testing.assert_allclose(tr.state[-1], full.state[-1], rtol=0, atol=1e-12)
+
+
+def test_a_runaway_input_stops_at_the_step_budget():
+    tr = simulate_hoop([0, 0, 2.6, 3.0], u=1000.0, t_final=60.0, max_steps=300, record="events")
+    assert tr.termination is not None and "max_steps = 300" in tr.termination
+    assert tr.t[-1] < 60.0
+
+
+@pytest.mark.parametrize("hoop", list(Hoop))
+@pytest.mark.parametrize("x, u", [([0.1, -2.0, 2.5, 7.0], 60.0), ([3.0, 4.0, -1.0, 0.0], -20.0)])
+def test_plant_flow_is_the_planner_flow(hoop, x, u):
+    """The plant's inlined rolling flow equals `rolling_derivatives` (what the planner uses)."""
+    from drake_hoop.hoop.dynamics import rolling_derivatives
+
+    plant = HoopPlant()
+    context = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(context, [u])
+    plant.set_initial_state(context, x, Mode.OUTER if hoop is Hoop.OUTER else Mode.INNER)
+    derivatives = plant.EvalTimeDerivatives(context).CopyToVector()
+    c = rolling_coefficients(PARAMS, hoop)
+    np.testing.assert_allclose(derivatives[:4], rolling_derivatives(np.array(x), u, c),
+                               rtol=1e-14, atol=1e-12)
+    assert np.all(derivatives[4:] == 0.0)
+
+
+@pytest.mark.parametrize("mode, x0", [(Mode.OUTER, [0.2, 1.0, 0.4, -2.0]),
+                                      (Mode.INNER, [0.2, 1.0, 2.9, 1.5]),
+                                      (Mode.FREE, [0.2, 1.0, 1.0, 3.0, 0.07, 0.4, 0.3, 2.0])])
+def test_vectorised_record_equals_the_state_output(mode, x0):
+    plant = HoopPlant()
+    context = plant.CreateDefaultContext()
+    plant.set_initial_state(context, x0, mode)
+    states = np.array([context.get_continuous_state_vector().CopyToVector()] * 2)
+    rows = plant.recorded_vectors(context, [0.0, 0.0], states)
+    np.testing.assert_allclose(rows, [plant.GetOutputPort("state").Eval(context)] * 2,
+                               rtol=1e-15, atol=1e-15)

@@ -8,7 +8,7 @@ from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpd
                                        WitnessFunctionDirection)
 
 from drake_hoop.checks import check_finite_vector, check_positive
-from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, simulate_hybrid
+from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, _hermite, simulate_hybrid
 
 G, E = 9.81, 0.5
 
@@ -85,11 +85,92 @@ def test_jump_times_and_counter_follow_the_closed_form():
         assert record.state[post[0], 1] == pytest.approx(-E * record.state[pre[0], 1])
 
 
-@pytest.mark.parametrize("max_step", [1e-3, 5e-3])
-def test_samples_are_at_most_max_step_apart(max_step):
-    record = run(ToyBall(), max_step=max_step)
-    assert np.max(np.diff(record.t)) <= max_step * (1 + 1e-9)
-    assert np.all(np.diff(record.t) >= 0)
+@pytest.mark.parametrize("sample_period", [1e-3, 5e-3])
+@pytest.mark.parametrize("max_step", [None, 2e-3])
+def test_samples_lie_on_the_grid_apart_from_jumps_and_end(sample_period, max_step):
+    record = run(ToyBall(), sample_period=sample_period, max_step=max_step)
+    jump_times = {t for t, _, _ in record.events}
+    on_grid = [t for t in record.t if t not in jump_times][:-1]
+    k = np.round(np.array(on_grid) / sample_period)
+    np.testing.assert_allclose(on_grid, k * sample_period, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(np.diff(k), 1)  # every grid time once, none skipped
+    assert np.all(np.diff(record.t) >= 0) and record.t[-1] == pytest.approx(1.2)
+
+
+@pytest.mark.parametrize("sample_period", [1e-3, 7e-3])
+def test_fixed_period_record_has_pre_and_post_jump_samples(sample_period):
+    ball = ToyBall()
+    record = run(ball, sample_period=sample_period, signals={"out": ball.GetOutputPort("state")})
+    assert len(record.events) == 3
+    for k, (t, a, b) in enumerate(record.events):
+        pre = np.nonzero((record.t == t) & (record.j == k))[0]
+        post = np.nonzero((record.t == t) & (record.j == k + 1))[0]
+        assert pre.size == post.size == 1 and post[0] == pre[0] + 1
+        assert record.mode[pre[0]] == a and record.mode[post[0]] == b
+        assert record.state[pre[0], 0] == pytest.approx(0.0, abs=1e-7)
+        assert record.state[post[0], 1] == pytest.approx(-E * record.state[pre[0], 1])
+    # The sampled output port agrees with the recorded state everywhere, jumps included.
+    np.testing.assert_allclose(record.signals["out"], record.state, rtol=0, atol=1e-12)
+
+
+def test_interpolated_samples_follow_the_closed_form_flight():
+    """Between bounces the flight is the parabola h0 - g t^2 / 2 (first arc, from rest at 1 m)."""
+    record = run(ToyBall(), sample_period=1e-3)
+    first = record.j == 0
+    t = record.t[first]
+    np.testing.assert_allclose(record.state[first, 0], 1.0 - 0.5 * G * t**2, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(record.state[first, 1], -G * t, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("options", [dict(), dict(record="events"), dict(sample_period=0.05),
+                                     dict(integrator="runge_kutta3"), dict(max_step=1e-3)])
+def test_sampling_and_integrator_do_not_move_the_events(options):
+    """Event times within 1e-6 s of a run at accuracy 1e-10 and of the closed form."""
+    reference = run(ToyBall(), accuracy=1e-10)
+    record = run(ToyBall(), **options)
+    times = np.array([t for t, _, _ in record.events])
+    assert len(times) == len(reference.events) == 3
+    np.testing.assert_allclose(times, [t for t, _, _ in reference.events], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(times, bounce_times(1.0, 3), rtol=0, atol=1e-6)
+    np.testing.assert_allclose(record.state[-1], reference.state[-1], rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("t_final", [1.2, 1.6])
+def test_events_record_keeps_only_ends_and_jumps(t_final):
+    ball = ToyBall()
+    record = run(ball, t_final=t_final, record="events", signals={"out": ball.GetOutputPort("state")})
+    # start, a pre- and a post-jump sample per bounce, end: nothing that grows with the run.
+    assert len(record) == 2 + 2 * len(record.events)
+    assert record.t[0] == 0.0 and record.t[-1] == pytest.approx(t_final)
+    np.testing.assert_allclose(record.signals["out"], record.state, rtol=0, atol=1e-12)
+    full = run(ToyBall(), t_final=t_final)
+    np.testing.assert_allclose(record.state[-1], full.state[-1], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("budget, message", [(dict(max_steps=5), "max_steps = 5"),
+                                             (dict(max_wall_time=1e-9), "max_wall_time")])
+def test_budget_ends_the_run_with_a_termination(budget, message):
+    record = run(ToyBall(), t_final=100.0, **budget)
+    assert record.termination is not None and message in record.termination
+    assert record.t[-1] < 100.0 and len(record) >= 1
+
+
+def test_hermite_interpolant_is_exact_for_polynomials_of_its_degree():
+    nodes = np.array([0.0, 0.3, 1.0])
+    coefficients = np.array([0.7, -1.2, 0.4, 2.0, -0.5, 0.3])  # degree 5 needs all three nodes
+
+    def p(t, order=0):
+        poly = np.polynomial.Polynomial(coefficients)
+        return (poly.deriv(order) if order else poly)(t)
+
+    times = np.linspace(0, 1, 11)
+    values, slopes = p(nodes)[:, None], p(nodes, 1)[:, None]
+    np.testing.assert_allclose(_hermite(nodes, values, slopes, times)[:, 0], p(times), atol=1e-12)
+    cubic = np.polynomial.Polynomial(coefficients[:4])
+    two = np.array([0.0, 1.0])
+    np.testing.assert_allclose(
+        _hermite(two, cubic(two)[:, None], cubic.deriv()(two)[:, None], times)[:, 0],
+        cubic(times), atol=1e-12)
 
 
 def test_termination_is_reported_not_hidden():
@@ -110,7 +191,14 @@ def test_signals_are_sampled_with_the_state(tmp_path):
 
 @pytest.mark.parametrize("kwargs, message", [(dict(t_final=-1.0), "t_final"),
                                              (dict(accuracy=0.0), "accuracy"),
-                                             (dict(max_step=float("nan")), "max_step")])
+                                             (dict(max_step=float("nan")), "max_step"),
+                                             (dict(sample_period=0.0), "sample_period"),
+                                             (dict(integrator="rk45"), "integrator must be one of"),
+                                             (dict(record="all"), "record must be one of"),
+                                             (dict(max_steps=0), "max_steps"),
+                                             (dict(max_steps=2.5), "max_steps"),
+                                             (dict(max_wall_time=-1.0), "max_wall_time"),
+                                             (dict(event_tolerance=-1e-9), "event_tolerance")])
 def test_bad_settings_are_rejected(kwargs, message):
     ball = ToyBall()
     with pytest.raises(ValueError, match=message):
