@@ -154,19 +154,25 @@ class HybridLeafSystem(LeafSystem):
             rows.append(np.array(self.recorded_vector(scratch), dtype=float))
         return np.array(rows).reshape(len(rows), -1)
 
-    def record_jump(self, t: float, from_mode: int, to_mode: int, before, after) -> None:
-        """Log a jump for `simulate_hybrid`; does nothing when no run is recording."""
+    def record_jump(self, t: float, from_mode: int, to_mode: int, before, after,
+                    state=None) -> None:
+        """Log a jump for `simulate_hybrid`; does nothing when no run is recording.
+
+        ``before`` and ``after`` are recorded vectors; ``state``, when given, is the plant's
+        continuous state after the jump (the reset's ``state`` argument), which lets the
+        samples of the step after the jump start from it exactly.
+        """
         if self._jump_log is not None:
             self._jump_log(float(t), int(from_mode), int(to_mode),
-                           np.array(before, dtype=float), np.array(after, dtype=float))
+                           np.array(before, dtype=float), np.array(after, dtype=float),
+                           None if state is None else
+                           state.get_continuous_state().CopyToVector())
 
 
 #: Integration schemes `simulate_hybrid` accepts (Drake's names, `GetIntegrationSchemes`).
 INTEGRATORS = tuple(GetIntegrationSchemes())
 #: What a run records: samples every ``sample_period`` (and at the jumps), or the jumps only.
 RECORDS = ("samples", "events")
-# Two steps join smoothly when state and slope agree to this (relative and absolute) tolerance.
-_JOIN_RTOL = 1e-9
 
 
 def simulate_hybrid(
@@ -191,9 +197,9 @@ def simulate_hybrid(
 
     The context's accuracy is set so that witness functions isolate their events (Drake throws
     at the first trigger otherwise) to ``event_tolerance``; the integrator's to ``accuracy``. Sampling is separate from stepping: the record holds samples
-    on the grid ``t0 + i sample_period``, interpolated from the integrator's dense output (a cubic
-    Hermite over each step, so no step boundary is forced), and the exact states just before and
-    just after every jump, at the start and at the end.
+    on the grid ``t0 + i sample_period``, interpolated between the ends of the integrator's steps
+    (Hermite: quintic over two smoothly joined steps, else cubic; no step boundary is forced),
+    and the exact states just before and just after every jump, at the start and at the end.
 
     Parameters
     ----------
@@ -267,7 +273,7 @@ def simulate_hybrid(
     if max_step is not None:
         stepper.set_maximum_step_size(max_step)
     stepper.set_target_accuracy(accuracy)
-    recorder = _Recorder(system, plant, root, stepper, dict(signals or {}),
+    recorder = _Recorder(system, plant, root, simulator, dict(signals or {}),
                          sample_period if record == "samples" else None)
 
     def monitor(ctx):
@@ -280,14 +286,12 @@ def simulate_hybrid(
     try:
         simulator.set_monitor(monitor)
         simulator.Initialize()
-        recorder.start()
         recorder.on_step(root)  # the initial sample (a repeat of the monitor's is dropped)
         status = simulator.AdvanceTo(t_final)
         recorder.on_step(root, final=True)
     finally:
         plant._jump_log = None
         simulator.clear_monitor()
-        recorder.stop()
     trajectory = recorder.trajectory()
     if status.reason() == status.ReturnReason.kReachedTerminationCondition:
         trajectory.termination = status.FormatMessage()
@@ -323,15 +327,18 @@ class _Budget:
 
 
 class _Recorder:
-    """Collects a run's samples: grid samples from the dense output, jump and end samples.
+    """Collects a run's samples: interpolated grid samples, jump and end samples.
 
-    Rows are kept in chunks (time, plant vector, mode, jump counter, signals) in time order; a
-    chunk's signals may be pending (a post-jump sample) until the next step's dense output gives
-    the state just after the jump.
+    Every step's ends give Hermite nodes (time, state, slope): the end of a step is the context
+    the monitor sees; its start is the previous end, with the post-jump plant state after a
+    jump and the slope re-evaluated after any update at that instant. (Drake's own dense output
+    is not used: with witness isolation it can abort in `ConcatenateInTime`.) Rows are kept in
+    chunks (time, plant vector, mode, jump counter, signals) in time order; a post-jump chunk's
+    signals wait for the next step, which knows the state just after the jump.
     """
 
-    def __init__(self, system, plant, root, stepper, signals, sample_period):
-        self.system, self.plant, self.root, self.stepper = system, plant, root, stepper
+    def __init__(self, system, plant, root, simulator, signals, sample_period):
+        self.system, self.plant, self.root, self.simulator = system, plant, root, simulator
         self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
         self.signals = signals
         self.period = sample_period
@@ -340,29 +347,37 @@ class _Recorder:
         self.chunks = []
         self.pending = []  # post-jump chunks whose signals wait for the next step
         self.jumps_since_step = 0
+        self.end = None  # (t, x, slope, update counters) at the end of the last step
+        self.post_jump_state = None  # the plant's continuous state after this instant's jumps
         self.previous_step = None  # (times, states, slopes, (mode, j)) of the last step
         self.held = None  # (chunk, times) of samples that the next step may refine
         self.events = []
-        self.dense = sample_period is not None or bool(signals)
-        self.scratch = root.Clone() if self.dense else None
+        self.tracking = sample_period is not None or bool(signals)
+        self.scratch = root.Clone() if self.tracking else None
         if self.scratch is not None:
             self.scratch_plant = (plant.GetMyContextFromRoot(self.scratch) if plant is not system
                                   else self.scratch)
             self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
                                   for name, port in signals.items()]
+            self.scratch.SetContinuousState(np.arange(self.scratch.num_continuous_states(),
+                                                      dtype=float))
+            self.plant_slice = (self.scratch_plant.get_continuous_state_vector().CopyToVector()
+                                .astype(int))
         self.root_ports = [(name, port, _subcontext(system, port, root))
                            for name, port in signals.items()]
 
     # -- hooks -------------------------------------------------------------------------------------
-    def on_jump(self, t, from_mode, to_mode, before, after):
+    def on_jump(self, t, from_mode, to_mode, before, after, state=None):
         """Called by `HybridLeafSystem.record_jump` inside a reset (the root is still pre-jump)."""
         self.events.append((t, from_mode, to_mode))
         j = self.plant.jumps_of(self.plant_context) + self.jumps_since_step
         self.jumps_since_step += 1
+        if state is not None:
+            self.post_jump_state = np.array(state, dtype=float)
         pre = self._point(t, before, from_mode, j, self._eval(self.root_ports))
         self._add(pre)
-        post = self._point(t, after, to_mode, j + 1, None)
-        if self._add(post):
+        post = self._add(self._point(t, after, to_mode, j + 1, None))
+        if post is not None:
             self.pending.append(post)
 
     def on_step(self, ctx, final=False):
@@ -375,10 +390,7 @@ class _Recorder:
             raise FloatingPointError(
                 f"the simulation produced a non-finite state at t = {t:.6g} s: "
                 f"{np.asarray(self.plant.recorded_vector(self.plant_context)).tolist()}")
-        arc = self._last_step() if self.dense else None
-        if self.scratch is not None and (self.pending or (
-                self.period is not None and self.t0 + self.next_index * self.period <= t)):
-            self._refresh_scratch()
+        arc = self._last_step(ctx, t, x) if self.tracking else None
         for chunk in self.pending:
             values = (self._eval(self.root_ports) if arc is None else
                       self._eval_state(arc[0][0], arc[1][0]))
@@ -392,43 +404,48 @@ class _Recorder:
                                   self.plant.jumps_of(self.plant_context),
                                   self._eval(self.root_ports)))
 
-    def start(self):
-        """Start the dense output (the integrator must be initialised)."""
-        if self.dense:
-            self.stepper.StartDenseIntegration()
-
-    def stop(self):
-        if self.dense and self.stepper.get_dense_output() is not None:
-            self.stepper.StopDenseIntegration()
-
     # -- sampling ----------------------------------------------------------------------------------
-    def _last_step(self):
-        """Interpolation nodes (times, states, slopes) of the step just taken, or None.
+    def _last_step(self, ctx, t, x):
+        """Hermite nodes (times, states, slopes) of the step just taken, or None (no step).
 
-        The dense output is restarted every step, so it holds exactly this step's cubic Hermite
-        segment and memory stays bounded.
+        Also refreshes the scratch context (the discrete state of the step) when it is needed.
         """
-        if self.stepper.get_dense_output() is None:
+        sim = self.simulator
+        counters = (sim.get_num_unrestricted_updates(), sim.get_num_discrete_updates())
+        due = self.pending or (self.period is not None and
+                               self.t0 + self.next_index * self.period <= t)
+        # The end slope is the integrator's last (cached) evaluation; the next step starts there.
+        slope = self.system.EvalTimeDerivatives(ctx).CopyToVector() if self.period else None
+        previous, self.end = self.end, (t, x, slope, counters)
+        post, self.post_jump_state = self.post_jump_state, None
+        if previous is None or previous[0] == t:
             return None
-        segment = self.stepper.StopDenseIntegration()
-        self.stepper.StartDenseIntegration()
-        if segment.get_number_of_segments() == 0:
+        start_x, start_slope = previous[1], previous[2]
+        updated = previous[3] != counters
+        if updated and post is not None:
+            start_x = start_x.copy()
+            start_x[self.plant_slice] = post
+        sampling = self.period is not None
+        if due or (updated and sampling):
+            self.scratch.SetTimeStateAndParametersFrom(self.root)
+        if updated and sampling:  # an update at the step's start may have changed the slope
+            self.scratch.SetTime(previous[0])
+            self.scratch.SetContinuousState(start_x)
+            start_slope = self.system.EvalTimeDerivatives(self.scratch).CopyToVector()
+        if not (due or sampling):
             return None
-        ta, tb = segment.start_time(), segment.end_time()
-        return (np.array([ta, tb]), np.vstack([segment.value(ta).ravel(), segment.value(tb).ravel()]),
-                np.vstack([segment.EvalDerivative(ta, 1).ravel(),
-                           segment.EvalDerivative(tb, 1).ravel()]))
+        slopes = np.vstack([start_slope, slope]) if sampling else None
+        return np.array([previous[0], t]), np.vstack([start_x, x]), slopes, updated
 
     def _joined(self, arc, key):
         """The nodes of the previous step and this one if they join smoothly, else None.
 
-        They join when the arc (mode, jump counter) is the same and state and slope agree at
-        the shared instant (no jump, no discrete update there); the three nodes then give a
+        They join when the arc (mode, jump counter) is the same and no update (jump, discrete
+        or unrestricted event) happened at the shared instant; the three nodes then give a
         quintic Hermite interpolant instead of the step's own cubic.
         """
         previous = self.previous_step
-        if (previous is None or previous[3] != key or previous[0][1] != arc[0][0]
-                or not _close(previous[1][1], arc[1][0]) or not _close(previous[2][1], arc[2][0])):
+        if previous is None or arc[3] or previous[3] != key or previous[0][1] != arc[0][0]:
             return None
         return tuple(np.concatenate([previous[i][:1], arc[i]]) for i in range(3))
 
@@ -442,34 +459,25 @@ class _Recorder:
             chunk, times = held
             chunk[1] = self._rows(times, _hermite(*joined, times))
         last = int(np.floor((t - self.t0) / self.period * (1 + 1e-12)))
-        chunk = None
         if last >= self.next_index:
             times = self.t0 + self.period * np.arange(self.next_index, last + 1)
             self.next_index = last + 1
-            states = _hermite(*(joined if joined is not None else arc), times)
+            states = _hermite(*(joined if joined is not None else arc[:3]), times)
             values = None
             if self.signals:
                 per_sample = [self._eval_state(ti, xi) for ti, xi in zip(times, states)]
                 values = {name: np.array([v[name] for v in per_sample]) for name in self.signals}
             n = len(times)
-            chunk = [times, self._rows(times, states), np.full(n, mode), np.full(n, j), values]
-            if self._add(chunk) and joined is None:
-                self.held = (chunk, times)
-        self.previous_step = (*arc, (mode, j))
+            chunk = self._add([times, self._rows(times, states), np.full(n, mode), np.full(n, j),
+                               values])
+            if chunk is not None and joined is None:
+                self.held = (chunk, chunk[0])
+        self.previous_step = (*arc[:3], (mode, j))
 
     def _rows(self, times, states):
         plant_states = states[:, self.plant_slice] if self.plant is not self.system else states
         rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
         return np.asarray(rows, dtype=float).reshape(len(times), -1)
-
-    def _refresh_scratch(self):
-        self.scratch.SetTimeStateAndParametersFrom(self.root)
-        if not hasattr(self, "plant_slice") and self.plant is not self.system:
-            n = self.scratch.num_continuous_states()
-            self.scratch.SetContinuousState(np.arange(n, dtype=float))
-            self.plant_slice = (self.scratch_plant.get_continuous_state_vector()
-                                .CopyToVector().astype(int))
-            self.scratch.SetTimeStateAndParametersFrom(self.root)
 
     def _eval_state(self, t, x):
         self.scratch.SetTime(t)
@@ -488,19 +496,21 @@ class _Recorder:
         return [np.array([float(t)]), row, np.array([int(mode)]), np.array([int(j)]), values]
 
     def _add(self, chunk):
-        """Append ``chunk``, dropping a leading row that repeats the last (t, j); True if kept."""
+        """Append ``chunk`` without a leading row that repeats the last (t, j); the stored chunk,
+        or None when nothing was left."""
         if self.chunks:
             last = self.chunks[-1]
             if chunk[0][0] == last[0][-1] and chunk[3][0] == last[3][-1]:
-                if last[4] is None and chunk[4] is not None and last in self.pending:
+                waiting = [k for k, p in enumerate(self.pending) if p is last]
+                if last[4] is None and chunk[4] is not None and waiting:
                     last[4] = {k: v[:1] for k, v in chunk[4].items()}
-                    self.pending.remove(last)
+                    del self.pending[waiting[0]]
                 chunk = [c[1:] for c in chunk[:4]] + [
                     None if chunk[4] is None else {k: v[1:] for k, v in chunk[4].items()}]
                 if len(chunk[0]) == 0:
-                    return False
+                    return None
         self.chunks.append(chunk)
-        return True
+        return chunk
 
     def trajectory(self) -> HybridTrajectory:
         chunks = self.chunks
@@ -511,10 +521,6 @@ class _Recorder:
         return HybridTrajectory(t, state, np.concatenate([c[2] for c in chunks]).astype(int),
                                 np.concatenate([c[3] for c in chunks]).astype(int),
                                 list(self.events), self.plant.state_names, values)
-
-
-def _close(a, b) -> bool:
-    return bool(np.max(np.abs(a - b) - _JOIN_RTOL * (1.0 + np.abs(b)), initial=-1.0) <= 0.0)
 
 
 def _hermite(nodes, values, slopes, times) -> np.ndarray:

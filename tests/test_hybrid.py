@@ -48,7 +48,7 @@ class ToyBall(HybridLeafSystem):
         state.get_mutable_continuous_state().SetFromVector([0.0, -E * v])
         mode, jumps = self.mode_of(context), self.jumps_of(context) + 1
         self.write_mode(state, 1 - mode, jumps)
-        self.record_jump(context.get_time(), mode, 1 - mode, [h, v], [0.0, -E * v])
+        self.record_jump(context.get_time(), mode, 1 - mode, [h, v], [0.0, -E * v], state)
         if self.stop_after is not None and jumps >= self.stop_after:
             return EventStatus.ReachedTermination(self, f"bounce {jumps}")
         return EventStatus.Succeeded()

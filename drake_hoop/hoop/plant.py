@@ -280,7 +280,7 @@ class HoopPlant(HybridLeafSystem):
         jumps = self.jumps_of(context) + 1
         self.write_mode(state, to_mode, jumps)
         self.record_jump(context.get_time(), from_mode, to_mode, before,
-                         self._output_of(s, to_mode))
+                         self._output_of(s, to_mode), state)
         return jumps
 
     def _output_of(self, s, mode):
@@ -329,7 +329,7 @@ class HoopPlant(HybridLeafSystem):
             state.get_mutable_continuous_state().SetFromVector(again[:])
             self.write_mode(state, Mode.FREE, jumps + 1)
             self.record_jump(context.get_time(), mode, Mode.FREE, self._output_of(new, mode),
-                             self._output_of(again, Mode.FREE))
+                             self._output_of(again, Mode.FREE), state)
         return EventStatus.Succeeded()
 
     def _outer_touchdown(self, context, event, state):

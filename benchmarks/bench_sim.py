@@ -1,0 +1,127 @@
+"""Benchmark of hybrid simulation speed: real-time factors of the library's runs, with accuracy.
+
+Rows: the drop (`simulate_hoop`, 1 s, from psi = 2.6 rad, psi_dot = 3 rad/s), the Task 1 ideal
+loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and the rig loops
+(`run_hardware` for both tasks). Each row is the library call as callers make it, and the same
+call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
+
+Printed per row: the real-time factor (simulated s / wall s) of the whole call and of its
+simulation alone (the loops also design their TVLQR), the ratio to the baseline's, the largest
+event-time difference and final-state difference from the baseline, and the integrator's step
+and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
+wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
+script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+import drake_hoop.hybrid as hybrid
+
+#: Target real-time factors of the simulations (the issue's).
+TARGETS = {"drop": 50.0, "task1 loop": 30.0, "task2 throw": 30.0, "rig task1": 15.0,
+           "rig task2": 15.0}
+BASELINE_ACCURACY = 1e-10
+
+
+class _Probe:
+    """Wraps `simulate_hybrid`: times it, keeps its simulator, optionally forces the accuracy."""
+
+    def __init__(self):
+        self.original = hybrid.simulate_hybrid
+        self.accuracy = None
+        self.runs = []
+
+    def __call__(self, system, plant, t_final, **kwargs):
+        from pydrake.systems.analysis import Simulator
+
+        if kwargs.get("simulator") is None:
+            context = kwargs.pop("context", None)
+            kwargs["simulator"] = (Simulator(system, context) if context is not None
+                                   else Simulator(system))
+        if self.accuracy is not None:
+            kwargs["accuracy"] = self.accuracy
+        start = time.perf_counter()
+        record = self.original(system, plant, t_final, **kwargs)
+        integrator = kwargs["simulator"].get_integrator()
+        self.runs.append(dict(wall=time.perf_counter() - start, record=record,
+                              steps=integrator.get_num_steps_taken(),
+                              derivatives=integrator.get_num_derivative_evaluations()))
+        return record
+
+    def install(self):
+        for module in list(sys.modules.values()):
+            name = getattr(module, "__name__", "")
+            if name.startswith("drake_hoop") and getattr(module, "simulate_hybrid", None) is self.original:
+                module.simulate_hybrid = self
+
+
+def _measure(probe, call, accuracy=None, repeats=2):
+    """The fastest of ``repeats`` calls: whole wall time and its (last) simulation's numbers."""
+    best = None
+    for _ in range(repeats):
+        probe.accuracy, probe.runs = accuracy, []
+        start = time.perf_counter()
+        call()
+        wall = time.perf_counter() - start
+        run = dict(probe.runs[-1], call_wall=wall)
+        if best is None or wall < best["call_wall"]:
+            best = run
+    probe.accuracy = None
+    return best
+
+
+def _differences(run, baseline):
+    a, b = run["record"], baseline["record"]
+    if len(a.events) != len(b.events):
+        return float("nan"), float("nan"), f"{len(a.events)} vs {len(b.events)} events"
+    dt = max((abs(x[0] - y[0]) for x, y in zip(a.events, b.events)), default=0.0)
+    return dt, float(np.max(np.abs(a.state[-1] - b.state[-1]))), ""
+
+
+def _rows():
+    """(name, simulated seconds, call) for every row whose set-up works."""
+    import drake_hoop.hoop as hoop
+
+    rows = [("drop", 1.0, lambda: hoop.simulate_hoop([0.0, 0.0, 2.6, 3.0], t_final=1.0))]
+    loop_plan = hoop.plan_loop()
+    throw_plan = hoop.plan_throw()
+    loop_t = loop_plan.Tf + 2.0
+    rows.append(("task1 loop", loop_t, lambda: hoop.run_loop(loop_plan, feedback=True,
+                                                            x0=[0, 0, 0.05, 0], t_final=loop_t)))
+    rows.append(("task2 throw", 6.0, lambda: hoop.run_throw(throw_plan, t_final=6.0)))
+    rows.append(("rig task1", loop_plan.Tf + 2.0,
+                 lambda: hoop.run_hardware("task1", loop_plan)))
+    rows.append(("rig task2", throw_plan.Tf + 2.0,
+                 lambda: hoop.run_hardware("task2", throw_plan, t_final=throw_plan.Tf + 2.0)))
+    return rows
+
+
+def main() -> int:
+    probe = _Probe()
+    rows = _rows()
+    probe.install()
+    print(f"{'row':>12} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF 1e-10':>9} "
+          f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "
+          f"{'steps':>6} {'derivs':>7} {'steps 1e-10':>11}")
+    for name, seconds, call in rows:
+        try:
+            run = _measure(probe, call)
+            base = _measure(probe, call, BASELINE_ACCURACY, repeats=1)
+        except Exception as err:  # noqa: BLE001 - a row that cannot run says why; the rest go on
+            print(f"{name:>12} failed: {type(err).__name__}: {err}")
+            continue
+        dt, dx, note = _differences(run, base)
+        print(f"{name:>12} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
+              f"{seconds / run['wall']:7.1f}x {seconds / base['wall']:8.1f}x "
+              f"{base['wall'] / run['wall']:7.2f}x {TARGETS[name]:5.0f}x {dt:14.2e} {dx:14.2e} "
+              f"{run['steps']:6d} {run['derivatives']:7d} {base['steps']:11d} {note}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
