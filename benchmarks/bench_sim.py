@@ -6,7 +6,8 @@ loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and 
 call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
 
 Printed per row: the real-time factor (simulated s / wall s) of the whole call and of its
-simulation alone (the loops also design their TVLQR), the ratio to the baseline's, the largest
+simulation alone (the loops also design their TVLQR), the same per CPU second of this process
+(steadier when the machine is shared), the ratio to the baseline's, the largest
 event-time difference and final-state difference from the baseline, and the integrator's step
 and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
 wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
@@ -45,10 +46,11 @@ class _Probe:
                                    else Simulator(system))
         if self.accuracy is not None:
             kwargs["accuracy"] = self.accuracy
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         record = self.original(system, plant, t_final, **kwargs)
         integrator = kwargs["simulator"].get_integrator()
-        self.runs.append(dict(wall=time.perf_counter() - start, record=record,
+        self.runs.append(dict(wall=time.perf_counter() - start, cpu=time.process_time() - cpu,
+                              record=record,
                               steps=integrator.get_num_steps_taken(),
                               derivatives=integrator.get_num_derivative_evaluations()))
         return record
@@ -105,7 +107,7 @@ def main() -> int:
     probe = _Probe()
     rows = _rows()
     probe.install()
-    print(f"{'row':>12} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF 1e-10':>9} "
+    print(f"{'row':>12} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF 1e-10':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "
           f"{'steps':>6} {'derivs':>7} {'steps 1e-10':>11}")
     for name, seconds, call in rows:
@@ -117,7 +119,8 @@ def main() -> int:
             continue
         dt, dx, note = _differences(run, base)
         print(f"{name:>12} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
-              f"{seconds / run['wall']:7.1f}x {seconds / base['wall']:8.1f}x "
+              f"{seconds / run['wall']:7.1f}x {seconds / run['cpu']:7.1f}x "
+              f"{seconds / base['wall']:8.1f}x "
               f"{base['wall'] / run['wall']:7.2f}x {TARGETS[name]:5.0f}x {dt:14.2e} {dx:14.2e} "
               f"{run['steps']:6d} {run['derivatives']:7d} {base['steps']:11d} {note}")
     return 0

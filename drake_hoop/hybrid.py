@@ -141,17 +141,16 @@ class HybridLeafSystem(LeafSystem):
         raise NotImplementedError
 
     def recorded_vectors(self, context, times, states) -> np.ndarray:
-        """`recorded_vector` at each ``times[i]`` with the continuous state ``states[i]``.
+        """`recorded_vector` for each row of ``states`` (continuous states at ``times``).
 
-        ``context`` supplies everything else (mode, jump counter, parameters) and is not
-        changed. Subclasses may override this with a vectorised form.
+        ``context`` is a scratch context of this system holding the mode, jump counter and
+        parameters of the samples; its continuous state may be overwritten (its time stays
+        that of the step's end). Subclasses may override this with a vectorised form.
         """
-        scratch = context.Clone()
         rows = []
-        for t, x in zip(times, states):
-            scratch.SetTime(float(t))
-            scratch.SetContinuousState(x)
-            rows.append(np.array(self.recorded_vector(scratch), dtype=float))
+        for x in states:
+            context.SetContinuousState(x)
+            rows.append(np.array(self.recorded_vector(context), dtype=float))
         return np.array(rows).reshape(len(rows), -1)
 
     def record_jump(self, t: float, from_mode: int, to_mode: int, before, after,
@@ -182,12 +181,12 @@ def simulate_hybrid(
     *,
     context=None,
     accuracy: float = 1e-8,
-    max_step: float | None = None,
+    max_step: float | None = 1e-3,
     signals: dict | None = None,
     simulator: Simulator | None = None,
     on_step: Callable | None = None,
     sample_period: float = 1e-3,
-    integrator: str | None = "runge_kutta5",
+    integrator: str | None = "runge_kutta3",
     record: str = "samples",
     max_steps: int | None = None,
     max_wall_time: float | None = None,
@@ -213,9 +212,11 @@ def simulate_hybrid(
         A root context of ``system`` with the initial conditions; a default one if omitted.
     accuracy : float
         Integrator accuracy (relative), also the witness isolation accuracy.
-    max_step : float, optional
-        Maximum integration step, s; None leaves the integrator's default. A cap on the step does
-        not change the samples, which ``sample_period`` sets.
+    max_step : float or None
+        Maximum integration step, s; None leaves the integrator's default (0.1 s). The samples
+        do not depend on it (``sample_period`` sets them); the default cap keeps the results of
+        callers that relied on it, and a free step (None) with ``integrator="runge_kutta5"``
+        is much faster on smooth flows.
     signals : dict of str to OutputPort, optional
         Further output ports (of systems in ``system``) to sample at the same times.
     simulator : Simulator, optional
@@ -225,9 +226,10 @@ def simulate_hybrid(
     sample_period : float
         Spacing of the recorded samples, s (``record="samples"``).
     integrator : str or None
-        An integration scheme of `INTEGRATORS` (an error-controlled one for witness isolation;
-        the default fifth-order Runge-Kutta suits the smooth flows between jumps); None keeps
-        the simulator's integrator.
+        An integration scheme of `INTEGRATORS` (an error-controlled one for witness isolation):
+        Drake's default third-order Runge-Kutta, or e.g. ``"runge_kutta5"``, which takes far
+        fewer steps on smooth flows (at a given ``accuracy`` its error can be larger where the
+        input has kinks, so pair it with a tighter ``accuracy``); None keeps the simulator's.
     record : {"samples", "events"}
         ``"events"`` keeps only the start, the pre- and post-jump samples and the end, so memory
         does not grow with the run's length.
@@ -249,7 +251,8 @@ def simulate_hybrid(
         For a non-finite or negative ``t_final``, ``accuracy``, ``max_step`` or ``sample_period``,
         an unknown ``integrator`` or ``record``, or a bad budget.
     FloatingPointError
-        At the first step whose state is not finite (the run diverged).
+        At the first step whose state is not finite, or when error control cannot take a step
+        (the run diverged).
     """
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
@@ -287,7 +290,16 @@ def simulate_hybrid(
         simulator.set_monitor(monitor)
         simulator.Initialize()
         recorder.on_step(root)  # the initial sample (a repeat of the monitor's is dropped)
-        status = simulator.AdvanceTo(t_final)
+        try:
+            status = simulator.AdvanceTo(t_final)
+        except RuntimeError as err:
+            if _STEP_TOO_SMALL not in str(err):
+                raise
+            raise FloatingPointError(
+                f"the simulation diverged at t = {root.get_time():.6g} s: the integrator's error "
+                f"control needed a step below its minimum (state or derivatives out of range); "
+                f"state {np.asarray(plant.recorded_vector(recorder.plant_context)).tolist()}"
+            ) from err
         recorder.on_step(root, final=True)
     finally:
         plant._jump_log = None
@@ -300,6 +312,8 @@ def simulate_hybrid(
 
 # The integrator's maximum step when ``max_step`` is not given (Drake's own default).
 _DEFAULT_MAX_STEP = 0.1
+# Drake's message when error control gives up (a diverging run, like a non-finite state).
+_STEP_TOO_SMALL = "Error control wants to select step smaller than minimum"
 # The loosest default event isolation, s, and Drake's witness isolation factor.
 _EVENT_TOLERANCE = 1e-9
 _WITNESS_SCALE = 0.01

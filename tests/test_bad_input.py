@@ -59,7 +59,7 @@ def test_cli_infeasible_plan_is_one_line_and_exit_1(tmp_path, capsys):
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy's overflow on the way to NaN
 def test_a_diverging_simulation_stops_at_once_with_a_floating_point_error():
-    with pytest.raises(FloatingPointError, match="non-finite state at t ="):
+    with pytest.raises(FloatingPointError, match="non-finite state at t =|diverged at t ="):
         H.simulate_hoop([0.0, 0.0, 2.6, 3.0], u=1e300, t_final=1.0)
 
 

@@ -84,14 +84,15 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
         Duration, s (>= 0).
     params : HoopParams, optional
     accuracy : float
-        Integrator accuracy (the fifth-order Runge-Kutta's by default; at this default the
-        energy of a frictionless roll is kept to better than 1e-8 relative).
+        Integrator accuracy (of the fifth-order Runge-Kutta with a free step, the default here;
+        at this accuracy the energy of a frictionless roll is kept to better than 1e-8
+        relative).
     touchdown : {"paper", "no_slip"}
         The touchdown reset map (see `HoopPlant`).
     **run_options
         Passed to `drake_hoop.hybrid.simulate_hybrid`: ``sample_period`` (1 ms by default),
-        ``record`` (``"events"`` keeps only the jumps and the ends), ``integrator``,
-        ``max_step``, ``event_tolerance``, ``max_steps``, ``max_wall_time`` (a budget that ends
+        ``record`` (``"events"`` keeps only the jumps and the ends), ``integrator``
+        (``"runge_kutta5"`` here), ``max_step`` (None here), ``event_tolerance``, ``max_steps``, ``max_wall_time`` (a budget that ends
         the run with a ``termination``).
 
     Returns
@@ -112,5 +113,7 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, mode)
+    # The open-loop flows are smooth between jumps: a fifth-order step, free of any cap.
+    run_options = {"integrator": "runge_kutta5", "max_step": None, **run_options}
     return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=accuracy,
                            **run_options)
