@@ -5,7 +5,8 @@ loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and 
 (`run_hardware` for both tasks). Each row is the library call as callers make it, and the same
 call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
 
-Printed per row: the real-time factor (simulated s / wall s) of the whole call and of its
+With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10,
+baseline 1e-12), the settings a caller can opt into. Printed per row: the real-time factor (simulated s / wall s) of the whole call and of its
 simulation alone (the loops also design their TVLQR), the same per CPU second of this process
 (steadier when the machine is shared), the ratio to the baseline's, the largest
 event-time difference and final-state difference from the baseline, and the integrator's step
@@ -27,6 +28,9 @@ import drake_hoop.hybrid as hybrid
 TARGETS = {"drop": 50.0, "task1 loop": 30.0, "task2 throw": 30.0, "rig task1": 15.0,
            "rig task2": 15.0}
 BASELINE_ACCURACY = 1e-10
+#: The loops run as called today, and with the settings a caller can opt into: a free
+#: fifth-order step at accuracy 1e-10 (its own baseline is the same at 1e-12).
+FAST = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-10)
 
 
 class _Probe:
@@ -35,6 +39,7 @@ class _Probe:
     def __init__(self):
         self.original = hybrid.simulate_hybrid
         self.accuracy = None
+        self.options = {}
         self.runs = []
 
     def __call__(self, system, plant, t_final, **kwargs):
@@ -44,6 +49,7 @@ class _Probe:
             context = kwargs.pop("context", None)
             kwargs["simulator"] = (Simulator(system, context) if context is not None
                                    else Simulator(system))
+        kwargs.update(self.options)
         if self.accuracy is not None:
             kwargs["accuracy"] = self.accuracy
         start, cpu = time.perf_counter(), time.process_time()
@@ -62,18 +68,18 @@ class _Probe:
                 module.simulate_hybrid = self
 
 
-def _measure(probe, call, accuracy=None, repeats=2):
+def _measure(probe, call, options, accuracy=None, repeats=2):
     """The fastest of ``repeats`` calls: whole wall time and its (last) simulation's numbers."""
     best = None
     for _ in range(repeats):
-        probe.accuracy, probe.runs = accuracy, []
+        probe.accuracy, probe.options, probe.runs = accuracy, options, []
         start = time.perf_counter()
         call()
         wall = time.perf_counter() - start
         run = dict(probe.runs[-1], call_wall=wall)
         if best is None or wall < best["call_wall"]:
             best = run
-    probe.accuracy = None
+    probe.accuracy, probe.options = None, {}
     return best
 
 
@@ -107,18 +113,25 @@ def main() -> int:
     probe = _Probe()
     rows = _rows()
     probe.install()
-    print(f"{'row':>12} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF 1e-10':>9} "
+    print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF base':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "
-          f"{'steps':>6} {'derivs':>7} {'steps 1e-10':>11}")
-    for name, seconds, call in rows:
+          f"{'steps':>6} {'derivs':>7} {'steps base':>11}")
+    variants = [("", {}, BASELINE_ACCURACY)]
+    if "--fast" in sys.argv[1:]:
+        variants.append((" rk5", FAST, 1e-12))
+    for (name, seconds, call), (suffix, options, baseline) in (
+            (row, variant) for row in rows for variant in variants):
+        if suffix and name == "drop":
+            continue  # the drop already runs the fifth-order step
+        fast = {k: v for k, v in options.items() if k != "accuracy"}
         try:
-            run = _measure(probe, call)
-            base = _measure(probe, call, BASELINE_ACCURACY, repeats=1)
+            run = _measure(probe, call, fast, options.get("accuracy"))
+            base = _measure(probe, call, fast, baseline, repeats=1)
         except Exception as err:  # noqa: BLE001 - a row that cannot run says why; the rest go on
-            print(f"{name:>12} failed: {type(err).__name__}: {err}")
+            print(f"{name + suffix:>16} failed: {type(err).__name__}: {err}")
             continue
         dt, dx, note = _differences(run, base)
-        print(f"{name:>12} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
+        print(f"{name + suffix:>16} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
               f"{seconds / run['wall']:7.1f}x {seconds / run['cpu']:7.1f}x "
               f"{seconds / base['wall']:8.1f}x "
               f"{base['wall'] / run['wall']:7.2f}x {TARGETS[name]:5.0f}x {dt:14.2e} {dx:14.2e} "

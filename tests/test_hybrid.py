@@ -123,7 +123,8 @@ def test_interpolated_samples_follow_the_closed_form_flight():
 
 
 @pytest.mark.parametrize("options", [dict(), dict(record="events"), dict(sample_period=0.05),
-                                     dict(integrator="runge_kutta3"), dict(max_step=1e-3)])
+                                     dict(integrator="runge_kutta5", max_step=None),
+                                     dict(max_step=None)])
 def test_sampling_and_integrator_do_not_move_the_events(options):
     """Event times within 1e-6 s of a run at accuracy 1e-10 and of the closed form."""
     reference = run(ToyBall(), accuracy=1e-10)
