@@ -538,26 +538,29 @@ class _Recorder:
 
 
 def _hermite(nodes, values, slopes, times) -> np.ndarray:
-    """The Hermite interpolant through ``values`` and ``slopes`` at ``nodes``, at ``times``.
+    """The Hermite interpolant through ``values`` and ``slopes`` at 2 or 3 ``nodes``, at ``times``.
 
-    Newton's divided differences on the doubled nodes; ``values`` and ``slopes`` have one row
-    per node. Returns one row per time.
+    Newton's divided differences on the doubled nodes (cubic for two nodes, quintic for three),
+    written out because the monitor calls this every step. ``values`` and ``slopes`` have one
+    row per node; returns one row per time.
     """
-    z = np.repeat(nodes, 2)
-    table = np.repeat(values, 2, axis=0)
-    first = np.empty((len(z) - 1, values.shape[1]))
-    for i in range(len(z) - 1):
-        first[i] = slopes[i // 2] if i % 2 == 0 else (table[i + 1] - table[i]) / (z[i + 1] - z[i])
-    coefficients = [table[0], first[0]]
-    column = first
-    for order in range(2, len(z)):
-        column = (column[1:] - column[:-1]) / (z[order:] - z[:-order])[:, None]
-        coefficients.append(column[0])
     dt = np.asarray(times, dtype=float)[:, None]
-    result = np.broadcast_to(coefficients[-1], (len(dt), values.shape[1])).copy()
-    for k in range(len(coefficients) - 2, -1, -1):
-        result = coefficients[k] + (dt - z[k]) * result
-    return result
+    a, b = nodes[0], nodes[1]
+    xa, xb, da, db = values[0], values[1], slopes[0], slopes[1]
+    ab = (xb - xa) / (b - a)
+    aab, abb = (ab - da) / (b - a), (db - ab) / (b - a)
+    aabb = (abb - aab) / (b - a)
+    if len(nodes) == 2:
+        tail = aab + (dt - b) * aabb
+    else:
+        c, xc, dc = nodes[2], values[2], slopes[2]
+        bc = (xc - xb) / (c - b)
+        bbc, bcc = (bc - db) / (c - b), (dc - bc) / (c - b)
+        abbc, bbcc = (bbc - abb) / (c - a), (bcc - bbc) / (c - b)
+        aabbc, abbcc = (abbc - aabb) / (c - a), (bbcc - abbc) / (c - a)
+        aabbcc = (abbcc - aabbc) / (c - a)
+        tail = aab + (dt - b) * (aabb + (dt - b) * (aabbc + (dt - c) * aabbcc))
+    return xa + (dt - a) * (da + (dt - a) * tail)
 
 
 def _subcontext(system, port, root):
