@@ -238,8 +238,8 @@ def simulate_hybrid(
     max_wall_time : float, optional
         Stop once this much wall-clock time (s) has passed, likewise.
     event_tolerance : float, optional
-        Time to which witness functions isolate a jump, s; ``min(accuracy, 1e-9)`` by default
-        (jumps then land within a few nanoseconds, and so do states after a chain of them).
+        Time to which witness functions isolate a jump, s; Drake's ``0.01 accuracy`` (times
+        1 s) by default. Isolation costs steps: a looser tolerance (e.g. 1e-9 s) is faster.
 
     Returns
     -------
@@ -256,7 +256,7 @@ def simulate_hybrid(
     """
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
-    event_tolerance = (min(accuracy, _EVENT_TOLERANCE) if event_tolerance is None
+    event_tolerance = (_WITNESS_SCALE * accuracy if event_tolerance is None
                        else check_positive("event_tolerance", event_tolerance))
     max_step = None if max_step is None else check_positive("max_step", max_step)
     sample_period = check_positive("sample_period", sample_period)
@@ -270,7 +270,6 @@ def simulate_hybrid(
         ResetIntegratorFromFlags(simulator, integrator,
                                  max_step if max_step is not None else _DEFAULT_MAX_STEP)
     root = simulator.get_mutable_context()
-    # Drake isolates witness zeros to 0.01 * (context accuracy) * (1 s).
     root.SetAccuracy(event_tolerance / _WITNESS_SCALE)
     stepper = simulator.get_mutable_integrator()
     if max_step is not None:
@@ -314,8 +313,7 @@ def simulate_hybrid(
 _DEFAULT_MAX_STEP = 0.1
 # Drake's message when error control gives up (a diverging run, like a non-finite state).
 _STEP_TOO_SMALL = "Error control wants to select step smaller than minimum"
-# The loosest default event isolation, s, and Drake's witness isolation factor.
-_EVENT_TOLERANCE = 1e-9
+# Drake's witness isolation factor (isolation time = factor * context accuracy * 1 s).
 _WITNESS_SCALE = 0.01
 
 

@@ -92,7 +92,8 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     **run_options
         Passed to `drake_hoop.hybrid.simulate_hybrid`: ``sample_period`` (1 ms by default),
         ``record`` (``"events"`` keeps only the jumps and the ends), ``integrator``
-        (``"runge_kutta5"`` here), ``max_step`` (None here), ``event_tolerance``, ``max_steps``, ``max_wall_time`` (a budget that ends
+        (``"runge_kutta5"`` here), ``max_step`` (None here), ``event_tolerance``
+        (``min(accuracy, 1e-9)`` s here), ``max_steps``, ``max_wall_time`` (a budget that ends
         the run with a ``termination``).
 
     Returns
@@ -105,6 +106,7 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     size = 8 if mode is Mode.FREE else 4
     x0 = check_finite_vector("x0", x0, size)  # the plant also checks r in free fall
     t_final = check_positive("t_final", t_final, allow_zero=True)
+    accuracy = check_positive("accuracy", accuracy)
     params = params if params is not None else HoopParams()
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("hoop", HoopPlant(params, touchdown))
@@ -113,7 +115,10 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, mode)
-    # The open-loop flows are smooth between jumps: a fifth-order step, free of any cap.
-    run_options = {"integrator": "runge_kutta5", "max_step": None, **run_options}
+    # The open-loop flows are smooth between jumps: a fifth-order step, free of any cap; jumps
+    # isolated to 1 ns (tighter at a tighter accuracy), which keeps states after a chain of
+    # them within 1e-5 of a run at accuracy 1e-10.
+    run_options = {"integrator": "runge_kutta5", "max_step": None,
+                   "event_tolerance": min(accuracy, 1e-9), **run_options}
     return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=accuracy,
                            **run_options)
