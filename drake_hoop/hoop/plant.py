@@ -1,8 +1,8 @@
 """The hybrid ball-in-double-hoop plant: three modes, four witness-function transitions (paper 000, 2.4).
 
 Mode S1 (`Mode.OUTER`): the ball rolls inside the outer hoop, flow (7). Mode S2 (`Mode.FREE`): free
-fall, integrated in Cartesian coordinates (9) as ERRATA.md recommends. Mode S3 (`Mode.INNER`): the
-ball rolls on the inner hoop, flow (11). The mode is discrete state; each transition is a witness
+fall, integrated in Cartesian coordinates (9) (docs/modelling.md, "Free fall"). Mode S3
+(`Mode.INNER`): the ball rolls on the inner hoop, flow (11). The mode is discrete state; each transition is a witness
 function whose unrestricted-update reset applies the paper's map.
 """
 
