@@ -1,0 +1,29 @@
+"""The README's library tour runs as written: every ``python`` block, in order, in one process."""
+
+from __future__ import annotations
+
+import pathlib
+import re
+import subprocess
+import sys
+
+import pytest
+
+README = pathlib.Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_the_readme_has_a_library_tour():
+    assert len(_python_blocks()) >= 2
+
+
+@pytest.mark.slow
+def test_the_readme_library_tour_runs_as_written(tmp_path):
+    script = tmp_path / "tour.py"
+    script.write_text("\n\n".join(_python_blocks()))
+    run = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         timeout=900, cwd=tmp_path)
+    assert run.returncode == 0, run.stderr[-3000:]
