@@ -1,14 +1,17 @@
-"""Subcommands of ``drake-hoop`` for the double hoop: ``drop``, ``task1``, ``task2`` and
-``robustness``.
+"""Subcommands of ``drake-hoop`` for the double hoop: ``drop``, ``task1``, ``task2``, ``swing``
+and ``robustness``.
 
-The task names ``task1`` (the loop, `drake_hoop.hoop.LOOP`) and ``task2`` (the throw,
-`drake_hoop.hoop.THROW`) live here only; the files and the progress lines of the tasks are
+The task names ``task1`` (the loop, `drake_hoop.hoop.LOOP`, any number of loops either way),
+``task2`` (the throw, `drake_hoop.hoop.THROW`) and ``swing`` (`drake_hoop.hoop.SWING`) live here
+only; the files and the progress lines of the tasks are
 written by `drake_hoop.app.tasks`.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import math
 
 import numpy as np
 
@@ -16,13 +19,14 @@ from .campaign import register_robustness
 from .cli import stage
 from .io import output_dir as _out_dir
 from .io import quick_mode, save_figure, save_npz
-from .tasks import run_task1_outputs, run_task2_outputs
+from .tasks import run_swing_outputs, run_task1_outputs, run_task2_outputs
 from ..hoop.figures import plot_drop
 from ..hoop.params import HoopParams
+from ..hoop.planning import swing_amplitude_limit
 from ..hoop.plant import Mode
 from ..hoop.simulate import simulate_hoop
 
-__all__ = ["register", "run_drop", "run_task1", "run_task2"]
+__all__ = ["register", "run_drop", "run_task1", "run_task2", "run_swing"]
 
 
 def run_drop(args) -> int:
@@ -127,11 +131,27 @@ def _run_task(args, run_outputs, describe) -> int:
 
 
 def run_task1(args) -> int:
-    """``drake-hoop task1``: plan and stabilise the loop-the-loop, write its files."""
-    return _run_task(args, run_task1_outputs, lambda s: (
+    """``drake-hoop task1``: plan and stabilise the loop-the-loop (``--loops`` times, in
+    ``--direction``), write its files."""
+    outputs = functools.partial(run_task1_outputs, loops=args.loops, direction=args.direction)
+    return _run_task(args, outputs, lambda s: (
         f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
+        f"target psi = {s['target']['psi']:+.4f} rad; "
         f"FB completed: {s['feedback']['completed_loop']}, "
         f"FF left the hoop: {s['feedforward']['left_hoop']}"))
+
+
+def run_swing(args) -> int:
+    """``drake-hoop swing``: plan and stabilise the swing to ``--amplitude`` degrees and back,
+    write its files."""
+    outputs = functools.partial(run_swing_outputs, amplitude=math.radians(args.amplitude))
+    return _run_task(args, outputs, lambda s: (
+        f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
+        f"FB peak psi = {math.degrees(s['feedback']['peak_psi']):.2f} deg "
+        f"(target {math.degrees(s['target']['psi']):.2f}), final psi error "
+        f"{s['feedback']['final_error']['psi']:+.2e} rad, completed: "
+        f"{s['feedback']['completed_swing']}; FF completed: "
+        f"{s['feedforward']['completed_swing']}"))
 
 
 def run_task2(args) -> int:
@@ -148,7 +168,9 @@ def _register_tasks(subparsers) -> None:
     tasks = [("task1", "Task 1: roll the ball once around the outer hoop", "final time", 0.05,
               "initial ball angle of the FB and FF runs, rad", run_task1),
              ("task2", "Task 2: throw the ball onto the inner hoop, balance it", "release time", 0.0,
-              "initial ball angle, rad", run_task2)]
+              "initial ball angle, rad", run_task2),
+             ("swing", "swing the ball up to --amplitude and back to rest at the bottom",
+              "final time", 0.05, "initial ball angle of the FB and FF runs, rad", run_swing)]
     for name, help_text, time_name, psi0, psi0_help, func in tasks:
         p = subparsers.add_parser(name, help=help_text)
         p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
@@ -176,5 +198,47 @@ def register(subparsers) -> None:
     p.set_defaults(func=run_drop)
     register_robustness(subparsers)  # the shorthand of `campaign robustness`
     _register_tasks(subparsers)
+    _add_loop_options(subparsers.choices["task1"])
+    _add_swing_options(subparsers.choices["swing"])
+
+
+#: Most loops of ``task1 --loops`` (more need a longer horizon than the rig's seconds).
+LOOPS_MAX = 4
+#: Largest swing amplitude, degrees: the guard with the planner's margin, arccos(1 / g),
+#: rounded down (the ball is at rest at the peak).
+SWING_AMPLITUDE_MAX_DEG = math.floor(10.0 * math.degrees(swing_amplitude_limit())) / 10.0
+
+
+def _direction(text: str) -> int:
+    """The parser of a loop direction: +1 or -1."""
+    if text.strip() in ("+1", "1"):
+        return 1
+    if text.strip() == "-1":
+        return -1
+    raise argparse.ArgumentTypeError(f"expected +1 or -1, got {text!r}")
+
+
+def _swing_amplitude(text: str) -> float:
+    """The parser of a swing amplitude in degrees: 0 < |value| <= `SWING_AMPLITUDE_MAX_DEG`."""
+    value = _finite(text)
+    if not 0.0 < abs(value) <= SWING_AMPLITUDE_MAX_DEG:
+        raise argparse.ArgumentTypeError(
+            f"expected a number with 0 < |DEG| <= {SWING_AMPLITUDE_MAX_DEG:g}, got {text!r}")
+    return value
+
+
+def _add_loop_options(p) -> None:
+    """``task1 --loops N --direction +1|-1``."""
+    p.add_argument("--loops", type=_count(1, LOOPS_MAX), default=1,
+                   help=f"number of loops, 1 to {LOOPS_MAX} (1; more may need a larger --t-max)")
+    p.add_argument("--direction", type=_direction, default=-1,
+                   help="sense of the loops: -1 (psi decreasing, Task 1) or +1")
+
+
+def _add_swing_options(p) -> None:
+    """``swing --amplitude DEG``."""
+    p.add_argument("--amplitude", type=_swing_amplitude, default=70.0,
+                   help=f"peak ball angle, degrees, 0 < |DEG| <= {SWING_AMPLITUDE_MAX_DEG:g} "
+                        "(the ball rests there, so the guard bounds it); 70 by default")
 
 

@@ -1,8 +1,9 @@
-"""The files of ``drake-hoop task1|task2`` and of the demo's task stages.
+"""The files of ``drake-hoop task1|task2|swing`` and of the demo's task stages.
 
-`run_task1_outputs` and `run_task2_outputs` plan, design, run and write; `run_task_hardware` adds
-the ``--loop hardware`` block; `ProgressBar` draws the Monte Carlo's progress on stderr. The
-command-line names of the tasks, ``task1`` and ``task2``, map to the task objects in `TASKS`.
+`run_task1_outputs`, `run_swing_outputs` (both through `run_rolling_outputs`) and
+`run_task2_outputs` plan, design, run and write; `run_task_hardware` adds the ``--loop hardware``
+block; `ProgressBar` draws the Monte Carlo's progress on stderr. The command-line names of the
+tasks, ``task1``, ``task2`` and ``swing``, map to the task objects in `TASKS`.
 """
 
 from __future__ import annotations
@@ -13,14 +14,15 @@ import time
 from .cli import stage
 from .io import output_dir, save_figure, save_npz, write_json
 from ..hoop.figures import plot_hardware, plot_task1, plot_task2
-from ..hoop.loops import run_loop, run_throw
+from ..hoop.loops import run_throw
 from ..hoop.rig import HardwareConfig, run_hardware
-from ..hoop.tasks import LOOP, THROW
+from ..hoop.tasks import LOOP, SWING, THROW
 
-__all__ = ["TASKS", "ProgressBar", "run_task1_outputs", "run_task2_outputs", "run_task_hardware"]
+__all__ = ["TASKS", "ProgressBar", "run_task1_outputs", "run_task2_outputs", "run_task_hardware",
+           "run_swing_outputs", "run_rolling_outputs"]
 
 #: The tasks by their command-line names.
-TASKS = {"task1": LOOP, "task2": THROW}
+TASKS = {"task1": LOOP, "task2": THROW, "swing": SWING}
 
 
 class ProgressBar:
@@ -108,7 +110,8 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
         Fewer knots (31) for a fast run (notebooks, smoke tests).
     **opts
         ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0.05 rad: the initial
-        ball angle of both runs, the paper's perturbed start), ``loop`` ("ideal" or "hardware"),
+        ball angle of both runs, the paper's perturbed start), ``loops`` (1) and ``direction``
+        (-1) of `drake_hoop.hoop.planning.plan_loop`, ``loop`` ("ideal" or "hardware"),
         ``meshcat`` (bool), ``args`` (the parsed CLI arguments, handed to the hardware loop).
 
     Returns
@@ -116,28 +119,65 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     dict
         ``summary`` (the content of task1.json) and ``files`` (name -> path).
     """
+    plan_options = {"loops": opts.pop("loops", 1), "direction": opts.pop("direction", -1)}
+    return run_rolling_outputs("task1", out_dir, quick, plan_options, **opts)
+
+
+def run_swing_outputs(out_dir, amplitude: float, quick: bool = False, **opts) -> dict:
+    """The swing end to end, as `run_task1_outputs`: ``swing.json``, ``swing_plan.npz``,
+    ``swing_feedback.npz``, ``swing_feedforward.npz`` and ``swing.png``.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+    amplitude : float
+        The swing's peak angle, rad (`drake_hoop.hoop.planning.plan_swing`).
+    quick : bool
+    **opts
+        As in `run_task1_outputs` (but ``loops`` and ``direction``).
+
+    Returns
+    -------
+    dict
+        ``summary`` (swing.json) and ``files``.
+    """
+    return run_rolling_outputs("swing", out_dir, quick, {"amplitude": amplitude}, **opts)
+
+
+def run_rolling_outputs(task_name: str, out_dir, quick: bool, plan_options: dict, **opts) -> dict:
+    """A task on the outer hoop (`TASKS` ``task1`` or ``swing``): plan, TVLQR, FB and FF runs,
+    the judge of the FB run against the task's target, and the files ``<task_name>.json``,
+    ``<task_name>_plan.npz``, ``<task_name>_feedback.npz``, ``<task_name>_feedforward.npz`` and
+    ``<task_name>.png``; ``plan_options`` go to the task's ``plan``, ``opts`` as in
+    `run_task1_outputs`."""
     out = output_dir(out_dir)
+    task = TASKS[task_name]
     psi0 = float(opts.get("psi0", 0.05))
     x0 = [0.0, 0.0, psi0, 0.0]
-    plan, design = _plan_and_design(LOOP, opts, quick)
+    plan, design = _plan_and_design(task, opts, quick, **plan_options)
     with stage("simulation (feedback)"):
-        fb, fb_summary = run_loop(plan, feedback=True, x0=x0, design=design,
+        fb, fb_summary = task.run(plan, feedback=True, x0=x0, design=design,
                                   builder_hook=_meshcat_hook(opts.get("meshcat", False)))
     with stage("simulation (feedforward)"):
-        ff, ff_summary = run_loop(plan, feedback=False, x0=x0, design=design)
-    summary = {"plan": plan.summary(), "psi0": psi0, "feedback": fb_summary,
+        ff, ff_summary = task.run(plan, feedback=False, x0=x0, design=design)
+    success, reason, _ = task.judge(fb, plan)
+    summary = {"plan": plan.summary(), "psi0": psi0,
+               "target": {**plan_options, "psi": task.psi_target(plan)},
+               "feedback": {**fb_summary, "success": success, "failure_reason": reason},
                "feedforward": ff_summary}
     if opts.get("loop", "ideal") == "hardware":
         with stage("hardware loop"):
-            summary["hardware"] = run_task_hardware("task1", plan, opts.get("args"), out)
-    files = {"json": out / "task1.json", "plan": out / "task1_plan.npz",
-             "feedback": out / "task1_feedback.npz", "feedforward": out / "task1_feedforward.npz",
-             "figure": out / "task1.png"}
+            summary["hardware"] = run_task_hardware(task_name, plan, opts.get("args"), out)
+    files = {"json": out / f"{task_name}.json", "plan": out / f"{task_name}_plan.npz",
+             "feedback": out / f"{task_name}_feedback.npz",
+             "feedforward": out / f"{task_name}_feedforward.npz",
+             "figure": out / f"{task_name}.png"}
     save_npz(files["plan"], **plan.npz_arrays())
     save_npz(files["feedback"], **fb.arrays())
     save_npz(files["feedforward"], **ff.arrays())
     with stage("figure"):
-        save_figure(plot_task1(plan, fb, ff), files["figure"])
+        save_figure(plot_task1(plan, fb, ff, title=task.title(plan),
+                               psi_marks=(task.psi_target(plan),)), files["figure"])
     write_json(files["json"], summary)
     return {"summary": summary, "files": {k: str(v) for k, v in files.items()}}
 

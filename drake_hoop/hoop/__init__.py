@@ -1,5 +1,5 @@
-"""The ball in a double hoop: hybrid plant, simulation, planning, control, the two tasks and the
-rig loop."""
+"""The ball in a double hoop: hybrid plant, simulation, planning, control, the two tasks (and the
+swing) and the rig loop."""
 
 from .controllers import (ModeSupervisor, StationaryLqr, TrajectoryStabilizer,
                           make_balance_controller, make_loop_controller)
@@ -15,6 +15,9 @@ from .rig import (Camera, DelayCompensatedEKF, HardwareConfig, Motor, SpeedComma
                   build_hardware_diagram, latency_sweep, robustness, run_hardware)
 from .simulate import simulate_hoop
 from .tasks import LOOP, THROW, LoopTask, ThrowTask
+from .planning import ViaPoint, plan_swing, solve_rolling_ocp
+from .swing import judge_swing, swing_summary
+from .tasks import SWING, SwingTask
 from .throw import release_state, theta_dot_des
 
 __all__ = [
@@ -72,4 +75,12 @@ __all__ = [
     "Motor",
     "SpeedCommandIntegrator",
     "DelayCompensatedEKF",
+    # the swing and the rolling OCP underneath every task
+    "SWING",
+    "SwingTask",
+    "plan_swing",
+    "swing_summary",
+    "judge_swing",
+    "solve_rolling_ocp",
+    "ViaPoint",
 ]

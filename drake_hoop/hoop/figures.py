@@ -158,8 +158,10 @@ def _save(fig, path, dpi=120):
     return fig
 
 
-def plot_task1(plan, feedback, feedforward, path=None, instants=None):
-    """The figure-6 analogue: plan, feedback (FB) and feedforward (FF) runs of the loop.
+def plot_task1(plan, feedback, feedforward, path=None, instants=None, *, title=None,
+               psi_marks=()):
+    """The figure-6 analogue: plan, feedback (FB) and feedforward (FF) runs of a rolling task (the
+    loop by default; any plan on the outer hoop, e.g. a swing, with its own ``title``).
 
     Top: theta, theta_dot, psi, psi_dot against time (plan dashed); green dots mark the instants of
     the strip below, which draws the ball of the plan (outline) and of each run in the hoop.
@@ -172,6 +174,10 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None):
         Where to save the PNG.
     instants : sequence of float, optional
         Times of the strip (seven, evenly spaced in the ball's travel, by default).
+    title : str, optional
+        The figure's title (Task 1's by default).
+    psi_marks : sequence of float
+        Angles to mark on the psi panel (e.g. a swing's amplitude), rad.
     """
     import matplotlib.pyplot as plt
 
@@ -179,9 +185,12 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None):
     fig = plt.figure(figsize=(11, 8), layout="constrained")
     grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.9])
     runs = {"feedback": feedback, "feedforward": feedforward}
-    _time_plots(fig, grid, plan, runs, instants)
+    axes = _time_plots(fig, grid, plan, runs, instants)
+    for psi in psi_marks:
+        axes[2].axhline(psi, color="tab:green", lw=0.8, ls=":", zorder=0)
     _strip(fig, grid[2, :], plan, runs, instants, plan.params)
-    fig.suptitle(f"Task 1, loop-the-loop: plan (Tf = {plan.Tf:.2f} s), FB and FF")
+    fig.suptitle(title if title is not None else
+                 f"Task 1, loop-the-loop: plan (Tf = {plan.Tf:.2f} s), FB and FF")
     return _save(fig, path)
 
 

@@ -108,8 +108,8 @@ def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINA
     Returns
     -------
     dict
-        ``completed_loop`` (never left the outer hoop, passed the top at psi = -pi and ended within
-        0.1 rad of ``psi_target``), ``left_hoop`` (the release witness of gamma_1 fired),
+        ``completed_loop`` (never left the outer hoop, passed the top on the way to
+        ``psi_target``, at psi = -pi or +pi by its sign, and ended within 0.1 rad of it), ``left_hoop`` (the release witness of gamma_1 fired),
         ``left_hoop_time`` (s or None), ``final_error`` (``psi``, ``psi_dot``, ``theta_dot`` at the
         end, rad and rad/s; psi relative to ``psi_target``), ``t_final``.
     """
@@ -118,7 +118,7 @@ def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINA
     psi = trajectory.column("psi")
     final_error = {"psi": float(x_end[2] - psi_target), "psi_dot": float(x_end[3]),
                    "theta_dot": float(x_end[1])}
-    completed = (not leaves and float(np.min(psi)) <= -math.pi
+    completed = (not leaves and float(np.max(np.sign(psi_target) * psi)) >= math.pi
                  and abs(final_error["psi"]) < 0.1)
     return {"completed_loop": bool(completed), "left_hoop": bool(leaves),
             "left_hoop_time": float(leaves[0]) if leaves else None,

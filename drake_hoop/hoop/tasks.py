@@ -8,18 +8,25 @@ diagram and its success judge:
   (docs/modelling.md, "Task 1").
 - `THROW` (`ThrowTask`, Task 2): throw the ball onto the top of the inner hoop and balance it
   there (docs/modelling.md, "Task 2").
+- `SWING` (`SwingTask`): swing the ball up to psi = amplitude and back to rest at the bottom,
+  with the loop's controllers (a `LoopTask` with its own plan and judge).
+
+`LOOP` also runs the plans of `plan_loop` with other ``loops`` and ``direction``: its judge and
+its `LoopTask.psi_target` take the target from the plan's end, psi*(Tf).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from .controllers import make_loop_controller
 from .lqr import TvlqrDesign, design_loop_tvlqr, design_throw_tvlqr
 from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run_throw
-from .planning import plan_loop, plan_throw
+from .planning import plan_loop, plan_swing, plan_throw
+from .swing import judge_swing, plan_peak, swing_summary
 
-__all__ = ["LoopTask", "ThrowTask", "LOOP", "THROW"]
+__all__ = ["LoopTask", "ThrowTask", "SwingTask", "LOOP", "THROW", "SWING"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +75,18 @@ class LoopTask:
         """Success, failure reason and summary of a run: `judge_loop`."""
         return judge_loop(trajectory, plan)
 
+    def psi_target(self, plan) -> float:
+        """The ball angle the run is judged against: psi*(Tf) (direction 2 pi loops), rad."""
+        return float(plan.x_final[2])
+
+    def title(self, plan) -> str:
+        """The figure's title: which loop, and the plan's final time."""
+        loops = round(abs(self.psi_target(plan)) / (2.0 * math.pi))
+        direction = 1 if self.psi_target(plan) > 0 else -1
+        what = ("Task 1, loop-the-loop" if (loops, direction) == (1, -1) else
+                f"{loops} loop{'s' if loops > 1 else ''}, direction {direction:+d}")
+        return f"{what}: plan (Tf = {plan.Tf:.2f} s), FB and FF"
+
 
 @dataclasses.dataclass(frozen=True)
 class ThrowTask:
@@ -112,3 +131,41 @@ class ThrowTask:
 LOOP = LoopTask()
 #: Task 2, the throw.
 THROW = ThrowTask()
+
+
+@dataclasses.dataclass(frozen=True)
+class SwingTask(LoopTask):
+    """The swing: up to psi = amplitude, momentarily at rest there, and back to rest at the bottom.
+
+    The loop's controllers stabilise it (TVLQR along the plan, then the hold LQR at psi = 0), so
+    only the plan, the judge and the run's summary differ from `LoopTask`. ``name`` is
+    ``"swing"``.
+    """
+
+    name: str = "swing"
+
+    def plan(self, amplitude: float, **options):
+        """`plan_swing` ``(amplitude, **options)``, the amplitude in rad."""
+        return plan_swing(amplitude, **options)
+
+    def run(self, plan, **options):
+        """The ideal closed loop (`run_loop` ``(plan, **options)``) and its `swing_summary`."""
+        trajectory, _ = run_loop(plan, **options)
+        return trajectory, swing_summary(trajectory, plan_peak(plan))
+
+    def judge(self, trajectory, plan) -> tuple[bool, str, dict]:
+        """Success, failure reason and summary of a run: `judge_swing`."""
+        return judge_swing(trajectory, plan)
+
+    def psi_target(self, plan) -> float:
+        """The swing's peak angle, the plan's (`plan_peak`), rad."""
+        return plan_peak(plan)
+
+    def title(self, plan) -> str:
+        """The figure's title: the amplitude and the plan's final time."""
+        return (f"Swing to psi = {math.degrees(self.psi_target(plan)):.1f} deg and back: plan "
+                f"(Tf = {plan.Tf:.2f} s), FB and FF")
+
+
+#: The swing up to an amplitude and back.
+SWING = SwingTask()
