@@ -51,6 +51,9 @@ def test_the_stabilised_swing_reaches_the_amplitude_and_ends_at_rest_at_the_bott
     assert summary["peak_time"] == pytest.approx(swing_plan.Tf / 2, abs=0.1)
     assert np.max(np.abs(list(summary["final_error"].values()))) <= REST_BOUND
     assert SWING.judge(trajectory, swing_plan)[:2] == (True, "")
+    # This plan's Tf sits a rounding error below t_max: the record still ends in order at t_final.
+    assert np.all(np.diff(trajectory.t) >= 0)
+    assert trajectory.t[-1] == pytest.approx(swing_plan.Tf + 2.0, abs=1e-12)
 
 
 @pytest.mark.slow
