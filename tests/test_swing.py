@@ -184,23 +184,7 @@ def test_task1_plus_one_direction_is_judged_against_plus_two_pi(tmp_path):
     assert summary["feedback"]["success"] and summary["feedback"]["completed_loop"]
 
 
-@pytest.mark.parametrize("argv, says", [
-    (["swing", "--amplitude", "90"], "0 < |DEG| <= 84.1, got '90'"),
-    (["swing", "--amplitude", "0"], "0 < |DEG| <= 84.1, got '0'"),
-    (["swing", "--amplitude", "abc"], "expected a number, got 'abc'"),
-    (["swing", "--amplitude", "inf"], "expected a finite number"),
-    (["task1", "--loops", "0"], "expected an integer >= 1, got '0'"),
-    (["task1", "--loops", "5"], "expected an integer <= 4, got '5'"),
-    (["task1", "--loops", "1.5"], "expected an integer >= 1, got '1.5'"),
-    (["task1", "--direction", "0"], "expected +1 or -1, got '0'"),
-    (["task1", "--direction", "+2"], "expected +1 or -1, got '+2'"),
-])
-def test_bad_amplitude_loops_or_direction_print_one_line_and_exit_2(tmp_path, argv, says, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main([*argv, "--out", str(tmp_path)])
-    assert exit_info.value.code == 2
-    lines = capsys.readouterr().err.strip().splitlines()
-    assert len(lines) == 1 and says in lines[0], lines
+# Bad --amplitude, --loops and --direction: one line, exit 2, in test_bad_input's table.
 
 
 @pytest.mark.parametrize("command, says", [("swing", "84.1"), ("task1", "1 to 4")])
