@@ -150,8 +150,9 @@ def outcome_figure(settings: CampaignSettings, summary: dict):
         mine = [g for g in groups if keep(g) and g["trials"]]
         x = list(range(len(mine))) if settings.kind == "robustness" else [g[x_name] for g in mine]
         rate = [g["success_rate"] for g in mine]
-        low = [g["success_rate"] - g["wilson_95"][0] for g in mine]
-        high = [g["wilson_95"][1] - g["success_rate"] for g in mine]
+        # max(0, ...): at a rate of 0 or 1 the interval's end equals the rate up to rounding
+        low = [max(0.0, g["success_rate"] - g["wilson_95"][0]) for g in mine]
+        high = [max(0.0, g["wilson_95"][1] - g["success_rate"]) for g in mine]
         ax.errorbar(x, rate, yerr=[low, high], fmt="o-", capsize=4, label=label)
     if settings.kind == "robustness":
         ax.set_xticks([0], [settings.task])
