@@ -1,14 +1,18 @@
-"""Controller systems of the double hoop: Drake LeafSystems that apply the designs of
-`drake_hoop.hoop.lqr`.
+"""Controller systems of the double hoop: Drake diagrams of C++ primitives that apply the designs
+of `drake_hoop.hoop.lqr`.
 
 - `TrajectoryStabilizer`: u = sat(u*(t) - K(t)(x - x*(t)) - k0(t)) along a plan, then after Tf
   either the design's stationary hold (Task 1) or coasting, u = 0 (Task 2: the hoop keeps its
   speed while the ball flies, as the throw was planned).
-- `StationaryLqr`: u = sat(u_eq - K (x - x_eq)) at an equilibrium of (24) or (11).
+- `StationaryLqr`: u = sat(u_eq - K (x - x_eq)) at an equilibrium of (24) or (11), psi error wrapped.
 - `ModeSupervisor`: reads the plant's ``mode`` and passes on the throw command (OUTER), u = 0
   (FREE) or the balancing command (INNER).
 
-Each controller is continuous, or sampled every ``period`` seconds with a zero-order hold.
+The laws are Drake's own systems (`TrajectorySource`, `TrajectoryAffineSystem`, `MatrixGain`,
+`SymbolicVectorSystem`, `PortSwitch`, `Saturation`), so the simulator evaluates them without
+calling Python. The hand-over at Tf is a discrete selector updated at Tf (a `ZeroOrderHold` of the
+switch's port index), so t <= Tf runs the TVLQR and the integrator steps to Tf. Each controller is
+continuous, or sampled every ``period`` seconds with a zero-order hold (`SampleAndHold`).
 """
 
 from __future__ import annotations
@@ -17,81 +21,133 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.symbolic import Expression, MakeVectorVariable, floor
+from pydrake.symbolic import max as symbolic_max
+from pydrake.symbolic import min as symbolic_min
+from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
+                                       LeafSystem)
+from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, MatrixGain,
+                                        Multiplexer, PortSwitch, Saturation, SymbolicVectorSystem,
+                                        TrajectoryAffineSystem, TrajectorySource, ZeroOrderHold)
+from pydrake.trajectories import PiecewisePolynomial
 
 from ..checks import check_positive
-from .dynamics import wrap_angle
 from .lqr import (TICK_TOLERANCE, StationaryDesign, TvlqrDesign, design_balance_lqr,
                   design_hold_lqr, design_loop_tvlqr)
 from .params import HoopParams
-from .plant import Mode
 
 __all__ = [
     "StationaryLqr",
     "TrajectoryStabilizer",
     "ModeSupervisor",
+    "SampleAndHold",
     "make_loop_controller",
     "make_balance_controller",
 ]
 
-#: Period of the one-shot hand-over event at Tf (longer than any run), s.
+#: Period of the one-shot events at Tf (longer than any run), s.
 _ONE_SHOT_PERIOD = 1e6
+#: The `PortSwitch` inputs of the TVLQR (t <= Tf) and of the law after Tf (input 0 of a
+#: `PortSwitch` is its selector).
+_DURING, _AFTER = 1, 2
 
 
-def _saturate(u: float, u_max: float) -> float:
-    return float(min(max(u, -u_max), u_max))
+class SampleAndHold(LeafSystem):
+    """Zero-order hold of a command: samples ``command`` every ``period`` from t = 0 (and at
+    initialisation, and once at ``extra_time`` if given) and holds it.
+
+    The output is the discrete state (computed without Python); the sampling runs in Python only
+    at the samples.
+
+    Ports
+    -----
+    input ``command`` (1): the law to sample.
+    output ``hoop_acceleration`` (1): the held sample (depends on the state only).
+    """
+
+    def __init__(self, period: float, extra_time: float | None = None):
+        super().__init__()
+        self.period = check_positive("period", period)
+        self._input = self.DeclareVectorInputPort("command", 1)
+        held = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
+        self.DeclareInitializationDiscreteUpdateEvent(self._sample)
+        if extra_time is not None:
+            self.DeclarePeriodicDiscreteUpdateEvent(_ONE_SHOT_PERIOD, extra_time, self._sample)
+        self.DeclareStateOutputPort("hoop_acceleration", held)
+
+    def _sample(self, context, discrete_state):
+        discrete_state.get_mutable_vector(0).SetAtIndex(0, self._input.Eval(context)[0])
 
 
-def _stationary_law(design: StationaryDesign, x) -> float:
-    """u_eq - K (x - x_eq) with the psi error wrapped (psi and psi + 2 pi alike)."""
-    dx = np.asarray(x, dtype=float) - design.x_eq
-    dx[2] = wrap_angle(dx[2])
-    return design.u_eq - (design.K @ dx).item()
+class _Controller(Diagram):
+    """Common ports of the controllers: ``state`` (4) in, ``hoop_acceleration`` (1) out.
 
-
-class _StateFeedback(LeafSystem):
-    """Common ports and sampling of the controllers: ``state`` (4) in, ``hoop_acceleration`` out.
-
-    With ``period=None`` the output is ``law(t, x)`` evaluated continuously (direct feedthrough).
-    With a ``period`` the law is evaluated every ``period`` seconds from t = 0 and held (zero-order
-    hold, one discrete state), so the output depends on the state only.
+    ``_finish(builder, law, state_inputs, extra_time)`` saturates ``law`` (an output port of a
+    system in ``builder``), samples it when ``period`` is set, exports the ports and builds.
     """
 
     def __init__(self, u_max: float, period: float | None):
         super().__init__()
         self.u_max = check_positive("u_max", u_max)
         self.period = None if period is None else check_positive("period", period)
-        self.DeclareVectorInputPort("state", 4)
-        if period is None:
-            self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_now)
-        else:
-            held = self.DeclareDiscreteState(1)
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._sample)
-            self.DeclareInitializationDiscreteUpdateEvent(self._sample)
-            self.DeclareStateOutputPort("hoop_acceleration", held)
 
-    def law(self, t: float, x: np.ndarray) -> float:  # pragma: no cover - abstract
-        """The unsaturated command at time ``t`` for state ``x``."""
-        raise NotImplementedError
+    def _finish(self, builder, law, state_inputs, extra_time=None, name="controller"):
+        saturation = builder.AddNamedSystem("saturation", Saturation([-self.u_max], [self.u_max]))
+        builder.Connect(law, saturation.get_input_port(0))
+        output = saturation.get_output_port(0)
+        if self.period is not None:
+            hold = builder.AddNamedSystem("sample_and_hold", SampleAndHold(self.period, extra_time))
+            builder.Connect(output, hold.get_input_port(0))
+            output = hold.get_output_port(0)
+        builder.ExportInput(state_inputs[0], "state")
+        for port in state_inputs[1:]:
+            builder.ConnectInput("state", port)
+        builder.ExportOutput(output, "hoop_acceleration")
+        builder.BuildInto(self)
+        self.set_name(name)
+        self._law_system = saturation
+
+    def _law_context(self, t: float, x):
+        context = self.CreateDefaultContext()
+        context.SetTime(float(t))
+        self.get_input_port(0).FixValue(context, np.asarray(x, dtype=float))
+        return context
 
     def command(self, t: float, x) -> float:
-        """The saturated command ``sat(law(t, x), u_max)``."""
-        return _saturate(self.law(t, np.asarray(x, dtype=float)), self.u_max)
-
-    def _calc_now(self, context, output):
-        x = self.get_input_port(0).Eval(context)
-        output.SetAtIndex(0, self.command(context.get_time(), x))
-
-    def _sample(self, context, discrete_state):
-        x = self.get_input_port(0).Eval(context)
-        discrete_state.get_mutable_vector(0).SetAtIndex(0, self.command(context.get_time(), x))
+        """The saturated command at time ``t`` for state ``x`` (the law before any sampling)."""
+        context = self._law_context(t, x)
+        sub = self._law_system.GetMyContextFromRoot(context)
+        return float(self._law_system.get_output_port(0).Eval(sub)[0])
 
 
-class StationaryLqr(_StateFeedback):
+def _stationary_law(design: StationaryDesign, u_max: float | None = None):
+    """u_eq - K (x - x_eq) with the psi error wrapped to [-pi, pi) (psi and psi + 2 pi alike),
+    saturated at ``u_max`` if given, as a `SymbolicVectorSystem` (input: the 4 states)."""
+    x = MakeVectorVariable(4, "x")
+    error = [x[i] - design.x_eq[i] for i in range(4)]
+    shifted = error[2] + math.pi
+    error[2] = shifted - 2 * math.pi * floor(shifted / (2 * math.pi)) - math.pi
+    u = Expression(float(design.u_eq))
+    for i in range(4):
+        if design.K[0, i]:  # theta's gain is zero
+            u = u - float(design.K[0, i]) * error[i]
+    if u_max is not None:
+        u = symbolic_max(-u_max, symbolic_min(u_max, u))
+    # Drake evaluates the time derivatives of every subsystem, and a stateless
+    # SymbolicVectorSystem refuses that: one constant state (zero derivative) keeps it continuous.
+    constant = MakeVectorVariable(1, "unused")
+    return SymbolicVectorSystem(state=constant, dynamics=[Expression(0.0)], input=x, output=[u],
+                                time_period=0.0)
+
+
+class StationaryLqr(_Controller):
     """Stationary LQR at an equilibrium of a rolling mode: u = sat(u_eq - K (x - x_eq), u_max).
 
     Applies a `StationaryDesign` (`drake_hoop.hoop.lqr.design_stationary_lqr`). The psi error is
-    wrapped to [-pi, pi), so the controller treats psi and psi + 2 pi alike.
+    wrapped to [-pi, pi), so the controller treats psi and psi + 2 pi alike. A Diagram of a
+    `SymbolicVectorSystem` law and a `Saturation` (and a `SampleAndHold` when sampled).
 
     Ports
     -----
@@ -112,17 +168,84 @@ class StationaryLqr(_StateFeedback):
         self.design = design
         self.hoop, self.x_eq, self.u_eq = design.hoop, design.x_eq, design.u_eq
         self.K, self.S, self.A, self.B = design.K, design.S, design.A, design.B
+        builder = DiagramBuilder()
+        law = builder.AddNamedSystem("lqr_law", _stationary_law(design))
+        self._finish(builder, law.get_output_port(0), [law.get_input_port(0)],
+                     name="stationary_lqr")
 
-    def law(self, t, x):
-        return _stationary_law(self.design, x)
+
+def _zoh(breaks, values):
+    """A zero-order-hold trajectory: ``values[i]`` (a matrix) on [breaks[i], breaks[i + 1])."""
+    values = [np.atleast_2d(np.asarray(v, dtype=float)) for v in values]
+    return PiecewisePolynomial.ZeroOrderHold(list(breaks), [*values, values[-1]])
 
 
-class TrajectoryStabilizer(_StateFeedback):
+def _tick_trajectories(design: TvlqrDesign):
+    """x*, u^ff, K, k0 of a sampled design as trajectories constant around each tick.
+
+    Tick k's values hold on [(k - 1/2) T, (k + 1/2) T), so a sample at k T (whatever its
+    rounding) reads tick k; from Tf - `TICK_TOLERANCE` on they are the law after Tf (the hold's
+    affine law, or zero), which the sample at Tf reads.
+    """
+    T, Tf, count = design.period, design.plan.Tf, len(design.u_samples)
+    breaks = [(k - 0.5) * T for k in range(count)] + [Tf - TICK_TOLERANCE, Tf + 1.0]
+    x_ticks = [design.plan.x_traj.value(k * T).ravel() for k in range(count)]
+    hold = design.hold
+    x_after = hold.x_eq if hold is not None else np.zeros(4)
+    K_after = hold.K if hold is not None else np.zeros((1, 4))
+    u_after = hold.u_eq if hold is not None else 0.0
+    column = lambda v: np.reshape(v, (-1, 1))  # noqa: E731
+    return (_zoh(breaks, [column(x) for x in [*x_ticks, x_after]]),
+            _zoh(breaks, [[[u]] for u in [*design.u_samples, u_after]]),
+            _zoh(breaks, [np.reshape(k, (1, 4)) for k in [*design.K_samples, K_after]]),
+            _zoh(breaks, [[[k]] for k in [*design.k0_samples, 0.0]]))
+
+
+def _empty(rows, cols):
+    return PiecewisePolynomial(np.zeros((rows, cols)))
+
+
+def _add_tvlqr_law(builder, design: TvlqrDesign, feedback: bool, state_inputs: list):
+    """u*(t) - K(t)(x - x*(t)) - k0(t) (or u*(t) alone) in ``builder``; returns its output port.
+
+    ``state_inputs`` gets the input ports that take the state."""
+    if design.period is None:
+        x_ref, u_ref, K, k0 = design.plan.x_traj, design.plan.u_traj, design.K, design.k0
+    else:
+        x_ref, u_ref, K, k0 = _tick_trajectories(design)
+    nominal = builder.AddNamedSystem("nominal_input", TrajectorySource(u_ref))
+    if not feedback:
+        return nominal.get_output_port(0)
+    reference = builder.AddNamedSystem("nominal_state", TrajectorySource(x_ref))
+    stack = builder.AddNamedSystem("state_and_nominal", Multiplexer([4, 4]))
+    error = builder.AddNamedSystem("state_error", MatrixGain(np.hstack([np.eye(4), -np.eye(4)])))
+    # y = K(t) e + k0(t), an output-only (stateless) time-varying affine system.
+    gain = builder.AddNamedSystem("tvlqr_gain", TrajectoryAffineSystem(
+        _empty(0, 0), _empty(0, 4), _empty(0, 1), _empty(1, 0), K, k0))
+    total = builder.AddNamedSystem("nominal_and_feedback", Multiplexer([1, 1]))
+    combine = builder.AddNamedSystem("tvlqr_command", MatrixGain(np.array([[1.0, -1.0]])))
+    state_inputs.append(stack.get_input_port(0))
+    builder.Connect(reference.get_output_port(0), stack.get_input_port(1))
+    builder.Connect(stack.get_output_port(0), error.get_input_port(0))
+    builder.Connect(error.get_output_port(0), gain.get_input_port(0))
+    builder.Connect(nominal.get_output_port(0), total.get_input_port(0))
+    builder.Connect(gain.get_output_port(0), total.get_input_port(1))
+    builder.Connect(total.get_output_port(0), combine.get_input_port(0))
+    return combine.get_output_port(0)
+
+
+class TrajectoryStabilizer(_Controller):
     """Stabilise a plan with TVLQR, then hand over to a final controller (or coast) after Tf.
 
     For t <= Tf: u = sat(u*(t) - K(t)(x - x*(t)) - k0(t)) (29), (31); with ``feedback=False`` the
     nominal u*(t) alone (the hoop paper's FF run). For t > Tf: the design's ``hold`` (Task 1:
     the stationary LQR at the end state), or u = 0 if it has none or feedback is off.
+
+    A Diagram: the TVLQR as `TrajectorySource` (x*, u*), `TrajectoryAffineSystem` (K(t), k0(t))
+    and `MatrixGain` blocks, the law after Tf, a `PortSwitch` between them whose selector (a
+    `ZeroOrderHold` of the port index) switches at Tf, a `Saturation`, and when sampled a
+    `SampleAndHold`. A sampled design (`design_sampled_tvlqr`) uses its held gains and nominal
+    inputs at the ticks, and one more sample at Tf hands over.
 
     Ports
     -----
@@ -151,29 +274,45 @@ class TrajectoryStabilizer(_StateFeedback):
                              f"controller with that period, got period={period!r}")
         self.design, self.feedback = design, bool(feedback)
         self.Tf = plan.Tf
-        if design.period is not None:
-            # The sampled design's last hold ends at Tf, not at the next tick: one more update
-            # at Tf hands over (coasting for Task 2); held to the next tick, u_N would keep
-            # accelerating the hoop after the release. The period only makes the event fire
-            # once in any run.
-            self.DeclarePeriodicDiscreteUpdateEvent(_ONE_SHOT_PERIOD, self.Tf, self._sample)
+        if not self.feedback:
+            design = dataclasses.replace(design, hold=None)
+        builder = DiagramBuilder()
+        state_inputs = []
+        during = _add_tvlqr_law(builder, design, self.feedback, state_inputs)
+        if design.hold is not None:
+            after_law = builder.AddNamedSystem("hold_law", _stationary_law(design.hold))
+            state_inputs.append(after_law.get_input_port(0))
+        else:
+            after_law = builder.AddNamedSystem("coast", ConstantVectorSource([0.0]))
+        switch = builder.AddNamedSystem("hand_over", PortSwitch(1))
+        for index, (name, port) in enumerate((("tvlqr", during),
+                                              ("after_tf", after_law.get_output_port(0))), 1):
+            switch_input = switch.DeclareInputPort(name)
+            assert switch_input.get_index() == index
+            builder.Connect(port, switch_input)
+        # The selector holds the TVLQR's port index until its one update at Tf.
+        selector = builder.AddNamedSystem("after_tf_index", ConstantValueSource(
+            AbstractValue.Make(InputPortIndex(_AFTER))))
+        self._selector = builder.AddNamedSystem("hand_over_at_tf", ZeroOrderHold(
+            _ONE_SHOT_PERIOD, AbstractValue.Make(InputPortIndex(_DURING)), self.Tf))
+        builder.Connect(selector.get_output_port(0), self._selector.get_input_port())
+        builder.Connect(self._selector.get_output_port(), switch.get_port_selector_input_port())
+        if not state_inputs:  # the feedforward law reads no state
+            state_inputs.append(builder.AddNamedSystem(
+                "unused_state", MatrixGain(np.zeros((0, 4)))).get_input_port(0))
+        # The sampled design's last hold ends at Tf, not at the next tick: one more sample at Tf
+        # hands over (coasting for Task 2); held to the next tick, u_N would keep accelerating
+        # the hoop after the release.
+        self._finish(builder, switch.get_output_port(), state_inputs,
+                     extra_time=self.Tf if design.period is not None else None,
+                     name="trajectory_stabilizer")
 
-    def law(self, t, x):
-        plan = self.design.plan
-        sampled = self.design.period is not None
-        if sampled and t < self.Tf - TICK_TOLERANCE:
-            return (self.design.sample_law(t, x) if self.feedback
-                    else self.design.u_samples[min(int(round(t / self.design.period)),
-                                                   len(self.design.u_samples) - 1)])
-        if not sampled and t <= self.Tf:
-            u = plan.u_traj.value(t)[0, 0]
-            if self.feedback:
-                dx = x - plan.x_traj.value(t).ravel()
-                u -= (self.design.K.value(t) @ dx).item() + self.design.k0.value(t).item()
-            return u
-        if self.design.hold is None or not self.feedback:
-            return 0.0
-        return _stationary_law(self.design.hold, x)
+    def _law_context(self, t, x):
+        context = super()._law_context(t, x)
+        if t > self.Tf:
+            self._selector.GetMyMutableContextFromRoot(context).get_mutable_abstract_state(
+                0).set_value(InputPortIndex(_AFTER))
+        return context
 
 
 class ModeSupervisor(LeafSystem):
@@ -183,6 +322,9 @@ class ModeSupervisor(LeafSystem):
     in flight, and the throw was planned with the hoop coasting at its release speed);
     INNER (3) -> ``balance`` (the stationary LQR on top of the inner hoop). Once the ball has been
     on the inner hoop, a later flight (a fall from it) also coasts: the throw plan is over.
+
+    Only the selected input is evaluated (the controllers are Drake systems; this copy is the
+    one Python call per evaluation).
 
     Ports
     -----
@@ -195,27 +337,26 @@ class ModeSupervisor(LeafSystem):
 
     def __init__(self):
         super().__init__()
-        self.DeclareVectorInputPort("mode", 1)
-        self.DeclareVectorInputPort("throw", 1)
-        self.DeclareVectorInputPort("balance", 1)
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc)
-        self.DeclareVectorOutputPort("active", BasicVector(1), self._calc_active)
-
-    def _mode(self, context) -> Mode:
-        return Mode(int(round(self.get_input_port(0).Eval(context)[0])))
+        self._mode_in = self.DeclareVectorInputPort("mode", 1)
+        self._throw_in = self.DeclareVectorInputPort("throw", 1)
+        self._balance_in = self.DeclareVectorInputPort("balance", 1)
+        inputs = {self.all_input_ports_ticket()}
+        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc,
+                                     prerequisites_of_calc=inputs)
+        self.DeclareVectorOutputPort("active", BasicVector(1), self._calc_active,
+                                     prerequisites_of_calc={self._mode_in.ticket()})
 
     def _calc(self, context, output):
-        mode = self._mode(context)
-        if mode is Mode.OUTER:
-            u = self.GetInputPort("throw").Eval(context)[0]
-        elif mode is Mode.INNER:
-            u = self.GetInputPort("balance").Eval(context)[0]
+        mode = self._mode_in.Eval(context)[0]
+        if mode < 1.5:  # OUTER
+            output.SetAtIndex(0, self._throw_in.Eval(context)[0])
+        elif mode > 2.5:  # INNER
+            output.SetAtIndex(0, self._balance_in.Eval(context)[0])
         else:
-            u = 0.0
-        output.SetAtIndex(0, u)
+            output.SetAtIndex(0, 0.0)
 
     def _calc_active(self, context, output):
-        output.SetAtIndex(0, float(self._mode(context)))
+        output.SetAtIndex(0, float(round(self._mode_in.Eval(context)[0])))
 
 
 def make_loop_controller(plan, feedback: bool = True, *, design: TvlqrDesign | None = None,
