@@ -25,8 +25,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.symbolic import Expression, MakeVectorVariable, floor
 from pydrake.symbolic import max as symbolic_max
 from pydrake.symbolic import min as symbolic_min
-from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, InputPortIndex,
-                                       LeafSystem)
+from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus,
+                                       InputPortIndex, LeafSystem)
 from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, MatrixGain,
                                         Multiplexer, PortSwitch, Saturation, SymbolicVectorSystem,
                                         TrajectoryAffineSystem, TrajectorySource, ZeroOrderHold)
@@ -42,6 +42,7 @@ __all__ = [
     "TrajectoryStabilizer",
     "ModeSupervisor",
     "SampleAndHold",
+    "StepStops",
     "make_loop_controller",
     "make_balance_controller",
 ]
@@ -79,6 +80,24 @@ class SampleAndHold(LeafSystem):
 
     def _sample(self, context, discrete_state):
         discrete_state.get_mutable_vector(0).SetAtIndex(0, self._input.Eval(context)[0])
+
+
+class StepStops(LeafSystem):
+    """No ports: makes the integrator end a step at each of ``times`` (a no-op publish event).
+
+    The plan's input u*(t) is first-order hold, so the TVLQR's command has a kink at every knot;
+    a step that ends there keeps the kink out of the error estimate (fewer rejected steps).
+    """
+
+    def __init__(self, times):
+        super().__init__()
+        self.times = tuple(float(t) for t in times)
+        for t in self.times:
+            self.DeclarePeriodicPublishEvent(_ONE_SHOT_PERIOD, t, self._stop)
+
+    @staticmethod
+    def _stop(context):
+        return EventStatus.DidNothing()
 
 
 class _Controller(Diagram):
@@ -297,6 +316,9 @@ class TrajectoryStabilizer(_Controller):
             _ONE_SHOT_PERIOD, AbstractValue.Make(InputPortIndex(_DURING)), self.Tf))
         builder.Connect(selector.get_output_port(0), self._selector.get_input_port())
         builder.Connect(self._selector.get_output_port(), switch.get_port_selector_input_port())
+        if design.period is None and self.period is None:
+            knots = np.asarray(plan.u_traj.get_segment_times())
+            builder.AddNamedSystem("plan_knots", StepStops(knots[(knots > 0) & (knots < self.Tf)]))
         if not state_inputs:  # the feedforward law reads no state
             state_inputs.append(builder.AddNamedSystem(
                 "unused_state", MatrixGain(np.zeros((0, 4)))).get_input_port(0))

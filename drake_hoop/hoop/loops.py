@@ -37,7 +37,15 @@ __all__ = [
     "balance_outcome",
     "judge_throw",
     "run_balance",
+    "IDEAL_SIMULATION",
 ]
+
+#: `simulate_hybrid` settings of the ideal loops: the fifth-order Runge-Kutta step, free (the
+#: controllers are smooth between the hand-over and the mode switches, where the integrator
+#: stops), samples every 5 ms (and at every jump). The README carries the measured accuracy
+#: against tighter runs.
+IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
+                        sample_period=5e-3)
 
 
 def add_plant_and_selector(builder, params):
@@ -99,7 +107,8 @@ def _simulate(diagram, parts, x0, t_final, signals):
     context = diagram.CreateDefaultContext()
     plant = parts["plant"]
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
-    return simulate_hybrid(diagram, plant, t_final, context=context, signals=signals)
+    return simulate_hybrid(diagram, plant, t_final, context=context, signals=signals,
+                           **IDEAL_SIMULATION)
 
 
 def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINAL) -> dict:
@@ -405,7 +414,8 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.INNER)
     trajectory = simulate_hybrid(diagram, plant, t_final, context=context,
-                                 signals={"u": lqr.GetOutputPort("hoop_acceleration")})
+                                 signals={"u": lqr.GetOutputPort("hoop_acceleration")},
+                                 **IDEAL_SIMULATION)
     error = wrap_angle(trajectory.column("psi") - math.pi)
     last = trajectory.t >= trajectory.t[-1] - 1.0
     return trajectory, {"stayed_on_inner": bool(np.all(trajectory.mode == Mode.INNER)),

@@ -43,7 +43,38 @@ __all__ = [
     "design_loop_tvlqr",
     "design_sampled_tvlqr",
     "design_throw_tvlqr",
+    "clear_design_cache",
 ]
+
+#: TVLQR designs the cache keeps (the oldest is forgotten first).
+DESIGN_CACHE_SIZE = 16
+_CACHE: dict = {}
+
+
+def clear_design_cache() -> None:
+    """Forget every cached TVLQR design."""
+    _CACHE.clear()
+
+
+def _plan_key(plan) -> tuple:
+    """Hashable data of a plan: its parameters, Tf and its trajectories sampled at their breaks
+    and segment midpoints (plans are copied from the planner's cache, so identity is no key)."""
+    key = [plan.params, float(plan.Tf)]
+    for trajectory in (plan.x_traj, plan.u_traj):
+        breaks = np.asarray(trajectory.get_segment_times())
+        times = np.concatenate([breaks, 0.5 * (breaks[:-1] + breaks[1:])])
+        key.append(times.tobytes() + np.asarray(trajectory.vector_values(times)).tobytes())
+    return tuple(key)
+
+
+def _cached(key, plan, solve) -> "TvlqrDesign":
+    """The design for ``key`` (computed by ``solve()`` once), as a new `TvlqrDesign` of ``plan``
+    (the trajectories are shared: designs are never modified in place, only replaced)."""
+    if key not in _CACHE:
+        _CACHE[key] = solve()
+        while len(_CACHE) > DESIGN_CACHE_SIZE:
+            del _CACHE[next(iter(_CACHE))]
+    return dataclasses.replace(_CACHE[key], plan=plan)
 
 #: TVLQR state weight Q of (30) on [theta, theta_dot, psi, psi_dot]. theta is not a task
 #: variable, so it is weighted lightly; the ball's angle most.
@@ -214,18 +245,25 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
     Returns
     -------
     TvlqrDesign
+        Solved once per plan data and weights in a process (cached; `clear_design_cache`).
     """
     Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
     R = check_matrix("R", DEFAULT_R if R is None else R, 1)
     Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
-    system = RollingBall_[float](plan.params, Hoop.OUTER)
-    context = system.CreateDefaultContext()
-    options = FiniteHorizonLinearQuadraticRegulatorOptions()
-    options.x0 = plan.x_traj
-    options.u0 = plan.u_traj
-    options.Qf = Qf
-    result = FiniteHorizonLinearQuadraticRegulator(system, context, 0.0, plan.Tf, Q, R, options)
-    return TvlqrDesign(plan=plan, K=result.K, k0=result.k0, S=result.S, Q=Q, R=R, Qf=Qf)
+
+    def solve():
+        system = RollingBall_[float](plan.params, Hoop.OUTER)
+        context = system.CreateDefaultContext()
+        options = FiniteHorizonLinearQuadraticRegulatorOptions()
+        options.x0 = plan.x_traj
+        options.u0 = plan.u_traj
+        options.Qf = Qf
+        result = FiniteHorizonLinearQuadraticRegulator(system, context, 0.0, plan.Tf, Q, R,
+                                                       options)
+        return TvlqrDesign(plan=plan, K=result.K, k0=result.k0, S=result.S, Q=Q, R=R, Qf=Qf)
+
+    return _cached(("continuous", _plan_key(plan), Q.tobytes(), R.tobytes(), Qf.tobytes()),
+                   plan, solve)
 
 
 def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
@@ -340,12 +378,20 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
     Returns
     -------
     TvlqrDesign
-        With ``period`` set; K, k0, S as zero-order-hold trajectories at the ticks.
+        With ``period`` set; K, k0, S as zero-order-hold trajectories at the ticks. Solved once
+        per plan data, period and weights in a process (cached; `clear_design_cache`).
     """
     period = check_positive("period", period)
     Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
     R = check_matrix("R", DEFAULT_R if R is None else R, 1)
     Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    key = ("sampled", _plan_key(plan), float(period), substeps, Q.tobytes(), R.tobytes(),
+           Qf.tobytes())
+    return _cached(key, plan, lambda: _solve_sampled(plan, period, Q, R, Qf, substeps))
+
+
+def _solve_sampled(plan, period, Q, R, Qf, substeps) -> TvlqrDesign:
+    """The discretisation and the Riccati recursion of `design_sampled_tvlqr`."""
     coeffs = rolling_coefficients(plan.params, Hoop.OUTER)
     T, Tf = float(period), plan.Tf
     # Ticks t_k < Tf; the last hold ends at Tf (see `TrajectoryStabilizer`).
