@@ -6,10 +6,12 @@ loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and 
 call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
 
 With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10,
-baseline 1e-12), the settings a caller can opt into. Printed per row: the real-time factor (simulated s / wall s) of the whole call and of its
-simulation alone (the loops also design their TVLQR), the same per CPU second of this process
-(steadier when the machine is shared), the ratio to the baseline's, the largest
-event-time difference and final-state difference from the baseline, and the integrator's step
+baseline 1e-12). Printed per row: the real-time factor (simulated s / wall s) of the whole call
+(the TVLQR designs are cached, so a repeated call does not redesign) and of its simulation alone,
+the same per CPU second of this process (steadier when the machine is shared), the ratio to the
+baseline's, the largest event-time difference and final-state differences from the baseline (all
+recorded states, and the ball and hoop rates theta_dot, psi, psi_dot alone: theta and the spin
+angle phi are integrators that carry an event-time difference along), and the integrator's step
 and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
 wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
 script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``.
@@ -86,9 +88,11 @@ def _measure(probe, call, options, accuracy=None, repeats=2):
 def _differences(run, baseline):
     a, b = run["record"], baseline["record"]
     if len(a.events) != len(b.events):
-        return float("nan"), float("nan"), f"{len(a.events)} vs {len(b.events)} events"
+        return (float("nan"), float("nan"), float("nan"),
+                f"{len(a.events)} vs {len(b.events)} events")
     dt = max((abs(x[0] - y[0]) for x, y in zip(a.events, b.events)), default=0.0)
-    return dt, float(np.max(np.abs(a.state[-1] - b.state[-1]))), ""
+    difference = np.abs(a.state[-1] - b.state[-1])
+    return dt, float(np.max(difference)), float(np.max(difference[1:4])), ""
 
 
 def _rows():
@@ -103,9 +107,9 @@ def _rows():
                                                             x0=[0, 0, 0.05, 0], t_final=loop_t)))
     rows.append(("task2 throw", 6.0, lambda: hoop.run_throw(throw_plan, t_final=6.0)))
     rows.append(("rig task1", loop_plan.Tf + 2.0,
-                 lambda: hoop.run_hardware("task1", loop_plan)))
+                 lambda: hoop.run_hardware(hoop.LOOP, loop_plan)))
     rows.append(("rig task2", throw_plan.Tf + 2.0,
-                 lambda: hoop.run_hardware("task2", throw_plan, t_final=throw_plan.Tf + 2.0)))
+                 lambda: hoop.run_hardware(hoop.THROW, throw_plan, t_final=throw_plan.Tf + 2.0)))
     return rows
 
 
@@ -115,7 +119,7 @@ def main() -> int:
     probe.install()
     print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF base':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "
-          f"{'steps':>6} {'derivs':>7} {'steps base':>11}")
+          f"{'|dx| rates':>10} {'steps':>6} {'derivs':>7} {'steps base':>11}")
     variants = [("", {}, BASELINE_ACCURACY)]
     if "--fast" in sys.argv[1:]:
         variants.append((" rk5", FAST, 1e-12))
@@ -130,11 +134,12 @@ def main() -> int:
         except Exception as err:  # noqa: BLE001 - a row that cannot run says why; the rest go on
             print(f"{name + suffix:>16} failed: {type(err).__name__}: {err}")
             continue
-        dt, dx, note = _differences(run, base)
+        dt, dx, dx_rates, note = _differences(run, base)
         print(f"{name + suffix:>16} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
               f"{seconds / run['wall']:7.1f}x {seconds / run['cpu']:7.1f}x "
               f"{seconds / base['wall']:8.1f}x "
               f"{base['wall'] / run['wall']:7.2f}x {TARGETS[name]:5.0f}x {dt:14.2e} {dx:14.2e} "
+              f"{dx_rates:10.2e} "
               f"{run['steps']:6d} {run['derivatives']:7d} {base['steps']:11d} {note}")
     return 0
 

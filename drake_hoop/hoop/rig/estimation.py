@@ -332,6 +332,7 @@ class DelayCompensatedEKF(LeafSystem):
         self._u_in = self.DeclareVectorInputPort("hoop_acceleration", 1)
         self._memory = self.DeclareDiscreteState(BasicVector(self.initial_memory().pack()))
         self._unpacked = None  # (packed bytes, EstimatorMemory) of the last up-to-date read
+        self._stepped = None  # ((packed bytes, step inputs), EstimatorMemory) of the last step
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         # The command u[k] is read just after tick k (where the sampled controller has set it),
         # not at tick k + 1: then the outputs need not depend on it, and a supervisor that picks
@@ -390,13 +391,16 @@ class DelayCompensatedEKF(LeafSystem):
             if self._unpacked is None or self._unpacked[0] != key:
                 self._unpacked = (key, EstimatorMemory.unpack(stored))
             return self._unpacked[1]
-        memory = EstimatorMemory.unpack(stored)
         index, u_prev = context.get_discrete_state(self._applied).CopyToVector()
         if int(round(index)) != k - 1:
             u_prev = 0.0  # no command was applied before the start
-        return self.step(memory, k, float(self._psi_in.Eval(context)[0]),
-                         float(self._r_in.Eval(context)[0]),
-                         bool(self._valid_in.Eval(context)[0] > 0.5), float(u_prev))
+        inputs = (k, float(self._psi_in.Eval(context)[0]), float(self._r_in.Eval(context)[0]),
+                  bool(self._valid_in.Eval(context)[0] > 0.5), float(u_prev))
+        # Until the update runs, every evaluation at the tick asks for the same step.
+        key = (stored.tobytes(), inputs)
+        if self._stepped is None or self._stepped[0] != key:
+            self._stepped = (key, self.step(EstimatorMemory.unpack(stored), *inputs))
+        return self._stepped[1]
 
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._memory).SetFromVector(

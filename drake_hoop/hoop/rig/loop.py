@@ -322,8 +322,12 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
                "frame_valid": camera.GetOutputPort("frame_valid")}
     error = None
     try:
+        # The camera, EKF and controller are discrete (their events end the steps), the plant
+        # and the motor smooth in between: the fifth-order step, free; samples every 2 ms.
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals=signals, accuracy=accuracy)
+                                     signals=signals, accuracy=accuracy,
+                                     integrator="runge_kutta5", max_step=None,
+                                     sample_period=2e-3)
         if trajectory.termination:
             error = f"simulation terminated: {trajectory.termination}"
     except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so

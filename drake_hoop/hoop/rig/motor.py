@@ -16,7 +16,9 @@ reached only by feedback transients.
 
 from __future__ import annotations
 
-from pydrake.systems.framework import BasicVector, LeafSystem
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Gain, Integrator, MatrixGain, Multiplexer, Saturation
 
 from ...checks import check_finite_number, check_positive
 
@@ -29,30 +31,32 @@ DEFAULT_MOTOR_TIME_CONSTANT = 0.01
 DEFAULT_MOTOR_MAX_ACCELERATION = 300.0
 
 
-class _SpeedState(LeafSystem):
-    """A system whose one continuous state is a speed, rad/s, also an output (state only)."""
+class _SpeedState(Diagram):
+    """A Diagram around one Drake `Integrator` whose state is a speed, rad/s (the integrator's
+    output depends on its state only). The blocks are Drake's, so a simulation evaluates them
+    without calling Python."""
 
     def __init__(self, initial_speed: float):
         super().__init__()
         self.initial_speed = check_finite_number("initial_speed", initial_speed)
-        self.DeclareContinuousState(BasicVector([self.initial_speed]))
 
-    def _declare_speed_output(self, name: str) -> None:
-        self.DeclareVectorOutputPort(
-            name, BasicVector(1),
-            lambda context, out: out.SetFromVector(context.get_continuous_state_vector().CopyToVector()),
-            prerequisites_of_calc={self.all_state_ticket()})
+    def _build(self, builder, integrator) -> None:
+        builder.BuildInto(self)
+        self._integrator = integrator
+        integrator.set_default_integral_value([self.initial_speed])
 
     def set_speed(self, context, speed: float) -> None:
         """Set the speed in this system's ``context``."""
-        context.SetContinuousState([check_finite_number("speed", speed)])
+        self._integrator.set_integral_value(
+            self.GetMutableSubsystemContext(self._integrator, context),
+            [check_finite_number("speed", speed)])
 
 
 class SpeedCommandIntegrator(_SpeedState):
     """theta_dot_des(t) = theta_dot_0 + integral of u: the paper's speed command (sec. 4.1).
 
-    The integration is exact (continuous state), so a zero-order-held u becomes a piecewise-linear
-    speed command.
+    The integration is exact (continuous state, a Drake `Integrator`), so a zero-order-held u
+    becomes a piecewise-linear speed command.
 
     Ports
     -----
@@ -68,11 +72,12 @@ class SpeedCommandIntegrator(_SpeedState):
 
     def __init__(self, initial_speed: float = 0.0):
         super().__init__(initial_speed)
-        self.DeclareVectorInputPort("hoop_acceleration", 1)
-        self._declare_speed_output("speed_command")
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetAtIndex(0, self.get_input_port(0).Eval(context)[0])
+        builder = DiagramBuilder()
+        integrator = builder.AddNamedSystem("integral_of_u", Integrator(1))
+        builder.ExportInput(integrator.get_input_port(0), "hoop_acceleration")
+        builder.ExportOutput(integrator.get_output_port(0), "speed_command")
+        self._build(builder, integrator)
+        self.set_name("speed_command")
 
 
 class Motor(_SpeedState):
@@ -81,7 +86,9 @@ class Motor(_SpeedState):
     ``theta_ddot = clip((theta_dot_des - omega) / time_constant, -max_acceleration,
     max_acceleration)``, ``omega_dot = theta_ddot``, where omega is the motor's (= the hoop's)
     speed. The motor keeps omega as its own state; started at the plant's theta_dot it stays equal
-    to it, because both integrate the same theta_ddot.
+    to it, because both integrate the same theta_ddot. A Diagram of Drake blocks: the speed error
+    (`Multiplexer`, `MatrixGain`), the gain 1 / time_constant, a `Saturation` and the
+    `Integrator` of omega.
 
     Ports
     -----
@@ -105,19 +112,25 @@ class Motor(_SpeedState):
         self.time_constant = check_positive("time_constant", time_constant)
         self.max_acceleration = check_positive("max_acceleration", max_acceleration)
         super().__init__(initial_speed)
-        self.DeclareVectorInputPort("speed_command", 1)
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc_acceleration)
-        self._declare_speed_output("speed")
+        builder = DiagramBuilder()
+        speeds = builder.AddNamedSystem("command_and_speed", Multiplexer([1, 1]))
+        error = builder.AddNamedSystem("speed_error", MatrixGain(np.array([[1.0, -1.0]])))
+        demand = builder.AddNamedSystem("speed_loop_gain", Gain(1.0 / self.time_constant, 1))
+        limit = builder.AddNamedSystem("acceleration_limit", Saturation(
+            [-self.max_acceleration], [self.max_acceleration]))
+        omega = builder.AddNamedSystem("speed", Integrator(1))
+        builder.ExportInput(speeds.get_input_port(0), "speed_command")
+        builder.Connect(omega.get_output_port(0), speeds.get_input_port(1))
+        builder.Connect(speeds.get_output_port(0), error.get_input_port(0))
+        builder.Connect(error.get_output_port(0), demand.get_input_port(0))
+        builder.Connect(demand.get_output_port(0), limit.get_input_port(0))
+        builder.Connect(limit.get_output_port(0), omega.get_input_port(0))
+        builder.ExportOutput(limit.get_output_port(0), "hoop_acceleration")
+        builder.ExportOutput(omega.get_output_port(0), "speed")
+        self._acceleration = limit
+        self._build(builder, omega)
+        self.set_name("motor")
 
     def acceleration(self, context) -> float:
-        """The delivered theta_ddot for ``context``, rad/s^2."""
-        command = self.get_input_port(0).Eval(context)[0]
-        omega = context.get_continuous_state_vector().GetAtIndex(0)
-        demand = (command - omega) / self.time_constant
-        return min(max(demand, -self.max_acceleration), self.max_acceleration)
-
-    def _calc_acceleration(self, context, output):
-        output.SetAtIndex(0, self.acceleration(context))
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetAtIndex(0, self.acceleration(context))
+        """The delivered theta_ddot for this system's ``context``, rad/s^2."""
+        return float(self.GetOutputPort("hoop_acceleration").Eval(context)[0])
