@@ -4,7 +4,8 @@ of `drake_hoop.hoop.lqr`.
 - `TrajectoryStabilizer`: u = sat(u*(t) - K(t)(x - x*(t)) - k0(t)) along a plan, then after Tf
   either the design's stationary hold (Task 1) or coasting, u = 0 (Task 2: the hoop keeps its
   speed while the ball flies, as the throw was planned).
-- `StationaryLqr`: u = sat(u_eq - K (x - x_eq)) at an equilibrium of (24) or (11), psi error wrapped.
+- `StationaryLqr`: u = sat(u_eq - K (x - x_eq)) at an equilibrium of (24) or (11), the psi
+  error wrapped.
 - `ModeSupervisor`: reads the plant's ``mode`` and passes on the throw command (OUTER), u = 0
   (FREE) or the balancing command (INNER).
 
@@ -28,8 +29,9 @@ from pydrake.symbolic import min as symbolic_min
 from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus,
                                        InputPortIndex, LeafSystem)
 from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, MatrixGain,
-                                        Multiplexer, PortSwitch, Saturation, SymbolicVectorSystem,
-                                        TrajectoryAffineSystem, TrajectorySource, ZeroOrderHold)
+                                        Multiplexer, PassThrough, PortSwitch, Saturation,
+                                        SymbolicVectorSystem, TrajectoryAffineSystem,
+                                        TrajectorySource, ZeroOrderHold)
 from pydrake.trajectories import PiecewisePolynomial
 
 from ..checks import check_positive
@@ -137,7 +139,7 @@ class _Controller(Diagram):
     def command(self, t: float, x) -> float:
         """The saturated command at time ``t`` for state ``x`` (the law before any sampling)."""
         context = self._law_context(t, x)
-        sub = self._law_system.GetMyContextFromRoot(context)
+        sub = self.GetSubsystemContext(self._law_system, context)
         return float(self._law_system.get_output_port(0).Eval(sub)[0])
 
 
@@ -320,8 +322,8 @@ class TrajectoryStabilizer(_Controller):
             knots = np.asarray(plan.u_traj.get_segment_times())
             builder.AddNamedSystem("plan_knots", StepStops(knots[(knots > 0) & (knots < self.Tf)]))
         if not state_inputs:  # the feedforward law reads no state
-            state_inputs.append(builder.AddNamedSystem(
-                "unused_state", MatrixGain(np.zeros((0, 4)))).get_input_port(0))
+            state_inputs.append(builder.AddNamedSystem("unused_state",
+                                                       PassThrough(4)).get_input_port(0))
         # The sampled design's last hold ends at Tf, not at the next tick: one more sample at Tf
         # hands over (coasting for Task 2); held to the next tick, u_N would keep accelerating
         # the hoop after the release.
@@ -332,7 +334,7 @@ class TrajectoryStabilizer(_Controller):
     def _law_context(self, t, x):
         context = super()._law_context(t, x)
         if t > self.Tf:
-            self._selector.GetMyMutableContextFromRoot(context).get_mutable_abstract_state(
+            self.GetMutableSubsystemContext(self._selector, context).get_mutable_abstract_state(
                 0).set_value(InputPortIndex(_AFTER))
         return context
 
