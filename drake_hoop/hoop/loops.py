@@ -41,9 +41,10 @@ __all__ = [
 ]
 
 #: `simulate_hybrid` settings of the ideal loops: the fifth-order Runge-Kutta step, free (the
-#: controllers are smooth between the hand-over and the mode switches, where the integrator
-#: stops), samples every 5 ms (and at every jump). The README carries the measured accuracy
-#: against tighter runs.
+#: controllers are smooth between the knots of u*, the hand-over and the mode switches, where
+#: the integrator ends its steps), samples every 5 ms (and at every jump).
+#: `benchmarks/bench_sim.py` measures the event-time and final-state differences from runs at
+#: tighter accuracy.
 IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
                         sample_period=5e-3)
 

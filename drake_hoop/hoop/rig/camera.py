@@ -112,6 +112,7 @@ class Camera(LeafSystem):
         self._slots = self.latency_periods + 1
         empty = np.tile([-1.0, 0.0, 0.0, 0.0], self._slots)
         self._buffer = self.DeclareDiscreteState(BasicVector(empty))
+        self._found = None  # ((buffer bytes, frame index), delivered frame) of the last read
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._capture)
         if self.latency_periods == 0:
             # The frame of the current tick may not be captured yet: read the plant directly.
@@ -170,10 +171,15 @@ class Camera(LeafSystem):
         wanted = k - self.latency_periods
         if wanted < 0:
             return np.array([wanted * self.period, 0.0, 0.0, 0.0])
-        ring = context.get_discrete_state(self._buffer).CopyToVector().reshape(self._slots, 4)
-        for index, psi, r, valid in ring:
+        stored = context.get_discrete_state(self._buffer).get_value()
+        key = (stored.tobytes(), wanted)
+        if self._found is not None and self._found[0] == key:
+            return self._found[1]  # the outputs are read far more often than frames arrive
+        for index, psi, r, valid in stored.reshape(self._slots, 4):
             if int(round(index)) == wanted:
-                return np.array([wanted * self.period, psi, r, valid])
+                frame = np.array([wanted * self.period, psi, r, valid])
+                self._found = (key, frame)
+                return frame
         if self.latency_periods == 0:
             x = self.get_input_port(0).Eval(context)
             _, psi, r, valid = self.measure(wanted, x[2], x[4])
