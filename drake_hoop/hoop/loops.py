@@ -38,6 +38,7 @@ __all__ = [
     "judge_throw",
     "run_balance",
     "IDEAL_SIMULATION",
+    "THROW_SIMULATION",
 ]
 
 #: `simulate_hybrid` settings of the ideal loops: the fifth-order Runge-Kutta step, free (the
@@ -47,6 +48,10 @@ __all__ = [
 #: tighter accuracy.
 IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
                         sample_period=5e-3)
+#: Task 2's: the same at accuracy 1e-10. The hoop angle theta and the ball's spin angle phi are
+#: integrals that grow to tens of radians while nothing regulates them; at 1e-8 they drift by
+#: more than 1e-5 rad from a tighter run over the throw and the balancing.
+THROW_SIMULATION = dict(IDEAL_SIMULATION, accuracy=1e-10)
 
 
 def add_plant_and_selector(builder, params):
@@ -104,12 +109,12 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
     return diagram, parts
 
 
-def _simulate(diagram, parts, x0, t_final, signals):
+def _simulate(diagram, parts, x0, t_final, signals, settings):
     context = diagram.CreateDefaultContext()
     plant = parts["plant"]
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
     return simulate_hybrid(diagram, plant, t_final, context=context, signals=signals,
-                           **IDEAL_SIMULATION)
+                           **settings)
 
 
 def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINAL) -> dict:
@@ -174,7 +179,7 @@ def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
     diagram, parts = build_loop_diagram(plan, feedback=feedback, design=design, period=period,
                                         u_max=u_max, builder_hook=builder_hook)
     signals = {"u": parts["controller"].GetOutputPort("hoop_acceleration")}
-    trajectory = _simulate(diagram, parts, x0, t_final, signals)
+    trajectory = _simulate(diagram, parts, x0, t_final, signals, IDEAL_SIMULATION)
     return trajectory, loop_summary(trajectory, plan.x_final[2])
 
 
@@ -368,7 +373,7 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
     supervisor = parts["supervisor"]
     signals = {"u": supervisor.GetOutputPort("hoop_acceleration"),
                "active": supervisor.GetOutputPort("active")}
-    trajectory = _simulate(diagram, parts, x0, t_final, signals)
+    trajectory = _simulate(diagram, parts, x0, t_final, signals, THROW_SIMULATION)
     return trajectory, throw_summary(trajectory, plan)
 
 
