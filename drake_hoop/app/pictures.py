@@ -71,7 +71,7 @@ def build_diagram(name: str):
     return builder()
 
 
-_ID = re.compile(r"(?<![A-Za-z0-9_])(_|s|cluster)(\d+)(?=[a-z]*\b|\W)")
+_ID = re.compile(r"(?<![A-Za-z0-9_])(_|s|clusters|cluster)(\d+)(?=[a-z]*\b|\W)")
 
 
 def normalize_graphviz(text: str) -> str:
@@ -85,7 +85,8 @@ def normalize_graphviz(text: str) -> str:
     Returns
     -------
     str
-        The same graph with ids ``_1``, ``s2``, ``cluster1diagram``, ... that do not depend on how
+        The same graph with ids ``_1``, ``s2``, ``cluster1diagram``, ``clusters3in`` (the ports
+        of a nested diagram), ... that do not depend on how
         many systems the process created before, each run of edge lines sorted (Drake's edge
         order varies between runs), trailing spaces removed, one final newline.
     """
