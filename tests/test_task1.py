@@ -138,6 +138,34 @@ def test_controller_ports_and_saturation(plan, design, period):
     assert {"plant", "rolling_state", "controller"} <= set(parts)
 
 
+@pytest.mark.parametrize("t", [0.0, 0.37, 1.5, 2.99])
+def test_controller_applies_the_tvlqr_law_of_the_design(plan, design, t):
+    """The Drake-system controller computes (29)/(31): u*(t) - K(t)(x - x*(t)) - k0(t)."""
+    controller = build_loop_diagram(plan, design=design)[1]["controller"]
+    x = plan.x_traj.value(t).ravel() + [0.0, 0.1, -0.02, 0.05]
+    expected = (plan.u_traj.value(t)[0, 0] - (design.K.value(t) @ (x - plan.x_traj.value(t).ravel())
+                                              ).item() - design.k0.value(t).item())
+    assert controller.command(t, x) == pytest.approx(np.clip(expected, -100, 100), abs=1e-9)
+
+
+@pytest.mark.parametrize("turns", [0, 1, -1])
+def test_hold_after_tf_is_the_stationary_lqr_with_psi_wrapped(plan, design, turns):
+    controller = build_loop_diagram(plan, design=design)[1]["controller"]
+    hold = design.hold
+    x = hold.x_eq + [0.0, 0.2, 0.03, -0.1]
+    expected = hold.u_eq - (hold.K @ (x - hold.x_eq)).item()
+    shifted = x + [0.0, 0.0, 2 * math.pi * turns, 0.0]
+    assert controller.command(plan.Tf + 0.5, shifted) == pytest.approx(expected, abs=1e-9)
+
+
+def test_designs_are_cached_per_plan_data_and_weights(plan, design):
+    again = design_loop_tvlqr(plan_loop())  # an equal plan, another object
+    assert again.K is design.K and again.hold is not None
+    other = design_loop_tvlqr(plan, Q=np.diag([0.1, 1.0, 50.0, 1.0]))
+    assert other.K is not design.K
+    assert not np.allclose(other.K.value(1.0), design.K.value(1.0))
+
+
 def test_builder_hook_sees_the_parts_before_build(plan, design):
     seen = {}
 

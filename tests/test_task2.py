@@ -223,6 +223,29 @@ def test_sampled_design_needs_its_own_period(plan):
             TrajectoryStabilizer(design, period=period)
 
 
+def test_sampled_controller_applies_the_held_gains_at_the_ticks_and_coasts_from_tf(plan):
+    from drake_hoop.hoop import TrajectoryStabilizer, design_sampled_tvlqr
+
+    design = design_sampled_tvlqr(plan, 0.02)
+    controller = TrajectoryStabilizer(design, period=0.02, u_max=1e3)
+    for k in (0, 7, len(design.u_samples) - 1):
+        t = k * 0.02
+        x = plan.x_traj.value(t).ravel() + [0.0, 0.1, 0.01, -0.2]
+        assert controller.command(t, x) == pytest.approx(design.sample_law(t, x), abs=1e-9)
+    assert controller.command(plan.Tf, plan.x_final) == 0.0
+
+
+@pytest.mark.parametrize("turns", [0, 1, -1, 2])
+def test_balancing_lqr_treats_psi_and_psi_plus_2pi_alike(turns):
+    from drake_hoop.hoop import make_balance_controller
+
+    controller = make_balance_controller(PARAMS)
+    x = np.array([0.0, 0.3, math.pi + 0.05, -0.2])
+    expected = -(controller.K @ (x - controller.x_eq)).item()
+    shifted = x + [0.0, 0.0, 2 * math.pi * turns, 0.0]
+    assert controller.command(0.0, shifted) == pytest.approx(expected, abs=1e-9)
+
+
 # -- command line ---------------------------------------------------------------------------------
 
 def test_task2_command_writes_the_files(tmp_path):
