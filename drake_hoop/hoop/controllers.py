@@ -265,7 +265,8 @@ class TrajectoryStabilizer(_Controller):
     A Diagram: the TVLQR as `TrajectorySource` (x*, u*), `TrajectoryAffineSystem` (K(t), k0(t))
     and `MatrixGain` blocks, the law after Tf, a `PortSwitch` between them whose selector (a
     `ZeroOrderHold` of the port index) switches at Tf, a `Saturation`, and when sampled a
-    `SampleAndHold`. A sampled design (`design_sampled_tvlqr`) uses its held gains and nominal
+    `SampleAndHold`; a continuous controller of a continuous design also holds `StepStops` at
+    the knots of u*. A sampled design (`design_sampled_tvlqr`) uses its held gains and nominal
     inputs at the ticks, and one more sample at Tf hands over.
 
     Ports
