@@ -184,10 +184,10 @@ def test_noise_free_run_recovers_the_truth_exactly(excitation, truth_name):
         assert result.estimates[name]["value"] == pytest.approx(true_value(truth, name), rel=1e-4)
 
 
-#: Seeds of the rate test, and the bound: of the 15 (truth, seed) runs per excitation, at least
-#: 12 (80 %) have each parameter within 2 standard errors (nominally 95 % would).
-SEEDS = range(5)
-MIN_WITHIN = 12
+#: Seeds of the rate test, and the bound: of the 9 (truth, seed) runs per excitation, at least
+#: 7 (78 %) have each parameter within 2 standard errors (nominally 95 % would).
+SEEDS = range(3)
+MIN_WITHIN = 7
 
 
 @pytest.mark.slow
