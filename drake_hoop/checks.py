@@ -17,9 +17,11 @@ import numpy as np
 __all__ = [
     "check_bool",
     "check_choice",
+    "check_cost_weight",
     "check_finite_number",
     "check_finite_vector",
     "check_instance",
+    "check_instance_or_default",
     "check_integer",
     "check_matrix",
     "check_positive",
@@ -55,10 +57,7 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
     size : int, optional
         The required length.
     """
-    raw = np.asarray(value, dtype=object).reshape(-1)
-    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real) for v in raw):
-        raise ValueError(f"{name} must be a vector of numbers, got {value!r}")
-    arr = raw.astype(float)
+    arr = _real_array(name, value, "a vector of numbers").reshape(-1)
     if size is not None and arr.size != size:
         raise ValueError(f"{name} must have {size} entries, got {arr.size}: {value!r}")
     if not np.all(np.isfinite(arr)):
@@ -66,19 +65,49 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
     return arr
 
 
+def _real_array(name: str, value, what: str) -> np.ndarray:
+    """``value`` as a float array if every entry is a real number (no strings, bools or complex)."""
+    try:
+        raw = np.asarray(value, dtype=object)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {what}, got {value!r}") from None
+    if any(isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real)
+           for v in raw.reshape(-1)):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return raw.astype(float)
+
+
 def check_matrix(name: str, value, size: int) -> np.ndarray:
     """Return ``value`` as a finite ``size`` x ``size`` float matrix (a 1 x 1 one also from a
     number), else raise `ValueError`."""
-    try:
-        matrix = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a {size}x{size} matrix of numbers, got {value!r}") from None
+    matrix = _real_array(name, value, f"a {size}x{size} matrix of numbers")
     if size == 1 and matrix.size == 1:
         matrix = matrix.reshape(1, 1)
     if matrix.shape != (size, size):
         raise ValueError(f"{name} must be {size}x{size}, got shape {matrix.shape}")
     if not np.all(np.isfinite(matrix)):
         raise ValueError(f"{name} must be finite, got {matrix.tolist()}")
+    return matrix
+
+
+def check_cost_weight(name: str, value, size: int, definite: bool = False) -> np.ndarray:
+    """Return ``value`` as a symmetric ``size`` x ``size`` cost weight, positive semidefinite (or,
+    with ``definite``, positive definite), else raise `ValueError`.
+
+    A Riccati solver given an indefinite Q or an R <= 0 may end the process instead of raising,
+    so the LQR designs check their weights with this first.
+    """
+    matrix = check_matrix(name, value, size)
+    scale = max(1.0, float(np.max(np.abs(matrix))))
+    if not np.allclose(matrix, matrix.T, rtol=0.0, atol=1e-12 * scale):
+        raise ValueError(f"{name} must be symmetric, got {matrix.tolist()}")
+    lowest = float(np.min(np.linalg.eigvalsh(0.5 * (matrix + matrix.T))))
+    if definite and lowest <= 0.0:
+        raise ValueError(f"{name} must be positive definite (every eigenvalue > 0), got "
+                         f"{matrix.tolist()} with smallest eigenvalue {lowest:.3g}")
+    if lowest < -1e-12 * scale:
+        raise ValueError(f"{name} must be positive semidefinite (every eigenvalue >= 0), got "
+                         f"{matrix.tolist()} with smallest eigenvalue {lowest:.3g}")
     return matrix
 
 
@@ -122,6 +151,12 @@ def check_instance(name: str, value, types, allowed: str):
     if not isinstance(value, types):
         raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return value
+
+
+def check_instance_or_default(name: str, value, cls):
+    """Return ``cls()`` if ``value`` is None, ``value`` if it is a ``cls``, else raise `ValueError`
+    (a string or a look-alike object is not a parameter set)."""
+    return cls() if value is None else check_instance(name, value, cls, f"a {cls.__name__}")
 
 
 def check_probability(name: str, value) -> float:

@@ -27,9 +27,11 @@ from __future__ import annotations
 
 import atexit
 import math
+import os
 import pathlib
 import sys
 import time
+import zipfile
 
 import numpy as np
 from pydrake.geometry import Box, Meshcat, MeshcatAnimation, MeshcatParams, Rgba, Sphere
@@ -493,8 +495,18 @@ def write_replay(path, meshcat: Meshcat | None = None, loop: bool = False) -> pa
         animation.set_loop_mode(MeshcatAnimation.LoopMode.kLoopOnce)
         animation.set_clamp_when_finished(True)
     meshcat.PublishRecording()
-    path.write_text(meshcat.StaticHtml(), encoding="utf-8")
+    _replace_text(path, meshcat.StaticHtml())
     return path
+
+
+def _replace_text(path: pathlib.Path, text: str) -> None:
+    """Write ``text`` beside ``path`` and rename it over: never a truncated page."""
+    tmp = path.with_name(f".{path.name[:200]}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(text, encoding="utf-8")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
 
 
 def _frame_indices(t: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -591,24 +603,31 @@ def record_kind(path) -> str | None:
     """``"hoop"``, ``"juggler"`` or None for the ``.npz`` file ``path``.
 
     A hoop record has ``t``, ``state`` (n, 8) and ``mode`` (`HybridTrajectory.save_npz` of a hoop
-    run); a juggler record has ``t``, a state (n, 4) and a reference (n, 2).
+    run); a juggler record has ``t``, a state (n, 4) and a reference (n, 2). Anything else, also a
+    file that is not a readable ``.npz`` (truncated, foreign, pickled objects), is None.
     """
-    with np.load(path) as data:
-        if ("t" in data.files and "mode" in data.files and "state" in data.files
-                and data["state"].ndim == 2 and data["state"].shape[1] == 8):
-            return "hoop"
-        return "juggler" if _juggler_columns(data) is not None else None
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if ("t" in data.files and "mode" in data.files and "state" in data.files
+                    and data["state"].ndim == 2 and data["state"].shape[1] == 8):
+                return "hoop"
+            return "juggler" if _juggler_columns(data) is not None else None
+    except (OSError, ValueError, EOFError, AttributeError, zipfile.BadZipFile):
+        return None
 
 
-def write_replays(directory, recursive: bool = False, overwrite: bool = False,
+def write_replays(records, recursive: bool = False, overwrite: bool = False,
                   stream=None) -> list[pathlib.Path]:
-    """A replay ``<name>.html`` next to every hoop or juggler record ``<name>.npz`` in ``directory``.
+    """A replay ``<name>.html`` next to each hoop or juggler record ``<name>.npz``.
 
     Parameters
     ----------
-    directory : str or Path
+    records : str, Path or sequence of them
+        The ``.npz`` records to replay, or a directory: then every ``.npz`` in it. A file that is
+        not a hoop or juggler record (see `record_kind`) is skipped, and its ``.html`` neighbour
+        is left alone.
     recursive : bool
-        Also look in subdirectories.
+        With a directory, also look in subdirectories.
     overwrite : bool
         Rewrite replays that exist already (by default a replay newer than its record is kept).
     stream : file, optional
@@ -619,32 +638,40 @@ def write_replays(directory, recursive: bool = False, overwrite: bool = False,
     list of Path
         The replays next to records (written now or kept).
     """
-    from .hybrid import HybridTrajectory
-
-    directory = pathlib.Path(directory)
-    if not directory.is_dir():
-        raise ValueError(f"{str(directory)!r} is not a directory")
-    records = sorted(directory.rglob("*.npz") if recursive else directory.glob("*.npz"))
     replays = []
-    for record in records:
+    for record in _record_files(records, recursive):
         target = record.with_suffix(".html")
         if (target.exists() and not overwrite
                 and target.stat().st_mtime >= record.stat().st_mtime):
             replays.append(target)
             continue
-        kind = record_kind(record)
-        if kind == "hoop":
-            replay_hoop(HybridTrajectory.load_npz(record), target)
-        elif kind == "juggler":
-            with np.load(record) as data:
-                state_key, reference_key = _juggler_columns(data)
-                replay_juggler(data["t"], data[state_key], data[reference_key], target)
-        else:
-            continue
-        replays.append(target)
-        if stream is not None:
-            print(f"wrote {target} (Meshcat replay of {record.name})", file=stream, flush=True)
+        if _write_record_replay(record, target):
+            replays.append(target)
+            if stream is not None:
+                print(f"wrote {target} (Meshcat replay of {record.name})", file=stream, flush=True)
     return replays
+
+
+def _record_files(records, recursive: bool) -> list[pathlib.Path]:
+    """The ``.npz`` files ``records`` names (a directory: those in it)."""
+    if isinstance(records, (str, os.PathLike)):
+        if not pathlib.Path(records).is_dir():
+            raise ValueError(f"{str(records)!r} is not a directory")
+        return sorted(pathlib.Path(records).glob("**/*.npz" if recursive else "*.npz"))
+    return [pathlib.Path(r) for r in records if pathlib.Path(r).suffix == ".npz"]
+
+
+def _write_record_replay(record: pathlib.Path, target: pathlib.Path) -> bool:
+    """Write the replay of ``record`` to ``target``; False if it is not a hoop or juggler record."""
+    from .hybrid import HybridTrajectory
+
+    kind = record_kind(record)
+    if kind == "hoop":
+        replay_hoop(HybridTrajectory.load_npz(record), target)
+    elif kind == "juggler":
+        with np.load(record, allow_pickle=False) as data:
+            replay_juggler(data["t"], *(data[key] for key in _juggler_columns(data)), target)
+    return kind is not None
 
 
 # -- closed loops ------------------------------------------------------------------------------------

@@ -2,28 +2,34 @@
 
 Each topic module registers its own subcommands with ``register(subparsers)``; a subcommand's
 function takes the parsed arguments and returns an exit code. After a successful run, every
-record of a hoop or juggler run in ``--out`` gets its Meshcat replay page (`drake_hoop.viz`).
+record of a hoop or juggler run that this run wrote gets its Meshcat replay page
+(`drake_hoop.viz`); other files in ``--out`` are neither read nor replaced.
 
 Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...``, no traceback:
 
 - 0: the run completed and its files were written.
 - 2: bad input. An argument argparse rejects (wrong type, out of its range, missing, unknown
-  choice) or a `ValueError` from the library (a value outside its physical range, an ``--out``
-  that is a file); the line names the value and what is allowed.
+  choice), a `ValueError` or `OverflowError` from the library (a value outside its physical
+  range), or an output that cannot be written (an ``--out`` that is a file, under a file, a
+  dangling link, read-only, a name too long, a full disk: an `OSError`); the line names the value
+  or the file and what is allowed.
 - 1: valid input, but the run failed: a `PlanningError` (no feasible plan, e.g.
-  ``task1 --u-max 20``) or a `FloatingPointError` (the simulation diverged); the line says why
-  and what to change.
+  ``task1 --u-max 20``), a `FloatingPointError` (the simulation diverged) or a `BudgetExceeded`
+  (the run reached its wall-time or step budget; its files hold the run up to there); the line
+  says why and what to change.
+- 130: interrupted (Ctrl-C); the line says ``interrupted``. Files are written whole or not at all
+  (`drake_hoop.app.io`), so the folder holds only complete files.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
-import pathlib
+import re
 import sys
 import time
 
-__all__ = ["main", "OnelineParser", "stage"]
+__all__ = ["main", "BudgetExceeded", "OnelineParser", "stage"]
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = [
@@ -34,6 +40,10 @@ COMMAND_MODULES = [
     "drake_hoop.app.regions",
     "drake_hoop.app.campaign",
 ]
+
+
+class BudgetExceeded(RuntimeError):
+    """A run stopped at its wall-time or step budget before its final time (exit code 1)."""
 
 
 class OnelineParser(argparse.ArgumentParser):
@@ -85,16 +95,43 @@ def main(argv=None) -> int:
 
     matplotlib.use("Agg")  # commands write figures to files; no window
     from ..hoop.planning import PlanningError
+    from .io import written_files
 
+    first = len(written_files())
     try:
         code = int(args.func(args) or 0)
-    except ValueError as err:
+        if code == 0:
+            _write_replays(args, written_files(since=first, suffix=".npz"))
+    except KeyboardInterrupt:
+        return _error(args, "interrupted", 130)
+    except (ValueError, OverflowError) as err:
         return _error(args, err, 2)
-    except (PlanningError, FloatingPointError) as err:
+    except OSError as err:
+        return _error(args, _describe_os_error(err), 2)
+    except PlanningError as err:
+        return _error(args, _options_that_exist(args, str(err)), 1)
+    except (FloatingPointError, BudgetExceeded) as err:
         return _error(args, err, 1)
-    if code == 0:
-        _write_replays(args)
     return code
+
+
+#: Planner hints that name a library argument, and the pattern that drops the hint when the
+#: command has no option for that argument.
+_HINTS = {"guard_margin": re.compile(r",? lower guard_margin(?=,)| or guard_margin\b")}
+
+
+def _options_that_exist(args, message: str) -> str:
+    """``message`` without the hints that name an argument the command has no option for."""
+    for name, hint in _HINTS.items():
+        if not hasattr(args, name):
+            message = hint.sub("", message)
+    return message
+
+
+def _describe_os_error(err: OSError) -> str:
+    """``cannot write FILE: REASON`` for an output that could not be written."""
+    where = f" {err.filename}" if err.filename else ""
+    return f"cannot write{where}: {err.strerror or err}"
 
 
 def _error(args, err, code: int) -> int:
@@ -104,14 +141,13 @@ def _error(args, err, code: int) -> int:
     return code
 
 
-def _write_replays(args) -> None:
-    """Every run leaves a Meshcat replay ``OUT/<name>.html`` next to each record ``OUT/<name>.npz``."""
-    out = getattr(args, "out", None)
-    if out is None or args.command == "demo" or not pathlib.Path(out).is_dir():
+def _write_replays(args, records) -> None:
+    """A Meshcat replay ``<name>.html`` next to each record ``<name>.npz`` this run wrote."""
+    if args.command == "demo" or not records:
         return  # the demo writes its own, into each stage's folder
     from ..viz import write_replays
 
-    write_replays(out, stream=sys.stdout)
+    write_replays(records, overwrite=True, stream=sys.stdout)
 
 
 if __name__ == "__main__":

@@ -19,7 +19,6 @@ import html
 import math
 import os
 import pathlib
-import shutil
 import sys
 import time
 import traceback
@@ -27,7 +26,8 @@ import traceback
 import numpy as np
 
 from .cli import stage as progress
-from .io import output_dir, quick_mode, save_figure, save_npz, write_json
+from .io import (copy_file, output_dir, quick_mode, save_figure, save_npz, write_json,
+                 write_text, written_files)
 from .tasks import run_task1_outputs, run_task2_outputs
 from ..viz import write_replays
 
@@ -167,7 +167,7 @@ def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
     for name in diagrams.DIAGRAMS:
         committed = diagrams.DEFAULT_DIR / f"{name}.svg"
         if committed.exists():
-            copied.append(pathlib.Path(shutil.copy2(committed, out / committed.name)))
+            copied.append(copy_file(committed, out / committed.name))
             continue
         try:
             copied.append(diagrams.write_diagram(name, out)[1])
@@ -290,8 +290,7 @@ def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) ->
             f"the 1-DOF juggler</h1>\n<p>Written {when} by <code>drake-hoop demo</code> in "
             f"{total_seconds:.0f} s. {nav}</p>\n{body}\n</body></html>\n")
     index = out / "index.html"
-    index.write_text(page, encoding="utf-8")
-    return index
+    return write_text(index, page)
 
 
 # -- the run -------------------------------------------------------------------------------------------
@@ -343,11 +342,11 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
             continue
         folder = out / stage.key
         folder.mkdir(exist_ok=True)
-        began = time.perf_counter()
+        began, first = time.perf_counter(), len(written_files())
         try:
             with progress(stage.key, stream):
                 result = _RUNNERS[stage.key](folder, quick) or {}
-                write_replays(folder, recursive=True)
+                write_replays(written_files(since=first, suffix=".npz"), overwrite=True)
         except Exception:  # shown on the page; the demo carries on with the next stage
             stage.status, stage.error = "failed", traceback.format_exc(limit=6)
             print(stage.error, file=stream, flush=True)

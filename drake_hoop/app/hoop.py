@@ -13,7 +13,7 @@ import argparse
 import numpy as np
 
 from .campaign import register_robustness
-from .cli import stage
+from .cli import BudgetExceeded, stage
 from .io import output_dir as _out_dir
 from .io import quick_mode, save_figure, save_npz
 from .tasks import run_task1_outputs, run_task2_outputs
@@ -31,13 +31,18 @@ def run_drop(args) -> int:
     params = HoopParams()
     with stage("simulation"):
         trajectory = simulate_hoop([0.0, 0.0, args.psi0, args.psi_dot0], mode=Mode.OUTER,
-                                   u=args.u, t_final=args.t_final, params=params)
+                                   u=args.u, t_final=args.t_final, params=params,
+                                   max_wall_time=args.max_wall_time)
     for t, a, b in trajectory.events:
         print(f"  t = {t:.6f} s: {Mode(a).name} -> {Mode(b).name}")
     save_npz(out / "drop.npz", **trajectory.arrays())
     with stage("figure"):
         save_figure(plot_drop(trajectory, params), out / "drop.png")
     print(f"wrote {out / 'drop.npz'} and {out / 'drop.png'}")
+    if trajectory.termination is not None:
+        raise BudgetExceeded(f"stopped at t = {trajectory.t[-1]:.3f} of {args.t_final:g} s "
+                             f"({trajectory.termination}); the files hold the run up to there. "
+                             f"Raise --max-wall-time (<= {WALL_TIME_MAX:g} s) or shorten --t-final")
     return 0
 
 
@@ -87,6 +92,7 @@ ANGLE_MAX = 100.0
 RATE_MAX = 100.0
 T_MAX_MAX = 30.0
 KNOTS_MAX = 401
+WALL_TIME_MAX = 3600.0
 
 
 def _count(minimum: int, maximum: int | None = None):
@@ -172,6 +178,8 @@ def register(subparsers) -> None:
                    help=f"constant hoop acceleration, rad/s^2 (|u| <= {DROP_U_MAX:g})")
     p.add_argument("--t-final", type=_at_most(_nonnegative, DROP_T_MAX), default=1.0,
                    help=f"duration, s (in [0, {DROP_T_MAX:g}])")
+    p.add_argument("--max-wall-time", type=_at_most(_positive, WALL_TIME_MAX), default=120.0,
+                   help=f"stop the simulation after this wall time, s (<= {WALL_TIME_MAX:g})")
     p.add_argument("--out", default="out", help="output directory")
     p.set_defaults(func=run_drop)
     register_robustness(subparsers)  # the shorthand of `campaign robustness`

@@ -2,7 +2,8 @@
 
 Every file a command writes goes through `atomic_write`: the content goes to a temporary file in
 the same folder, which is renamed over the target only once it is complete. An interrupted run or a
-full disk therefore leaves the previous file as it was, never a truncated one.
+full disk therefore leaves the previous file as it was, never a truncated one. Each file written is
+logged (`written_files`), so the command line writes replays for this run's records only.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import json
 import math
 import os
 import pathlib
+import shutil
 import tempfile
 
 import numpy as np
@@ -21,6 +23,7 @@ import numpy as np
 __all__ = [
     "QUICK_ENV",
     "atomic_write",
+    "copy_file",
     "jsonable",
     "output_dir",
     "quick_mode",
@@ -28,6 +31,7 @@ __all__ = [
     "save_npz",
     "write_json",
     "write_text",
+    "written_files",
 ]
 
 #: The environment variable that asks for short settings (notebooks, tests, ``demo --quick``).
@@ -45,21 +49,38 @@ def output_dir(path) -> pathlib.Path:
     Raises
     ------
     ValueError
-        If ``path`` is empty, exists and is not a folder, or cannot be created (the message names
-        the path and the reason).
+        If ``path`` is empty, exists and is not a folder, is a dangling symbolic link, or cannot
+        be created (a parent is a file, a read-only place such as ``/proc``, a name too long):
+        the message names the path and the reason.
     """
     if path is None or str(path) == "":
         raise ValueError("--out must name a folder, got an empty path")
     out = pathlib.Path(path)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} exists and is not a directory")
     try:
+        if out.is_symlink() and not out.exists():
+            raise ValueError(f"--out {str(out)!r} is a dangling symbolic link (to "
+                             f"{os.readlink(out)!r})")
+        if out.exists() and not out.is_dir():
+            raise ValueError(f"--out {str(out)!r} exists and is not a directory")
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise ValueError(f"--out {str(out)!r} cannot be created: {err.strerror or err}") from None
     if not os.access(out, os.W_OK):
         raise ValueError(f"--out {str(out)!r} is not writable")
     return out
+
+
+#: The files `atomic_write` completed in this process, in order (see `written_files`).
+_WRITTEN: list[pathlib.Path] = []
+
+
+def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Path]:
+    """The files written through `atomic_write` in this process, from the ``since``-th on.
+
+    ``len(written_files())`` before a run and ``written_files(since=that)`` after it give the
+    run's own files; ``suffix`` (e.g. ``".npz"``) keeps those with that suffix.
+    """
+    return [p for p in _WRITTEN[since:] if suffix is None or p.suffix == suffix]
 
 
 @contextlib.contextmanager
@@ -72,17 +93,25 @@ def atomic_write(path, mode: str = "wb"):
     ...     f.write("{}")
     """
     path = pathlib.Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:200]}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, mode) as f:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
+        with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
+        _WRITTEN.append(path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def jsonable(value):
@@ -126,6 +155,13 @@ def write_text(path, text: str) -> pathlib.Path:
     return pathlib.Path(path)
 
 
+def copy_file(source, path) -> pathlib.Path:
+    """Copy the file ``source`` to ``path`` atomically; return the path."""
+    with open(source, "rb") as src, atomic_write(path, "wb") as f:
+        shutil.copyfileobj(src, f)
+    return pathlib.Path(path)
+
+
 def save_npz(path, **arrays) -> pathlib.Path:
     """Write ``arrays`` to the ``.npz`` file ``path`` atomically; return the path."""
     with atomic_write(path, "wb") as f:
@@ -138,10 +174,10 @@ def save_figure(fig, path, **savefig_options) -> pathlib.Path:
     import matplotlib.pyplot as plt
 
     path = pathlib.Path(path)
-    options = {"dpi": 120, **savefig_options}
+    options = {"dpi": 120, "format": path.suffix.lstrip(".") or "png", **savefig_options}
     try:
         with atomic_write(path, "wb") as f:
-            fig.savefig(f, format=path.suffix.lstrip(".") or "png", **options)
+            fig.savefig(f, **options)
     finally:
         plt.close(fig)
     return path

@@ -20,6 +20,7 @@ import subprocess
 import sys
 
 from .cli import stage
+from .io import write_text
 from ..hoop.loops import build_loop_diagram, build_throw_diagram
 from ..hoop.planning import plan_loop, plan_throw
 from ..hoop.rig import build_hardware_diagram
@@ -126,11 +127,11 @@ def _dot_binary() -> str:
 def render_svg(source: str, path) -> pathlib.Path:
     """Render Graphviz ``source`` to the SVG file ``path`` with ``dot -Tsvg``."""
     path = pathlib.Path(path)
-    result = subprocess.run([_dot_binary(), "-Tsvg", "-o", str(path)], input=source, text=True,
+    result = subprocess.run([_dot_binary(), "-Tsvg"], input=source, text=True,
                             capture_output=True, timeout=120)
     if result.returncode != 0:
         raise RuntimeError(f"dot failed for {path.name}: {result.stderr.strip()}")
-    return path
+    return write_text(path, result.stdout)
 
 
 def write_diagram(name: str, out_dir=DEFAULT_DIR) -> tuple[pathlib.Path, pathlib.Path]:
@@ -145,7 +146,7 @@ def write_diagram(name: str, out_dir=DEFAULT_DIR) -> tuple[pathlib.Path, pathlib
     out_dir.mkdir(parents=True, exist_ok=True)
     source = graphviz_source(build_diagram(name))
     dot_path = out_dir / f"{name}.dot"
-    dot_path.write_text(source, encoding="utf-8")
+    write_text(dot_path, source)
     return dot_path, render_svg(source, out_dir / f"{name}.svg")
 
 

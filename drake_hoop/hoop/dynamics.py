@@ -21,6 +21,7 @@ from pydrake.math import cos, sin
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from ..checks import check_instance_or_default
 from .params import Hoop, HoopParams, RollingCoefficients, rolling_coefficients
 
 __all__ = [
@@ -180,7 +181,7 @@ def RollingBall_(T):
     class Impl(LeafSystem_[T]):
         def _construct(self, params=None, hoop=Hoop.OUTER, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self.params = params if params is not None else HoopParams()
+            self.params = check_instance_or_default("params", params, HoopParams)
             self.hoop = Hoop(hoop)
             self.coeffs = rolling_coefficients(self.params, self.hoop)
             self.DeclareVectorInputPort("hoop_acceleration", 1)

@@ -15,12 +15,14 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
 
-from ..checks import check_finite_number, check_finite_vector, check_positive
+from ..checks import (check_finite_number, check_finite_vector, check_instance,
+                      check_instance_or_default, check_positive)
 from ..hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import (ModeSupervisor, TrajectoryStabilizer, make_balance_controller,
                           make_loop_controller)
 from .dynamics import wrap_angle
 from .lqr import TvlqrDesign, design_throw_tvlqr
+from .ocp import PlannedTrajectory
 from .params import HoopParams
 from .plant import HoopPlant, Mode
 from .planning import LOOP_PSI_FINAL
@@ -50,7 +52,12 @@ def add_plant_and_selector(builder, params):
 
 
 def _initial_state(plan, x0):
+    _check_plan(plan)
     return plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
+
+
+def _check_plan(plan) -> None:
+    check_instance("plan", plan, PlannedTrajectory, "a PlannedTrajectory (plan_loop, plan_throw)")
 
 
 def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | None = None,
@@ -80,6 +87,7 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
         The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the 4-of-8
         selector), ``controller`` (`TrajectoryStabilizer`).
     """
+    _check_plan(plan)
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, plan.params)
     controller = builder.AddNamedSystem("controller", make_loop_controller(
@@ -240,6 +248,7 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
         The diagram and its named systems: ``plant``, ``rolling_state``, ``throw_controller``,
         ``balance_controller``, ``supervisor`` (also ``controller``).
     """
+    _check_plan(plan)
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, plan.params)
     added = add_throw_controllers(builder, plan, design=design, period=period, u_max=u_max,
@@ -387,7 +396,7 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
     (HybridTrajectory, dict)
         The run and ``{"stayed_on_inner", "final_psi_error", "worst_psi_error_last_1s"}``.
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     if x0 is None:
         psi_offset = check_finite_number("psi_offset", psi_offset)
         psi_dot0 = check_finite_number("psi_dot0", psi_dot0)

@@ -21,7 +21,7 @@ from pydrake.systems.controllers import (
 from pydrake.systems.primitives import Linearize
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_matrix, check_positive
+from ..checks import check_cost_weight, check_positive
 from .dynamics import RollingBall_, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .planning import PlannedTrajectory
@@ -109,8 +109,8 @@ def design_stationary_lqr(params: HoopParams, hoop: Hoop, psi_eq: float, Q=None,
     StationaryDesign
     """
     hoop = Hoop(hoop)
-    Q = check_matrix("Q", DEFAULT_HOLD_Q if Q is None else Q, 3)
-    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
+    Q = check_cost_weight("Q", DEFAULT_HOLD_Q if Q is None else Q, 3)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
     x_eq = np.array([0.0, 0.0, float(psi_eq), 0.0])
     A, B = linearize_rolling(params, hoop, x_eq, 0.0)
     K3, S = LinearQuadraticRegulator(A[1:, 1:], B[1:], Q, R)
@@ -215,9 +215,9 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
     -------
     TvlqrDesign
     """
-    Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
-    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
-    Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    Q = check_cost_weight("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
+    Qf = check_cost_weight("Qf", Q.copy() if Qf is None else Qf, 4)
     system = RollingBall_[float](plan.params, Hoop.OUTER)
     context = system.CreateDefaultContext()
     options = FiniteHorizonLinearQuadraticRegulatorOptions()
@@ -343,9 +343,9 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
         With ``period`` set; K, k0, S as zero-order-hold trajectories at the ticks.
     """
     period = check_positive("period", period)
-    Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
-    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
-    Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    Q = check_cost_weight("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
+    Qf = check_cost_weight("Qf", Q.copy() if Qf is None else Qf, 4)
     coeffs = rolling_coefficients(plan.params, Hoop.OUTER)
     T, Tf = float(period), plan.Tf
     # Ticks t_k < Tf; the last hold ends at Tf (see `TrajectoryStabilizer`).

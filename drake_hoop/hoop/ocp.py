@@ -41,7 +41,8 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_choice, check_finite_number, check_integer, check_positive
+from ..checks import (check_choice, check_finite_number, check_instance_or_default, check_integer,
+                      check_positive)
 from .dynamics import RollingBall_, leave_guard, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 
@@ -296,7 +297,7 @@ def rolling_model(params: HoopParams | None = None, model: str = "symbolic"):
     System
         Input ``hoop_acceleration``/``u0`` (1), state [theta, theta_dot, psi, psi_dot].
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     if model not in MODELS:
         raise ValueError(f"model must be one of {MODELS}, got {model!r}")
     if model == "template":
@@ -653,7 +654,7 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
     PlanningError
         If the solver does not find a feasible solution or the dense guard check fails.
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     t_max, knots = check_horizon(t_max, knots)
     problem = _Problem(
         x_initial=tuple(check_finite_number(f"x_initial[{i}]", v)

@@ -25,7 +25,7 @@ import numbers
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_integer, check_positive
+from ..checks import check_instance_or_default, check_integer, check_positive
 from .ocp import (GUARD_POINTS, MODELS, SOLVERS, PlannedTrajectory, PlanningError, ViaPoint,
                   check_horizon, clear_plan_cache, hermite_state, rolling_model,
                   solve_rolling_ocp)
@@ -235,7 +235,7 @@ def plan_throw(params: HoopParams | None = None, u_max: float = 100.0, t_max: fl
     PlanningError
         Infeasible or solver failure.
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     release = release_state(params, direction)
     rate = theta_dot_des(release, params)
     if initial_guess is None:
@@ -258,7 +258,7 @@ def swing_amplitude_limit(params: HoopParams | None = None, guard_margin: float 
     At the top of the swing the ball is at rest, so gamma_1 (14) = -g cos psi must stay
     <= -guard_margin there (docs/modelling.md, "Guards").
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     ratio = check_positive("guard_margin", guard_margin) / params.g
     if ratio >= 1.0:
         raise ValueError(f"guard_margin must be < g = {params.g:g} m/s^2 for a swing, got "
@@ -315,7 +315,7 @@ def plan_swing(amplitude: float, params: HoopParams | None = None, u_max: float 
     PlanningError
         Infeasible or solver failure.
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     limit = swing_amplitude_limit(params, guard_margin)
     numeric = isinstance(amplitude, numbers.Real) and not isinstance(amplitude, bool)
     value = float(amplitude) if numeric else float("nan")

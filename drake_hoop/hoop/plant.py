@@ -21,7 +21,7 @@ from pydrake.systems.framework import (
 )
 
 from ..hybrid import HybridLeafSystem
-from ..checks import check_finite_vector
+from ..checks import check_finite_vector, check_instance_or_default
 from .dynamics import TOUCHDOWN_MODELS, leave_guard, takeoff
 from .params import Hoop, HoopParams, rolling_coefficients
 
@@ -97,7 +97,7 @@ class HoopPlant(HybridLeafSystem):
             raise ValueError(f"touchdown must be one of {sorted(TOUCHDOWN_MODELS)}, got {touchdown!r}")
         self.touchdown = touchdown
         self._touchdown_psi_dot = TOUCHDOWN_MODELS[touchdown]
-        self.params = params if params is not None else HoopParams()
+        self.params = check_instance_or_default("params", params, HoopParams)
         self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
                        Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
         self.DeclareVectorInputPort("hoop_acceleration", 1)

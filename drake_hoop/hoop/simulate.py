@@ -8,7 +8,7 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import Trajectory
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
-from ..checks import check_finite_vector, check_positive
+from ..checks import check_finite_vector, check_instance_or_default, check_positive
 from .params import HoopParams
 from .plant import HoopPlant, Mode
 
@@ -107,7 +107,7 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     x0 = check_finite_vector("x0", x0, size)  # the plant also checks r in free fall
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("hoop", HoopPlant(params, touchdown))
     source = builder.AddNamedSystem("input", input_source(u))

@@ -28,6 +28,7 @@ import math
 
 import numpy as np
 
+from ..checks import check_instance_or_default
 from .dynamics import ballistic, spin_angle, spin_rate, touchdown_psi_dot
 from .params import Hoop, HoopParams, rolling_coefficients
 
@@ -153,7 +154,7 @@ def release_state(params: HoopParams | None = None, direction: int = 1) -> Relea
         If ``direction`` is not +1 or -1, or if the flight found touches a hoop before reaching
         the top of the inner hoop.
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     if direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     eps = 1e-6
@@ -203,7 +204,7 @@ def theta_dot_des(release: ReleaseState, params: HoopParams | None = None) -> fl
     `landing_psi_dot` is affine in theta_dot, so its zero is exact (it always exists with a
     coasting hoop; whether the planner can reach it within u_max is the OCP's business).
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     at0 = landing_psi_dot(release, 0.0, params)
     slope = landing_psi_dot(release, 1.0, params) - at0
     return -at0 / slope
@@ -218,7 +219,7 @@ def predict_landing(release: ReleaseState, theta_dot: float, params: HoopParams 
     PredictedLanding
         ``time = release_time + t*``, psi = the top of the inner hoop, psi_dot after (20).
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     return PredictedLanding(time=release_time + release.flight_time, psi=release.landing_psi,
                             psi_dot=landing_psi_dot(release, theta_dot, params),
                             theta_dot=theta_dot)
@@ -231,7 +232,7 @@ def free_flight_state(release: ReleaseState, theta: float, theta_dot: float,
     [theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot] with r ``nudge`` metres inside the
     outer hoop (as the plant's own take-off does, so its landing witness starts negative).
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     outer = rolling_coefficients(params, Hoop.OUTER)
     return np.array([theta, theta_dot, release.psi, release.psi_dot, outer.rho - nudge, 0.0,
                      spin_angle(theta, release.psi, outer),

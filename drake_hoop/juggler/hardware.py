@@ -22,7 +22,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ..checks import check_positive
+from ..checks import check_instance_or_default, check_positive
 from .params import JugglerParams
 
 __all__ = [
@@ -428,7 +428,7 @@ def ramp_response(pid: bool, *, params: JugglerParams | None = None, speed: floa
     from ..hybrid import simulate_hybrid
     from .plant import JugglerPlant
 
-    params = params if params is not None else JugglerParams()
+    params = check_instance_or_default("params", params, JugglerParams)
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("plant", JugglerPlant(params, hold_ball=True))
     ramp = builder.AddNamedSystem("ramp", RampReference(start=start, stop=stop, speed=speed))

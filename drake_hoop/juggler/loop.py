@@ -15,7 +15,7 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
-from ..checks import check_integer, check_positive
+from ..checks import check_instance, check_integer, check_positive
 from .ballistics import flight_state, time_to_descend_to
 from .controller import HybridTrackingController, SampledTrackingController
 from .params import JugglerParams
@@ -128,6 +128,7 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
         ``bounce_sensor``, ``bounce_detector``, ``piston_encoder``, ``savitzky_golay``, ``pid``,
         ``actuator``.
     """
+    check_instance("setup", setup, (JugglerSetup, type(None)), "a JugglerSetup or None")
     if setup is None:
         setup = JugglerSetup(layer=layer, **overrides)
     elif overrides or setup.layer != layer:
@@ -225,6 +226,7 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
+    check_instance("setup", setup, (JugglerSetup, type(None)), "a JugglerSetup or None")
     if setup is None:
         setup = JugglerSetup(**overrides)
     elif overrides:

@@ -18,7 +18,7 @@ from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpd
 _RISING, _FALLING, _RESTING = 0, 1, 2  # JugglerMode values as plain ints for the hot path
 
 from ..hybrid import HybridLeafSystem
-from ..checks import check_finite_vector, check_positive
+from ..checks import check_finite_vector, check_instance_or_default, check_positive
 from .params import JugglerParams
 
 __all__ = ["JugglerMode", "JugglerPlant", "impact_map", "STATE_NAMES"]
@@ -108,7 +108,7 @@ class JugglerPlant(HybridLeafSystem):
     def __init__(self, params: JugglerParams | None = None, *, rest_speed: float = 0.02,
                  min_flight_time: float = 1e-3, hold_ball: bool = False):
         super().__init__(initial_mode=JugglerMode.FALLING, state_names=STATE_NAMES)
-        self.params = params if params is not None else JugglerParams()
+        self.params = check_instance_or_default("params", params, JugglerParams)
         if not isinstance(self.params, JugglerParams):
             raise ValueError(f"params must be a JugglerParams, got {type(params).__name__}")
         self.rest_speed = check_positive("rest_speed", rest_speed)

@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, UnrestrictedUpdateEvent, WitnessFunctionDirection
 
 from ..hybrid import HybridLeafSystem
-from ..checks import check_positive
+from ..checks import check_instance_or_default, check_positive
 from .ballistics import flight_state
 from .params import JugglerParams, consistent_post_impact_speed
 
@@ -83,7 +83,7 @@ class BouncingReference(HybridLeafSystem):
 
     def __init__(self, params: JugglerParams | None = None, *, period: float = 0.2,
                  r1_star: float = 0.0, first_impact_time: float = 0.0, triggered: bool = False):
-        params = params if params is not None else JugglerParams()
+        params = check_instance_or_default("params", params, JugglerParams)
         if not isinstance(params, JugglerParams):
             raise ValueError(f"params must be a JugglerParams, got {type(params).__name__}")
         period = check_positive("period", period)

@@ -18,7 +18,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from ..hybrid import simulate_hybrid
-from ..checks import check_integer, check_positive
+from ..checks import check_instance_or_default, check_integer, check_positive
 from .ballistics import flight_state
 from .hardware import PistonActuator
 from .params import JugglerParams
@@ -109,7 +109,7 @@ def simulate_mocap(params: JugglerParams | None = None, *,
     seed : int
         >= 0.
     """
-    params = params if params is not None else JugglerParams()
+    params = check_instance_or_default("params", params, JugglerParams)
     rate = check_positive("rate", rate)
     noise = check_positive("noise", noise, allow_zero=True)
     duration = check_positive("duration", duration)

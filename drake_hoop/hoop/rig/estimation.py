@@ -59,7 +59,8 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import check_choice, check_finite_vector, check_integer, check_positive
+from ...checks import (check_choice, check_finite_vector, check_instance_or_default, check_integer,
+                       check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
@@ -289,7 +290,7 @@ class DelayCompensatedEKF(LeafSystem):
                  contact_tolerance: float = 2e-3, revert_periods: int = 3,
                  motor_time_constant: float | None = None):
         super().__init__()
-        self.params = params if params is not None else HoopParams()
+        self.params = check_instance_or_default("params", params, HoopParams)
         self.period = check_positive("period", period)
         self.latency_periods = check_integer("latency_periods", latency_periods)
         self.compensate_delay = bool(compensate_delay)
