@@ -2,6 +2,7 @@
 (a legitimate failure such as an infeasible plan); the library raises a `ValueError` naming the
 value and what is allowed, before any heavy work, and never returns NaN in a summary."""
 
+import argparse
 import math
 
 import numpy as np
@@ -141,3 +142,168 @@ def test_fit_options_are_checked(one_drop, options, says):
 def test_the_longest_allowed_period_still_runs():
     longest = math.sqrt(2 * P.g_u * P.x11_max) * P.K
     assert J.BouncingReference(period=longest - 1e-6).period < longest
+
+
+# -- a Drake failure must not end the caller's process ------------------------------------------------
+#: Calls that reached a Drake failure ending Python (no ``except`` could catch it) before their
+#: weights and horizons were checked up front; each must now raise a ValueError saying why.
+PROCESS_ENDING = {
+    "balance Q not PSD": ("H.design_balance_lqr(Q=-np.eye(3))", "Q must be positive semidefinite"),
+    "balance R = 0": ("H.design_balance_lqr(R=0.0)", "R must be positive definite"),
+    "balance R < 0": ("H.design_balance_lqr(R=[[-1.0]])", "R must be positive definite"),
+    "hold Q not symmetric": ("H.design_hold_lqr(PLAN, Q=np.triu(np.ones((3, 3))))",
+                             "Q must be symmetric"),
+    "TVLQR Q not PSD": ("H.design_tvlqr(PLAN, Q=np.diag([1.0, 1.0, 1.0, -1.0]))",
+                        "Q must be positive semidefinite"),
+    "TVLQR Qf not PSD": ("H.design_loop_tvlqr(PLAN, Qf=-np.eye(4))",
+                         "Qf must be positive semidefinite"),
+    "TVLQR R = 0": ("H.design_loop_tvlqr(PLAN, R=0.0)", "R must be positive definite"),
+    "sampled TVLQR R < 0": ("H.design_sampled_tvlqr(PLAN, 0.01, R=-1.0)",
+                            "R must be positive definite"),
+    "loop t_max too short": ("H.plan_loop(t_max=0.004)", "t_max / (knots - 1) must be >="),
+    "throw t_max tiny": ("H.plan_throw(t_max=1e-9)", "t_max / (knots - 1) must be >="),
+}
+
+_SCRIPT = """
+import numpy as np
+from drake_hoop import hoop as H
+PLAN = H.plan_loop(knots=31)
+for name, call in CASES.items():
+    try:
+        eval(call)
+    except ValueError as err:
+        print(name, "|", " ".join(str(err).split()), flush=True)
+    else:
+        print(name, "| no error", flush=True)
+print("process still alive", flush=True)
+"""
+
+
+@pytest.fixture(scope="module")
+def process_ending_run():
+    """All the calls in one child process: its output and exit code (a Drake abort ends it)."""
+    import subprocess
+    import sys
+
+    cases = {name: call for name, (call, _) in PROCESS_ENDING.items()}
+    run = subprocess.run([sys.executable, "-c", f"CASES = {cases!r}\n{_SCRIPT}"],
+                         capture_output=True, text=True, timeout=300)
+    lines = dict(line.split(" | ", 1) for line in run.stdout.splitlines() if " | " in line)
+    return run, lines
+
+
+@pytest.mark.parametrize("name", PROCESS_ENDING, ids=str)
+def test_a_bad_weight_or_horizon_is_a_value_error_not_the_end_of_the_process(process_ending_run,
+                                                                           name):
+    run, lines = process_ending_run
+    assert "process still alive" in run.stdout, (run.returncode, run.stderr[-2000:])
+    assert PROCESS_ENDING[name][1] in lines[name]
+
+
+# -- no silent coercion, no AttributeError from deep inside --------------------------------------------
+@pytest.fixture(scope="module")
+def plan():
+    return H.plan_loop(knots=31)
+
+
+X0 = [0.0, 0.0, 2.6, 3.0]
+WRONG_OBJECTS = {"a string": "HoopParams()", "a bool": True, "an object": object()}
+
+
+@pytest.mark.parametrize("wrong", WRONG_OBJECTS.values(), ids=list(WRONG_OBJECTS))
+@pytest.mark.parametrize("call, argument", [
+    (lambda w, plan: H.HoopPlant(w), "params must be a HoopParams"),
+    (lambda w, plan: H.simulate_hoop(X0, params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.plan_loop(params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.plan_throw(params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.release_state(params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.design_balance_lqr(params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.run_balance(params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.RollingBall(w, H.Hoop.OUTER), "params must be a HoopParams"),
+    (lambda w, plan: H.DelayCompensatedEKF(params=w), "params must be a HoopParams"),
+    (lambda w, plan: H.run_loop(w), "plan must be a PlannedTrajectory"),
+    (lambda w, plan: H.run_throw(w), "plan must be a PlannedTrajectory"),
+    (lambda w, plan: H.build_loop_diagram(w), "plan must be a PlannedTrajectory"),
+    (lambda w, plan: H.build_throw_diagram(w), "plan must be a PlannedTrajectory"),
+    (lambda w, plan: H.robustness(H.LOOP, config=w), "config must be a HardwareConfig"),
+    (lambda w, plan: J.JugglerPlant(w), "params must be a JugglerParams"),
+    (lambda w, plan: J.BouncingReference(w), "params must be a JugglerParams"),
+    (lambda w, plan: J.simulate_mocap(params=w), "params must be a JugglerParams"),
+    (lambda w, plan: J.run_juggler(w), "setup must be a JugglerSetup"),
+    (lambda w, plan: J.build_juggler_diagram(setup=w), "setup must be a JugglerSetup"),
+    (lambda w, plan: J.JugglerSetup(plant_params=w), "plant_params must be a JugglerParams"),
+], ids=lambda v: None)
+def test_a_wrong_object_is_a_value_error_naming_the_argument(plan, call, argument, wrong):
+    with pytest.raises(ValueError) as info:
+        call(wrong, plan)
+    assert argument in str(info.value) and repr(wrong) in str(info.value)
+
+
+NOT_NUMBERS = {"a numeric string": "0.1", "a bool": True, "a complex": 0.1 + 0j, "NaN": NAN,
+               "inf": INF}
+
+
+@pytest.mark.parametrize("bad", NOT_NUMBERS.values(), ids=list(NOT_NUMBERS))
+@pytest.mark.parametrize("call, argument", [
+    (lambda v: H.HoopParams(Ro=v), "HoopParams.Ro"),
+    (lambda v: H.HoopParams(b=v), "HoopParams.b"),
+    (lambda v: J.JugglerParams(e=v), "JugglerParams.e"),
+    (lambda v: H.plan_loop(u_max=v), "u_max"),
+    (lambda v: H.plan_loop(t_max=v), "t_max"),
+    (lambda v: H.plan_throw(u_max=v), "u_max"),
+    (lambda v: H.simulate_hoop(X0, t_final=v), "t_final"),
+    (lambda v: H.simulate_hoop(X0, u=v), "u"),
+    (lambda v: H.simulate_hoop([0.0, 0.0, v, 0.0]), "x0"),
+    (lambda v: H.simulate_hoop(X0, accuracy=v), "accuracy"),
+    (lambda v: H.run_balance(psi_offset=v), "psi_offset"),
+    (lambda v: H.design_balance_lqr(R=v), "R"),
+    (lambda v: H.design_balance_lqr(Q=[[v, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "Q"),
+    (lambda v: J.BouncingReference(period=v), "period"),
+    (lambda v: J.BouncingReference(r1_star=v), "r1_star"),
+    (lambda v: J.BouncingReference(first_impact_time=v), "first_impact_time"),
+    (lambda v: J.JugglerSetup(period=v), "period"),
+    (lambda v: J.JugglerSetup(r1_star=v), "r1_star"),
+    (lambda v: J.JugglerSetup(delta=v), "delta"),
+    (lambda v: J.JugglerSetup(omega=v), "omega"),
+    (lambda v: J.JugglerSetup(drop_height=v), "drop_height"),
+    (lambda v: J.run_juggler(n_periods=v), "n_periods"),
+    (lambda v: J.simulate_mocap(rate=v), "rate"),
+], ids=lambda v: None)
+def test_a_value_that_is_not_a_real_number_is_a_value_error_naming_it(call, argument, bad):
+    with pytest.raises(ValueError) as info:
+        call(bad)
+    assert argument in str(info.value)
+
+
+@pytest.mark.parametrize("call, says", [
+    (lambda: H.simulate_hoop(X0, mode=True), "unknown mode True"),
+    (lambda: H.release_state(direction=True), "direction must be +1 or -1, got True"),
+    (lambda: J.JugglerSetup(estimate_restitution="no"), "estimate_restitution must be True or False"),
+    (lambda: J.JugglerSetup(seed=True), "seed must be an integer"),
+], ids=["mode", "direction", "estimate_restitution", "seed"])
+def test_a_bool_is_not_a_choice_and_a_string_is_not_a_bool(call, says):
+    with pytest.raises(ValueError, match=None) as info:
+        call()
+    assert says in str(info.value)
+
+
+def test_the_planner_hint_names_only_options_the_command_has(tmp_path, capsys):
+    from drake_hoop.app.cli import _options_that_exist
+
+    hint = ("Raise u_max or t_max, lower guard_margin, or try another initial guess or solver. "
+            "Increase knots (now 11) or guard_margin")
+    trimmed = _options_that_exist(argparse.Namespace(knots=11), hint)
+    assert "guard_margin" not in trimmed and "increase knots" in trimmed.lower()
+    assert _options_that_exist(argparse.Namespace(guard_margin=1.0), hint) == hint
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["juggle", "--period", "1e154"], "T_r must be <= 0.692 s"),
+    (["juggle", "--period", "1e400"], "period must be finite and > 0, got inf"),
+    (["drop", "--max-wall-time", "1e9"], "--max-wall-time: expected a number of magnitude <= 3600"),
+    (["drop", "--max-wall-time", "0"], "--max-wall-time: expected a number > 0"),
+], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
+def test_overflow_and_budgets_are_one_line_and_exit_2(tmp_path, capsys, argv, says):
+    code, err = run_cli([*argv, "--out", str(tmp_path)], capsys)
+    assert code == 2
+    assert len(err) == 1 and says in err[0], err

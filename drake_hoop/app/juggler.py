@@ -231,7 +231,8 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=juggle)
     q = subparsers.add_parser("sysid", help="juggler: identify a_fu, a_fd, e (Table I analogue)")
-    q.add_argument("--rate", type=float, default=200.0, help="motion-capture rate, Hz")
+    q.add_argument("--rate", type=float, default=200.0,
+                   help="motion-capture rate, Hz (> 0; at most 1e6 samples per drop)")
     q.add_argument("--noise", type=float, default=1e-4, help="height noise, m")
     q.add_argument("--seed", type=int, default=0)
     q.add_argument("--out", required=True, help="output directory")

@@ -58,7 +58,7 @@ def parse_mode(mode) -> Mode:
             return Mode[mode.upper()]
         except KeyError:
             pass
-    else:
+    elif not isinstance(mode, (bool, np.bool_)):  # True is not the mode 1
         try:
             return Mode(mode)
         except (ValueError, TypeError):

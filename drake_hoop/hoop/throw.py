@@ -155,7 +155,7 @@ def release_state(params: HoopParams | None = None, direction: int = 1) -> Relea
         the top of the inner hoop.
     """
     params = check_instance_or_default("params", params, HoopParams)
-    if direction not in (1, -1):
+    if isinstance(direction, (bool, np.bool_)) or direction not in (1, -1):
         raise ValueError(f"direction must be +1 or -1, got {direction!r}")
     eps = 1e-6
     # Solve on (pi/2, pi) for direction +1; the other direction is its mirror image psi -> -psi.

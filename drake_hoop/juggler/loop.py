@@ -15,7 +15,8 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
-from ..checks import check_instance, check_integer, check_positive
+from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
+                      check_positive)
 from .ballistics import flight_state, time_to_descend_to
 from .controller import HybridTrackingController, SampledTrackingController
 from .params import JugglerParams
@@ -86,6 +87,11 @@ class JugglerSetup:
         check_positive("period", self.period)
         check_integer("seed", self.seed)
         check_positive("peak_length", self.peak_length)
+        check_finite_number("r1_star", self.r1_star)
+        check_finite_number("delta", self.delta)
+        check_positive("omega", self.omega)
+        check_bool("estimate_restitution", self.estimate_restitution)
+        check_finite_number("drop_height", self.drop_height)
         if not isinstance(self.plant_params, JugglerParams):
             raise ValueError(f"plant_params must be a JugglerParams, got {self.plant_params!r}")
         if self.controller_params is not None and not isinstance(self.controller_params, JugglerParams):

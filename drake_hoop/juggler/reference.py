@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, UnrestrictedUpdateEvent, WitnessFunctionDirection
 
 from ..hybrid import HybridLeafSystem
-from ..checks import check_instance_or_default, check_positive
+from ..checks import check_finite_number, check_instance_or_default, check_positive
 from .ballistics import flight_state
 from .params import JugglerParams, consistent_post_impact_speed
 
@@ -90,12 +90,11 @@ class BouncingReference(HybridLeafSystem):
         if period < 0.1:
             raise ValueError(f"period T_r must be >= 0.1 s (the bounce detector cannot separate "
                              f"faster bounces, section IV-D), got {period!r}")
-        r1_star = float(r1_star)
+        r1_star = check_finite_number("r1_star", r1_star)
         if not params.x21_min < r1_star < params.x21_max:
             raise ValueError(f"r1_star = {r1_star!r} m must lie inside the piston stroke "
                              f"({params.x21_min}, {params.x21_max})")
-        if not math.isfinite(float(first_impact_time)):
-            raise ValueError(f"first_impact_time must be finite, got {first_impact_time!r}")
+        first_impact_time = check_finite_number("first_impact_time", first_impact_time)
         r2_star = consistent_post_impact_speed(params, period)
         longest = math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
         if period > longest:
