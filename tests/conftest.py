@@ -19,3 +19,19 @@ def throw_plan():
     from drake_hoop.hoop import plan_throw
 
     return plan_throw()
+
+
+@pytest.fixture
+def run_cli(capsys):
+    """``run_cli(argv)``: the exit code and the stderr lines of ``drake-hoop argv`` run in this
+    process (argparse's errors exit through SystemExit)."""
+    from drake_hoop.app.cli import main
+
+    def run(argv):
+        try:
+            code = main(argv)
+        except SystemExit as exit_:
+            code = exit_.code
+        return code, capsys.readouterr().err.strip().splitlines()
+
+    return run

@@ -4,24 +4,17 @@ value and what is allowed, before any heavy work, and never returns NaN in a sum
 
 import argparse
 import math
+from functools import partial
 
 import numpy as np
 import pytest
 
 from drake_hoop import hoop as H
 from drake_hoop import juggler as J
-from drake_hoop.app.cli import main
 
 NAN, INF = float("nan"), float("inf")
 
 
-def run_cli(argv, capsys):
-    """Exit code and stderr lines of ``drake-hoop argv`` (argparse errors exit via SystemExit)."""
-    try:
-        code = main(argv)
-    except SystemExit as exit_:
-        code = exit_.code
-    return code, capsys.readouterr().err.strip().splitlines()
 
 
 @pytest.mark.parametrize("argv, says", [
@@ -42,20 +35,25 @@ def run_cli(argv, capsys):
     (["juggle", "--restitution-true", "1.5"], "JugglerParams.e must be in (0, 1]"),
     (["sysid", "--seed", "-1"], "seed must be an integer >= 0, got -1"),
     (["sysid", "--rate", "1e12"], "rate * duration must be <= 1e+06 samples"),
+    (["juggle", "--period", "1e154"], "T_r must be <= 0.692 s"),
+    (["juggle", "--period", "1e400"], "period must be finite and > 0, got inf"),
+    (["drop", "--max-wall-time", "1e9"], "--max-wall-time: expected a number of magnitude <= 3600"),
+    (["drop", "--max-wall-time", "0"], "--max-wall-time: expected a number > 0"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
-def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, capsys, argv, says):
-    code, err = run_cli([*argv, "--out", str(tmp_path)], capsys)
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, run_cli, argv, says):
+    code, err = run_cli([*argv, "--out", str(tmp_path)])
     assert code == 2
     assert len(err) == 1, err
     assert says in err[0]
 
 
-def test_cli_infeasible_plan_is_one_line_and_exit_1(tmp_path, capsys):
-    code, err = run_cli(["task1", "--u-max", "20", "--quick", "--out", str(tmp_path)], capsys)
+def test_cli_infeasible_plan_is_one_line_and_exit_1(tmp_path, run_cli):
+    code, err = run_cli(["task1", "--u-max", "20", "--quick", "--out", str(tmp_path)])
     assert code == 1
     assert len(err) == 1, err
     assert err[0].startswith("drake-hoop task1: error: Task 1 (loop-the-loop): no feasible plan")
     assert "u_max = 20" in err[0] and "Raise u_max" in err[0]
+    assert "guard_margin" not in err[0]  # task1 has no such option
 
 
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy's overflow on the way to NaN
@@ -210,69 +208,66 @@ X0 = [0.0, 0.0, 2.6, 3.0]
 WRONG_OBJECTS = {"a string": "HoopParams()", "a bool": True, "an object": object()}
 
 
+#: (function, argument, what it must be): the argument gets a wrong object.
+WRONG_TYPE_CALLS = [
+    (H.HoopPlant, "params", "HoopParams"), (partial(H.simulate_hoop, X0), "params", "HoopParams"),
+    (H.plan_loop, "params", "HoopParams"), (H.plan_throw, "params", "HoopParams"),
+    (H.release_state, "params", "HoopParams"), (H.design_balance_lqr, "params", "HoopParams"),
+    (H.run_balance, "params", "HoopParams"), (H.DelayCompensatedEKF, "params", "HoopParams"),
+    (partial(H.RollingBall, hoop=H.Hoop.OUTER), "params", "HoopParams"),
+    (H.run_loop, "plan", "PlannedTrajectory"), (H.run_throw, "plan", "PlannedTrajectory"),
+    (H.build_loop_diagram, "plan", "PlannedTrajectory"),
+    (H.build_throw_diagram, "plan", "PlannedTrajectory"),
+    (partial(H.robustness, H.LOOP), "config", "HardwareConfig"),
+    (J.JugglerPlant, "params", "JugglerParams"), (J.BouncingReference, "params", "JugglerParams"),
+    (J.simulate_mocap, "params", "JugglerParams"), (J.run_juggler, "setup", "JugglerSetup"),
+    (J.build_juggler_diagram, "setup", "JugglerSetup"),
+    (J.JugglerSetup, "plant_params", "JugglerParams"),
+]
+
+
 @pytest.mark.parametrize("wrong", WRONG_OBJECTS.values(), ids=list(WRONG_OBJECTS))
-@pytest.mark.parametrize("call, argument", [
-    (lambda w, plan: H.HoopPlant(w), "params must be a HoopParams"),
-    (lambda w, plan: H.simulate_hoop(X0, params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.plan_loop(params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.plan_throw(params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.release_state(params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.design_balance_lqr(params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.run_balance(params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.RollingBall(w, H.Hoop.OUTER), "params must be a HoopParams"),
-    (lambda w, plan: H.DelayCompensatedEKF(params=w), "params must be a HoopParams"),
-    (lambda w, plan: H.run_loop(w), "plan must be a PlannedTrajectory"),
-    (lambda w, plan: H.run_throw(w), "plan must be a PlannedTrajectory"),
-    (lambda w, plan: H.build_loop_diagram(w), "plan must be a PlannedTrajectory"),
-    (lambda w, plan: H.build_throw_diagram(w), "plan must be a PlannedTrajectory"),
-    (lambda w, plan: H.robustness(H.LOOP, config=w), "config must be a HardwareConfig"),
-    (lambda w, plan: J.JugglerPlant(w), "params must be a JugglerParams"),
-    (lambda w, plan: J.BouncingReference(w), "params must be a JugglerParams"),
-    (lambda w, plan: J.simulate_mocap(params=w), "params must be a JugglerParams"),
-    (lambda w, plan: J.run_juggler(w), "setup must be a JugglerSetup"),
-    (lambda w, plan: J.build_juggler_diagram(setup=w), "setup must be a JugglerSetup"),
-    (lambda w, plan: J.JugglerSetup(plant_params=w), "plant_params must be a JugglerParams"),
-], ids=lambda v: None)
-def test_a_wrong_object_is_a_value_error_naming_the_argument(plan, call, argument, wrong):
+@pytest.mark.parametrize("function, argument, allowed", WRONG_TYPE_CALLS,
+                         ids=lambda v: getattr(v, "__name__", None))
+def test_a_wrong_object_is_a_value_error_naming_the_argument(function, argument, allowed, wrong):
     with pytest.raises(ValueError) as info:
-        call(wrong, plan)
-    assert argument in str(info.value) and repr(wrong) in str(info.value)
+        function(**{argument: wrong})
+    assert f"{argument} must be a {allowed}" in str(info.value)
+    assert repr(wrong) in str(info.value)
 
 
 NOT_NUMBERS = {"a numeric string": "0.1", "a bool": True, "a complex": 0.1 + 0j, "NaN": NAN,
                "inf": INF}
 
 
+#: (function, argument): the argument gets something that is not a finite real number.
+NUMBER_CALLS = [
+    (H.HoopParams, "Ro"), (H.HoopParams, "b"), (J.JugglerParams, "e"), (H.plan_loop, "u_max"),
+    (H.plan_loop, "t_max"), (H.plan_throw, "u_max"), (partial(H.simulate_hoop, X0), "t_final"),
+    (partial(H.simulate_hoop, X0), "u"), (partial(H.simulate_hoop, X0), "accuracy"),
+    (H.run_balance, "psi_offset"), (H.design_balance_lqr, "R"), (J.BouncingReference, "period"),
+    (J.BouncingReference, "r1_star"), (J.BouncingReference, "first_impact_time"),
+    (J.JugglerSetup, "period"), (J.JugglerSetup, "r1_star"), (J.JugglerSetup, "delta"),
+    (J.JugglerSetup, "omega"), (J.JugglerSetup, "drop_height"), (J.run_juggler, "n_periods"),
+    (J.simulate_mocap, "rate"),
+]
+
+
 @pytest.mark.parametrize("bad", NOT_NUMBERS.values(), ids=list(NOT_NUMBERS))
-@pytest.mark.parametrize("call, argument", [
-    (lambda v: H.HoopParams(Ro=v), "HoopParams.Ro"),
-    (lambda v: H.HoopParams(b=v), "HoopParams.b"),
-    (lambda v: J.JugglerParams(e=v), "JugglerParams.e"),
-    (lambda v: H.plan_loop(u_max=v), "u_max"),
-    (lambda v: H.plan_loop(t_max=v), "t_max"),
-    (lambda v: H.plan_throw(u_max=v), "u_max"),
-    (lambda v: H.simulate_hoop(X0, t_final=v), "t_final"),
-    (lambda v: H.simulate_hoop(X0, u=v), "u"),
-    (lambda v: H.simulate_hoop([0.0, 0.0, v, 0.0]), "x0"),
-    (lambda v: H.simulate_hoop(X0, accuracy=v), "accuracy"),
-    (lambda v: H.run_balance(psi_offset=v), "psi_offset"),
-    (lambda v: H.design_balance_lqr(R=v), "R"),
-    (lambda v: H.design_balance_lqr(Q=[[v, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]), "Q"),
-    (lambda v: J.BouncingReference(period=v), "period"),
-    (lambda v: J.BouncingReference(r1_star=v), "r1_star"),
-    (lambda v: J.BouncingReference(first_impact_time=v), "first_impact_time"),
-    (lambda v: J.JugglerSetup(period=v), "period"),
-    (lambda v: J.JugglerSetup(r1_star=v), "r1_star"),
-    (lambda v: J.JugglerSetup(delta=v), "delta"),
-    (lambda v: J.JugglerSetup(omega=v), "omega"),
-    (lambda v: J.JugglerSetup(drop_height=v), "drop_height"),
-    (lambda v: J.run_juggler(n_periods=v), "n_periods"),
-    (lambda v: J.simulate_mocap(rate=v), "rate"),
-], ids=lambda v: None)
-def test_a_value_that_is_not_a_real_number_is_a_value_error_naming_it(call, argument, bad):
+@pytest.mark.parametrize("function, argument", NUMBER_CALLS,
+                         ids=lambda v: getattr(v, "__name__", v if isinstance(v, str) else None))
+def test_a_value_that_is_not_a_real_number_is_a_value_error_naming_it(function, argument, bad):
     with pytest.raises(ValueError) as info:
-        call(bad)
+        function(**{argument: bad})
     assert argument in str(info.value)
+
+
+@pytest.mark.parametrize("bad", NOT_NUMBERS.values(), ids=list(NOT_NUMBERS))
+def test_an_entry_that_is_not_a_real_number_is_a_value_error(bad):
+    with pytest.raises(ValueError, match="x0 must"):
+        H.simulate_hoop([0.0, 0.0, bad, 0.0])
+    with pytest.raises(ValueError, match="Q must"):
+        H.design_balance_lqr(Q=[[bad, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
 
 
 @pytest.mark.parametrize("call, says", [
@@ -287,7 +282,7 @@ def test_a_bool_is_not_a_choice_and_a_string_is_not_a_bool(call, says):
     assert says in str(info.value)
 
 
-def test_the_planner_hint_names_only_options_the_command_has(tmp_path, capsys):
+def test_the_planner_hint_names_only_options_the_command_has():
     from drake_hoop.app.cli import _options_that_exist
 
     hint = ("Raise u_max or t_max, lower guard_margin, or try another initial guess or solver. "
@@ -295,15 +290,3 @@ def test_the_planner_hint_names_only_options_the_command_has(tmp_path, capsys):
     trimmed = _options_that_exist(argparse.Namespace(knots=11), hint)
     assert "guard_margin" not in trimmed and "increase knots" in trimmed.lower()
     assert _options_that_exist(argparse.Namespace(guard_margin=1.0), hint) == hint
-
-
-@pytest.mark.parametrize("argv, says", [
-    (["juggle", "--period", "1e154"], "T_r must be <= 0.692 s"),
-    (["juggle", "--period", "1e400"], "period must be finite and > 0, got inf"),
-    (["drop", "--max-wall-time", "1e9"], "--max-wall-time: expected a number of magnitude <= 3600"),
-    (["drop", "--max-wall-time", "0"], "--max-wall-time: expected a number > 0"),
-], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
-def test_overflow_and_budgets_are_one_line_and_exit_2(tmp_path, capsys, argv, says):
-    code, err = run_cli([*argv, "--out", str(tmp_path)], capsys)
-    assert code == 2
-    assert len(err) == 1 and says in err[0], err

@@ -12,19 +12,11 @@ import numpy as np
 import pytest
 
 from drake_hoop.app import io
-from drake_hoop.app.cli import main
 from drake_hoop.viz import record_kind, write_replays
 
 DROP = ["drop", "--t-final", "0.02"]
 
 
-def run_cli(argv, capsys):
-    """Exit code and stderr lines of ``drake-hoop argv`` (argparse errors exit via SystemExit)."""
-    try:
-        code = main(argv)
-    except SystemExit as exit_:
-        code = exit_.code
-    return code, capsys.readouterr().err.strip().splitlines()
 
 
 def leftovers(folder: pathlib.Path) -> list[str]:
@@ -131,8 +123,8 @@ def cluttered(tmp_path):
 
 
 @pytest.mark.slow  # starts Meshcat for the replay
-def test_replays_are_written_for_this_runs_records_only(cluttered, capsys):
-    code, err = run_cli([*DROP, "--out", str(cluttered)], capsys)
+def test_replays_are_written_for_this_runs_records_only(cluttered, run_cli):
+    code, err = run_cli([*DROP, "--out", str(cluttered)])
     assert (code, err) == (0, [])
     assert (cluttered / "drop.html").stat().st_size > 1000
     assert (cluttered / "notes.html").read_text() == "my notes"
@@ -141,8 +133,8 @@ def test_replays_are_written_for_this_runs_records_only(cluttered, capsys):
 
 
 @pytest.mark.slow
-def test_a_command_without_records_leaves_a_users_page_alone(cluttered, capsys):
-    code, _ = run_cli(["sysid", "--out", str(cluttered)], capsys)
+def test_a_command_without_records_leaves_a_users_page_alone(cluttered, run_cli):
+    code, _ = run_cli(["sysid", "--out", str(cluttered)])
     assert code == 0
     assert (cluttered / "notes.html").read_text() == "my notes"
 
@@ -172,8 +164,9 @@ def _bad_out(tmp_path, kind: str) -> str:
     ("name too long", "File name too long"), ("empty", "must name a folder"),
 ])
 @pytest.mark.parametrize("command", [DROP, ["juggle", "--periods", "1"]], ids=lambda c: c[0])
-def test_a_bad_output_path_is_one_line_and_exit_2(tmp_path, capsys, kind, says, command):
-    code, err = run_cli([*command, "--out", _bad_out(tmp_path, kind)], capsys)
+def test_a_bad_output_path_is_one_line_and_exit_2(tmp_path, run_cli, kind, says,
+                                                  command):
+    code, err = run_cli([*command, "--out", _bad_out(tmp_path, kind)])
     assert code == 2
     assert len(err) == 1, err
     assert err[0].startswith(f"drake-hoop {command[0]}: error: ") and says in err[0]
@@ -195,12 +188,13 @@ def _rerun_failing(monkeypatch, failure):
     (KeyboardInterrupt(), 130, "drake-hoop drop: error: interrupted"),
     (OSError(errno.ENOSPC, "No space left on device"), 2, "No space left on device"),
 ], ids=["ctrl-c", "disk full"])
-def test_a_failed_rerun_is_one_line_and_leaves_whole_files(tmp_path, capsys, monkeypatch, failure,
+def test_a_failed_rerun_is_one_line_and_leaves_whole_files(tmp_path, run_cli, monkeypatch,
+                                                           failure,
                                                            code, says):
-    assert run_cli([*DROP, "--out", str(tmp_path)], capsys)[0] == 0
+    assert run_cli([*DROP, "--out", str(tmp_path)])[0] == 0
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     _rerun_failing(monkeypatch, failure)
-    got, err = run_cli(["drop", "--t-final", "0.03", "--out", str(tmp_path)], capsys)
+    got, err = run_cli(["drop", "--t-final", "0.03", "--out", str(tmp_path)])
     assert got == code
     assert len(err) == 1 and says in err[0], err
     assert (tmp_path / "drop.png").read_bytes() == before["drop.png"]  # the old one, whole
@@ -209,9 +203,10 @@ def test_a_failed_rerun_is_one_line_and_leaves_whole_files(tmp_path, capsys, mon
         assert data["t"][-1] == pytest.approx(0.03)
 
 
-def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp_path, capsys):
+def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp_path,
+                                                                                  run_cli):
     code, err = run_cli(["drop", "--t-final", "60", "--max-wall-time", "0.2", "--out",
-                         str(tmp_path)], capsys)
+                         str(tmp_path)])
     assert code == 1
     assert len(err) == 1 and "wall-time budget reached" in err[0], err
     with np.load(tmp_path / "drop.npz") as data:
