@@ -211,3 +211,15 @@ def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp
     assert len(err) == 1 and "wall-time budget reached" in err[0], err
     with np.load(tmp_path / "drop.npz") as data:
         assert 0.0 < data["t"][-1] < 60.0
+
+
+@pytest.mark.slow  # a planned loop and a 5 s closed-loop run
+def test_a_record_ending_on_a_grid_time_has_non_decreasing_times_for_its_replay(tmp_path):
+    from drake_hoop.hoop import plan_loop, run_loop
+    from drake_hoop.viz import replay_hoop
+
+    plan = plan_loop(knots=31, u_max=1e308)  # the plan ends at t_max = 3 s: runs to 5 s
+    record, _ = run_loop(plan, feedback=False)
+    assert record.t[-1] == pytest.approx(5.0)
+    assert np.all(np.diff(record.t) >= 0.0)
+    assert replay_hoop(record, tmp_path / "ff.html").stat().st_size > 1000
