@@ -223,3 +223,17 @@ def test_a_record_ending_on_a_grid_time_has_non_decreasing_times_for_its_replay(
     assert record.t[-1] == pytest.approx(5.0)
     assert np.all(np.diff(record.t) >= 0.0)
     assert replay_hoop(record, tmp_path / "ff.html").stat().st_size > 1000
+
+
+def test_a_replay_that_fails_after_a_successful_run_is_exit_1_not_bad_input(tmp_path, run_cli,
+                                                                            monkeypatch):
+    import drake_hoop.viz as viz
+
+    def refuse(*args, **kwargs):
+        raise ValueError("t must be a non-empty, finite, non-decreasing 1-D array")
+
+    monkeypatch.setattr(viz, "write_replays", refuse)
+    code, err = run_cli([*DROP, "--out", str(tmp_path)])
+    assert code == 1
+    assert len(err) == 1 and "the run's files are written, but a replay failed" in err[0], err
+    assert (tmp_path / "drop.npz").exists() and (tmp_path / "drop.png").exists()

@@ -15,8 +15,9 @@ Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...`
   or the file and what is allowed.
 - 1: valid input, but the run failed: a `PlanningError` (no feasible plan, e.g.
   ``task1 --u-max 20``), a `FloatingPointError` (the simulation diverged) or a `BudgetExceeded`
-  (the run reached its wall-time or step budget; its files hold the run up to there); the line
-  says why and what to change.
+  (the run reached its wall-time or step budget; its files hold the run up to there) or a
+  `ReplayFailed` (the run's files are written, a replay page is not); the line says why and what
+  to change.
 - 130: interrupted (Ctrl-C); the line says ``interrupted``. Files are written whole or not at all
   (`drake_hoop.app.io`), so the folder holds only complete files.
 """
@@ -29,7 +30,7 @@ import re
 import sys
 import time
 
-__all__ = ["main", "BudgetExceeded", "OnelineParser", "stage"]
+__all__ = ["main", "BudgetExceeded", "OnelineParser", "ReplayFailed", "stage"]
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = [
@@ -44,6 +45,10 @@ COMMAND_MODULES = [
 
 class BudgetExceeded(RuntimeError):
     """A run stopped at its wall-time or step budget before its final time (exit code 1)."""
+
+
+class ReplayFailed(RuntimeError):
+    """A run succeeded but the replay of one of its records could not be written (exit code 1)."""
 
 
 class OnelineParser(argparse.ArgumentParser):
@@ -110,7 +115,7 @@ def main(argv=None) -> int:
         return _error(args, _describe_os_error(err), 2)
     except PlanningError as err:
         return _error(args, _options_that_exist(args, str(err)), 1)
-    except (FloatingPointError, BudgetExceeded) as err:
+    except (FloatingPointError, BudgetExceeded, ReplayFailed) as err:
         return _error(args, err, 1)
     return code
 
@@ -147,7 +152,10 @@ def _write_replays(args, records) -> None:
         return  # the demo writes its own, into each stage's folder
     from ..viz import write_replays
 
-    write_replays(records, overwrite=True, stream=sys.stdout)
+    try:
+        write_replays(records, overwrite=True, stream=sys.stdout)
+    except (ValueError, RuntimeError) as err:  # not bad input: the run itself succeeded
+        raise ReplayFailed(f"the run's files are written, but a replay failed: {err}") from None
 
 
 if __name__ == "__main__":
