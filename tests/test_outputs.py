@@ -237,3 +237,25 @@ def test_a_replay_that_fails_after_a_successful_run_is_exit_1_not_bad_input(tmp_
     assert code == 1
     assert len(err) == 1 and "the run's files are written, but a replay failed" in err[0], err
     assert (tmp_path / "drop.npz").exists() and (tmp_path / "drop.png").exists()
+
+
+@pytest.mark.slow  # a child process and its imports
+def test_ctrl_c_during_a_run_is_one_line_exit_130_and_no_partial_file(tmp_path):
+    import signal
+    import subprocess
+    import sys
+
+    out = tmp_path / "out"
+    child = subprocess.Popen(
+        [sys.executable, "-m", "drake_hoop.app.cli", "drop", "--u", "10", "--t-final", "60",
+         "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))  # a shell may ignore it
+    try:
+        assert child.stdout.readline().startswith("[simulation]")  # the run is under way
+        child.send_signal(signal.SIGINT)
+        _, err = child.communicate(timeout=60)
+    finally:
+        child.kill()
+    assert child.returncode == 130
+    assert err.strip().splitlines() == ["drake-hoop drop: error: interrupted"]
+    assert sorted(p.name for p in out.iterdir()) == []  # interrupted before any file was complete
