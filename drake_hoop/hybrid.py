@@ -472,7 +472,7 @@ class _Recorder:
             chunk[1] = self._rows(times, _hermite(*joined, times))
         last = int(np.floor((t - self.t0) / self.period * (1 + 1e-12)))
         if last >= self.next_index:
-            # The floor's tolerance may put the last grid time a rounding error past the step.
+            # The tolerance of `last` may admit a grid time a rounding error past t: clip it.
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
             self.next_index = last + 1
             states = _hermite(*(joined if joined is not None else arc[:3]), times)
