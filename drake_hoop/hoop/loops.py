@@ -15,12 +15,13 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import MatrixGain
 
-from ..checks import check_finite_number, check_finite_vector, check_positive
+from ..checks import (check_finite_number, check_finite_vector,
+                      check_instance_or_default, check_positive)
 from ..hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import (ModeSupervisor, TrajectoryStabilizer, make_balance_controller,
                           make_loop_controller)
 from .dynamics import wrap_angle
-from .lqr import TvlqrDesign, design_throw_tvlqr
+from .lqr import TvlqrDesign, check_plan, design_throw_tvlqr
 from .params import HoopParams
 from .plant import HoopPlant, Mode
 from .planning import LOOP_PSI_FINAL
@@ -64,6 +65,7 @@ def add_plant_and_selector(builder, params):
 
 
 def _initial_state(plan, x0):
+    check_plan(plan)
     return plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
 
 
@@ -94,6 +96,7 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
         The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the 4-of-8
         selector), ``controller`` (`TrajectoryStabilizer`).
     """
+    check_plan(plan)
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, plan.params)
     controller = builder.AddNamedSystem("controller", make_loop_controller(
@@ -255,6 +258,7 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
         The diagram and its named systems: ``plant``, ``rolling_state``, ``throw_controller``,
         ``balance_controller``, ``supervisor`` (also ``controller``).
     """
+    check_plan(plan)
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, plan.params)
     added = add_throw_controllers(builder, plan, design=design, period=period, u_max=u_max,
@@ -402,7 +406,7 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
     (HybridTrajectory, dict)
         The run and ``{"stayed_on_inner", "final_psi_error", "worst_psi_error_last_1s"}``.
     """
-    params = params if params is not None else HoopParams()
+    params = check_instance_or_default("params", params, HoopParams)
     if x0 is None:
         psi_offset = check_finite_number("psi_offset", psi_offset)
         psi_dot0 = check_finite_number("psi_dot0", psi_dot0)

@@ -21,12 +21,13 @@ from pydrake.systems.controllers import (
 from pydrake.systems.primitives import Linearize
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_matrix, check_positive
+from ..checks import check_cost_weight, check_instance, check_positive
 from .dynamics import RollingBall_, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .planning import PlannedTrajectory
 
 __all__ = [
+    "check_plan",
     "DEFAULT_Q",
     "DEFAULT_R",
     "DEFAULT_HOLD_Q",
@@ -116,6 +117,12 @@ class StationaryDesign:
     B: np.ndarray
 
 
+def check_plan(plan):
+    """Return ``plan`` if it is a planner's result, else raise `ValueError` naming it."""
+    return check_instance("plan", plan, PlannedTrajectory,
+                          "a PlannedTrajectory (plan_loop, plan_swing, plan_throw)")
+
+
 def design_stationary_lqr(params: HoopParams, hoop: Hoop, psi_eq: float, Q=None,
                           R=None) -> StationaryDesign:
     """`LinearQuadraticRegulator` on the linearisation of `RollingBall_` at rest at ``psi_eq``.
@@ -140,8 +147,8 @@ def design_stationary_lqr(params: HoopParams, hoop: Hoop, psi_eq: float, Q=None,
     StationaryDesign
     """
     hoop = Hoop(hoop)
-    Q = check_matrix("Q", DEFAULT_HOLD_Q if Q is None else Q, 3)
-    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
+    Q = check_cost_weight("Q", DEFAULT_HOLD_Q if Q is None else Q, 3)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
     x_eq = np.array([0.0, 0.0, float(psi_eq), 0.0])
     A, B = linearize_rolling(params, hoop, x_eq, 0.0)
     K3, S = LinearQuadraticRegulator(A[1:, 1:], B[1:], Q, R)
@@ -151,6 +158,7 @@ def design_stationary_lqr(params: HoopParams, hoop: Hoop, psi_eq: float, Q=None,
 
 def design_hold_lqr(plan: PlannedTrajectory, Q=None, R=None) -> StationaryDesign:
     """The Task-1 hold: `design_stationary_lqr` on the outer hoop at the plan's end angle."""
+    check_plan(plan)
     return design_stationary_lqr(plan.params, Hoop.OUTER, plan.x_final[2], Q, R)
 
 
@@ -247,9 +255,10 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
     TvlqrDesign
         Solved once per plan data and weights in a process (cached; `clear_design_cache`).
     """
-    Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
-    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
-    Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    check_plan(plan)
+    Q = check_cost_weight("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
+    Qf = check_cost_weight("Qf", Q.copy() if Qf is None else Qf, 4)
 
     def solve():
         system = RollingBall_[float](plan.params, Hoop.OUTER)
@@ -285,6 +294,7 @@ def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
     TvlqrDesign
         With ``hold`` set.
     """
+    check_plan(plan)
     hold = hold if hold is not None else design_hold_lqr(plan)
     if Qf is None:
         Qf = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float).copy()
@@ -310,6 +320,7 @@ def design_throw_tvlqr(plan, period: float | None = None, Q=None, R=None,
     -------
     TvlqrDesign
     """
+    check_plan(plan)
     if period is None:
         return design_tvlqr(plan, Q, R, Qf)
     return design_sampled_tvlqr(plan, period, Q, R, DEFAULT_THROW_QF if Qf is None else Qf)
@@ -381,10 +392,11 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
         With ``period`` set; K, k0, S as zero-order-hold trajectories at the ticks. Solved once
         per plan data, period and weights in a process (cached; `clear_design_cache`).
     """
+    check_plan(plan)
     period = check_positive("period", period)
-    Q = check_matrix("Q", DEFAULT_Q if Q is None else Q, 4)
-    R = check_matrix("R", DEFAULT_R if R is None else R, 1)
-    Qf = check_matrix("Qf", Q.copy() if Qf is None else Qf, 4)
+    Q = check_cost_weight("Q", DEFAULT_Q if Q is None else Q, 4)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
+    Qf = check_cost_weight("Qf", Q.copy() if Qf is None else Qf, 4)
     key = ("sampled", _plan_key(plan), float(period), substeps, Q.tobytes(), R.tobytes(),
            Qf.tobytes())
     return _cached(key, plan, lambda: _solve_sampled(plan, period, Q, R, Qf, substeps))

@@ -18,7 +18,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, EventStatus, UnrestrictedUpdateEvent, WitnessFunctionDirection
 
 from ..hybrid import HybridLeafSystem
-from ..checks import check_positive
+from ..checks import check_finite_number, check_instance_or_default, check_positive
 from .ballistics import flight_state
 from .params import JugglerParams, consistent_post_impact_speed
 
@@ -83,19 +83,18 @@ class BouncingReference(HybridLeafSystem):
 
     def __init__(self, params: JugglerParams | None = None, *, period: float = 0.2,
                  r1_star: float = 0.0, first_impact_time: float = 0.0, triggered: bool = False):
-        params = params if params is not None else JugglerParams()
+        params = check_instance_or_default("params", params, JugglerParams)
         if not isinstance(params, JugglerParams):
             raise ValueError(f"params must be a JugglerParams, got {type(params).__name__}")
         period = check_positive("period", period)
         if period < 0.1:
             raise ValueError(f"period T_r must be >= 0.1 s (the bounce detector cannot separate "
                              f"faster bounces, section IV-D), got {period!r}")
-        r1_star = float(r1_star)
+        r1_star = check_finite_number("r1_star", r1_star)
         if not params.x21_min < r1_star < params.x21_max:
             raise ValueError(f"r1_star = {r1_star!r} m must lie inside the piston stroke "
                              f"({params.x21_min}, {params.x21_max})")
-        if not math.isfinite(float(first_impact_time)):
-            raise ValueError(f"first_impact_time must be finite, got {first_impact_time!r}")
+        first_impact_time = check_finite_number("first_impact_time", first_impact_time)
         r2_star = consistent_post_impact_speed(params, period)
         longest = math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
         if period > longest:
