@@ -292,6 +292,8 @@ class _TrackingLogic:
         self.estimator = RestitutionEstimator(params)
         #: Impacts at which kappa_c had no solution (counted, not hidden; see `plan_at_impact`).
         self.plan_failures = 0
+        self._plan_cache = (None, None)  # (key, rows) of the plan last evaluated
+        self._plan_bounds = (None, None) if policy == "ramp" else (self.lower, self.upper)
 
     def plan_value(self, context, t: float) -> tuple:
         """(p, p_dot, p_ddot) of the plan in ``context`` at time ``t`` under the policy.
@@ -300,12 +302,11 @@ class _TrackingLogic:
         """
         value = context.get_discrete_state(self._plan_index)
         key = (value.GetAtIndex(0), value.GetAtIndex(1), value.GetAtIndex(5), value.GetAtIndex(6))
-        cached_key, rows = self.__dict__.get("_plan_cache", (None, None))
+        cached_key, rows = self._plan_cache
         if key != cached_key:
             rows = plan_rows(value.CopyToVector())
             self._plan_cache = (key, rows)
-        lower, upper = (None, None) if self.policy == "ramp" else (self.lower, self.upper)
-        return evaluate_rows(rows, t, lower, upper)
+        return evaluate_rows(rows, t, *self._plan_bounds)
 
     def _declare_reference_start(self):
         """Discrete state and output ``reference_start``: time of the first impact seen, -1 before."""
@@ -417,13 +418,14 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         hold = self.r1_star if hold_position is None else float(hold_position)
         self.k1 = params.m_p * omega**2
         self.k2 = 2 * zeta * params.m_p * omega
+        self._ff_mass = float(params.m_p) if self.feedforward else 0.0
         # z of (11) flows as a ramp: kept as its value z1 at the last reset time t_z and its slope z2.
         self._z_index = self.DeclareDiscreteState(BasicVector([hold, 0.0, 0.0]))
         self._plan_index = self.DeclareDiscreteState(hold_plan(hold).reshape(-1))
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
         self._declare_reference_start()
-        self.DeclareVectorInputPort("plant_state", 4)
-        self.DeclareVectorInputPort("impact_guard", 1)
+        self._state_port = self.DeclareVectorInputPort("plant_state", 4)
+        self._guard_port = self.DeclareVectorInputPort("impact_guard", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
         state_only = {self.all_state_ticket()}
         self.DeclareVectorOutputPort("force", 1, self._calc_force)
@@ -445,7 +447,7 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
 
     def _guard(self, context) -> float:
         # The plant's jump set D (5), seen through its impact_guard output.
-        return self.get_input_port(1).Eval(context)[0]
+        return self._guard_port.Eval(context)[0]
 
     def _plan(self, context):
         return context.get_discrete_state(self._plan_index).CopyToVector()
@@ -454,10 +456,10 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         return self.plan_value(context, context.get_time())
 
     def _calc_force(self, context, output):
-        x = self.get_input_port(0).Eval(context)
-        p, v, a = self._reference_now(context)
-        ff = self.params.m_p * a if self.feedforward else 0.0
-        output.SetAtIndex(0, ff + self.k1 * (p - x[2]) + self.k2 * (v - x[3]))
+        # Called at every substep of the ideal loop: cached ports and gains, no arrays built.
+        x = self._state_port.Eval(context)
+        p, v, a = self.plan_value(context, context.get_time())
+        output.SetAtIndex(0, self._ff_mass * a + self.k1 * (p - x[2]) + self.k2 * (v - x[3]))
 
     def _calc_z(self, context, output):
         z1, z2, t_z = context.get_discrete_state(self._z_index).CopyToVector()
@@ -557,8 +559,8 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         self._ball_index = self.DeclareDiscreteState(BasicVector([0.0, 0.0, np.nan, 0.0]))
         # Encoder deviation from the plan, oldest first.
         self._history_index = self.DeclareDiscreteState(np.zeros(self.window + self.lookback))
-        self.DeclareVectorInputPort("bounce_count", 1)
-        self.DeclareVectorInputPort("piston_position", 1)
+        self._count_port = self.DeclareVectorInputPort("bounce_count", 1)
+        self._position_port = self.DeclareVectorInputPort("piston_position", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
         state_only = {self.all_state_ticket()}
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc_piston_reference,
@@ -597,23 +599,26 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         return ref[0] + dev, ref[1] + dev_speed
 
     def _tick(self, context, state):
+        # Every sample: advance z and the deviation history in place (``state`` starts as a copy
+        # of the current state); the plan, ball model and estimator change only at a bounce.
         t = context.get_time()
         dt = self.sample_period
-        z = context.get_discrete_state(self._z_index).CopyToVector()
-        z[0] += z[1] * dt
-        plan = context.get_discrete_state(self._plan_index).CopyToVector()
+        z = state.get_mutable_discrete_state(self._z_index)
+        z.SetAtIndex(0, z.GetAtIndex(0) + z.GetAtIndex(1) * dt)
         # The encoder's output now is its sample of one period ago: compare it with the plan then.
-        measured = self.get_input_port(1).Eval(context)[0]
-        history = context.get_discrete_state(self._history_index).CopyToVector()
-        history = np.append(history[1:], measured - self.reference_at(plan, t - dt)[0])
-        ball = context.get_discrete_state(self._ball_index).CopyToVector()
-        count = float(self.get_input_port(0).Eval(context)[0])
-        if count > ball[3]:
-            z, plan, ball = self._on_bounce(context, state, t, plan, history, ball, count)
+        measured = self._position_port.Eval(context)[0]
+        history = state.get_mutable_discrete_state(self._history_index).get_mutable_value()
+        history[:-1] = history[1:]
+        history[-1] = measured - self.plan_value(context, t - dt)[0]
+        count = float(self._count_port.Eval(context)[0])
+        ball = context.get_discrete_state(self._ball_index)
+        if count > ball.GetAtIndex(3):
+            plan = context.get_discrete_state(self._plan_index).CopyToVector()
+            new_z, plan, new_ball = self._on_bounce(context, state, t, plan, history.copy(),
+                                                    ball.CopyToVector(), count)
             state.get_mutable_discrete_state(self._plan_index).SetFromVector(plan.reshape(-1))
-        state.get_mutable_discrete_state(self._z_index).SetFromVector(z)
-        state.get_mutable_discrete_state(self._ball_index).SetFromVector(ball)
-        state.get_mutable_discrete_state(self._history_index).SetFromVector(history)
+            z.SetFromVector(new_z)
+            state.get_mutable_discrete_state(self._ball_index).SetFromVector(new_ball)
         return EventStatus.Succeeded()
 
     def _on_bounce(self, context, state, t, plan, history, ball, count):

@@ -85,7 +85,7 @@ class BounceSensor(LeafSystem):
         self.noise = check_positive("noise", noise, allow_zero=True)
         self.period = check_positive("period", period)
         self._table = _noise_table(seed)
-        self.DeclareVectorInputPort("impacts", 3)
+        self._impacts_port = self.DeclareVectorInputPort("impacts", 3)
         self._index = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("bounce_signal", self._index)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
@@ -100,7 +100,7 @@ class BounceSensor(LeafSystem):
 
     def _sample(self, context, discrete_state):
         t = context.get_time()
-        _, t_impact, speed = self.get_input_port(0).Eval(context)
+        _, t_impact, speed = self._impacts_port.Eval(context).tolist()
         value = self.signal(t, t_impact, speed) + self.noise * self._table[_sample_index(t, self.period)]
         discrete_state.get_mutable_vector(0).SetAtIndex(0, value)
 
@@ -128,7 +128,7 @@ class BounceDetector(LeafSystem):
         self.upper, self.lower = float(upper), float(lower)
         self.peak_length = check_positive("peak_length", peak_length)
         self.period = check_positive("period", period)
-        self.DeclareVectorInputPort("bounce_signal", 1)
+        self._signal_port = self.DeclareVectorInputPort("bounce_signal", 1)
         self._outside = self.DeclareDiscreteState(1)
         self._count = self.DeclareDiscreteState(BasicVector([0.0, -1e9]))  # count, last bounce time
         self.DeclareStateOutputPort("outside", self._outside)
@@ -141,13 +141,14 @@ class BounceDetector(LeafSystem):
 
     def _sample(self, context, discrete_state):
         t = context.get_time()
-        s = self.get_input_port(0).Eval(context)[0]
+        s = self._signal_port.Eval(context)[0]
         outside = 1.0 if (s > self.upper or s < self.lower) else 0.0
-        count, t_last = context.get_discrete_state(self._count).CopyToVector()
-        if outside and t - t_last > self.peak_length:
-            count, t_last = count + 1, t
         discrete_state.get_mutable_vector(self._outside).SetAtIndex(0, outside)
-        discrete_state.get_mutable_vector(self._count).SetFromVector([count, t_last])
+        if outside:  # discrete_state starts as a copy: the count changes only here
+            counter = discrete_state.get_mutable_vector(self._count)
+            if t - counter.GetAtIndex(1) > self.peak_length:
+                counter.SetAtIndex(0, counter.GetAtIndex(0) + 1.0)
+                counter.SetAtIndex(1, t)
 
 
 class PistonEncoder(LeafSystem):
@@ -166,14 +167,14 @@ class PistonEncoder(LeafSystem):
         self.resolution = check_positive("resolution", resolution)
         self.period = check_positive("period", period)
         self._table = _noise_table(seed)
-        self.DeclareVectorInputPort("plant_state", 4)
+        self._state_port = self.DeclareVectorInputPort("plant_state", 4)
         self._index = self.DeclareDiscreteState(BasicVector([float(initial_position)]))
         self.DeclareStateOutputPort("position", self._index)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
 
     def _sample(self, context, discrete_state):
         t = context.get_time()
-        x21 = self.get_input_port(0).Eval(context)[2]
+        x21 = self._state_port.Eval(context)[2]
         value = x21 + self.noise * self._table[_sample_index(t, self.period)]
         discrete_state.get_mutable_vector(0).SetAtIndex(
             0, self.resolution * round(value / self.resolution))
@@ -208,18 +209,21 @@ class SavitzkyGolayVelocityEstimator(LeafSystem):
                                              pos=self.window - 1, use="dot")
         self.velocity_coeffs = savgol_coeffs(self.window, self.polyorder, deriv=1, delta=self.period,
                                              pos=self.window - 1, use="dot")
-        self.DeclareVectorInputPort("position", 1)
+        # Both estimates as one precomputed (2, window) product per sample.
+        self._estimate_matrix = np.vstack([self.position_coeffs, self.velocity_coeffs])
+        self._position_port = self.DeclareVectorInputPort("position", 1)
         self._buffer = self.DeclareDiscreteState(np.full(self.window, float(initial_position)))
         self._estimate = self.DeclareDiscreteState(BasicVector([float(initial_position), 0.0]))
         self.DeclareStateOutputPort("piston_estimate", self._estimate)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
 
     def _sample(self, context, discrete_state):
-        buf = context.get_discrete_state(self._buffer).CopyToVector()
-        buf = np.append(buf[1:], self.get_input_port(0).Eval(context)[0])
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(buf)
+        # discrete_state starts as a copy of the current values: shift the window in place.
+        buf = discrete_state.get_mutable_vector(self._buffer).get_mutable_value()
+        buf[:-1] = buf[1:]
+        buf[-1] = self._position_port.Eval(context)[0]
         discrete_state.get_mutable_vector(self._estimate).SetFromVector(
-            [self.position_coeffs @ buf, self.velocity_coeffs @ buf])
+            self._estimate_matrix @ buf)
 
 
 class PistonActuator(LeafSystem):
@@ -241,14 +245,14 @@ class PistonActuator(LeafSystem):
         self.zeta = check_positive("zeta", zeta)
         self.k = params.m_p * self.omega**2
         self.d = 2 * self.zeta * params.m_p * self.omega
-        self.DeclareVectorInputPort("command", 1)
-        self.DeclareVectorInputPort("plant_state", 4)
+        self._command_port = self.DeclareVectorInputPort("command", 1)
+        self._state_port = self.DeclareVectorInputPort("plant_state", 4)
         self.DeclareVectorOutputPort("force", 1, self._calc_force)
 
     def _calc_force(self, context, output):
-        cmd = self.get_input_port(0).Eval(context)[0]
-        x = self.get_input_port(1).Eval(context)
-        output.SetAtIndex(0, self.k * (cmd - x[2]) - self.d * x[3])
+        # Evaluated at every substep: cached ports, no arrays built.
+        x = self._state_port.Eval(context)
+        output.SetAtIndex(0, self.k * (self._command_port.Eval(context)[0] - x[2]) - self.d * x[3])
 
 
 class PIDGains:
@@ -296,8 +300,8 @@ class PistonPID(LeafSystem):
         self.enabled, self.feedforward = bool(enabled), bool(feedforward)
         self.k, self.d, self.m_p = actuator.k, actuator.d, params.m_p
         self.period = check_positive("period", period)
-        self.DeclareVectorInputPort("piston_reference", 3)
-        self.DeclareVectorInputPort("piston_estimate", 2)
+        self._reference_port = self.DeclareVectorInputPort("piston_reference", 3)
+        self._estimate_port = self.DeclareVectorInputPort("piston_estimate", 2)
         # [int e_p, int e_v, previous e_p, previous e_v]
         self._integrals = self.DeclareDiscreteState(4)
         # The reference's (p, p_dot) of the last samples, newest last: the estimate describes the
@@ -310,17 +314,21 @@ class PistonPID(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
 
     def _sample(self, context, discrete_state):
-        p, v, a = self.get_input_port(0).Eval(context)
+        p, v, a = self._reference_port.Eval(context).tolist()
         if not self.enabled:
             discrete_state.get_mutable_vector(self._command).SetAtIndex(0, p)
             return
         half = 0.5 * self.period
         p_ahead, v_ahead = p + half * (v + 0.5 * half * a), v + half * a
-        pos, vel = self.get_input_port(1).Eval(context)
-        past = np.append(context.get_discrete_state(self._past).CopyToVector()[2:], [p, v])
+        pos, vel = self._estimate_port.Eval(context).tolist()
+        # discrete_state starts as a copy of the current values: shift the reference buffer in place.
+        past = discrete_state.get_mutable_vector(self._past).get_mutable_value()
+        past[:-2] = past[2:]
+        past[-2], past[-1] = p, v
         # Compare like with like: the estimate with the reference of estimate_delay ago.
-        ep, ev = past[0] - pos, past[1] - vel
-        ip, iv, ep_prev, ev_prev = context.get_discrete_state(self._integrals).CopyToVector()
+        ep, ev = float(past[0]) - pos, float(past[1]) - vel
+        integrals = discrete_state.get_mutable_vector(self._integrals)
+        ip, iv, ep_prev, ev_prev = integrals.get_value().tolist()
         ip += ep * self.period
         iv += ev * self.period
         g = self.gains
@@ -328,8 +336,7 @@ class PistonPID(LeafSystem):
                + g.kv * ev + g.kvi * iv + g.kvd * (ev - ev_prev) / self.period)
         if self.feedforward:
             cmd += (self.d * v_ahead + self.m_p * a) / self.k
-        discrete_state.get_mutable_vector(self._integrals).SetFromVector([ip, iv, ep, ev])
-        discrete_state.get_mutable_vector(self._past).SetFromVector(past)
+        integrals.SetFromVector([ip, iv, ep, ev])
         discrete_state.get_mutable_vector(self._command).SetAtIndex(0, cmd)
 
 

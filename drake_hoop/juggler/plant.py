@@ -140,6 +140,13 @@ class JugglerPlant(HybridLeafSystem):
         self.DeclareInitializationUnrestrictedUpdateEvent(self._check_contact)
         p = self.params
         self._mass = {False: p.m_p, True: p.m_p + p.m_b}
+        # Constants of the hot path as plain floats (the flow and the guards run every substep).
+        self._force_port = self.get_input_port(0)
+        self._u_max = float(p.u_max)
+        self._ball_weight = float(p.m_b * p.gamma)
+        self._ball_acc_rising, self._ball_acc_falling = -float(p.g_u), -float(p.g_d)
+        self._x21_max, self._x21_min, self._x11_max = (float(p.x21_max), float(p.x21_min),
+                                                       float(p.x11_max))
 
     # -- set-up ----------------------------------------------------------------------------------------
     def set_initial_state(self, context, x0, resting: bool = False) -> None:
@@ -184,12 +191,16 @@ class JugglerPlant(HybridLeafSystem):
         return int(context.get_discrete_state(self._mode_index).GetAtIndex(0))
 
     def _force(self, context) -> float:
-        u = self.get_input_port(0).Eval(context)[0]
+        u = self._force_port.Eval(context)[0]
+        u_max = self._u_max
+        return u if -u_max <= u <= u_max else self._saturate(u, context)
+
+    def _saturate(self, u: float, context) -> float:
+        """``u`` clipped to ``[-u_max, u_max]``; a ValueError naming the time if it is not finite."""
         if not math.isfinite(u):
             raise ValueError(f"JugglerPlant: the piston force input is not finite ({u!r}) at "
                              f"t = {context.get_time():.6f} s")
-        u_max = self.params.u_max
-        return u_max if u > u_max else (-u_max if u < -u_max else float(u))
+        return self._u_max if u > 0 else -self._u_max
 
     def _free_ball_deceleration(self, velocity: float) -> float:
         """|acceleration| of the free ball moving at ``velocity``: g_u rising, g_d falling, (1)."""
@@ -213,23 +224,30 @@ class JugglerPlant(HybridLeafSystem):
 
     # -- flow (1)-(2) ----------------------------------------------------------------------------------
     def DoCalcTimeDerivatives(self, context, derivatives):
+        # The integrator's hot path: plain floats, one read per discrete group, no helper calls.
         xc = context.get_continuous_state_vector()
-        mode = self._mode(context)
-        p = self.params
+        mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
+        resting = mode == _RESTING
+        out = derivatives.get_mutable_vector()
         if context.get_discrete_state(self._stop_index).GetAtIndex(0) != 0:
             piston_acc, piston_vel = 0.0, 0.0  # held by its stop until the release witness fires
         else:
             piston_vel = xc.GetAtIndex(3)
-            piston_acc = (self._piston_load(context, mode, piston_vel)
-                          / self._mass[mode == _RESTING])
-        out = derivatives.get_mutable_vector()
-        if mode == _RESTING:
+            u = self._force_port.Eval(context)[0]
+            u_max = self._u_max
+            if not -u_max <= u <= u_max:
+                u = self._saturate(u, context)
+            if resting:
+                piston_acc = (u - self._ball_weight) / self._mass[True]
+            else:
+                piston_acc = u / self._mass[False]
+        if resting:
             ball_vel, ball_acc = piston_vel, piston_acc
         elif self.hold_ball:
             ball_vel, ball_acc = 0.0, 0.0
         else:
             ball_vel = xc.GetAtIndex(1)
-            ball_acc = -p.g_u if mode == _RISING else -p.g_d
+            ball_acc = self._ball_acc_rising if mode == _RISING else self._ball_acc_falling
         out.SetAtIndex(0, ball_vel)
         out.SetAtIndex(1, ball_acc)
         out.SetAtIndex(2, piston_vel)
@@ -241,7 +259,7 @@ class JugglerPlant(HybridLeafSystem):
         return self._x(context)
 
     def _calc_state(self, context, output):
-        output.SetFromVector(self._x(context))
+        output.SetFrom(context.get_continuous_state_vector())
 
     def _calc_guard(self, context, output):
         output.SetAtIndex(0, self._impact_guard(context))
@@ -272,7 +290,7 @@ class JugglerPlant(HybridLeafSystem):
 
     def _impact_guard(self, context) -> float:
         # Jump set D (5): x11 <= x21; negative while the ball is above the piston.
-        if self.hold_ball or self._mode(context) == _RESTING:
+        if self.hold_ball or context.get_discrete_state(self._mode_index).GetAtIndex(0) == _RESTING:
             return -1.0
         xc = context.get_continuous_state_vector()
         return xc.GetAtIndex(2) - xc.GetAtIndex(0)
@@ -282,13 +300,13 @@ class JugglerPlant(HybridLeafSystem):
         return -context.get_continuous_state_vector().GetAtIndex(1)
 
     def _rod_top_guard(self, context) -> float:
-        return context.get_continuous_state_vector().GetAtIndex(0) - self.params.x11_max
+        return context.get_continuous_state_vector().GetAtIndex(0) - self._x11_max
 
     def _upper_stop_guard(self, context) -> float:
-        return context.get_continuous_state_vector().GetAtIndex(2) - self.params.x21_max
+        return context.get_continuous_state_vector().GetAtIndex(2) - self._x21_max
 
     def _lower_stop_guard(self, context) -> float:
-        return self.params.x21_min - context.get_continuous_state_vector().GetAtIndex(2)
+        return self._x21_min - context.get_continuous_state_vector().GetAtIndex(2)
 
     def _release_guard(self, context) -> float:
         # Negative while the load presses the piston into its stop; the piston leaves when it pulls away.
