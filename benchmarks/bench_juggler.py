@@ -1,12 +1,15 @@
-"""Speed of the juggler's closed loops: real-time factor (simulated s / wall s) and accuracy.
+"""Speed of the juggler's closed loops: real-time factor (simulated s / wall s, and per CPU s) and accuracy.
 
 Rows, at T_r = 0.2 s over ``N_PERIODS`` periods: the ideal loop and the implementation layer as
-`drake_hoop.juggler.run_juggler` runs them (its default accuracy per layer), the same loop at
-accuracy 1e-10 as the baseline, the ratio of the two real-time factors, and the largest difference
-of impact times between the run and its baseline (the accuracy the default keeps; the target is
-1e-6 s). The targets of the real-time factor (ideal >= 50, implementation layer >= 10) are printed
-beside the measurement; the exit code is 0 when the impact times agree, whether or not the speed
-targets are met (speed varies with the machine's load). Run: ``python benchmarks/bench_juggler.py``.
+`drake_hoop.juggler.run_juggler` runs them (the layer's `drake_hoop.juggler.loop.SIMULATION`
+settings), the same loop at accuracy 1e-10 as the baseline, the ratio of the two real-time
+factors, and the largest difference of impact times between the run and its baseline (the
+accuracy the default keeps; the target is 1e-6 s). The real-time factor is given per wall second
+and per CPU second of this process (`time.process_time`): on a machine shared with other work the
+CPU figure is the steadier one. The targets (ideal >= 50, implementation layer >= 10, wall) are
+printed beside the measurement; the exit code is 0 when the impact times agree, whether or not the
+speed targets are met (speed varies with the machine's load).
+Run: ``python benchmarks/bench_juggler.py``.
 """
 
 from __future__ import annotations
@@ -26,30 +29,33 @@ TARGETS = {"ideal": 50.0, "hardware": 10.0}
 
 
 def _timed_run(layer: str, accuracy=None):
-    start = time.perf_counter()
+    """The run and its real-time factors (wall, CPU)."""
+    wall, cpu = time.perf_counter(), time.process_time()
     run = run_juggler(JugglerSetup(period=PERIOD, layer=layer), n_periods=N_PERIODS,
                       accuracy=accuracy)
-    wall = time.perf_counter() - start
-    return run, run.trajectory.t[-1] / wall
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    simulated = run.trajectory.t[-1]
+    return run, simulated / wall, simulated / cpu
 
 
 def main() -> int:
     import scipy.signal  # noqa: F401 - a one-off import the first hardware build would otherwise time
 
     ok = True
-    print(f"{'loop':<10} {'RTF':>8} {'RTF@1e-10':>10} {'ratio':>7} {'target':>7} "
-          f"{'max |dt_impact| (s)':>20} impacts")
+    print(f"{'loop':<10} {'RTF wall':>9} {'RTF cpu':>8} {'@1e-10 wall':>12} {'@1e-10 cpu':>11} "
+          f"{'ratio cpu':>10} {'target':>7} {'max |dt_impact| (s)':>20} impacts")
     for layer in ("ideal", "hardware"):
-        run, rtf = _timed_run(layer)
-        base, rtf_base = _timed_run(layer, BASELINE_ACCURACY)
+        run, rtf, rtf_cpu = _timed_run(layer)
+        base, base_rtf, base_rtf_cpu = _timed_run(layer, BASELINE_ACCURACY)
         t_run = np.array([r["t"] for r in run.impacts])
         t_base = np.array([r["t"] for r in base.impacts])
         same_count = len(t_run) == len(t_base)
         n = min(len(t_run), len(t_base))
         diff = float(np.max(np.abs(t_run[:n] - t_base[:n]))) if n else float("nan")
         ok &= same_count and diff <= IMPACT_TIME_TOLERANCE_S
-        print(f"{layer:<10} {rtf:8.2f} {rtf_base:10.3f} {rtf / rtf_base:7.1f} {TARGETS[layer]:7.0f} "
-              f"{diff:20.2e} {len(t_run)}/{len(t_base)}")
+        print(f"{layer:<10} {rtf:9.2f} {rtf_cpu:8.2f} {base_rtf:12.3f} {base_rtf_cpu:11.3f} "
+              f"{rtf_cpu / base_rtf_cpu:10.1f} {TARGETS[layer]:7.0f} {diff:20.2e} "
+              f"{len(t_run)}/{len(t_base)}")
     return 0 if ok else 1
 
 

@@ -11,7 +11,6 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
@@ -24,7 +23,7 @@ from .reference import BouncingReference
 
 __all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
            "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary",
-           "epsilon_tracking", "STEADY_FROM_IMPACT", "DEFAULT_ACCURACY"]
+           "epsilon_tracking", "STEADY_FROM_IMPACT", "DEFAULT_ACCURACY", "SIMULATION"]
 
 LAYERS = ("ideal", "hardware")
 
@@ -201,9 +200,19 @@ class JugglerRun:
                             p.g_u, p.g_d)
 
 
-#: Integrator and witness accuracy of `run_juggler` per layer: the loosest whose impact times stay
-#: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it).
-DEFAULT_ACCURACY = {"ideal": 1e-5, "hardware": 1e-6}
+#: How `run_juggler` simulates each layer (`drake_hoop.hybrid.simulate_hybrid` arguments): the
+#: integrator, its accuracy (also the witness accuracy), step cap (s) and record spacing (s). The
+#: accuracy is the loosest whose impact times stay within 1e-6 s of a run at 1e-10
+#: (benchmarks/bench_juggler.py measures it). The ideal loop's steps are set by error control on
+#: the stiff piston servo (omega of `JugglerSetup`) and its samples are every 5 ms; the
+#: implementation layer's 1 kHz events end a step every 1 ms, and one fifth-order step spans a
+#: sample, so it is recorded at every sample.
+SIMULATION = {
+    "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, max_step=5e-3, sample_period=5e-3),
+    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, max_step=1e-3, sample_period=1e-3),
+}
+#: The default accuracy of `run_juggler` per layer (from `SIMULATION`).
+DEFAULT_ACCURACY = {layer: settings["accuracy"] for layer, settings in SIMULATION.items()}
 
 
 def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None, *,
@@ -220,8 +229,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     n_periods : int
         Periods to simulate after the first impact when ``t_final`` is not given (>= 1).
     accuracy : float, optional
-        Integrator and witness accuracy; default `DEFAULT_ACCURACY` of the layer. The ideal loop
-        is recorded every 5 ms at most (the integrator's step), the implementation layer every 1 ms.
+        Integrator and witness accuracy; default `DEFAULT_ACCURACY` of the layer. Integrator,
+        step cap and record spacing are the layer's `SIMULATION` settings (the ideal loop is
+        recorded every 5 ms and at every jump, the implementation layer every 1 ms).
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
@@ -249,15 +259,10 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         signals["bounce_detected"] = parts["bounce_detector"].GetOutputPort("outside")
         signals["bounce_count"] = parts["bounce_detector"].GetOutputPort("bounce_count")
         signals["piston_estimate"] = parts["savitzky_golay"].GetOutputPort("piston_estimate")
-    if accuracy is None:
-        accuracy = DEFAULT_ACCURACY[setup.layer]
-    accuracy = check_positive("accuracy", accuracy)
-    simulator = Simulator(diagram, context)
-    # Third-order Runge-Kutta with error control; the sampled layer's events cap its steps at 1 ms.
-    max_step = 5e-3 if setup.layer == "ideal" else 1e-3
-    ResetIntegratorFromFlags(simulator, "runge_kutta3", max_step)
-    traj = simulate_hybrid(diagram, plant, t_final, signals=signals, accuracy=accuracy,
-                           max_step=max_step, simulator=simulator)
+    settings = dict(SIMULATION[setup.layer])
+    if accuracy is not None:
+        settings["accuracy"] = check_positive("accuracy", accuracy)
+    traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals, **settings)
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
                  else np.zeros(0))

@@ -114,12 +114,14 @@ class JugglerPlant(HybridLeafSystem):
         self.rest_speed = check_positive("rest_speed", rest_speed)
         self.min_flight_time = check_positive("min_flight_time", min_flight_time, allow_zero=True)
         self.hold_ball = bool(hold_ball)
-        self.DeclareContinuousState(4)
+        continuous = self.DeclareContinuousState(4)
         self._stop_index = self.DeclareDiscreteState(1)  # -1 lower stop, 0 free, +1 upper stop
         self._impact_index = self.DeclareDiscreteState(BasicVector([0.0, -1.0, 0.0]))
         self.DeclareVectorInputPort("force", 1)
         state_only = {self.all_state_ticket()}
-        self.DeclareVectorOutputPort("state", 4, self._calc_state, prerequisites_of_calc=state_only)
+        # A state output port: Drake serves it from the continuous state (no Python call per
+        # evaluation; the controllers and the servo read it at every substep).
+        self.DeclareStateOutputPort("state", continuous)
         self.DeclareVectorOutputPort("impact_guard", 1, self._calc_guard,
                                      prerequisites_of_calc=state_only)
         self.DeclareVectorOutputPort("impacts", 3, self._calc_impacts,
@@ -257,9 +259,6 @@ class JugglerPlant(HybridLeafSystem):
     def recorded_vector(self, context) -> np.ndarray:
         """The ``state`` output [x11, x12, x21, x22]."""
         return self._x(context)
-
-    def _calc_state(self, context, output):
-        output.SetFrom(context.get_continuous_state_vector())
 
     def _calc_guard(self, context, output):
         output.SetAtIndex(0, self._impact_guard(context))
