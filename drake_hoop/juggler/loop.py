@@ -203,10 +203,10 @@ class JugglerRun:
 #: How `run_juggler` simulates each layer (`drake_hoop.hybrid.simulate_hybrid` arguments): the
 #: integrator, its accuracy (also the witness accuracy), step cap (s) and record spacing (s). The
 #: accuracy is the loosest whose impact times stay within 1e-6 s of a run at 1e-10
-#: (benchmarks/bench_juggler.py measures it). The ideal loop's steps are set by error control on
-#: the stiff piston servo (omega of `JugglerSetup`) and its samples are every 5 ms; the
-#: implementation layer's 1 kHz events end a step every 1 ms, and one fifth-order step spans a
-#: sample, so it is recorded at every sample.
+#: (benchmarks/bench_juggler.py measures it). The ideal loop's steps are set by error control
+#: (the piston servo's gain, omega of `JugglerSetup`, amplifies the local error of its flow),
+#: well below the cap, and it is recorded every 5 ms; the implementation layer's 1 kHz events end
+#: a step at every sample, which one fifth-order step spans, and it is recorded at every sample.
 SIMULATION = {
     "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, max_step=5e-3, sample_period=5e-3),
     "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, max_step=1e-3, sample_period=1e-3),
