@@ -566,7 +566,7 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc_piston_reference,
                                      prerequisites_of_calc={self.all_state_ticket(),
                                                             self.time_ticket()})
-        self.DeclareVectorOutputPort("z", 2, self._calc_z, prerequisites_of_calc=state_only)
+        self.DeclareStateOutputPort("z", self._z_index)
         self.DeclareVectorOutputPort("restitution", 1, self._calc_restitution,
                                      prerequisites_of_calc=state_only)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.sample_period, 0.0, self._tick)
@@ -580,9 +580,6 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         output.SetAtIndex(0, p)
         output.SetAtIndex(1, v)
         output.SetAtIndex(2, (v_ahead - v) / self.sample_period)
-
-    def _calc_z(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._z_index).CopyToVector())
 
     def _calc_restitution(self, context, output):
         output.SetAtIndex(0, self.restitution(context.get_discrete_state(self._memo_index).CopyToVector()))

@@ -130,14 +130,11 @@ class BounceDetector(LeafSystem):
         self.period = check_positive("period", period)
         self._signal_port = self.DeclareVectorInputPort("bounce_signal", 1)
         self._outside = self.DeclareDiscreteState(1)
-        self._count = self.DeclareDiscreteState(BasicVector([0.0, -1e9]))  # count, last bounce time
+        self._count = self.DeclareDiscreteState(1)
+        self._last_bounce = self.DeclareDiscreteState(BasicVector([-1e9]))  # time, s
         self.DeclareStateOutputPort("outside", self._outside)
-        self.DeclareVectorOutputPort("bounce_count", 1, self._calc_count,
-                                     prerequisites_of_calc={self.all_state_ticket()})
+        self.DeclareStateOutputPort("bounce_count", self._count)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
-
-    def _calc_count(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state(self._count).GetAtIndex(0))
 
     def _sample(self, context, discrete_state):
         t = context.get_time()
@@ -145,10 +142,11 @@ class BounceDetector(LeafSystem):
         outside = 1.0 if (s > self.upper or s < self.lower) else 0.0
         discrete_state.get_mutable_vector(self._outside).SetAtIndex(0, outside)
         if outside:  # discrete_state starts as a copy: the count changes only here
-            counter = discrete_state.get_mutable_vector(self._count)
-            if t - counter.GetAtIndex(1) > self.peak_length:
+            last = discrete_state.get_mutable_vector(self._last_bounce)
+            if t - last.GetAtIndex(0) > self.peak_length:
+                counter = discrete_state.get_mutable_vector(self._count)
                 counter.SetAtIndex(0, counter.GetAtIndex(0) + 1.0)
-                counter.SetAtIndex(1, t)
+                last.SetAtIndex(0, t)
 
 
 class PistonEncoder(LeafSystem):

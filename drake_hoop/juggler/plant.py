@@ -124,8 +124,7 @@ class JugglerPlant(HybridLeafSystem):
         self.DeclareStateOutputPort("state", continuous)
         self.DeclareVectorOutputPort("impact_guard", 1, self._calc_guard,
                                      prerequisites_of_calc=state_only)
-        self.DeclareVectorOutputPort("impacts", 3, self._calc_impacts,
-                                     prerequisites_of_calc=state_only)
+        self.DeclareStateOutputPort("impacts", self._impact_index)
         self.DeclareVectorOutputPort("mode", 1, self._calc_mode, prerequisites_of_calc=state_only)
 
         def witness(name, guard, reset):
@@ -262,9 +261,6 @@ class JugglerPlant(HybridLeafSystem):
 
     def _calc_guard(self, context, output):
         output.SetAtIndex(0, self._impact_guard(context))
-
-    def _calc_impacts(self, context, output):
-        output.SetFromVector(context.get_discrete_state(self._impact_index).CopyToVector())
 
     def _calc_mode(self, context, output):
         output.SetAtIndex(0, context.get_discrete_state(self._mode_index).GetAtIndex(0))
