@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import pytest
 
 
@@ -19,6 +21,13 @@ def throw_plan():
     from drake_hoop.hoop import plan_throw
 
     return plan_throw()
+
+
+@pytest.fixture(scope="session")
+def memo():
+    """``memo(run)``: ``run`` memoised on its arguments, so that closed-loop runs shared by
+    several tests of a module run once."""
+    return lambda run: functools.lru_cache(maxsize=None)(run)
 
 
 @pytest.fixture

@@ -48,6 +48,11 @@ NAN, INF = float("nan"), float("inf")
     (["juggle", "--period", "1e400"], "period must be finite and > 0, got inf"),
     (["drop", "--max-wall-time", "1e9"], "--max-wall-time: expected a number of magnitude <= 3600"),
     (["drop", "--max-wall-time", "0"], "--max-wall-time: expected a number > 0"),
+    (["juggle", "--period", "0.05"], "0.1"),
+    (["juggle", "--periods", "100000"], "--periods must be at most"),
+    (["juggle", "--periods", "2.5"], "int"),
+    (["juggle", "--period", "0.1"], "delta"),
+    (["sysid", "--rate", "-3"], "rate"),
 ], ids=lambda v: " ".join(v) if isinstance(v, list) else None)
 def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, run_cli, argv, says):
     code, err = run_cli([*argv, "--out", str(tmp_path)])

@@ -57,29 +57,6 @@ def test_sysid_writes_the_table(tmp_path, capsys):
     assert "Std Dev" in (tmp_path / "sysid.md").read_text()
 
 
-def _exit_code(argv):
-    """main's return value, or the code of the SystemExit with which argparse rejects an argument."""
-    try:
-        return main(argv)
-    except SystemExit as stop:
-        return stop.code
-
-
-@pytest.mark.parametrize("argv, says", [
-    (["juggle", "--period", "0.05"], "0.1"),
-    (["juggle", "--period", "1e154"], "T_r must be <="),
-    (["juggle", "--periods", "100000"], "--periods must be at most"),
-    (["juggle", "--periods", "2.5"], "int"),
-    (["juggle", "--period", "0.1"], "delta"),
-    (["juggle", "--period", "0.2", "--restitution-true", "1.7"], "JugglerParams.e"),
-    (["sysid", "--rate", "-3"], "rate"),
-])
-def test_bad_values_give_one_line_and_exit_code_2(tmp_path, capsys, argv, says):
-    assert _exit_code([*argv, "--out", str(tmp_path)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert says in err and len(err.splitlines()) == 1
-
-
 def test_run_demo_returns_numbers_and_files(tmp_path):
     result = run_demo(tmp_path, quick=True)
     s = result["summary"]

@@ -25,8 +25,8 @@ OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
 
 
 @pytest.fixture(scope="module")
-def plan():
-    return plan_loop()
+def plan(loop_plan):
+    return loop_plan
 
 
 @pytest.fixture(scope="module")
@@ -35,16 +35,10 @@ def design(plan):
 
 
 @pytest.fixture(scope="module")
-def runs(plan, design):
-    """Closed-loop runs shared by several tests, keyed by (feedback, psi0)."""
-    cache = {}
-
-    def get(feedback, psi0):
-        if (feedback, psi0) not in cache:
-            cache[feedback, psi0] = run_loop(plan, feedback=feedback, x0=[0, 0, psi0, 0], design=design)
-        return cache[feedback, psi0]
-
-    return get
+def runs(plan, design, memo):
+    """Closed-loop runs shared by several tests: ``runs(feedback, psi0)``."""
+    return memo(lambda feedback, psi0: run_loop(plan, feedback=feedback, x0=[0, 0, psi0, 0],
+                                                design=design))
 
 
 # -- the plan ---------------------------------------------------------------------------------------

@@ -31,8 +31,8 @@ OUTER = rolling_coefficients(PARAMS, Hoop.OUTER)
 
 
 @pytest.fixture(scope="module")
-def plan():
-    return plan_throw()
+def plan(throw_plan):
+    return throw_plan
 
 
 @pytest.fixture(scope="module")
@@ -41,18 +41,11 @@ def design(plan):
 
 
 @pytest.fixture(scope="module")
-def runs(plan, design):
-    """Closed-loop runs keyed by (feedback, psi0), each 5 s past the predicted landing."""
-    cache = {}
-
-    def get(feedback, psi0):
-        if (feedback, psi0) not in cache:
-            cache[feedback, psi0] = run_throw(plan, t_final=plan.landing.time + 5.0,
-                                              x0=[0, 0, psi0, 0], feedback=feedback,
-                                              design=design)
-        return cache[feedback, psi0]
-
-    return get
+def runs(plan, design, memo):
+    """Closed-loop runs ``runs(feedback, psi0)``, each 5 s past the predicted landing."""
+    return memo(lambda feedback, psi0: run_throw(plan, t_final=plan.landing.time + 5.0,
+                                                 x0=[0, 0, psi0, 0], feedback=feedback,
+                                                 design=design))
 
 
 # -- release state and theta_dot_des ---------------------------------------------------------------

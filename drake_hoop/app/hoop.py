@@ -136,28 +136,33 @@ def _run_task(args, run_outputs, describe) -> int:
     return 0
 
 
+def _loop_line(s) -> str:
+    return (f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
+            f"target psi = {s['target']['psi']:+.4f} rad; "
+            f"FB completed: {s['feedback']['completed_loop']}, "
+            f"FF left the hoop: {s['feedforward']['left_hoop']}")
+
+
+def _swing_line(s) -> str:
+    fb = s["feedback"]
+    return (f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; FB peak psi = "
+            f"{math.degrees(fb['peak_psi']):.2f} deg (target {math.degrees(s['target']['psi']):.2f}),"
+            f" final psi error {fb['final_error']['psi']:+.2e} rad, completed: "
+            f"{fb['completed_swing']}; FF completed: {s['feedforward']['completed_swing']}")
+
+
 def run_task1(args) -> int:
     """``drake-hoop task1``: plan and stabilise the loop-the-loop (``--loops`` times, in
     ``--direction``), write its files."""
     outputs = functools.partial(run_task1_outputs, loops=args.loops, direction=args.direction)
-    return _run_task(args, outputs, lambda s: (
-        f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
-        f"target psi = {s['target']['psi']:+.4f} rad; "
-        f"FB completed: {s['feedback']['completed_loop']}, "
-        f"FF left the hoop: {s['feedforward']['left_hoop']}"))
+    return _run_task(args, outputs, _loop_line)
 
 
 def run_swing(args) -> int:
     """``drake-hoop swing``: plan and stabilise the swing to ``--amplitude`` degrees and back,
     write its files."""
     outputs = functools.partial(run_swing_outputs, amplitude=math.radians(args.amplitude))
-    return _run_task(args, outputs, lambda s: (
-        f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
-        f"FB peak psi = {math.degrees(s['feedback']['peak_psi']):.2f} deg "
-        f"(target {math.degrees(s['target']['psi']):.2f}), final psi error "
-        f"{s['feedback']['final_error']['psi']:+.2e} rad, completed: "
-        f"{s['feedback']['completed_swing']}; FF completed: "
-        f"{s['feedforward']['completed_swing']}"))
+    return _run_task(args, outputs, _swing_line)
 
 
 def run_task2(args) -> int:
