@@ -478,3 +478,155 @@ def test_run_task_hardware_writes_the_png_and_returns_the_block(throw_plan, tmp_
         assert key in block
     assert block["motor"] == {"time_constant_s": 0.01, "max_acceleration": 300.0}
     json.dumps(block)  # JSON-ready
+
+
+# -- rig options ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kwargs, word", [
+    ({"compensate_delay": "no"}, "compensate_delay"), ({"compensate_delay": 1}, "compensate_delay"),
+    ({"estimator_motor_model": "yes"}, "estimator_motor_model"),
+    ({"round_pixels": "True"}, "round_pixels"), ({"landing_speed_match": 0}, "landing_speed_match"),
+    ({"speed_command": "rk4"}, "speed_command"), ({"speed_command": None}, "speed_command"),
+    ({"max_hoop_speed": 0.0}, "max_hoop_speed"), ({"max_hoop_speed": "108"}, "max_hoop_speed"),
+    ({"max_hoop_speed": float("inf")}, "max_hoop_speed"),
+    ({"lost_ball_frames": 0}, "lost_ball_frames"), ({"lost_ball_frames": 2.5}, "lost_ball_frames"),
+    ({"lost_ball_frames": True}, "lost_ball_frames"),
+    ({"camera_blackout": (0.5, 0.2)}, "camera_blackout"),
+    ({"camera_blackout": (-1.0, 1.0)}, "camera_blackout"),
+    ({"camera_blackout": "0.5"}, "camera_blackout"), ({"camera_blackout": (0.1,)}, "camera_blackout"),
+    ({"latency_periods": 1.5}, "latency_periods"), ({"plant_params": "identified"}, "plant_params"),
+    ({"capture_gain": -1.0}, "capture_gain"),
+])
+def test_hardware_config_rejects_bad_settings_naming_them(kwargs, word):
+    from drake_hoop.hoop.rig import HardwareConfig
+
+    with pytest.raises(ValueError, match=word):
+        HardwareConfig(**kwargs)
+
+
+def test_hardware_config_keeps_valid_settings_and_describes_them():
+    from drake_hoop.hoop.rig import HardwareConfig
+
+    config = HardwareConfig(latency_periods=0, speed_command="euler", max_hoop_speed=108,
+                            round_pixels=True, lost_ball_frames=5, camera_blackout=[0.5, 1.0])
+    assert config.latency_periods == 0 and config.max_hoop_speed == 108.0
+    assert config.camera_blackout == (0.5, 1.0)
+    described = config.describe()
+    for key in ("speed_command", "max_hoop_speed", "round_pixels", "lost_ball_frames",
+                "camera_blackout", "landing_speed_match"):
+        assert key in described
+    json.dumps(described)
+
+
+def test_a_wrong_object_as_config_is_a_value_error(loop_plan):
+    from drake_hoop.hoop.rig import build_hardware_diagram, run_hardware
+
+    for call in (build_hardware_diagram, run_hardware):
+        with pytest.raises(ValueError, match="config must be a HardwareConfig"):
+            call(LOOP, loop_plan, {"latency_periods": 2})
+
+
+def test_latency_zero_from_the_command_line_stays_zero():
+    from types import SimpleNamespace
+
+    from drake_hoop.app.tasks import hardware_config_from_args
+
+    assert hardware_config_from_args(SimpleNamespace(latency_periods=0)).latency_periods == 0
+    assert hardware_config_from_args(SimpleNamespace()).latency_periods == 2
+    with pytest.raises(ValueError, match="latency_periods"):
+        hardware_config_from_args(SimpleNamespace(latency_periods="2"))
+
+
+def _speed_commands(u, t_final, max_speed=None, samples=400):
+    """(t, exact, euler): both speed commands driven by the constant ``u`` from rest."""
+    from drake_hoop.hoop.rig.motor import make_speed_command
+
+    out = {}
+    for kind in ("exact", "euler"):
+        builder = DiagramBuilder()
+        source = builder.AddSystem(ConstantVectorSource([u]))
+        command = builder.AddSystem(make_speed_command(kind, period=T, max_speed=max_speed))
+        builder.Connect(source.get_output_port(), command.GetInputPort("hoop_acceleration"))
+        simulator = Simulator(builder.Build())
+        context = command.GetMyContextFromRoot(simulator.get_context())
+        t = np.linspace(0.0, t_final, samples, endpoint=False) + 0.5 * t_final / samples
+        values = []
+        for ti in t:
+            simulator.AdvanceTo(ti)
+            values.append(command.GetOutputPort("speed_command").Eval(context)[0])
+        out[kind] = np.array(values)
+    return t, out["exact"], out["euler"]
+
+
+def test_euler_staircase_lags_the_exact_integral_by_half_a_period():
+    # Closed form for a constant u: exact = u t, Euler = u T floor(t / T); the mean gap over
+    # whole periods is u T / 2, i.e. half a period of lag.
+    t, exact, euler = _speed_commands(40.0, 0.4)
+    np.testing.assert_allclose(exact, 40.0 * t, rtol=1e-6)
+    np.testing.assert_allclose(euler, 40.0 * T * np.floor(t / T + 1e-9), atol=1e-9)
+    assert np.mean(exact - euler) == pytest.approx(40.0 * T / 2, rel=0.02)
+    assert np.all(exact >= euler - 1e-9)
+
+
+@pytest.mark.parametrize("kind", ["exact", "euler"])
+def test_the_speed_clip_holds(kind):
+    t, exact, euler = _speed_commands(40.0, 0.5, max_speed=5.0)
+    values = exact if kind == "exact" else euler
+    assert np.max(values) <= 5.0 + 1e-9 and values[-1] == pytest.approx(5.0)
+    t, exact, euler = _speed_commands(-40.0, 0.5, max_speed=5.0)
+    values = exact if kind == "exact" else euler
+    assert np.min(values) >= -5.0 - 1e-9
+
+
+def test_round_pixels_puts_the_centroid_on_the_pixel_grid():
+    # Closed form: with no noise the measured centre is the true one rounded to whole pixels,
+    # so its image coordinates are multiples of the pixel size and within half a pixel of truth.
+    size = 0.46e-3
+    camera = Camera(pixel_noise=0.0, pixel_size=size, round_pixels=True)
+    for k, psi in enumerate(np.linspace(-3.0, 9.0, 37)):
+        _, psi_m, r_m, valid = camera.measure(k, psi, 0.0881)
+        x, y = r_m * math.sin(psi_m), -r_m * math.cos(psi_m)
+        for v in (x, y):
+            assert abs(v / size - round(v / size)) < 1e-6
+        assert abs(x - 0.0881 * math.sin(psi)) <= size / 2 + 1e-12
+        assert abs(psi_m - psi) < 0.01 and valid == 1.0
+    exact = Camera(pixel_noise=0.0, pixel_size=size)
+    assert exact.measure(0, 0.3, 0.0881)[1] == pytest.approx(0.3)
+    assert camera.measure(0, 0.3, 0.0881)[1] != pytest.approx(0.3, abs=1e-6)
+
+
+def test_camera_blackout_invalidates_the_frames_in_its_window():
+    camera = Camera(blackout=(0.1, 0.2))
+    valid = [camera.measure(k, 0.0, 0.0881)[3] for k in range(15)]
+    assert valid == [1.0] * 5 + [0.0] * 5 + [1.0] * 5
+
+
+@pytest.fixture(scope="module")
+def blackout_runs(loop_plan):
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+
+    config = HardwareConfig(camera_blackout=(0.5, 10.0))
+    return {n: run_hardware(LOOP, loop_plan, config.replace(lost_ball_frames=n), t_final=1.2)
+            for n in (None, 5)}
+
+
+def test_blackout_with_lost_ball_frames_stops_the_motor_and_says_so(blackout_runs):
+    trajectory, summary = blackout_runs[5]
+    lost = summary["lost_ball"]
+    # Frames from 0.5 s on are black and arrive 2 periods late; the fifth in a row at 0.62 s.
+    assert lost["motor_stopped"] and lost["stop_time"] == pytest.approx(0.62, abs=1e-6)
+    assert "motor stopped" in summary["failure_reason"] and not summary["success"]
+    speed = trajectory.signals["speed_command"][:, 0]
+    after = trajectory.t > lost["stop_time"] + 0.2
+    assert np.max(np.abs(trajectory.column("theta_dot")[after])) < 1e-6
+    assert np.all(trajectory.signals["motor_stopped"][after, 0] == 1.0)
+    assert np.max(np.abs(speed)) > 1.0  # the integrator's own command kept going
+    free = blackout_runs[None][1]["lost_ball"]
+    assert not free["motor_stopped"] and free["stop_time"] is None
+
+
+def test_a_noiseless_camera_gives_no_infinity_in_the_summary(loop_plan):
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+
+    _, summary = run_hardware(LOOP, loop_plan, HardwareConfig(pixel_noise=0.0), t_final=0.6)
+    text = json.dumps(summary, allow_nan=False)
+    assert summary["estimation"]["delayed"]["rms_sigma"] is None and "Infinity" not in text

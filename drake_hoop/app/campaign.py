@@ -264,7 +264,24 @@ def settings_from_args(args) -> CampaignSettings:
     values = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
     if getattr(args, "no_compensation", False):
         values["compensate_delay"] = False
+    hardware = rig_hardware_from_args(args)
+    if hardware:
+        values["hardware"] = hardware
     return CampaignSettings(kind=args.kind, **values)
+
+
+#: The rig options of ``drake-hoop robustness`` and the `HardwareConfig` settings they set.
+_RIG_HARDWARE_OPTIONS = ("speed_command", "max_hoop_speed", "lost_ball_frames")
+
+
+def rig_hardware_from_args(args) -> dict:
+    """The `HardwareConfig` settings the rig options (``--speed-command``,
+    ``--max-hoop-speed``, ``--round-pixels``, ``--lost-ball-frames``) set."""
+    hardware = {n: getattr(args, n) for n in _RIG_HARDWARE_OPTIONS
+                if getattr(args, n, None) is not None}
+    if getattr(args, "round_pixels", False):
+        hardware["round_pixels"] = True
+    return hardware
 
 
 def run_campaign_command(args) -> int:
@@ -296,10 +313,18 @@ def run_robustness_command(args) -> int:
         record = json.loads((out / RECORD).read_text())
         settings = settings_from_args(args)
         outcomes = [_outcome(r) for r in read_table(out / TABLE, settings)]
+        from ..campaign import wilson_interval
+        from ..hoop.rig.loop import HardwareConfig
+
+        successes = record["success"]["successes"]
+        config = HardwareConfig(latency_periods=settings.latency_periods,
+                                compensate_delay=settings.compensate_delay, **settings.hardware)
         write_json(out / "robustness.json", {
             "task": settings.task, "trials": settings.trials, "seed": settings.seed,
             "success_rate": record["success"]["success_rate"],
-            "successes": record["success"]["successes"], "mismatch": settings.mismatch,
+            "ci95": list(wilson_interval(successes, settings.trials)),
+            "successes": successes, "param_spread": settings.mismatch,
+            "mismatch": settings.mismatch, "config": config.describe(),
             "dropout_probability": settings.dropout_probability,
             "processes": record["workers"]["count"], "outcomes": outcomes,
             "seconds": record["wall_s"]})
@@ -410,8 +435,20 @@ def register_robustness(subparsers) -> None:
     """Add ``robustness TASK``, the shorthand of ``campaign robustness --task TASK``."""
     p = subparsers.add_parser(
         "robustness", help="Monte Carlo of the hardware loop (campaign robustness): noise, "
-                           "5 %% dropped frames, I, b, Rb off by up to 5 %%")
+                           "5 %% dropped frames, I, b, Rb, c_o off by up to --param-spread")
     p.add_argument("task", choices=("task1", "task2"), help="which task to run")
+    p.add_argument("--param-spread", dest="mismatch", type=_number(0.0, MAX_SPREAD),
+                   default=None, help="largest relative error of I, b, Rb and c_o of the true "
+                                      f"plant (0.05; <= {MAX_SPREAD:g})")
+    p.add_argument("--speed-command", choices=("exact", "euler"), default=None,
+                   help="the speed command: exact integral of u, or the 50 Hz Euler staircase "
+                        "(exact)")
+    p.add_argument("--max-hoop-speed", type=_number(1e-6, 1e4), default=None,
+                   help="clip of the hoop's speed command, rad/s (no limit)")
+    p.add_argument("--round-pixels", action="store_true",
+                   help="round the camera's centroid to whole pixels")
+    p.add_argument("--lost-ball-frames", type=_integer(1, 1000), default=None,
+                   help="stop the motor after this many frames in a row without the ball")
     p.add_argument("--processes", dest="workers", type=_integer(1, MAX_WORKERS), default=None,
                    help="worker processes (all cores by default)")
     p.add_argument("--latency-periods", type=_integer(0, MAX_LATENCY_PERIODS), default=2,

@@ -13,11 +13,14 @@ import time
 from .cli import stage
 from .io import output_dir, save_figure, save_npz, write_json
 from ..hoop.figures import plot_hardware, plot_task1, plot_task2
+from ..hoop.controllers import make_loop_controller
 from ..hoop.loops import run_loop, run_throw
+from ..hoop.params import HoopParams
 from ..hoop.rig import HardwareConfig, run_hardware
 from ..hoop.tasks import LOOP, THROW
 
-__all__ = ["TASKS", "ProgressBar", "run_task1_outputs", "run_task2_outputs", "run_task_hardware"]
+__all__ = ["TASKS", "ProgressBar", "run_task1_outputs", "run_task2_outputs", "run_task_hardware",
+           "run_task1_hardware", "hardware_config_from_args"]
 
 #: The tasks by their command-line names.
 TASKS = {"task1": LOOP, "task2": THROW}
@@ -55,12 +58,36 @@ def _meshcat_hook(enabled: bool):
     return attach_meshcat
 
 
-def run_task_hardware(task_name: str, plan, args, out_dir) -> dict:
+def _arg(args, name, default):
+    """``args.name``, or ``default`` when it is missing or None (0 and False are kept)."""
+    value = getattr(args, name, None)
+    return default if value is None else value
+
+
+def hardware_config_from_args(args, **settings) -> HardwareConfig:
+    """The rig loop's `HardwareConfig` from the optional ``args`` attributes
+    ``latency_periods`` (2), ``seed`` (0), ``no_compensation`` (False) and ``dropout`` (0),
+    and ``settings``; a latency of 0 stays 0."""
+    return HardwareConfig(latency_periods=_arg(args, "latency_periods", 2),
+                          seed=_arg(args, "seed", 0),
+                          compensate_delay=not _arg(args, "no_compensation", False),
+                          dropout_probability=float(_arg(args, "dropout", 0.0)), **settings)
+
+
+def run_task_hardware(task_name: str, plan, args, out_dir, *, controller=None,
+                      name: str | None = None, **settings) -> dict:
     """``drake-hoop task1|task2 --loop hardware``: run the rig loop, write its PNG and record.
 
-    Reads optional ``args`` attributes: ``latency_periods`` (2), ``seed`` (0),
-    ``no_compensation`` (False), ``dropout`` (0). Writes ``<task>_hardware.png`` (estimate against
-    truth) and ``<task>_hardware.npz`` into ``out_dir``.
+    Reads the optional ``args`` attributes of `hardware_config_from_args`. Writes
+    ``<name>.png`` (estimate against truth) and ``<name>.npz`` into ``out_dir``
+    (``name``: ``<task>_hardware`` by default).
+
+    Parameters
+    ----------
+    controller : LeafSystem, optional
+        A sampled controller instead of the task's (see `build_hardware_diagram`).
+    **settings
+        Further `HardwareConfig` settings (e.g. ``plant_params``).
 
     Returns
     -------
@@ -69,18 +96,39 @@ def run_task_hardware(task_name: str, plan, args, out_dir) -> dict:
         with ``png`` and ``npz`` paths.
     """
     out = output_dir(out_dir)
-    config = HardwareConfig(latency_periods=int(getattr(args, "latency_periods", 2) or 2),
-                            seed=int(getattr(args, "seed", 0) or 0),
-                            compensate_delay=not bool(getattr(args, "no_compensation", False)),
-                            dropout_probability=float(getattr(args, "dropout", 0.0) or 0.0))
-    trajectory, summary = run_hardware(TASKS[task_name], plan, config)
+    config = hardware_config_from_args(args, **settings)
+    trajectory, summary = run_hardware(TASKS[task_name], plan, config, controller=controller)
     summary["task"] = task_name
     if trajectory is not None:
-        png, npz = out / f"{task_name}_hardware.png", out / f"{task_name}_hardware.npz"
+        name = name or f"{task_name}_hardware"
+        png, npz = out / f"{name}.png", out / f"{name}.npz"
         save_figure(plot_hardware(trajectory, summary, plan=plan), png, dpi=110)
         save_npz(npz, **trajectory.arrays())
         summary.update(png=str(png), npz=str(npz))
     return summary
+
+
+def run_task1_hardware(plan, args, out_dir) -> dict:
+    """Figure 6 on the rig: the TVLQR and the planned input alone (FF) through the rig loop,
+    with the identified rig (`HoopParams.identified`) as the true plant.
+
+    Returns
+    -------
+    dict
+        ``hardware`` (the TVLQR's `hardware_summary`) and ``feedforward_hardware`` (the FF run's
+        `loop_summary`, the keys of ``feedforward``, with ``success``, ``failure_reason`` and
+        its files).
+    """
+    truth = HoopParams.identified()
+    tvlqr = run_task_hardware("task1", plan, args, out_dir, plant_params=truth)
+    period = hardware_config_from_args(args).period
+    ff = run_task_hardware("task1", plan, args, out_dir, plant_params=truth,
+                           controller=make_loop_controller(plan, feedback=False, period=period),
+                           name="task1_feedforward_hardware")
+    block = dict(ff.get("task_summary") or {})
+    block.update(success=ff["success"], failure_reason=ff["failure_reason"],
+                 png=ff.get("png"), npz=ff.get("npz"))
+    return {"hardware": tvlqr, "feedforward_hardware": block}
 
 
 def _plan_and_design(task, opts, quick, **plan_options):
@@ -98,7 +146,8 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
 
     Writes ``task1.json``, ``task1_plan.npz``, ``task1_feedback.npz``, ``task1_feedforward.npz`` and
     ``task1.png`` (the analogue of the hoop paper's figure 6) into ``out_dir``, printing a
-    progress line per stage.
+    progress line per stage. With ``loop="hardware"`` also `run_task1_hardware`'s two rig runs
+    (``"hardware"`` and ``"feedforward_hardware"`` in task1.json).
 
     Parameters
     ----------
@@ -128,8 +177,8 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     summary = {"plan": plan.summary(), "psi0": psi0, "feedback": fb_summary,
                "feedforward": ff_summary}
     if opts.get("loop", "ideal") == "hardware":
-        with stage("hardware loop"):
-            summary["hardware"] = run_task_hardware("task1", plan, opts.get("args"), out)
+        with stage("hardware loop (TVLQR and feedforward)"):
+            summary.update(run_task1_hardware(plan, opts.get("args"), out))
     files = {"json": out / "task1.json", "plan": out / "task1_plan.npz",
              "feedback": out / "task1_feedback.npz", "feedforward": out / "task1_feedforward.npz",
              "figure": out / "task1.png"}

@@ -19,7 +19,7 @@ import time
 from typing import Callable
 
 from ..checks import check_integer
-from .report import summarize
+from .report import summarize, wilson_interval
 from .settings import CampaignSettings
 from .trials import OUTPUT_COLUMNS, hardware_overrides, prepare_context, run_trial, trial_inputs
 
@@ -262,7 +262,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
     Returns
     -------
     dict
-        ``task``, ``trials``, ``seed``, ``success_rate``, ``successes``, ``mismatch``,
+        ``task``, ``trials``, ``seed``, ``success_rate``, ``ci95`` (its 95 % Wilson interval),
+        ``successes``, ``param_spread`` (= ``mismatch``), ``mismatch``,
         ``dropout_probability``, ``processes``, ``config``, ``outcomes`` (per trial: the
         perturbation drawn, success, failure reason, tracking error, frames, seconds) and
         ``seconds``.
@@ -287,7 +288,9 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
     outcomes = [_outcome(row) for row in result.rows]
     successes = sum(o["success"] for o in outcomes)
     return {"task": task, "trials": settings.trials, "seed": settings.seed,
-            "success_rate": successes / settings.trials, "successes": successes,
+            "success_rate": successes / settings.trials,
+            "ci95": list(wilson_interval(successes, settings.trials)), "successes": successes,
+            "param_spread": settings.mismatch,
             "mismatch": settings.mismatch, "dropout_probability": settings.dropout_probability,
             "processes": len(result.workers), "config": config.describe(),
             "outcomes": outcomes, "seconds": result.wall_s}
@@ -296,7 +299,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
 def _outcome(row) -> dict:
     """A row as one of ``robustness()``'s outcomes."""
     perturbation = {"trial": row["trial"], **{k: row[k] for k in (
-        "camera_seed", "I_factor", "b_factor", "Rb_factor", "dropout_probability")}}
+        "camera_seed", "I_factor", "b_factor", "Rb_factor", "c_o_factor", "dropout_probability")
+        if k in row}}
     return {"success": row["success"], "failure_reason": row["failure_reason"],
             "tracking_psi_rms": row.get("tracking_psi_rms"),
             "frames_dropped": row.get("frames_dropped"),

@@ -30,7 +30,7 @@ __all__ = [
 
 #: The inputs of a trial, per kind (columns of the table after the common ones).
 _RIG_INPUTS = ["task", "latency_periods", "compensate_delay", "replicate", "camera_seed",
-               "I_factor", "b_factor", "Rb_factor", "dropout_probability"]
+               "I_factor", "b_factor", "Rb_factor", "c_o_factor", "dropout_probability"]
 INPUT_COLUMNS = {"robustness": _RIG_INPUTS, "latency": _RIG_INPUTS,
                  "spread": ["spread"] + _RIG_INPUTS,
                  "juggle": ["period", "replicate", "juggler_seed", "layer", "juggle_periods"]}
@@ -69,7 +69,7 @@ def trial_inputs(settings: CampaignSettings, index: int) -> dict:
                   compensate_delay=point.get("compensate_delay", settings.compensate_delay),
                   replicate=replicate)
     inputs.update({k: drawn[k] for k in ("camera_seed", "I_factor", "b_factor", "Rb_factor",
-                                         "dropout_probability")})
+                                         "c_o_factor", "dropout_probability")})
     return inputs
 
 

@@ -14,6 +14,12 @@ pixel (standard deviation, each image axis), so the ball centre carries 0.4 mm o
 On the outer hoop's rolling radius (Ro - Rb = 88.1 mm) that is a psi standard deviation of
 0.4 / 88.1 = 4.5e-3 rad (0.26 deg); on the inner hoop (Ri + Rb = 51.5 mm) 7.8e-3 rad.
 
+Two options model the image processing of a real rig more closely: ``round_pixels`` rounds the
+measured centroid to whole pixels (the hoop centre on a pixel corner, the ball at
+(r sin psi, -r cos psi) in the hoop plane), and ``blackout`` makes the camera see nothing in a
+time window (every frame captured in [t_start, t_end) is invalid), to exercise the loop's
+lost-ball safety.
+
 Every frame's noise, dropout and outlier are drawn from a generator seeded with ``(seed, frame
 index)``, so a run is reproducible and a frame's values do not depend on how often Drake evaluates
 the output port.
@@ -26,9 +32,11 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import check_integer, check_positive, check_probability
+from ...checks import (check_bool, check_finite_vector, check_integer, check_positive,
+                       check_probability)
 
-__all__ = ["Camera", "tick_index", "psi_noise_std", "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
+__all__ = ["Camera", "tick_index", "psi_noise_std", "check_blackout", "DEFAULT_PIXEL_SIZE",
+           "DEFAULT_PIXEL_NOISE"]
 
 #: Hoop-plane size of one pixel, m (640 px across about 240 mm).
 DEFAULT_PIXEL_SIZE = 0.4e-3
@@ -51,6 +59,18 @@ def psi_noise_std(radius: float, pixel_size: float = DEFAULT_PIXEL_SIZE,
     ``sigma_psi = pixel_noise * pixel_size / radius`` (tangential image noise over the radius).
     """
     return pixel_noise * pixel_size / radius
+
+
+def check_blackout(name: str, value):
+    """Return ``value`` as a ``(t_start, t_end)`` tuple of floats with 0 <= t_start < t_end, or
+    None; else raise `ValueError`."""
+    if value is None:
+        return None
+    window = check_finite_vector(name, value, 2)
+    if not 0.0 <= window[0] < window[1]:
+        raise ValueError(f"{name} must be (t_start, t_end) with 0 <= t_start < t_end, s, or None;"
+                         f" got {value!r}")
+    return (float(window[0]), float(window[1]))
 
 
 class Camera(LeafSystem):
@@ -88,12 +108,17 @@ class Camera(LeafSystem):
         Smallest outlier error, rad (0.1).
     seed : int
         Seed of the frame noise, dropouts and outliers.
+    round_pixels : bool
+        Round the measured centroid to whole pixels (False).
+    blackout : (float, float), optional
+        ``(t_start, t_end)``, s: frames captured in this window are invalid (None: never).
     """
 
     def __init__(self, period: float = 0.02, latency_periods: int = 2,
                  pixel_size: float = DEFAULT_PIXEL_SIZE, pixel_noise: float = DEFAULT_PIXEL_NOISE,
                  dropout_probability: float = 0.0, outlier_probability: float = 0.0,
-                 outlier_min: float = 0.1, seed: int = 0):
+                 outlier_min: float = 0.1, seed: int = 0, round_pixels: bool = False,
+                 blackout=None):
         super().__init__()
         self.period = check_positive("period", period)
         self.latency_periods = check_integer("latency_periods", latency_periods)
@@ -105,6 +130,8 @@ class Camera(LeafSystem):
         if self.outlier_min >= math.pi:
             raise ValueError(f"outlier_min must be < pi, got {outlier_min!r}")
         self.seed = check_integer("seed", seed)
+        self.round_pixels = check_bool("round_pixels", round_pixels)
+        self.blackout = check_blackout("blackout", blackout)
 
         self.DeclareVectorInputPort("state", 8)
         # Ring of the last (latency + 1) captured frames, each [index, psi, r, valid]; index -1
@@ -149,12 +176,30 @@ class Camera(LeafSystem):
         outlier_error = rng.uniform(self.outlier_min, math.pi) * rng.choice((-1.0, 1.0))
         # In a frame rotated so that the true centre lies on the first axis at distance r:
         along, across = r + noise[0], noise[1]
+        if self.round_pixels:
+            along, across = self._rounded(psi, along, across)
         psi_measured = psi + math.atan2(across, along)
         if outlier:
             psi_measured += outlier_error
-        if dropped:
+        if dropped or self._blacked_out(index):
             return np.array([float(index), 0.0, 0.0, 0.0])
         return np.array([float(index), psi_measured, math.hypot(along, across), 1.0])
+
+    def _rounded(self, psi: float, along: float, across: float) -> tuple:
+        """The centroid (along, across the radius at psi) rounded to whole pixels of the image,
+        whose axes are the hoop plane's horizontal and vertical."""
+        c, s = math.cos(psi), math.sin(psi)
+        # radial unit (sin psi, -cos psi), tangential unit (cos psi, sin psi) in the image
+        x, y = along * s + across * c, -along * c + across * s
+        x = round(x / self.pixel_size) * self.pixel_size
+        y = round(y / self.pixel_size) * self.pixel_size
+        return x * s - y * c, x * c + y * s
+
+    def _blacked_out(self, index: int) -> bool:
+        if self.blackout is None:
+            return False
+        t = index * self.period
+        return self.blackout[0] <= t < self.blackout[1]
 
     def _capture(self, context, discrete_state):
         k = tick_index(context.get_time(), self.period)

@@ -156,6 +156,9 @@ class EstimatorMemory:
         The compensated estimate x[k] (output ``state_estimate``).
     mode_hat : int
         The mode predicted for step k (output ``mode_estimate``).
+    flight_hat : ndarray (5)
+        [px, py, vx, vy, phi_dot] predicted for step k, meaningful when ``mode_hat`` is FREE
+        (output ``flight_estimate``).
     """
 
     tick: int
@@ -178,6 +181,7 @@ class EstimatorMemory:
     x_hat: np.ndarray
     mode_hat: int
     speed_lag: float = 0.0
+    flight_hat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(5))
 
     _HEAD = 13
 
@@ -188,7 +192,7 @@ class EstimatorMemory:
                 self.innovation, self.innovation_std, self.mode_hat]
         return np.concatenate([np.array(head, dtype=float), self.x, self.P.reshape(-1),
                                self.flight, self.Pf.reshape(-1), self.x_hat,
-                               [self.speed_lag], self.u_history]).astype(float)
+                               [self.speed_lag], self.flight_hat, self.u_history]).astype(float)
 
     @classmethod
     def unpack(cls, v) -> "EstimatorMemory":
@@ -201,7 +205,8 @@ class EstimatorMemory:
                    innovation_std=float(v[11]), mode_hat=i(12), x=v[13:17].copy(),
                    P=v[17:33].reshape(4, 4).copy(), flight=v[33:38].copy(),
                    Pf=v[38:54].reshape(4, 4).copy(), x_hat=v[54:58].copy(),
-                   speed_lag=float(v[58]), u_history=v[59:].copy())
+                   speed_lag=float(v[58]), flight_hat=v[59:64].copy(),
+                   u_history=v[64:].copy())
 
     def copy(self) -> "EstimatorMemory":
         """A deep copy."""
@@ -223,6 +228,8 @@ class DelayCompensatedEKF(LeafSystem):
     output ``state_estimate`` (4): x[k] = [theta, theta_dot, psi, psi_dot], after compensation.
     output ``mode_estimate`` (1): the predicted mode at step k (1 OUTER, 2 FREE, 3 INNER).
     output ``delayed_estimate`` (4): the filtered x[k-L] (the time the frame was taken).
+    output ``flight_estimate`` (5): [px, py, vx, vy, phi_dot] of the ball's flight at step k
+    (x down; meaningful when ``mode_estimate`` is FREE).
     output ``frame_counts`` (4): frames used, missing (dropped), rejected (gate), used in flight.
     output ``innovation`` (2): the last psi innovation and its predicted standard deviation, rad.
 
@@ -352,6 +359,7 @@ class DelayCompensatedEKF(LeafSystem):
         port("state_estimate", 4, lambda m: m.x_hat)
         port("mode_estimate", 1, lambda m: [float(m.mode_hat)])
         port("delayed_estimate", 4, lambda m: m.x)
+        port("flight_estimate", 5, lambda m: m.flight_hat)
         port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
         port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
 
@@ -616,7 +624,7 @@ class DelayCompensatedEKF(LeafSystem):
                                                                self.compensation_substeps,
                                                                speed_lag=lag_hat)
             lag_hat = self.speed_lag_after(lag_hat, u, self.period)
-        m.x_hat, m.mode_hat = x_hat, int(mode_hat)
+        m.x_hat, m.mode_hat, m.flight_hat = x_hat, int(mode_hat), flight_hat
         m.u_history = inputs[1:].copy()
         m.tick = k
         return m

@@ -24,26 +24,31 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 
-from ...checks import (check_choice, check_finite_vector, check_instance, check_integer,
-                       check_positive, check_probability)
+from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
+                       check_integer, check_positive, check_probability)
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from ..params import HoopParams
 from ..plant import HoopPlant, Mode
 from ..tasks import LoopTask, ThrowTask
-from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, psi_noise_std, tick_index
+from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, check_blackout,
+                     psi_noise_std, tick_index)
 from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
-from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, Motor,
-                    SpeedCommandIntegrator)
+from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
+                    Motor, check_max_speed, make_speed_command)
+from .landing import LandingSpeedMatcher
+from .safety import LostBallStop, check_lost_ball_frames
 
 __all__ = [
     "HardwareConfig",
     "build_hardware_diagram",
     "run_hardware",
     "hardware_summary",
+    "lost_ball_summary",
     "latency_sweep",
     "estimation_errors",
     "tracking_error",
     "check_task",
+    "check_config",
 ]
 
 #: The EKF's psi error is judged after this start-up time, s.
@@ -53,6 +58,13 @@ SETTLE_TIME = 0.2
 def check_task(task):
     """Return ``task`` if it is a task object (`LOOP` or `THROW`), else raise `ValueError`."""
     return check_instance("task", task, (LoopTask, ThrowTask), "a task (LOOP or THROW)")
+
+
+def check_config(config) -> "HardwareConfig":
+    """``config`` if it is a `HardwareConfig`, the defaults for None; else `ValueError`."""
+    if config is None:
+        return HardwareConfig()
+    return check_instance("config", config, HardwareConfig, "a HardwareConfig or None")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,6 +119,24 @@ class HardwareConfig:
         Saturation of the task's controllers. By default the plan's u_max for Task 1 and the
         motor's limit for Task 2: balancing the ball that lands with the estimator's and the
         motor's errors needs more than the plan's bound (see `ThrowTask.rig_u_max`).
+    speed_command : {"exact", "euler"}
+        How u becomes the motor's speed command: the exact integral ("exact",
+        `SpeedCommandIntegrator`) or the forward-Euler staircase updated every period
+        ("euler", `EulerSpeedCommand`: about half a period more lag).
+    max_hoop_speed : float, optional
+        Clip of the speed command, rad/s (None: no limit).
+    round_pixels : bool
+        Round the measured centroid to whole pixels (False).
+    lost_ball_frames : int, optional
+        After this many consecutive frames without a valid measurement the speed command goes
+        to zero for the rest of the run (`LostBallStop`); None: never.
+    camera_blackout : (float, float), optional
+        ``(t_start, t_end)``, s: the camera sees nothing in that window (None).
+    landing_speed_match : bool
+        Task 2: in the flight, drive the hoop to the speed that lands the ball at rest or
+        rolling back to the top (`LandingSpeedMatcher`, True), or coast as planned (False).
+    capture_gain : float
+        `LandingSpeedMatcher`'s ``capture_gain`` (1.0).
     """
 
     period: float = 0.02
@@ -128,6 +158,13 @@ class HardwareConfig:
     plant_params: HoopParams | None = None
     initial_estimate_error: tuple = (0.0, 0.0)
     controller_u_max: float | None = None
+    speed_command: str = "exact"
+    max_hoop_speed: float | None = None
+    round_pixels: bool = False
+    lost_ball_frames: int | None = None
+    camera_blackout: tuple | None = None
+    landing_speed_match: bool = True
+    capture_gain: float = 1.0
 
     def __post_init__(self):
         # Checked here, once, so that a bad setting fails before any planning or simulation (and
@@ -135,7 +172,7 @@ class HardwareConfig:
         for name in ("period", "pixel_size", "motor_time_constant", "motor_max_acceleration",
                      "gate"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        for name in ("pixel_noise", "process_noise"):
+        for name in ("pixel_noise", "process_noise", "capture_gain"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
         for name in ("dropout_probability", "outlier_probability"):
             object.__setattr__(self, name, check_probability(name, getattr(self, name)))
@@ -145,6 +182,16 @@ class HardwareConfig:
             check_integer("estimator_latency_periods", self.estimator_latency_periods)
         check_integer("compensation_substeps", self.compensation_substeps, minimum=1)
         check_choice("flight_model", self.flight_model, FLIGHT_MODELS)
+        for name in ("compensate_delay", "estimator_motor_model", "round_pixels",
+                     "landing_speed_match"):
+            object.__setattr__(self, name, check_bool(name, getattr(self, name)))
+        check_choice("speed_command", self.speed_command, SPEED_COMMANDS)
+        object.__setattr__(self, "max_hoop_speed",
+                           check_max_speed("max_hoop_speed", self.max_hoop_speed))
+        object.__setattr__(self, "lost_ball_frames",
+                           check_lost_ball_frames("lost_ball_frames", self.lost_ball_frames))
+        object.__setattr__(self, "camera_blackout",
+                           check_blackout("camera_blackout", self.camera_blackout))
         if self.plant_params is not None:
             check_instance("plant_params", self.plant_params, HoopParams, "a HoopParams or None")
         object.__setattr__(self, "initial_estimate_error", tuple(float(v) for v in (
@@ -202,7 +249,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         ``command`` (the output port of the controller's u) and ``config``.
     """
     task = check_task(task)
-    config = config if config is not None else HardwareConfig()
+    config = check_config(config)
     model = plan.params
     truth = config.plant_params if config.plant_params is not None else model
     T = config.period
@@ -213,7 +260,8 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     camera = builder.AddNamedSystem("camera", Camera(
         period=T, latency_periods=config.latency_periods, pixel_size=config.pixel_size,
         pixel_noise=config.pixel_noise, dropout_probability=config.dropout_probability,
-        outlier_probability=config.outlier_probability, seed=config.seed))
+        outlier_probability=config.outlier_probability, seed=config.seed,
+        round_pixels=config.round_pixels, blackout=config.camera_blackout))
     ekf = builder.AddNamedSystem("ekf", DelayCompensatedEKF(
         model, period=T, latency_periods=ekf_latency, compensate_delay=config.compensate_delay,
         position_noise=max(config.pixel_size * config.pixel_noise, 1e-6),
@@ -229,7 +277,11 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         parts = task.add_controllers(builder, plan, period=T, u_max=task.rig_u_max(config))
         command = parts.pop("command")
         state_inputs, mode_inputs = parts.pop("state_inputs"), parts.pop("mode_inputs")
-    integrator = builder.AddNamedSystem("speed_command", SpeedCommandIntegrator())
+    if controller is None and isinstance(task, ThrowTask) and config.landing_speed_match:
+        command = _add_landing_matcher(builder, parts, command, ekf, model, config,
+                                       task.rig_u_max(config))
+    integrator = builder.AddNamedSystem("speed_command", make_speed_command(
+        config.speed_command, period=T, max_speed=config.max_hoop_speed))
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
                                                   config.motor_max_acceleration))
 
@@ -242,7 +294,8 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         builder.Connect(ekf.GetOutputPort("mode_estimate"), port)
     builder.Connect(command, integrator.GetInputPort("hoop_acceleration"))
     builder.Connect(command, ekf.GetInputPort("hoop_acceleration"))
-    builder.Connect(integrator.GetOutputPort("speed_command"), motor.GetInputPort("speed_command"))
+    builder.Connect(_add_lost_ball_stop(builder, parts, integrator, camera, config),
+                    motor.GetInputPort("speed_command"))
     builder.Connect(motor.GetOutputPort("hoop_acceleration"), plant.GetInputPort("hoop_acceleration"))
     parts.update(plant=plant, camera=camera, ekf=ekf, speed_command=integrator, motor=motor,
                  command=command, config=config)
@@ -251,6 +304,45 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     diagram = builder.Build()
     diagram.set_name(f"{task.name}_hardware")
     return diagram, parts
+
+
+def _add_landing_matcher(builder, parts, command, ekf, model, config, u_max):
+    """Put a `LandingSpeedMatcher` after the task's ``command``; returns the new command port."""
+    matcher = builder.AddNamedSystem("landing_matcher", LandingSpeedMatcher(
+        model, period=config.period, u_max=u_max, motor_time_constant=config.motor_time_constant,
+        capture_gain=config.capture_gain))
+    builder.Connect(command, matcher.GetInputPort("command"))
+    for port, source in (("mode", "mode_estimate"), ("state", "state_estimate"),
+                         ("flight", "flight_estimate"), ("frame_counts", "frame_counts")):
+        builder.Connect(ekf.GetOutputPort(source), matcher.GetInputPort(port))
+    parts["landing_matcher"] = matcher
+    return matcher.GetOutputPort("hoop_acceleration")
+
+
+def _add_lost_ball_stop(builder, parts, integrator, camera, config):
+    """The speed command port for the motor: the integrator's, through a `LostBallStop` when
+    ``config.lost_ball_frames`` is set."""
+    speed = integrator.GetOutputPort("speed_command")
+    if config.lost_ball_frames is None:
+        return speed
+    stop = builder.AddNamedSystem("lost_ball_stop", LostBallStop(config.lost_ball_frames,
+                                                                 config.period))
+    builder.Connect(speed, stop.GetInputPort("speed_command"))
+    for name in ("frame_valid", "frame_time"):
+        builder.Connect(camera.GetOutputPort(name), stop.GetInputPort(name))
+    parts["lost_ball_stop"] = stop
+    return stop.GetOutputPort("speed_command")
+
+
+def _extra_signals(parts) -> dict:
+    """Signals of the optional blocks: the landing matcher's and the lost-ball stop's."""
+    out = {}
+    if "landing_matcher" in parts:
+        out["landing_matching"] = parts["landing_matcher"].GetOutputPort("matching")
+    if "lost_ball_stop" in parts:
+        out["motor_stopped"] = parts["lost_ball_stop"].GetOutputPort("stopped")
+        out["stop_time"] = parts["lost_ball_stop"].GetOutputPort("stop_time")
+    return out
 
 
 def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
@@ -301,7 +393,7 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
         ``frame_valid``, and its `hardware_summary`.
     """
     task = check_task(task)
-    config = config if config is not None else HardwareConfig()
+    config = check_config(config)
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
     t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
     diagram, parts = build_hardware_diagram(task, plan, config, controller=controller,
@@ -320,6 +412,7 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
                "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
                "psi_measured": camera.GetOutputPort("psi_measured"),
                "frame_valid": camera.GetOutputPort("frame_valid")}
+    signals.update(_extra_signals(parts))
     error = None
     try:
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
@@ -362,6 +455,8 @@ def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
     rolling = (mode_now == Mode.OUTER) & (mode_frame == Mode.OUTER)
     sigma = camera.psi_std(plan_rho := ekf.coeffs[Mode.OUTER].rho)
     out = {"sigma_psi": sigma, "radius": plan_rho, "settle_time": SETTLE_TIME}
+    # With a noiseless camera (sigma 0) errors in sigmas are undefined: None, not Infinity.
+    in_sigmas = (lambda v: float(v / sigma)) if sigma > 0 else (lambda v: None)
     for name, est, truth, t in (("delayed", x_delayed[:, 2], true_frame, t_frame),
                                 ("compensated", x_hat[:, 2], true_now, t_now)):
         use = rolling & (t >= SETTLE_TIME)
@@ -370,9 +465,10 @@ def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
             out[name] = None
             continue
         out[name] = {"rms": float(np.sqrt(np.mean(err**2))), "max_abs": float(np.max(np.abs(err))),
-                     "rms_sigma": float(np.sqrt(np.mean(err**2)) / sigma),
-                     "max_sigma": float(np.max(np.abs(err)) / sigma),
-                     "fraction_over_3_sigma": float(np.mean(np.abs(err) > 3 * sigma)),
+                     "rms_sigma": in_sigmas(np.sqrt(np.mean(err**2))),
+                     "max_sigma": in_sigmas(np.max(np.abs(err))),
+                     "fraction_over_3_sigma": (float(np.mean(np.abs(err) > 3 * sigma))
+                                               if sigma > 0 else None),
                      "samples": int(err.size)}
     return out
 
@@ -384,6 +480,16 @@ def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
     nominal = np.array([plan.x_traj.value(ti)[2, 0] for ti in t])
     err = psi - nominal
     return {"psi_rms": float(np.sqrt(np.mean(err**2))), "psi_max_abs": float(np.max(np.abs(err)))}
+
+
+def lost_ball_summary(trajectory: HybridTrajectory, config: HardwareConfig) -> dict:
+    """The lost-ball stop's record: ``lost_ball_frames`` (the setting), ``motor_stopped`` and
+    ``stop_time`` (s, None if it never stopped)."""
+    out = {"lost_ball_frames": config.lost_ball_frames, "motor_stopped": False,
+           "stop_time": None}
+    if "motor_stopped" in trajectory.signals and trajectory.signals["motor_stopped"][-1, 0] > 0.5:
+        out.update(motor_stopped=True, stop_time=float(trajectory.signals["stop_time"][-1, 0]))
+    return out
 
 
 def hardware_summary(task, plan, trajectory, parts, *, success=None, error=None) -> dict:
@@ -415,9 +521,15 @@ def hardware_summary(task, plan, trajectory, parts, *, success=None, error=None)
                         "psi_std_outer_rad": psi_noise_std(ekf.coeffs[Mode.OUTER].rho,
                                                            config.pixel_size, config.pixel_noise),
                         "dropout_probability": config.dropout_probability,
-                        "outlier_probability": config.outlier_probability, "seed": config.seed},
+                        "outlier_probability": config.outlier_probability, "seed": config.seed,
+                        "round_pixels": config.round_pixels,
+                        "blackout_s": (list(config.camera_blackout)
+                                       if config.camera_blackout is not None else None)},
              "motor": {"time_constant_s": motor.time_constant,
                        "max_acceleration": motor.max_acceleration},
+             "drive": {"speed_command": config.speed_command,
+                       "max_hoop_speed": config.max_hoop_speed,
+                       "landing_speed_match": "landing_matcher" in parts},
              "ekf": {"process_noise": ekf.process_noise, "gate_sigma": ekf.gate,
                      "flight_model": ekf.flight_model, "filter_substeps": ekf.filter_substeps,
                      "compensation_substeps": ekf.compensation_substeps,
@@ -431,12 +543,19 @@ def hardware_summary(task, plan, trajectory, parts, *, success=None, error=None)
     else:
         ok, reason, task_summary = task.judge(trajectory, plan)
     counts = trajectory.signals["frame_counts"][-1]
+    lost = lost_ball_summary(trajectory, config)
+    if lost["motor_stopped"]:
+        reason = (f"motor stopped at t = {lost['stop_time']:.2f} s after "
+                  f"{config.lost_ball_frames} frames without the ball" + (
+                      f"; {reason}" if reason else ""))
     block.update(success=bool(ok), failure_reason=reason, task_summary=task_summary,
                  frames={"used": int(counts[0]), "dropped": int(counts[1]),
                          "rejected": int(counts[2]), "used_in_flight": int(counts[3])},
                  estimation=estimation_errors(trajectory, parts),
                  tracking=tracking_error(trajectory, plan),
                  u_motor_max_abs=float(np.max(np.abs(trajectory.signals["u_motor"]))),
+                 hoop_speed_max_abs=float(np.max(np.abs(trajectory.column("theta_dot")))),
+                 lost_ball=lost,
                  events=[(float(t), Mode(a).name, Mode(b).name) for t, a, b in trajectory.events])
     return block
 

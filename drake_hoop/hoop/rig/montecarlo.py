@@ -14,7 +14,7 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from ...checks import check_instance, check_integer, check_positive, check_probability
-from ..params import HoopParams
+from ..params import Hoop, HoopParams, rolling_coefficients
 from .loop import HardwareConfig, check_task
 
 __all__ = ["draw_perturbation", "perturbed_config", "portable_plan", "restore_plan", "robustness"]
@@ -24,22 +24,32 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
                       dropout_probability: float = 0.05) -> dict:
     """The perturbation of one robustness trial, drawn from ``default_rng((seed, trial))``.
 
-    I, b and Rb of the true plant are scaled by independent factors uniform in
-    [1 - mismatch, 1 + mismatch]; the camera gets its own seed (noise, dropouts) and drops frames
-    with ``dropout_probability``.
+    I, b, Rb and the outer-hoop gravity coefficient c_o of the true plant are scaled by
+    independent factors uniform in [1 - mismatch, 1 + mismatch] (``mismatch`` is the relative
+    parameter spread); the camera gets its own seed (noise, dropouts) and drops frames with
+    ``dropout_probability``. (The c_o factor is drawn last, so that the other draws are those
+    of a perturbation of I, b and Rb alone.)
     """
     rng = np.random.default_rng((int(seed), int(trial)))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
-    return {"trial": int(trial), "camera_seed": int(rng.integers(0, 2**31 - 1)),
+    camera_seed = int(rng.integers(0, 2**31 - 1))
+    c_o_factor = float(rng.uniform(1 - mismatch, 1 + mismatch))
+    return {"trial": int(trial), "camera_seed": camera_seed,
             "I_factor": float(factors[0]), "b_factor": float(factors[1]),
-            "Rb_factor": float(factors[2]), "dropout_probability": float(dropout_probability)}
+            "Rb_factor": float(factors[2]), "c_o_factor": c_o_factor,
+            "dropout_probability": float(dropout_probability)}
 
 
 def perturbed_config(base: HardwareConfig, model: HoopParams, p: dict) -> HardwareConfig:
     """``base`` with the true plant of perturbation ``p`` (a `draw_perturbation` result) around
-    ``model``, and its camera seed and frame-drop probability."""
+    ``model``, and its camera seed and frame-drop probability.
+
+    The true c_o is the model's outer gravity coefficient (its ``c_o``, or m g (Ro - Rb))
+    times ``p["c_o_factor"]`` (1 if absent)."""
+    c_o = rolling_coefficients(model, Hoop.OUTER).c * p.get("c_o_factor", 1.0)
     truth = model.replace(I=model.I * p["I_factor"], b=model.b * p["b_factor"],
-                          Rb=model.Rb * p["Rb_factor"])
+                          Rb=model.Rb * p["Rb_factor"],
+                          c_o=c_o if (model.c_o is not None or "c_o_factor" in p) else None)
     return base.replace(plant_params=truth, seed=p["camera_seed"],
                         dropout_probability=p["dropout_probability"])
 
@@ -95,8 +105,8 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     """Seeded Monte Carlo of the hardware loop: noise, dropped frames and model mismatch.
 
     Trial i draws `draw_perturbation` ``(seed, i)``: the camera's own noise seed, 5 % dropped
-    frames, and the true plant's I, b and Rb scaled by up to +-5 %; the EKF and the controllers
-    keep the nominal model. The trials run as a robustness campaign
+    frames, and the true plant's I, b, Rb and c_o scaled by up to +-``mismatch``; the EKF and
+    the controllers keep the nominal model. The trials run as a robustness campaign
     (`drake_hoop.campaign.run_robustness_campaign`) on a local Dask cluster of ``processes``
     workers; the result does not depend on the number of workers.
 
@@ -114,7 +124,7 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     config : HardwareConfig, optional
         The unperturbed settings (latency, noise, motor ...).
     mismatch : float
-        Largest relative error of I, b and Rb (0.05).
+        The parameter spread: largest relative error of I, b, Rb and c_o (0.05).
     dropout_probability : float
         Probability of a dropped frame (0.05).
     on_trial : callable, optional
@@ -123,7 +133,8 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     Returns
     -------
     dict
-        ``task``, ``trials``, ``seed``, ``success_rate``, ``successes``, ``config``, ``outcomes``
+        ``task``, ``trials``, ``seed``, ``success_rate``, ``ci95`` (its Wilson interval),
+        ``successes``, ``config``, ``outcomes``
         (per trial: perturbation drawn, success, failure reason, tracking error, frames) and
         ``seconds``.
     """

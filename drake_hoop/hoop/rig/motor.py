@@ -8,6 +8,12 @@ theta_dot_des and lets the regulator's own loop follow it. Here `SpeedCommandInt
 integration and `Motor` the regulated motor: a first-order speed lag with an acceleration
 (torque) limit. The plant then receives the motor's actual theta_ddot, not the controller's u.
 
+Two speed commands: `SpeedCommandIntegrator`, the exact integral of u (a continuous state), and
+`EulerSpeedCommand`, the forward-Euler staircase a 50 Hz controller computes
+(theta_dot_des[k+1] = theta_dot_des[k] + T u[k], held between ticks), which lags the exact
+integral by about half a period. Either may clip the command to a largest hoop speed.
+`make_speed_command` picks one by name.
+
 Defaults (choices; the paper gives no motor data): time constant 10 ms, a speed loop of about
 16 Hz bandwidth, plausible for a hobby BLDC under an ESC driving a light 3D-printed hoop; and an
 acceleration limit of 300 rad/s^2, three times the planner's u_max = 100 rad/s^2, so the limit is
@@ -18,10 +24,23 @@ from __future__ import annotations
 
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import check_finite_number, check_positive
+from ...checks import check_choice, check_finite_number, check_positive
 
-__all__ = ["SpeedCommandIntegrator", "Motor", "DEFAULT_MOTOR_TIME_CONSTANT",
+__all__ = ["SpeedCommandIntegrator", "EulerSpeedCommand", "Motor", "make_speed_command",
+           "check_max_speed", "SPEED_COMMANDS", "DEFAULT_MOTOR_TIME_CONSTANT",
            "DEFAULT_MOTOR_MAX_ACCELERATION"]
+
+#: The speed commands `make_speed_command` builds.
+SPEED_COMMANDS = ("exact", "euler")
+
+
+def check_max_speed(name: str, value):
+    """Return ``value`` as a float > 0 (rad/s), or None (no limit); else raise `ValueError`."""
+    return None if value is None else check_positive(name, value)
+
+
+def _clip(speed: float, max_speed) -> float:
+    return speed if max_speed is None else min(max(speed, -max_speed), max_speed)
 
 #: Time constant of the motor's speed loop, s.
 DEFAULT_MOTOR_TIME_CONSTANT = 0.01
@@ -52,7 +71,8 @@ class SpeedCommandIntegrator(_SpeedState):
     """theta_dot_des(t) = theta_dot_0 + integral of u: the paper's speed command (sec. 4.1).
 
     The integration is exact (continuous state), so a zero-order-held u becomes a piecewise-linear
-    speed command.
+    speed command. With ``max_speed`` the command stays in [-max_speed, max_speed] (the integral
+    stops at the limit instead of winding up).
 
     Ports
     -----
@@ -64,15 +84,85 @@ class SpeedCommandIntegrator(_SpeedState):
     initial_speed : float
         theta_dot_des at the start, rad/s (0: the hoop at rest). Can also be set per context with
         `set_speed`.
+    max_speed : float, optional
+        Largest |theta_dot_des|, rad/s (None: no limit).
     """
 
-    def __init__(self, initial_speed: float = 0.0):
+    def __init__(self, initial_speed: float = 0.0, max_speed: float | None = None):
         super().__init__(initial_speed)
+        self.max_speed = check_max_speed("max_speed", max_speed)
         self.DeclareVectorInputPort("hoop_acceleration", 1)
-        self._declare_speed_output("speed_command")
+        # Clipped here too: the integration step that reaches the limit may pass it a little.
+        self.DeclareVectorOutputPort(
+            "speed_command", BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, _clip(
+                context.get_continuous_state_vector().GetAtIndex(0), self.max_speed)),
+            prerequisites_of_calc={self.all_state_ticket()})
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        derivatives.get_mutable_vector().SetAtIndex(0, self.get_input_port(0).Eval(context)[0])
+        u = self.get_input_port(0).Eval(context)[0]
+        if self.max_speed is not None:
+            speed = context.get_continuous_state_vector().GetAtIndex(0)
+            if (speed >= self.max_speed and u > 0) or (speed <= -self.max_speed and u < 0):
+                u = 0.0
+        derivatives.get_mutable_vector().SetAtIndex(0, u)
+
+
+class EulerSpeedCommand(LeafSystem):
+    """theta_dot_des[k+1] = clip(theta_dot_des[k] + T u[k]): the speed command as a sampled
+    controller computes it, a staircase held between ticks (sec. 4.1).
+
+    At tick k the step uses the u held over the period that ends there, so the staircase lags
+    the exact integral of a zero-order-held u by about half a period.
+
+    Ports
+    -----
+    input ``hoop_acceleration`` (1): the controller's u = theta_ddot, rad/s^2.
+    output ``speed_command`` (1): theta_dot_des, rad/s (depends on the state only).
+
+    Parameters
+    ----------
+    period : float
+        Update period T, s (0.02).
+    initial_speed : float
+        theta_dot_des at the start, rad/s (also per context with `set_speed`).
+    max_speed : float, optional
+        Largest |theta_dot_des|, rad/s (None: no limit).
+    """
+
+    def __init__(self, period: float = 0.02, initial_speed: float = 0.0,
+                 max_speed: float | None = None):
+        super().__init__()
+        self.period = check_positive("period", period)
+        self.initial_speed = check_finite_number("initial_speed", initial_speed)
+        self.max_speed = check_max_speed("max_speed", max_speed)
+        self.DeclareVectorInputPort("hoop_acceleration", 1)
+        self._speed = self.DeclareDiscreteState(BasicVector([self.initial_speed]))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.period, self._step)
+        self.DeclareVectorOutputPort(
+            "speed_command", BasicVector(1),
+            lambda context, out: out.SetFromVector(context.get_discrete_state(self._speed).value()),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def set_speed(self, context, speed: float) -> None:
+        """Set theta_dot_des in this system's ``context``."""
+        context.SetDiscreteState(self._speed, [check_finite_number("speed", speed)])
+
+    def _step(self, context, discrete_state):
+        speed = context.get_discrete_state(self._speed).GetAtIndex(0)
+        u = self.get_input_port(0).Eval(context)[0]
+        discrete_state.get_mutable_vector(self._speed).SetAtIndex(
+            0, _clip(speed + self.period * u, self.max_speed))
+
+
+def make_speed_command(kind: str = "exact", *, period: float = 0.02,
+                       max_speed: float | None = None):
+    """The speed command ``kind`` (`SPEED_COMMANDS`): ``"exact"``, `SpeedCommandIntegrator`;
+    ``"euler"``, `EulerSpeedCommand` at ``period``; either clipped at ``max_speed``."""
+    kind = check_choice("speed_command", kind, SPEED_COMMANDS)
+    if kind == "exact":
+        return SpeedCommandIntegrator(max_speed=max_speed)
+    return EulerSpeedCommand(period, max_speed=max_speed)
 
 
 class Motor(_SpeedState):
