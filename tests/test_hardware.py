@@ -630,3 +630,68 @@ def test_a_noiseless_camera_gives_no_infinity_in_the_summary(loop_plan):
     _, summary = run_hardware(LOOP, loop_plan, HardwareConfig(pixel_noise=0.0), t_final=0.6)
     text = json.dumps(summary, allow_nan=False)
     assert summary["estimation"]["delayed"]["rms_sigma"] is None and "Infinity" not in text
+
+
+# -- Task 2's landing ------------------------------------------------------------------------------
+def test_predict_touchdown_of_a_drop_onto_the_inner_hoop_is_the_free_fall_time():
+    # Closed form: a ball at rest 20 mm above the top of the inner hoop (x down) falls
+    # x = x0 + g t^2 / 2 and touches it at t = sqrt(2 h / g), psi = pi, polar rate 0.
+    from drake_hoop.hoop.rig.landing import predict_touchdown
+
+    params = HoopParams()
+    rho = params.Ri + params.Rb
+    t, psi, rate = predict_touchdown([-(rho + 0.02), 0.0, 0.0, 0.0, 0.0], params)
+    assert t == pytest.approx(math.sqrt(2 * 0.02 / params.g), rel=1e-6)
+    assert abs(abs(psi) - math.pi) < 1e-9 and rate == pytest.approx(0.0, abs=1e-9)
+    assert predict_touchdown([0.0, 0.0, 0.0, 0.0, 0.0], params) is None  # inside already
+    assert predict_touchdown([-0.3, 0.5, 0.0, 5.0, 0.0], params) is None  # flies past
+
+
+def test_landing_speed_matcher_sets_the_touchdown_speed_for_the_wanted_rate():
+    # The reset (20) is psi_dot+ = psi_dot- + theta_dot - s phi_dot / k: the matcher's
+    # theta_dot* makes psi_dot+ the capture rate towards the top.
+    from drake_hoop.hoop.dynamics import touchdown_psi_dot
+    from drake_hoop.hoop.params import Hoop
+    from drake_hoop.hoop.rig.landing import LandingSpeedMatcher, capture_rate, predict_touchdown
+
+    params = HoopParams()
+    inner = rolling_coefficients(params, Hoop.INNER)
+    flight = [-0.07, 0.02, 0.1, -0.3, -60.0]
+    for gain in (0.0, 1.0):
+        matcher = LandingSpeedMatcher(params, capture_gain=gain)
+        speed, t_land = matcher.touchdown_speed(flight)
+        _, psi_land, rate = predict_touchdown(flight, params)
+        landed = touchdown_psi_dot(rate, speed, flight[4], inner)
+        wanted = -gain * capture_rate(params) * (psi_land % (2 * math.pi) - math.pi)
+        assert landed == pytest.approx(wanted, abs=1e-9) and t_land > 0
+
+
+def test_perturbations_draw_c_o_within_the_spread():
+    from drake_hoop.hoop.rig import HardwareConfig, draw_perturbation, perturbed_config
+    from drake_hoop.hoop.params import Hoop
+
+    draws = [draw_perturbation(3, i, mismatch=0.1) for i in range(40)]
+    c_o = np.array([d["c_o_factor"] for d in draws])
+    assert np.all(np.abs(c_o - 1) <= 0.1) and np.max(np.abs(c_o - 1)) > 0.08
+    # The other draws are those of the I, b, Rb perturbation alone.
+    assert draws[0]["camera_seed"] == draw_perturbation(3, 0, mismatch=0.1)["camera_seed"]
+    model = HoopParams.identified()
+    truth = perturbed_config(HardwareConfig(), model, draws[0]).plant_params
+    assert truth.c_o == pytest.approx(model.c_o * draws[0]["c_o_factor"])
+    nominal = HoopParams()
+    truth = perturbed_config(HardwareConfig(), nominal, draws[1]).plant_params
+    assert truth.c_o == pytest.approx(
+        rolling_coefficients(nominal, Hoop.OUTER).c * draws[1]["c_o_factor"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [1, 2])
+def test_task2_robustness_at_the_default_spread_over_seeds(throw_plan, seed):
+    # A rate over 6 perturbed trials per seed (5 % spread of I, b, Rb, c_o, 5 % dropped
+    # frames): at least 5 of 6 balance.
+    from drake_hoop.hoop import robustness
+
+    result = robustness(THROW, trials=6, seed=seed, processes=2, plan=throw_plan)
+    assert result["successes"] >= 5, [o["failure_reason"] for o in result["outcomes"]]
+    low, high = result["ci95"]
+    assert low <= result["success_rate"] <= high

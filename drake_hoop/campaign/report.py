@@ -144,7 +144,7 @@ def outcome_figure(settings: CampaignSettings, summary: dict):
         settings.kind, [(None, lambda g: True)])
     x_name, x_label = {"robustness": ("task", "task"),
                        "latency": ("latency_periods", "camera latency [control periods]"),
-                       "spread": ("spread", "largest relative error of I, b, Rb"),
+                       "spread": ("spread", "largest relative error of I, b, Rb, c_o"),
                        "juggle": ("period", "reference period T_r [s]")}[settings.kind]
     for label, keep in series:
         mine = [g for g in groups if keep(g) and g["trials"]]

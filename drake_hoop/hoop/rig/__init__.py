@@ -1,21 +1,27 @@
 """The rig of the double hoop in simulation: camera, delay-compensated EKF, speed-mode motor, the
-closed rig loop and its Monte Carlo (docs/modelling.md, "The rig")."""
+closed rig loop with its lost-ball stop and Task 2's landing speed matcher, and its Monte Carlo (docs/modelling.md, "The rig")."""
 
 from .camera import Camera
 from .estimation import DelayCompensatedEKF
 from .loop import HardwareConfig, build_hardware_diagram, latency_sweep, run_hardware
-from .montecarlo import draw_perturbation, robustness
-from .motor import Motor, SpeedCommandIntegrator
+from .landing import LandingSpeedMatcher
+from .montecarlo import draw_perturbation, perturbed_config, robustness
+from .motor import EulerSpeedCommand, Motor, SpeedCommandIntegrator
+from .safety import LostBallStop
 
 __all__ = [
     "Camera",
     "DelayCompensatedEKF",
     "Motor",
     "SpeedCommandIntegrator",
+    "EulerSpeedCommand",
+    "LostBallStop",
+    "LandingSpeedMatcher",
     "HardwareConfig",
     "build_hardware_diagram",
     "run_hardware",
     "latency_sweep",
     "draw_perturbation",
+    "perturbed_config",
     "robustness",
 ]

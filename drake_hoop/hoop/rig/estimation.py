@@ -59,7 +59,8 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import check_choice, check_finite_vector, check_integer, check_positive
+from ...checks import (check_bool, check_choice, check_finite_vector, check_integer,
+                       check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
@@ -278,6 +279,14 @@ class DelayCompensatedEKF(LeafSystem):
         also the band around a hoop's rolling radius that counts as on it (2 mm, 5 noise std).
     revert_periods : int
         A take-off contradicted by the camera within this many periods is undone (3).
+    keep_takeoffs : bool
+        Instead, keep such a take-off and take the frame as a flight frame (False). For a
+        task whose ball leaves the hoop for good (Task 2's throw): there the frames just after
+        the release are still within ``contact_tolerance`` of the outer hoop, and undoing the
+        take-off would restart the flight later from a rolling estimate that has followed a
+        flying ball (its spin, unobservable in flight, then wrong). With it, a landing the
+        camera sees whose touchdown psi_dot would throw the ball off at once starts from
+        psi_dot = 0 instead.
     motor_time_constant : float, optional
         Time constant of the motor's speed loop, s: the filter predicts the hoop's speed from
         the commands through this first-order lag (see the module docstring). None (the
@@ -294,7 +303,7 @@ class DelayCompensatedEKF(LeafSystem):
                  max_consecutive_rejections: int = 3, flight_model: str = "ballistic",
                  filter_substeps: int = 10, compensation_substeps: int = 1,
                  contact_tolerance: float = 2e-3, revert_periods: int = 3,
-                 motor_time_constant: float | None = None):
+                 motor_time_constant: float | None = None, keep_takeoffs: bool = False):
         super().__init__()
         self.params = params if params is not None else HoopParams()
         self.period = check_positive("period", period)
@@ -323,6 +332,7 @@ class DelayCompensatedEKF(LeafSystem):
         self.filter_substeps = int(filter_substeps)
         self.compensation_substeps = int(compensation_substeps)
         self.revert_periods = int(revert_periods)
+        self.keep_takeoffs = check_bool("keep_takeoffs", keep_takeoffs)
         self.flight_model = check_choice("flight_model", flight_model, FLIGHT_MODELS)
         self.contact_tolerance = check_positive("contact_tolerance", contact_tolerance)
         self.motor_time_constant = (None if motor_time_constant is None else
@@ -570,6 +580,11 @@ class DelayCompensatedEKF(LeafSystem):
             # (A take-off that the camera contradicts at once is undone without the reset.)
             m.x[3] = touchdown_psi_dot(m.x[3], m.x[1], m.flight[4], self.coeffs[mode])
         m.x[2] = psi_frame
+        if self.keep_takeoffs and leave_guard(m.x[2], m.x[3], self.coeffs[mode]) > 0:
+            # The camera sees the ball on the hoop, which that psi_dot would throw off at once:
+            # the flight's spin estimate was wrong; start from rest (with the landing's large
+            # psi_dot variance) rather than bounce the estimate off the hoop again.
+            m.x[3] = 0.0
         m.mode = int(mode)
         m.P = self._landing_covariance(mode)
         m.flight_periods = 0
@@ -655,7 +670,9 @@ class DelayCompensatedEKF(LeafSystem):
                 # The camera shows the ball off the hoop: it has taken off (late).
                 m.flight, m.Pf = self._takeoff(mode, m.x, m.P)
                 m.left_mode, m.mode, m.flight_periods = int(mode), int(Mode.FREE), 0
-            elif seen is not Mode.FREE and mode is Mode.FREE:
+            elif seen is not Mode.FREE and mode is Mode.FREE and not (
+                    self.keep_takeoffs and m.left_mode == int(seen)
+                    and m.flight_periods <= self.revert_periods):
                 self._land(m, seen, psi_frame)
                 m.used += 1
                 return  # the frame was the landing point

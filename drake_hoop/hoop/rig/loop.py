@@ -137,6 +137,9 @@ class HardwareConfig:
         rolling back to the top (`LandingSpeedMatcher`, True), or coast as planned (False).
     capture_gain : float
         `LandingSpeedMatcher`'s ``capture_gain`` (1.0).
+    keep_takeoffs : bool, optional
+        The EKF's ``keep_takeoffs``; None (the default): on for Task 2, whose ball leaves the
+        outer hoop for good, off for Task 1.
     """
 
     period: float = 0.02
@@ -165,6 +168,7 @@ class HardwareConfig:
     camera_blackout: tuple | None = None
     landing_speed_match: bool = True
     capture_gain: float = 1.0
+    keep_takeoffs: bool | None = None
 
     def __post_init__(self):
         # Checked here, once, so that a bad setting fails before any planning or simulation (and
@@ -186,6 +190,8 @@ class HardwareConfig:
                      "landing_speed_match"):
             object.__setattr__(self, name, check_bool(name, getattr(self, name)))
         check_choice("speed_command", self.speed_command, SPEED_COMMANDS)
+        if self.keep_takeoffs is not None:
+            check_bool("keep_takeoffs", self.keep_takeoffs)
         object.__setattr__(self, "max_hoop_speed",
                            check_max_speed("max_hoop_speed", self.max_hoop_speed))
         object.__setattr__(self, "lost_ball_frames",
@@ -267,7 +273,9 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         position_noise=max(config.pixel_size * config.pixel_noise, 1e-6),
         process_noise=config.process_noise, gate=config.gate, flight_model=config.flight_model,
         compensation_substeps=config.compensation_substeps,
-        motor_time_constant=config.motor_time_constant if config.estimator_motor_model else None))
+        motor_time_constant=config.motor_time_constant if config.estimator_motor_model else None,
+        keep_takeoffs=config.keep_takeoffs if config.keep_takeoffs is not None
+        else isinstance(task, ThrowTask)))
     if controller is not None:
         controller = builder.AddNamedSystem("controller", controller)
         parts = {"controller": controller}
