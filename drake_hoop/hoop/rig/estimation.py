@@ -280,13 +280,13 @@ class DelayCompensatedEKF(LeafSystem):
     revert_periods : int
         A take-off contradicted by the camera within this many periods is undone (3).
     keep_takeoffs : bool
-        Instead, keep such a take-off and take the frame as a flight frame (False). For a
-        task whose ball leaves the hoop for good (Task 2's throw): there the frames just after
-        the release are still within ``contact_tolerance`` of the outer hoop, and undoing the
-        take-off would restart the flight later from a rolling estimate that has followed a
-        flying ball (its spin, unobservable in flight, then wrong). With it, a landing the
-        camera sees whose touchdown psi_dot would throw the ball off at once starts from
-        psi_dot = 0 instead.
+        Instead, keep such a take-off from the outer hoop and take the frame as a flight frame
+        (False). For a task whose ball leaves the outer hoop for good (Task 2's throw): there
+        the frames just after the release are still within ``contact_tolerance`` of the outer
+        hoop, and undoing the take-off would restart the flight later from a rolling estimate
+        that has followed a flying ball (its spin, unobservable in flight, then wrong). With
+        it, a landing whose touchdown psi_dot would throw the ball off at once starts from
+        psi_dot = 0 instead (on the inner hoop when predicted, on either when seen).
     motor_time_constant : float, optional
         Time constant of the motor's speed loop, s: the filter predicts the hoop's speed from
         the commands through this first-order lag (see the module docstring). None (the
@@ -557,6 +557,8 @@ class DelayCompensatedEKF(LeafSystem):
         xs[3] = touchdown_psi_dot(xs[3], xs[1], new[4], c)
         if P is not None:
             P = self._landing_covariance(landing)
+        if self.keep_takeoffs and landing is Mode.INNER:
+            xs[3] = self._settled_rate(xs, c)
         if leave_guard(xs[2], xs[3], c) > 0:
             # Nothing holds the landed ball: it bounces off at once (and has the rest of the
             # period to fly).
@@ -571,6 +573,13 @@ class DelayCompensatedEKF(LeafSystem):
             xs, _ = rolling_step(xs, self.hoop_accelerations(u, lag_s, T - s, 1), c, T - s, 1)
         return landing, xs, new, P, Pf
 
+    def _settled_rate(self, x, c) -> float:
+        """psi_dot of a landing on hoop ``c`` with ``keep_takeoffs``: the touchdown map's, or 0
+        if that would throw the ball off at once. The camera then sees the ball stay on the hoop:
+        the spin estimate of the flight (unobservable in flight) was wrong, and starting from rest
+        (with the landing's large psi_dot variance) beats bouncing the estimate off again."""
+        return 0.0 if leave_guard(x[2], x[3], c) > 0 else float(x[3])
+
     def _landing_covariance(self, mode):
         return np.diag([0.0, 0.0, self.psi_std(mode)**2, self.reacquire_std**2])
 
@@ -580,11 +589,8 @@ class DelayCompensatedEKF(LeafSystem):
             # (A take-off that the camera contradicts at once is undone without the reset.)
             m.x[3] = touchdown_psi_dot(m.x[3], m.x[1], m.flight[4], self.coeffs[mode])
         m.x[2] = psi_frame
-        if self.keep_takeoffs and leave_guard(m.x[2], m.x[3], self.coeffs[mode]) > 0:
-            # The camera sees the ball on the hoop, which that psi_dot would throw off at once:
-            # the flight's spin estimate was wrong; start from rest (with the landing's large
-            # psi_dot variance) rather than bounce the estimate off the hoop again.
-            m.x[3] = 0.0
+        if self.keep_takeoffs:
+            m.x[3] = self._settled_rate(m.x, self.coeffs[mode])
         m.mode = int(mode)
         m.P = self._landing_covariance(mode)
         m.flight_periods = 0
@@ -671,7 +677,7 @@ class DelayCompensatedEKF(LeafSystem):
                 m.flight, m.Pf = self._takeoff(mode, m.x, m.P)
                 m.left_mode, m.mode, m.flight_periods = int(mode), int(Mode.FREE), 0
             elif seen is not Mode.FREE and mode is Mode.FREE and not (
-                    self.keep_takeoffs and m.left_mode == int(seen)
+                    self.keep_takeoffs and m.left_mode == int(seen) == int(Mode.OUTER)
                     and m.flight_periods <= self.revert_periods):
                 self._land(m, seen, psi_frame)
                 m.used += 1

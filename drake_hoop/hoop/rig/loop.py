@@ -6,7 +6,9 @@ One `DiagramBuilder` diagram holds the chain of the real rig,
     HoopPlant -> Camera -> DelayCompensatedEKF -> controller (sampled, T = 20 ms)
               -> SpeedCommandIntegrator -> Motor -> HoopPlant,
 
-each block a Drake system of its own (`camera`, `estimation`, `motor` of this package). The
+each block a Drake system of its own (`camera`, `estimation`, `motor` of this package). Two
+optional blocks: Task 2's `LandingSpeedMatcher` (`landing`) between the controller and the speed
+command, and the `LostBallStop` (`safety`) between the speed command and the motor. The
 controllers are the task's (`drake_hoop.hoop.tasks`), evaluated every T on the EKF's estimate
 instead of the true state; the Task-2 supervisor switches on the EKF's estimated mode.
 
@@ -251,8 +253,9 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     -------
     (Diagram, dict)
         The diagram and its parts: ``plant``, ``camera``, ``ekf``, ``speed_command``, ``motor``,
-        ``controller`` (and for Task 2 the throw/balance controllers and ``supervisor``),
-        ``command`` (the output port of the controller's u) and ``config``.
+        ``controller`` (and for Task 2 the throw/balance controllers, ``supervisor`` and
+        ``landing_matcher``; ``lost_ball_stop`` with ``config.lost_ball_frames``), ``command``
+        (the output port of the u sent to the drive) and ``config``.
     """
     task = check_task(task)
     config = check_config(config)
