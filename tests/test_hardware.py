@@ -392,13 +392,31 @@ def test_robustness_command_writes_the_json(tmp_path):
     from drake_hoop.app.cli import main
 
     code = main(["robustness", "task1", "--trials", "1", "--seed", "2", "--processes", "1",
-                 "--out", str(tmp_path)])
+                 "--param-spread", "0.1", "--speed-command", "euler", "--max-hoop-speed", "108",
+                 "--round-pixels", "--lost-ball-frames", "10", "--out", str(tmp_path)])
     assert code == 0
     data = json.loads((tmp_path / "robustness.json").read_text())
     assert data["trials"] == 1 and 0.0 <= data["success_rate"] <= 1.0
+    low, high = data["ci95"]
+    assert 0.0 <= low <= data["success_rate"] <= high <= 1.0
+    assert data["param_spread"] == 0.1
+    config = data["config"]
+    assert (config["speed_command"], config["max_hoop_speed"], config["round_pixels"],
+            config["lost_ball_frames"]) == ("euler", 108.0, True, 10)
     outcome = data["outcomes"][0]
     assert {"success", "failure_reason", "perturbation"} <= set(outcome)
     assert outcome["perturbation"]["trial"] == 0
+    assert abs(outcome["perturbation"]["c_o_factor"] - 1) <= 0.1
+
+
+@pytest.mark.parametrize("option", [["--speed-command", "rk4"], ["--max-hoop-speed", "fast"],
+                                    ["--param-spread", "0.9"], ["--lost-ball-frames", "0"]])
+def test_robustness_command_rejects_bad_rig_options(option, capsys):
+    from drake_hoop.app.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["robustness", "task1", *option])
+    assert exit_.value.code == 2 and option[0] in capsys.readouterr().err
 
 
 # -- Task 2 -------------------------------------------------------------------------------------------
@@ -695,3 +713,21 @@ def test_task2_robustness_at_the_default_spread_over_seeds(throw_plan, seed):
     assert result["successes"] >= 5, [o["failure_reason"] for o in result["outcomes"]]
     low, high = result["ci95"]
     assert low <= result["success_rate"] <= high
+
+
+@pytest.mark.slow
+def test_figure_6_on_the_rig_the_feedforward_drops_the_ball_and_the_tvlqr_completes(loop_plan,
+                                                                                     tmp_path):
+    # The identified rig as the true plant, motor lag and camera: the planned input alone leaves
+    # the outer hoop (on the real rig at about 1.2 s), the TVLQR completes the loop.
+    from types import SimpleNamespace
+
+    from drake_hoop.app.tasks import run_task1_hardware
+
+    blocks = run_task1_hardware(loop_plan, SimpleNamespace(seed=0), tmp_path)
+    assert blocks["hardware"]["success"], blocks["hardware"]["failure_reason"]
+    ff = blocks["feedforward_hardware"]
+    assert not ff["success"] and ff["left_hoop"] and 0.8 < ff["left_hoop_time"] < loop_plan.Tf
+    assert {"completed_loop", "left_hoop", "left_hoop_time", "final_error"} <= set(ff)
+    assert (tmp_path / "task1_feedforward_hardware.png").stat().st_size > 10_000
+    json.dumps(blocks)

@@ -394,7 +394,7 @@ def _add_rig_options(p, sweep: str) -> None:
                        help="turn the EKF's delay compensation off")
     if sweep != "spread":
         p.add_argument("--mismatch", type=_number(0.0, MAX_SPREAD), default=None,
-                       help=f"largest relative error of I, b and Rb (0.05; <= {MAX_SPREAD:g})")
+                       help=f"largest relative error of I, b, Rb and c_o (0.05; <= {MAX_SPREAD:g})")
 
 
 def register(subparsers) -> None:
@@ -413,7 +413,7 @@ def register(subparsers) -> None:
                      help="latencies in 20 ms control periods (0,1,2,3,4,5,6)")
     _add_rig_options(lat, "latency")
     _add_cluster_options(lat, 20)
-    s = kinds.add_parser("spread", help="success against the spread of I, b, Rb")
+    s = kinds.add_parser("spread", help="success against the spread of I, b, Rb, c_o")
     s.add_argument("--spreads", type=_list_of(_number(0.0, MAX_SPREAD)), default=None,
                    help=f"largest relative errors (0,0.05,0.1,0.2; each <= {MAX_SPREAD:g})")
     _add_rig_options(s, "spread")

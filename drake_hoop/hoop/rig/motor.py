@@ -117,17 +117,15 @@ class EulerSpeedCommand(LeafSystem):
 
     Ports
     -----
-    input ``hoop_acceleration`` (1): the controller's u = theta_ddot, rad/s^2.
-    output ``speed_command`` (1): theta_dot_des, rad/s (depends on the state only).
+    Those of `SpeedCommandIntegrator`: input ``hoop_acceleration`` (u, rad/s^2), output
+    ``speed_command`` (theta_dot_des, rad/s, from the state only).
 
     Parameters
     ----------
     period : float
         Update period T, s (0.02).
-    initial_speed : float
-        theta_dot_des at the start, rad/s (also per context with `set_speed`).
-    max_speed : float, optional
-        Largest |theta_dot_des|, rad/s (None: no limit).
+    initial_speed, max_speed : float
+        As in `SpeedCommandIntegrator` (``max_speed`` None: no limit).
     """
 
     def __init__(self, period: float = 0.02, initial_speed: float = 0.0,
