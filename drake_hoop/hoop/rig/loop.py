@@ -276,7 +276,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         position_noise=max(config.pixel_size * config.pixel_noise, 1e-6),
         process_noise=config.process_noise, gate=config.gate, flight_model=config.flight_model,
         compensation_substeps=config.compensation_substeps,
-        motor_time_constant=config.motor_time_constant if config.estimator_motor_model else None,
+        motor_time_constant=_estimator_motor_lag(config),
         keep_takeoffs=config.keep_takeoffs if config.keep_takeoffs is not None
         else isinstance(task, ThrowTask)))
     if controller is not None:
@@ -315,6 +315,16 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     diagram = builder.Build()
     diagram.set_name(f"{task.name}_hardware")
     return diagram, parts
+
+
+def _estimator_motor_lag(config):
+    """The EKF's motor time constant: the motor's, plus half a period for the Euler staircase
+    (which holds each speed step for a period: about half a period more lag than the exact
+    integral the EKF assumes); None without the motor model."""
+    if not config.estimator_motor_model:
+        return None
+    extra = 0.5 * config.period if config.speed_command == "euler" else 0.0
+    return config.motor_time_constant + extra
 
 
 def _add_landing_matcher(builder, parts, command, ekf, model, config, u_max):
