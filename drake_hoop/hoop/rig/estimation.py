@@ -59,7 +59,8 @@ import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import (check_choice, check_finite_vector, check_instance_or_default, check_integer,
+from ...checks import (check_bool, check_choice, check_finite_vector, check_instance_or_default,
+                       check_integer,
                        check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
@@ -157,6 +158,9 @@ class EstimatorMemory:
         The compensated estimate x[k] (output ``state_estimate``).
     mode_hat : int
         The mode predicted for step k (output ``mode_estimate``).
+    flight_hat : ndarray (5)
+        [px, py, vx, vy, phi_dot] predicted for step k, meaningful when ``mode_hat`` is FREE
+        (output ``flight_estimate``).
     """
 
     tick: int
@@ -179,6 +183,7 @@ class EstimatorMemory:
     x_hat: np.ndarray
     mode_hat: int
     speed_lag: float = 0.0
+    flight_hat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(5))
 
     _HEAD = 13
 
@@ -189,7 +194,7 @@ class EstimatorMemory:
                 self.innovation, self.innovation_std, self.mode_hat]
         return np.concatenate([np.array(head, dtype=float), self.x, self.P.reshape(-1),
                                self.flight, self.Pf.reshape(-1), self.x_hat,
-                               [self.speed_lag], self.u_history]).astype(float)
+                               [self.speed_lag], self.flight_hat, self.u_history]).astype(float)
 
     @classmethod
     def unpack(cls, v) -> "EstimatorMemory":
@@ -202,7 +207,8 @@ class EstimatorMemory:
                    innovation_std=float(v[11]), mode_hat=i(12), x=v[13:17].copy(),
                    P=v[17:33].reshape(4, 4).copy(), flight=v[33:38].copy(),
                    Pf=v[38:54].reshape(4, 4).copy(), x_hat=v[54:58].copy(),
-                   speed_lag=float(v[58]), u_history=v[59:].copy())
+                   speed_lag=float(v[58]), flight_hat=v[59:64].copy(),
+                   u_history=v[64:].copy())
 
     def copy(self) -> "EstimatorMemory":
         """A deep copy."""
@@ -224,6 +230,8 @@ class DelayCompensatedEKF(LeafSystem):
     output ``state_estimate`` (4): x[k] = [theta, theta_dot, psi, psi_dot], after compensation.
     output ``mode_estimate`` (1): the predicted mode at step k (1 OUTER, 2 FREE, 3 INNER).
     output ``delayed_estimate`` (4): the filtered x[k-L] (the time the frame was taken).
+    output ``flight_estimate`` (5): [px, py, vx, vy, phi_dot] of the ball's flight at step k
+    (x down; meaningful when ``mode_estimate`` is FREE).
     output ``frame_counts`` (4): frames used, missing (dropped), rejected (gate), used in flight.
     output ``innovation`` (2): the last psi innovation and its predicted standard deviation, rad.
 
@@ -272,6 +280,14 @@ class DelayCompensatedEKF(LeafSystem):
         also the band around a hoop's rolling radius that counts as on it (2 mm, 5 noise std).
     revert_periods : int
         A take-off contradicted by the camera within this many periods is undone (3).
+    keep_takeoffs : bool
+        Instead, keep such a take-off from the outer hoop and take the frame as a flight frame
+        (False). For a task whose ball leaves the outer hoop for good (Task 2's throw): there
+        the frames just after the release are still within ``contact_tolerance`` of the outer
+        hoop, and undoing the take-off would restart the flight later from a rolling estimate
+        that has followed a flying ball (its spin, unobservable in flight, then wrong). With
+        it, a landing whose touchdown psi_dot would throw the ball off at once starts from
+        psi_dot = 0 instead (on the inner hoop when predicted, on either when seen).
     motor_time_constant : float, optional
         Time constant of the motor's speed loop, s: the filter predicts the hoop's speed from
         the commands through this first-order lag (see the module docstring). None (the
@@ -288,7 +304,7 @@ class DelayCompensatedEKF(LeafSystem):
                  max_consecutive_rejections: int = 3, flight_model: str = "ballistic",
                  filter_substeps: int = 10, compensation_substeps: int = 1,
                  contact_tolerance: float = 2e-3, revert_periods: int = 3,
-                 motor_time_constant: float | None = None):
+                 motor_time_constant: float | None = None, keep_takeoffs: bool = False):
         super().__init__()
         self.params = check_instance_or_default("params", params, HoopParams)
         self.period = check_positive("period", period)
@@ -317,6 +333,7 @@ class DelayCompensatedEKF(LeafSystem):
         self.filter_substeps = int(filter_substeps)
         self.compensation_substeps = int(compensation_substeps)
         self.revert_periods = int(revert_periods)
+        self.keep_takeoffs = check_bool("keep_takeoffs", keep_takeoffs)
         self.flight_model = check_choice("flight_model", flight_model, FLIGHT_MODELS)
         self.contact_tolerance = check_positive("contact_tolerance", contact_tolerance)
         self.motor_time_constant = (None if motor_time_constant is None else
@@ -354,6 +371,7 @@ class DelayCompensatedEKF(LeafSystem):
         port("state_estimate", 4, lambda m: m.x_hat)
         port("mode_estimate", 1, lambda m: [float(m.mode_hat)])
         port("delayed_estimate", 4, lambda m: m.x)
+        port("flight_estimate", 5, lambda m: m.flight_hat)
         port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
         port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
 
@@ -544,6 +562,8 @@ class DelayCompensatedEKF(LeafSystem):
         xs[3] = touchdown_psi_dot(xs[3], xs[1], new[4], c)
         if P is not None:
             P = self._landing_covariance(landing)
+        if self.keep_takeoffs and landing is Mode.INNER:
+            xs[3] = self._settled_rate(xs, c)
         if leave_guard(xs[2], xs[3], c) > 0:
             # Nothing holds the landed ball: it bounces off at once (and has the rest of the
             # period to fly).
@@ -558,6 +578,13 @@ class DelayCompensatedEKF(LeafSystem):
             xs, _ = rolling_step(xs, self.hoop_accelerations(u, lag_s, T - s, 1), c, T - s, 1)
         return landing, xs, new, P, Pf
 
+    def _settled_rate(self, x, c) -> float:
+        """psi_dot of a landing on hoop ``c`` with ``keep_takeoffs``: the touchdown map's, or 0
+        if that would throw the ball off at once. The camera then sees the ball stay on the hoop:
+        the spin estimate of the flight (unobservable in flight) was wrong, and starting from rest
+        (with the landing's large psi_dot variance) beats bouncing the estimate off again."""
+        return 0.0 if leave_guard(x[2], x[3], c) > 0 else float(x[3])
+
     def _landing_covariance(self, mode):
         return np.diag([0.0, 0.0, self.psi_std(mode)**2, self.reacquire_std**2])
 
@@ -567,6 +594,8 @@ class DelayCompensatedEKF(LeafSystem):
             # (A take-off that the camera contradicts at once is undone without the reset.)
             m.x[3] = touchdown_psi_dot(m.x[3], m.x[1], m.flight[4], self.coeffs[mode])
         m.x[2] = psi_frame
+        if self.keep_takeoffs:
+            m.x[3] = self._settled_rate(m.x, self.coeffs[mode])
         m.mode = int(mode)
         m.P = self._landing_covariance(mode)
         m.flight_periods = 0
@@ -621,7 +650,7 @@ class DelayCompensatedEKF(LeafSystem):
                                                                self.compensation_substeps,
                                                                speed_lag=lag_hat)
             lag_hat = self.speed_lag_after(lag_hat, u, self.period)
-        m.x_hat, m.mode_hat = x_hat, int(mode_hat)
+        m.x_hat, m.mode_hat, m.flight_hat = x_hat, int(mode_hat), flight_hat
         m.u_history = inputs[1:].copy()
         m.tick = k
         return m
@@ -652,7 +681,9 @@ class DelayCompensatedEKF(LeafSystem):
                 # The camera shows the ball off the hoop: it has taken off (late).
                 m.flight, m.Pf = self._takeoff(mode, m.x, m.P)
                 m.left_mode, m.mode, m.flight_periods = int(mode), int(Mode.FREE), 0
-            elif seen is not Mode.FREE and mode is Mode.FREE:
+            elif seen is not Mode.FREE and mode is Mode.FREE and not (
+                    self.keep_takeoffs and m.left_mode == int(seen) == int(Mode.OUTER)
+                    and m.flight_periods <= self.revert_periods):
                 self._land(m, seen, psi_frame)
                 m.used += 1
                 return  # the frame was the landing point
