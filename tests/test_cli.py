@@ -24,6 +24,7 @@ def test_drop_writes_its_files_and_prints_the_events(tmp_path, capsys):
     assert png.startswith(b"\x89PNG") and len(png) > 10_000
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "argv, says",
     [

@@ -202,6 +202,7 @@ def test_ekf_psi_error_stays_under_three_sigma_on_the_rolling_model():
     assert np.max(np.abs(now)) < 10 * SIGMA_OUTER
 
 
+@pytest.mark.slow
 def test_ekf_delay_compensation_beats_treating_frames_as_current():
     _, with_comp, _ = _open_loop_ekf(compensate=True)
     _, without, _ = _open_loop_ekf(compensate=False)
@@ -224,6 +225,7 @@ def test_ekf_tracks_through_flights_and_landings():
     assert np.sqrt(np.mean(delayed**2)) < 2 * SIGMA_OUTER
 
 
+@pytest.mark.slow
 def test_ekf_motor_model_predicts_the_lagging_hoop_speed():
     # The plant driven through the speed-mode motor (tau = 10 ms) with the ball thrown onto the
     # inner hoop: integrating u (the paper) puts theta_dot up to u tau = 0.6 rad/s ahead of the
@@ -284,6 +286,7 @@ def task1_runs(loop_plan):
             for comp in (True, False)}
 
 
+@pytest.mark.slow
 def test_task1_through_the_full_loop_completes_the_loop(task1_runs):
     trajectory, summary = task1_runs[True]
     assert summary["success"], summary["failure_reason"]
@@ -360,6 +363,7 @@ def test_perturbations_are_seeded_and_within_five_percent():
     assert all(d["dropout_probability"] == 0.05 for d in draws)
 
 
+@pytest.mark.slow
 def test_robustness_runs_trials_in_processes_with_a_progress_bar(loop_plan, capsys):
     from drake_hoop.hoop import robustness
 
@@ -388,6 +392,7 @@ def test_robustness_rejects_bad_arguments(kwargs, word):
         robustness("task9")
 
 
+@pytest.mark.slow
 def test_robustness_command_writes_the_json(tmp_path):
     from drake_hoop.app.cli import main
 

@@ -87,6 +87,7 @@ def chirp_run():
     return record, identify_hoop(record)
 
 
+@pytest.mark.slow
 def test_record_is_what_a_rig_logs(chirp_run):
     record, _ = chirp_run
     n = 250  # 5 s at 50 Hz

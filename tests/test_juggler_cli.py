@@ -9,6 +9,7 @@ from drake_hoop.app.cli import main
 from drake_hoop.app.juggler import run_demo
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("extra", [[], ["--layer", "hardware"],
                                    ["--restitution-true", "0.70", "--estimate-restitution"]],
                          ids=["ideal", "hardware", "estimate"])
@@ -38,6 +39,7 @@ def test_juggle_at_the_shortest_period_runs_with_a_shorter_delta(tmp_path, capsy
     assert report["max_abs_timing_error_from_impact_5_s"] < 1e-4
 
 
+@pytest.mark.slow
 def test_hardware_npz_holds_the_bounce_signal_and_detection(tmp_path, capsys):
     assert main(["juggle", "--layer", "hardware", "--periods", "6", "--out", str(tmp_path)]) == 0
     with np.load(tmp_path / "juggle.npz") as data:
@@ -49,6 +51,7 @@ def test_hardware_npz_holds_the_bounce_signal_and_detection(tmp_path, capsys):
     assert report["epsilon_tracking"]["after_impact"] == 5
 
 
+@pytest.mark.slow
 def test_sysid_writes_the_table(tmp_path, capsys):
     assert main(["sysid", "--out", str(tmp_path)]) == 0
     rows = json.loads((tmp_path / "sysid.json").read_text())["table"]
@@ -57,6 +60,7 @@ def test_sysid_writes_the_table(tmp_path, capsys):
     assert "Std Dev" in (tmp_path / "sysid.md").read_text()
 
 
+@pytest.mark.slow
 def test_run_demo_returns_numbers_and_files(tmp_path):
     result = run_demo(tmp_path, quick=True)
     s = result["summary"]

@@ -22,6 +22,7 @@ def ideal_runs():
     return {T: run_juggler(JugglerSetup(period=T), n_periods=N_PERIODS) for T in (0.2, 0.3, 0.4)}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("period", [0.2, 0.3, 0.4])
 def test_theorem_3_2_tracking_from_the_third_impact(ideal_runs, period):
     run = ideal_runs[period]
@@ -119,6 +120,7 @@ def test_epsilon_of_definition_3_1_is_small_on_the_implementation_layer(hardware
     assert 0 < worst < 0.05, worst
 
 
+@pytest.mark.slow
 def test_restitution_mismatch_offset_and_its_removal_by_estimation():
     truth, believed = JugglerParams(e=0.70), JugglerParams()
     runs = {est: run_juggler(JugglerSetup(period=0.2, plant_params=truth, controller_params=believed,

@@ -81,6 +81,7 @@ def _first_impact(traj):
     raise AssertionError("no impact")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("h0, v0, h1", [(0.3, 0.0, 0.0), (0.0, 1.5, 0.0), (0.05, 0.8, -0.008),
                                         (0.2, -0.5, 0.005), (0.009, 2.05, 0.0)])
 def test_time_and_speed_of_descent_match_integration(h0, v0, h1):
@@ -104,6 +105,7 @@ def test_launch_speed_inverts_the_flight_time(duration, h0, h1):
         assert w == pytest.approx(duration / P.K, rel=1e-10)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("period", [0.2, 0.3, 0.4])
 def test_reference_period_and_t_prime_match_integration(period):
     ref = BouncingReference(P, period=period, first_impact_time=0.137)
@@ -121,6 +123,7 @@ def test_reference_period_and_t_prime_match_integration(period):
                 nxt[0] - t, abs=1e-6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("x12, z2, r2, period", [(-2.39, 0.0, -0.9, 0.2), (-1.1, 0.3, 0.5, 0.3),
                                                  (-0.8, 0.2, 1.2, 0.4), (-1.95, 0.52, 2.0, 0.4)])
 def test_kappa_c_plan_is_realised_by_the_flow(x12, z2, r2, period):
@@ -153,6 +156,7 @@ def test_next_reference_impact_rule_16():
 
 
 # -- plant events ----------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_zeno_ends_in_resting_mode_and_the_run_completes():
     plant, traj = _free_plant_run([0.3, 0.0, 0.0, 0.0], 3.0)
     assert traj.t[-1] == pytest.approx(3.0)
@@ -162,6 +166,7 @@ def test_zeno_ends_in_resting_mode_and_the_run_completes():
     assert 5 < len(impacts) < 200
 
 
+@pytest.mark.slow
 def test_piston_stops_are_hard():
     # The first impact kicks the free piston down: it must stop dead at x21_min.
     plant, traj = _free_plant_run([0.3, 0.0, 0.0, 0.0], 0.5)

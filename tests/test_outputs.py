@@ -184,6 +184,7 @@ def _rerun_failing(monkeypatch, failure):
     monkeypatch.setattr(io, "atomic_write", failing)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("failure, code, says", [
     (KeyboardInterrupt(), 130, "drake-hoop drop: error: interrupted"),
     (OSError(errno.ENOSPC, "No space left on device"), 2, "No space left on device"),

@@ -186,6 +186,7 @@ def test_cached_plans_are_equal_but_independent_copies():
     assert other.u_max == 90.0 and np.max(np.abs(other.u_knots)) <= 90.0 + 1e-6
 
 
+@pytest.mark.slow
 def test_cache_false_solves_again():
     cached = plan_loop(knots=31, t_max=2.9)
     fresh = plan_loop(knots=31, t_max=2.9, cache=False)
@@ -195,6 +196,7 @@ def test_cache_false_solves_again():
 
 # -- inputs that used to end the process inside Drake ----------------------------------------------
 
+@pytest.mark.slow
 @pytest.mark.parametrize("call, name", [
     ("plan_loop(t_max=0.004)", "t_max"),
     ("plan_loop(t_max=0.01, knots=200)", "t_max"),

@@ -224,6 +224,7 @@ def test_sampled_controller_at_50_hz_still_completes(plan, design):
 
 # -- command line ---------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_task1_command_writes_the_files(tmp_path):
     assert main(["task1", "--out", str(tmp_path), "--quick"]) == 0
     summary = json.loads((tmp_path / "task1.json").read_text())

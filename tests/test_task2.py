@@ -187,6 +187,7 @@ def test_closed_loop_from_rest_throws_lands_and_balances(plan, runs):
     assert np.all(coasting == 0.0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("feedback", [True, False])
 def test_from_psi0_003_feedback_succeeds_and_feedforward_does_not(runs, feedback):
     _, summary = runs(feedback, 0.03)
@@ -241,6 +242,7 @@ def test_balancing_lqr_treats_psi_and_psi_plus_2pi_alike(turns):
 
 # -- command line ---------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_task2_command_writes_the_files(tmp_path):
     assert main(["task2", "--out", str(tmp_path), "--quick"]) == 0
     summary = json.loads((tmp_path / "task2.json").read_text())
