@@ -289,7 +289,9 @@ def test_an_entry_that_is_not_a_real_number_is_a_value_error(bad):
     (lambda: H.release_state(direction=True), "direction must be +1 or -1, got True"),
     (lambda: J.JugglerSetup(estimate_restitution="no"), "estimate_restitution must be True or False"),
     (lambda: J.JugglerSetup(seed=True), "seed must be an integer"),
-], ids=["mode", "direction", "estimate_restitution", "seed"])
+    (lambda: H.DelayCompensatedEKF(initial_mode=True), "unknown mode True"),
+    (lambda: H.run_hardware(H.LOOP, None, config="x"), "config must be"),
+], ids=["mode", "direction", "estimate_restitution", "seed", "ekf mode", "rig config"])
 def test_a_bool_is_not_a_choice_and_a_string_is_not_a_bool(call, says):
     with pytest.raises(ValueError, match=None) as info:
         call()

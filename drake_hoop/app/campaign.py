@@ -423,7 +423,7 @@ def register(subparsers) -> None:
                    help=f"reference periods T_r, s (0.2,0.3,0.4; each in "
                         f"[{PERIOD_RANGE[0]:g}, {PERIOD_RANGE[1]:g}])")
     j.add_argument("--juggle-periods", type=_integer(1, MAX_JUGGLE_PERIODS), default=None,
-                   help="periods simulated after the first impact (10)")
+                   help=f"periods simulated after the first impact, 1 to {MAX_JUGGLE_PERIODS} (10)")
     j.add_argument("--layer", choices=("ideal", "hardware"), default=None,
                    help="the juggler's loop (hardware: the seed sets its noise)")
     _add_cluster_options(j, 20)

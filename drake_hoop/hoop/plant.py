@@ -25,7 +25,7 @@ from ..checks import check_finite_vector, check_instance_or_default
 from .dynamics import TOUCHDOWN_MODELS, leave_guard, takeoff
 from .params import Hoop, HoopParams, rolling_coefficients
 
-__all__ = ["Mode", "HoopPlant", "HoopState", "OUTPUT_NAMES"]
+__all__ = ["Mode", "HoopPlant", "HoopState", "OUTPUT_NAMES", "parse_mode"]
 
 
 class Mode(enum.IntEnum):
@@ -57,6 +57,22 @@ _TAKEOFF_NUDGE_M = 1e-9
 
 # The modes as the floats stored in the discrete state (the hot path compares these).
 _OUTER, _FREE, _INNER = float(1), float(2), float(3)
+
+
+def parse_mode(mode) -> Mode:
+    """``Mode(mode)``, accepting a Mode, its number or its name, with a clear error otherwise."""
+    if isinstance(mode, str):
+        try:
+            return Mode[mode.upper()]
+        except KeyError:
+            pass
+    elif not isinstance(mode, (bool, np.bool_)):  # True is not the mode 1
+        try:
+            return Mode(mode)
+        except (ValueError, TypeError):
+            pass
+    allowed = ", ".join(f"{m.name} ({m.value})" for m in Mode)
+    raise ValueError(f"unknown mode {mode!r}; allowed: {allowed}")
 
 
 class HoopPlant(HybridLeafSystem):

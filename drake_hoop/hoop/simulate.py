@@ -10,9 +10,9 @@ from pydrake.trajectories import Trajectory
 from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..checks import check_finite_vector, check_instance_or_default, check_positive
 from .params import HoopParams
-from .plant import HoopPlant, Mode
+from .plant import HoopPlant, Mode, parse_mode
 
-__all__ = ["simulate_hoop", "FunctionSource", "input_source", "parse_mode"]
+__all__ = ["simulate_hoop", "FunctionSource", "input_source"]
 
 
 class FunctionSource(LeafSystem):
@@ -49,22 +49,6 @@ def input_source(u, size: int = 1):
     value = check_finite_vector("u", u)
     value = np.repeat(value, size) if value.size == 1 else check_finite_vector("u", u, size)
     return ConstantVectorSource(value)
-
-
-def parse_mode(mode) -> Mode:
-    """``Mode(mode)``, accepting a Mode, its number or its name, with a clear error otherwise."""
-    if isinstance(mode, str):
-        try:
-            return Mode[mode.upper()]
-        except KeyError:
-            pass
-    elif not isinstance(mode, (bool, np.bool_)):  # True is not the mode 1
-        try:
-            return Mode(mode)
-        except (ValueError, TypeError):
-            pass
-    allowed = ", ".join(f"{m.name} ({m.value})" for m in Mode)
-    raise ValueError(f"unknown mode {mode!r}; allowed: {allowed}")
 
 
 def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy=1e-9,

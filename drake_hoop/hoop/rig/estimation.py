@@ -66,7 +66,7 @@ from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
 from ..params import Hoop, HoopParams, rolling_coefficients
-from ..plant import Mode
+from ..plant import Mode, parse_mode
 
 __all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
            "rolling_step"]
@@ -317,7 +317,7 @@ class DelayCompensatedEKF(LeafSystem):
         self.flight_process_noise = check_positive("flight_process_noise", flight_process_noise,
                                                    allow_zero=True)
         self.initial_state = check_finite_vector("initial_state", initial_state, 4)
-        self.initial_mode = Mode(initial_mode)
+        self.initial_mode = parse_mode(initial_mode)
         std = check_finite_vector("initial_std", initial_std, 2)
         if np.any(std < 0):
             raise ValueError(f"initial_std must be >= 0, got {std.tolist()}")
@@ -380,7 +380,7 @@ class DelayCompensatedEKF(LeafSystem):
         """The memory before the first step: the initial estimate, no inputs applied yet (and
         the motor at its speed command)."""
         x0 = self.initial_state if x0 is None else check_finite_vector("x0", x0, 4)
-        mode = self.initial_mode if mode is None else Mode(mode)
+        mode = self.initial_mode if mode is None else parse_mode(mode)
         if mode is Mode.FREE:
             raise ValueError("the EKF must start in a rolling mode (OUTER or INNER), got FREE")
         P = np.diag([0.0, 0.0, self.initial_std[0]**2, self.initial_std[1]**2])
