@@ -320,10 +320,6 @@ TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (3e-3, 0.03)}
 STEADY_FROM_IMPACT = 5
 
 
-class _RecordTooShort(Exception):
-    """The window of a candidate epsilon covers the whole record."""
-
-
 def _on_grid(t, j, values, grid):
     """``values`` at the ``grid`` times, interpolated linearly within each arc (never across a jump)."""
     i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
@@ -363,31 +359,24 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
     x1 = _on_grid(t, np.asarray(j), np.asarray(ball, dtype=float), grid)
     r = np.array([reference(tg) for tg in grid], dtype=float)
 
-    def close(eps):
-        k = int(eps // resolution)
-        if 2 * k + 1 >= grid.size:
-            raise _RecordTooShort
-        best_a = np.full(grid.size, np.inf)
-        best_b = np.full(grid.size, np.inf)
-        for shift in range(-k, k + 1):
-            lo, hi = max(0, -shift), min(grid.size, grid.size - shift)
-            d = np.linalg.norm(x1[lo:hi] - r[lo + shift:hi + shift], axis=1)
-            best_a[lo:hi] = np.minimum(best_a[lo:hi], d)
-            best_b[lo + shift:hi + shift] = np.minimum(best_b[lo + shift:hi + shift], d)
-        # Grid points within k of the window's end have fewer candidates: ignore the last k.
-        end = grid.size - k if k > 0 else grid.size
-        return bool(np.all(best_a[:end] <= eps) and np.all(best_b[:end] <= eps))
-
-    lo, hi = 0.0, 0.02
-    try:
-        while not close(hi):
-            hi *= 2.0
-        for _ in range(14):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (lo, mid) if close(mid) else (mid, hi)
-    except _RecordTooShort:
-        return float("nan")  # the record after t_from is too short for such an epsilon
-    return hi
+    # eps_i = min over time shifts s of max(|s| resolution, |x1(t_i) - r(t_i + s)|): the smallest
+    # epsilon that point i needs. Shifts go outwards until they cannot lower the worst point.
+    n = grid.size
+    need_ball, need_reference = np.full(n, np.inf), np.full(n, np.inf)
+    for k in range(n // 2):
+        reach = k * resolution
+        for shift in ((k, -k) if k else (0,)):
+            lo, hi = max(0, -shift), min(n, n - shift)
+            d = np.maximum(np.sqrt(((x1[lo:hi] - r[lo + shift:hi + shift]) ** 2).sum(axis=1)), reach)
+            np.minimum(need_ball[lo:hi], d, out=need_ball[lo:hi])
+            np.minimum(need_reference[lo + shift:hi + shift], d,
+                       out=need_reference[lo + shift:hi + shift])
+        # Grid points within k of the window's end have fewer candidates: leave out the last k.
+        end = n - k if k else n
+        worst = max(need_ball[:end].max(), need_reference[:end].max())
+        if worst <= (k + 1) * resolution:
+            return float(worst)
+    return float("nan")  # the record after t_from is too short for such an epsilon
 
 
 def tracking_start(impacts: list, timing_tol: float, speed_tol: float) -> int | None:
