@@ -195,7 +195,7 @@ def test_params_allow_zero_friction_and_keep_table_1():
 def test_rolling_coefficients_match_the_paper(hoop):
     p = PARAMS
     c = rolling_coefficients(p, hoop)
-    if hoop is Hoop.OUTER:  # (8a)-(8e) as corrected in ERRATA.md
+    if hoop is Hoop.OUTER:  # (8a)-(8e) as corrected in docs/modelling.md, "Rolling dynamics"
         ratio, rho, e = p.Ro / p.Rb, p.Ro - p.Rb, p.I * (p.Ro / p.Rb) * (p.Ro / p.Rb + 1)
     else:  # (12a)-(12e)
         ratio, rho, e = p.Ri / p.Rb, p.Ri + p.Rb, p.I * (p.Ri / p.Rb) * (p.Ri / p.Rb - 1)
@@ -226,7 +226,7 @@ def test_simulate_hoop_rejects_bad_input(kwargs, message):
 @pytest.mark.parametrize("hoop", list(Hoop))
 @pytest.mark.parametrize("theta_dot, psi_dot", [(0.0, 2.0), (3.0, -1.5), (-4.0, 0.0)])
 def test_zero_length_flight(hoop, theta_dot, psi_dot):
-    """ERRATA.md: the paper's touchdown is not the identity for a zero-length flight; no-slip is."""
+    """docs/modelling.md, "Resets": the paper's touchdown is not the identity for a zero-length flight; no-slip is."""
     from drake_hoop.hoop.dynamics import takeoff, touchdown_psi_dot, touchdown_psi_dot_no_slip
 
     c = rolling_coefficients(PARAMS, hoop)

@@ -30,7 +30,7 @@ def test_params_reject_bad_values_naming_field_value_and_rule(field, value, rule
 
 
 @pytest.mark.parametrize("period, expected", [(0.2, 1.0264), (0.3, 1.5396), (0.4, 2.0529)])
-def test_consistent_r2_star_matches_errata(period, expected):
+def test_consistent_r2_star_matches_the_modelling_notes(period, expected):
     assert consistent_post_impact_speed(P, period) == pytest.approx(expected, abs=1e-4)
     # Its flight lasts exactly the period.
     r2 = consistent_post_impact_speed(P, period)
@@ -58,7 +58,7 @@ def test_impact_law_coefficients_and_conservation(m_p, e):
 
 def test_heavy_piston_limit_of_a():
     assert JugglerParams(m_p=1e9).a == pytest.approx(-0.742, abs=1e-6)
-    assert -0.63 < P.a < -0.61  # the errata's "about -0.62" for 0.3 kg
+    assert -0.63 < P.a < -0.61  # "about -0.62" for 0.3 kg (docs/modelling.md, "Juggler choices")
 
 
 # -- closed forms against Drake's integration of the plant ------------------------------------------

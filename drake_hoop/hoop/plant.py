@@ -1,4 +1,4 @@
-"""The hybrid ball-in-double-hoop plant: three modes, four witness-function transitions (paper 000, 2.4).
+"""The hybrid ball-in-double-hoop plant: three modes, four witness-function transitions (the hoop paper, sec. 2.4).
 
 Mode S1 (`Mode.OUTER`): the ball rolls inside the outer hoop, flow (7). Mode S2 (`Mode.FREE`): free
 fall, integrated in Cartesian coordinates (9) (docs/modelling.md, "Free fall"). Mode S3
