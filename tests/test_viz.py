@@ -35,13 +35,22 @@ def _needs_chromium():
 def _screenshot(html: pathlib.Path, png: pathlib.Path, profile: pathlib.Path,
                 budget_ms: int = 4000):
     """Load ``html`` in headless Chromium, let its animation run for ``budget_ms`` of virtual time."""
-    cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-           "--no-first-run", "--disable-background-networking", "--disable-component-update",
-           "--disable-sync", f"--user-data-dir={profile}", f"--screenshot={png}",
-           f"--window-size={WINDOW},{WINDOW}", f"--virtual-time-budget={budget_ms}",
-           html.resolve().as_uri()]
-    subprocess.run(cmd, check=True, timeout=120, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
+    for attempt in range(2):
+        # A headless Chromium was once seen to hang at start-up in a full run (never alone): one
+        # retry with a fresh profile, so that a stuck browser start does not read as a bad page.
+        cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+               "--disable-dev-shm-usage", "--no-first-run", "--disable-background-networking",
+               "--disable-component-update", "--disable-sync",
+               f"--user-data-dir={profile}{'_retry' if attempt else ''}", f"--screenshot={png}",
+               f"--window-size={WINDOW},{WINDOW}", f"--virtual-time-budget={budget_ms}",
+               html.resolve().as_uri()]
+        try:
+            subprocess.run(cmd, check=True, timeout=90, stdin=subprocess.DEVNULL,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            break
+        except subprocess.TimeoutExpired:
+            if attempt:
+                raise
     from PIL import Image
 
     return np.asarray(Image.open(png).convert("RGB"), dtype=float)
