@@ -307,12 +307,12 @@ def run_robustness_command(args) -> int:
     if code == 0:
         import json
 
-        from ..campaign.runner import _outcome
+        from ..campaign.runner import robustness_outcome
 
         out = pathlib.Path(args.out)
         record = json.loads((out / RECORD).read_text())
         settings = settings_from_args(args)
-        outcomes = [_outcome(r) for r in read_table(out / TABLE, settings)]
+        outcomes = [robustness_outcome(r) for r in read_table(out / TABLE, settings)]
         from ..campaign import wilson_interval
         from ..hoop.rig.loop import HardwareConfig
 

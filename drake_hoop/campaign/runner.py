@@ -24,7 +24,7 @@ from .settings import CampaignSettings
 from .trials import OUTPUT_COLUMNS, hardware_overrides, prepare_context, run_trial, trial_inputs
 
 __all__ = ["CampaignResult", "MAX_WORKERS", "run_campaign", "run_robustness_campaign",
-           "dask_client"]
+           "dask_client", "robustness_outcome"]
 
 #: Upper bound on the workers of a local cluster.
 MAX_WORKERS = 256
@@ -285,7 +285,7 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
                                 hardware=hardware_overrides(config))
     result = run_campaign(settings, client=client, scheduler=scheduler, workers=processes,
                           plan=plan, on_row=progress)
-    outcomes = [_outcome(row) for row in result.rows]
+    outcomes = [robustness_outcome(row) for row in result.rows]
     successes = sum(o["success"] for o in outcomes)
     return {"task": task, "trials": settings.trials, "seed": settings.seed,
             "success_rate": successes / settings.trials,
@@ -296,7 +296,7 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
             "outcomes": outcomes, "seconds": result.wall_s}
 
 
-def _outcome(row) -> dict:
+def robustness_outcome(row) -> dict:
     """A row as one of ``robustness()``'s outcomes."""
     perturbation = {"trial": row["trial"], **{k: row[k] for k in (
         "camera_seed", "I_factor", "b_factor", "Rb_factor", "c_o_factor", "dropout_probability")

@@ -60,8 +60,7 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance_or_default,
-                       check_integer,
-                       check_positive)
+                       check_integer, check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
