@@ -28,7 +28,6 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
@@ -275,11 +274,11 @@ def simulate_hoop_experiment(params: HoopParams | None = None, excitation: str =
                for name in ("frame_time", "psi_measured", "frame_valid")}
     # Run on until the camera has delivered the frame of the last tick.
     t_end = (n_ticks - 1 + config.latency_periods) * T + 0.5 * T
-    simulator = Simulator(diagram, context)
-    # RK5 takes about one step per camera period here at this accuracy (RK3 many more).
-    ResetIntegratorFromFlags(simulator, "runge_kutta5", T)
-    trajectory = simulate_hybrid(diagram, plant, t_end, accuracy=_SIMULATION_ACCURACY,
-                                 max_step=T, signals=signals, simulator=simulator)
+    # RK5 takes about one step per camera period here at this accuracy (RK3 many more); four
+    # samples a period see every delivered frame and give the hoop speed at the ticks.
+    trajectory = simulate_hybrid(diagram, plant, t_end, context=context,
+                                 accuracy=_SIMULATION_ACCURACY, integrator="runge_kutta5",
+                                 max_step=T, sample_period=T / 4, signals=signals)
     if trajectory.events or np.any(trajectory.mode != Mode.OUTER):
         t_left = trajectory.events[0][0] if trajectory.events else float(trajectory.t[0])
         raise ValueError(f"the excitation ({excitation}, amplitude {float(amplitude)!r} rad/s^2) "
