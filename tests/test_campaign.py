@@ -275,8 +275,11 @@ def test_a_campaign_on_a_scheduler_with_two_workers_equals_the_local_run_and_res
 
 
 @pytest.mark.slow
-def test_an_unreachable_scheduler_is_one_line_and_exit_1(capsys, tmp_path):
+def test_an_unreachable_scheduler_is_one_line_and_exit_1(capsys, tmp_path, monkeypatch):
     from drake_hoop.app.cli import main
+    from drake_hoop.campaign import runner
+
+    monkeypatch.setattr(runner, "CONNECT_TIMEOUT_S", 1.0)  # nothing listens there: fail fast
 
     code = main(["campaign"] + CHEAP + ["--scheduler", "tcp://127.0.0.1:9", "--out",
                                         str(tmp_path)])

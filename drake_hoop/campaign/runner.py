@@ -23,11 +23,13 @@ from .report import summarize, wilson_interval
 from .settings import CampaignSettings
 from .trials import OUTPUT_COLUMNS, hardware_overrides, prepare_context, run_trial, trial_inputs
 
-__all__ = ["CampaignResult", "MAX_WORKERS", "run_campaign", "run_robustness_campaign",
+__all__ = ["CampaignResult", "MAX_WORKERS", "CONNECT_TIMEOUT_S", "run_campaign", "run_robustness_campaign",
            "dask_client", "robustness_outcome"]
 
 #: Upper bound on the workers of a local cluster.
 MAX_WORKERS = 256
+#: How long a connection to a given scheduler is tried before it counts as unreachable, s.
+CONNECT_TIMEOUT_S = 10.0
 
 #: Queued trials per worker thread: enough to keep every worker busy between two results.
 _WINDOW_PER_THREAD = 8
@@ -108,7 +110,7 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
             raise ValueError(f"scheduler must be a Dask address like tcp://127.0.0.1:8786, got "
                              f"{scheduler!r}")
         try:
-            made = Client(scheduler, timeout="10s")
+            made = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
         except (OSError, TimeoutError) as err:
             raise ConnectionError(f"cannot reach the Dask scheduler {scheduler}: {err}") from None
         with contextlib.closing(made):
