@@ -15,8 +15,9 @@ $(STAMP): pyproject.toml | $(PY)
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# One pytest worker per core; each test module stays on one worker, so its fixtures run once.
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadfile
 
 # The quick loop to run after every change: everything but the tests marked slow.
 test-fast: $(STAMP)
