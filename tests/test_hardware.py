@@ -364,20 +364,20 @@ def test_perturbations_are_seeded_and_within_five_percent():
 
 
 @pytest.mark.slow
-def test_robustness_runs_trials_in_processes_with_a_progress_bar(loop_plan, capsys):
+def test_robustness_runs_trials_in_processes_and_reports_each(loop_plan):
     from drake_hoop.hoop import robustness
 
-    from drake_hoop.app.tasks import ProgressBar
-
+    reported = []
     result = robustness(LOOP, trials=4, seed=1, processes=2, plan=loop_plan,
-                        on_trial=ProgressBar(4, "robustness task1").update)
+                        on_trial=reported.append)
     assert result["trials"] == 4 and len(result["outcomes"]) == 4
     assert result["success_rate"] == result["successes"] / 4
     assert result["success_rate"] >= 0.75
     assert [o["perturbation"]["trial"] for o in result["outcomes"]] == [0, 1, 2, 3]
     assert all(o["frames_dropped"] > 0 for o in result["outcomes"] if o["success"])
-    err = capsys.readouterr().err
-    assert "robustness task1" in err and "4/4" in err
+    # on_trial saw every trial's row once, as each finished.
+    assert sorted(row["trial"] for row in reported) == [0, 1, 2, 3]
+    assert sum(row["success"] for row in reported) == result["successes"]
 
 
 @pytest.mark.parametrize("kwargs, word", [({"trials": 0}, "trials"), ({"seed": -1}, "seed"),

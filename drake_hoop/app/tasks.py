@@ -2,14 +2,11 @@
 
 `run_task1_outputs`, `run_swing_outputs` (both through `run_rolling_outputs`) and
 `run_task2_outputs` plan, design, run and write; `run_task_hardware` adds the ``--loop hardware``
-block; `ProgressBar` draws the Monte Carlo's progress on stderr. The command-line names of the
-tasks, ``task1``, ``task2`` and ``swing``, map to the task objects in `TASKS`.
+block. The command-line names of the tasks, ``task1``, ``task2`` and ``swing``, map to the task
+objects in `TASKS`.
 """
 
 from __future__ import annotations
-
-import sys
-import time
 
 from .cli import stage
 from .io import output_dir, save_figure, save_npz, write_json
@@ -20,35 +17,12 @@ from ..hoop.params import HoopParams
 from ..hoop.rig import HardwareConfig, run_hardware
 from ..hoop.tasks import LOOP, SWING, THROW
 
-__all__ = ["TASKS", "ProgressBar", "run_task1_outputs", "run_task2_outputs", "run_task_hardware",
+__all__ = ["TASKS", "run_task1_outputs", "run_task2_outputs", "run_task_hardware",
            "run_swing_outputs", "run_rolling_outputs", "run_rolling_hardware",
            "hardware_config_from_args"]
 
 #: The tasks by their command-line names.
 TASKS = {"task1": LOOP, "task2": THROW, "swing": SWING}
-
-
-class ProgressBar:
-    """A one-line progress bar on stderr; `update` takes a Monte Carlo trial's outcome."""
-
-    def __init__(self, total: int, label: str, stream=None, width: int = 30):
-        self.total, self.label, self.width = total, label, width
-        self.stream = stream if stream is not None else sys.stderr
-        self.start, self.done, self.ok = time.perf_counter(), 0, 0
-
-    def update(self, outcome: dict) -> None:
-        """Count one finished trial and redraw the bar."""
-        self.done += 1
-        self.ok += bool(outcome["success"])
-        elapsed = time.perf_counter() - self.start
-        eta = elapsed / self.done * (self.total - self.done)
-        filled = int(self.width * self.done / self.total)
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (self.width - filled)}] "
-                          f"{self.done}/{self.total} ok {self.ok} "
-                          f"elapsed {elapsed:5.0f} s eta {eta:5.0f} s")
-        if self.done == self.total:
-            self.stream.write("\n")
-        self.stream.flush()
 
 
 def _meshcat_hook(enabled: bool):

@@ -128,7 +128,8 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     dropout_probability : float
         Probability of a dropped frame (0.05).
     on_trial : callable, optional
-        Called with each trial's outcome as it arrives (e.g. to draw a progress bar).
+        Called with each trial's campaign row (``trial``, ``success``, ...) as it finishes
+        (e.g. to draw a progress bar).
 
     Returns
     -------
