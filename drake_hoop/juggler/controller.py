@@ -300,13 +300,16 @@ class _TrackingLogic:
 
         The plan changes only at impacts: its rows are kept as Python floats between them.
         """
-        value = context.get_discrete_state(self._plan_index)
-        key = (value.GetAtIndex(0), value.GetAtIndex(1), value.GetAtIndex(5), value.GetAtIndex(6))
+        return evaluate_rows(self._plan_rows(context), t, *self._plan_bounds)
+
+    def _plan_rows(self, context) -> tuple:
+        # The whole plan's bytes are the key: one read, and exact for any context.
+        key = context.get_discrete_state(self._plan_index).get_value().tobytes()
         cached_key, rows = self._plan_cache
         if key != cached_key:
-            rows = plan_rows(value.CopyToVector())
+            rows = plan_rows(np.frombuffer(key))
             self._plan_cache = (key, rows)
-        return evaluate_rows(rows, t, *self._plan_bounds)
+        return rows
 
     def _declare_reference_start(self):
         """Discrete state and output ``reference_start``: time of the first impact seen, -1 before."""
@@ -424,6 +427,11 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         self._plan_index = self.DeclareDiscreteState(hold_plan(hold).reshape(-1))
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
         self._declare_reference_start()
+        # The tracked reference flows (``_calc_force``): q = (q1, q2) integrates the plan's
+        # acceleration, and the offset [dp, dv, t_r] set at each reset anchors it to the new plan.
+        self._integrate_reference = policy != "clipped_ramp"
+        self.DeclareContinuousState(BasicVector([hold, 0.0]), 0, 0, 2)
+        self._offset_index = self.DeclareDiscreteState(3)
         self._state_port = self.DeclareVectorInputPort("plant_state", 4)
         self._guard_port = self.DeclareVectorInputPort("impact_guard", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
@@ -457,9 +465,24 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
 
     def _calc_force(self, context, output):
         # Called at every substep of the ideal loop: cached ports and gains, no arrays built.
-        x = self._state_port.Eval(context)
-        p, v, a = self.plan_value(context, context.get_time())
-        output.SetAtIndex(0, self._ff_mass * a + self.k1 * (p - x[2]) + self.k2 * (v - x[3]))
+        t = context.get_time()
+        x21, x22 = self._state_port.Eval(context)[2:]
+        p, v, a = self.plan_value(context, t)
+        if self._integrate_reference:
+            # The reference as the integrator sees it: q carries the same stage and step errors
+            # as the piston's own state, so the servo's stiff feedback (omega) does not amplify
+            # them and the steps are limited by the plan, not by omega.
+            q1, q2 = context.get_continuous_state_vector().CopyToVector()
+            dp, dv, t_r = context.get_discrete_state(self._offset_index).CopyToVector()
+            p, v = q1 + dp + dv * (t - t_r), q2 + dv
+        output.SetAtIndex(0, self._ff_mass * a + self.k1 * (p - x21) + self.k2 * (v - x22))
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        # q of `_calc_force`: q1' = q2, q2' = p_ddot of the plan.
+        out = derivatives.get_mutable_vector()
+        out.SetAtIndex(0, context.get_continuous_state_vector().GetAtIndex(1))
+        out.SetAtIndex(1, evaluate_rows(self._plan_rows(context), context.get_time(),
+                                        *self._plan_bounds)[2])
 
     def _calc_z(self, context, output):
         z1, z2, t_z = context.get_discrete_state(self._z_index).CopyToVector()
@@ -483,6 +506,10 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         state.get_mutable_discrete_state(self._z_index).SetFromVector(z)  # (12)
         state.get_mutable_discrete_state(self._plan_index).SetFromVector(plan.reshape(-1))
         state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
+        # Anchor the flowing reference q to the new plan at t: q + offset = (p, p_dot) of the plan.
+        p0, v0, _ = self.reference_at(plan, t)
+        q1, q2 = context.get_continuous_state_vector().CopyToVector()
+        state.get_mutable_discrete_state(self._offset_index).SetFromVector([p0 - q1, v0 - q2, t])
         return EventStatus.Succeeded()
 
 

@@ -20,7 +20,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
 
 from ..checks import check_instance_or_default, check_positive
 from .params import JugglerParams
@@ -178,12 +179,39 @@ class PistonEncoder(LeafSystem):
             0, self.resolution * round(value / self.resolution))
 
 
-class SavitzkyGolayVelocityEstimator(LeafSystem):
+def _linear_map(update, n_state: int, n_input: int):
+    """(A, B) of a linear sample update ``x+ = update(x, u)``, read off its action on unit vectors."""
+    eye_x, eye_u = np.eye(n_state), np.eye(n_input)
+    zero_x, zero_u = np.zeros(n_state), np.zeros(n_input)
+    A = np.column_stack([update(eye_x[i], zero_u) for i in range(n_state)]) if n_state else \
+        np.zeros((0, 0))
+    B = np.column_stack([update(zero_x, eye_u[j]) for j in range(n_input)])
+    return A, B
+
+
+def _sampled_linear_system(update, x0, n_input: int, output_rows, period: float):
+    """Drake's discrete `LinearSystem` for a linear sample update whose output is part of its state.
+
+    ``output_rows`` (indices into the state) are the output ``y = C x``; ``x0`` is the default state.
+    The update runs in Drake's own code at every sample, with no Python callback.
+    """
+    x0 = np.asarray(x0, dtype=float)
+    A, B = _linear_map(update, x0.size, n_input)
+    C = np.eye(x0.size)[list(output_rows)]
+    system = LinearSystem(A, B, C, np.zeros((C.shape[0], n_input)), period)
+    system.configure_default_state(x0)
+    return system
+
+
+class SavitzkyGolayVelocityEstimator(Diagram):
     """Causal Savitzky-Golay estimate of piston position and velocity (section IV-B.3).
 
     Fits a polynomial of ``polyorder`` to the last ``window`` samples and evaluates it and its derivative
     at the newest one (``scipy.signal.savgol_coeffs`` with ``pos = window - 1``): exact for polynomial
     motion up to that order, with no lag; the noise it passes grows as the window shrinks.
+
+    The filter is linear: it is Drake's discrete `LinearSystem` (state: the window of samples and
+    the estimate; each sample shifts the window and applies the two coefficient rows).
 
     Ports
     -----
@@ -207,28 +235,29 @@ class SavitzkyGolayVelocityEstimator(LeafSystem):
                                              pos=self.window - 1, use="dot")
         self.velocity_coeffs = savgol_coeffs(self.window, self.polyorder, deriv=1, delta=self.period,
                                              pos=self.window - 1, use="dot")
-        # Both estimates as one precomputed (2, window) product per sample.
-        self._estimate_matrix = np.vstack([self.position_coeffs, self.velocity_coeffs])
-        self._position_port = self.DeclareVectorInputPort("position", 1)
-        self._buffer = self.DeclareDiscreteState(np.full(self.window, float(initial_position)))
-        self._estimate = self.DeclareDiscreteState(BasicVector([float(initial_position), 0.0]))
-        self.DeclareStateOutputPort("piston_estimate", self._estimate)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+        estimate_matrix = np.vstack([self.position_coeffs, self.velocity_coeffs])
+        n = self.window
 
-    def _sample(self, context, discrete_state):
-        # discrete_state starts as a copy of the current values: shift the window in place.
-        buf = discrete_state.get_mutable_vector(self._buffer).get_mutable_value()
-        buf[:-1] = buf[1:]
-        buf[-1] = self._position_port.Eval(context)[0]
-        discrete_state.get_mutable_vector(self._estimate).SetFromVector(
-            self._estimate_matrix @ buf)
+        def update(x, u):
+            # State [window of samples, oldest first; estimate (position, velocity)].
+            samples = np.append(x[1:n], u[0])
+            return np.concatenate([samples, estimate_matrix @ samples])
+
+        x0 = np.concatenate([np.full(n, float(initial_position)), [float(initial_position), 0.0]])
+        builder = DiagramBuilder()
+        fir = builder.AddNamedSystem("fir", _sampled_linear_system(update, x0, 1, (n, n + 1),
+                                                                   self.period))
+        builder.ExportInput(fir.get_input_port(), "position")
+        builder.ExportOutput(fir.get_output_port(), "piston_estimate")
+        builder.BuildInto(self)
 
 
-class PistonActuator(LeafSystem):
+class PistonActuator(Diagram):
     """The apparatus' internal PD: ``u = k (command - x21) - d x22`` (section IV-B.4, figure 5).
 
     ``k = m_p omega^2``, ``d = 2 zeta m_p omega``: a high-bandwidth loop (the paper's words) whose
     damping acts on the velocity alone, so a ramp of speed v lags by ``2 zeta v / omega`` (figure 5).
+    Drake's `Multiplexer` and `MatrixGain`: evaluated at every substep without a Python call.
 
     Ports
     -----
@@ -243,14 +272,15 @@ class PistonActuator(LeafSystem):
         self.zeta = check_positive("zeta", zeta)
         self.k = params.m_p * self.omega**2
         self.d = 2 * self.zeta * params.m_p * self.omega
-        self._command_port = self.DeclareVectorInputPort("command", 1)
-        self._state_port = self.DeclareVectorInputPort("plant_state", 4)
-        self.DeclareVectorOutputPort("force", 1, self._calc_force)
-
-    def _calc_force(self, context, output):
-        # Evaluated at every substep: cached ports, no arrays built.
-        x = self._state_port.Eval(context)
-        output.SetAtIndex(0, self.k * (self._command_port.Eval(context)[0] - x[2]) - self.d * x[3])
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([1, 4]))
+        pd = builder.AddNamedSystem("pd", MatrixGain(np.array([[self.k, 0.0, 0.0, -self.k,
+                                                                 -self.d]])))
+        builder.Connect(inputs.get_output_port(0), pd.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "command")
+        builder.ExportInput(inputs.get_input_port(1), "plant_state")
+        builder.ExportOutput(pd.get_output_port(), "force")
+        builder.BuildInto(self)
 
 
 class PIDGains:
@@ -271,7 +301,7 @@ class PIDGains:
             setattr(self, name, check_positive(name, v, allow_zero=True))
 
 
-class PistonPID(LeafSystem):
+class PistonPID(Diagram):
     """The external controller of section IV-B.4: a position PID and a velocity PID, sampled.
 
     ``command = p + PID_p(e_p) + PID_v(e_v) + (d p_dot + m_p p_ddot) / k`` with ``e_p = p - x21_est``,
@@ -279,8 +309,11 @@ class PistonPID(LeafSystem):
     The last term feeds the reference through the internal drive's gains k, d. The command is held
     for one sample, so the reference is taken half a sample ahead (the plan's own Taylor step), which
     removes the hold's lag. The estimate arrives ``estimate_delay`` late (encoder, then filter): the
-    errors compare it with the reference of that long ago (kept in a short buffer). With ``enabled=False`` the command is
-    the reference position alone: the internal drive by itself (figure 5).
+    errors compare it with the reference of that long ago (kept in a short buffer). With
+    ``enabled=False`` the command is the reference position alone: the internal drive by itself
+    (figure 5). All of it is linear: Drake's discrete `LinearSystem` runs it (`sample_update` is
+    its update, state ``[int e_p, int e_v, previous e_p, previous e_v, past (p, p_dot) pairs oldest
+    first, command]``).
 
     Ports
     -----
@@ -298,35 +331,37 @@ class PistonPID(LeafSystem):
         self.enabled, self.feedforward = bool(enabled), bool(feedforward)
         self.k, self.d, self.m_p = actuator.k, actuator.d, params.m_p
         self.period = check_positive("period", period)
-        self._reference_port = self.DeclareVectorInputPort("piston_reference", 3)
-        self._estimate_port = self.DeclareVectorInputPort("piston_estimate", 2)
-        # [int e_p, int e_v, previous e_p, previous e_v]
-        self._integrals = self.DeclareDiscreteState(4)
         # The reference's (p, p_dot) of the last samples, newest last: the estimate describes the
         # piston estimate_delay ago and is compared with the reference of that time.
         self._lag = max(int(round(self.estimate_delay / self.period)), 0)
-        self._past = self.DeclareDiscreteState(
-            np.tile([float(initial_command), 0.0], self._lag + 1))
-        self._command = self.DeclareDiscreteState(BasicVector([float(initial_command)]))
-        self.DeclareStateOutputPort("command", self._command)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+        x0 = np.concatenate([np.zeros(4), np.tile([float(initial_command), 0.0], self._lag + 1),
+                             [float(initial_command)]])
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("inputs", Multiplexer([3, 2]))
+        law = builder.AddNamedSystem("pid", _sampled_linear_system(
+            self.sample_update, x0, 5, (x0.size - 1,), self.period))
+        builder.Connect(inputs.get_output_port(0), law.get_input_port())
+        builder.ExportInput(inputs.get_input_port(0), "piston_reference")
+        builder.ExportInput(inputs.get_input_port(1), "piston_estimate")
+        builder.ExportOutput(law.get_output_port(), "command")
+        builder.BuildInto(self)
 
-    def _sample(self, context, discrete_state):
-        p, v, a = self._reference_port.Eval(context).tolist()
+    def sample_update(self, x, u) -> np.ndarray:
+        """The state after one sample from state ``x`` and input ``u = [p, p_dot, p_ddot, x21_est,
+        x22_est]`` (linear in both)."""
+        p, v, a, pos, vel = u
+        out = np.array(x, dtype=float)
         if not self.enabled:
-            discrete_state.get_mutable_vector(self._command).SetAtIndex(0, p)
-            return
+            out[-1] = p
+            return out
         half = 0.5 * self.period
         p_ahead, v_ahead = p + half * (v + 0.5 * half * a), v + half * a
-        pos, vel = self._estimate_port.Eval(context).tolist()
-        # discrete_state starts as a copy of the current values: shift the reference buffer in place.
-        past = discrete_state.get_mutable_vector(self._past).get_mutable_value()
+        past = out[4:-1]
         past[:-2] = past[2:]
         past[-2], past[-1] = p, v
         # Compare like with like: the estimate with the reference of estimate_delay ago.
-        ep, ev = float(past[0]) - pos, float(past[1]) - vel
-        integrals = discrete_state.get_mutable_vector(self._integrals)
-        ip, iv, ep_prev, ev_prev = integrals.get_value().tolist()
+        ep, ev = past[0] - pos, past[1] - vel
+        ip, iv, ep_prev, ev_prev = x[:4]
         ip += ep * self.period
         iv += ev * self.period
         g = self.gains
@@ -334,8 +369,9 @@ class PistonPID(LeafSystem):
                + g.kv * ev + g.kvi * iv + g.kvd * (ev - ev_prev) / self.period)
         if self.feedforward:
             cmd += (self.d * v_ahead + self.m_p * a) / self.k
-        integrals.SetFromVector([ip, iv, ep, ev])
-        discrete_state.get_mutable_vector(self._command).SetAtIndex(0, cmd)
+        out[:4] = ip, iv, ep, ev
+        out[-1] = cmd
+        return out
 
 
 def add_piston_servo(builder, plant, params: JugglerParams, piston_reference, *, seed: int = 0,

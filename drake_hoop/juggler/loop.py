@@ -215,7 +215,7 @@ class JugglerRun:
 #: well below the cap, and it is recorded every 5 ms; the implementation layer's 1 kHz events end
 #: a step at every sample, which one fifth-order step spans, and it is recorded at every sample.
 SIMULATION = {
-    "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, max_step=5e-3, sample_period=5e-3),
+    "ideal": dict(integrator="runge_kutta3", accuracy=1e-6, event_tolerance=1e-7, max_step=5e-3, sample_period=5e-3),
     "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, max_step=1e-3, sample_period=1e-3),
 }
 #: The default accuracy of `run_juggler` per layer (from `SIMULATION`).
