@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
-from drake_hoop.juggler.loop import (STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
+from drake_hoop.juggler.ballistics import flight_state
+from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
                                      tracking_start)
+from drake_hoop.juggler.plant import JugglerMode
 
 N_PERIODS = 6
 
@@ -50,6 +52,44 @@ def test_piston_reference_meets_the_impact_condition_inside_the_stroke(ideal_run
     # At each planned impact the piston is at r1*.
     for row in run.impacts[2:]:
         assert abs(row["x21"] - run.setup.r1_star) < 2e-4
+
+
+@pytest.mark.parametrize("period", [0.2, 0.3, 0.4])
+def test_recorded_rise_after_each_impact_is_the_closed_form_flight(ideal_runs, period):
+    """Closed form of flow (1) while rising: from the post-impact sample (h, w) at t_n the ball is at
+    ``(h + w s - g_u s^2 / 2, w - g_u s)``, s = t - t_n, until the apex jump. Every recorded sample
+    of each rising arc, also those interpolated in the step that starts at the impact, is on it."""
+    run = ideal_runs[period]
+    tr, p = run.trajectory, run.setup.plant_params
+    checked = 0
+    for row in run.impacts:
+        start = np.flatnonzero((tr.t == row["t"]) & (tr.state[:, 1] == row["x12_after"]))[-1]
+        arc = np.flatnonzero((tr.j == tr.j[start]) & (tr.mode == JugglerMode.RISING))
+        # Leave out the pre-jump sample at the apex: Drake isolates it to a time tolerance.
+        arc = arc[(arc > start) & ~np.isin(tr.t[arc], [event[0] for event in tr.events])]
+        h, w = tr.state[start, 0], tr.state[start, 1]
+        for i in arc:
+            expected = flight_state(h, w, tr.t[i] - tr.t[start], p.g_u, p.g_d)
+            assert tr.state[i, :2] == pytest.approx(expected, abs=1e-9), (row["index"], tr.t[i])
+        checked += arc.size
+    assert checked >= 10 * len(run.impacts)
+
+
+@pytest.mark.parametrize("period", [0.2, 0.4])
+def test_ideal_loop_epsilon_is_set_by_the_grid(ideal_runs, period):
+    """Definition 3.1 in the ideal loop. Its impacts are microseconds from the reference's, far
+    inside one grid step (`epsilon_tracking`'s resolution, 1e-4 s), so the grid point between the
+    two jumps is matched one step later, where the reference has moved on by its own flow just after
+    a jump: ``resolution * hypot(g_u, r2*)`` (closed form). Add the speed error at the impacts and
+    the record's linear interpolation of the height, ``g_d dt^2 / 8`` for samples dt apart."""
+    run = ideal_runs[period]
+    summary = run_summary(run)
+    p, resolution = run.setup.plant_params, 1e-4
+    dt = SIMULATION["ideal"]["sample_period"]
+    bound = (resolution * np.hypot(p.g_u, run.r2_star) + p.g_d * dt**2 / 8
+             + summary["max_abs_speed_error_from_impact_5_m_s"])
+    assert summary["max_abs_timing_error_from_impact_5_s"] < 0.1 * resolution
+    assert 0 < summary["epsilon_tracking"]["epsilon"] <= bound, (summary["epsilon_tracking"], bound)
 
 
 def test_clipped_ramp_is_worse_than_the_planned_reference_at_0_4(ideal_runs):

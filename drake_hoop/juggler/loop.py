@@ -336,8 +336,8 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
     ``|x1 - r| <= eps`` (Euclidean norm of height, m, and velocity, m/s), and the other way round.
 
     Both arcs are read on a grid of ``resolution`` seconds, so time shifts are resolved to that step
-    and epsilon to about ``g_d * resolution`` (a velocity error across a jump); the last ``eps`` of the
-    record (where the window would run past it) is left out.
+    and epsilon to about ``g_d * resolution`` (a velocity error across a jump); the first and the
+    last ``eps`` of the window (where the shifts would run past it) are left out.
 
     Parameters
     ----------
@@ -371,9 +371,11 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
             np.minimum(need_ball[lo:hi], d, out=need_ball[lo:hi])
             np.minimum(need_reference[lo + shift:hi + shift], d,
                        out=need_reference[lo + shift:hi + shift])
-        # Grid points within k of the window's end have fewer candidates: leave out the last k.
+        # Grid points within k of the window's ends have fewer candidates: leave out k at each
+        # end (at the start, a jump of the other arc just after t_from would have its match before
+        # the window).
         end = n - k if k else n
-        worst = max(need_ball[:end].max(), need_reference[:end].max())
+        worst = max(need_ball[k:end].max(), need_reference[k:end].max())
         if worst <= (k + 1) * resolution:
             return float(worst)
     return float("nan")  # the record after t_from is too short for such an epsilon

@@ -346,7 +346,9 @@ class JugglerPlant(HybridLeafSystem):
         self.write_mode(state, to_mode, self.jumps_of(context) + 1)
         if stop is not None:
             state.get_mutable_discrete_state(self._stop_index).SetFromVector([float(stop)])
-        self.record_jump(context.get_time(), from_mode, to_mode, self._x(context), x_new)
+        # The post-jump state lets the record's samples of the next step start from it exactly
+        # (without it they would be interpolated from the pre-jump state).
+        self.record_jump(context.get_time(), from_mode, to_mode, self._x(context), x_new, state)
         return EventStatus.Succeeded()
 
     def _on_impact(self, context, event, state):

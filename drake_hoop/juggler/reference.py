@@ -198,7 +198,7 @@ class BouncingReference(HybridLeafSystem):
         after = np.array([self.r1_star, self.r2_star])
         state.get_mutable_continuous_state().SetFromVector(after)
         self.write_mode(state, RISING, self.jumps_of(context) + 1)
-        self.record_jump(context.get_time(), FALLING, RISING, before, after)
+        self.record_jump(context.get_time(), FALLING, RISING, before, after, state)
         return EventStatus.Succeeded()
 
     def _on_apex(self, context, event, state):
@@ -206,5 +206,5 @@ class BouncingReference(HybridLeafSystem):
         after = np.array([before[0], min(before[1], 0.0)])
         state.get_mutable_continuous_state().SetFromVector(after)
         self.write_mode(state, FALLING, self.jumps_of(context) + 1)
-        self.record_jump(context.get_time(), RISING, FALLING, before, after)
+        self.record_jump(context.get_time(), RISING, FALLING, before, after, state)
         return EventStatus.Succeeded()
