@@ -378,6 +378,12 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     ``k1 = m_p omega^2``, ``k2 = 2 zeta m_p omega`` (the acceleration feedforward vanishes on the paper's
     ramp).
 
+    The (p, p_dot) in that law flow as continuous state of this system: q with ``q1' = q2``,
+    ``q2' = p_ddot`` of the plan, plus an offset set at each reset so that they start on the new
+    plan; in exact arithmetic they are the plan's. The integrator then makes the same error in q as
+    in the piston's state, and the stiff feedback (omega) does not amplify it. The policy
+    ``"clipped_ramp"``, whose reference stops dead at the stroke ends, uses the plan directly.
+
     Ports
     -----
     input ``plant_state`` (4): x11, x12, x21, x22 (m, m/s).
@@ -466,16 +472,16 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     def _calc_force(self, context, output):
         # Called at every substep of the ideal loop: cached ports and gains, no arrays built.
         t = context.get_time()
-        x21, x22 = self._state_port.Eval(context)[2:]
-        p, v, a = self.plan_value(context, t)
+        x = self._state_port.Eval(context)
+        p, v, a = evaluate_rows(self._plan_rows(context), t, *self._plan_bounds)
         if self._integrate_reference:
             # The reference as the integrator sees it: q carries the same stage and step errors
             # as the piston's own state, so the servo's stiff feedback (omega) does not amplify
             # them and the steps are limited by the plan, not by omega.
-            q1, q2 = context.get_continuous_state_vector().CopyToVector()
-            dp, dv, t_r = context.get_discrete_state(self._offset_index).CopyToVector()
-            p, v = q1 + dp + dv * (t - t_r), q2 + dv
-        output.SetAtIndex(0, self._ff_mass * a + self.k1 * (p - x21) + self.k2 * (v - x22))
+            q = context.get_continuous_state_vector()
+            dp, dv, t_r = context.get_discrete_state(self._offset_index).get_value().tolist()
+            p, v = q.GetAtIndex(0) + dp + dv * (t - t_r), q.GetAtIndex(1) + dv
+        output.SetAtIndex(0, self._ff_mass * a + self.k1 * (p - x[2]) + self.k2 * (v - x[3]))
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         # q of `_calc_force`: q1' = q2, q2' = p_ddot of the plan.

@@ -208,15 +208,20 @@ class JugglerRun:
 
 
 #: How `run_juggler` simulates each layer (`drake_hoop.hybrid.simulate_hybrid` arguments): the
-#: integrator, its accuracy (also the witness accuracy), step cap (s) and record spacing (s). The
-#: accuracy is the loosest whose impact times stay within 1e-6 s of a run at 1e-10
-#: (benchmarks/bench_juggler.py measures it). The ideal loop's steps are set by error control
-#: (the piston servo's gain, omega of `JugglerSetup`, amplifies the local error of its flow),
-#: well below the cap, and it is recorded every 5 ms; the implementation layer's 1 kHz events end
-#: a step at every sample, which one fifth-order step spans, and it is recorded at every sample.
+#: integrator, its accuracy, the witness isolation tolerance (s; by default 0.01 of the accuracy),
+#: step cap (s) and record spacing (s). The settings are the cheapest whose impact times stay
+#: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it). In the ideal loop
+#: the piston tracks a reference that flows with it (`HybridTrackingController`), so the servo's
+#: gain does not amplify the local error: the steps reach the cap between the plan's kinks, and
+#: most of the cost is the isolation of the impacts and apexes; it is recorded every 5 ms. The
+#: implementation layer's 1 kHz events end a step at every sample, which one fifth-order step
+#: spans; its impact times follow the isolation tolerance (the detector's timing starts there),
+#: and it is recorded at every sample.
 SIMULATION = {
-    "ideal": dict(integrator="runge_kutta3", accuracy=1e-6, event_tolerance=1e-7, max_step=5e-3, sample_period=5e-3),
-    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, max_step=1e-3, sample_period=1e-3),
+    "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=5e-3,
+                  sample_period=5e-3),
+    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=1e-3,
+                     sample_period=1e-3),
 }
 #: The default accuracy of `run_juggler` per layer (from `SIMULATION`).
 DEFAULT_ACCURACY = {layer: settings["accuracy"] for layer, settings in SIMULATION.items()}
@@ -236,7 +241,8 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     n_periods : int
         Periods to simulate after the first impact when ``t_final`` is not given (>= 1).
     accuracy : float, optional
-        Integrator and witness accuracy; default `DEFAULT_ACCURACY` of the layer. Integrator,
+        Integrator accuracy; default `DEFAULT_ACCURACY` of the layer. The witness isolation
+        tolerance is the layer's, or 0.01 s times ``accuracy`` if that is tighter. Integrator,
         step cap and record spacing are the layer's `SIMULATION` settings (the ideal loop is
         recorded every 5 ms and at every jump, the implementation layer every 1 ms).
     builder_hook : callable, optional
@@ -270,6 +276,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     settings = dict(SIMULATION[setup.layer])
     if accuracy is not None:
         settings["accuracy"] = check_positive("accuracy", accuracy)
+        # A tighter accuracy tightens the isolation with it (Drake's 0.01 of the accuracy).
+        settings["event_tolerance"] = min(settings.get("event_tolerance", math.inf),
+                                          0.01 * settings["accuracy"])
     traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals, **settings)
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0

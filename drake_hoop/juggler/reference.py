@@ -81,6 +81,13 @@ class BouncingReference(HybridLeafSystem):
         that input.
     """
 
+    def __new__(cls, *args, triggered: bool = False, **kwargs):
+        # Only the free-running reference has a flow: the triggered one is a type without a
+        # Python derivative, which Drake would otherwise call at every substep of the loop.
+        if cls is BouncingReference and not triggered:
+            cls = _FreeRunningReference
+        return super().__new__(cls)
+
     def __init__(self, params: JugglerParams | None = None, *, period: float = 0.2,
                  r1_star: float = 0.0, first_impact_time: float = 0.0, triggered: bool = False):
         params = check_instance_or_default("params", params, JugglerParams)
@@ -165,14 +172,6 @@ class BouncingReference(HybridLeafSystem):
         context.SetContinuousState(x)
         self.set_mode(context, RISING if x[1] > 0 else FALLING, 0)
 
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        if self.triggered:
-            return
-        r2 = context.get_continuous_state_vector().GetAtIndex(1)
-        p = self.params
-        acc = -p.g_u if self.mode_of(context) == RISING else -p.g_d
-        derivatives.get_mutable_vector().SetFromVector([r2, acc])
-
     def recorded_vector(self, context) -> np.ndarray:
         """[r1, r2]."""
         if self.triggered:
@@ -208,3 +207,13 @@ class BouncingReference(HybridLeafSystem):
         self.write_mode(state, FALLING, self.jumps_of(context) + 1)
         self.record_jump(context.get_time(), RISING, FALLING, before, after, state)
         return EventStatus.Succeeded()
+
+
+class _FreeRunningReference(BouncingReference):
+    """`BouncingReference` with ``triggered=False``: its state flows by (1)."""
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        r2 = context.get_continuous_state_vector().GetAtIndex(1)
+        p = self.params
+        acc = -p.g_u if self.mode_of(context) == RISING else -p.g_d
+        derivatives.get_mutable_vector().SetFromVector([r2, acc])
