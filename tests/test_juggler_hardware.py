@@ -4,10 +4,12 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
 
 from drake_hoop.juggler import JugglerParams, identify, ramp_response, simulate_mocap
-from drake_hoop.juggler.hardware import (BounceDetector, BounceSensor,
-                                         SavitzkyGolayVelocityEstimator)
+from drake_hoop.juggler.hardware import (BounceDetector, BounceSensor, PIDGains, PistonActuator,
+                                         PistonPID, SavitzkyGolayVelocityEstimator)
 from drake_hoop.juggler.sysid import format_table
 
 
@@ -60,6 +62,57 @@ def test_savitzky_golay_is_exact_on_polynomial_motion(window, order):
     pos = 0.002 + 0.3 * t - 2.0 * t**2
     assert sg.position_coeffs @ pos == pytest.approx(pos[-1], abs=1e-12)
     assert sg.velocity_coeffs @ pos == pytest.approx(0.3 - 4.0 * t[-1], abs=1e-9)
+
+
+@pytest.mark.parametrize("window, order", [(11, 2), (15, 2), (21, 3)])
+def test_savitzky_golay_system_is_exact_on_sampled_polynomial_motion(window, order):
+    """Closed form: once the window is full, the filter's output after the sample at t_k is
+    (x(t_k), x'(t_k)) of a motion x polynomial of degree <= polyorder."""
+    coeffs = [0.002, 0.3, -2.0, 15.0][:order + 1]
+    times = np.linspace(0.0, 0.1, 11)
+    poly = np.polynomial.Polynomial(coeffs)
+    # Cubic Hermite pieces with the exact slopes reproduce a polynomial of degree <= 3 exactly.
+    motion = PiecewisePolynomial.CubicHermite(times, poly(times).reshape(1, -1),
+                                              poly.deriv()(times).reshape(1, -1))
+    builder = DiagramBuilder()
+    source = builder.AddSystem(TrajectorySource(motion))
+    sg = builder.AddSystem(SavitzkyGolayVelocityEstimator(window=window, polyorder=order))
+    builder.Connect(source.get_output_port(), sg.GetInputPort("position"))
+    simulator = Simulator(builder.Build())
+    t_last = (window + 20) * sg.period
+    simulator.AdvanceTo(t_last + 0.5 * sg.period)
+    estimate = sg.GetOutputPort("piston_estimate").Eval(sg.GetMyContextFromRoot(
+        simulator.get_context()))
+    x = motion.value(t_last)[0, 0]
+    v = motion.EvalDerivative(t_last, 1)[0, 0]
+    assert estimate[0] == pytest.approx(x, abs=1e-9)
+    assert estimate[1] == pytest.approx(v, abs=1e-6)
+
+
+@pytest.mark.parametrize("enabled, feedforward, delay", [(True, True, 2e-3), (True, False, 0.0),
+                                                         (False, True, 2e-3), (True, True, 5e-3)])
+def test_pid_linear_system_is_its_sample_update(enabled, feedforward, delay):
+    """The Drake `LinearSystem` the PID runs as makes the same step as `PistonPID.sample_update`
+    (the law is linear, so A and B read off unit vectors reproduce it for any state and input)."""
+    params = JugglerParams()
+    pid = PistonPID(params, PistonActuator(params), PIDGains(kp=0.2, ki=4.0, kd=0.01, kv=0.1,
+                                                              kvi=0.5, kvd=1e-4),
+                    enabled=enabled, feedforward=feedforward, estimate_delay=delay)
+    builder = DiagramBuilder()
+    reference = builder.AddSystem(ConstantVectorSource([0.004, 0.3, -20.0]))
+    estimate = builder.AddSystem(ConstantVectorSource([0.0035, 0.25]))
+    builder.AddSystem(pid)
+    builder.Connect(reference.get_output_port(), pid.GetInputPort("piston_reference"))
+    builder.Connect(estimate.get_output_port(), pid.GetInputPort("piston_estimate"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    law = pid.GetSubsystemByName("pid")
+    law_context = law.GetMyMutableContextFromRoot(context)
+    x = np.random.default_rng(7).normal(size=law_context.get_discrete_state_vector().size())
+    law_context.SetDiscreteState(x)
+    stepped = law.EvalUniquePeriodicDiscreteUpdate(law_context).get_vector().CopyToVector()
+    expected = pid.sample_update(x, np.array([0.004, 0.3, -20.0, 0.0035, 0.25]))
+    assert stepped == pytest.approx(expected, rel=1e-12, abs=1e-12)
 
 
 @pytest.mark.parametrize("window, order", [(3, 3), (5, 0), (4.5, 2)])

@@ -92,6 +92,34 @@ def test_ideal_loop_epsilon_is_set_by_the_grid(ideal_runs, period):
     assert 0 < summary["epsilon_tracking"]["epsilon"] <= bound, (summary["epsilon_tracking"], bound)
 
 
+def test_flowing_piston_reference_stays_on_the_plan():
+    """The ideal controller's tracked (p, p_dot) is q plus the offset set at its last reset; q
+    integrates the plan's p_ddot, so in exact arithmetic it is the plan (closed form: the
+    piecewise polynomial of `plan_piston_reference`). Checked at every step, to the integrator's
+    error at the plan's kinks."""
+    from drake_hoop.hybrid import simulate_hybrid
+
+    setup = JugglerSetup(period=0.2)
+    diagram, parts = build_juggler_diagram("ideal", setup)
+    plant, ctrl = parts["plant"], parts["controller"]
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.3, 0.0, 0.0, 0.0])
+    worst = np.zeros(2)
+
+    def check(root):
+        sub = ctrl.GetMyContextFromRoot(root)
+        t = root.get_time()
+        q1, q2 = sub.get_continuous_state_vector().CopyToVector()
+        dp, dv, t_r = sub.get_discrete_state(ctrl._offset_index).CopyToVector()
+        p, v, _ = ctrl.plan_value(sub, t)
+        worst[:] = np.maximum(worst, np.abs([q1 + dp + dv * (t - t_r) - p, q2 + dv - v]))
+
+    settings = {k: v for k, v in SIMULATION["ideal"].items() if k != "sample_period"}
+    simulate_hybrid(diagram, plant, 1.3, context=context, record="events", on_step=check,
+                    **settings)
+    assert worst[0] < 5e-7 and worst[1] < 1e-5, worst
+
+
 def test_clipped_ramp_is_worse_than_the_planned_reference_at_0_4(ideal_runs):
     ramp = run_juggler(JugglerSetup(period=0.4, policy="clipped_ramp"), n_periods=N_PERIODS)
     dt_ramp, dv_ramp = _from_third(ramp)
