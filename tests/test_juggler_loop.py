@@ -93,10 +93,10 @@ def test_ideal_loop_epsilon_is_set_by_the_grid(ideal_runs, period):
 
 
 def test_flowing_piston_reference_stays_on_the_plan():
-    """The ideal controller's tracked (p, p_dot) is q plus the offset set at its last reset; q
-    integrates the plan's p_ddot, so in exact arithmetic it is the plan (closed form: the
-    piecewise polynomial of `plan_piston_reference`). Checked at every step, to the integrator's
-    error at the plan's kinks."""
+    """The ideal loop's tracked (p, p_dot) is `PistonTracking`'s q plus the offset the controller
+    set at its last reset; q integrates the plan's p_ddot, so in exact arithmetic it is the plan
+    (closed form: the piecewise polynomial of `plan_piston_reference`). Checked at every step, to
+    the integrator's error at the plan's kinks."""
     from drake_hoop.hybrid import simulate_hybrid
 
     setup = JugglerSetup(period=0.2)
@@ -108,11 +108,10 @@ def test_flowing_piston_reference_stays_on_the_plan():
 
     def check(root):
         sub = ctrl.GetMyContextFromRoot(root)
-        t = root.get_time()
-        q1, q2 = sub.get_continuous_state_vector().CopyToVector()
-        dp, dv, t_r = sub.get_discrete_state(ctrl._offset_index).CopyToVector()
-        p, v, _ = ctrl.plan_value(sub, t)
-        worst[:] = np.maximum(worst, np.abs([q1 + dp + dv * (t - t_r) - p, q2 + dv - v]))
+        q1, q2 = ctrl.GetInputPort("flowing_reference").Eval(sub)
+        dp, dv = ctrl.GetOutputPort("reference_offset").Eval(sub)
+        p, v, _ = ctrl.plan_value(sub, root.get_time())
+        worst[:] = np.maximum(worst, np.abs([q1 + dp - p, q2 + dv - v]))
 
     settings = {k: v for k, v in SIMULATION["ideal"].items() if k != "sample_period"}
     simulate_hybrid(diagram, plant, 1.3, context=context, record="events", on_step=check,
@@ -210,7 +209,7 @@ def test_diagram_ports_are_named_for_visualisers(layer):
     ctx = diagram.CreateDefaultContext()
     # State-only outputs: evaluating them needs no input (no algebraic loop through them).
     assert state.Eval(parts["plant"].GetMyContextFromRoot(ctx)).shape == (4,)
-    expected = {"ideal": {"plant", "reference", "controller"},
+    expected = {"ideal": {"plant", "reference", "controller", "piston_tracking"},
                 "hardware": {"plant", "reference", "controller", "bounce_sensor", "bounce_detector",
                              "piston_encoder", "savitzky_golay", "pid", "actuator"}}[layer]
     assert set(parts) == expected

@@ -14,8 +14,9 @@ plant
 reference
     `BouncingReference`, H_r.
 controller
-    `HybridTrackingController` (ideal loop) and `SampledTrackingController` (hardware loop), H_c,
-    with the stroke-respecting piston plan and the online restitution estimate.
+    `HybridTrackingController` (ideal loop, its tracking law `PistonTracking`) and
+    `SampledTrackingController` (hardware loop), H_c, with the stroke-respecting piston plan and the
+    online restitution estimate.
 hardware
     The implementation layer of section IV-B: bounce sensor and detector, encoder, Savitzky-Golay
     filter, internal PD actuator, external PID; `ramp_response` (figures 5, 6).
@@ -28,7 +29,8 @@ figures
 """
 
 from .ballistics import kappa_c
-from .controller import HybridTrackingController, SampledTrackingController, plan_piston_reference
+from .controller import (HybridTrackingController, PistonTracking, SampledTrackingController,
+                         plan_piston_reference)
 from .loop import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
                        run_summary)
 from .hardware import ramp_response
@@ -39,7 +41,8 @@ from .sysid import identify, simulate_mocap
 
 __all__ = [
     "JugglerParams", "consistent_post_impact_speed", "JugglerMode", "JugglerPlant", "impact_map",
-    "BouncingReference", "kappa_c", "HybridTrackingController", "SampledTrackingController",
+    "BouncingReference", "kappa_c", "HybridTrackingController", "PistonTracking",
+    "SampledTrackingController",
     "plan_piston_reference", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
     "impact_table", "run_summary", "ramp_response", "simulate_mocap", "identify",
 ]

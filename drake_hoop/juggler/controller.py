@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import (BasicVector, EventStatus, LeafSystem,
+from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
+from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem,
                                        UnrestrictedUpdateEvent, WitnessFunctionDirection)
 
 from ..checks import check_integer, check_positive
@@ -43,6 +44,7 @@ __all__ = [
     "evaluate_rows",
     "RestitutionEstimator",
     "HybridTrackingController",
+    "PistonTracking",
     "SampledTrackingController",
 ]
 
@@ -378,11 +380,12 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     ``k1 = m_p omega^2``, ``k2 = 2 zeta m_p omega`` (the acceleration feedforward vanishes on the paper's
     ramp).
 
-    The (p, p_dot) in that law flow as continuous state of this system: q with ``q1' = q2``,
-    ``q2' = p_ddot`` of the plan, plus an offset set at each reset so that they start on the new
-    plan; in exact arithmetic they are the plan's. The integrator then makes the same error in q as
-    in the piston's state, and the stiff feedback (omega) does not amplify it. The policy
-    ``"clipped_ramp"``, whose reference stops dead at the stroke ends, uses the plan directly.
+    The law itself is `PistonTracking` (Drake blocks), and the (p, p_dot) in it flow there: q with
+    ``q1' = q2 + dv``, ``q2' = p_ddot`` of the plan, plus the offset (dp, dv) this system sets at
+    each reset so that ``(q1 + dp, q2 + dv)`` starts on the new plan; in exact arithmetic it is the
+    plan. The integrator then makes the same error in q as in the piston's state, and the stiff
+    feedback (omega) does not amplify it. The policy ``"clipped_ramp"``, whose reference stops dead
+    at the stroke ends, corrects q to the plan through ``piston_feedforward``.
 
     Ports
     -----
@@ -390,7 +393,10 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     input ``impact_guard`` (1): the plant's ``impact_guard`` output (m); its zero crossing is this
     system's ``impact`` witness, direction negative-then-non-negative like the plant's own.
     input ``reference`` (2): r1 (m), r2 (m/s) from `BouncingReference`.
-    output ``force`` (1): u, N.
+    input ``flowing_reference`` (2): q of `PistonTracking` (m, m/s).
+    output ``piston_feedforward`` (3): p_ddot of the plan (m/s^2) and corrections of q's position
+    and speed (m, m/s; zero but for ``"clipped_ramp"``). State, time and ``flowing_reference``.
+    output ``reference_offset`` (2): dp (m), dv (m/s). State only.
     output ``z`` (2): virtual piston z1 (m), z2 (m/s). State only.
     output ``piston_reference`` (3): p, p_dot, p_ddot the piston tracks (m, m/s, m/s^2). State and time.
     output ``restitution`` (1): the e the controller plans with. State only.
@@ -433,16 +439,18 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         self._plan_index = self.DeclareDiscreteState(hold_plan(hold).reshape(-1))
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
         self._declare_reference_start()
-        # The tracked reference flows (``_calc_force``): q = (q1, q2) integrates the plan's
-        # acceleration, and the offset [dp, dv, t_r] set at each reset anchors it to the new plan.
+        self.hold_position = hold
+        # The tracked reference flows in `PistonTracking`: q integrates the plan's acceleration,
+        # and the offset [dp, dv] set at each reset anchors it to the new plan.
         self._integrate_reference = policy != "clipped_ramp"
-        self.DeclareContinuousState(BasicVector([hold, 0.0]), 0, 0, 2)
-        self._offset_index = self.DeclareDiscreteState(3)
+        self._offset_index = self.DeclareDiscreteState(2)
         self._state_port = self.DeclareVectorInputPort("plant_state", 4)
         self._guard_port = self.DeclareVectorInputPort("impact_guard", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
+        self._flowing_port = self.DeclareVectorInputPort("flowing_reference", 2)
         state_only = {self.all_state_ticket()}
-        self.DeclareVectorOutputPort("force", 1, self._calc_force)
+        self.DeclareVectorOutputPort("piston_feedforward", 3, self._calc_feedforward)
+        self.DeclareStateOutputPort("reference_offset", self._offset_index)
         self.DeclareVectorOutputPort("z", 2, self._calc_z,
                                      prerequisites_of_calc={self.all_state_ticket(),
                                                             self.time_ticket()})
@@ -469,26 +477,19 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     def _reference_now(self, context):
         return self.plan_value(context, context.get_time())
 
-    def _calc_force(self, context, output):
-        # Called at every substep of the ideal loop: cached ports and gains, no arrays built.
-        t = context.get_time()
-        x = self._state_port.Eval(context)
-        p, v, a = evaluate_rows(self._plan_rows(context), t, *self._plan_bounds)
-        if self._integrate_reference:
-            # The reference as the integrator sees it: q carries the same stage and step errors
-            # as the piston's own state, so the servo's stiff feedback (omega) does not amplify
-            # them and the steps are limited by the plan, not by omega.
-            q = context.get_continuous_state_vector()
-            dp, dv, t_r = context.get_discrete_state(self._offset_index).get_value().tolist()
-            p, v = q.GetAtIndex(0) + dp + dv * (t - t_r), q.GetAtIndex(1) + dv
-        output.SetAtIndex(0, self._ff_mass * a + self.k1 * (p - x[2]) + self.k2 * (v - x[3]))
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        # q of `_calc_force`: q1' = q2, q2' = p_ddot of the plan.
-        out = derivatives.get_mutable_vector()
-        out.SetAtIndex(0, context.get_continuous_state_vector().GetAtIndex(1))
-        out.SetAtIndex(1, evaluate_rows(self._plan_rows(context), context.get_time(),
-                                        *self._plan_bounds)[2])
+    def _calc_feedforward(self, context, output):
+        # The one Python call of the ideal loop's force at every substep: the plan's p_ddot.
+        p, v, a = evaluate_rows(self._plan_rows(context), context.get_time(), *self._plan_bounds)
+        output.SetAtIndex(0, a)
+        if not self._integrate_reference:
+            # The clipped ramp stops dead at the stroke ends: track the plan itself.
+            q1, q2 = self._flowing_port.Eval(context)
+            dp, dv = context.get_discrete_state(self._offset_index).get_value()
+            p, v = p - q1 - dp, v - q2 - dv
+        else:
+            p = v = 0.0
+        output.SetAtIndex(1, p)
+        output.SetAtIndex(2, v)
 
     def _calc_z(self, context, output):
         z1, z2, t_z = context.get_discrete_state(self._z_index).CopyToVector()
@@ -514,9 +515,56 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
         # Anchor the flowing reference q to the new plan at t: q + offset = (p, p_dot) of the plan.
         p0, v0, _ = self.reference_at(plan, t)
-        q1, q2 = context.get_continuous_state_vector().CopyToVector()
-        state.get_mutable_discrete_state(self._offset_index).SetFromVector([p0 - q1, v0 - q2, t])
+        q1, q2 = self._flowing_port.Eval(context)
+        state.get_mutable_discrete_state(self._offset_index).SetFromVector([p0 - q1, v0 - q2])
         return EventStatus.Succeeded()
+
+
+class PistonTracking(Diagram):
+    """The ideal loop's piston tracking law of `HybridTrackingController`, as Drake blocks.
+
+    ``u = m_p p_ddot + k1 (q1 + dp + c1 - x21) + k2 (q2 + dv + c2 - x22)`` (`MatrixGain`), with the
+    flowing reference q of a `LinearSystem`: ``q1' = q2 + dv``, ``q2' = p_ddot``, from (hold, 0).
+    (p_ddot, c1, c2) is the controller's ``piston_feedforward``, (dp, dv) its ``reference_offset``.
+
+    Ports
+    -----
+    input ``piston_feedforward`` (3): m/s^2, m, m/s.
+    input ``reference_offset`` (2): m, m/s.
+    input ``plant_state`` (4): x11, x12, x21, x22.
+    output ``force`` (1): u, N.
+    output ``flowing_reference`` (2): q1 (m), q2 (m/s). State only.
+
+    Parameters
+    ----------
+    controller : HybridTrackingController
+        Gives k1, k2, the feedforward mass and the hold position.
+    """
+
+    def __init__(self, controller: "HybridTrackingController"):
+        super().__init__()
+        k1, k2, mass = controller.k1, controller.k2, controller._ff_mass
+        builder = DiagramBuilder()
+        # Integrator inputs [p_ddot, c1, c2, dp, dv]; force inputs the same, then q and x.
+        flow_inputs = builder.AddNamedSystem("flow_inputs", Multiplexer([3, 2]))
+        flow = builder.AddNamedSystem("flowing_reference", LinearSystem(
+            A=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0, 0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0, 0.0]],
+            C=np.eye(2), D=np.zeros((2, 5))))
+        flow.configure_default_state([controller.hold_position, 0.0])
+        law_inputs = builder.AddNamedSystem("law_inputs", Multiplexer([3, 2, 2, 4]))
+        law = builder.AddNamedSystem("law", MatrixGain(np.array(
+            [[mass, k1, k2, k1, k2, k1, k2, 0.0, 0.0, -k1, -k2]])))
+        builder.Connect(flow_inputs.get_output_port(0), flow.get_input_port())
+        builder.Connect(flow.get_output_port(), law_inputs.get_input_port(2))
+        builder.Connect(law_inputs.get_output_port(0), law.get_input_port())
+        for name, (flow_in, law_in) in {"piston_feedforward": (0, 0),
+                                        "reference_offset": (1, 1)}.items():
+            builder.ExportInput(flow_inputs.get_input_port(flow_in), name)
+            builder.ConnectInput(name, law_inputs.get_input_port(law_in))
+        builder.ExportInput(law_inputs.get_input_port(3), "plant_state")
+        builder.ExportOutput(law.get_output_port(), "force")
+        builder.ExportOutput(flow.get_output_port(), "flowing_reference")
+        builder.BuildInto(self)
 
 
 class SampledTrackingController(LeafSystem, _TrackingLogic):

@@ -17,7 +17,7 @@ from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
                       check_positive)
 from .ballistics import flight_state, time_to_descend_to
-from .controller import HybridTrackingController, SampledTrackingController
+from .controller import HybridTrackingController, PistonTracking, SampledTrackingController
 from .params import JugglerParams
 from .plant import JugglerPlant
 from .reference import BouncingReference
@@ -110,7 +110,9 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     """Build the closed loop as a Drake diagram.
 
     Ideal: ``plant.state -> controller.plant_state``, ``plant.impact_guard -> controller.impact_guard``,
-    ``reference.reference -> controller.reference``, ``controller.force -> plant.force``.
+    ``reference.reference -> controller.reference``; ``controller.piston_feedforward`` and
+    ``controller.reference_offset -> piston_tracking``, ``piston_tracking.flowing_reference ->
+    controller.flowing_reference``, ``piston_tracking.force -> plant.force``.
 
     Hardware: ``plant.impacts -> bounce_sensor -> bounce_detector -> controller.bounce_count``;
     ``plant.state -> piston_encoder -> controller.piston_position`` and ``-> savitzky_golay -> pid``;
@@ -129,7 +131,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     -------
     diagram : Diagram
     parts : dict
-        The systems by name: ``plant``, ``reference``, ``controller`` and for hardware also
+        The systems by name: ``plant``, ``reference``, ``controller``; for the ideal loop also
+        ``piston_tracking``, for hardware
         ``bounce_sensor``, ``bounce_detector``, ``piston_encoder``, ``savitzky_golay``, ``pid``,
         ``actuator``.
     """
@@ -148,11 +151,18 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
         ctrl = builder.AddNamedSystem("controller", HybridTrackingController(
             setup.believed, reference, delta=setup.delta, omega=setup.omega, policy=setup.policy,
             estimate_restitution=setup.estimate_restitution))
+        tracking = builder.AddNamedSystem("piston_tracking", PistonTracking(ctrl))
         builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("plant_state"))
         builder.Connect(plant.GetOutputPort("impact_guard"), ctrl.GetInputPort("impact_guard"))
         builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
-        builder.Connect(ctrl.GetOutputPort("force"), plant.GetInputPort("force"))
+        for name in ("piston_feedforward", "reference_offset"):
+            builder.Connect(ctrl.GetOutputPort(name), tracking.GetInputPort(name))
+        builder.Connect(plant.GetOutputPort("state"), tracking.GetInputPort("plant_state"))
+        builder.Connect(tracking.GetOutputPort("flowing_reference"),
+                        ctrl.GetInputPort("flowing_reference"))
+        builder.Connect(tracking.GetOutputPort("force"), plant.GetInputPort("force"))
         parts["controller"] = ctrl
+        parts["piston_tracking"] = tracking
     else:
         from .hardware import add_implementation_layer
         ctrl = builder.AddNamedSystem("controller", SampledTrackingController(
@@ -211,7 +221,7 @@ class JugglerRun:
 #: integrator, its accuracy, the witness isolation tolerance (s; by default 0.01 of the accuracy),
 #: step cap (s) and record spacing (s). The settings are the cheapest whose impact times stay
 #: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it). In the ideal loop
-#: the piston tracks a reference that flows with it (`HybridTrackingController`), so the servo's
+#: the piston tracks a reference that flows with it (`PistonTracking`), so the servo's
 #: gain does not amplify the local error: the steps reach the cap between the plan's kinks, and
 #: most of the cost is the isolation of the impacts and apexes; it is recorded every 5 ms. The
 #: implementation layer's 1 kHz events end a step at every sample, which one fifth-order step
