@@ -228,7 +228,7 @@ class JugglerRun:
 #: spans; its impact times follow the isolation tolerance (the detector's timing starts there),
 #: and it is recorded at every sample.
 SIMULATION = {
-    "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=5e-3,
+    "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=2e-2,
                   sample_period=5e-3),
     "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=1e-3,
                      sample_period=1e-3),

@@ -259,6 +259,10 @@ class JugglerPlant(HybridLeafSystem):
         """The ``state`` output [x11, x12, x21, x22]."""
         return self._x(context)
 
+    def recorded_vectors(self, context, times, states) -> np.ndarray:
+        """`recorded_vector` of each row of ``states``: the continuous state itself."""
+        return np.array(states, dtype=float).reshape(len(states), 4)
+
     def _calc_guard(self, context, output):
         output.SetAtIndex(0, self._impact_guard(context))
 
