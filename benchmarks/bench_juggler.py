@@ -2,9 +2,9 @@
 
 Rows, at T_r = 0.2 s over ``N_PERIODS`` periods: the ideal loop and the implementation layer as
 `drake_hoop.juggler.run_juggler` runs them (the layer's `drake_hoop.juggler.loop.SIMULATION`
-settings), the same loop at accuracy 1e-10 as the baseline, the ratio of the two real-time
-factors, and the largest difference of impact times between the run and its baseline (the
-accuracy the default keeps; the target is 1e-6 s). The real-time factor is given per wall second
+settings), the same loop at accuracy 1e-10 (its witness isolation tightened with it) as the
+baseline, the ratio of the two real-time factors, and the largest difference of impact times
+between the run and its baseline (the accuracy the default keeps; the target is 1e-6 s). The real-time factor is given per wall second
 and per CPU second of this process (`time.process_time`): on a machine shared with other work the
 CPU figure is the steadier one. The targets (ideal >= 50, implementation layer >= 10, wall) are
 printed beside the measurement; the exit code is 0 when the impact times agree, whether or not the
