@@ -17,7 +17,7 @@ from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
                       check_positive)
 from .ballistics import flight_state, time_to_descend_to
-from .controller import HybridTrackingController, SampledTrackingController
+from .controller import HybridTrackingController, PistonTracking, SampledTrackingController
 from .params import JugglerParams
 from .plant import JugglerPlant
 from .reference import BouncingReference
@@ -110,7 +110,9 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     """Build the closed loop as a Drake diagram.
 
     Ideal: ``plant.state -> controller.plant_state``, ``plant.impact_guard -> controller.impact_guard``,
-    ``reference.reference -> controller.reference``, ``controller.force -> plant.force``.
+    ``reference.reference -> controller.reference``; ``controller.piston_feedforward`` and
+    ``controller.reference_offset -> piston_tracking``, ``piston_tracking.flowing_reference ->
+    controller.flowing_reference``, ``piston_tracking.force -> plant.force``.
 
     Hardware: ``plant.impacts -> bounce_sensor -> bounce_detector -> controller.bounce_count``;
     ``plant.state -> piston_encoder -> controller.piston_position`` and ``-> savitzky_golay -> pid``;
@@ -129,7 +131,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     -------
     diagram : Diagram
     parts : dict
-        The systems by name: ``plant``, ``reference``, ``controller`` and for hardware also
+        The systems by name: ``plant``, ``reference``, ``controller``; for the ideal loop also
+        ``piston_tracking``, for hardware
         ``bounce_sensor``, ``bounce_detector``, ``piston_encoder``, ``savitzky_golay``, ``pid``,
         ``actuator``.
     """
@@ -148,11 +151,18 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
         ctrl = builder.AddNamedSystem("controller", HybridTrackingController(
             setup.believed, reference, delta=setup.delta, omega=setup.omega, policy=setup.policy,
             estimate_restitution=setup.estimate_restitution))
+        tracking = builder.AddNamedSystem("piston_tracking", PistonTracking(ctrl))
         builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("plant_state"))
         builder.Connect(plant.GetOutputPort("impact_guard"), ctrl.GetInputPort("impact_guard"))
         builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
-        builder.Connect(ctrl.GetOutputPort("force"), plant.GetInputPort("force"))
+        for name in ("piston_feedforward", "reference_offset"):
+            builder.Connect(ctrl.GetOutputPort(name), tracking.GetInputPort(name))
+        builder.Connect(plant.GetOutputPort("state"), tracking.GetInputPort("plant_state"))
+        builder.Connect(tracking.GetOutputPort("flowing_reference"),
+                        ctrl.GetInputPort("flowing_reference"))
+        builder.Connect(tracking.GetOutputPort("force"), plant.GetInputPort("force"))
         parts["controller"] = ctrl
+        parts["piston_tracking"] = tracking
     else:
         from .hardware import add_implementation_layer
         ctrl = builder.AddNamedSystem("controller", SampledTrackingController(
@@ -208,15 +218,20 @@ class JugglerRun:
 
 
 #: How `run_juggler` simulates each layer (`drake_hoop.hybrid.simulate_hybrid` arguments): the
-#: integrator, its accuracy (also the witness accuracy), step cap (s) and record spacing (s). The
-#: accuracy is the loosest whose impact times stay within 1e-6 s of a run at 1e-10
-#: (benchmarks/bench_juggler.py measures it). The ideal loop's steps are set by error control
-#: (the piston servo's gain, omega of `JugglerSetup`, amplifies the local error of its flow),
-#: well below the cap, and it is recorded every 5 ms; the implementation layer's 1 kHz events end
-#: a step at every sample, which one fifth-order step spans, and it is recorded at every sample.
+#: integrator, its accuracy, the witness isolation tolerance (s; by default 0.01 of the accuracy),
+#: step cap (s) and record spacing (s). The settings are the cheapest whose impact times stay
+#: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it). In the ideal loop
+#: the piston tracks a reference that flows with it (`PistonTracking`), so the servo's
+#: gain does not amplify the local error: the steps reach the cap between the plan's kinks, and
+#: most of the cost is the isolation of the impacts and apexes; it is recorded every 5 ms. The
+#: implementation layer's 1 kHz events end a step at every sample, which one fifth-order step
+#: spans; its impact times follow the isolation tolerance (the detector's timing starts there),
+#: and it is recorded at every sample.
 SIMULATION = {
-    "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, max_step=5e-3, sample_period=5e-3),
-    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, max_step=1e-3, sample_period=1e-3),
+    "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=2e-2,
+                  sample_period=5e-3),
+    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=1e-3,
+                     sample_period=1e-3),
 }
 #: The default accuracy of `run_juggler` per layer (from `SIMULATION`).
 DEFAULT_ACCURACY = {layer: settings["accuracy"] for layer, settings in SIMULATION.items()}
@@ -236,7 +251,8 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     n_periods : int
         Periods to simulate after the first impact when ``t_final`` is not given (>= 1).
     accuracy : float, optional
-        Integrator and witness accuracy; default `DEFAULT_ACCURACY` of the layer. Integrator,
+        Integrator accuracy; default `DEFAULT_ACCURACY` of the layer. The witness isolation
+        tolerance is the layer's, or 0.01 s times ``accuracy`` if that is tighter. Integrator,
         step cap and record spacing are the layer's `SIMULATION` settings (the ideal loop is
         recorded every 5 ms and at every jump, the implementation layer every 1 ms).
     builder_hook : callable, optional
@@ -270,6 +286,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     settings = dict(SIMULATION[setup.layer])
     if accuracy is not None:
         settings["accuracy"] = check_positive("accuracy", accuracy)
+        # A tighter accuracy tightens the isolation with it (Drake's 0.01 of the accuracy).
+        settings["event_tolerance"] = min(settings.get("event_tolerance", math.inf),
+                                          0.01 * settings["accuracy"])
     traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals, **settings)
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
@@ -336,8 +355,8 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
     ``|x1 - r| <= eps`` (Euclidean norm of height, m, and velocity, m/s), and the other way round.
 
     Both arcs are read on a grid of ``resolution`` seconds, so time shifts are resolved to that step
-    and epsilon to about ``g_d * resolution`` (a velocity error across a jump); the last ``eps`` of the
-    record (where the window would run past it) is left out.
+    and epsilon to about ``g_d * resolution`` (a velocity error across a jump); the first and the
+    last ``eps`` of the window (where the shifts would run past it) are left out.
 
     Parameters
     ----------
@@ -371,9 +390,11 @@ def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1
             np.minimum(need_ball[lo:hi], d, out=need_ball[lo:hi])
             np.minimum(need_reference[lo + shift:hi + shift], d,
                        out=need_reference[lo + shift:hi + shift])
-        # Grid points within k of the window's end have fewer candidates: leave out the last k.
+        # Grid points within k of the window's ends have fewer candidates: leave out k at each
+        # end (at the start, a jump of the other arc just after t_from would have its match before
+        # the window).
         end = n - k if k else n
-        worst = max(need_ball[:end].max(), need_reference[:end].max())
+        worst = max(need_ball[k:end].max(), need_reference[k:end].max())
         if worst <= (k + 1) * resolution:
             return float(worst)
     return float("nan")  # the record after t_from is too short for such an epsilon
