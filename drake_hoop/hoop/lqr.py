@@ -16,12 +16,15 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from pydrake.systems.controllers import (
     FiniteHorizonLinearQuadraticRegulator,
     FiniteHorizonLinearQuadraticRegulatorOptions,
+    DiscreteTimeLinearQuadraticRegulator,
     LinearQuadraticRegulator,
 )
 from pydrake.systems.primitives import Linearize
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_cost_weight, check_instance, check_positive
+from scipy.linalg import expm
+
+from ..checks import check_choice, check_cost_weight, check_instance, check_positive
 from .dynamics import RollingBall_, rolling_derivatives
 from .params import Hoop, HoopParams, rolling_coefficients
 from .planning import PlannedTrajectory
@@ -40,6 +43,9 @@ __all__ = [
     "design_stationary_lqr",
     "design_hold_lqr",
     "design_balance_lqr",
+    "DRIVE_SPEED_COMMANDS",
+    "DriveBalanceDesign",
+    "design_drive_balance_lqr",
     "design_tvlqr",
     "design_loop_tvlqr",
     "design_sampled_tvlqr",
@@ -170,6 +176,108 @@ def design_balance_lqr(params: HoopParams | None = None, Q=None, R=None) -> Stat
     params = params if params is not None else HoopParams()
     return design_stationary_lqr(params, Hoop.INNER, math.pi,
                                  DEFAULT_BALANCE_Q if Q is None else Q, R)
+
+
+#: How the drive turns u into its speed command, for `design_drive_balance_lqr`: the exact
+#: integral ("exact") or the forward-Euler staircase updated every period ("euler").
+DRIVE_SPEED_COMMANDS = ("exact", "euler")
+
+
+@dataclasses.dataclass
+class DriveBalanceDesign:
+    """A discrete-time balancing LQR on the sampled drive: u_k = -K z_k.
+
+    z_k = [theta_dot, psi - pi, psi_dot, e] at tick k, with e = theta_dot_des - theta_dot the
+    motor's lag behind its speed command; for the Euler staircase also p = T u_{k-1}, the step
+    the command takes at tick k.
+
+    Attributes
+    ----------
+    params : HoopParams
+    period : float
+    motor_time_constant : float
+    speed_command : str
+    K : ndarray (1, n)
+    S : ndarray (n, n)
+        The discrete Riccati solution.
+    Ad, Bd : ndarray
+        The discrete model z_{k+1} = Ad z_k + Bd u_k.
+    """
+
+    params: HoopParams
+    period: float
+    motor_time_constant: float
+    speed_command: str
+    K: np.ndarray
+    S: np.ndarray
+    Ad: np.ndarray
+    Bd: np.ndarray
+
+
+def _drive_model(params, period, tau, speed_command):
+    """(Ad, Bd) of `DriveBalanceDesign`: (11) linearised at the top of the inner hoop, driven
+    through the motor's first-order lag, sampled exactly for the held u."""
+    A, B = linearize_rolling(params, Hoop.INNER, [0.0, 0.0, math.pi, 0.0], 0.0)
+    # [theta_dot, psi, psi_dot, e]: the hoop accelerates by e / tau, e_dot = u - e / tau.
+    Ac = np.zeros((4, 4))
+    Ac[:3, :3], Ac[:3, 3], Ac[3, 3] = A[1:, 1:], B[1:, 0] / tau, -1.0 / tau
+    if speed_command == "exact":
+        M = np.zeros((5, 5))
+        M[:4, :4], M[3, 4] = Ac, 1.0
+        E = expm(M * period)
+        return E[:4, :4], E[:4, 4:]
+    # The staircase holds the command over the period (e decays) after its step p at the tick.
+    Phi = expm(Ac * period)
+    Ad = np.zeros((5, 5))
+    Ad[:4, :4], Ad[:4, 4] = Phi, Phi[:, 3]
+    Bd = np.zeros((5, 1))
+    Bd[4, 0] = period
+    return Ad, Bd
+
+
+def design_drive_balance_lqr(params: HoopParams | None = None, period: float = 0.02,
+                             motor_time_constant: float = 0.01, speed_command: str = "exact",
+                             Q=None, R=None) -> DriveBalanceDesign:
+    """The Task-2 balance for the rig: `DiscreteTimeLinearQuadraticRegulator` on the sampled
+    drive (docs/modelling.md, "The rig").
+
+    The continuous `design_balance_lqr`, sampled every T, ignores that u is held for T, that
+    the motor follows its speed command with a lag, and (``speed_command="euler"``) that the
+    command steps only at the next tick. Here the model is (11) at psi = pi on [theta_dot,
+    psi, psi_dot] with the hoop driven through the motor's first-order lag (the lag e as a
+    fourth state, and for the staircase the pending step p = T u_{k-1} as a fifth), discretised
+    exactly for the held u. The stage costs are Q T and R T (the sampled analogue of the
+    continuous weights); e and p are not weighted.
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+    period : float
+        Control period T, s.
+    motor_time_constant : float
+        The motor's speed-lag time constant tau, s (> 0).
+    speed_command : {"exact", "euler"}
+    Q : array (3, 3), optional
+        Weights on [theta_dot, psi, psi_dot], `DEFAULT_BALANCE_Q` by default.
+    R : array (1, 1), optional
+        `DEFAULT_R` by default.
+
+    Returns
+    -------
+    DriveBalanceDesign
+    """
+    params = params if params is not None else HoopParams()
+    period = check_positive("period", period)
+    tau = check_positive("motor_time_constant", motor_time_constant)
+    check_choice("speed_command", speed_command, DRIVE_SPEED_COMMANDS)
+    Q = check_cost_weight("Q", DEFAULT_BALANCE_Q if Q is None else Q, 3)
+    R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
+    Ad, Bd = _drive_model(params, period, tau, speed_command)
+    Qd = np.zeros_like(Ad)
+    Qd[:3, :3] = Q * period
+    K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Qd, R * period)
+    return DriveBalanceDesign(params=params, period=period, motor_time_constant=tau,
+                              speed_command=speed_command, K=K, S=S, Ad=Ad, Bd=Bd)
 
 
 def linearize_rolling(params: HoopParams, hoop: Hoop, x, u):
