@@ -496,7 +496,7 @@ class DelayCompensatedEKF(LeafSystem):
         return u + (speed_lag - u * tau) * (decay[:-1] - decay[1:]) / h
 
     def propagate(self, mode, x, flight, u, substeps, P=None, Pf=None, duration=None,
-                  speed_lag: float = 0.0):
+                  speed_lag: float = 0.0, outer_landing: bool = True):
         """One period of the mode's model from (mode, x, flight) under the held input u.
 
         Rolling: Euler substeps (`rolling_step`), then the take-off map if the leave guard has
@@ -508,6 +508,9 @@ class DelayCompensatedEKF(LeafSystem):
 
         With the motor model, ``speed_lag`` is the motor's lag at the start (`speed_lag_after`
         gives it at the end) and the hoop moves as `hoop_motion` / `hoop_accelerations` say.
+
+        ``outer_landing=False`` predicts no landing on the outer hoop (a kept take-off's young
+        flight, see `outer_landing_possible`).
 
         Returns
         -------
@@ -536,7 +539,8 @@ class DelayCompensatedEKF(LeafSystem):
         landing, s_land = None, T
         r0, r_end = radius(0.0), radius(T)
         for hoop_mode, crossed in ((Mode.INNER, r_end <= self.coeffs[Mode.INNER].rho),
-                                   (Mode.OUTER, r_end >= self.coeffs[Mode.OUTER].rho)):
+                                   (Mode.OUTER, outer_landing
+                                    and r_end >= self.coeffs[Mode.OUTER].rho)):
             if crossed:
                 rho = self.coeffs[hoop_mode].rho
                 lo, hi = 0.0, T
@@ -576,6 +580,13 @@ class DelayCompensatedEKF(LeafSystem):
             lag_s = self.speed_lag_after(speed_lag, u, s)
             xs, _ = rolling_step(xs, self.hoop_accelerations(u, lag_s, T - s, 1), c, T - s, 1)
         return landing, xs, new, P, Pf
+
+    def outer_landing_possible(self, left_mode, flight_periods: int) -> bool:
+        """Whether a flight may land on the outer hoop: not with ``keep_takeoffs`` within
+        ``revert_periods`` of a take-off from it (a flight estimate started from noisy frames
+        at the hoop may point outwards; the camera still ends a flight that does return)."""
+        return not (self.keep_takeoffs and int(left_mode) == int(Mode.OUTER)
+                    and flight_periods <= self.revert_periods)
 
     def _settled_rate(self, x, c) -> float:
         """psi_dot of a landing on hoop ``c`` with ``keep_takeoffs``: the touchdown map's, or 0
@@ -643,11 +654,14 @@ class DelayCompensatedEKF(LeafSystem):
 
         # Compensation: L predictions with u[k-L], ..., u[k-1]; (33)-(34) for L = 2.
         mode_hat, x_hat, flight_hat = Mode(m.mode), m.x.copy(), m.flight.copy()
-        lag_hat = m.speed_lag
+        lag_hat, periods = m.speed_lag, m.flight_periods
         for u in to_predict:
+            outer = self.outer_landing_possible(m.left_mode, periods)
             mode_hat, x_hat, flight_hat, _, _ = self.propagate(mode_hat, x_hat, flight_hat, u,
                                                                self.compensation_substeps,
-                                                               speed_lag=lag_hat)
+                                                               speed_lag=lag_hat,
+                                                               outer_landing=outer)
+            periods += 1
             lag_hat = self.speed_lag_after(lag_hat, u, self.period)
         m.x_hat, m.mode_hat, m.flight_hat = x_hat, int(mode_hat), flight_hat
         m.u_history = inputs[1:].copy()
@@ -656,8 +670,9 @@ class DelayCompensatedEKF(LeafSystem):
 
     def _time_update(self, m: EstimatorMemory, u: float) -> None:
         was = Mode(m.mode)
-        mode, x, flight, P, Pf = self.propagate(was, m.x, m.flight, u, self.filter_substeps,
-                                                m.P, m.Pf, speed_lag=m.speed_lag)
+        mode, x, flight, P, Pf = self.propagate(
+            was, m.x, m.flight, u, self.filter_substeps, m.P, m.Pf, speed_lag=m.speed_lag,
+            outer_landing=self.outer_landing_possible(m.left_mode, m.flight_periods))
         m.x, m.flight, m.P, m.Pf, m.mode = x, flight, P, Pf, int(mode)
         m.speed_lag = self.speed_lag_after(m.speed_lag, u, self.period)
         if mode is Mode.FREE:
@@ -686,7 +701,8 @@ class DelayCompensatedEKF(LeafSystem):
                 self._land(m, seen, psi_frame)
                 m.used += 1
                 return  # the frame was the landing point
-            elif seen is not Mode.FREE and seen is not mode:
+            elif seen is not Mode.FREE and mode is not Mode.FREE and seen is not mode:
+                # (A kept take-off stays in flight: its frames update the flight.)
                 m.mode = int(seen)
         if Mode(m.mode) is Mode.FREE:
             if self.flight_model == "ballistic":

@@ -32,6 +32,7 @@ from ...checks import (check_bool, check_choice, check_finite_vector, check_inst
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from ..params import HoopParams
 from ..plant import HoopPlant, Mode
+from ..lqr import design_drive_balance_lqr
 from ..tasks import LoopTask, ThrowTask
 from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, check_blackout,
                      psi_noise_std, tick_index)
@@ -39,6 +40,7 @@ from .estimation import FLIGHT_MODELS, U_SAMPLE_OFFSET, DelayCompensatedEKF
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
                     Motor, check_max_speed, make_speed_command)
 from .landing import LandingSpeedMatcher
+from .balance import DriveBalancer
 from .safety import LostBallStop, check_lost_ball_frames
 
 __all__ = [
@@ -52,7 +54,11 @@ __all__ = [
     "tracking_error",
     "check_task",
     "check_config",
+    "BALANCE_DESIGNS",
 ]
+
+#: Allowed values of `HardwareConfig.balance_design`.
+BALANCE_DESIGNS = ("drive", "continuous")
 
 #: The EKF's psi error is judged after this start-up time, s.
 SETTLE_TIME = 0.2
@@ -143,6 +149,10 @@ class HardwareConfig:
     keep_takeoffs : bool, optional
         The EKF's ``keep_takeoffs``; None (the default): on for Task 2, whose ball leaves the
         outer hoop for good, off for Task 1.
+    balance_design : {"drive", "continuous"}
+        Task 2's balancing on the inner hoop: the discrete-time LQR of the sampled drive (held
+        u, motor lag, the Euler staircase's step; `DriveBalancer`, "drive", the default) or the
+        task's continuous balancing LQR sampled every period ("continuous").
     """
 
     period: float = 0.02
@@ -172,6 +182,7 @@ class HardwareConfig:
     landing_speed_match: bool = True
     capture_gain: float = 1.0
     keep_takeoffs: bool | None = None
+    balance_design: str = "drive"
 
     def __post_init__(self):
         # Checked here, once, so that a bad setting fails before any planning or simulation (and
@@ -193,6 +204,7 @@ class HardwareConfig:
                      "landing_speed_match"):
             object.__setattr__(self, name, check_bool(name, getattr(self, name)))
         check_choice("speed_command", self.speed_command, SPEED_COMMANDS)
+        check_choice("balance_design", self.balance_design, BALANCE_DESIGNS)
         if self.keep_takeoffs is not None:
             check_bool("keep_takeoffs", self.keep_takeoffs)
         object.__setattr__(self, "max_hoop_speed",
@@ -292,6 +304,9 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     if controller is None and isinstance(task, ThrowTask) and config.landing_speed_match:
         command = _add_landing_matcher(builder, parts, command, ekf, model, config,
                                        task.rig_u_max(config))
+    if controller is None and isinstance(task, ThrowTask) and config.balance_design == "drive":
+        command = _add_drive_balancer(builder, parts, command, ekf, model, config,
+                                      task.rig_u_max(config))
     integrator = builder.AddNamedSystem("speed_command", make_speed_command(
         config.speed_command, period=T, max_speed=config.max_hoop_speed))
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
@@ -356,6 +371,18 @@ def _add_landing_matcher(builder, parts, command, ekf, model, config, u_max):
     return matcher.GetOutputPort("hoop_acceleration")
 
 
+def _add_drive_balancer(builder, parts, command, ekf, model, config, u_max):
+    """Put a `DriveBalancer` after ``command``; returns the new command port."""
+    design = design_drive_balance_lqr(model, config.period, config.motor_time_constant,
+                                      config.speed_command)
+    balancer = builder.AddNamedSystem("drive_balancer", DriveBalancer(design, u_max))
+    builder.Connect(command, balancer.GetInputPort("command"))
+    for port, source in (("mode", "mode_estimate"), ("state", "state_estimate")):
+        builder.Connect(ekf.GetOutputPort(source), balancer.GetInputPort(port))
+    parts["drive_balancer"] = balancer
+    return balancer.GetOutputPort("hoop_acceleration")
+
+
 def _add_lost_ball_stop(builder, parts, integrator, camera, config):
     """The speed command port for the motor: the integrator's, through a `LostBallStop` when
     ``config.lost_ball_frames`` is set."""
@@ -376,6 +403,8 @@ def _extra_signals(parts) -> dict:
     out = {}
     if "landing_matcher" in parts:
         out["landing_matching"] = parts["landing_matcher"].GetOutputPort("matching")
+    if "drive_balancer" in parts:
+        out["drive_balancing"] = parts["drive_balancer"].GetOutputPort("balancing")
     if "lost_ball_stop" in parts:
         out["motor_stopped"] = parts["lost_ball_stop"].GetOutputPort("stopped")
         out["stop_time"] = parts["lost_ball_stop"].GetOutputPort("stop_time")
@@ -570,7 +599,9 @@ def hardware_summary(task, plan, trajectory, parts, *, success=None, error=None)
                        "max_acceleration": motor.max_acceleration},
              "drive": {"speed_command": config.speed_command,
                        "max_hoop_speed": config.max_hoop_speed,
-                       "landing_speed_match": "landing_matcher" in parts},
+                       "landing_speed_match": "landing_matcher" in parts,
+                       "balance_design": ("drive" if "drive_balancer" in parts
+                                          else "continuous")},
              "ekf": {"process_noise": ekf.process_noise, "gate_sigma": ekf.gate,
                      "flight_model": ekf.flight_model, "filter_substeps": ekf.filter_substeps,
                      "compensation_substeps": ekf.compensation_substeps,

@@ -1,0 +1,114 @@
+"""Task 2's balancing on the rig: the discrete-time LQR of the sampled drive
+(docs/modelling.md, "Task 2" and "The rig").
+
+The task's balancing LQR is designed in continuous time and sampled every T. On the rig its u is
+held for T, the motor follows its speed command with a first-order lag, and the Euler staircase
+steps the command only at the next tick. `DriveBalancer` applies
+`drake_hoop.hoop.lqr.design_drive_balance_lqr`, designed on exactly that sampled drive: it keeps
+the drive's states the design feeds back (the motor's lag e behind its command and, for the
+staircase, the pending step p = T u_{k-1}) as a model driven by the commands actually sent, and
+takes the ball's state from the EKF's delay-compensated estimate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from ...checks import check_instance, check_positive
+from ..dynamics import wrap_angle
+from ..lqr import DriveBalanceDesign
+from ..plant import Mode
+from .estimation import U_SAMPLE_OFFSET
+
+__all__ = ["DriveBalancer", "drive_lag_step"]
+
+
+def drive_lag_step(lag: float, pending: float, u: float, period: float, tau: float,
+                   staircase: bool) -> tuple[float, float]:
+    """The drive's (e, p) at the next tick after the command u was sent for one period.
+
+    Exact integral: e' = u tau + (e - u tau) exp(-T / tau) (the first-order lag under a ramp),
+    p' = 0. Euler staircase: the command steps by p at the tick and is then held,
+    e' = (e + p) exp(-T / tau), and the next step is p' = T u.
+    """
+    decay = math.exp(-period / tau)
+    if staircase:
+        return (lag + pending) * decay, period * u
+    return u * tau + (lag - u * tau) * decay, 0.0
+
+
+class DriveBalancer(LeafSystem):
+    """Between the command and the drive: on the inner hoop, u = sat(-K z) of a
+    `DriveBalanceDesign`; elsewhere the command passes through.
+
+    z = [theta_dot, psi - pi (wrapped), psi_dot, e (, p)], the first three from the EKF's
+    ``state_estimate``, e and p from the drive model `drive_lag_step` driven by the command sent
+    (sampled just after each tick). It balances from the first tick the EKF's mode is INNER
+    while that mode lasts; a later flight (a fall) passes the command (the supervisor's coast)
+    through.
+
+    Ports
+    -----
+    input ``command`` (1): the upstream u, rad/s^2.
+    input ``mode`` (1): the EKF's ``mode_estimate``.
+    input ``state`` (4): the EKF's ``state_estimate``.
+    output ``hoop_acceleration`` (1): u to the drive, rad/s^2.
+    output ``balancing`` (1): 1.0 while it balances, else 0.0.
+
+    Parameters
+    ----------
+    design : DriveBalanceDesign
+    u_max : float
+        Saturation, rad/s^2.
+    """
+
+    def __init__(self, design: DriveBalanceDesign, u_max: float = 300.0):
+        super().__init__()
+        self.design = check_instance("design", design, DriveBalanceDesign,
+                                     "a DriveBalanceDesign")
+        self.u_max = check_positive("u_max", u_max)
+        self.period = design.period
+        self._staircase = design.speed_command == "euler"
+        self._gain = np.asarray(design.K, dtype=float).ravel()
+        self._command = self.DeclareVectorInputPort("command", 1)
+        self._mode = self.DeclareVectorInputPort("mode", 1)
+        self._state_in = self.DeclareVectorInputPort("state", 4)
+        # [balancing, u held, e, p, u sent over the current period]
+        self._memory = self.DeclareDiscreteState(BasicVector(np.zeros(5)))
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
+                                                self._record_sent)
+        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc)
+        self.DeclareVectorOutputPort(
+            "balancing", BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, context.get_discrete_state(self._memory)[0]),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def law(self, x, lag: float, pending: float) -> float:
+        """sat(-K z) for the estimate ``x`` = [theta, theta_dot, psi, psi_dot] and the drive's
+        (e, p)."""
+        z = [x[1], wrap_angle(x[2] - math.pi), x[3], lag, pending]
+        u = -float(self._gain @ np.asarray(z[:self._gain.size]))
+        return min(max(u, -self.u_max), self.u_max)
+
+    def _tick(self, context, discrete_state):
+        _, u, lag, pending, sent = context.get_discrete_state(self._memory).CopyToVector()
+        if context.get_time() > 0.0:
+            lag, pending = drive_lag_step(lag, pending, sent, self.period,
+                                          self.design.motor_time_constant, self._staircase)
+        balancing = Mode(int(round(self._mode.Eval(context)[0]))) is Mode.INNER
+        u = self.law(self._state_in.Eval(context), lag, pending) if balancing else 0.0
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(
+            [float(balancing), u, lag, pending, sent])
+
+    def _record_sent(self, context, discrete_state):
+        memory = context.get_discrete_state(self._memory).CopyToVector()
+        memory[4] = self.get_output_port(0).Eval(context)[0]
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+
+    def _calc(self, context, output):
+        memory = context.get_discrete_state(self._memory)
+        output.SetAtIndex(0, memory[1] if memory[0] > 0.5 else self._command.Eval(context)[0])
