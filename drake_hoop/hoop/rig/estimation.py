@@ -543,6 +543,13 @@ class DelayCompensatedEKF(LeafSystem):
                                     and r_end >= self.coeffs[Mode.OUTER].rho)):
             if crossed:
                 rho = self.coeffs[hoop_mode].rho
+                radial = flight[0] * flight[2] + flight[1] * flight[3]
+                if (r0 <= rho and radial < 0) if hoop_mode is Mode.INNER else (
+                        r0 >= rho and radial > 0):
+                    # Already through the hoop and moving on (a flight frame put it there):
+                    # it lands now.
+                    landing, s_land = hoop_mode, 0.0
+                    continue
                 lo, hi = 0.0, T
                 for _ in range(40):  # bisection for the first crossing of the hoop's radius
                     mid = 0.5 * (lo + hi)
