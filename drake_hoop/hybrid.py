@@ -14,6 +14,7 @@ isolation enabled and returns the record.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from typing import Callable, Sequence
 
@@ -136,9 +137,27 @@ class HybridLeafSystem(LeafSystem):
         """Set mode and jump counter in ``state`` (the argument of a reset callback)."""
         state.get_mutable_discrete_state(self._mode_index).SetFromVector([float(mode), float(jumps)])
 
+    def time_to_event(self, context) -> float:
+        """The predicted time (s) until the first active guard of ``context`` is crossed.
+
+        `simulate_hybrid` ends its steps just short of this time and then steps across the
+        crossing in a step shorter than the isolation window, so that isolating the jump takes a
+        few steps instead of Drake's repeated bisection of full steps (each bisection
+        re-integrates from the step's start; a half without the crossing ends the step there and
+        the next step starts at full length again). The prediction only shapes the steps: the
+        witness functions still decide when and whether a jump happens. ``inf`` (the default)
+        when no crossing is foreseen or a guard is already non-negative.
+        """
+        return math.inf
+
     def recorded_vector(self, context) -> np.ndarray:  # pragma: no cover - abstract
         """The vector that a `HybridTrajectory` stores for this plant."""
         raise NotImplementedError
+
+    #: True when `recorded_vectors` depends on the continuous state and the mode only (not on
+    #: other discrete state, parameters changed by events, or inputs): a run without signals
+    #: then interpolates its samples and forms their vectors in one pass at its end.
+    mode_only_record = False
 
     def recorded_vectors(self, context, times, states) -> np.ndarray:
         """`recorded_vector` for each row of ``states`` (continuous states at ``times``).
@@ -191,6 +210,7 @@ def simulate_hybrid(
     max_steps: int | None = None,
     max_wall_time: float | None = None,
     event_tolerance: float | None = None,
+    accuracy_windows: Sequence | None = None,
 ) -> HybridTrajectory:
     """Simulate ``system`` (a diagram holding ``plant``, or the plant itself) and record it.
 
@@ -239,7 +259,12 @@ def simulate_hybrid(
         Stop once this much wall-clock time (s) has passed, likewise.
     event_tolerance : float, optional
         Time to which witness functions isolate a jump, s; Drake's ``0.01 accuracy`` (times
-        1 s) by default. Isolation costs steps: a looser tolerance (e.g. 1e-9 s) is faster.
+        1 s) by default. When the plant predicts its jumps (`HybridLeafSystem.time_to_event`),
+        the steps end just short of each one and isolation costs a few steps whatever the
+        tolerance; otherwise a looser tolerance (e.g. 1e-9 s) is faster.
+    accuracy_windows : sequence of (start, end, accuracy), optional
+        Time intervals (s) in which the integrator runs at another accuracy, e.g. a tighter one
+        where the result is sensitive to the integration error; ``accuracy`` elsewhere.
 
     Returns
     -------
@@ -256,6 +281,7 @@ def simulate_hybrid(
     """
     t_final = check_positive("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
+    windows = _check_windows(accuracy_windows)
     event_tolerance = (_WITNESS_SCALE * accuracy if event_tolerance is None
                        else check_positive("event_tolerance", event_tolerance))
     max_step = None if max_step is None else check_positive("max_step", max_step)
@@ -277,12 +303,16 @@ def simulate_hybrid(
     stepper.set_target_accuracy(accuracy)
     recorder = _Recorder(system, plant, root, simulator, dict(signals or {}),
                          sample_period if record == "samples" else None)
+    planner = _StepPlanner(plant, recorder.plant_context, event_tolerance)
 
     def monitor(ctx):
         recorder.on_step(ctx)
         if on_step is not None:
             on_step(ctx)
-        return budget.check(plant)
+        status = budget.check(plant)
+        if status.severity() == EventStatus.Severity.kDidNothing and planner.after_step(ctx):
+            return EventStatus.ReachedTermination(plant, "step planned")
+        return status
 
     plant._jump_log = recorder.on_jump
     try:
@@ -290,7 +320,7 @@ def simulate_hybrid(
         simulator.Initialize()
         recorder.on_step(root)  # the initial sample (a repeat of the monitor's is dropped)
         try:
-            status = simulator.AdvanceTo(t_final)
+            status = _advance(simulator, planner, windows, accuracy, t_final)
         except RuntimeError as err:
             if _STEP_TOO_SMALL not in str(err):
                 raise
@@ -313,8 +343,98 @@ def simulate_hybrid(
 _DEFAULT_MAX_STEP = 0.1
 # Drake's message when error control gives up (a diverging run, like a non-finite state).
 _STEP_TOO_SMALL = "Error control wants to select step smaller than minimum"
+# Two steps join into one quintic only if the shorter is at least this fraction of the longer
+# (the steps that end just short of a jump and cross it are far shorter than their neighbours).
+_JOIN_RATIO = 0.125
 # Drake's witness isolation factor (isolation time = factor * context accuracy * 1 s).
 _WITNESS_SCALE = 0.01
+
+
+def _check_windows(windows):
+    """``accuracy_windows`` as a sorted list of (start, end, accuracy) floats."""
+    if windows is None:
+        return []
+    checked = []
+    for k, window in enumerate(windows):
+        if isinstance(window, (str, bytes)) or len(window) != 3:
+            raise ValueError(f"accuracy_windows[{k}] must be (start, end, accuracy), "
+                             f"got {window!r}")
+        start = check_positive(f"accuracy_windows[{k}] start", window[0], allow_zero=True)
+        end = check_positive(f"accuracy_windows[{k}] end", window[1])
+        if end <= start:
+            raise ValueError(f"accuracy_windows[{k}] must end after it starts, got {window!r}")
+        checked.append((start, end, check_positive(f"accuracy_windows[{k}] accuracy", window[2])))
+    return sorted(checked)
+
+
+def _advance(simulator, planner, windows, accuracy, t_final):
+    """`Simulator.AdvanceTo` ``t_final`` in pieces: to the planner's stops and the edges of the
+    accuracy windows (the integrator's accuracy set for each piece); the last status."""
+    root, stepper = simulator.get_context(), simulator.get_mutable_integrator()
+    edges = sorted({t for w in windows for t in w[:2]})
+    while True:
+        t = root.get_time()
+        in_force = [w[2] for w in windows if w[0] <= t < w[1]]
+        stepper.set_target_accuracy(min(in_force) if in_force else accuracy)
+        boundary = min([t_final] + [e for e in edges if e > t] +
+                       ([planner.stop] if planner.stop > t else []))
+        planner.boundary, planner.interrupted = boundary, False
+        status = simulator.AdvanceTo(boundary)
+        done = status.reason() == status.ReturnReason.kReachedTerminationCondition
+        if (done and not planner.interrupted) or root.get_time() >= t_final:
+            return status
+
+
+class _StepPlanner:
+    """Ends the integrator's steps just short of the jumps the plant predicts.
+
+    After every step the plant's `HybridLeafSystem.time_to_event` gives the time to its next
+    crossing; within a few steps of it the next step is planned to end half an isolation
+    window before it, and from there one step of about the window crosses it, so Drake's
+    isolation bisects a step no longer than its window. A wrong prediction only costs steps:
+    a step that crosses early is bisected as usual, and after `MAX_PLANNED` planned steps
+    without a jump (a guard that grazes zero) planning waits for the next jump.
+    """
+
+    #: A crossing is planned for when predicted within this many of the last step's lengths.
+    LOOKAHEAD = 3.0
+    #: Planned steps in a row without a jump before planning waits for the next jump.
+    MAX_PLANNED = 12
+
+    def __init__(self, plant, plant_context, window):
+        self.plant, self.context, self.window = plant, plant_context, window
+        self.active = type(plant).time_to_event is not HybridLeafSystem.time_to_event
+        self.stop = math.inf  # the planned end of the next step
+        self.boundary = math.inf  # the end of the AdvanceTo in progress
+        self.interrupted = False
+        self.last_time = None
+        self.step = math.inf
+        self.planned = 0
+        self.jumps = None
+
+    def after_step(self, ctx) -> bool:
+        """Plan from the step that just ended; True when the AdvanceTo in progress must end
+        (its end lies beyond the new stop)."""
+        if not self.active:
+            return False
+        t = ctx.get_time()
+        if self.last_time is not None and t > self.last_time:
+            self.step = t - self.last_time
+        self.last_time = t
+        jumps = self.plant.jumps_of(self.context)
+        if jumps != self.jumps:
+            self.jumps, self.planned = jumps, 0
+        tau = self.plant.time_to_event(self.context) if self.planned < self.MAX_PLANNED else math.inf
+        if not 0.0 < tau < self.LOOKAHEAD * self.step:
+            self.stop = math.inf
+            return False
+        half = 0.5 * self.window
+        self.stop = t + (tau + half if tau <= self.window else tau - half)
+        self.planned += 1
+        if self.stop < self.boundary:
+            self.interrupted = True
+            return True
+        return False
 
 
 class _Budget:
@@ -365,6 +485,7 @@ class _Recorder:
         self.held = None  # (chunk, times) of samples that the next step may refine
         self.events = []
         self.tracking = sample_period is not None or bool(signals)
+        self.deferred = not signals and plant.mode_only_record
         self.scratch = root.Clone() if self.tracking else None
         if self.scratch is not None:
             self.scratch_plant = (plant.GetMyContextFromRoot(self.scratch) if plant is not system
@@ -452,13 +573,16 @@ class _Recorder:
     def _joined(self, arc, key):
         """The nodes of the previous step and this one if they join smoothly, else None.
 
-        They join when the arc (mode, jump counter) is the same and no update (jump, discrete
-        or unrestricted event) happened at the shared instant; the three nodes then give a
-        quintic Hermite interpolant instead of the step's own cubic.
+        They join when the arc (mode, jump counter) is the same, no update (jump, discrete
+        or unrestricted event) happened at the shared instant and their lengths are alike; the
+        three nodes then give a quintic Hermite interpolant instead of the step's own cubic.
         """
         previous = self.previous_step
         if previous is None or arc[3] or previous[3] != key or previous[0][1] != arc[0][0]:
             return None
+        lengths = previous[0][1] - previous[0][0], arc[0][1] - arc[0][0]
+        if min(lengths) < _JOIN_RATIO * max(lengths):
+            return None  # nearly coincident nodes: the quintic's divided differences lose all digits
         return tuple(np.concatenate([previous[i][:1], arc[i]]) for i in range(3))
 
     def _grid_samples(self, t, arc):
@@ -469,20 +593,25 @@ class _Recorder:
         held, self.held = self.held, None
         if held is not None and joined is not None:  # refine the previous step's samples
             chunk, times = held
-            chunk[1] = self._rows(times, _hermite(*joined, times))
+            chunk[1] = (_Deferred(joined, chunk[0], mode, j) if self.deferred
+                        else self._rows(times, _hermite(*joined, times)))
         last = int(np.floor((t - self.t0) / self.period * (1 + 1e-12)))
         if last >= self.next_index:
             # The tolerance of `last` may admit a grid time a rounding error past t: clip it.
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
             self.next_index = last + 1
-            states = _hermite(*(joined if joined is not None else arc[:3]), times)
+            nodes = joined if joined is not None else arc[:3]
             values = None
+            if self.deferred:
+                rows = _Deferred(nodes, times, mode, j)
+            else:
+                states = _hermite(*nodes, times)
+                rows = self._rows(times, states)
             if self.signals:
                 per_sample = [self._eval_state(ti, xi) for ti, xi in zip(times, states)]
                 values = {name: np.array([v[name] for v in per_sample]) for name in self.signals}
             n = len(times)
-            chunk = self._add([times, self._rows(times, states), np.full(n, mode), np.full(n, j),
-                               values])
+            chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
             if chunk is not None and joined is None:
                 self.held = (chunk, chunk[0])
         self.previous_step = (*arc[:3], (mode, j))
@@ -525,7 +654,28 @@ class _Recorder:
         self.chunks.append(chunk)
         return chunk
 
+    def _resolve(self):
+        """The deferred samples' rows, interpolated and formed per (node count, mode) at once."""
+        groups = {}
+        for chunk in self.chunks:
+            if isinstance(chunk[1], _Deferred):
+                groups.setdefault((len(chunk[1].nodes[0]), chunk[1].mode), []).append(chunk)
+        for (_, mode), chunks in groups.items():
+            counts = [len(c[1].times) for c in chunks]
+            def stacked(i):
+                return np.concatenate([np.repeat(c[1].nodes[i][:, None], n, axis=1)
+                                       for c, n in zip(chunks, counts)], axis=1)
+            nodes, values, slopes = stacked(0)[..., None], stacked(1), stacked(2)
+            times = np.concatenate([c[1].times for c in chunks])
+            states = _hermite(nodes, values, slopes, times)
+            self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].jumps)
+            rows = self._rows(times, states)
+            for chunk, part in zip(chunks, np.split(rows, np.cumsum(counts)[:-1])):
+                chunk[1] = part
+
     def trajectory(self) -> HybridTrajectory:
+        if self.deferred:
+            self._resolve()
         chunks = self.chunks
         t = np.concatenate([c[0] for c in chunks])
         state = np.concatenate([c[1] for c in chunks])
@@ -534,6 +684,17 @@ class _Recorder:
         return HybridTrajectory(t, state, np.concatenate([c[2] for c in chunks]).astype(int),
                                 np.concatenate([c[3] for c in chunks]).astype(int),
                                 list(self.events), self.plant.state_names, values)
+
+
+class _Deferred:
+    """Samples whose interpolation waits for the end of the run: Hermite ``nodes`` (times,
+    states, slopes) of their step, the sample ``times``, the step's mode and jump counter."""
+
+    def __init__(self, nodes, times, mode, jumps):
+        self.nodes, self.times, self.mode, self.jumps = nodes, times, mode, jumps
+
+    def __getitem__(self, key):  # a chunk's leading row dropped (`_Recorder._add`)
+        return _Deferred(self.nodes, self.times[key], self.mode, self.jumps)
 
 
 def _hermite(nodes, values, slopes, times) -> np.ndarray:

@@ -40,6 +40,7 @@ __all__ = [
     "run_balance",
     "IDEAL_SIMULATION",
     "THROW_SIMULATION",
+    "throw_simulation",
 ]
 
 #: `simulate_hybrid` settings of the ideal loops: the fifth-order Runge-Kutta step, free (the
@@ -49,10 +50,23 @@ __all__ = [
 #: tighter accuracy.
 IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
                         sample_period=5e-3)
-#: Task 2's: the same at accuracy 1e-10. The hoop angle theta and the ball's spin angle phi are
-#: integrals that grow to tens of radians while nothing regulates them; at 1e-8 they drift by
-#: more than 1e-5 rad from a tighter run over the throw and the balancing.
-THROW_SIMULATION = dict(IDEAL_SIMULATION, accuracy=1e-10)
+#: Task 2's: the same, with `THROW_RELEASE_ACCURACY` over the last `THROW_RELEASE_WINDOW`
+#: seconds of the throw plan. There the TVLQR's gains are high and the release time follows
+#: the integration error of psi and psi_dot; the hoop speed at release, the landing reset and
+#: the balancing transient carry a release-time error into theta and the spin angle phi (which
+#: then stay offset: nothing regulates them). The flight, the landing and the balancing are
+#: insensitive to the accuracy.
+THROW_SIMULATION = dict(IDEAL_SIMULATION)
+THROW_RELEASE_ACCURACY = 1e-10
+THROW_RELEASE_WINDOW = 0.35
+
+
+def throw_simulation(plan) -> dict:
+    """`THROW_SIMULATION` with its tight-accuracy window before ``plan``'s release (Tf)."""
+    start = max(plan.Tf - THROW_RELEASE_WINDOW, 0.0)
+    # The window reaches a little past Tf: a perturbed throw may release somewhat late.
+    window = (start, plan.Tf + 0.1 * THROW_RELEASE_WINDOW, THROW_RELEASE_ACCURACY)
+    return dict(THROW_SIMULATION, accuracy_windows=(window,))
 
 
 def add_plant_and_selector(builder, params):
@@ -377,7 +391,7 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
     supervisor = parts["supervisor"]
     signals = {"u": supervisor.GetOutputPort("hoop_acceleration"),
                "active": supervisor.GetOutputPort("active")}
-    trajectory = _simulate(diagram, parts, x0, t_final, signals, THROW_SIMULATION)
+    trajectory = _simulate(diagram, parts, x0, t_final, signals, throw_simulation(plan))
     return trajectory, throw_summary(trajectory, plan)
 
 

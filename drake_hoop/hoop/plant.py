@@ -59,6 +59,37 @@ _TAKEOFF_NUDGE_M = 1e-9
 _OUTER, _FREE, _INNER = float(1), float(2), float(3)
 
 
+def _polynomial(coefficients, t):
+    value = 0.0
+    for c in coefficients:
+        value = value * t + c
+    return value
+
+
+def _polynomial_slope(coefficients, t):
+    n, value = len(coefficients) - 1, 0.0
+    for k, c in enumerate(coefficients[:-1]):
+        value = value * t + (n - k) * c
+    return value
+
+
+def _real_roots(coefficients):
+    """The real roots of a polynomial (highest power first), polished by Newton's method to
+    the last bits (a planned step ends within a fraction of the isolation window of them)."""
+    roots = []
+    for root in np.roots(coefficients):
+        if abs(root.imag) > 1e-9 * max(1.0, abs(root.real)):
+            continue
+        t = float(root.real)
+        for _ in range(2):
+            slope = _polynomial_slope(coefficients, t)
+            if slope == 0.0:
+                break
+            t -= _polynomial(coefficients, t) / slope
+        roots.append(t)
+    return roots
+
+
 def parse_mode(mode) -> Mode:
     """``Mode(mode)``, accepting a Mode, its number or its name, with a clear error otherwise."""
     if isinstance(mode, str):
@@ -188,24 +219,28 @@ class HoopPlant(HybridLeafSystem):
             flows[float(mode)] = (c.a, c.b, c.c, c.d, c.e, c.side, c.g, c.rho, c.k)
         self._flows = flows
         self._witnesses_by_value = {float(m): w for m, w in self._witnesses.items()}
+        self._touchdown_cache = None
 
     def _mode_value(self, context) -> float:
         return context.get_discrete_state(self._mode_index)[0]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = context.get_continuous_state_vector().CopyToVector()
+        # The integrator's hot path: one read of the state as floats, one of the input and the
+        # mode, a tuple written back (no array or view built per call).
+        x = context.get_continuous_state_vector().CopyToVector().tolist()
         u = self._input.Eval(context)[0]
         mode = context.get_discrete_state(self._mode_index)[0]
         if mode == _FREE:
             # (9): x_ddot = g, y_ddot = 0; the hoop is still driven; psi integrates the polar rate.
             px, py, vx, vy = x[4], x[5], x[6], x[7]
-            d = (x[1], u, (px * vy - py * vx) / (px * px + py * py), 0.0,
-                 vx, vy, self._g, 0.0, x[9], 0.0)
+            derivatives.SetFromVector((x[1], u, (px * vy - py * vx) / (px * px + py * py), 0.0,
+                                       vx, vy, self._g, 0.0, x[9], 0.0))
         else:
-            a, b, c, dd, e = self._flows[mode][:5]
-            psi_ddot = (-b * x[3] - c * math.sin(x[2]) - dd * x[1] + e * u) / a
-            d = (x[1], u, x[3], psi_ddot, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        derivatives.SetFromVector(d)
+            a, b, c, d, e = self._flows[mode][:5]
+            psi_dot = x[3]
+            derivatives.SetFromVector((x[1], u, psi_dot,
+                                       (-b * psi_dot - c * math.sin(x[2]) - d * x[1] + e * u) / a,
+                                       0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
     @staticmethod
     def _polar_rate(s) -> float:
@@ -231,6 +266,7 @@ class HoopPlant(HybridLeafSystem):
                                           self._mode_value(context)))
 
     recorded_vector = output_vector
+    mode_only_record = True  # the output depends on the continuous state and the mode only
 
     def recorded_vectors(self, context, times, states) -> np.ndarray:
         """`recorded_vector` of many continuous states (rows of ``states``) in the mode of
@@ -288,6 +324,54 @@ class HoopPlant(HybridLeafSystem):
     def _inner_touchdown_guard(self, context):
         # gamma_3 (19): (Ri + Rb) - r, negative in flight.
         return self._flows[_INNER][7] - self._radius(context)
+
+    # -- predicted crossings (step planning, `HybridLeafSystem.time_to_event`) ------------------------
+    def time_to_event(self, context) -> float:
+        """The predicted time to the next crossing of the current mode's guards, s.
+
+        Rolling: one Newton step on the release guard, ``-gamma / gamma_dot`` with
+        ``gamma_dot`` from the flow and the present input (inf unless gamma < 0 < gamma_dot).
+        Free fall: the first touchdown of the ballistic flight (9) on either hoop, exact (the
+        roots of ``|p(t)|^2 = rho^2``, a quartic in t).
+        """
+        x = context.get_continuous_state_vector().CopyToVector()
+        mode = self._mode_value(context)
+        if mode == _FREE:
+            return self._time_to_touchdown(x, context.get_time())
+        a, b, c, d, e, side, g, rho = self._flows[mode][:8]
+        psi, psi_dot = x[2], x[3]
+        guard = -side * (g * math.cos(psi) + rho * psi_dot * psi_dot)
+        if guard >= 0.0:
+            return math.inf
+        u = self._input.Eval(context)[0]
+        psi_ddot = (-b * psi_dot - c * math.sin(psi) - d * x[1] + e * u) / a
+        rate = -side * psi_dot * (2.0 * rho * psi_ddot - g * math.sin(psi))
+        return -guard / rate if rate > 0.0 else math.inf
+
+    def _time_to_touchdown(self, x, t_now) -> float:
+        px, py, vx, vy = x[4], x[5], x[6], x[7]
+        half_g = 0.5 * self._g
+        # |p(t)|^2 for p(t) = (px + vx t + g t^2 / 2, py + vy t), highest power first.
+        square = (half_g * half_g, 2.0 * half_g * vx, vx * vx + vy * vy + 2.0 * half_g * px,
+                  2.0 * (px * vx + py * vy), px * px + py * py)
+        cached = self._touchdown_cache  # (vy, hoop radius, touchdown time) of the last flight
+        if cached is not None and cached[0] == vy:  # vy is constant in flight: the same one
+            poly = square[:4] + (square[4] - cached[1] * cached[1],)
+            tau = cached[2] - t_now
+            slope = _polynomial_slope(poly, tau)
+            if tau > 0.0 and slope != 0.0:
+                tau -= _polynomial(poly, tau) / slope
+                if abs(tau - (cached[2] - t_now)) < 1e-9:
+                    return tau
+        best, radius = math.inf, None
+        # Outer hoop: |p| grows through rho_o; inner hoop: it shrinks through rho_i.
+        for rho, outward in ((self._flows[_OUTER][7], True), (self._flows[_INNER][7], False)):
+            poly = square[:4] + (square[4] - rho * rho,)
+            for t in _real_roots(poly):
+                if 0.0 < t < best and (_polynomial_slope(poly, t) > 0.0) == outward:
+                    best, radius = t, rho
+        self._touchdown_cache = None if radius is None else (vy, radius, t_now + best)
+        return best
 
     # -- resets --------------------------------------------------------------------------------------------
     def _write(self, context, state, s, from_mode, to_mode, before):
