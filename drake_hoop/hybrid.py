@@ -102,7 +102,8 @@ class HybridTrajectory:
 class HybridLeafSystem(LeafSystem):
     """A `LeafSystem` whose discrete mode and jump counter are discrete state.
 
-    The discrete state group ``mode_and_jumps`` holds ``[mode, j]``. Subclasses implement
+    Two discrete state groups hold the mode (index ``_mode_index``) and the jump counter j
+    (``_jumps_index``). Subclasses implement
     `recorded_vector` (the vector a `HybridTrajectory` stores) and call `record_jump` from every
     unrestricted-update reset, after writing the new state.
 
@@ -117,7 +118,10 @@ class HybridLeafSystem(LeafSystem):
     def __init__(self, initial_mode: int, state_names: Sequence[str]):
         super().__init__()
         self.state_names = tuple(state_names)
-        self._mode_index = self.DeclareDiscreteState(BasicVector([float(initial_mode), 0.0]))
+        # Two groups: the mode alone, so that a plant can export it as a state output port
+        # (no Python call per evaluation), and the jump counter.
+        self._mode_index = self.DeclareDiscreteState(BasicVector([float(initial_mode)]))
+        self._jumps_index = self.DeclareDiscreteState(BasicVector([0.0]))
         self._jump_log: Callable | None = None
 
     # -- mode bookkeeping ------------------------------------------------------------------------
@@ -127,15 +131,17 @@ class HybridLeafSystem(LeafSystem):
 
     def jumps_of(self, context) -> int:
         """The jump counter stored in ``context``."""
-        return int(round(context.get_discrete_state(self._mode_index).GetAtIndex(1)))
+        return int(round(context.get_discrete_state(self._jumps_index).GetAtIndex(0)))
 
     def set_mode(self, context, mode: int, jumps: int = 0) -> None:
         """Set the mode (and the jump counter) in a context before a run."""
-        context.get_mutable_discrete_state(self._mode_index).SetFromVector([float(mode), float(jumps)])
+        context.get_mutable_discrete_state(self._mode_index).SetAtIndex(0, float(mode))
+        context.get_mutable_discrete_state(self._jumps_index).SetAtIndex(0, float(jumps))
 
     def write_mode(self, state, mode: int, jumps: int) -> None:
         """Set mode and jump counter in ``state`` (the argument of a reset callback)."""
-        state.get_mutable_discrete_state(self._mode_index).SetFromVector([float(mode), float(jumps)])
+        state.get_mutable_discrete_state(self._mode_index).SetAtIndex(0, float(mode))
+        state.get_mutable_discrete_state(self._jumps_index).SetAtIndex(0, float(jumps))
 
     def time_to_event(self, context) -> float:
         """The predicted time (s) until the first active guard of ``context`` is crossed.

@@ -1,7 +1,7 @@
 """The ideal closed loops of the two tasks: build, run, judge.
 
-The plant is always the hybrid `HoopPlant`, its rolling state (first 4 outputs) fed back with full
-state and no delay; runs go through `simulate_hybrid`. Task 1 (the loop): `build_loop_diagram`,
+The plant is always the hybrid `HoopPlant`, its rolling state (the first 4 entries of its
+continuous state) fed back with full state and no delay; runs go through `simulate_hybrid`. Task 1 (the loop): `build_loop_diagram`,
 `run_loop`, judged by `judge_loop`. Task 2 (the throw): `add_throw_controllers`,
 `build_throw_diagram`, `run_throw`, judged by `judge_throw`. `run_balance` runs the balancing LQR
 alone. The rig loop (`drake_hoop.hoop.rig`) reuses the controllers and the judges.
@@ -70,11 +70,13 @@ def throw_simulation(plan) -> dict:
 
 
 def add_plant_and_selector(builder, params):
-    """Add the `HoopPlant` (named ``hoop``) and the 4-of-8 selector ``rolling_state`` of its
-    ``state`` output: the controllers see [theta, theta_dot, psi, psi_dot]."""
+    """Add the `HoopPlant` (named ``hoop``) and the 4-of-10 selector ``rolling_state`` of its
+    ``continuous_state`` output: the controllers see [theta, theta_dot, psi, psi_dot] (the
+    ``state`` output's first four entries, up to the integration of the polar rate in free
+    fall) without a Python call per evaluation."""
     plant = builder.AddNamedSystem("hoop", HoopPlant(params))
-    selector = builder.AddNamedSystem("rolling_state", MatrixGain(np.eye(4, 8)))
-    builder.Connect(plant.GetOutputPort("state"), selector.get_input_port(0))
+    selector = builder.AddNamedSystem("rolling_state", MatrixGain(np.eye(4, 10)))
+    builder.Connect(plant.GetOutputPort("continuous_state"), selector.get_input_port(0))
     return plant, selector
 
 
@@ -107,7 +109,7 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
     Returns
     -------
     (Diagram, dict)
-        The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the 4-of-8
+        The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the 4-of-10
         selector), ``controller`` (`TrajectoryStabilizer`).
     """
     check_plan(plan)
@@ -255,8 +257,8 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
                         builder_hook=None):
     """The Task-2 closed loop: `HoopPlant` with the throw / balance controllers and the supervisor.
 
-    The plant's rolling state (first 4 outputs) feeds both controllers, its ``mode`` output the
-    `ModeSupervisor`, whose ``hoop_acceleration`` drives the plant.
+    The plant's rolling state (its first 4 continuous states) feeds both controllers, its
+    ``mode`` output the `ModeSupervisor`, whose ``hoop_acceleration`` drives the plant.
 
     Parameters
     ----------
