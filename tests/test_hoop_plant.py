@@ -162,7 +162,7 @@ def test_plant_in_a_diagram_with_a_source_and_a_logger():
 
 def test_outputs_do_not_depend_on_the_input():
     plant = HoopPlant()
-    for name in ("state", "mode"):
+    for name in ("state", "mode", "continuous_state"):
         port = plant.GetOutputPort(name)
         assert not plant.HasDirectFeedthrough(0, port.get_index())
 
@@ -312,3 +312,66 @@ def test_vectorised_record_equals_the_state_output(mode, x0):
     rows = plant.recorded_vectors(context, [0.0, 0.0], states)
     np.testing.assert_allclose(rows, [plant.GetOutputPort("state").Eval(context)] * 2,
                                rtol=1e-15, atol=1e-15)
+
+
+FLIGHTS = [([0, 1.0, 2.6, 3.0, 0.088, 0.0, 1.0, 2.0], Mode.INNER),  # lands on the inner hoop
+           ([0, -2.0, 0.3, 1.0, 0.06, 0.5, 0.0, 0.0], Mode.OUTER)]
+
+
+@pytest.mark.parametrize("x0, landing", FLIGHTS)
+def test_predicted_touchdown_is_the_simulated_one(x0, landing):
+    """Free fall: `time_to_event` from the start is the witness's touchdown time (closed-form
+    flight (9), to the isolation tolerance), and the continuous_state port carries the polar
+    rate integrated through the flight."""
+    plant = HoopPlant()
+    context = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(context, [0.0])
+    plant.set_initial_state(context, x0, Mode.FREE)
+    predicted = plant.time_to_event(context)
+    tr = simulate_hoop(x0, mode=Mode.FREE, t_final=predicted * 0.999, event_tolerance=1e-12)
+    assert not tr.events  # nothing before it
+    tr = simulate_hoop(x0, mode=Mode.FREE, t_final=predicted + 0.01, event_tolerance=1e-12)
+    assert [e[1:] for e in tr.events][:1] == [(Mode.FREE, landing)]
+    assert tr.events[0][0] == pytest.approx(predicted, abs=1e-11)
+
+
+def test_flight_keeps_the_rolling_coordinates_in_the_continuous_state():
+    """In free fall the first four continuous states follow the ``state`` output (psi and
+    psi_dot integrated), so the controllers may read them from ``continuous_state``."""
+    x0 = FLIGHTS[0][0]
+    plant = HoopPlant()
+    context = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(context, [3.0])
+    plant.set_initial_state(context, x0, Mode.FREE)
+    record = simulate_hybrid(plant, plant, 0.05, context=context,
+                             signals={"x": plant.GetOutputPort("continuous_state")})
+    assert set(record.mode) == {Mode.FREE}
+    np.testing.assert_allclose(record.signals["x"][:, :4], record.state[:, :4], rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("mode", [Mode.OUTER, Mode.INNER])
+@pytest.mark.parametrize("x, expected", [([0.0, 0.0, 0.0, 0.0], "inf"),  # held at the bottom
+                                         ([0.0, 0.0, 2.0, 0.0], "inf")])  # at rest: no rate
+def test_rolling_prediction_is_inf_without_a_coming_release(mode, x, expected):
+    """A release guard that is not rising (or already non-negative) predicts no crossing."""
+    plant = HoopPlant()
+    context = plant.CreateDefaultContext()
+    plant.get_input_port(0).FixValue(context, [0.0])
+    plant.set_initial_state(context, x, mode)
+    assert plant.time_to_event(context) == math.inf
+
+
+@pytest.mark.parametrize("psi_dot0", [14.0, -16.0, 18.0])
+def test_rolling_prediction_converges_on_the_release(psi_dot0):
+    """A Newton step on gamma_1: its error is second order in the distance d to the release
+    (relative error below 10 d / s, from about 5 ms and about 1 ms before it)."""
+    reference = simulate_hoop([0, 0, 0.0, psi_dot0], t_final=0.2, accuracy=1e-10)
+    t_release = [t for t, a, b in reference.events if a == Mode.OUTER][0]
+    for ahead in (5e-3, 5e-4):
+        k = np.flatnonzero((reference.t <= t_release - ahead) & (reference.mode == Mode.OUTER))[-1]
+        plant = HoopPlant()
+        context = plant.CreateDefaultContext()
+        plant.get_input_port(0).FixValue(context, [0.0])
+        plant.set_initial_state(context, reference.state[k, :4], Mode.OUTER)
+        distance = t_release - reference.t[k]
+        assert plant.time_to_event(context) == pytest.approx(distance, rel=10.0 * distance)

@@ -214,3 +214,83 @@ def test_validation_helpers_name_the_value():
     with pytest.raises(ValueError, match=r"k must be finite and > 0, got -2"):
         check_positive("k", -2)
     assert check_positive("k", 0, allow_zero=True) == 0.0
+
+
+class PredictingBall(ToyBall):
+    """`ToyBall` that predicts its touchdown (closed form of the flight), scaled by ``bias``
+    (1: exact) so that wrong predictions can be tried."""
+
+    def __init__(self, bias=1.0, floor=0.0):
+        super().__init__()
+        self.bias, self.floor = bias, floor
+
+    def time_to_event(self, context):
+        h, v = context.get_continuous_state_vector().CopyToVector()
+        if h <= 0.0:
+            return math.inf
+        return max(self.bias * (v + math.sqrt(v * v + 2 * G * h)) / G, self.floor)
+
+
+def run_counted(ball, **kwargs):
+    """`run` with a simulator kept: (record, derivative evaluations)."""
+    from pydrake.systems.analysis import Simulator
+
+    context = ball.CreateDefaultContext()
+    context.SetContinuousState([1.0, 0.0])
+    simulator = Simulator(ball, context)
+    record = simulate_hybrid(ball, ball, 1.2, simulator=simulator, **kwargs)
+    return record, simulator.get_integrator().get_num_derivative_evaluations()
+
+
+@pytest.mark.parametrize("event_tolerance", [1e-9, 1e-12])
+@pytest.mark.parametrize("options, cost_ratio", [
+    (dict(), 0.8),  # 1 ms steps: 1200 steps of three evaluations whatever the isolation
+    (dict(record="events"), 0.8),
+    (dict(integrator="runge_kutta5", max_step=None), 0.1)])  # isolation is most of the cost
+def test_predicted_jumps_keep_their_times_and_cost_fewer_evaluations(event_tolerance, options,
+                                                                      cost_ratio):
+    """Steps planned from `time_to_event`: the same jumps (closed form, within the isolation
+    tolerance) for a fraction of the derivative evaluations of Drake's bisection alone."""
+    options = dict(options, event_tolerance=event_tolerance)
+    plain, plain_cost = run_counted(ToyBall(), **options)
+    planned, planned_cost = run_counted(PredictingBall(), **options)
+    times = [t for t, _, _ in planned.events]
+    np.testing.assert_allclose(times, bounce_times(1.0, 3), rtol=0, atol=2 * event_tolerance + 1e-9)
+    np.testing.assert_allclose(times, [t for t, _, _ in plain.events], rtol=0,
+                               atol=2 * event_tolerance + 1e-9)
+    np.testing.assert_allclose(planned.state[-1], plain.state[-1], rtol=0, atol=1e-6)
+    assert planned_cost < cost_ratio * plain_cost
+
+
+@pytest.mark.parametrize("bias, floor", [(0.5, 0.0), (0.9, 0.0), (1.1, 0.0), (2.0, 0.0),
+                                         (1.0, 1e-3), (0.0, 1e-15)])
+def test_wrong_predictions_cost_steps_not_events(bias, floor):
+    """Early, late or useless predictions: the witness still finds every jump."""
+    record, _ = run_counted(PredictingBall(bias, floor), event_tolerance=1e-10)
+    np.testing.assert_allclose([t for t, _, _ in record.events], bounce_times(1.0, 3), rtol=0,
+                               atol=1e-6)
+    assert record.t[-1] == pytest.approx(1.2)
+
+
+def test_accuracy_window_runs_at_its_accuracy():
+    """A window over the whole run at 1e-10 gives the run at accuracy 1e-10; windows outside
+    the run change nothing."""
+    reference = run(ToyBall(), accuracy=1e-10, event_tolerance=1e-12)
+    windowed = run(ToyBall(), accuracy=1e-5, event_tolerance=1e-12,
+                   accuracy_windows=[(0.0, 1.2, 1e-10)])
+    np.testing.assert_allclose(windowed.state, reference.state, rtol=0, atol=1e-12)
+    loose = run(ToyBall(), accuracy=1e-5)
+    outside = run(ToyBall(), accuracy=1e-5, accuracy_windows=[(5.0, 6.0, 1e-10)])
+    np.testing.assert_array_equal(outside.state, loose.state)
+
+
+@pytest.mark.parametrize("windows, message", [([(0.0, 1.0)], r"accuracy_windows\[0\] must be"),
+                                              (["abc"], r"accuracy_windows\[0\] must be"),
+                                              ([(0.5, 0.2, 1e-8)], "must end after it starts"),
+                                              ([(0.0, 1.0, 0.0)], r"\[0\] accuracy"),
+                                              ([(-1.0, 1.0, 1e-8)], r"\[0\] start"),
+                                              ([(0.0, "1", 1e-8)], r"\[0\] end")])
+def test_bad_accuracy_windows_are_rejected(windows, message):
+    ball = ToyBall()
+    with pytest.raises(ValueError, match=message):
+        simulate_hybrid(ball, ball, 1.0, accuracy_windows=windows)

@@ -254,3 +254,31 @@ def test_task2_command_writes_the_files(tmp_path):
         assert arrays["x_knots"].shape == (31, 4)
     for name in ("task2_closed_loop.npz", "task2.png"):
         assert (tmp_path / name).stat().st_size > 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("psi0", [0.0, 0.05])
+def test_ideal_throw_matches_a_run_at_accuracy_1e_10(plan, design, psi0, monkeypatch):
+    """`throw_simulation` (1e-8, 1e-10 over the release window) against the whole run at
+    1e-10: the release and landing times within 1e-6 s and the final state, theta and the
+    spin angle phi included, within 1e-5 (the issue's bounds)."""
+    import drake_hoop.hoop.loops as loops
+
+    run, _ = run_throw(plan, x0=[0, 0, psi0, 0], t_final=6.0, design=design)
+    monkeypatch.setitem(loops.THROW_SIMULATION, "accuracy", 1e-10)
+    reference, _ = run_throw(plan, x0=[0, 0, psi0, 0], t_final=6.0, design=design)
+    assert [e[1:] for e in run.events] == [e[1:] for e in reference.events]
+    assert (Mode.FREE, Mode.INNER) in [e[1:] for e in run.events]
+    np.testing.assert_allclose([e[0] for e in run.events], [e[0] for e in reference.events],
+                               rtol=0, atol=1e-6)
+    np.testing.assert_allclose(run.state[-1], reference.state[-1], rtol=0, atol=1e-5)
+
+
+def test_throw_simulation_tightens_the_release_window(plan):
+    from drake_hoop.hoop.loops import (THROW_RELEASE_ACCURACY, THROW_RELEASE_WINDOW,
+                                       THROW_SIMULATION, throw_simulation)
+
+    settings = throw_simulation(plan)
+    (start, end, accuracy), = settings["accuracy_windows"]
+    assert start == pytest.approx(plan.Tf - THROW_RELEASE_WINDOW) and end > plan.Tf
+    assert accuracy == THROW_RELEASE_ACCURACY < settings["accuracy"] == THROW_SIMULATION["accuracy"]

@@ -58,7 +58,7 @@ IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
 #: insensitive to the accuracy.
 THROW_SIMULATION = dict(IDEAL_SIMULATION)
 THROW_RELEASE_ACCURACY = 1e-10
-THROW_RELEASE_WINDOW = 0.35
+THROW_RELEASE_WINDOW = 0.7
 
 
 def throw_simulation(plan) -> dict:
