@@ -321,8 +321,7 @@ FLIGHTS = [([0, 1.0, 2.6, 3.0, 0.088, 0.0, 1.0, 2.0], Mode.INNER),  # lands on t
 @pytest.mark.parametrize("x0, landing", FLIGHTS)
 def test_predicted_touchdown_is_the_simulated_one(x0, landing):
     """Free fall: `time_to_event` from the start is the witness's touchdown time (closed-form
-    flight (9), to the isolation tolerance), and the continuous_state port carries the polar
-    rate integrated through the flight."""
+    flight (9), to the isolation tolerance)."""
     plant = HoopPlant()
     context = plant.CreateDefaultContext()
     plant.get_input_port(0).FixValue(context, [0.0])
@@ -335,18 +334,25 @@ def test_predicted_touchdown_is_the_simulated_one(x0, landing):
     assert tr.events[0][0] == pytest.approx(predicted, abs=1e-11)
 
 
-def test_flight_keeps_the_rolling_coordinates_in_the_continuous_state():
-    """In free fall the first four continuous states follow the ``state`` output (psi and
-    psi_dot integrated), so the controllers may read them from ``continuous_state``."""
-    x0 = FLIGHTS[0][0]
-    plant = HoopPlant()
-    context = plant.CreateDefaultContext()
-    plant.get_input_port(0).FixValue(context, [3.0])
-    plant.set_initial_state(context, x0, Mode.FREE)
-    record = simulate_hybrid(plant, plant, 0.05, context=context,
-                             signals={"x": plant.GetOutputPort("continuous_state")})
-    assert set(record.mode) == {Mode.FREE}
-    np.testing.assert_allclose(record.signals["x"][:, :4], record.state[:, :4], rtol=0, atol=1e-8)
+@pytest.mark.parametrize("x0", [[0, 0, 2.6, 3.0], [0, 0, 0.0, 16.0]])
+def test_controllers_selector_is_the_state_output_in_every_mode(x0):
+    """``rolling_state`` (of ``continuous_state`` and ``mode``, no Python) equals the ``state``
+    output's first four entries along a drop through all three modes."""
+    from drake_hoop.hoop.loops import add_plant_and_selector
+
+    builder = DiagramBuilder()
+    plant, selector = add_plant_and_selector(builder, PARAMS)
+    source = builder.AddSystem(ConstantVectorSource([4.0]))
+    builder.Connect(source.get_output_port(0), plant.GetInputPort("hoop_acceleration"))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0)
+    record = simulate_hybrid(diagram, plant, 0.4, context=context,
+                             signals={"x": selector.get_output_port(0),
+                                      "state": plant.GetOutputPort("state")})
+    assert set(record.mode) == {Mode.OUTER, Mode.FREE, Mode.INNER}
+    np.testing.assert_allclose(record.signals["x"], record.signals["state"][:, :4], rtol=0,
+                               atol=1e-12)
 
 
 @pytest.mark.parametrize("mode", [Mode.OUTER, Mode.INNER])

@@ -1,8 +1,8 @@
 """The ideal closed loops of the two tasks: build, run, judge.
 
-The plant is always the hybrid `HoopPlant`, its rolling state (the first 4 entries of its
-continuous state) fed back with full state and no delay; runs go through `simulate_hybrid`. Task 1 (the loop): `build_loop_diagram`,
-`run_loop`, judged by `judge_loop`. Task 2 (the throw): `add_throw_controllers`,
+The plant is always the hybrid `HoopPlant`, its rolling state [theta, theta_dot, psi, psi_dot]
+fed back with full state and no delay; runs go through `simulate_hybrid`. Task 1 (the loop):
+`build_loop_diagram`, `run_loop`, judged by `judge_loop`. Task 2 (the throw): `add_throw_controllers`,
 `build_throw_diagram`, `run_throw`, judged by `judge_throw`. `run_balance` runs the balancing LQR
 alone. The rig loop (`drake_hoop.hoop.rig`) reuses the controllers and the judges.
 """
@@ -12,8 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from pydrake.symbolic import Expression, MakeVectorVariable, if_then_else, logical_and
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
 from ..checks import (check_finite_number, check_finite_vector,
                       check_instance_or_default, check_positive)
@@ -23,7 +24,7 @@ from .controllers import (ModeSupervisor, TrajectoryStabilizer, make_balance_con
 from .dynamics import wrap_angle
 from .lqr import TvlqrDesign, check_plan, design_throw_tvlqr
 from .params import HoopParams
-from .plant import HoopPlant, Mode
+from .plant import HoopPlant, HoopState, Mode
 from .planning import LOOP_PSI_FINAL
 
 __all__ = [
@@ -70,14 +71,33 @@ def throw_simulation(plan) -> dict:
 
 
 def add_plant_and_selector(builder, params):
-    """Add the `HoopPlant` (named ``hoop``) and the 4-of-10 selector ``rolling_state`` of its
-    ``continuous_state`` output: the controllers see [theta, theta_dot, psi, psi_dot] (the
-    ``state`` output's first four entries, up to the integration of the polar rate in free
-    fall) without a Python call per evaluation."""
+    """Add the `HoopPlant` (named ``hoop``) and the selector ``rolling_state`` of its
+    ``continuous_state`` and ``mode`` outputs: the controllers see [theta, theta_dot, psi,
+    psi_dot], the ``state`` output's first four entries (in free fall psi_dot is the polar rate
+    of px, py, vx, vy), with no Python call per evaluation."""
     plant = builder.AddNamedSystem("hoop", HoopPlant(params))
-    selector = builder.AddNamedSystem("rolling_state", MatrixGain(np.eye(4, 10)))
-    builder.Connect(plant.GetOutputPort("continuous_state"), selector.get_input_port(0))
+    stack = builder.AddNamedSystem("state_and_mode", Multiplexer([len(HoopState._fields), 1]))
+    selector = builder.AddNamedSystem("rolling_state", _rolling_state_selector())
+    builder.Connect(plant.GetOutputPort("continuous_state"), stack.get_input_port(0))
+    builder.Connect(plant.GetOutputPort("mode"), stack.get_input_port(1))
+    builder.Connect(stack.get_output_port(0), selector.get_input_port(0))
     return plant, selector
+
+
+def _rolling_state_selector():
+    """[theta, theta_dot, psi, psi_dot] of [continuous state, mode] as a `SymbolicVectorSystem`."""
+    x = MakeVectorVariable(len(HoopState._fields) + 1, "x")
+    s = HoopState(list(x[:-1]))
+    in_flight = logical_and(x[-1] > float(Mode.OUTER), x[-1] < float(Mode.INNER))
+    r2 = s.px * s.px + s.py * s.py
+    polar_rate = (s.px * s.vy - s.py * s.vx) / if_then_else(in_flight, r2, Expression(1.0))
+    output = [Expression(s.theta), Expression(s.theta_dot), Expression(s.psi),
+              if_then_else(in_flight, polar_rate, Expression(s.psi_dot))]
+    # A stateless SymbolicVectorSystem refuses Drake's time-derivative evaluation: one constant
+    # state (zero derivative) keeps it continuous.
+    constant = MakeVectorVariable(1, "unused")
+    return SymbolicVectorSystem(state=constant, dynamics=[Expression(0.0)], input=x,
+                                output=output, time_period=0.0)
 
 
 def _initial_state(plan, x0):
@@ -109,8 +129,8 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
     Returns
     -------
     (Diagram, dict)
-        The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the 4-of-10
-        selector), ``controller`` (`TrajectoryStabilizer`).
+        The diagram and its named parts: ``plant`` (`HoopPlant`), ``rolling_state`` (the
+        state selector), ``controller`` (`TrajectoryStabilizer`).
     """
     check_plan(plan)
     builder = DiagramBuilder()
@@ -257,7 +277,7 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
                         builder_hook=None):
     """The Task-2 closed loop: `HoopPlant` with the throw / balance controllers and the supervisor.
 
-    The plant's rolling state (its first 4 continuous states) feeds both controllers, its
+    The plant's rolling state (from the ``rolling_state`` selector) feeds both controllers, its
     ``mode`` output the `ModeSupervisor`, whose ``hoop_acceleration`` drives the plant.
 
     Parameters

@@ -47,8 +47,7 @@ class Mode(enum.IntEnum):
 OUTPUT_NAMES = ("theta", "theta_dot", "psi", "psi_dot", "r", "r_dot", "phi", "phi_dot")
 
 #: The plant's continuous state. Rolling modes evolve theta..psi_dot; free fall evolves theta,
-#: theta_dot, psi and psi_dot (the polar angle and rate, integrated: psi stays unwrapped, and
-#: the first four entries are [theta, theta_dot, psi, psi_dot] in every mode), px..vy and phi.
+#: theta_dot, psi (the polar angle, integrated so that it stays unwrapped), px..vy and phi.
 HoopState = namedview("HoopState", ["theta", "theta_dot", "psi", "psi_dot", "px", "py", "vx", "vy",
                                     "phi", "phi_dot"])
 
@@ -118,10 +117,10 @@ class HoopPlant(HybridLeafSystem):
     (phi by (15c)/(21c), phi_dot the inertial spin rate of (15d)/(21d), so phi_dot is continuous at
     take-off).
     output ``mode`` (1): 1 = OUTER (S1), 2 = FREE (S2), 3 = INNER (S3).
-    output ``continuous_state`` (10): the continuous state, `HoopState`; its first four entries
-    are [theta, theta_dot, psi, psi_dot] in every mode (in free fall psi and psi_dot are the
-    integrated polar angle and rate), and the controllers read them here (no Python call per
-    evaluation, unlike ``state``).
+    output ``continuous_state`` (10): the continuous state, `HoopState` (no Python call per
+    evaluation, unlike ``state``): [theta, theta_dot, psi, psi_dot] first while rolling; in
+    free fall psi is the integrated polar angle, psi_dot its value at take-off and the polar
+    rate follows from px, py, vx, vy.
 
     The outputs depend on the state only.
 
@@ -236,14 +235,9 @@ class HoopPlant(HybridLeafSystem):
         u = self._input.Eval(context)[0]
         mode = context.get_discrete_state(self._mode_index)[0]
         if mode == _FREE:
-            # (9): x_ddot = g, y_ddot = 0; the hoop is still driven; psi and psi_dot integrate
-            # the polar rate and its rate.
+            # (9): x_ddot = g, y_ddot = 0; the hoop is still driven; psi integrates the polar rate.
             px, py, vx, vy = x[4], x[5], x[6], x[7]
-            r2 = px * px + py * py
-            momentum = px * vy - py * vx  # per unit mass; its rate is -py g
-            polar_rate = momentum / r2
-            polar_acceleration = (-py * self._g - 2.0 * polar_rate * (px * vx + py * vy)) / r2
-            derivatives.SetFromVector((x[1], u, polar_rate, polar_acceleration,
+            derivatives.SetFromVector((x[1], u, (px * vy - py * vx) / (px * px + py * py), 0.0,
                                        vx, vy, self._g, 0.0, x[9], 0.0))
         else:
             a, b, c, d, e = self._flows[mode][:5]
@@ -402,7 +396,6 @@ class HoopPlant(HybridLeafSystem):
         # Nudge off the hoop just left (inward from the outer, outward from the inner hoop).
         scale = (c.rho - c.side * _TAKEOFF_NUDGE_M) / c.rho
         new.px, new.py = new.px * scale, new.py * scale
-        new.psi_dot = self._polar_rate(new)  # the integrated polar rate starts exact
         return new
 
     def _release(self, context, event, state):
