@@ -430,7 +430,8 @@ class _StepPlanner:
         jumps = self.plant.jumps_of(self.context)
         if jumps != self.jumps:
             self.jumps, self.planned = jumps, 0
-        tau = self.plant.time_to_event(self.context) if self.planned < self.MAX_PLANNED else math.inf
+        tau = (self.plant.time_to_event(self.context) if self.planned < self.MAX_PLANNED
+               else math.inf)
         if not 0.0 < tau < self.LOOKAHEAD * self.step:
             self.stop = math.inf
             return False
@@ -588,7 +589,7 @@ class _Recorder:
             return None
         lengths = previous[0][1] - previous[0][0], arc[0][1] - arc[0][0]
         if min(lengths) < _JOIN_RATIO * max(lengths):
-            return None  # nearly coincident nodes: the quintic's divided differences lose all digits
+            return None  # nearly coincident nodes: the quintic's differences lose all digits
         return tuple(np.concatenate([previous[i][:1], arc[i]]) for i in range(3))
 
     def _grid_samples(self, t, arc):

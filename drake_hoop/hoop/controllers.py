@@ -23,10 +23,10 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.symbolic import Expression, MakeVectorVariable, floor
+from pydrake.symbolic import Expression, MakeVectorVariable, floor, if_then_else
 from pydrake.symbolic import max as symbolic_max
 from pydrake.symbolic import min as symbolic_min
-from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus,
+from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus,
                                        InputPortIndex, LeafSystem)
 from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSource, MatrixGain,
                                         Multiplexer, PassThrough, PortSwitch, Saturation,
@@ -340,7 +340,7 @@ class TrajectoryStabilizer(_Controller):
         return context
 
 
-class ModeSupervisor(LeafSystem):
+class ModeSupervisor(Diagram):
     """Task 2's switch: which command reaches the hoop, chosen from the plant's mode.
 
     OUTER (1) -> ``throw`` (the trajectory stabiliser); FREE (2) -> 0 (the ball cannot be steered
@@ -348,8 +348,8 @@ class ModeSupervisor(LeafSystem):
     INNER (3) -> ``balance`` (the stationary LQR on top of the inner hoop). Once the ball has been
     on the inner hoop, a later flight (a fall from it) also coasts: the throw plan is over.
 
-    Only the selected input is evaluated (the controllers are Drake systems; this copy is the
-    one Python call per evaluation).
+    A Diagram of Drake blocks (a `SymbolicVectorSystem` selection, a `PassThrough` of the mode),
+    so the simulator evaluates it without calling Python; both commands are evaluated.
 
     Ports
     -----
@@ -357,31 +357,34 @@ class ModeSupervisor(LeafSystem):
     input ``throw`` (1): command of the throw controller, rad/s^2.
     input ``balance`` (1): command of the balancing controller, rad/s^2.
     output ``hoop_acceleration`` (1): the selected command.
-    output ``active`` (1): 1 throw, 2 coast, 3 balance (for plots).
+    output ``active`` (1): 1 throw, 2 coast, 3 balance (for plots; depends on ``mode`` only).
     """
 
     def __init__(self):
         super().__init__()
-        self._mode_in = self.DeclareVectorInputPort("mode", 1)
-        self._throw_in = self.DeclareVectorInputPort("throw", 1)
-        self._balance_in = self.DeclareVectorInputPort("balance", 1)
-        inputs = {self.all_input_ports_ticket()}
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc,
-                                     prerequisites_of_calc=inputs)
-        self.DeclareVectorOutputPort("active", BasicVector(1), self._calc_active,
-                                     prerequisites_of_calc={self._mode_in.ticket()})
+        builder = DiagramBuilder()
+        inputs = builder.AddNamedSystem("mode_and_commands", Multiplexer([1, 1, 1]))
+        selection = builder.AddNamedSystem("selection", _selection_law())
+        active = builder.AddNamedSystem("active", PassThrough(1))
+        builder.Connect(inputs.get_output_port(0), selection.get_input_port(0))
+        for index, name in enumerate(("mode", "throw", "balance")):
+            builder.ExportInput(inputs.get_input_port(index), name)
+        builder.ConnectInput("mode", active.get_input_port())
+        builder.ExportOutput(selection.get_output_port(0), "hoop_acceleration")
+        builder.ExportOutput(active.get_output_port(), "active")
+        builder.BuildInto(self)
+        self.set_name("mode_supervisor")
 
-    def _calc(self, context, output):
-        mode = self._mode_in.Eval(context)[0]
-        if mode < 1.5:  # OUTER
-            output.SetAtIndex(0, self._throw_in.Eval(context)[0])
-        elif mode > 2.5:  # INNER
-            output.SetAtIndex(0, self._balance_in.Eval(context)[0])
-        else:
-            output.SetAtIndex(0, 0.0)
 
-    def _calc_active(self, context, output):
-        output.SetAtIndex(0, float(round(self._mode_in.Eval(context)[0])))
+def _selection_law():
+    """[mode, throw, balance] -> throw (OUTER), 0 (FREE) or balance (INNER), symbolically."""
+    mode, throw, balance = MakeVectorVariable(3, "v")
+    u = if_then_else(mode < 1.5, Expression(throw),
+                     if_then_else(mode > 2.5, Expression(balance), Expression(0.0)))
+    # As in `_stationary_law`: one constant state keeps a stateless symbolic system continuous.
+    constant = MakeVectorVariable(1, "unused")
+    return SymbolicVectorSystem(state=constant, dynamics=[Expression(0.0)],
+                                input=[mode, throw, balance], output=[u], time_period=0.0)
 
 
 def make_loop_controller(plan, feedback: bool = True, *, design: TvlqrDesign | None = None,

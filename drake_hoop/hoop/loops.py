@@ -2,9 +2,10 @@
 
 The plant is always the hybrid `HoopPlant`, its rolling state [theta, theta_dot, psi, psi_dot]
 fed back with full state and no delay; runs go through `simulate_hybrid`. Task 1 (the loop):
-`build_loop_diagram`, `run_loop`, judged by `judge_loop`. Task 2 (the throw): `add_throw_controllers`,
-`build_throw_diagram`, `run_throw`, judged by `judge_throw`. `run_balance` runs the balancing LQR
-alone. The rig loop (`drake_hoop.hoop.rig`) reuses the controllers and the judges.
+`build_loop_diagram`, `run_loop`, judged by `judge_loop`. Task 2 (the throw):
+`add_throw_controllers`, `build_throw_diagram`, `run_throw`, judged by `judge_throw`.
+`run_balance` runs the balancing LQR alone. The rig loop (`drake_hoop.hoop.rig`) reuses the
+controllers and the judges.
 """
 
 from __future__ import annotations

@@ -326,7 +326,7 @@ class HoopPlant(HybridLeafSystem):
         # gamma_3 (19): (Ri + Rb) - r, negative in flight.
         return self._flows[_INNER][7] - self._radius(context)
 
-    # -- predicted crossings (step planning, `HybridLeafSystem.time_to_event`) ------------------------
+    # -- predicted crossings (step planning, `HybridLeafSystem.time_to_event`) ---------------
     def time_to_event(self, context) -> float:
         """The predicted time to the next crossing of the current mode's guards, s.
 
