@@ -615,8 +615,7 @@ class _Recorder:
                 states = _hermite(*nodes, times)
                 rows = self._rows(times, states)
             if self.signals:
-                per_sample = [self._eval_state(ti, xi) for ti, xi in zip(times, states)]
-                values = {name: np.array([v[name] for v in per_sample]) for name in self.signals}
+                values = self._signal_values(times, states)
             n = len(times)
             chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
             if chunk is not None and joined is None:
@@ -627,6 +626,16 @@ class _Recorder:
         plant_states = states[:, self.plant_slice] if self.plant is not self.system else states
         rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
         return np.asarray(rows, dtype=float).reshape(len(times), -1)
+
+    def _signal_values(self, times, states):
+        """The signals at each (time, state) sample, one row per sample."""
+        scratch, rows = self.scratch, {name: [] for name in self.signals}
+        for t, x in zip(times.tolist(), states):
+            scratch.SetTime(t)
+            scratch.SetContinuousState(x)
+            for name, port, sub in self.scratch_ports:
+                rows[name].append(port.Eval(sub))
+        return {name: np.array(v, dtype=float).reshape(len(times), -1) for name, v in rows.items()}
 
     def _eval_state(self, t, x):
         self.scratch.SetTime(t)
