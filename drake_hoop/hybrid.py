@@ -340,7 +340,8 @@ def simulate_hybrid(
         plant._jump_log = None
         simulator.clear_monitor()
     trajectory = recorder.trajectory()
-    if status.reason() == status.ReturnReason.kReachedTerminationCondition:
+    if (status.reason() == status.ReturnReason.kReachedTerminationCondition
+            and not planner.interrupted):  # not a stop of the step planner's
         trajectory.termination = status.FormatMessage()
     return trajectory
 
