@@ -25,8 +25,8 @@ Choices (the paper leaves them open):
 - The filter's own time update integrates the rolling model with ``filter_substeps`` Euler
   substeps (10 by default, so that its one-step error stays below the camera noise); the delay
   compensation uses ``compensation_substeps`` (1 by default: exactly (33)-(34)).
-- Linearisation: the Jacobian of `rolling_derivatives` by AutoDiffXd (the planner's model), never
-  written by hand.
+- Linearisation: the Jacobian of `rolling_derivatives` (the planner's model) in closed form,
+  `rolling_jacobian`: the same floats as its AutoDiffXd evaluation, at a fraction of the cost.
 - Modes: the outer-hoop model while the ball rolls there, the inner-hoop model on the inner hoop,
   each with its own guard: when the estimate's leave guard turns positive the filter applies the
   take-off map (15) / (21) and goes to flight.
@@ -56,7 +56,6 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance_or_default,
@@ -68,7 +67,7 @@ from ..params import Hoop, HoopParams, rolling_coefficients
 from ..plant import Mode, parse_mode
 
 __all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
-           "rolling_step"]
+           "rolling_step", "rolling_jacobian"]
 
 #: The EKF reads the applied command this fraction of a period after each tick.
 U_SAMPLE_OFFSET = 1e-4
@@ -77,12 +76,36 @@ U_SAMPLE_OFFSET = 1e-4
 FLIGHT_MODELS = ("ballistic", "hold")
 
 
+def rolling_jacobian(x, coeffs) -> np.ndarray:
+    """df/dx of `rolling_derivatives` at ``x`` (it does not depend on u), in closed form.
+
+    ``f = [theta_dot, u, psi_dot, (-b psi_dot - c sin psi - d theta_dot + e u) / a]`` ((24)
+    and its twin, docs/modelling.md, "Rolling dynamics"): the rows of the kinematic states are
+    constant, the last is ``[0, -d / a, -c cos psi / a, -b / a]``.
+
+    Parameters
+    ----------
+    x : array_like (4)
+        [theta, theta_dot, psi, psi_dot].
+    coeffs : RollingCoefficients
+
+    Returns
+    -------
+    ndarray (4, 4)
+    """
+    c = coeffs
+    inverse_a = 1.0 / c.a  # times 1 / a, as AutoDiff divides: the same floats
+    return np.array([[0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0],
+                     [0.0, -c.d * inverse_a, -(c.c * math.cos(x[2])) * inverse_a,
+                      -c.b * inverse_a]])
+
+
 def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     """Euler-integrate the rolling model over ``dt`` in ``substeps`` steps; optionally carry P.
 
     Each substep is ``x <- x + h f(x, u)`` with ``h = dt / substeps`` (the form of (33)-(34)) and,
-    when ``covariance`` is given, ``P <- F P F'`` with ``F = I + h df/dx``; the Jacobian comes from
-    AutoDiffXd evaluation of `rolling_derivatives` (the planner's model).
+    when ``covariance`` is given, ``P <- F P F'`` with ``F = I + h df/dx`` (`rolling_jacobian`,
+    the closed form of the AutoDiff linearisation of `rolling_derivatives`).
 
     Parameters
     ----------
@@ -107,15 +130,14 @@ def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     P = None if covariance is None else np.array(covariance, dtype=float)
     inputs = np.broadcast_to(np.asarray(u, dtype=float), (substeps,))
     for u in inputs:
-        if P is None:
-            x = x + h * rolling_derivatives(x, u, coeffs).astype(float)
-            continue
-        z = InitializeAutoDiff(np.append(x, u))[:, 0]
-        f = rolling_derivatives(z[:4], z[4], coeffs)
-        F = np.eye(4) + h * ExtractGradient(f)[:, :4]
-        x = x + h * ExtractValue(f).reshape(-1)
-        P = F @ P @ F.T
+        if P is not None:  # F at the substep's start, as x is advanced from there
+            F = _IDENTITY + h * rolling_jacobian(x, coeffs)
+            P = F @ P @ F.T
+        x = x + h * rolling_derivatives(x, u, coeffs).astype(float)
     return x, P
+
+
+_IDENTITY = np.eye(4)
 
 
 @dataclasses.dataclass
@@ -185,6 +207,8 @@ class EstimatorMemory:
     flight_hat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(5))
 
     _HEAD = 13
+    #: Index of ``mode_hat`` in the packed vector.
+    MODE_HAT_INDEX = 12
 
     def pack(self) -> np.ndarray:
         """The flat vector stored in the context."""
@@ -233,6 +257,9 @@ class DelayCompensatedEKF(LeafSystem):
     (x down; meaningful when ``mode_estimate`` is FREE).
     output ``frame_counts`` (4): frames used, missing (dropped), rejected (gate), used in flight.
     output ``innovation`` (2): the last psi innovation and its predicted standard deviation, rad.
+    output ``held_mode_estimate`` (1): the mode estimate of the last tick processed, from the
+    discrete state alone: between ticks the same as ``mode_estimate``, at a tick before the
+    update the previous tick's (for a command held between ticks, such as the supervisor's).
 
     At a tick the outputs already hold that tick's result (computed from the camera inputs if
     the discrete update has not run yet), so a controller sampling at the same tick gets x[k],
@@ -373,6 +400,14 @@ class DelayCompensatedEKF(LeafSystem):
         port("flight_estimate", 5, lambda m: m.flight_hat)
         port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
         port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
+        # The mode of the last processed tick, from the discrete state alone: for a command that
+        # is held between ticks (the supervisor's), which then is not re-evaluated at every
+        # derivative evaluation of the plant.
+        self.DeclareVectorOutputPort(
+            "held_mode_estimate", BasicVector(1),
+            lambda context, out: out.SetAtIndex(
+                0, context.get_discrete_state(self._memory).GetAtIndex(EstimatorMemory.MODE_HAT_INDEX)),
+            prerequisites_of_calc={self.xd_ticket()})
 
     # -- memory ----------------------------------------------------------------------------------------
     def initial_memory(self, x0=None, mode=None) -> EstimatorMemory:

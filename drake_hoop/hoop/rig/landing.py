@@ -136,7 +136,12 @@ class LandingSpeedMatcher(LeafSystem):
         # none predicted yet), frames the EKF has used in flight, the EKF's mode left FREE since]
         self._memory = self.DeclareDiscreteState(BasicVector([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc)
+        # The held u or the command: the estimate inputs are read at the ticks only, so the
+        # output does not depend on them (nor on time), and the simulator does not re-evaluate it
+        # between ticks.
+        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc,
+                                     prerequisites_of_calc={self.xd_ticket(),
+                                                            self._command.ticket()})
         self.DeclareVectorOutputPort(
             "matching", BasicVector(1),
             lambda context, out: out.SetAtIndex(0, context.get_discrete_state(self._memory)[0]),

@@ -301,8 +301,8 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         builder.Connect(camera.GetOutputPort(name), ekf.GetInputPort(name))
     for port in state_inputs:
         builder.Connect(ekf.GetOutputPort("state_estimate"), port)
-    for port in mode_inputs:
-        builder.Connect(ekf.GetOutputPort("mode_estimate"), port)
+    for port in mode_inputs:  # the supervisor's command holds between ticks
+        builder.Connect(ekf.GetOutputPort("held_mode_estimate"), port)
     builder.Connect(command, integrator.GetInputPort("hoop_acceleration"))
     builder.Connect(command, ekf.GetInputPort("hoop_acceleration"))
     builder.Connect(_add_lost_ball_stop(builder, parts, integrator, camera, config),

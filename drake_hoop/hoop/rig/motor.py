@@ -51,9 +51,9 @@ DEFAULT_MOTOR_MAX_ACCELERATION = 300.0
 
 
 class _SpeedState(Diagram):
-    """A Diagram around one Drake `Integrator` whose state is a speed, rad/s (the integrator's
-    output depends on its state only). The blocks are Drake's, so a simulation evaluates them
-    without calling Python."""
+    """A Diagram around one integrator (Drake's `Integrator`, or `_ClampedIntegrator`) whose
+    state is a speed, rad/s (the integrator's output depends on its state only). With Drake's
+    blocks a simulation evaluates them without calling Python."""
 
     def __init__(self, initial_speed: float):
         super().__init__()
@@ -62,7 +62,8 @@ class _SpeedState(Diagram):
     def _build(self, builder, integrator) -> None:
         builder.BuildInto(self)
         self._integrator = integrator
-        integrator.set_default_integral_value([self.initial_speed])
+        if isinstance(integrator, Integrator):  # a `_ClampedIntegrator` starts at its own
+            integrator.set_default_integral_value([self.initial_speed])
 
     def set_speed(self, context, speed: float) -> None:
         """Set the speed in this system's ``context``."""
@@ -71,26 +72,43 @@ class _SpeedState(Diagram):
             [check_finite_number("speed", speed)])
 
 
-class _SpeedIntegral(LeafSystem):
-    """A Python system whose one continuous state is a speed, rad/s (for laws Drake's blocks do
-    not have, such as an integral that stops at a limit)."""
+class _ClampedIntegrator(LeafSystem):
+    """A one-state integrator of its input whose integral stops at +-``limit`` instead of
+    winding up (a law Drake's blocks do not have), starting at ``initial``; ``set_integral_value``
+    as in Drake's `Integrator`, so `_SpeedState` holds either."""
 
-    def __init__(self, initial_speed: float):
+    def __init__(self, limit: float, initial: float):
         super().__init__()
-        self.initial_speed = check_finite_number("initial_speed", initial_speed)
-        self.DeclareContinuousState(BasicVector([self.initial_speed]))
+        self.limit = limit
+        self.DeclareVectorInputPort("u", 1)
+        self.DeclareContinuousState(BasicVector([initial]))
+        # Clipped here too: the integration step that reaches the limit may pass it a little.
+        self.DeclareVectorOutputPort(
+            "y", BasicVector(1),
+            lambda context, out: out.SetAtIndex(0, _clip(
+                context.get_continuous_state_vector().GetAtIndex(0), self.limit)),
+            prerequisites_of_calc={self.all_state_ticket()})
 
-    def set_speed(self, context, speed: float) -> None:
-        """Set the speed in this system's ``context``."""
-        context.SetContinuousState([check_finite_number("speed", speed)])
+    def set_integral_value(self, context, value) -> None:
+        """Set the integral in this system's ``context``."""
+        context.SetContinuousState([float(value[0])])
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        u = self.get_input_port(0).Eval(context)[0]
+        speed = context.get_continuous_state_vector().GetAtIndex(0)
+        if (speed >= self.limit and u > 0) or (speed <= -self.limit and u < 0):
+            u = 0.0
+        derivatives.get_mutable_vector().SetAtIndex(0, u)
 
 
-class SpeedCommandIntegrator(_SpeedIntegral):
+class SpeedCommandIntegrator(_SpeedState):
     """theta_dot_des(t) = theta_dot_0 + integral of u: the paper's speed command (sec. 4.1).
 
     The integration is exact (continuous state), so a zero-order-held u becomes a piecewise-linear
     speed command. With ``max_speed`` the command stays in [-max_speed, max_speed] (the integral
-    stops at the limit instead of winding up).
+    stops at the limit instead of winding up). A Diagram around Drake's `Integrator` (no Python
+    in the simulation's derivative evaluations), or with ``max_speed`` around a Python
+    integrator that stops at the limit.
 
     Ports
     -----
@@ -109,21 +127,12 @@ class SpeedCommandIntegrator(_SpeedIntegral):
     def __init__(self, initial_speed: float = 0.0, max_speed: float | None = None):
         super().__init__(initial_speed)
         self.max_speed = check_max_speed("max_speed", max_speed)
-        self.DeclareVectorInputPort("hoop_acceleration", 1)
-        # Clipped here too: the integration step that reaches the limit may pass it a little.
-        self.DeclareVectorOutputPort(
-            "speed_command", BasicVector(1),
-            lambda context, out: out.SetAtIndex(0, _clip(
-                context.get_continuous_state_vector().GetAtIndex(0), self.max_speed)),
-            prerequisites_of_calc={self.all_state_ticket()})
-
-    def DoCalcTimeDerivatives(self, context, derivatives):
-        u = self.get_input_port(0).Eval(context)[0]
-        if self.max_speed is not None:
-            speed = context.get_continuous_state_vector().GetAtIndex(0)
-            if (speed >= self.max_speed and u > 0) or (speed <= -self.max_speed and u < 0):
-                u = 0.0
-        derivatives.get_mutable_vector().SetAtIndex(0, u)
+        builder = DiagramBuilder()
+        integral = builder.AddNamedSystem("speed_integral", Integrator(1) if self.max_speed is None
+                                          else _ClampedIntegrator(self.max_speed, self.initial_speed))
+        builder.ExportInput(integral.get_input_port(0), "hoop_acceleration")
+        builder.ExportOutput(integral.get_output_port(0), "speed_command")
+        self._build(builder, integral)
 
 
 class EulerSpeedCommand(LeafSystem):

@@ -56,8 +56,13 @@ class LostBallStop(LeafSystem):
         self._state = self.DeclareDiscreteState(BasicVector([0.0, 0.0, -1.0]))
         # At the camera's ticks: the camera's outputs there are the frame delivered at that tick.
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._count)
-        self.DeclareVectorOutputPort("speed_command", BasicVector(1), self._calc_command)
         state_only = {self.xd_ticket()}
+        # The camera inputs count at the ticks only: the command depends on them through the
+        # state, so the motor's input chain is not re-evaluated with the camera's time-dependent
+        # outputs.
+        self.DeclareVectorOutputPort(
+            "speed_command", BasicVector(1), self._calc_command,
+            prerequisites_of_calc=state_only | {self.GetInputPort("speed_command").ticket()})
         self.DeclareVectorOutputPort("stopped", BasicVector(1), lambda context, out: out.SetAtIndex(
             0, context.get_discrete_state(self._state).GetAtIndex(1)),
             prerequisites_of_calc=state_only)
