@@ -84,6 +84,8 @@ class Camera(LeafSystem):
     output ``frame_valid`` (1): 1.0 if that frame exists and was not dropped, else 0.0.
     output ``frame_time`` (1): the time at which that frame was captured, s (negative before the
     first frame arrives).
+    output ``frame`` (4): [frame_time, psi_measured, r_measured, frame_valid] in one vector (for a
+    recorder: one evaluation per sample).
 
     The frame delivered at tick ``k`` (valid from ``t = k T`` until the next tick) is the one
     captured at tick ``k - latency_periods``; with ``latency_periods = 0`` it is captured and
@@ -153,6 +155,11 @@ class Camera(LeafSystem):
                 lambda context, output, column=column: output.SetAtIndex(
                     0, self._delivered(context)[column]),
                 prerequisites_of_calc=prerequisites)
+        # The whole frame in one vector: one evaluation per sample for a recorder.
+        self.DeclareVectorOutputPort(
+            "frame", BasicVector(4),
+            lambda context, output: output.SetFromVector(self._delivered(context)),
+            prerequisites_of_calc=prerequisites)
 
     # -- the measurement --------------------------------------------------------------------------
     @property

@@ -257,6 +257,8 @@ class DelayCompensatedEKF(LeafSystem):
     (x down; meaningful when ``mode_estimate`` is FREE).
     output ``frame_counts`` (4): frames used, missing (dropped), rejected (gate), used in flight.
     output ``innovation`` (2): the last psi innovation and its predicted standard deviation, rad.
+    output ``estimates`` (13): ``state_estimate``, ``delayed_estimate``, ``mode_estimate`` and
+    ``frame_counts`` in one vector (for a recorder: one evaluation per sample).
     output ``held_mode_estimate`` (1): the mode estimate of the last tick processed, from the
     discrete state alone: between ticks the same as ``mode_estimate``, at a tick before the
     update the previous tick's (for a command held between ticks, such as the supervisor's).
@@ -400,6 +402,9 @@ class DelayCompensatedEKF(LeafSystem):
         port("flight_estimate", 5, lambda m: m.flight_hat)
         port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
         port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
+        # What a recorder samples, in one vector: one evaluation of the filter per sample.
+        port("estimates", 13, lambda m: np.concatenate([
+            m.x_hat, m.x, [float(m.mode_hat), m.used, m.missing, m.rejected, m.in_flight]]))
         # The mode of the last processed tick, from the discrete state alone: for a command that
         # is held between ticks (the supervisor's), which then is not re-evaluated at every
         # derivative evaluation of the plant.

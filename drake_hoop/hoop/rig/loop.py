@@ -366,6 +366,37 @@ def _extra_signals(parts) -> dict:
     return out
 
 
+#: Signals recorded through one vector port each (one evaluation per sample): the port's name
+#: in `_recorded_ports` and the signals in its columns.
+_PACKED_SIGNALS = {
+    "estimates": (("x_hat", 0, 4), ("x_delayed", 4, 8), ("mode_hat", 8, 9),
+                  ("frame_counts", 9, 13)),
+    "frame": (("psi_measured", 1, 2), ("frame_valid", 3, 4)),
+}
+
+
+def _recorded_ports(parts) -> dict:
+    """The ports `run_hardware` records; the EKF's and the camera's as their packed vectors."""
+    ports = {"estimates": parts["ekf"].GetOutputPort("estimates"),
+             "u_command": parts["command"],
+             "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
+             "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
+             "frame": parts["camera"].GetOutputPort("frame")}
+    ports.update(_extra_signals(parts))
+    return ports
+
+
+def _unpacked_signals(recorded: dict) -> dict:
+    """The run's signals by name (`run_hardware`'s order), the packed vectors split."""
+    out = {}
+    for name, values in recorded.items():
+        if name in _PACKED_SIGNALS:
+            out.update({part: values[:, lo:hi].copy() for part, lo, hi in _PACKED_SIGNALS[name]})
+        else:
+            out[name] = values
+    return out
+
+
 def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
     context = diagram.CreateDefaultContext()
     plant, ekf = parts["plant"], parts["ekf"]
@@ -381,7 +412,7 @@ def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
 
 def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
                  t_final: float | None = None, controller=None, builder_hook=None,
-                 success: Callable | None = None, accuracy: float = 1e-6,
+                 success: Callable | None = None, accuracy: float = 1e-5,
                  initial_mode: Mode = Mode.OUTER):
     """Simulate the hardware loop once and summarise it.
 
@@ -423,17 +454,7 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     if initial_mode is Mode.FREE:
         raise ValueError("initial_mode must be OUTER or INNER, got FREE")
     context = _initial_context(diagram, parts, x0, config, initial_mode)
-    ekf, camera = parts["ekf"], parts["camera"]
-    signals = {"x_hat": ekf.GetOutputPort("state_estimate"),
-               "x_delayed": ekf.GetOutputPort("delayed_estimate"),
-               "mode_hat": ekf.GetOutputPort("mode_estimate"),
-               "frame_counts": ekf.GetOutputPort("frame_counts"),
-               "u_command": parts["command"],
-               "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
-               "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
-               "psi_measured": camera.GetOutputPort("psi_measured"),
-               "frame_valid": camera.GetOutputPort("frame_valid")}
-    signals.update(_extra_signals(parts))
+    signals = _recorded_ports(parts)
     error = None
     try:
         # The camera, EKF and controller are discrete (their events end the steps), the plant
@@ -442,6 +463,7 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
                                      signals=signals, accuracy=accuracy,
                                      integrator="runge_kutta5", max_step=None,
                                      sample_period=2e-3)
+        trajectory.signals = _unpacked_signals(trajectory.signals)
         if trajectory.termination:
             error = f"simulation terminated: {trajectory.termination}"
     except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
