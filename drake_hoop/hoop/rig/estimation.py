@@ -410,8 +410,8 @@ class DelayCompensatedEKF(LeafSystem):
         # derivative evaluation of the plant.
         self.DeclareVectorOutputPort(
             "held_mode_estimate", BasicVector(1),
-            lambda context, out: out.SetAtIndex(
-                0, context.get_discrete_state(self._memory).GetAtIndex(EstimatorMemory.MODE_HAT_INDEX)),
+            lambda context, out: out.SetAtIndex(0, context.get_discrete_state(
+                self._memory).GetAtIndex(EstimatorMemory.MODE_HAT_INDEX)),
             prerequisites_of_calc={self.xd_ticket()})
 
     # -- memory ----------------------------------------------------------------------------------------

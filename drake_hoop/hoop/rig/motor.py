@@ -62,7 +62,7 @@ class _SpeedState(Diagram):
     def _build(self, builder, integrator) -> None:
         builder.BuildInto(self)
         self._integrator = integrator
-        if isinstance(integrator, Integrator):  # a `_ClampedIntegrator` starts at its own
+        if isinstance(integrator, Integrator):  # (a `_ClampedIntegrator` is built at its start)
             integrator.set_default_integral_value([self.initial_speed])
 
     def set_speed(self, context, speed: float) -> None:
@@ -128,8 +128,9 @@ class SpeedCommandIntegrator(_SpeedState):
         super().__init__(initial_speed)
         self.max_speed = check_max_speed("max_speed", max_speed)
         builder = DiagramBuilder()
-        integral = builder.AddNamedSystem("speed_integral", Integrator(1) if self.max_speed is None
-                                          else _ClampedIntegrator(self.max_speed, self.initial_speed))
+        law = (Integrator(1) if self.max_speed is None
+               else _ClampedIntegrator(self.max_speed, self.initial_speed))
+        integral = builder.AddNamedSystem("speed_integral", law)
         builder.ExportInput(integral.get_input_port(0), "hoop_acceleration")
         builder.ExportOutput(integral.get_output_port(0), "speed_command")
         self._build(builder, integral)
