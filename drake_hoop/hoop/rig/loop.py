@@ -25,6 +25,7 @@ from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import Multiplexer
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
                        check_integer, check_positive, check_probability)
@@ -366,8 +367,8 @@ def _extra_signals(parts) -> dict:
     return out
 
 
-#: Signals recorded through one vector port each (one evaluation per sample): the port's name
-#: in `_recorded_ports` and the signals in its columns.
+#: Signals packed in one vector port each (one evaluation per sample): the port's name in
+#: `_recorded_ports` and the signals in its columns.
 _PACKED_SIGNALS = {
     "estimates": (("x_hat", 0, 4), ("x_delayed", 4, 8), ("mode_hat", 8, 9),
                   ("frame_counts", 9, 13)),
@@ -386,15 +387,21 @@ def _recorded_ports(parts) -> dict:
     return ports
 
 
-def _unpacked_signals(recorded: dict) -> dict:
-    """The run's signals by name (`run_hardware`'s order), the packed vectors split."""
-    out = {}
-    for name, values in recorded.items():
-        if name in _PACKED_SIGNALS:
-            out.update({part: values[:, lo:hi].copy() for part, lo, hi in _PACKED_SIGNALS[name]})
-        else:
-            out[name] = values
-    return out
+def _add_recorded_vector(builder, parts) -> list:
+    """One `Multiplexer` of every recorded port (the recorder then reads one port per sample);
+    its output is ``parts["recorded"]``. Returns the columns: (signal, first, end) in
+    `run_hardware`'s order, the packed ports split."""
+    ports = _recorded_ports(parts)
+    sizes = [port.size() for port in ports.values()]
+    mux = builder.AddNamedSystem("recorded_signals", Multiplexer(sizes))
+    columns, start = [], 0
+    for index, (name, port) in enumerate(ports.items()):
+        builder.Connect(port, mux.get_input_port(index))
+        parts_of = _PACKED_SIGNALS.get(name, ((name, 0, port.size()),))
+        columns += [(signal, start + lo, start + hi) for signal, lo, hi in parts_of]
+        start += port.size()
+    parts["recorded"] = mux.get_output_port(0)
+    return columns
 
 
 def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
@@ -448,22 +455,30 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     config = check_config(config)
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
     t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
+    columns = []
+
+    def hook(builder, parts):
+        columns.extend(_add_recorded_vector(builder, parts))
+        if builder_hook is not None:
+            builder_hook(builder, parts)
+
     diagram, parts = build_hardware_diagram(task, plan, config, controller=controller,
-                                            builder_hook=builder_hook)
+                                            builder_hook=hook)
     initial_mode = Mode(initial_mode)
     if initial_mode is Mode.FREE:
         raise ValueError("initial_mode must be OUTER or INNER, got FREE")
     context = _initial_context(diagram, parts, x0, config, initial_mode)
-    signals = _recorded_ports(parts)
     error = None
     try:
         # The camera, EKF and controller are discrete (their events end the steps), the plant
-        # and the motor smooth in between: the fifth-order step, free; samples every 2 ms.
+        # and the motor smooth in between: the fifth-order step, free; samples every 2 ms, of
+        # the one recorded vector.
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals=signals, accuracy=accuracy,
+                                     signals={"recorded": parts["recorded"]}, accuracy=accuracy,
                                      integrator="runge_kutta5", max_step=None,
                                      sample_period=2e-3)
-        trajectory.signals = _unpacked_signals(trajectory.signals)
+        recorded = trajectory.signals.pop("recorded")
+        trajectory.signals.update({name: recorded[:, lo:hi].copy() for name, lo, hi in columns})
         if trajectory.termination:
             error = f"simulation terminated: {trajectory.termination}"
     except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
