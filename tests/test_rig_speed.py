@@ -130,3 +130,20 @@ def test_packed_ports_and_held_mode_agree_with_the_separate_ports(throw_loop):
     # Between ticks the held mode is the mode estimate.
     np.testing.assert_array_equal(value(ekf, ekf_context, "held_mode_estimate"),
                                   value(ekf, ekf_context, "mode_estimate"))
+
+
+def test_rolling_step_rejects_inputs_that_are_not_one_per_substep():
+    coeffs = rolling_coefficients(HoopParams(), Hoop.OUTER)
+    with pytest.raises(ValueError, match="one per substep"):
+        rolling_step(STATES[1], [1.0, 2.0], coeffs, T, 3)
+
+
+def test_memory_copy_is_deep_and_equal():
+    from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF
+
+    memory = DelayCompensatedEKF().initial_memory([0.1, 0.2, 0.3, 0.4])
+    copy = memory.copy()
+    np.testing.assert_array_equal(copy.pack(), memory.pack())
+    copy.x[2] = 9.0
+    copy.P[0, 0] = 9.0
+    assert memory.x[2] == 0.3 and memory.P[0, 0] == 0.0

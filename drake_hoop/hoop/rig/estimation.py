@@ -128,7 +128,12 @@ def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     x = np.array(x, dtype=float)
     h = dt / substeps
     P = None if covariance is None else np.array(covariance, dtype=float)
-    inputs = np.broadcast_to(np.asarray(u, dtype=float), (substeps,))
+    inputs = np.asarray(u, dtype=float)
+    if inputs.ndim == 0:
+        inputs = np.full(substeps, inputs)
+    elif inputs.shape != (substeps,):
+        raise ValueError(f"u must be a number or {substeps} values (one per substep), got shape "
+                         f"{inputs.shape}")
     for u in inputs:
         if P is not None:  # F at the substep's start, as x is advanced from there
             F = _IDENTITY + h * rolling_jacobian(x, coeffs)
@@ -235,7 +240,8 @@ class EstimatorMemory:
 
     def copy(self) -> "EstimatorMemory":
         """A deep copy."""
-        return EstimatorMemory.unpack(self.pack())
+        return dataclasses.replace(self, **{name: getattr(self, name).copy() for name in (
+            "x", "P", "flight", "Pf", "u_history", "x_hat", "flight_hat")})
 
 
 class DelayCompensatedEKF(LeafSystem):
