@@ -81,7 +81,10 @@ class DriveBalancer(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
                                                 self._record_sent)
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc)
+        # Memory and the passed-through command only: not re-evaluated per derivative.
+        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc,
+                                     prerequisites_of_calc={self.xd_ticket(),
+                                                            self._command.ticket()})
         self.DeclareVectorOutputPort(
             "balancing", BasicVector(1),
             lambda context, out: out.SetAtIndex(0, context.get_discrete_state(self._memory)[0]),

@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.primitives import Multiplexer, ZeroOrderHold
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
                        check_integer, check_positive, check_probability)
@@ -317,8 +317,8 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         builder.Connect(camera.GetOutputPort(name), ekf.GetInputPort(name))
     for port in state_inputs:
         builder.Connect(ekf.GetOutputPort("state_estimate"), port)
-    for port in mode_inputs:
-        builder.Connect(ekf.GetOutputPort("mode_estimate"), port)
+    for port in mode_inputs:  # the supervisor's command holds between ticks
+        builder.Connect(ekf.GetOutputPort("held_mode_estimate"), port)
     builder.Connect(_euler_input(builder, parts, command, config),
                     integrator.GetInputPort("hoop_acceleration"))
     builder.Connect(command, ekf.GetInputPort("hoop_acceleration"))
@@ -411,6 +411,43 @@ def _extra_signals(parts) -> dict:
     return out
 
 
+#: Signals packed in one vector port each (one evaluation per sample): the port's name in
+#: `_recorded_ports` and the signals in its columns.
+_PACKED_SIGNALS = {
+    "estimates": (("x_hat", 0, 4), ("x_delayed", 4, 8), ("mode_hat", 8, 9),
+                  ("frame_counts", 9, 13)),
+    "frame": (("psi_measured", 1, 2), ("frame_valid", 3, 4)),
+}
+
+
+def _recorded_ports(parts) -> dict:
+    """The ports `run_hardware` records; the EKF's and the camera's as their packed vectors."""
+    ports = {"estimates": parts["ekf"].GetOutputPort("estimates"),
+             "u_command": parts["command"],
+             "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
+             "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
+             "frame": parts["camera"].GetOutputPort("frame")}
+    ports.update(_extra_signals(parts))
+    return ports
+
+
+def _add_recorded_vector(builder, parts) -> list:
+    """One `Multiplexer` of every recorded port (the recorder then reads one port per sample);
+    its output is ``parts["recorded"]``. Returns the columns: (signal, first, end) in
+    `run_hardware`'s order, the packed ports split."""
+    ports = _recorded_ports(parts)
+    sizes = [port.size() for port in ports.values()]
+    mux = builder.AddNamedSystem("recorded_signals", Multiplexer(sizes))
+    columns, start = [], 0
+    for index, (name, port) in enumerate(ports.items()):
+        builder.Connect(port, mux.get_input_port(index))
+        parts_of = _PACKED_SIGNALS.get(name, ((name, 0, port.size()),))
+        columns += [(signal, start + lo, start + hi) for signal, lo, hi in parts_of]
+        start += port.size()
+    parts["recorded"] = mux.get_output_port(0)
+    return columns
+
+
 def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
     context = diagram.CreateDefaultContext()
     plant, ekf = parts["plant"], parts["ekf"]
@@ -426,7 +463,7 @@ def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
 
 def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
                  t_final: float | None = None, controller=None, builder_hook=None,
-                 success: Callable | None = None, accuracy: float = 1e-6,
+                 success: Callable | None = None, accuracy: float = 1e-5,
                  initial_mode: Mode = Mode.OUTER):
     """Simulate the hardware loop once and summarise it.
 
@@ -462,31 +499,30 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     config = check_config(config)
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
     t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
+    columns = []
+
+    def hook(builder, parts):
+        columns.extend(_add_recorded_vector(builder, parts))
+        if builder_hook is not None:
+            builder_hook(builder, parts)
+
     diagram, parts = build_hardware_diagram(task, plan, config, controller=controller,
-                                            builder_hook=builder_hook)
+                                            builder_hook=hook)
     initial_mode = Mode(initial_mode)
     if initial_mode is Mode.FREE:
         raise ValueError("initial_mode must be OUTER or INNER, got FREE")
     context = _initial_context(diagram, parts, x0, config, initial_mode)
-    ekf, camera = parts["ekf"], parts["camera"]
-    signals = {"x_hat": ekf.GetOutputPort("state_estimate"),
-               "x_delayed": ekf.GetOutputPort("delayed_estimate"),
-               "mode_hat": ekf.GetOutputPort("mode_estimate"),
-               "frame_counts": ekf.GetOutputPort("frame_counts"),
-               "u_command": parts["command"],
-               "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
-               "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
-               "psi_measured": camera.GetOutputPort("psi_measured"),
-               "frame_valid": camera.GetOutputPort("frame_valid")}
-    signals.update(_extra_signals(parts))
     error = None
     try:
         # The camera, EKF and controller are discrete (their events end the steps), the plant
-        # and the motor smooth in between: the fifth-order step, free; samples every 2 ms.
+        # and the motor smooth in between: the fifth-order step, free; samples every 2 ms, of
+        # the one recorded vector.
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals=signals, accuracy=accuracy,
+                                     signals={"recorded": parts["recorded"]}, accuracy=accuracy,
                                      integrator="runge_kutta5", max_step=None,
                                      sample_period=2e-3)
+        recorded = trajectory.signals.pop("recorded")
+        trajectory.signals.update({name: recorded[:, lo:hi].copy() for name, lo, hi in columns})
         if trajectory.termination:
             error = f"simulation terminated: {trajectory.termination}"
     except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
