@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.symbolic import Expression, MakeVectorVariable, floor, if_then_else
+from pydrake.symbolic import Expression, MakeVectorVariable, floor
 from pydrake.symbolic import max as symbolic_max
 from pydrake.symbolic import min as symbolic_min
 from pydrake.systems.framework import (Diagram, DiagramBuilder, EventStatus,
@@ -340,7 +340,7 @@ class TrajectoryStabilizer(_Controller):
         return context
 
 
-class ModeSupervisor(Diagram):
+class ModeSupervisor(LeafSystem):
     """Task 2's switch: which command reaches the hoop, chosen from the plant's mode.
 
     OUTER (1) -> ``throw`` (the trajectory stabiliser); FREE (2) -> 0 (the ball cannot be steered
@@ -348,8 +348,8 @@ class ModeSupervisor(Diagram):
     INNER (3) -> ``balance`` (the stationary LQR on top of the inner hoop). Once the ball has been
     on the inner hoop, a later flight (a fall from it) also coasts: the throw plan is over.
 
-    A Diagram of Drake blocks (a `SymbolicVectorSystem` selection, a `PassThrough` of the mode),
-    so the simulator evaluates it without calling Python; both commands are evaluated.
+    Its outputs depend on its inputs alone, so where the commands are sampled (the rig) the
+    selection is computed once per sample, not at every derivative evaluation.
 
     Ports
     -----
@@ -362,29 +362,21 @@ class ModeSupervisor(Diagram):
 
     def __init__(self):
         super().__init__()
-        builder = DiagramBuilder()
-        inputs = builder.AddNamedSystem("mode_and_commands", Multiplexer([1, 1, 1]))
-        selection = builder.AddNamedSystem("selection", _selection_law())
-        active = builder.AddNamedSystem("active", PassThrough(1))
-        builder.Connect(inputs.get_output_port(0), selection.get_input_port(0))
-        for index, name in enumerate(("mode", "throw", "balance")):
-            builder.ExportInput(inputs.get_input_port(index), name)
-        builder.ConnectInput("mode", active.get_input_port())
-        builder.ExportOutput(selection.get_output_port(0), "hoop_acceleration")
-        builder.ExportOutput(active.get_output_port(), "active")
-        builder.BuildInto(self)
-        self.set_name("mode_supervisor")
+        mode = self.DeclareVectorInputPort("mode", 1)
+        throw = self.DeclareVectorInputPort("throw", 1)
+        balance = self.DeclareVectorInputPort("balance", 1)
+        commands = (throw, None, balance)
 
+        def select(context, output):
+            port = commands[min(max(int(round(mode.Eval(context)[0])), 1), 3) - 1]
+            output.SetAtIndex(0, 0.0 if port is None else port.Eval(context)[0])
 
-def _selection_law():
-    """[mode, throw, balance] -> throw (OUTER), 0 (FREE) or balance (INNER), symbolically."""
-    mode, throw, balance = MakeVectorVariable(3, "v")
-    u = if_then_else(mode < 1.5, Expression(throw),
-                     if_then_else(mode > 2.5, Expression(balance), Expression(0.0)))
-    # As in `_stationary_law`: one constant state keeps a stateless symbolic system continuous.
-    constant = MakeVectorVariable(1, "unused")
-    return SymbolicVectorSystem(state=constant, dynamics=[Expression(0.0)],
-                                input=[mode, throw, balance], output=[u], time_period=0.0)
+        self.DeclareVectorOutputPort(
+            "hoop_acceleration", 1, select,
+            prerequisites_of_calc={mode.ticket(), throw.ticket(), balance.ticket()})
+        self.DeclareVectorOutputPort(
+            "active", 1, lambda context, output: output.SetAtIndex(0, mode.Eval(context)[0]),
+            prerequisites_of_calc={mode.ticket()})
 
 
 def make_loop_controller(plan, feedback: bool = True, *, design: TvlqrDesign | None = None,
