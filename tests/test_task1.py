@@ -185,8 +185,9 @@ def test_feedback_goes_round_and_settles_at_the_bottom(runs, psi0):
 
 @pytest.fixture(scope="module")
 def fast_plan():
-    """A 2-s loop (t_max = 2, 31 knots): a local minimum whose open loop is fragile."""
-    return plan_loop(t_max=2.0, knots=31)
+    """A 2-s loop (t_max = 2, 31 knots, guard margin 1 m/s^2): a local minimum whose open loop is
+    fragile (with the default, larger margin the planned input alone completes it)."""
+    return plan_loop(t_max=2.0, knots=31, guard_margin=1.0)
 
 
 @pytest.mark.parametrize("feedback", [False, True])

@@ -47,6 +47,7 @@ __all__ = [
     "initial_guess_swing",
     "clear_plan_cache",
     "LOOP_PSI_FINAL",
+    "LOOP_GUARD_MARGIN",
     "GUARD_POINTS",
     "hermite_state",
     "SOLVERS",
@@ -55,6 +56,14 @@ __all__ = [
 
 #: Final ball angle of Task 1: one loop in the negative direction (docs/modelling.md, "Task 1").
 LOOP_PSI_FINAL = -2.0 * math.pi
+
+#: Default guard margin of the loop plans, m/s^2: gamma_1 (14) <= -3 everywhere. The cheap loop
+#: meets its guard bound three times (the swing's turning point near psi = 1.3 rad, the pass over
+#: the top, the turning point after it), and through the rig loop a plant whose I, b, Rb and c_o
+#: differ from the model's carries the ball past those points: a margin of 1 m/s^2 leaves the turning
+#: point only 0.1 rad below psi = pi/2 and the top pass 0.5 rad/s above the slowest that stays on
+#: the hoop (docs/modelling.md, "Task 1", "Guards"). README, "The rig loop", has the campaigns.
+LOOP_GUARD_MARGIN = 3.0
 
 
 def _check_direction(direction) -> int:
@@ -105,7 +114,7 @@ def initial_guess_loop(t_guess: float, psi_final: float = LOOP_PSI_FINAL, amplit
 
 
 def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: float = 3.0,
-              knots: int = 51, guard_margin: float = 1.0, solver: str = "snopt",
+              knots: int = 51, guard_margin: float = LOOP_GUARD_MARGIN, solver: str = "snopt",
               initial_guess=None, model: str = "symbolic",
               solver_options: dict | None = None, *, loops: int = 1, direction: int = -1,
               warm_start: bool = True, cache: bool = True) -> PlannedTrajectory:
@@ -126,7 +135,8 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
     knots : int
         Collocation knots N (>= 5), with ``t_max / (knots - 1) >= 1e-4`` s.
     guard_margin : float
-        Margin of the guard, m/s^2.
+        Margin of the guard, m/s^2 (`LOOP_GUARD_MARGIN`: the contact force the plan keeps in
+        reserve for the rig's model errors).
     solver : {"snopt", "ipopt"}
     initial_guess : (PiecewisePolynomial, PiecewisePolynomial), optional
         ``(u_guess, x_guess)``; `initial_guess_loop` to the final angle by default (its swing

@@ -26,7 +26,29 @@ from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run
 from .planning import plan_loop, plan_swing, plan_throw
 from .swing import judge_swing, plan_peak, swing_summary
 
-__all__ = ["LoopTask", "ThrowTask", "SwingTask", "LOOP", "THROW", "SWING"]
+__all__ = ["LoopTask", "ThrowTask", "SwingTask", "LOOP", "THROW", "SWING", "LOOP_REST_RATE",
+           "loop_at_rest"]
+
+#: Task 1 ends at rest: besides psi within 0.1 rad of its target (`judge_loop`), the ball's rate
+#: at the end of the run must be at most this, rad/s. A ball still swinging through the bottom
+#: within 0.1 rad of it (small oscillations at sqrt(c_o / a_o), about 7.9 rad/s with Table 1)
+#: moves at up to 0.8 rad/s; this bound asks for a ball that has settled.
+LOOP_REST_RATE = 0.3
+
+
+def loop_at_rest(trajectory, rest_rate: float = LOOP_REST_RATE) -> tuple[bool, str]:
+    """Whether a Task-1 run ends with the ball at rest: |psi_dot| at its last sample <= rest_rate.
+
+    Returns
+    -------
+    (bool, str)
+        The verdict and, if it fails, the reason (the final psi_dot and the bound).
+    """
+    rate = float(trajectory.column("psi_dot")[-1])
+    if abs(rate) <= rest_rate:
+        return True, ""
+    return False, (f"did not come to rest: final psi_dot {rate:+.3f} rad/s "
+                   f"(|psi_dot| <= {rest_rate:g} required)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -63,17 +85,24 @@ class LoopTask:
                 "state_inputs": [controller.GetInputPort("state")], "mode_inputs": []}
 
     def rig_u_max(self, config) -> float | None:
-        """The controllers' saturation in the rig loop: ``config.controller_u_max`` (the plan's
-        u_max when None)."""
-        return config.controller_u_max
+        """The controllers' saturation in the rig loop: ``config.controller_u_max``, else the
+        motor's limit. The plan uses nearly all of its own u_max near the top; a model error
+        there needs feedback beyond it, and the motor can give it."""
+        if config.controller_u_max is not None:
+            return config.controller_u_max
+        return config.motor_max_acceleration
 
     def run(self, plan, **options):
         """The ideal closed loop: `run_loop` ``(plan, **options)``."""
         return run_loop(plan, **options)
 
     def judge(self, trajectory, plan) -> tuple[bool, str, dict]:
-        """Success, failure reason and summary of a run: `judge_loop`."""
-        return judge_loop(trajectory, plan)
+        """Success, failure reason and summary of a run: `judge_loop`, and the ball at rest at
+        the end (`loop_at_rest`)."""
+        ok, reason, summary = judge_loop(trajectory, plan)
+        if ok:
+            ok, reason = loop_at_rest(trajectory)
+        return ok, reason, summary
 
     def psi_target(self, plan) -> float:
         """The ball angle the run is judged against: psi*(Tf) (direction 2 pi loops), rad."""
