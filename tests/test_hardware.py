@@ -744,3 +744,22 @@ def test_figure_6_on_the_rig_the_feedforward_drops_the_ball_and_the_tvlqr_comple
     assert {"completed_loop", "left_hoop", "left_hoop_time", "final_error"} <= set(ff)
     assert (tmp_path / "task1_feedforward_hardware.png").stat().st_size > 10_000
     json.dumps(blocks)
+
+
+#: The rig's drive and camera as built: the 50 Hz forward-Euler staircase of the speed command,
+#: the 108 rad/s speed clip and whole-pixel centroids.
+RIG_AS_BUILT = {"speed_command": "euler", "max_hoop_speed": 108.0, "round_pixels": True}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed, drive", [(1, {}), (2, RIG_AS_BUILT)])
+def test_task1_robustness_at_a_ten_percent_spread_over_seeds(loop_plan, seed, drive):
+    # A rate over 6 perturbed trials per seed (10 % spread of I, b, Rb, c_o, 5 % dropped frames;
+    # the second with the rig's drive and camera as built): at least 5 of 6 go round and come
+    # to rest at the bottom.
+    from drake_hoop.hoop import robustness
+    from drake_hoop.hoop.rig import HardwareConfig
+
+    result = robustness(LOOP, trials=6, seed=seed, processes=2, plan=loop_plan,
+                        config=HardwareConfig(**drive), mismatch=0.10)
+    assert result["successes"] >= 5, [o["failure_reason"] for o in result["outcomes"]]

@@ -1,5 +1,6 @@
 """Task 1: the loop-the-loop plan, its TVLQR and the closed loop on the hybrid plant."""
 
+import dataclasses
 import json
 import math
 
@@ -9,6 +10,7 @@ from scipy.integrate import solve_ivp
 
 from drake_hoop.app.cli import main
 from drake_hoop.hoop import (
+    LOOP,
     HoopParams,
     Mode,
     PlanningError,
@@ -19,7 +21,10 @@ from drake_hoop.hoop import (
 )
 from drake_hoop.hoop.dynamics import leave_guard, rolling_derivatives
 from drake_hoop.hoop.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.planning import GUARD_POINTS, MODELS, hermite_state, rolling_model
+from drake_hoop.hoop.planning import (GUARD_POINTS, LOOP_GUARD_MARGIN, MODELS, hermite_state,
+                                      rolling_model)
+from drake_hoop.hoop.rig import HardwareConfig
+from drake_hoop.hoop.tasks import LOOP_REST_RATE
 
 OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
 
@@ -57,6 +62,22 @@ def test_guard_holds_on_a_dense_grid(plan):
     assert t.size > 100 * (plan.knots - 1)
     assert np.max(gamma) <= -0.9 * plan.guard_margin
     assert plan.guard_max == pytest.approx(np.max(plan.dense_guard()[1]))
+
+
+def test_the_default_plan_keeps_the_loop_margin_at_its_turning_points_and_over_the_top(plan):
+    """Closed forms of gamma_1 (14) <= -margin: where psi_dot = 0, cos psi >= margin / g (the
+    ball turns at least arccos(margin / g) below the horizontal); at psi = -pi,
+    (Ro - Rb) psi_dot^2 >= g + margin. Checked to the tolerance the planner allows (0.9 margin)."""
+    assert plan.guard_margin == LOOP_GUARD_MARGIN
+    t, _ = plan.dense_guard(per_interval=100)
+    _, _, psi, rate = plan.x_traj.vector_values(t)
+    margin = 0.9 * LOOP_GUARD_MARGIN
+    turning = np.flatnonzero(np.sign(rate[1:-1]) != np.sign(rate[2:])) + 1
+    assert turning.size >= 2  # the swing that pumps the ball, and the one after the top
+    assert np.all(np.cos(psi[turning]) >= margin / OUTER.g - 1e-3)
+    top = np.argmin(np.abs(psi + math.pi))
+    assert abs(psi[top] + math.pi) < 1e-2
+    assert OUTER.rho * rate[top] ** 2 >= OUTER.g + margin
 
 
 @pytest.mark.parametrize("s", GUARD_POINTS)
@@ -213,6 +234,24 @@ def test_from_psi0_005_feedforward_strays_far_more_than_feedback(plan, runs):
     ff, _ = runs(False, 0.05)
     fb, _ = runs(True, 0.05)
     assert worst_psi_error(ff) > 20 * worst_psi_error(fb)
+
+
+@pytest.mark.parametrize("rate", [0.0, 0.29, -0.29, 0.31, -0.5, 2.0])
+def test_the_loop_judge_asks_for_the_ball_at_rest_at_the_end(plan, runs, rate):
+    """The same completed run with its last psi_dot replaced: success iff |psi_dot| <= 0.3."""
+    trajectory, _ = runs(True, 0.05)
+    state = trajectory.state.copy()
+    state[-1, trajectory.state_names.index("psi_dot")] = rate
+    ok, reason, summary = LOOP.judge(dataclasses.replace(trajectory, state=state), plan)
+    assert summary["completed_loop"]
+    assert ok is (abs(rate) <= LOOP_REST_RATE)
+    assert (reason == "") if ok else ("did not come to rest" in reason and f"{rate:+.3f}" in reason)
+
+
+@pytest.mark.parametrize("u_max, expected", [(None, HardwareConfig().motor_max_acceleration),
+                                             (80.0, 80.0)])
+def test_the_loop_controllers_on_the_rig_saturate_at_the_motor_limit_unless_told(u_max, expected):
+    assert LOOP.rig_u_max(HardwareConfig(controller_u_max=u_max)) == expected
 
 
 def test_sampled_controller_at_50_hz_still_completes(plan, design):

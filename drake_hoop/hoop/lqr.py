@@ -29,6 +29,7 @@ from .planning import PlannedTrajectory
 __all__ = [
     "check_plan",
     "DEFAULT_Q",
+    "LOOP_Q",
     "DEFAULT_R",
     "DEFAULT_HOLD_Q",
     "DEFAULT_BALANCE_Q",
@@ -80,6 +81,13 @@ def _cached(key, plan, solve) -> "TvlqrDesign":
 #: TVLQR state weight Q of (30) on [theta, theta_dot, psi, psi_dot]. theta is not a task
 #: variable, so it is weighted lightly; the ball's angle most.
 DEFAULT_Q = np.diag([0.1, 1.0, 100.0, 1.0])
+#: Task 1's TVLQR state weight on [theta, theta_dot, psi, psi_dot]: `DEFAULT_Q` with psi weighted
+#: 30 times and psi_dot 10 times more. On the rig the controller acts on the EKF's estimate, whose
+#: psi_dot lags the truth when the true I, b, Rb and c_o differ from the model's (the filter
+#: predicts with the model); psi is measured and its estimate is not biased. The stiffer loop
+#: acts on the psi error before the ball reaches the top too slowly or its turning point too
+#: high (docs/modelling.md, "Task 1", "The rig").
+LOOP_Q = np.diag([0.1, 1.0, 3000.0, 10.0])
 #: Input weight R of (29)-(30) (u in rad/s^2).
 DEFAULT_R = np.array([[0.01]])
 #: Stationary LQR at the bottom of the outer hoop, weights on [theta_dot, psi, psi_dot]
@@ -277,7 +285,8 @@ def design_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None) -> TvlqrDesig
 
 def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
                       hold: StationaryDesign | None = None) -> TvlqrDesign:
-    """The Task-1 TVLQR: `design_tvlqr` with Qf = Q + the hold LQR's cost-to-go by default.
+    """The Task-1 TVLQR: `design_tvlqr` with Q = `LOOP_Q` and Qf = Q + the hold LQR's cost-to-go
+    by default.
 
     The hold's cost-to-go as final cost makes the hand-over at Tf smooth (the hoop paper uses
     Qf = Q).
@@ -285,7 +294,9 @@ def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
     Parameters
     ----------
     plan : PlannedTrajectory
-    Q, R, Qf : array, optional
+    Q : array (4, 4), optional
+        `LOOP_Q` by default.
+    R, Qf : array, optional
     hold : StationaryDesign, optional
         The hold LQR at the end state (`design_hold_lqr` with its defaults if omitted).
 
@@ -296,8 +307,9 @@ def design_loop_tvlqr(plan: PlannedTrajectory, Q=None, R=None, Qf=None,
     """
     check_plan(plan)
     hold = hold if hold is not None else design_hold_lqr(plan)
+    Q = LOOP_Q if Q is None else Q
     if Qf is None:
-        Qf = np.asarray(DEFAULT_Q if Q is None else Q, dtype=float).copy()
+        Qf = np.asarray(Q, dtype=float).copy()
         Qf[1:, 1:] += hold.S
     design = design_tvlqr(plan, Q, R, Qf)
     design.hold = hold

@@ -118,9 +118,10 @@ class HardwareConfig:
     initial_estimate_error : (float, float)
         Error of the EKF's initial psi, psi_dot estimate (0, 0).
     controller_u_max : float, optional
-        Saturation of the task's controllers. By default the plan's u_max for Task 1 and the
-        motor's limit for Task 2: balancing the ball that lands with the estimator's and the
-        motor's errors needs more than the plan's bound (see `ThrowTask.rig_u_max`).
+        Saturation of the task's controllers. By default the motor's limit for both tasks: the
+        feedback that corrects a model error near the top of the loop, and the balancing of the
+        ball that lands with the estimator's and the motor's errors, need more than the plan's
+        bound (see `LoopTask.rig_u_max`, `ThrowTask.rig_u_max`).
     speed_command : {"exact", "euler"}
         How u becomes the motor's speed command: the exact integral ("exact",
         `SpeedCommandIntegrator`) or the forward-Euler staircase updated every period
