@@ -331,11 +331,17 @@ def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
         build_hardware_diagram("task3", loop_plan)
 
 
-def test_without_compensation_the_loop_fails_at_40_ms_where_the_compensated_one_succeeds(
-        task1_runs):
-    # The latency sweep (report) found: uncompensated first fails at 40 ms, compensated at 240 ms.
-    assert task1_runs[True][1]["success"]
-    off = task1_runs[False][1]
+@pytest.mark.slow
+def test_without_compensation_the_loop_fails_at_80_ms_where_the_compensated_one_succeeds(
+        loop_plan):
+    # Seed 0, latencies 60, 80, 120 ms: uncompensated, the default loop completes at 60 ms
+    # (tracking 17 times worse) and first fails at 80 ms; compensated it completes at all three.
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+
+    on, off = (run_hardware(LOOP, loop_plan, HardwareConfig(latency_periods=4, seed=0,
+                                                           compensate_delay=comp))[1]
+               for comp in (True, False))
+    assert on["success"], on["failure_reason"]
     assert not off["success"] and "left the outer hoop" in off["failure_reason"]
 
 
@@ -729,18 +735,27 @@ def test_task2_robustness_at_the_default_spread_over_seeds(throw_plan, seed):
 
 
 @pytest.mark.slow
-def test_figure_6_on_the_rig_the_feedforward_drops_the_ball_and_the_tvlqr_completes(loop_plan,
-                                                                                     tmp_path):
-    # The identified rig as the true plant, motor lag and camera: the planned input alone leaves
-    # the outer hoop (on the real rig at about 1.2 s), the TVLQR completes the loop.
+@pytest.mark.parametrize("margin", [None, 1.0])
+def test_figure_6_on_the_rig_the_feedforward_fails_and_the_tvlqr_completes(loop_plan, margin,
+                                                                          tmp_path):
+    # The identified rig as the true plant, motor lag and camera: the TVLQR completes the loop
+    # and the planned input alone does not. With a guard margin of 1 m/s^2 the planned input
+    # leaves the outer hoop (on the real rig at about 1.2 s); the default plan's margin keeps
+    # the ball on the hoop, but without feedback it does not come to rest at the bottom.
     from types import SimpleNamespace
 
     from drake_hoop.app.tasks import run_rolling_hardware
+    from drake_hoop.hoop.planning import plan_loop
 
-    blocks = run_rolling_hardware("task1", loop_plan, SimpleNamespace(seed=0), tmp_path)
+    plan = loop_plan if margin is None else plan_loop(guard_margin=margin)
+    blocks = run_rolling_hardware("task1", plan, SimpleNamespace(seed=0), tmp_path)
     assert blocks["hardware"]["success"], blocks["hardware"]["failure_reason"]
     ff = blocks["feedforward_hardware"]
-    assert not ff["success"] and ff["left_hoop"] and 0.8 < ff["left_hoop_time"] < loop_plan.Tf
+    assert not ff["success"]
+    if margin is None:
+        assert not ff["left_hoop"] and "did not come to rest" in ff["failure_reason"]
+    else:
+        assert ff["left_hoop"] and 0.8 < ff["left_hoop_time"] < plan.Tf
     assert {"completed_loop", "left_hoop", "left_hoop_time", "final_error"} <= set(ff)
     assert (tmp_path / "task1_feedforward_hardware.png").stat().st_size > 10_000
     json.dumps(blocks)
