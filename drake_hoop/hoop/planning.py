@@ -57,13 +57,14 @@ __all__ = [
 #: Final ball angle of Task 1: one loop in the negative direction (docs/modelling.md, "Task 1").
 LOOP_PSI_FINAL = -2.0 * math.pi
 
-#: Default guard margin of the loop plans, m/s^2: gamma_1 (14) <= -3 everywhere. The cheap loop
-#: meets its guard bound three times (the swing's turning point near psi = 1.3 rad, the pass over
-#: the top, the turning point after it), and through the rig loop a plant whose I, b, Rb and c_o
-#: differ from the model's carries the ball past those points: a margin of 1 m/s^2 leaves the turning
-#: point only 0.1 rad below psi = pi/2 and the top pass 0.5 rad/s above the slowest that stays on
-#: the hoop (docs/modelling.md, "Task 1", "Guards"). README, "The rig loop", has the campaigns.
-LOOP_GUARD_MARGIN = 3.0
+#: Default guard margin of the loop plans, m/s^2. The cheap loop meets its guard bound three
+#: times: at the turning point of the swing that pumps the ball (at rest, so cos psi >= margin / g),
+#: over the top ((Ro - Rb) psi_dot^2 >= g + margin) and at the turning point after it. Through the
+#: rig loop a plant whose I, b, Rb and c_o differ from the model's carries the ball past these
+#: points: a margin of 1 m/s^2 leaves the turning point 0.1 rad below psi = pi/2 and the top pass
+#: 0.5 rad/s above the slowest that stays on the hoop; 3.5 m/s^2 leaves 0.36 rad and 1.7 rad/s
+#: (docs/modelling.md, "Task 1", "Guards"). README, "The rig loop", has the campaigns.
+LOOP_GUARD_MARGIN = 3.5
 
 
 def _check_direction(direction) -> int:
