@@ -334,8 +334,8 @@ def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
 @pytest.mark.slow
 def test_without_compensation_the_loop_fails_at_80_ms_where_the_compensated_one_succeeds(
         loop_plan):
-    # Seed 0, latencies 60, 80, 120 ms: uncompensated, the default loop completes at 60 ms
-    # (tracking 17 times worse) and first fails at 80 ms; compensated it completes at all three.
+    # Seed 0, latencies 40 to 120 ms: uncompensated, the default loop completes at 40 ms
+    # (tracking 17 times worse) and leaves the hoop from 60 ms on; compensated it completes.
     from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
     on, off = (run_hardware(LOOP, loop_plan, HardwareConfig(latency_periods=4, seed=0,
