@@ -219,7 +219,8 @@ def test_a_record_ending_on_a_grid_time_has_non_decreasing_times_for_its_replay(
     from drake_hoop.hoop import plan_loop, run_loop
     from drake_hoop.viz import replay_hoop
 
-    plan = plan_loop(knots=31, u_max=1e308)  # the plan ends at t_max = 3 s: runs to 5 s
+    # With the paper's guard margin this plan ends at t_max = 3 s: the run goes to 5 s.
+    plan = plan_loop(knots=31, u_max=1e308, guard_margin=1.0)
     record, _ = run_loop(plan, feedback=False)
     assert record.t[-1] == pytest.approx(5.0)
     assert np.all(np.diff(record.t) >= 0.0)
