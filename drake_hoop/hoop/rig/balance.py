@@ -15,13 +15,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ...checks import check_instance, check_positive
 from ..dynamics import wrap_angle
 from ..lqr import DriveBalanceDesign
 from ..plant import Mode
 from .estimation import U_SAMPLE_OFFSET
+from .override import HeldCommandOverride
 
 __all__ = ["DriveBalancer", "drive_lag_step"]
 
@@ -40,7 +40,7 @@ def drive_lag_step(lag: float, pending: float, u: float, period: float, tau: flo
     return u * tau + (lag - u * tau) * decay, 0.0
 
 
-class DriveBalancer(LeafSystem):
+class DriveBalancer(HeldCommandOverride):
     """Between the command and the drive: on the inner hoop, u = sat(-K z) of a
     `DriveBalanceDesign`; elsewhere the command passes through.
 
@@ -66,29 +66,19 @@ class DriveBalancer(LeafSystem):
     """
 
     def __init__(self, design: DriveBalanceDesign, u_max: float = 300.0):
-        super().__init__()
+        # [balancing, u held, e, p, u sent over the current period]
+        super().__init__("balancing", np.zeros(5))
         self.design = check_instance("design", design, DriveBalanceDesign,
                                      "a DriveBalanceDesign")
         self.u_max = check_positive("u_max", u_max)
         self.period = design.period
         self._staircase = design.speed_command == "euler"
         self._gain = np.asarray(design.K, dtype=float).ravel()
-        self._command = self.DeclareVectorInputPort("command", 1)
         self._mode = self.DeclareVectorInputPort("mode", 1)
         self._state_in = self.DeclareVectorInputPort("state", 4)
-        # [balancing, u held, e, p, u sent over the current period]
-        self._memory = self.DeclareDiscreteState(BasicVector(np.zeros(5)))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
                                                 self._record_sent)
-        # Memory and the passed-through command only: not re-evaluated per derivative.
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc,
-                                     prerequisites_of_calc={self.xd_ticket(),
-                                                            self._command.ticket()})
-        self.DeclareVectorOutputPort(
-            "balancing", BasicVector(1),
-            lambda context, out: out.SetAtIndex(0, context.get_discrete_state(self._memory)[0]),
-            prerequisites_of_calc={self.xd_ticket()})
 
     def law(self, x, lag: float, pending: float) -> float:
         """sat(-K z) for the estimate ``x`` = [theta, theta_dot, psi, psi_dot] and the drive's
@@ -111,7 +101,3 @@ class DriveBalancer(LeafSystem):
         memory = context.get_discrete_state(self._memory).CopyToVector()
         memory[4] = self.get_output_port(0).Eval(context)[0]
         discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
-
-    def _calc(self, context, output):
-        memory = context.get_discrete_state(self._memory)
-        output.SetAtIndex(0, memory[1] if memory[0] > 0.5 else self._command.Eval(context)[0])

@@ -21,12 +21,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from ...checks import check_bool, check_positive
 from ..dynamics import ballistic, touchdown_psi_dot, wrap_angle
 from ..params import Hoop, HoopParams, rolling_coefficients
 from ..plant import Mode
+from .override import HeldCommandOverride
 
 __all__ = ["LandingSpeedMatcher", "predict_touchdown", "capture_rate"]
 
@@ -74,7 +74,7 @@ def capture_rate(params: HoopParams) -> float:
     return math.sqrt(abs(c.c / c.a))
 
 
-class LandingSpeedMatcher(LeafSystem):
+class LandingSpeedMatcher(HeldCommandOverride):
     """Between the task's command and the drive: in the first flight towards the inner hoop,
     u drives the hoop to the speed that lands the ball with the wanted psi_dot.
 
@@ -117,7 +117,9 @@ class LandingSpeedMatcher(LeafSystem):
     def __init__(self, params: HoopParams, period: float = 0.02, u_max: float = 300.0,
                  motor_time_constant: float = 0.0, capture_gain: float = 1.0,
                  refine: bool = True):
-        super().__init__()
+        # [matching now, u held, landed once, touchdown speed theta_dot*, touchdown time (-1:
+        # none predicted yet), frames the EKF has used in flight, the EKF's mode left FREE since]
+        super().__init__("matching", [0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0])
         self.params = params
         self.period = check_positive("period", period)
         self.u_max = check_positive("u_max", u_max)
@@ -127,25 +129,11 @@ class LandingSpeedMatcher(LeafSystem):
         self.refine = check_bool("refine", refine)
         self._inner = rolling_coefficients(params, Hoop.INNER)
         self._rate = capture_rate(params)
-        self._command = self.DeclareVectorInputPort("command", 1)
         self._mode = self.DeclareVectorInputPort("mode", 1)
         self._state_in = self.DeclareVectorInputPort("state", 4)
         self._flight = self.DeclareVectorInputPort("flight", 5)
         self._counts = self.DeclareVectorInputPort("frame_counts", 4)
-        # [matching now, u held, landed once, touchdown speed theta_dot*, touchdown time (-1:
-        # none predicted yet), frames the EKF has used in flight, the EKF's mode left FREE since]
-        self._memory = self.DeclareDiscreteState(BasicVector([0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0]))
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
-        # The held u or the command: the estimate inputs are read at the ticks only, so the
-        # output does not depend on them (nor on time), and the simulator does not re-evaluate it
-        # between ticks.
-        self.DeclareVectorOutputPort("hoop_acceleration", BasicVector(1), self._calc,
-                                     prerequisites_of_calc={self.xd_ticket(),
-                                                            self._command.ticket()})
-        self.DeclareVectorOutputPort(
-            "matching", BasicVector(1),
-            lambda context, out: out.SetAtIndex(0, context.get_discrete_state(self._memory)[0]),
-            prerequisites_of_calc={self.xd_ticket()})
 
     def touchdown_speed(self, flight):
         """(theta_dot*, time to touchdown) for the flight ``flight``, or None if it misses."""
@@ -181,7 +169,3 @@ class LandingSpeedMatcher(LeafSystem):
             matching, u = 1.0, min(max(u, -self.u_max), self.u_max)
         discrete_state.get_mutable_vector(self._memory).SetFromVector(
             [matching, u, landed, speed, t_land, frames_seen, flickered])
-
-    def _calc(self, context, output):
-        memory = context.get_discrete_state(self._memory)
-        output.SetAtIndex(0, memory[1] if memory[0] > 0.5 else self._command.Eval(context)[0])
