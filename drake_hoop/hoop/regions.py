@@ -42,7 +42,7 @@ from pydrake.symbolic import Polynomial, Variables
 
 from ..checks import check_finite_vector, check_integer, check_positive, check_probability
 from .controllers import StationaryLqr, make_balance_controller
-from .loops import run_balance, run_loop
+from .loops import IDEAL_SIMULATION, run_balance, run_loop
 from .lqr import design_loop_tvlqr, design_stationary_lqr
 from .params import Hoop, HoopParams, rolling_coefficients
 
@@ -400,7 +400,9 @@ def _simulate_region(region: RegionOfAttraction, x0, t_final: float):
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, Mode.OUTER)
-    trajectory = simulate_hybrid(diagram, plant, t_final, context=context)
+    # The ideal loops' integrator; only the jumps and the end state are needed.
+    settings = dict(IDEAL_SIMULATION, record="events")
+    trajectory = simulate_hybrid(diagram, plant, t_final, context=context, **settings)
     return bool(np.all(trajectory.mode == Mode.OUTER)), trajectory.state[-1, :4]
 
 
