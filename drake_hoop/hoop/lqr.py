@@ -51,6 +51,7 @@ __all__ = [
     "design_loop_tvlqr",
     "design_sampled_tvlqr",
     "design_throw_tvlqr",
+    "lead_nominal_input",
     "clear_design_cache",
 ]
 
@@ -522,6 +523,52 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
     return _cached(key, plan, lambda: _solve_sampled(plan, period, Q, R, Qf, substeps))
 
 
+def _mean_nominal_input(plan, breaks, t_start: float, t_end: float) -> float:
+    """The mean of u* over [t_start, t_end], u* = 0 after Tf (the throw coasts); ``breaks``
+    are u*'s knots. u* is first-order hold: the trapezoid over its knots in the interval is
+    exact."""
+    inside = min(t_end, plan.Tf)
+    if inside <= t_start:
+        return 0.0
+    s = np.unique(np.concatenate([[t_start, inside],
+                                  breaks[(breaks > t_start) & (breaks < inside)]]))
+    return float(np.trapezoid([plan.u_traj.value(si)[0, 0] for si in s], s) / (t_end - t_start))
+
+
+def lead_nominal_input(design: TvlqrDesign, lead: float) -> TvlqrDesign:
+    """A sampled design whose nominal input at tick k is u* read ``lead`` seconds ahead.
+
+    ``u_samples[k]`` becomes the mean of u* over [t_k + lead, t_k + lead + dt_k] (dt_k the
+    stage's hold, u* = 0 after Tf); the gains, k0 and the state reference stay. A drive that
+    delivers the held u with a mean lag of ``lead`` (the 50 Hz Euler staircase of the speed
+    command and the motor's speed lag, which the design's model does not hold) then gives the
+    planned hoop acceleration on average (docs/modelling.md, "The rig").
+
+    Parameters
+    ----------
+    design : TvlqrDesign
+        A sampled design (`design_sampled_tvlqr`).
+    lead : float
+        s, >= 0 (0: the design itself).
+
+    Returns
+    -------
+    TvlqrDesign
+    """
+    check_instance("design", design, TvlqrDesign, "a TvlqrDesign")
+    if design.period is None:
+        raise ValueError("design must be a sampled TvlqrDesign (period set), got a continuous one")
+    lead = check_positive("lead", lead, allow_zero=True)
+    if lead == 0.0:
+        return design
+    plan, T = design.plan, design.period
+    breaks = np.array(plan.u_traj.get_segment_times())
+    ticks = np.arange(len(design.u_samples)) * T
+    ends = np.minimum(ticks + T, plan.Tf)
+    u = [_mean_nominal_input(plan, breaks, tk + lead, te + lead) for tk, te in zip(ticks, ends)]
+    return dataclasses.replace(design, u_samples=np.array(u))
+
+
 def _solve_sampled(plan, period, Q, R, Qf, substeps) -> TvlqrDesign:
     """The discretisation and the Riccati recursion of `design_sampled_tvlqr`."""
     coeffs = rolling_coefficients(plan.params, Hoop.OUTER)
@@ -533,9 +580,7 @@ def _solve_sampled(plan, period, Q, R, Qf, substeps) -> TvlqrDesign:
     stages = []
     for tk, te in zip(ticks, ends):
         dt = te - tk
-        # u* is first-order hold: the trapezoid over its breaks in the interval is exact.
-        s = np.unique(np.concatenate([[tk, te], breaks[(breaks > tk) & (breaks < te)]]))
-        u_ff = np.trapezoid([plan.u_traj.value(si)[0, 0] for si in s], s) / dt
+        u_ff = _mean_nominal_input(plan, breaks, tk, te)
         n = max(1, int(math.ceil(substeps * dt / T)))
         x_end, A, B = _rk4_with_jacobians(plan.x_traj.value(tk).ravel(), u_ff, coeffs, dt, n)
         stages.append((A, B, x_end - plan.x_traj.value(te).ravel(), u_ff, dt / T))

@@ -32,7 +32,7 @@ from ...checks import (check_bool, check_choice, check_finite_vector, check_inst
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from ..params import HoopParams
 from ..plant import HoopPlant, Mode
-from ..lqr import design_drive_balance_lqr
+from ..lqr import design_drive_balance_lqr, lead_nominal_input
 from ..tasks import LoopTask, ThrowTask
 from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, check_blackout,
                      psi_noise_std, tick_index)
@@ -154,6 +154,12 @@ class HardwareConfig:
         Task 2's balancing on the inner hoop: the discrete-time LQR of the sampled drive (held
         u, motor lag, the Euler staircase's step; `DriveBalancer`, "drive", the default) or the
         task's continuous balancing LQR sampled every period ("continuous").
+    throw_feedforward_lead : float, optional
+        Task 2: the throw TVLQR's nominal input u* is read this long ahead, s (>= 0;
+        `lead_nominal_input`), to cancel the mean lag of the drive that its model does not
+        hold. None (the default): for the Euler staircase half a period (the staircase's mean
+        lag behind the exact integral) plus ``motor_time_constant``; 0 for the exact command.
+        See `throw_lead`.
     """
 
     period: float = 0.02
@@ -184,6 +190,7 @@ class HardwareConfig:
     capture_gain: float = 1.0
     keep_takeoffs: bool | None = None
     balance_design: str = "drive"
+    throw_feedforward_lead: float | None = None
 
     def __post_init__(self):
         # Checked here, once, so that a bad setting fails before any planning or simulation (and
@@ -220,10 +227,23 @@ class HardwareConfig:
             check_finite_vector("initial_estimate_error", self.initial_estimate_error, 2))))
         if self.controller_u_max is not None:
             check_positive("controller_u_max", self.controller_u_max)
+        if self.throw_feedforward_lead is not None:
+            object.__setattr__(self, "throw_feedforward_lead", check_positive(
+                "throw_feedforward_lead", self.throw_feedforward_lead, allow_zero=True))
 
     def replace(self, **changes) -> "HardwareConfig":
         """A copy with some settings changed."""
         return dataclasses.replace(self, **changes)
+
+    @property
+    def throw_lead(self) -> float:
+        """The lead of the throw's nominal input, s: ``throw_feedforward_lead``, or its default
+        (half a period plus the motor's time constant for the Euler staircase, else 0)."""
+        if self.throw_feedforward_lead is not None:
+            return self.throw_feedforward_lead
+        if self.speed_command != "euler":
+            return 0.0
+        return 0.5 * self.period + self.motor_time_constant
 
     @property
     def latency_s(self) -> float:
@@ -299,7 +319,8 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         command = controller.GetOutputPort("hoop_acceleration")
         state_inputs, mode_inputs = [controller.GetInputPort("state")], []
     else:
-        parts = task.add_controllers(builder, plan, period=T, u_max=task.rig_u_max(config))
+        parts = task.add_controllers(builder, plan, period=T, u_max=task.rig_u_max(config),
+                                     design=_throw_design(task, plan, config))
         command = parts.pop("command")
         state_inputs, mode_inputs = parts.pop("state_inputs"), parts.pop("mode_inputs")
     if controller is None and isinstance(task, ThrowTask) and config.landing_speed_match:
@@ -347,6 +368,14 @@ def _euler_input(builder, parts, command, config):
     builder.Connect(command, hold.get_input_port(0))
     parts["euler_input_hold"] = hold
     return hold.get_output_port(0)
+
+
+def _throw_design(task, plan, config):
+    """Task 2's sampled throw TVLQR with its nominal input led by ``config.throw_lead``
+    (`lead_nominal_input`); None (the task's own design) for Task 1 or no lead."""
+    if not isinstance(task, ThrowTask) or config.throw_lead == 0.0:
+        return None
+    return lead_nominal_input(task.design(plan, config.period), config.throw_lead)
 
 
 def _estimator_motor_lag(config):
@@ -638,7 +667,9 @@ def hardware_summary(task, plan, trajectory, parts, *, success=None, error=None)
                        "max_hoop_speed": config.max_hoop_speed,
                        "landing_speed_match": "landing_matcher" in parts,
                        "balance_design": ("drive" if "drive_balancer" in parts
-                                          else "continuous")},
+                                          else "continuous"),
+                       "throw_feedforward_lead_s": (config.throw_lead
+                                                    if isinstance(task, ThrowTask) else None)},
              "ekf": {"process_noise": ekf.process_noise, "gate_sigma": ekf.gate,
                      "flight_model": ekf.flight_model, "filter_substeps": ekf.filter_substeps,
                      "compensation_substeps": ekf.compensation_substeps,
