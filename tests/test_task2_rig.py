@@ -196,3 +196,91 @@ def test_task2_on_the_real_rigs_drive_balances_most_perturbed_trials(throw_plan)
     result = robustness(THROW, trials=12, seed=2, processes=1, plan=throw_plan,
                         config=HardwareConfig(**RIG_EULER))
     assert result["successes"] >= 9, [o["failure_reason"] for o in result["outcomes"]]
+
+
+# -- the throw's feedforward lead ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("lead", [0.005, 0.02, 0.03])
+def test_led_nominal_input_integrates_the_plans_input_after_the_lead(throw_plan, lead):
+    # Closed form: the led holds u_k over dt_k integrate u* over [lead, Tf] (u* = 0 after Tf),
+    # exactly (u* is first-order hold); the gains and k0 stay the design's.
+    from drake_hoop.hoop.lqr import design_throw_tvlqr, lead_nominal_input
+
+    design = design_throw_tvlqr(throw_plan, T)
+    led = lead_nominal_input(design, lead)
+    ticks = np.arange(len(design.u_samples)) * T
+    holds = np.minimum(ticks + T, throw_plan.Tf) - ticks
+    s = np.unique(np.concatenate([[lead, throw_plan.Tf],
+                                  [b for b in throw_plan.u_traj.get_segment_times()
+                                   if lead < b < throw_plan.Tf]]))
+    integral = np.trapezoid([throw_plan.u_traj.value(si)[0, 0] for si in s], s)
+    assert np.sum(led.u_samples * holds) == pytest.approx(integral, rel=1e-9, abs=1e-9)
+    assert np.array_equal(led.K_samples, design.K_samples)
+    assert np.array_equal(led.k0_samples, design.k0_samples)
+    assert lead_nominal_input(design, 0.0) is design
+
+
+@pytest.mark.parametrize("lead, word", [(-0.01, "lead"), ("0.02", "lead"), (float("nan"), "lead"),
+                                        (True, "lead")])
+def test_lead_nominal_input_rejects_bad_leads(throw_plan, lead, word):
+    from drake_hoop.hoop.lqr import design_throw_tvlqr, lead_nominal_input
+
+    with pytest.raises(ValueError, match=word):
+        lead_nominal_input(design_throw_tvlqr(throw_plan, T), lead)
+
+
+def test_lead_nominal_input_needs_a_sampled_design(throw_plan):
+    from drake_hoop.hoop.lqr import design_throw_tvlqr, lead_nominal_input
+
+    with pytest.raises(ValueError, match="sampled"):
+        lead_nominal_input(design_throw_tvlqr(throw_plan), 0.02)
+
+
+@pytest.mark.parametrize("settings, lead", [
+    ({}, 0.0),
+    ({"speed_command": "euler"}, 0.5 * T + TAU),
+    ({"speed_command": "euler", "motor_time_constant": 0.02}, 0.5 * T + 0.02),
+    ({"speed_command": "euler", "throw_feedforward_lead": 0.0}, 0.0),
+    ({"throw_feedforward_lead": 0.015}, 0.015),
+])
+def test_throw_lead_defaults_to_the_drives_unmodelled_lag_and_is_built(throw_plan, settings,
+                                                                        lead):
+    from drake_hoop.hoop.lqr import design_throw_tvlqr
+    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+
+    config = HardwareConfig(**settings)
+    assert config.throw_lead == pytest.approx(lead)
+    assert config.describe()["throw_feedforward_lead"] == settings.get("throw_feedforward_lead")
+    _, parts = build_hardware_diagram(THROW, throw_plan, config)
+    u_samples = parts["throw_controller"].design.u_samples
+    nominal = design_throw_tvlqr(throw_plan, T).u_samples
+    assert np.array_equal(u_samples, nominal) == (lead == 0.0)
+
+
+@pytest.mark.parametrize("value", [-0.01, "0.02", float("inf"), False])
+def test_throw_feedforward_lead_is_checked(value):
+    from drake_hoop.hoop.rig import HardwareConfig
+
+    with pytest.raises(ValueError, match="throw_feedforward_lead"):
+        HardwareConfig(throw_feedforward_lead=value)
+
+
+@pytest.mark.slow
+def test_the_led_throw_lands_more_trials_on_the_real_rigs_drive(throw_plan):
+    # A rate over 3 seeds x 10 perturbed trials (5 % spread of I, b, Rb, c_o, 5 % dropped
+    # frames) on the rig's Euler staircase: with the default lead at least 28 of the 30 throws
+    # balance, and no fewer than without the lead on the same trials.
+    from drake_hoop.hoop import robustness
+    from drake_hoop.hoop.rig import HardwareConfig
+
+    def successes(config):
+        results = [robustness(THROW, trials=10, seed=seed, processes=1, plan=throw_plan,
+                              config=config) for seed in (5, 6, 7)]
+        return sum(r["successes"] for r in results), [
+            o["failure_reason"] for r in results for o in r["outcomes"] if not o["success"]]
+
+    led, reasons = successes(HardwareConfig(**RIG_EULER))
+    unled, _ = successes(HardwareConfig(**RIG_EULER, throw_feedforward_lead=0.0))
+    assert led >= 28, reasons
+    assert led >= unled, (led, unled)
