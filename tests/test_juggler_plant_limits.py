@@ -14,7 +14,8 @@ from drake_hoop.juggler.ballistics import flight_state
 P = JugglerParams()
 
 
-def _run(x0, force, t_final, resting=False, params=P):
+def _plant_under_force(x0, force, resting=False, params=P):
+    """(diagram, plant, root context): the plant at ``x0`` under a constant force."""
     builder = DiagramBuilder()
     plant = builder.AddSystem(JugglerPlant(params))
     source = builder.AddSystem(ConstantVectorSource([force]))
@@ -22,6 +23,11 @@ def _run(x0, force, t_final, resting=False, params=P):
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), x0, resting=resting)
+    return diagram, plant, context
+
+
+def _run(x0, force, t_final, resting=False, params=P):
+    diagram, plant, context = _plant_under_force(x0, force, resting, params)
     return simulate_hybrid(diagram, plant, t_final, context=context, accuracy=1e-10)
 
 
@@ -92,3 +98,28 @@ def test_force_input_is_saturated_at_u_max(force):
 def test_u_max_must_be_positive(value):
     with pytest.raises(ValueError, match="u_max"):
         JugglerParams(u_max=value)
+
+
+def _prediction(x0, force, resting=False):
+    _, plant, context = _plant_under_force(x0, force, resting)
+    return plant.time_to_event(plant.GetMyContextFromRoot(context))
+
+
+@pytest.mark.parametrize("x0, force, expected", [
+    # Rising: the apex of (1), x12 / g_u (the impact comes later).
+    ([0.1, 1.5, 0.0, 0.0], 0.0, 1.5 / P.g_u),
+    # Falling onto a still piston: the gap h closes at sqrt(2 h / g_d).
+    ([0.2, 0.0, 0.0, 0.0], 0.0, math.sqrt(2 * 0.2 / P.g_d)),
+    # Falling at v onto a piston rising at w under force u: h = (w - v) t + (g_d + u / m_p) t^2 / 2.
+    ([0.05, -0.5, 0.0, 0.3], 6.0, None),
+])
+def test_the_plant_predicts_its_next_apex_and_impact(x0, force, expected):
+    """Closed forms of the free flight (1) against the piston's present acceleration."""
+    if expected is None:
+        a, b, h = 0.5 * (P.g_d + force / P.m_p), x0[3] - x0[1], x0[0] - x0[2]
+        expected = (-b + math.sqrt(b * b + 4 * a * h)) / (2 * a)
+    assert _prediction(x0, force) == pytest.approx(expected, rel=1e-12)
+
+
+def test_a_resting_ball_predicts_nothing():
+    assert _prediction([0.0, 0.0, 0.0, 0.0], 0.0, resting=True) == math.inf

@@ -41,6 +41,20 @@ class JugglerMode(enum.IntEnum):
     RESTING = 2  #: the ball moves with the piston (x11 = x21, x12 = x22)
 
 
+def _first_root(a: float, b: float, c: float) -> float:
+    """The first t > 0 with a t^2 + b t + c = 0 for a gap c > 0 (inf if none)."""
+    if c <= 0.0:
+        return math.inf
+    if a == 0.0:
+        return -c / b if b < 0.0 else math.inf
+    disc = b * b - 4.0 * a * c
+    if disc < 0.0:
+        return math.inf
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
+    roots = (q / a, c / q if q else math.inf)
+    return min((r for r in roots if r > 0.0), default=math.inf)
+
+
 def impact_map(x12: float, x22: float, params: JugglerParams, e: float | None = None):
     """Post-impact velocities ``(x12+, x22+) = R (x12, x22)`` of (8), the velocity rows of jump map (9).
 
@@ -325,6 +339,28 @@ class JugglerPlant(HybridLeafSystem):
         """Whether a ball resting on the free piston at ``velocity`` would be left behind at once."""
         acc = (self._force(context) - self.params.m_b * self.params.gamma) / self._mass[True]
         return acc + self._free_ball_deceleration(velocity) < 0
+
+    # -- predicted crossings (step planning, `HybridLeafSystem.time_to_event`) -----------------------
+    def time_to_event(self, context) -> float:
+        """The predicted time to the ball's next apex or impact, s.
+
+        Rising: the apex x12 = 0 of the free flight, exact. In flight: the first root of the gap
+        x11 - x21 under the present accelerations of ball and piston (the piston's from the
+        present force), which sharpens step by step as the impact nears. ``inf`` for a resting or
+        held ball, or when no crossing is ahead.
+        """
+        mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
+        if self.hold_ball or mode == _RESTING:
+            return math.inf
+        xc = context.get_continuous_state_vector()
+        x11, x12, x21, x22 = (xc.GetAtIndex(i) for i in range(4))
+        ball_acc = self._ball_acc_rising if mode == _RISING else self._ball_acc_falling
+        best = -x12 / ball_acc if mode == _RISING and x12 > 0.0 else math.inf
+        if context.get_discrete_state(self._stop_index).GetAtIndex(0) != 0:
+            piston_acc, x22 = 0.0, 0.0
+        else:
+            piston_acc = self._force(context) / self._mass[False]
+        return min(best, _first_root(0.5 * (ball_acc - piston_acc), x12 - x22, x11 - x21))
 
     def _check_contact(self, context, state):
         """Jumps whose witness would start at zero: a flying ball inside D, a resting ball let go."""
