@@ -222,8 +222,9 @@ class JugglerRun:
 #: step cap (s) and record spacing (s). The settings are the cheapest whose impact times stay
 #: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it). In the ideal loop
 #: the piston tracks a reference that flows with it (`PistonTracking`), so the servo's
-#: gain does not amplify the local error: the steps reach the cap between the plan's kinks, and
-#: most of the cost is the isolation of the impacts and apexes; it is recorded every 5 ms. The
+#: gain does not amplify the local error, and the plant predicts its impacts and apexes
+#: (`JugglerPlant.time_to_event`), so their isolation takes a few steps; it is recorded every
+#: 5 ms. The
 #: implementation layer's 1 kHz events end a step at every sample, which one fifth-order step
 #: spans; its impact times follow the isolation tolerance (the detector's timing starts there),
 #: and it is recorded at every sample.
