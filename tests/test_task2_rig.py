@@ -268,17 +268,16 @@ def test_throw_feedforward_lead_is_checked(value):
 
 @pytest.mark.slow
 def test_the_led_throw_lands_more_trials_on_the_real_rigs_drive(throw_plan):
-    # A rate over 3 seeds x 10 perturbed trials (5 % spread of I, b, Rb, c_o, 5 % dropped
-    # frames) on the rig's Euler staircase: with the default lead at least 28 of the 30 throws
-    # balance, and no fewer than without the lead on the same trials.
+    # A rate over 30 perturbed trials, each with its own seeded draw (5 % spread of I, b, Rb,
+    # c_o, camera noise, 5 % dropped frames) on the rig's Euler staircase: with the default lead
+    # at least 28 of the 30 throws balance, and no fewer than without the lead on the same trials.
     from drake_hoop.hoop import robustness
     from drake_hoop.hoop.rig import HardwareConfig
 
     def successes(config):
-        results = [robustness(THROW, trials=10, seed=seed, processes=1, plan=throw_plan,
-                              config=config) for seed in (5, 6, 7)]
-        return sum(r["successes"] for r in results), [
-            o["failure_reason"] for r in results for o in r["outcomes"] if not o["success"]]
+        result = robustness(THROW, trials=30, seed=5, processes=2, plan=throw_plan, config=config)
+        return result["successes"], [o["failure_reason"] for o in result["outcomes"]
+                                     if not o["success"]]
 
     led, reasons = successes(HardwareConfig(**RIG_EULER))
     unled, _ = successes(HardwareConfig(**RIG_EULER, throw_feedforward_lead=0.0))
