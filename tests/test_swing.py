@@ -39,9 +39,9 @@ def test_the_swing_task_is_a_loop_task_the_rig_accepts(swing_plan):
     assert isinstance(SWING, SwingTask) and SWING.name == "swing"
     assert check_task(SWING) is SWING
     assert SWING.psi_target(swing_plan) == pytest.approx(AMPLITUDE, abs=1e-6)
-    # the motor's limit, as for the loop
+    # on the rig its controllers saturate at the motor's limit, as the loop's do
     config = HardwareConfig()
-    assert SWING.rig_u_max(config) == LOOP.rig_u_max(config) == config.motor_max_acceleration
+    assert config.controller_saturation == config.motor_max_acceleration
 
 
 @pytest.mark.slow

@@ -251,7 +251,7 @@ def test_the_loop_judge_asks_for_the_ball_at_rest_at_the_end(plan, runs, rate):
 @pytest.mark.parametrize("u_max, expected", [(None, HardwareConfig().motor_max_acceleration),
                                              (80.0, 80.0)])
 def test_the_loop_controllers_on_the_rig_saturate_at_the_motor_limit_unless_told(u_max, expected):
-    assert LOOP.rig_u_max(HardwareConfig(controller_u_max=u_max)) == expected
+    assert HardwareConfig(controller_u_max=u_max).controller_saturation == expected
 
 
 def test_sampled_controller_at_50_hz_still_completes(plan, design):

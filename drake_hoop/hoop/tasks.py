@@ -84,14 +84,6 @@ class LoopTask:
         return {"controller": controller, "command": controller.GetOutputPort("hoop_acceleration"),
                 "state_inputs": [controller.GetInputPort("state")], "mode_inputs": []}
 
-    def rig_u_max(self, config) -> float | None:
-        """The controllers' saturation in the rig loop: ``config.controller_u_max``, else the
-        motor's limit. The plan uses nearly all of its own u_max near the top; a model error
-        there needs feedback beyond it, and the motor can give it."""
-        if config.controller_u_max is not None:
-            return config.controller_u_max
-        return config.motor_max_acceleration
-
     def run(self, plan, **options):
         """The ideal closed loop: `run_loop` ``(plan, **options)``."""
         return run_loop(plan, **options)
@@ -139,13 +131,6 @@ class ThrowTask:
                         u_max: float | None = None, design: TvlqrDesign | None = None) -> dict:
         """Add the throw, balance and supervisor systems (`add_throw_controllers`)."""
         return add_throw_controllers(builder, plan, design=design, period=period, u_max=u_max)
-
-    def rig_u_max(self, config) -> float | None:
-        """The controllers' saturation in the rig loop: ``config.controller_u_max``, else the
-        motor's limit (balancing on the inner hoop needs more than the plan's bound)."""
-        if config.controller_u_max is not None:
-            return config.controller_u_max
-        return config.motor_max_acceleration
 
     def run(self, plan, **options):
         """The ideal closed loop: `run_throw` ``(plan, **options)``."""

@@ -128,7 +128,7 @@ class HardwareConfig:
         Saturation of the task's controllers. By default the motor's limit for both tasks: the
         feedback that corrects a model error near the top of the loop, and the balancing of the
         ball that lands with the estimator's and the motor's errors, need more than the plan's
-        bound (see `LoopTask.rig_u_max`, `ThrowTask.rig_u_max`).
+        bound (`controller_saturation`).
     speed_command : {"exact", "euler"}
         How u becomes the motor's speed command: the exact integral ("exact",
         `SpeedCommandIntegrator`) or the forward-Euler staircase updated every period
@@ -236,6 +236,16 @@ class HardwareConfig:
         return dataclasses.replace(self, **changes)
 
     @property
+    def controller_saturation(self) -> float:
+        """The task controllers' saturation on the rig, rad/s^2: ``controller_u_max``, else the
+        motor's limit. The loop's plan uses nearly all of its own u_max near the top, where a
+        model error needs feedback beyond it, and balancing a landed ball needs more than the
+        throw plan's bound; the motor can give both."""
+        if self.controller_u_max is not None:
+            return self.controller_u_max
+        return self.motor_max_acceleration
+
+    @property
     def throw_lead(self) -> float:
         """The lead of the throw's nominal input, s: ``throw_feedforward_lead``, or its default
         (half a period plus the motor's time constant for the Euler staircase, else 0)."""
@@ -319,16 +329,16 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         command = controller.GetOutputPort("hoop_acceleration")
         state_inputs, mode_inputs = [controller.GetInputPort("state")], []
     else:
-        parts = task.add_controllers(builder, plan, period=T, u_max=task.rig_u_max(config),
+        parts = task.add_controllers(builder, plan, period=T, u_max=config.controller_saturation,
                                      design=_throw_design(task, plan, config))
         command = parts.pop("command")
         state_inputs, mode_inputs = parts.pop("state_inputs"), parts.pop("mode_inputs")
     if controller is None and isinstance(task, ThrowTask) and config.landing_speed_match:
         command = _add_landing_matcher(builder, parts, command, ekf, model, config,
-                                       task.rig_u_max(config))
+                                       config.controller_saturation)
     if controller is None and isinstance(task, ThrowTask) and config.balance_design == "drive":
         command = _add_drive_balancer(builder, parts, command, ekf, model, config,
-                                      task.rig_u_max(config))
+                                      config.controller_saturation)
     integrator = builder.AddNamedSystem("speed_command", make_speed_command(
         config.speed_command, period=T, max_speed=config.max_hoop_speed))
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
