@@ -309,7 +309,7 @@ def simulate_hybrid(
     stepper.set_target_accuracy(accuracy)
     recorder = _Recorder(system, plant, root, simulator, dict(signals or {}),
                          sample_period if record == "samples" else None)
-    planner = _StepPlanner(plant, recorder.plant_context, event_tolerance)
+    planner = _StepPlanner(system, root, simulator, event_tolerance)
 
     def monitor(ctx):
         recorder.on_step(ctx)
@@ -393,14 +393,16 @@ def _advance(simulator, planner, windows, accuracy, t_final):
 
 
 class _StepPlanner:
-    """Ends the integrator's steps just short of the jumps the plant predicts.
+    """Ends the integrator's steps just short of the crossings the systems predict.
 
-    After every step the plant's `HybridLeafSystem.time_to_event` gives the time to its next
-    crossing; within a few steps of it the next step is planned to end half an isolation
-    window before it, and from there one step of about the window crosses it, so Drake's
-    isolation bisects a step no longer than its window. A wrong prediction only costs steps:
-    a step that crosses early is bisected as usual, and after `MAX_PLANNED` planned steps
-    without a jump (a guard that grazes zero) planning waits for the next jump.
+    After every step each system of the diagram with a ``time_to_event(context)`` method (the
+    plant's `HybridLeafSystem.time_to_event`, or a controller's for its own witnesses) gives
+    the time to its next crossing; within a few steps of the nearest the next step is planned
+    to end half an isolation window before it, and from there one step of about the window
+    crosses it, so Drake's isolation bisects a step no longer than its window. A wrong
+    prediction only costs steps: a step that crosses early is bisected as usual, and after
+    `MAX_PLANNED` planned steps without an unrestricted update (a guard that grazes zero)
+    planning waits for the next one.
     """
 
     #: A crossing is planned for when predicted within this many of the last step's lengths.
@@ -408,16 +410,18 @@ class _StepPlanner:
     #: Planned steps in a row without a jump before planning waits for the next jump.
     MAX_PLANNED = 12
 
-    def __init__(self, plant, plant_context, window):
-        self.plant, self.context, self.window = plant, plant_context, window
-        self.active = type(plant).time_to_event is not HybridLeafSystem.time_to_event
+    def __init__(self, system, root, simulator, window):
+        self.simulator, self.window = simulator, window
+        self.predictors = [(s, s.GetMyContextFromRoot(root) if s is not system else root)
+                           for s in _subsystems(system) if _predicts(s)]
+        self.active = bool(self.predictors)
         self.stop = math.inf  # the planned end of the next step
         self.boundary = math.inf  # the end of the AdvanceTo in progress
         self.interrupted = False
         self.last_time = None
         self.step = math.inf
         self.planned = 0
-        self.jumps = None
+        self.updates = None
 
     def after_step(self, ctx) -> bool:
         """Plan from the step that just ended; True when the AdvanceTo in progress must end
@@ -428,11 +432,11 @@ class _StepPlanner:
         if self.last_time is not None and t > self.last_time:
             self.step = t - self.last_time
         self.last_time = t
-        jumps = self.plant.jumps_of(self.context)
-        if jumps != self.jumps:
-            self.jumps, self.planned = jumps, 0
-        tau = (self.plant.time_to_event(self.context) if self.planned < self.MAX_PLANNED
-               else math.inf)
+        updates = self.simulator.get_num_unrestricted_updates()
+        if updates != self.updates:
+            self.updates, self.planned = updates, 0
+        tau = (min(s.time_to_event(c) for s, c in self.predictors)
+               if self.planned < self.MAX_PLANNED else math.inf)
         if not 0.0 < tau < self.LOOKAHEAD * self.step:
             self.stop = math.inf
             return False
@@ -443,6 +447,19 @@ class _StepPlanner:
             self.interrupted = True
             return True
         return False
+
+
+def _subsystems(system):
+    """``system`` and, for a diagram, every system inside it."""
+    yield system
+    for child in getattr(system, "GetSystems", lambda: [])():
+        yield from _subsystems(child)
+
+
+def _predicts(system) -> bool:
+    """Whether ``system`` predicts its crossings (a ``time_to_event`` other than the default)."""
+    method = getattr(type(system), "time_to_event", None)
+    return callable(method) and method is not HybridLeafSystem.time_to_event
 
 
 class _Budget:

@@ -8,6 +8,7 @@ from drake_hoop.juggler.ballistics import flight_state
 from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
                                      tracking_start)
 from drake_hoop.juggler.plant import JugglerMode
+from drake_hoop.juggler.controller import POLICIES
 
 N_PERIODS = 6
 
@@ -92,31 +93,32 @@ def test_ideal_loop_epsilon_is_set_by_the_grid(ideal_runs, period):
     assert 0 < summary["epsilon_tracking"]["epsilon"] <= bound, (summary["epsilon_tracking"], bound)
 
 
-def test_flowing_piston_reference_stays_on_the_plan():
-    """The ideal loop's tracked (p, p_dot) is `PistonTracking`'s q plus the offset the controller
-    set at its last reset; q integrates the plan's p_ddot, so in exact arithmetic it is the plan
-    (closed form: the piecewise polynomial of `plan_piston_reference`). Checked at every step, to
-    the integrator's error at the plan's kinks."""
+@pytest.mark.parametrize("policy", POLICIES)
+def test_flowing_piston_reference_stays_on_the_plan(policy):
+    """The ideal loop's tracked (p, p_dot, p_ddot) is `PistonTracking`'s q plus the offsets the
+    controller set when the plan segment in force began; q integrates the segment's jerk, so in
+    exact arithmetic it is the segment (closed form: the cubic rows of the plan, read through
+    ``piston_reference``). Checked at every step, to the integrator's error."""
     from drake_hoop.hybrid import simulate_hybrid
 
-    setup = JugglerSetup(period=0.2)
+    setup = JugglerSetup(period=0.2, policy=policy)
     diagram, parts = build_juggler_diagram("ideal", setup)
     plant, ctrl = parts["plant"], parts["controller"]
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.3, 0.0, 0.0, 0.0])
-    worst = np.zeros(2)
+    worst = np.zeros(3)
 
     def check(root):
         sub = ctrl.GetMyContextFromRoot(root)
-        q1, q2 = ctrl.GetInputPort("flowing_reference").Eval(sub)
-        dp, dv = ctrl.GetOutputPort("reference_offset").Eval(sub)
-        p, v, _ = ctrl.plan_value(sub, root.get_time())
-        worst[:] = np.maximum(worst, np.abs([q1 + dp - p, q2 + dv - v]))
+        q = ctrl.GetInputPort("flowing_reference").Eval(sub)
+        _, dp, dv, da = ctrl.GetOutputPort("reference_segment").Eval(sub)
+        p, v, a = ctrl.GetOutputPort("piston_reference").Eval(sub)
+        worst[:] = np.maximum(worst, np.abs([q[0] + dp - p, q[1] + dv - v, q[2] + da - a]))
 
     settings = {k: v for k, v in SIMULATION["ideal"].items() if k != "sample_period"}
     simulate_hybrid(diagram, plant, 1.3, context=context, record="events", on_step=check,
                     **settings)
-    assert worst[0] < 5e-7 and worst[1] < 1e-5, worst
+    assert worst[0] < 1e-9 and worst[1] < 1e-8 and worst[2] < 1e-7, worst
 
 
 def test_clipped_ramp_is_worse_than_the_planned_reference_at_0_4(ideal_runs):

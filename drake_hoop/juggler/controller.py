@@ -38,6 +38,7 @@ __all__ = [
     "N_SEGMENTS",
     "plan_piston_reference",
     "ramp_plan",
+    "clipped_ramp_plan",
     "hold_plan",
     "evaluate_plan",
     "plan_rows",
@@ -71,6 +72,22 @@ def hold_plan(position: float, t: float = -_UNUSED) -> np.ndarray:
 def ramp_plan(t0: float, z1: float, z2: float) -> np.ndarray:
     """The paper's virtual piston (11): ``z1 + z2 (t - t0)``."""
     return _plan([[t0, z1, z2, 0.0, 0.0]])
+
+
+def clipped_ramp_plan(t0: float, z1: float, z2: float, lower: float, upper: float) -> np.ndarray:
+    """The ramp of `ramp_plan` clipped to ``[lower, upper]`` as segments: held at the end it starts
+    behind until it enters the range, the ramp, then held at the far end once it leaves."""
+    if z2 == 0:
+        return hold_plan(min(max(z1, lower), upper), t0)
+    first, last = (lower, upper) if z2 > 0 else (upper, lower)
+    enter, leave = t0 + (first - z1) / z2, t0 + (last - z1) / z2
+    rows = []
+    if enter > t0:
+        rows += [[t0, first, 0.0, 0.0, 0.0], [enter, first, z2, 0.0, 0.0]]
+    elif leave > t0:
+        rows.append([t0, z1, z2, 0.0, 0.0])
+    rows.append([max(leave, t0), last, 0.0, 0.0, 0.0])
+    return _plan(rows)
 
 
 def _hermite(t0, p0, v0, p1, v1, duration):
@@ -358,6 +375,8 @@ class _TrackingLogic:
             piston_after = p.lam * (1 + e) * x12 + (1 - p.lam - p.lam * e) * piston_speed
             plan = plan_piston_reference(t, x11, piston_after, t_hit, self.r1_star, kc.z2_star,
                                          self.lower, self.upper)
+        elif self.policy == "clipped_ramp":
+            plan = clipped_ramp_plan(t, kc.z1_star, kc.z2_star, self.lower, self.upper)
         else:
             plan = ramp_plan(t, kc.z1_star, kc.z2_star)
         return kc, plan, kc.v0
@@ -380,12 +399,18 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     ``k1 = m_p omega^2``, ``k2 = 2 zeta m_p omega`` (the acceleration feedforward vanishes on the paper's
     ramp).
 
-    The law itself is `PistonTracking` (Drake blocks), and the (p, p_dot) in it flow there: q with
-    ``q1' = q2 + dv``, ``q2' = p_ddot`` of the plan, plus the offset (dp, dv) this system sets at
-    each reset so that ``(q1 + dp, q2 + dv)`` starts on the new plan; in exact arithmetic it is the
-    plan. The integrator then makes the same error in q as in the piston's state, and the stiff
-    feedback (omega) does not amplify it. The policy ``"clipped_ramp"``, whose reference stops dead
-    at the stroke ends, corrects q to the plan through ``piston_feedforward``.
+    The law itself is `PistonTracking` (Drake blocks), and the reference (p, p_dot, p_ddot) in it
+    flows there: q with ``q1' = q2 + dv``, ``q2' = q3 + da``, ``q3' = j``, the plan segment's jerk,
+    plus the offsets (dp, dv, da) this system sets at each reset so that ``q + offsets`` starts on
+    the segment in force; in exact arithmetic it is the plan. The integrator then makes the same
+    error in q as in the piston's state, the stiff feedback (omega) does not amplify it, and the
+    force is evaluated without a Python call.
+
+    The segment in force is discrete state, switched by the ``plan_segment`` witness at each
+    segment's start, where p_ddot jumps: an integrator step that ended on the jump would evaluate
+    its last stages past it (a plan read by time is right-continuous), so error control would cut
+    every step short as it neared the switch. The switch times are known, so `time_to_event`
+    predicts them for the step planner of `drake_hoop.hybrid.simulate_hybrid`.
 
     Ports
     -----
@@ -393,12 +418,12 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     input ``impact_guard`` (1): the plant's ``impact_guard`` output (m); its zero crossing is this
     system's ``impact`` witness, direction negative-then-non-negative like the plant's own.
     input ``reference`` (2): r1 (m), r2 (m/s) from `BouncingReference`.
-    input ``flowing_reference`` (2): q of `PistonTracking` (m, m/s).
-    output ``piston_feedforward`` (3): p_ddot of the plan (m/s^2) and corrections of q's position
-    and speed (m, m/s; zero but for ``"clipped_ramp"``). State, time and ``flowing_reference``.
-    output ``reference_offset`` (2): dp (m), dv (m/s). State only.
+    input ``flowing_reference`` (3): q of `PistonTracking` (m, m/s, m/s^2).
+    output ``reference_segment`` (4): the segment's jerk j (m/s^3) and the offsets dp (m),
+    dv (m/s), da (m/s^2). State only.
     output ``z`` (2): virtual piston z1 (m), z2 (m/s). State only.
-    output ``piston_reference`` (3): p, p_dot, p_ddot the piston tracks (m, m/s, m/s^2). State and time.
+    output ``piston_reference`` (3): p, p_dot, p_ddot of the plan's segment in force (m, m/s,
+    m/s^2). State and time.
     output ``restitution`` (1): the e the controller plans with. State only.
 
     Parameters
@@ -440,17 +465,15 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
         self._declare_reference_start()
         self.hold_position = hold
-        # The tracked reference flows in `PistonTracking`: q integrates the plan's acceleration,
-        # and the offset [dp, dv] set at each reset anchors it to the new plan.
-        self._integrate_reference = policy != "clipped_ramp"
-        self._offset_index = self.DeclareDiscreteState(2)
+        # The tracked reference flows in `PistonTracking`: q integrates the segment's jerk, and
+        # [j, dp, dv, da] set at each reset and segment switch anchor it to the segment.
+        self._segment_state = self.DeclareDiscreteState(4)
         self._state_port = self.DeclareVectorInputPort("plant_state", 4)
         self._guard_port = self.DeclareVectorInputPort("impact_guard", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
-        self._flowing_port = self.DeclareVectorInputPort("flowing_reference", 2)
+        self._flowing_port = self.DeclareVectorInputPort("flowing_reference", 3)
         state_only = {self.all_state_ticket()}
-        self.DeclareVectorOutputPort("piston_feedforward", 3, self._calc_feedforward)
-        self.DeclareStateOutputPort("reference_offset", self._offset_index)
+        self.DeclareStateOutputPort("reference_segment", self._segment_state)
         self.DeclareVectorOutputPort("z", 2, self._calc_z,
                                      prerequisites_of_calc={self.all_state_ticket(),
                                                             self.time_ticket()})
@@ -459,10 +482,15 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
                                                             self.time_ticket()})
         self.DeclareVectorOutputPort("restitution", 1, self._calc_restitution,
                                      prerequisites_of_calc=state_only)
+        self._segment_index = self.DeclareDiscreteState(1)  # the plan row in force
         self._w_impact = self.MakeWitnessFunction(
             "impact", WitnessFunctionDirection.kNegativeThenNonNegative, self._guard,
             UnrestrictedUpdateEvent(self._on_impact))
-        self._witnesses = [self._w_impact]
+        # Negative until the next segment starts (its direction, like every witness here).
+        self._w_segment = self.MakeWitnessFunction(
+            "plan_segment", WitnessFunctionDirection.kNegativeThenNonNegative,
+            self._segment_guard, UnrestrictedUpdateEvent(self._on_segment))
+        self._witnesses = [self._w_impact, self._w_segment]
 
     def DoGetWitnessFunctions(self, context):
         return self._witnesses
@@ -474,29 +502,54 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
     def _plan(self, context):
         return context.get_discrete_state(self._plan_index).CopyToVector()
 
-    def _reference_now(self, context):
-        return self.plan_value(context, context.get_time())
+    def _segment(self, context) -> int:
+        return int(context.get_discrete_state(self._segment_index).GetAtIndex(0))
 
-    def _calc_feedforward(self, context, output):
-        # The one Python call of the ideal loop's force at every substep: the plan's p_ddot.
-        p, v, a = evaluate_rows(self._plan_rows(context), context.get_time(), *self._plan_bounds)
-        output.SetAtIndex(0, a)
-        if not self._integrate_reference:
-            # The clipped ramp stops dead at the stroke ends: track the plan itself.
-            q1, q2 = self._flowing_port.Eval(context)
-            dp, dv = context.get_discrete_state(self._offset_index).get_value()
-            p, v = p - q1 - dp, v - q2 - dv
-        else:
-            p = v = 0.0
-        output.SetAtIndex(1, p)
-        output.SetAtIndex(2, v)
+    def _next_segment_start(self, context) -> float:
+        """When the segment after the one in force starts, s (inf for the last)."""
+        rows, k = self._plan_rows(context), self._segment(context)
+        return rows[k + 1][0] if k + 1 < len(rows) else math.inf
+
+    def _segment_guard(self, context) -> float:
+        start = self._next_segment_start(context)
+        return context.get_time() - start if start < math.inf else -1.0
+
+    def time_to_event(self, context) -> float:
+        """The time until the next plan segment starts, s (inf if none): the step planner's
+        prediction of the ``plan_segment`` witness (`drake_hoop.hybrid.simulate_hybrid`)."""
+        return self._next_segment_start(context) - context.get_time()
+
+    @staticmethod
+    def _segment_at(rows, t: float) -> int:
+        """The row of ``rows`` in force at ``t``: the last that has started."""
+        return max((k for k, row in enumerate(rows) if row[0] <= t), default=0)
+
+    def _on_segment(self, context, event, state):
+        self._enter_segment(context, state, self._plan_rows(context))
+        return EventStatus.Succeeded()
+
+    def _enter_segment(self, context, state, rows) -> None:
+        """Make the segment of ``rows`` in force at the context's time the one tracked: its index,
+        its jerk and the offsets that put the flowing reference q on it."""
+        t = context.get_time()
+        k = self._segment_at(rows, t)
+        p, v, a = evaluate_rows(rows[k:k + 1], t)
+        q = self._flowing_port.Eval(context)
+        state.get_mutable_discrete_state(self._segment_index).SetAtIndex(0, float(k))
+        state.get_mutable_discrete_state(self._segment_state).SetFromVector(
+            [6.0 * rows[k][4], p - q[0], v - q[1], a - q[2]])
+
+    def _value_in_force(self, context) -> tuple:
+        """(p, p_dot, p_ddot) of the segment in force at the context's time."""
+        k = self._segment(context)
+        return evaluate_rows(self._plan_rows(context)[k:k + 1], context.get_time())
 
     def _calc_z(self, context, output):
         z1, z2, t_z = context.get_discrete_state(self._z_index).CopyToVector()
         output.SetFromVector([z1 + z2 * (context.get_time() - t_z), z2])
 
     def _calc_piston_reference(self, context, output):
-        output.SetFromVector(self._reference_now(context))
+        output.SetFromVector(self._value_in_force(context))
 
     def _calc_restitution(self, context, output):
         output.SetAtIndex(0, self.restitution(context.get_discrete_state(self._memo_index).CopyToVector()))
@@ -513,27 +566,23 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         state.get_mutable_discrete_state(self._z_index).SetFromVector(z)  # (12)
         state.get_mutable_discrete_state(self._plan_index).SetFromVector(plan.reshape(-1))
         state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
-        # Anchor the flowing reference q to the new plan at t: q + offset = (p, p_dot) of the plan.
-        p0, v0, _ = self.reference_at(plan, t)
-        q1, q2 = self._flowing_port.Eval(context)
-        state.get_mutable_discrete_state(self._offset_index).SetFromVector([p0 - q1, v0 - q2])
+        self._enter_segment(context, state, plan_rows(plan))
         return EventStatus.Succeeded()
 
 
 class PistonTracking(Diagram):
     """The ideal loop's piston tracking law of `HybridTrackingController`, as Drake blocks.
 
-    ``u = m_p p_ddot + k1 (q1 + dp + c1 - x21) + k2 (q2 + dv + c2 - x22)`` (`MatrixGain`), with the
-    flowing reference q of a `LinearSystem`: ``q1' = q2 + dv``, ``q2' = p_ddot``, from (hold, 0).
-    (p_ddot, c1, c2) is the controller's ``piston_feedforward``, (dp, dv) its ``reference_offset``.
+    ``u = m_p (q3 + da) + k1 (q1 + dp - x21) + k2 (q2 + dv - x22)`` (`MatrixGain`), with the
+    flowing reference q of a `LinearSystem`: ``q1' = q2 + dv``, ``q2' = q3 + da``, ``q3' = j``,
+    from (hold, 0, 0). (j, dp, dv, da) is the controller's ``reference_segment``.
 
     Ports
     -----
-    input ``piston_feedforward`` (3): m/s^2, m, m/s.
-    input ``reference_offset`` (2): m, m/s.
+    input ``reference_segment`` (4): m/s^3, m, m/s, m/s^2.
     input ``plant_state`` (4): x11, x12, x21, x22.
     output ``force`` (1): u, N.
-    output ``flowing_reference`` (2): q1 (m), q2 (m/s). State only.
+    output ``flowing_reference`` (3): q1 (m), q2 (m/s), q3 (m/s^2). State only.
 
     Parameters
     ----------
@@ -545,23 +594,20 @@ class PistonTracking(Diagram):
         super().__init__()
         k1, k2, mass = controller.k1, controller.k2, controller._ff_mass
         builder = DiagramBuilder()
-        # Integrator inputs [p_ddot, c1, c2, dp, dv]; force inputs the same, then q and x.
-        flow_inputs = builder.AddNamedSystem("flow_inputs", Multiplexer([3, 2]))
         flow = builder.AddNamedSystem("flowing_reference", LinearSystem(
-            A=[[0.0, 1.0], [0.0, 0.0]], B=[[0.0, 0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0, 0.0]],
-            C=np.eye(2), D=np.zeros((2, 5))))
-        flow.configure_default_state([controller.hold_position, 0.0])
-        law_inputs = builder.AddNamedSystem("law_inputs", Multiplexer([3, 2, 2, 4]))
+            A=[[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]],
+            B=[[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0], [1.0, 0.0, 0.0, 0.0]],
+            C=np.eye(3), D=np.zeros((3, 4))))
+        flow.configure_default_state([controller.hold_position, 0.0, 0.0])
+        # The law's inputs: [j, dp, dv, da], q, x.
+        law_inputs = builder.AddNamedSystem("law_inputs", Multiplexer([4, 3, 4]))
         law = builder.AddNamedSystem("law", MatrixGain(np.array(
-            [[mass, k1, k2, k1, k2, k1, k2, 0.0, 0.0, -k1, -k2]])))
-        builder.Connect(flow_inputs.get_output_port(0), flow.get_input_port())
-        builder.Connect(flow.get_output_port(), law_inputs.get_input_port(2))
+            [[0.0, k1, k2, mass, k1, k2, mass, 0.0, 0.0, -k1, -k2]])))
+        builder.ExportInput(flow.get_input_port(), "reference_segment")
+        builder.ConnectInput("reference_segment", law_inputs.get_input_port(0))
+        builder.Connect(flow.get_output_port(), law_inputs.get_input_port(1))
+        builder.ExportInput(law_inputs.get_input_port(2), "plant_state")
         builder.Connect(law_inputs.get_output_port(0), law.get_input_port())
-        for name, (flow_in, law_in) in {"piston_feedforward": (0, 0),
-                                        "reference_offset": (1, 1)}.items():
-            builder.ExportInput(flow_inputs.get_input_port(flow_in), name)
-            builder.ConnectInput(name, law_inputs.get_input_port(law_in))
-        builder.ExportInput(law_inputs.get_input_port(3), "plant_state")
         builder.ExportOutput(law.get_output_port(), "force")
         builder.ExportOutput(flow.get_output_port(), "flowing_reference")
         builder.BuildInto(self)

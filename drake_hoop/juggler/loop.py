@@ -110,9 +110,9 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     """Build the closed loop as a Drake diagram.
 
     Ideal: ``plant.state -> controller.plant_state``, ``plant.impact_guard -> controller.impact_guard``,
-    ``reference.reference -> controller.reference``; ``controller.piston_feedforward`` and
-    ``controller.reference_offset -> piston_tracking``, ``piston_tracking.flowing_reference ->
-    controller.flowing_reference``, ``piston_tracking.force -> plant.force``.
+    ``reference.reference -> controller.reference``; ``controller.reference_segment ->
+    piston_tracking``, ``piston_tracking.flowing_reference -> controller.flowing_reference``,
+    ``piston_tracking.force -> plant.force``.
 
     Hardware: ``plant.impacts -> bounce_sensor -> bounce_detector -> controller.bounce_count``;
     ``plant.state -> piston_encoder -> controller.piston_position`` and ``-> savitzky_golay -> pid``;
@@ -155,8 +155,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
         builder.Connect(plant.GetOutputPort("state"), ctrl.GetInputPort("plant_state"))
         builder.Connect(plant.GetOutputPort("impact_guard"), ctrl.GetInputPort("impact_guard"))
         builder.Connect(reference.GetOutputPort("reference"), ctrl.GetInputPort("reference"))
-        for name in ("piston_feedforward", "reference_offset"):
-            builder.Connect(ctrl.GetOutputPort(name), tracking.GetInputPort(name))
+        builder.Connect(ctrl.GetOutputPort("reference_segment"),
+                        tracking.GetInputPort("reference_segment"))
         builder.Connect(plant.GetOutputPort("state"), tracking.GetInputPort("plant_state"))
         builder.Connect(tracking.GetOutputPort("flowing_reference"),
                         ctrl.GetInputPort("flowing_reference"))
@@ -221,15 +221,15 @@ class JugglerRun:
 #: integrator, its accuracy, the witness isolation tolerance (s; by default 0.01 of the accuracy),
 #: step cap (s) and record spacing (s). The settings are the cheapest whose impact times stay
 #: within 1e-6 s of a run at 1e-10 (benchmarks/bench_juggler.py measures it). In the ideal loop
-#: the piston tracks a reference that flows with it (`PistonTracking`), so the servo's
-#: gain does not amplify the local error, and the plant predicts its impacts and apexes
-#: (`JugglerPlant.time_to_event`), so their isolation takes a few steps; it is recorded every
-#: 5 ms. The
-#: implementation layer's 1 kHz events end a step at every sample, which one fifth-order step
-#: spans; its impact times follow the isolation tolerance (the detector's timing starts there),
-#: and it is recorded at every sample.
+#: the piston tracks a reference that flows with it (`PistonTracking`), so the servo's gain does
+#: not amplify the local error; the flow between the plan's segment switches is polynomial, and
+#: the plant and the controller predict their crossings (`JugglerPlant.time_to_event`,
+#: `HybridTrackingController.time_to_event`), so steps end at the switches and isolation takes a
+#: few steps; it is recorded every 5 ms. The implementation layer's 1 kHz events end a step at
+#: every sample, which one fifth-order step spans; its impact times follow the isolation
+#: tolerance (the detector's timing starts there), and it is recorded at every sample.
 SIMULATION = {
-    "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=2e-2,
+    "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, event_tolerance=1e-7, max_step=2e-2,
                   sample_period=5e-3),
     "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=1e-3,
                      sample_period=1e-3),
