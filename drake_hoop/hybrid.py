@@ -422,6 +422,7 @@ class _StepPlanner:
         self.step = math.inf
         self.planned = 0
         self.updates = None
+        self.crossing = None  # the end of the planned step across a crossing, if one is next
 
     def after_step(self, ctx) -> bool:
         """Plan from the step that just ended; True when the AdvanceTo in progress must end
@@ -437,13 +438,18 @@ class _StepPlanner:
             self.updates, self.planned = updates, 0
         tau = (min(s.time_to_event(c) for s, c in self.predictors)
                if self.planned < self.MAX_PLANNED else math.inf)
-        if not 0.0 < tau < self.LOOKAHEAD * self.step:
+        crossing, self.crossing = self.crossing, None
+        if 0.0 < tau < self.LOOKAHEAD * self.step:
+            half = 0.5 * self.window
+            self.stop = t + (tau + half if tau <= self.window else tau - half)
+            self.planned += 1
+            if tau <= self.window:
+                self.crossing = self.stop
+        else:
             self.stop = math.inf
-            return False
-        half = 0.5 * self.window
-        self.stop = t + (tau + half if tau <= self.window else tau - half)
-        self.planned += 1
-        if self.stop < self.boundary:
+        # End the AdvanceTo when the new stop comes first, or when the crossing step in progress
+        # ended early: a witness isolated its jump inside it, and the rest would be a sliver.
+        if self.stop < self.boundary or (crossing is not None and t < crossing == self.boundary):
             self.interrupted = True
             return True
         return False
