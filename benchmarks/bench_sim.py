@@ -14,7 +14,8 @@ recorded states, and the ball and hoop rates theta_dot, psi, psi_dot alone: thet
 angle phi are integrators that carry an event-time difference along), and the integrator's step
 and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
 wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
-script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``.
+script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``;
+``--rows "task1 loop,drop"`` runs the named rows only.
 """
 
 from __future__ import annotations
@@ -95,6 +96,17 @@ def _differences(run, baseline):
     return dt, float(np.max(difference)), float(np.max(difference[1:4])), ""
 
 
+def _selected_rows(argv):
+    """The row names after ``--rows`` (comma-separated), or None for all rows."""
+    if "--rows" not in argv:
+        return None
+    names = {name.strip() for name in argv[argv.index("--rows") + 1].split(",")}
+    unknown = names - set(TARGETS)
+    if unknown:
+        raise ValueError(f"--rows: unknown rows {sorted(unknown)}; rows are {list(TARGETS)}")
+    return names
+
+
 def _rows():
     """(name, simulated seconds, call) for every row whose set-up works."""
     import drake_hoop.hoop as hoop
@@ -115,7 +127,8 @@ def _rows():
 
 def main() -> int:
     probe = _Probe()
-    rows = _rows()
+    selected = _selected_rows(sys.argv[1:])
+    rows = [row for row in _rows() if selected is None or row[0] in selected]
     probe.install()
     print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF base':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "

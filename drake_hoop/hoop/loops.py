@@ -75,7 +75,7 @@ def add_plant_and_selector(builder, params):
     """Add the `HoopPlant` (named ``hoop``) and the selector ``rolling_state`` of its
     ``continuous_state`` and ``mode`` outputs: the controllers see [theta, theta_dot, psi,
     psi_dot], the ``state`` output's first four entries (in free fall psi_dot is the polar rate
-    of px, py, vx, vy), with no Python call per evaluation."""
+    of px, py, vx, vy); the only Python call per evaluation is the plant's copy of its state."""
     plant = builder.AddNamedSystem("hoop", HoopPlant(params))
     stack = builder.AddNamedSystem("state_and_mode", Multiplexer([len(HoopState._fields), 1]))
     selector = builder.AddNamedSystem("rolling_state", _rolling_state_selector())

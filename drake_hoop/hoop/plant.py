@@ -117,12 +117,13 @@ class HoopPlant(HybridLeafSystem):
     (phi by (15c)/(21c), phi_dot the inertial spin rate of (15d)/(21d), so phi_dot is continuous at
     take-off).
     output ``mode`` (1): 1 = OUTER (S1), 2 = FREE (S2), 3 = INNER (S3).
-    output ``continuous_state`` (10): the continuous state, `HoopState` (no Python call per
-    evaluation, unlike ``state``): [theta, theta_dot, psi, psi_dot] first while rolling; in
-    free fall psi is the integrated polar angle, psi_dot its value at take-off and the polar
-    rate follows from px, py, vx, vy.
+    output ``continuous_state`` (10): the continuous state, `HoopState` (a copy, cheaper than
+    ``state``): [theta, theta_dot, psi, psi_dot] first while rolling; in free fall psi is the
+    integrated polar angle, psi_dot its value at take-off and the polar rate follows from px,
+    py, vx, vy.
 
-    The outputs depend on the state only.
+    The outputs depend on the state (and ``state`` and ``continuous_state`` on time, for the
+    integrator's retried steps; see the constructor), not on the input.
 
     Witness functions (only the current mode's are active)
     -------------------------------------------------------
@@ -152,12 +153,20 @@ class HoopPlant(HybridLeafSystem):
         self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
                        Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
         self.DeclareVectorInputPort("hoop_acceleration", 1)
-        continuous = self.DeclareContinuousState(len(HoopState._fields))
-        state_only = {self.all_state_ticket()}
+        self.DeclareContinuousState(len(HoopState._fields))
+        # The outputs read by the controllers depend on time as well as on the state: when
+        # error control rejects a step, Drake's integrator writes the step's initial state back
+        # without telling the cache, and only the time change invalidates entries. An output
+        # that depended on the state alone would feed the retried step's first stage the input
+        # computed from the rejected step's last stage (a wrong slope, which error control then
+        # rejects again and again, down to a hundredth of the step).
+        state_and_time = {self.all_state_ticket(), self.time_ticket()}
         self.DeclareVectorOutputPort("state", BasicVector(8), self._calc_state,
-                                     prerequisites_of_calc=state_only)
+                                     prerequisites_of_calc=state_and_time)
         self.DeclareStateOutputPort("mode", self._mode_index)  # evaluated without Python
-        self.DeclareStateOutputPort("continuous_state", continuous)
+        self.DeclareVectorOutputPort("continuous_state", BasicVector(len(HoopState._fields)),
+                                     self._calc_continuous_state,
+                                     prerequisites_of_calc={self.xc_ticket(), self.time_ticket()})
         self.DeclareInitializationUnrestrictedUpdateEvent(self._release_if_unsupported)
 
         def witness(name, guard, reset):
@@ -292,6 +301,10 @@ class HoopPlant(HybridLeafSystem):
             out[:, 6] = side * k * (x[:, 0] - x[:, 2])
             out[:, 7] = side * ((k + side) * x[:, 1] - k * x[:, 3])
         return out
+
+    @staticmethod
+    def _calc_continuous_state(context, output):
+        output.SetFrom(context.get_continuous_state_vector())
 
     def _calc_state(self, context, output):
         output.SetFromVector(self._output_from(context.get_continuous_state_vector().CopyToVector(),
