@@ -167,6 +167,22 @@ def test_outputs_do_not_depend_on_the_input():
         assert not plant.HasDirectFeedthrough(0, port.get_index())
 
 
+@pytest.mark.parametrize("name", ["state", "continuous_state"])
+def test_outputs_follow_a_state_written_back_after_a_rejected_step(name):
+    """A rejected step writes its initial state back through the live state vector (no cache
+    notification) and then resets the time: the outputs the controllers read must follow."""
+    plant = HoopPlant()
+    context = plant.CreateDefaultContext()
+    port = plant.GetOutputPort(name)
+    state = context.get_mutable_continuous_state_vector()
+    state.SetFromVector(np.full(10, 0.1))
+    context.SetTime(0.5)
+    assert port.Eval(context)[0] == pytest.approx(0.1)
+    state.SetFromVector(np.full(10, 0.2))
+    context.SetTime(0.0)
+    assert port.Eval(context)[0] == pytest.approx(0.2)
+
+
 @pytest.mark.parametrize(
     "field, value, rule",
     [("Ro", -1.0, "> 0"), ("Ri", 0.0, "> 0"), ("Rb", float("nan"), "finite"), ("I", float("inf"), "finite"),

@@ -291,12 +291,12 @@ def test_task1_command_rejects_bad_options(tmp_path, argv, capsys):
 @pytest.mark.slow
 @pytest.mark.parametrize("x0", [[0, 0, 0.05, 0], None])
 def test_ideal_loop_matches_a_run_at_accuracy_1e_10(plan, x0, monkeypatch):
-    """`IDEAL_SIMULATION` against the same run at accuracy 1e-10: event times within 1e-6 s,
+    """`LOOP_SIMULATION` against the same run at accuracy 1e-10: event times within 1e-6 s,
     the final state within 1e-5 (the issue's bounds)."""
     import drake_hoop.hoop.loops as loops
 
     run, _ = run_loop(plan, feedback=True, x0=x0, t_final=plan.Tf + 2.0)
-    monkeypatch.setitem(loops.IDEAL_SIMULATION, "accuracy", 1e-10)
+    monkeypatch.setitem(loops.LOOP_SIMULATION, "accuracy", 1e-10)
     reference, _ = run_loop(plan, feedback=True, x0=x0, t_final=plan.Tf + 2.0)
     assert [e[1:] for e in run.events] == [e[1:] for e in reference.events]
     np.testing.assert_allclose([e[0] for e in run.events], [e[0] for e in reference.events],

@@ -41,6 +41,7 @@ __all__ = [
     "judge_throw",
     "run_balance",
     "IDEAL_SIMULATION",
+    "LOOP_SIMULATION",
     "THROW_SIMULATION",
     "throw_simulation",
 ]
@@ -52,6 +53,11 @@ __all__ = [
 #: tighter accuracy.
 IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
                         sample_period=5e-3)
+#: Task 1's (`run_loop`): `IDEAL_SIMULATION` at a looser accuracy. The TVLQR then the hold LQR
+#: keep the ball on the outer hoop (no jump) and pull the state back to the plan, so the
+#: integration error does not grow along the run, while the stiff TVLQR weights (`LOOP_Q`) make
+#: the steps short at the other loops' accuracy.
+LOOP_SIMULATION = dict(IDEAL_SIMULATION, accuracy=1e-7)
 #: Task 2's: the same, with `THROW_RELEASE_ACCURACY` over the last `THROW_RELEASE_WINDOW`
 #: seconds of the throw plan. There the TVLQR's gains are high and the release time follows
 #: the integration error of psi and psi_dot; the hoop speed at release, the landing reset and
@@ -59,7 +65,7 @@ IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
 #: then stay offset: nothing regulates them). The flight, the landing and the balancing are
 #: insensitive to the accuracy.
 THROW_SIMULATION = dict(IDEAL_SIMULATION)
-THROW_RELEASE_ACCURACY = 1e-10
+THROW_RELEASE_ACCURACY = 1e-9
 THROW_RELEASE_WINDOW = 0.7
 
 
@@ -219,7 +225,7 @@ def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
     diagram, parts = build_loop_diagram(plan, feedback=feedback, design=design, period=period,
                                         u_max=u_max, builder_hook=builder_hook)
     signals = {"u": parts["controller"].GetOutputPort("hoop_acceleration")}
-    trajectory = _simulate(diagram, parts, x0, t_final, signals, IDEAL_SIMULATION)
+    trajectory = _simulate(diagram, parts, x0, t_final, signals, LOOP_SIMULATION)
     return trajectory, loop_summary(trajectory, plan.x_final[2])
 
 
