@@ -226,12 +226,14 @@ class JugglerRun:
 #: (`JugglerPlant.time_to_event`), so their isolation takes a few steps; it is recorded every
 #: 5 ms. The
 #: implementation layer's 1 kHz events end a step at every sample, which one fifth-order step
-#: spans; its impact times follow the isolation tolerance (the detector's timing starts there),
+#: spans; its cap lies above the sample period because Drake's event time k T can round a few
+#: ulps past the end of a step of exactly T, which then leaves a step of 1e-16 s at every such
+#: tick. Its impact times follow the isolation tolerance (the detector's timing starts there),
 #: and it is recorded at every sample.
 SIMULATION = {
     "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=2e-2,
                   sample_period=5e-3),
-    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=1e-3,
+    "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=2e-3,
                      sample_period=1e-3),
 }
 #: The default accuracy of `run_juggler` per layer (from `SIMULATION`).
