@@ -11,7 +11,8 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, TriggerType
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
@@ -240,6 +241,58 @@ SIMULATION = {
 DEFAULT_ACCURACY = {layer: settings["accuracy"] for layer, settings in SIMULATION.items()}
 
 
+def _signal_ports(parts) -> dict:
+    """The output ports `run_juggler` records beside the plant state, by signal name."""
+    ctrl = parts["controller"]
+    ports = dict(reference=parts["reference"].GetOutputPort("reference"), z=ctrl.GetOutputPort("z"),
+                 piston_reference=ctrl.GetOutputPort("piston_reference"),
+                 restitution=ctrl.GetOutputPort("restitution"))
+    if "bounce_sensor" in parts:
+        ports["bounce_signal"] = parts["bounce_sensor"].GetOutputPort("bounce_signal")
+        ports["bounce_detected"] = parts["bounce_detector"].GetOutputPort("outside")
+        ports["bounce_count"] = parts["bounce_detector"].GetOutputPort("bounce_count")
+        ports["piston_estimate"] = parts["savitzky_golay"].GetOutputPort("piston_estimate")
+    return ports
+
+
+def _add_sample_log(builder, parts, period: float):
+    """A Drake `VectorLogSink` of the plant state and the recorded signals, every ``period``.
+
+    The implementation layer's steps end at its samples, so the sink's periodic publish (in
+    Drake's own code, after each step and before the sample's updates) sees exactly what a
+    sample of `drake_hoop.hybrid.simulate_hybrid` would, without a Python call per step.
+    """
+    ports = [parts["plant"].GetOutputPort("state"), *_signal_ports(parts).values()]
+    mux = builder.AddNamedSystem("sample_log_inputs", Multiplexer([p.size() for p in ports]))
+    for i, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(i))
+    sink = LogVectorOutput(mux.get_output_port(), builder, {TriggerType.kPeriodic}, period)
+    sink.set_name("sample_log")
+    return sink
+
+
+def _with_samples(traj: HybridTrajectory, times, data, sizes: dict) -> HybridTrajectory:
+    """The events-only record ``traj`` with the logged samples (``times``, ``data`` one column
+    per sample: plant state, then the signals of ``sizes`` in order) put in time order.
+
+    A sample at the time of a record row (the start, a jump, the end) is that row already. The
+    mode and jump counter of a sample are those of the last row before it.
+    """
+    times, first = np.unique(times, return_index=True)
+    keep = (times > traj.t[0]) & (times < traj.t[-1]) & ~np.isin(times, traj.t)
+    times, rows = times[keep], np.asarray(data)[:, first[keep]].T
+    at = np.searchsorted(traj.t, times, side="left")
+    before = at - 1
+    n_state = traj.state.shape[1]
+    bounds = np.cumsum([n_state, *sizes.values()])
+    signals = {name: np.insert(traj.signals[name], at, rows[:, lo:hi], axis=0)
+               for name, lo, hi in zip(sizes, bounds[:-1], bounds[1:])}
+    return dataclasses.replace(traj, t=np.insert(traj.t, at, times),
+                               state=np.insert(traj.state, at, rows[:, :n_state], axis=0),
+                               mode=np.insert(traj.mode, at, traj.mode[before]),
+                               j=np.insert(traj.j, at, traj.j[before]), signals=signals)
+
+
 def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None, *,
                 n_periods: int = 10, accuracy: float | None = None, builder_hook=None,
                 **overrides) -> JugglerRun:
@@ -257,7 +310,8 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         Integrator accuracy; default `DEFAULT_ACCURACY` of the layer. The witness isolation
         tolerance is the layer's, or 0.01 s times ``accuracy`` if that is tighter. Integrator,
         step cap and record spacing are the layer's `SIMULATION` settings (the ideal loop is
-        recorded every 5 ms and at every jump, the implementation layer every 1 ms).
+        recorded every 5 ms and at every jump, the implementation layer every 1 ms, at its
+        samples, by a Drake `VectorLogSink`, and at every jump).
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
@@ -268,7 +322,17 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         setup = dataclasses.replace(setup, **overrides)
     if t_final is None:
         n_periods = check_integer("n_periods", n_periods, minimum=1)
-    diagram, parts = build_juggler_diagram(setup.layer, setup, builder_hook=builder_hook)
+    settings = dict(SIMULATION[setup.layer])
+    logged = {}
+
+    def hook(builder, parts):
+        if setup.layer == "hardware":
+            logged["sink"] = _add_sample_log(builder, parts, settings.pop("sample_period"))
+            settings["record"] = "events"
+        if builder_hook is not None:
+            builder_hook(builder, parts)
+
+    diagram, parts = build_juggler_diagram(setup.layer, setup, builder_hook=hook)
     plant, reference, ctrl = parts["plant"], parts["reference"], parts["controller"]
     if t_final is None:
         # The run's length only: the controller is not told the drop height.
@@ -278,21 +342,17 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
                             [setup.drop_height, 0.0, setup.r1_star, 0.0])
-    signals = dict(reference=reference.GetOutputPort("reference"), z=ctrl.GetOutputPort("z"),
-                   piston_reference=ctrl.GetOutputPort("piston_reference"),
-                   restitution=ctrl.GetOutputPort("restitution"))
-    if "bounce_sensor" in parts:
-        signals["bounce_signal"] = parts["bounce_sensor"].GetOutputPort("bounce_signal")
-        signals["bounce_detected"] = parts["bounce_detector"].GetOutputPort("outside")
-        signals["bounce_count"] = parts["bounce_detector"].GetOutputPort("bounce_count")
-        signals["piston_estimate"] = parts["savitzky_golay"].GetOutputPort("piston_estimate")
-    settings = dict(SIMULATION[setup.layer])
+    signals = _signal_ports(parts)
     if accuracy is not None:
         settings["accuracy"] = check_positive("accuracy", accuracy)
         # A tighter accuracy tightens the isolation with it (Drake's 0.01 of the accuracy).
         settings["event_tolerance"] = min(settings.get("event_tolerance", math.inf),
                                           0.01 * settings["accuracy"])
     traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals, **settings)
+    if "sink" in logged:
+        log = logged["sink"].FindLog(context)
+        traj = _with_samples(traj, log.sample_times(), log.data(),
+                             {name: port.size() for name, port in signals.items()})
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
                  else np.zeros(0))
