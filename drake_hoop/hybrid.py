@@ -123,15 +123,18 @@ class HybridLeafSystem(LeafSystem):
         self._mode_index = self.DeclareDiscreteState(BasicVector([float(initial_mode)]))
         self._jumps_index = self.DeclareDiscreteState(BasicVector([0.0]))
         self._jump_log: Callable | None = None
+        # The groups as plain ints for the per-step reads (pybind converts an int argument far
+        # faster than a DiscreteStateIndex).
+        self._mode_group, self._jumps_group = int(self._mode_index), int(self._jumps_index)
 
     # -- mode bookkeeping ------------------------------------------------------------------------
     def mode_of(self, context) -> int:
         """The current mode stored in ``context``."""
-        return int(round(context.get_discrete_state(self._mode_index).GetAtIndex(0)))
+        return int(round(context.get_discrete_state(self._mode_group).GetAtIndex(0)))
 
     def jumps_of(self, context) -> int:
         """The jump counter stored in ``context``."""
-        return int(round(context.get_discrete_state(self._jumps_index).GetAtIndex(0)))
+        return int(round(context.get_discrete_state(self._jumps_group).GetAtIndex(0)))
 
     def set_mode(self, context, mode: int, jumps: int = 0) -> None:
         """Set the mode (and the jump counter) in a context before a run."""

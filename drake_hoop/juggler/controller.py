@@ -635,6 +635,9 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         self._z_index = self.DeclareDiscreteState(BasicVector([hold, 0.0]))
         self._plan_index = self.DeclareDiscreteState(hold_plan(hold).reshape(-1))
         self._memo_index = self.DeclareDiscreteState(RestitutionEstimator.initial())
+        # The e planned with, kept beside the estimator's memory so that the output is state.
+        self._restitution_index = self.DeclareDiscreteState(
+            [self.restitution(RestitutionEstimator.initial())])
         self._declare_reference_start()
         # Ball model [t_launch, h_launch, w_launch (nan: unknown), bounces seen].
         self._ball_index = self.DeclareDiscreteState(BasicVector([0.0, 0.0, np.nan, 0.0]))
@@ -648,22 +651,22 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
                                      prerequisites_of_calc={self.all_state_ticket(),
                                                             self.time_ticket()})
         self.DeclareStateOutputPort("z", self._z_index)
-        self.DeclareVectorOutputPort("restitution", 1, self._calc_restitution,
-                                     prerequisites_of_calc=state_only)
+        self.DeclareStateOutputPort("restitution", self._restitution_index)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.sample_period, 0.0, self._tick)
+        # From here on the groups are read as plain ints: pybind converts an int argument far
+        # faster than a DiscreteStateIndex, and the tick and the outputs read them every sample.
+        for name in ("_z_index", "_plan_index", "_memo_index", "_restitution_index",
+                     "_start_index", "_ball_index", "_history_index"):
+            setattr(self, name, int(getattr(self, name)))
 
     def _calc_piston_reference(self, context, output):
         # The servo holds each command for a sample: give it the plan's mean acceleration over the
         # coming sample, so that a segment boundary inside it is not a full-sample step.
         t = context.get_time()
-        p, v, _ = self.plan_value(context, t)
-        v_ahead = self.plan_value(context, t + self.sample_period)[1]
-        output.SetAtIndex(0, p)
-        output.SetAtIndex(1, v)
-        output.SetAtIndex(2, (v_ahead - v) / self.sample_period)
-
-    def _calc_restitution(self, context, output):
-        output.SetAtIndex(0, self.restitution(context.get_discrete_state(self._memo_index).CopyToVector()))
+        rows, bounds = self._plan_rows(context), self._plan_bounds
+        p, v, _ = evaluate_rows(rows, t, *bounds)
+        v_ahead = evaluate_rows(rows, t + self.sample_period, *bounds)[1]
+        output.SetFromVector((p, v, (v_ahead - v) / self.sample_period))
 
     def piston_at_impact(self, history, plan, t: float, t_imp: float) -> tuple:
         """Piston height and speed at ``t_imp`` from the deviation history at tick ``t`` and the plan."""
@@ -725,6 +728,8 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         memo = context.get_discrete_state(self._memo_index).CopyToVector()
         memo = self.estimator.update(memo, t_imp, h, piston_speed)
         state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
+        state.get_mutable_discrete_state(self._restitution_index).SetAtIndex(
+            0, self.restitution(memo))
         if not math.isfinite(v_pre):
             # The ball's speed is unknown (the first bounce): wait at r1* for the next one.
             return np.array([self.r1_star, 0.0]), hold_plan(self.r1_star, t), \

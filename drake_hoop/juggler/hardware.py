@@ -136,6 +136,9 @@ class BounceDetector(LeafSystem):
         self.DeclareStateOutputPort("outside", self._outside)
         self.DeclareStateOutputPort("bounce_count", self._count)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+        # Plain ints from here on: pybind converts them far faster than a DiscreteStateIndex.
+        self._outside, self._count, self._last_bounce = (int(self._outside), int(self._count),
+                                                         int(self._last_bounce))
 
     def _sample(self, context, discrete_state):
         t = context.get_time()

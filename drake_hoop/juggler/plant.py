@@ -145,7 +145,7 @@ class JugglerPlant(HybridLeafSystem):
             return self.MakeWitnessFunction(name, WitnessFunctionDirection.kNegativeThenNonNegative,
                                             guard, UnrestrictedUpdateEvent(reset))
 
-        self._w_impact = witness("impact", self._impact_guard, self._on_impact)
+        self._w_impact = witness("impact", self._flight_gap, self._on_impact)
         self._w_apex = witness("friction_switch", self._apex_guard, self._on_apex)
         self._w_upper = witness("upper_stop", self._upper_stop_guard, self._on_upper_stop)
         self._w_lower = witness("lower_stop", self._lower_stop_guard, self._on_lower_stop)
@@ -162,6 +162,9 @@ class JugglerPlant(HybridLeafSystem):
         self._ball_acc_rising, self._ball_acc_falling = -float(p.g_u), -float(p.g_d)
         self._x21_max, self._x21_min, self._x11_max = (float(p.x21_max), float(p.x21_min),
                                                        float(p.x11_max))
+        # Group indices as plain ints: pybind converts a DiscreteStateIndex argument far more
+        # slowly than an int, and the hot path reads the mode and the stop at every call.
+        self._mode_group, self._stop_group = int(self._mode_index), int(self._stop_index)
 
     # -- set-up ----------------------------------------------------------------------------------------
     def set_initial_state(self, context, x0, resting: bool = False) -> None:
@@ -200,10 +203,10 @@ class JugglerPlant(HybridLeafSystem):
         return context.get_continuous_state_vector().CopyToVector()
 
     def _stop(self, context) -> int:
-        return int(context.get_discrete_state(self._stop_index).GetAtIndex(0))
+        return int(context.get_discrete_state(self._stop_group).GetAtIndex(0))
 
     def _mode(self, context) -> int:
-        return int(context.get_discrete_state(self._mode_index).GetAtIndex(0))
+        return int(context.get_discrete_state(self._mode_group).GetAtIndex(0))
 
     def _force(self, context) -> float:
         u = self._force_port.Eval(context)[0]
@@ -241,10 +244,9 @@ class JugglerPlant(HybridLeafSystem):
     def DoCalcTimeDerivatives(self, context, derivatives):
         # The integrator's hot path: plain floats, one read per discrete group, no helper calls.
         xc = context.get_continuous_state_vector()
-        mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
+        mode = context.get_discrete_state(self._mode_group).GetAtIndex(0)
         resting = mode == _RESTING
-        out = derivatives.get_mutable_vector()
-        if context.get_discrete_state(self._stop_index).GetAtIndex(0) != 0:
+        if context.get_discrete_state(self._stop_group).GetAtIndex(0) != 0:
             piston_acc, piston_vel = 0.0, 0.0  # held by its stop until the release witness fires
         else:
             piston_vel = xc.GetAtIndex(3)
@@ -263,10 +265,7 @@ class JugglerPlant(HybridLeafSystem):
         else:
             ball_vel = xc.GetAtIndex(1)
             ball_acc = self._ball_acc_rising if mode == _RISING else self._ball_acc_falling
-        out.SetAtIndex(0, ball_vel)
-        out.SetAtIndex(1, ball_acc)
-        out.SetAtIndex(2, piston_vel)
-        out.SetAtIndex(3, piston_acc)
+        derivatives.SetFromVector((ball_vel, ball_acc, piston_vel, piston_acc))
 
     # -- outputs ---------------------------------------------------------------------------------------
     def recorded_vector(self, context) -> np.ndarray:
@@ -281,7 +280,7 @@ class JugglerPlant(HybridLeafSystem):
         output.SetAtIndex(0, self._impact_guard(context))
 
     def _calc_mode(self, context, output):
-        output.SetAtIndex(0, context.get_discrete_state(self._mode_index).GetAtIndex(0))
+        output.SetAtIndex(0, context.get_discrete_state(self._mode_group).GetAtIndex(0))
 
     # -- guards ----------------------------------------------------------------------------------------
     def DoGetWitnessFunctions(self, context):
@@ -303,8 +302,13 @@ class JugglerPlant(HybridLeafSystem):
 
     def _impact_guard(self, context) -> float:
         # Jump set D (5): x11 <= x21; negative while the ball is above the piston.
-        if self.hold_ball or context.get_discrete_state(self._mode_index).GetAtIndex(0) == _RESTING:
+        if self.hold_ball or context.get_discrete_state(self._mode_group).GetAtIndex(0) == _RESTING:
             return -1.0
+        xc = context.get_continuous_state_vector()
+        return xc.GetAtIndex(2) - xc.GetAtIndex(0)
+
+    def _flight_gap(self, context) -> float:
+        # `_impact_guard` where the impact witness is active (in flight): no mode to read.
         xc = context.get_continuous_state_vector()
         return xc.GetAtIndex(2) - xc.GetAtIndex(0)
 
@@ -349,14 +353,13 @@ class JugglerPlant(HybridLeafSystem):
         present force), which sharpens step by step as the impact nears. ``inf`` for a resting or
         held ball, or when no crossing is ahead.
         """
-        mode = context.get_discrete_state(self._mode_index).GetAtIndex(0)
+        mode = context.get_discrete_state(self._mode_group).GetAtIndex(0)
         if self.hold_ball or mode == _RESTING:
             return math.inf
-        xc = context.get_continuous_state_vector()
-        x11, x12, x21, x22 = (xc.GetAtIndex(i) for i in range(4))
+        x11, x12, x21, x22 = context.get_continuous_state_vector().CopyToVector().tolist()
         ball_acc = self._ball_acc_rising if mode == _RISING else self._ball_acc_falling
         best = -x12 / ball_acc if mode == _RISING and x12 > 0.0 else math.inf
-        if context.get_discrete_state(self._stop_index).GetAtIndex(0) != 0:
+        if context.get_discrete_state(self._stop_group).GetAtIndex(0) != 0:
             piston_acc, x22 = 0.0, 0.0
         else:
             piston_acc = self._force(context) / self._mass[False]
