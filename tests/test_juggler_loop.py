@@ -5,8 +5,9 @@ import pytest
 
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
 from drake_hoop.juggler.ballistics import flight_state
-from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
-                                     tracking_start)
+from drake_hoop.hybrid import simulate_hybrid
+from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, _signal_ports,
+                                     run_summary, tracking_start)
 from drake_hoop.juggler.plant import JugglerMode
 
 N_PERIODS = 6
@@ -198,6 +199,30 @@ def test_restitution_mismatch_offset_and_its_removal_by_estimation():
     assert abs(fixed) > 0.010  # an offset of tens of ms
     assert abs(estimated) < 0.1 * abs(fixed)
     assert runs[True].trajectory.signals["restitution"][-1, 0] == pytest.approx(0.70, abs=0.01)
+
+
+@pytest.mark.parametrize("seed, period", [(0, 0.2), (3, 0.3)])
+def test_implementation_layer_log_is_the_sampled_record(seed, period):
+    """`run_juggler` records the implementation layer from a Drake log at its samples; the record
+    equals `simulate_hybrid`'s own 1 ms samples of the same run (states up to the rounding of its
+    interpolation at the step ends)."""
+    setup = JugglerSetup(period=period, layer="hardware", seed=seed)
+    t_final = 0.45 + period
+    logged = run_juggler(setup, t_final).trajectory
+    diagram, parts = build_juggler_diagram("hardware", setup)
+    context = diagram.CreateDefaultContext()
+    parts["plant"].set_initial_state(parts["plant"].GetMyMutableContextFromRoot(context),
+                                     [setup.drop_height, 0.0, setup.r1_star, 0.0])
+    sampled = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
+                              signals=_signal_ports(parts), **SIMULATION["hardware"])
+    assert len(sampled.events) >= 2  # the record holds impacts
+    np.testing.assert_array_equal(logged.t, sampled.t)
+    np.testing.assert_array_equal(logged.mode, sampled.mode)
+    np.testing.assert_array_equal(logged.j, sampled.j)
+    np.testing.assert_allclose(logged.state, sampled.state, rtol=0, atol=1e-14)
+    assert logged.signals.keys() == sampled.signals.keys()
+    for name, values in sampled.signals.items():
+        np.testing.assert_array_equal(logged.signals[name], values, err_msg=name)
 
 
 @pytest.mark.parametrize("layer", ["ideal", "hardware"])

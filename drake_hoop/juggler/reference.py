@@ -118,7 +118,7 @@ class BouncingReference(HybridLeafSystem):
         self.first_impact_time = float(first_impact_time)
         self.triggered = bool(triggered)
         if self.triggered:
-            self.DeclareVectorInputPort("start_time", 1)
+            self._start_port = self.DeclareVectorInputPort("start_time", 1)
             self.DeclareVectorOutputPort("reference", 2, self._calc_triggered)
             self._w_impact = self._w_apex = None
             return
@@ -153,16 +153,14 @@ class BouncingReference(HybridLeafSystem):
         return first + self.period * np.arange(k0, k1 + 1)
 
     def _calc_triggered(self, context, output):
-        start = self.get_input_port(0).Eval(context)[0]
+        start = self._start_port.Eval(context)[0]
         t = context.get_time()
         if start < 0 or t < start:
-            output.SetAtIndex(0, self.r1_star)
-            output.SetAtIndex(1, 0.0)
+            output.SetFromVector((self.r1_star, 0.0))
             return
         p = self.params
-        r1, r2 = flight_state(self.r1_star, self.r2_star, (t - start) % self.period, p.g_u, p.g_d)
-        output.SetAtIndex(0, r1)
-        output.SetAtIndex(1, r2)
+        output.SetFromVector(flight_state(self.r1_star, self.r2_star, (t - start) % self.period,
+                                          p.g_u, p.g_d))
 
     def set_initial_state(self, context, t: float = 0.0) -> None:
         """Put the reference on its orbit at time ``t`` in its own ``context`` (not if triggered)."""
