@@ -230,7 +230,8 @@ class JugglerRun:
 #: spans; its cap lies above the sample period because Drake's event time k T can round a few
 #: ulps past the end of a step of exactly T, which then leaves a step of 1e-16 s at every such
 #: tick. Its impact times follow the isolation tolerance (the detector's timing starts there),
-#: and it is recorded at every sample.
+#: and it is recorded at every sample: `run_juggler` logs those in Drake (`VectorLogSink`) and
+#: asks `simulate_hybrid` for the jumps only.
 SIMULATION = {
     "ideal": dict(integrator="runge_kutta3", accuracy=3e-7, event_tolerance=1e-7, max_step=2e-2,
                   sample_period=5e-3),
