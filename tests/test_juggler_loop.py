@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
 from drake_hoop.juggler.ballistics import flight_state
@@ -223,6 +224,34 @@ def test_implementation_layer_log_is_the_sampled_record(seed, period):
     assert logged.signals.keys() == sampled.signals.keys()
     for name, values in sampled.signals.items():
         np.testing.assert_array_equal(logged.signals[name], values, err_msg=name)
+
+
+@pytest.mark.parametrize("bounce", [1, 2])
+def test_servo_samples_the_re_plan_of_its_own_sample(bounce):
+    """The controller's sample is a discrete update like the servo's: at the sample that handles
+    a bounce, ``piston_reference`` is already the new plan's, the plan the sample then stores."""
+    setup = JugglerSetup(period=0.2, layer="hardware")
+    record = run_juggler(setup, 0.9).trajectory
+    count = record.signals["bounce_count"][:, 0]
+    handled = record.t[1:][np.diff(count) > 0][bounce]  # the sample after the detector counted
+    diagram, parts = build_juggler_diagram("hardware", setup)
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    parts["plant"].set_initial_state(parts["plant"].GetMyMutableContextFromRoot(root),
+                                     [setup.drop_height, 0.0, setup.r1_star, 0.0])
+    ResetIntegratorFromFlags(simulator, "runge_kutta5", 2e-3)
+    root.SetAccuracy(1e-6)
+    ctrl = parts["controller"]
+    simulator.AdvanceTo(handled)  # the sample's updates wait for the next step
+    context = ctrl.GetMyContextFromRoot(root)
+    assert ctrl._bounce_pending(context)
+    old = ctrl.plan_value(context, handled)
+    sampled = ctrl.GetOutputPort("piston_reference").Eval(context).copy()
+    simulator.AdvanceTo(handled + 0.5 * SIMULATION["hardware"]["sample_period"])
+    new = ctrl.plan_value(ctrl.GetMyContextFromRoot(root), handled)
+    assert not ctrl._bounce_pending(ctrl.GetMyContextFromRoot(root))
+    np.testing.assert_array_equal(sampled[:2], new[:2])
+    assert abs(sampled[0] - old[0]) > 1e-6  # the re-plan moved the reference
 
 
 @pytest.mark.parametrize("layer", ["ideal", "hardware"])

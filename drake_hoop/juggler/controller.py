@@ -335,11 +335,12 @@ class _TrackingLogic:
             return self.estimator.estimate(memo, self.params.e)
         return self.params.e
 
-    def plan_at_impact(self, t, x11, x12, piston_speed, r2, e):
+    def plan_at_impact(self, t, x11, x12, piston_speed, r2, e, count_failure: bool = True):
         """kappa_c at an impact and the new piston plan; returns (KappaC or None, plan, v0).
 
         v0 is the ball's predicted post-impact speed. When kappa_c has no solution (the predicted flight
-        never returns to r1*) the result is ``(None, hold at r1*, v0)`` and `plan_failures` counts it.
+        never returns to r1*) the result is ``(None, hold at r1*, v0)`` and `plan_failures` counts it
+        (unless ``count_failure`` is False: the caller counts it).
         """
         p = self.params
         a, b = impact_coefficients(p.lam, e)
@@ -349,7 +350,7 @@ class _TrackingLogic:
         except ValueError:
             # The predicted flight never comes back to r1* (only with bad estimates): no impact
             # can be planned, so the piston waits at r1* for the ball and the next impact re-plans.
-            self.plan_failures += 1
+            self.plan_failures += int(count_failure)
             v0 = a * x12 + b * piston_speed
             return None, hold_plan(self.r1_star, t), v0
         t_hit = t + kc.t1
@@ -583,13 +584,19 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
     for the second: from then on kappa_c and the piston plan as in `HybridTrackingController`; z is
     discrete here (the sampled (11) is exact for a ramp).
 
+    Each sample is a discrete update, computed like the servo's own from the state before the
+    sample. The servo samples ``piston_reference`` at the same instant and must see the plan of
+    this sample's re-plan, so at a sample instant with a bounce pending the output is the new
+    plan's (the re-plan is a function of the state and inputs, computed where it is needed).
+
     Ports
     -----
     input ``bounce_count`` (1): number of bounces the detector has seen.
     input ``piston_position`` (1): the encoder's sampled piston position, m.
     input ``reference`` (2): r1 (m), r2 (m/s).
     output ``piston_reference`` (3): p, p_dot (m, m/s) now and the mean p_ddot over the coming
-    sample (m/s^2). State and time.
+    sample (m/s^2), of the plan after this instant's sample. State, time and (at a sample with a
+    bounce pending) the inputs.
     output ``z`` (2): virtual piston (m, m/s). State only.
     output ``restitution`` (1): the e planned with. State only.
     output ``reference_start`` (1): time of the first detected impact, s (-1 before). State only.
@@ -648,11 +655,12 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
         state_only = {self.all_state_ticket()}
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc_piston_reference,
-                                     prerequisites_of_calc={self.all_state_ticket(),
-                                                            self.time_ticket()})
+                                     prerequisites_of_calc={self.all_sources_ticket()})
         self.DeclareStateOutputPort("z", self._z_index)
         self.DeclareStateOutputPort("restitution", self._restitution_index)
-        self.DeclarePeriodicUnrestrictedUpdateEvent(self.sample_period, 0.0, self._tick)
+        # A discrete update, not an unrestricted one: Drake then copies no whole state and does
+        # not collect the witness functions anew at every sample.
+        self.DeclarePeriodicDiscreteUpdateEvent(self.sample_period, 0.0, self._tick)
         # From here on the groups are read as plain ints: pybind converts an int argument far
         # faster than a DiscreteStateIndex, and the tick and the outputs read them every sample.
         for name in ("_z_index", "_plan_index", "_memo_index", "_restitution_index",
@@ -664,6 +672,10 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         # coming sample, so that a segment boundary inside it is not a full-sample step.
         t = context.get_time()
         rows, bounds = self._plan_rows(context), self._plan_bounds
+        k = round(t / self.sample_period)
+        if k * self.sample_period == t and self._bounce_pending(context):
+            # Drake's sample instants are k T exactly: the servo samples this one now.
+            rows = plan_rows(self._bounce_update(context, self._sampled_history(context))[0])
         p, v, _ = evaluate_rows(rows, t, *bounds)
         v_ahead = evaluate_rows(rows, t + self.sample_period, *bounds)[1]
         output.SetFromVector((p, v, (v_ahead - v) / self.sample_period))
@@ -679,46 +691,62 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         ref = self.reference_at(plan, t_imp)
         return ref[0] + dev, ref[1] + dev_speed
 
-    def _tick(self, context, state):
-        # Every sample: advance z and the deviation history in place (``state`` starts as a copy
-        # of the current state); the plan, ball model and estimator change only at a bounce.
-        t = context.get_time()
-        dt = self.sample_period
-        z = state.get_mutable_discrete_state(self._z_index)
-        z.SetAtIndex(0, z.GetAtIndex(0) + z.GetAtIndex(1) * dt)
-        # The encoder's output now is its sample of one period ago: compare it with the plan then.
-        measured = self._position_port.Eval(context)[0]
-        history = state.get_mutable_discrete_state(self._history_index).get_mutable_value()
-        history[:-1] = history[1:]
-        history[-1] = measured - self.plan_value(context, t - dt)[0]
-        count = float(self._count_port.Eval(context)[0])
-        ball = context.get_discrete_state(self._ball_index)
-        if count > ball.GetAtIndex(3):
-            plan = context.get_discrete_state(self._plan_index).CopyToVector()
-            new_z, plan, new_ball = self._on_bounce(context, state, t, plan, history.copy(),
-                                                    ball.CopyToVector(), count)
-            state.get_mutable_discrete_state(self._plan_index).SetFromVector(plan.reshape(-1))
-            z.SetFromVector(new_z)
-            state.get_mutable_discrete_state(self._ball_index).SetFromVector(new_ball)
-        return EventStatus.Succeeded()
+    def _bounce_pending(self, context) -> bool:
+        """Whether the detector has counted a bounce this controller has not handled yet."""
+        return (self._count_port.Eval(context)[0]
+                > context.get_discrete_state(self._ball_index).GetAtIndex(3))
 
-    def _on_bounce(self, context, state, t, plan, history, ball, count):
-        """A detected bounce: estimate the impact, run kappa_c, re-plan; returns (z, plan, ball)."""
+    def _sampled_history(self, context) -> np.ndarray:
+        """The deviation history after this instant's sample: the encoder's output now is its sample
+        of one period ago, compared with the plan then."""
+        t, dt = context.get_time(), self.sample_period
+        history = context.get_discrete_state(self._history_index).CopyToVector()
+        history[:-1] = history[1:]
+        history[-1] = self._position_port.Eval(context)[0] - self.plan_value(context, t - dt)[0]
+        return history
+
+    def _tick(self, context, discrete_state):
+        # Every sample: advance z and the deviation history (``discrete_state`` starts as a copy
+        # of the current state); the plan, ball model and estimator change only at a bounce.
+        z = discrete_state.get_mutable_vector(self._z_index)
+        z.SetAtIndex(0, z.GetAtIndex(0) + z.GetAtIndex(1) * self.sample_period)
+        history = self._sampled_history(context)
+        discrete_state.get_mutable_vector(self._history_index).SetFromVector(history)
+        if self._bounce_pending(context):
+            plan, new_z, ball, memo, start, failed = self._bounce_update(context, history)
+            self.plan_failures += failed
+            for index, value in ((self._plan_index, plan.reshape(-1)), (self._z_index, new_z),
+                                 (self._ball_index, ball), (self._memo_index, memo),
+                                 (self._restitution_index, [self.restitution(memo)]),
+                                 (self._start_index, [start])):
+                discrete_state.get_mutable_vector(index).SetFromVector(value)
+
+    def _bounce_update(self, context, history):
+        """A detected bounce: estimate the impact, run kappa_c, re-plan.
+
+        A function of the context (state before the sample, inputs) and the sampled ``history``;
+        returns (plan, z, ball, memo, reference start, whether kappa_c failed).
+        """
         p = self.params
+        t = context.get_time()
         t_imp = t - self.latency
+        plan = context.get_discrete_state(self._plan_index).CopyToVector()
+        ball = context.get_discrete_state(self._ball_index).CopyToVector()
+        count = float(self._count_port.Eval(context)[0])
         h, piston_speed = self.piston_at_impact(history, plan, t, t_imp)
-        if self.reference_start(context) >= 0:
+        start = self.reference_start(context)
+        if start >= 0:
             # The reference port is read at the tick, a latency after the impact: kappa_c needs r2
             # at the impact, which the closed form of the (triggered) reference gives.
             r2 = float(reference_state_at(
                 t_imp, r1_star=self.r1_star, r2_star=self.r2_star, period=self.period,
-                first_impact_time=self.reference_start(context), g_u=p.g_u, g_d=p.g_d)[1])
+                first_impact_time=start, g_u=p.g_u, g_d=p.g_d)[1])
         else:
-            r2 = self._reference_speed(context, state, t_imp)
+            # The first impact seen starts the reference there, just after its first jump.
+            start, r2 = t_imp, self.r2_star
         t_launch, h_launch, w_launch = ball[:3]
-        first = ball[3] == 0
         v_pre = float("nan")
-        if not first:
+        if ball[3] != 0:
             # The flight just ended tells the speed it started with better than the plan did.
             try:
                 w_launch = launch_speed_for_flight_time(t_imp - t_launch, h_launch, h, p.g_u, p.g_d)
@@ -727,17 +755,14 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
                 v_pre = float("nan")
         memo = context.get_discrete_state(self._memo_index).CopyToVector()
         memo = self.estimator.update(memo, t_imp, h, piston_speed)
-        state.get_mutable_discrete_state(self._memo_index).SetFromVector(memo)
-        state.get_mutable_discrete_state(self._restitution_index).SetAtIndex(
-            0, self.restitution(memo))
         if not math.isfinite(v_pre):
             # The ball's speed is unknown (the first bounce): wait at r1* for the next one.
-            return np.array([self.r1_star, 0.0]), hold_plan(self.r1_star, t), \
-                np.array([t_imp, h, np.nan, count])
+            return (hold_plan(self.r1_star, t), np.array([self.r1_star, 0.0]),
+                    np.array([t_imp, h, np.nan, count]), memo, start, False)
         kc, new_plan, w = self.plan_at_impact(t_imp, h, v_pre, piston_speed, r2,
-                                              self.restitution(memo))
+                                              self.restitution(memo), count_failure=False)
         if kc is not None:
             z = np.array([kc.z1_star + kc.z2_star * (t - t_imp), kc.z2_star])
         else:
             z = np.array([self.r1_star, 0.0])
-        return z, new_plan, np.array([t_imp, h, w, count])
+        return new_plan, z, np.array([t_imp, h, w, count]), memo, start, kc is None
