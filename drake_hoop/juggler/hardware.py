@@ -43,8 +43,9 @@ SAMPLE_PERIOD = 1e-3
 _NOISE_TABLE_SIZE = 1 << 16
 
 
-def _noise_table(seed: int) -> np.ndarray:
-    return np.random.default_rng(int(seed)).standard_normal(_NOISE_TABLE_SIZE)
+def _noise_table(seed: int) -> list:
+    # Python floats: the samplers index it and do float arithmetic at every sample.
+    return np.random.default_rng(int(seed)).standard_normal(_NOISE_TABLE_SIZE).tolist()
 
 
 def _sample_index(t: float, period: float) -> int:

@@ -51,8 +51,9 @@ def _first_root(a: float, b: float, c: float) -> float:
     if disc < 0.0:
         return math.inf
     q = -0.5 * (b + math.copysign(math.sqrt(disc), b))
-    roots = (q / a, c / q if q else math.inf)
-    return min((r for r in roots if r > 0.0), default=math.inf)
+    first, second = q / a, (c / q if q else math.inf)
+    best = first if first > 0.0 else math.inf
+    return second if 0.0 < second < best else best
 
 
 def impact_map(x12: float, x22: float, params: JugglerParams, e: float | None = None):
