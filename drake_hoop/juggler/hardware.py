@@ -43,9 +43,8 @@ SAMPLE_PERIOD = 1e-3
 _NOISE_TABLE_SIZE = 1 << 16
 
 
-def _noise_table(seed: int) -> list:
-    # Python floats: the samplers index it and do float arithmetic at every sample.
-    return np.random.default_rng(int(seed)).standard_normal(_NOISE_TABLE_SIZE).tolist()
+def _noise_table(seed: int) -> np.ndarray:
+    return np.random.default_rng(int(seed)).standard_normal(_NOISE_TABLE_SIZE)
 
 
 def _sample_index(t: float, period: float) -> int:
@@ -103,7 +102,7 @@ class BounceSensor(LeafSystem):
     def _sample(self, context, discrete_state):
         t = context.get_time()
         _, t_impact, speed = self._impacts_port.Eval(context).tolist()
-        value = self.signal(t, t_impact, speed) + self.noise * self._table[_sample_index(t, self.period)]
+        value = self.signal(t, t_impact, speed) + self.noise * self._table.item(_sample_index(t, self.period))
         discrete_state.get_mutable_vector(0).SetAtIndex(0, value)
 
 
@@ -178,7 +177,7 @@ class PistonEncoder(LeafSystem):
     def _sample(self, context, discrete_state):
         t = context.get_time()
         x21 = self._state_port.Eval(context)[2]
-        value = x21 + self.noise * self._table[_sample_index(t, self.period)]
+        value = x21 + self.noise * self._table.item(_sample_index(t, self.period))
         discrete_state.get_mutable_vector(0).SetAtIndex(
             0, self.resolution * round(value / self.resolution))
 
