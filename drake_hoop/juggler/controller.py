@@ -653,7 +653,6 @@ class SampledTrackingController(LeafSystem, _TrackingLogic):
         self._count_port = self.DeclareVectorInputPort("bounce_count", 1)
         self._position_port = self.DeclareVectorInputPort("piston_position", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
-        state_only = {self.all_state_ticket()}
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc_piston_reference,
                                      prerequisites_of_calc={self.all_sources_ticket()})
         self.DeclareStateOutputPort("z", self._z_index)
