@@ -2,11 +2,13 @@
 
 import numpy as np
 import pytest
+from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
 from drake_hoop.juggler.ballistics import flight_state
-from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
-                                     tracking_start)
+from drake_hoop.hybrid import simulate_hybrid
+from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, _signal_ports,
+                                     run_summary, tracking_start)
 from drake_hoop.juggler.plant import JugglerMode
 from drake_hoop.juggler.controller import POLICIES
 
@@ -200,6 +202,58 @@ def test_restitution_mismatch_offset_and_its_removal_by_estimation():
     assert abs(fixed) > 0.010  # an offset of tens of ms
     assert abs(estimated) < 0.1 * abs(fixed)
     assert runs[True].trajectory.signals["restitution"][-1, 0] == pytest.approx(0.70, abs=0.01)
+
+
+@pytest.mark.parametrize("seed, period", [(0, 0.2), (3, 0.3)])
+def test_implementation_layer_log_is_the_sampled_record(seed, period):
+    """`run_juggler` records the implementation layer from a Drake log at its samples; the record
+    equals `simulate_hybrid`'s own 1 ms samples of the same run (states up to the rounding of its
+    interpolation at the step ends)."""
+    setup = JugglerSetup(period=period, layer="hardware", seed=seed)
+    t_final = 0.45 + period
+    logged = run_juggler(setup, t_final).trajectory
+    diagram, parts = build_juggler_diagram("hardware", setup)
+    context = diagram.CreateDefaultContext()
+    parts["plant"].set_initial_state(parts["plant"].GetMyMutableContextFromRoot(context),
+                                     [setup.drop_height, 0.0, setup.r1_star, 0.0])
+    sampled = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
+                              signals=_signal_ports(parts), **SIMULATION["hardware"])
+    assert len(sampled.events) >= 2  # the record holds impacts
+    np.testing.assert_array_equal(logged.t, sampled.t)
+    np.testing.assert_array_equal(logged.mode, sampled.mode)
+    np.testing.assert_array_equal(logged.j, sampled.j)
+    np.testing.assert_allclose(logged.state, sampled.state, rtol=0, atol=1e-14)
+    assert logged.signals.keys() == sampled.signals.keys()
+    for name, values in sampled.signals.items():
+        np.testing.assert_array_equal(logged.signals[name], values, err_msg=name)
+
+
+@pytest.mark.parametrize("bounce", [1, 2])
+def test_servo_samples_the_re_plan_of_its_own_sample(bounce):
+    """The controller's sample is a discrete update like the servo's: at the sample that handles
+    a bounce, ``piston_reference`` is already the new plan's, the plan the sample then stores."""
+    setup = JugglerSetup(period=0.2, layer="hardware")
+    record = run_juggler(setup, 0.9).trajectory
+    count = record.signals["bounce_count"][:, 0]
+    handled = record.t[1:][np.diff(count) > 0][bounce]  # the sample after the detector counted
+    diagram, parts = build_juggler_diagram("hardware", setup)
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    parts["plant"].set_initial_state(parts["plant"].GetMyMutableContextFromRoot(root),
+                                     [setup.drop_height, 0.0, setup.r1_star, 0.0])
+    ResetIntegratorFromFlags(simulator, "runge_kutta5", 2e-3)
+    root.SetAccuracy(1e-6)
+    ctrl = parts["controller"]
+    simulator.AdvanceTo(handled)  # the sample's updates wait for the next step
+    context = ctrl.GetMyContextFromRoot(root)
+    assert ctrl._bounce_pending(context)
+    old = ctrl.plan_value(context, handled)
+    sampled = ctrl.GetOutputPort("piston_reference").Eval(context).copy()
+    simulator.AdvanceTo(handled + 0.5 * SIMULATION["hardware"]["sample_period"])
+    new = ctrl.plan_value(ctrl.GetMyContextFromRoot(root), handled)
+    assert not ctrl._bounce_pending(ctrl.GetMyContextFromRoot(root))
+    np.testing.assert_array_equal(sampled[:2], new[:2])
+    assert abs(sampled[0] - old[0]) > 1e-6  # the re-plan moved the reference
 
 
 @pytest.mark.parametrize("layer", ["ideal", "hardware"])

@@ -102,7 +102,7 @@ class BounceSensor(LeafSystem):
     def _sample(self, context, discrete_state):
         t = context.get_time()
         _, t_impact, speed = self._impacts_port.Eval(context).tolist()
-        value = self.signal(t, t_impact, speed) + self.noise * self._table[_sample_index(t, self.period)]
+        value = self.signal(t, t_impact, speed) + self.noise * self._table.item(_sample_index(t, self.period))
         discrete_state.get_mutable_vector(0).SetAtIndex(0, value)
 
 
@@ -136,6 +136,9 @@ class BounceDetector(LeafSystem):
         self.DeclareStateOutputPort("outside", self._outside)
         self.DeclareStateOutputPort("bounce_count", self._count)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._sample)
+        # Plain ints from here on: pybind converts them far faster than a DiscreteStateIndex.
+        self._outside, self._count, self._last_bounce = (int(self._outside), int(self._count),
+                                                         int(self._last_bounce))
 
     def _sample(self, context, discrete_state):
         t = context.get_time()
@@ -174,7 +177,7 @@ class PistonEncoder(LeafSystem):
     def _sample(self, context, discrete_state):
         t = context.get_time()
         x21 = self._state_port.Eval(context)[2]
-        value = x21 + self.noise * self._table[_sample_index(t, self.period)]
+        value = x21 + self.noise * self._table.item(_sample_index(t, self.period))
         discrete_state.get_mutable_vector(0).SetAtIndex(
             0, self.resolution * round(value / self.resolution))
 
