@@ -226,12 +226,13 @@ class JugglerRun:
 #: not amplify the local error; the flow between the plan's segment switches is polynomial, and
 #: the plant and the controller predict their crossings (`JugglerPlant.time_to_event`,
 #: `HybridTrackingController.time_to_event`), so steps end at the switches and isolation takes a
-#: few steps; it is recorded every 5 ms. The implementation layer's 1 kHz events end a step at
-#: every sample, which one fifth-order step spans; its cap lies above the sample period because
+#: few steps; it is recorded every 5 ms, which ends a step there. The implementation layer's
+#: 1 kHz events end a step at every sample, which one fifth-order step spans; its cap lies above
+#: the sample period because
 #: Drake's event time k T can round a few ulps past the end of a step of exactly T, which then
 #: leaves a step of 1e-16 s at every such tick. Its impact times follow the isolation tolerance
-#: (the detector's timing starts there), and it is recorded at every sample: `run_juggler` logs
-#: those in Drake (`VectorLogSink`) and asks `simulate_hybrid` for the jumps only.
+#: (the detector's timing starts there), and it is recorded at every sample. `run_juggler` logs
+#: both layers' samples in Drake (`VectorLogSink`) and asks `simulate_hybrid` for the jumps.
 SIMULATION = {
     "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, event_tolerance=1e-7, max_step=2e-2,
                   sample_period=5e-3),
@@ -259,9 +260,9 @@ def _signal_ports(parts) -> dict:
 def _add_sample_log(builder, parts, period: float):
     """A Drake `VectorLogSink` of the plant state and the recorded signals, every ``period``.
 
-    The implementation layer's steps end at its samples, so the sink's periodic publish (in
-    Drake's own code, after each step and before the sample's updates) sees exactly what a
-    sample of `drake_hoop.hybrid.simulate_hybrid` would, without a Python call per step.
+    The sink's periodic publish ends a step at each sample and sees the state there (in Drake's
+    own code, after the step and before any update of that instant), so a sample costs no
+    Python call; the implementation layer's steps end at its samples anyway.
     """
     ports = [parts["plant"].GetOutputPort("state"), *_signal_ports(parts).values()]
     mux = builder.AddNamedSystem("sample_log_inputs", Multiplexer([p.size() for p in ports]))
@@ -310,9 +311,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     accuracy : float, optional
         Integrator accuracy; default `DEFAULT_ACCURACY` of the layer. The witness isolation
         tolerance is the layer's, or 0.01 s times ``accuracy`` if that is tighter. Integrator,
-        step cap and record spacing are the layer's `SIMULATION` settings (the ideal loop is
-        recorded every 5 ms and at every jump, the implementation layer every 1 ms, at its
-        samples, by a Drake `VectorLogSink`, and at every jump).
+        step cap and record spacing are the layer's `SIMULATION` settings: a Drake
+        `VectorLogSink` records the ideal loop every 5 ms and the implementation layer every
+        1 ms (at its samples), and `drake_hoop.hybrid.simulate_hybrid` every jump.
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
@@ -327,9 +328,8 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     logged = {}
 
     def hook(builder, parts):
-        if setup.layer == "hardware":
-            logged["sink"] = _add_sample_log(builder, parts, settings.pop("sample_period"))
-            settings["record"] = "events"
+        logged["sink"] = _add_sample_log(builder, parts, settings.pop("sample_period"))
+        settings["record"] = "events"
         if builder_hook is not None:
             builder_hook(builder, parts)
 
@@ -350,10 +350,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         settings["event_tolerance"] = min(settings.get("event_tolerance", math.inf),
                                           0.01 * settings["accuracy"])
     traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals, **settings)
-    if "sink" in logged:
-        log = logged["sink"].FindLog(context)
-        traj = _with_samples(traj, log.sample_times(), log.data(),
-                             {name: port.size() for name, port in signals.items()})
+    log = logged["sink"].FindLog(context)
+    traj = _with_samples(traj, log.sample_times(), log.data(),
+                         {name: port.size() for name, port in signals.items()})
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
                  else np.zeros(0))
