@@ -483,7 +483,9 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
                                                             self.time_ticket()})
         self.DeclareVectorOutputPort("restitution", 1, self._calc_restitution,
                                      prerequisites_of_calc=state_only)
-        self._segment_index = self.DeclareDiscreteState(1)  # the plan row in force
+        # The plan row in force and when the next one starts (inf for the last): the guard and
+        # the prediction read the start without looking up the plan.
+        self._segment_index = int(self.DeclareDiscreteState(BasicVector([0.0, math.inf])))
         self._w_impact = self.MakeWitnessFunction(
             "impact", WitnessFunctionDirection.kNegativeThenNonNegative, self._guard,
             UnrestrictedUpdateEvent(self._on_impact))
@@ -508,8 +510,7 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
 
     def _next_segment_start(self, context) -> float:
         """When the segment after the one in force starts, s (inf for the last)."""
-        rows, k = self._plan_rows(context), self._segment(context)
-        return rows[k + 1][0] if k + 1 < len(rows) else math.inf
+        return context.get_discrete_state(self._segment_index).GetAtIndex(1)
 
     def _segment_guard(self, context) -> float:
         start = self._next_segment_start(context)
@@ -536,7 +537,8 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         k = self._segment_at(rows, t)
         p, v, a = evaluate_rows(rows[k:k + 1], t)
         q = self._flowing_port.Eval(context)
-        state.get_mutable_discrete_state(self._segment_index).SetAtIndex(0, float(k))
+        state.get_mutable_discrete_state(self._segment_index).SetFromVector(
+            [float(k), rows[k + 1][0] if k + 1 < len(rows) else math.inf])
         state.get_mutable_discrete_state(self._segment_state).SetFromVector(
             [6.0 * rows[k][4], p - q[0], v - q[1], a - q[2]])
 
