@@ -14,7 +14,8 @@ recorded states, and the ball and hoop rates theta_dot, psi, psi_dot alone: thet
 angle phi are integrators that carry an event-time difference along), and the integrator's step
 and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
 wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
-script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``.
+script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``;
+``--rows "rig task1,rig task2"`` runs only the named rows.
 """
 
 from __future__ import annotations
@@ -95,6 +96,19 @@ def _differences(run, baseline):
     return dt, float(np.max(difference)), float(np.max(difference[1:4])), ""
 
 
+def _selected(argv):
+    """The row names after ``--rows`` (comma-separated), or None for every row."""
+    if "--rows" not in argv:
+        return None
+    index = argv.index("--rows") + 1
+    names = argv[index].split(",") if index < len(argv) else []
+    unknown = [name for name in names if name not in TARGETS]
+    if not names or unknown:
+        raise SystemExit(f"--rows takes a comma-separated list of {sorted(TARGETS)}, "
+                         f"got {argv[index:index + 1]}")
+    return names
+
+
 def _rows():
     """(name, simulated seconds, call) for every row whose set-up works."""
     import drake_hoop.hoop as hoop
@@ -114,8 +128,9 @@ def _rows():
 
 
 def main() -> int:
+    selected = _selected(sys.argv[1:])
     probe = _Probe()
-    rows = _rows()
+    rows = [row for row in _rows() if selected is None or row[0] in selected]
     probe.install()
     print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF base':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "

@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from drake_hoop.hoop import THROW
-from drake_hoop.hoop.lqr import design_balance_lqr, design_drive_balance_lqr
+from drake_hoop.hoop.lqr import clear_design_cache, design_balance_lqr, design_drive_balance_lqr
 from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.plant import Mode
 from drake_hoop.hoop.rig.balance import DriveBalancer, drive_lag_step
@@ -66,6 +66,21 @@ def test_drive_balance_gain_solves_the_discrete_riccati_equation_and_stabilises(
     R = 0.01 * T
     np.testing.assert_allclose(K, np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad), rtol=1e-8)
     assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))) < 1.0
+
+
+@pytest.mark.parametrize("speed_command", ["exact", "euler"])
+def test_drive_balance_design_is_cached_and_returned_as_a_copy(speed_command):
+    clear_design_cache()
+    first = design_drive_balance_lqr(speed_command=speed_command)
+    first.K[:] = 0.0  # a caller that changes its design leaves the cached one as it was
+    second = design_drive_balance_lqr(speed_command=speed_command)
+    clear_design_cache()
+    fresh = design_drive_balance_lqr(speed_command=speed_command)
+    for name in ("K", "S", "Ad", "Bd"):
+        np.testing.assert_array_equal(getattr(second, name), getattr(fresh, name))
+    assert np.all(second.K != 0.0)
+    other = design_drive_balance_lqr(speed_command=speed_command, R=[[0.02]])
+    assert not np.allclose(other.K, fresh.K)
 
 
 @pytest.mark.parametrize("kwargs, word", [

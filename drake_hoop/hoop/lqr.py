@@ -55,13 +55,13 @@ __all__ = [
     "clear_design_cache",
 ]
 
-#: TVLQR designs the cache keeps (the oldest is forgotten first).
+#: Designs the cache keeps (TVLQR and drive balance; the oldest is forgotten first).
 DESIGN_CACHE_SIZE = 16
 _CACHE: dict = {}
 
 
 def clear_design_cache() -> None:
-    """Forget every cached TVLQR design."""
+    """Forget every cached design (TVLQR and drive balance)."""
     _CACHE.clear()
 
 
@@ -76,14 +76,19 @@ def _plan_key(plan) -> tuple:
     return tuple(key)
 
 
-def _cached(key, plan, solve) -> "TvlqrDesign":
-    """The design for ``key`` (computed by ``solve()`` once), as a new `TvlqrDesign` of ``plan``
-    (the trajectories are shared: designs are never modified in place, only replaced)."""
+def _remembered(key, solve):
+    """The design for ``key``, computed by ``solve()`` once per process."""
     if key not in _CACHE:
         _CACHE[key] = solve()
         while len(_CACHE) > DESIGN_CACHE_SIZE:
             del _CACHE[next(iter(_CACHE))]
-    return dataclasses.replace(_CACHE[key], plan=plan)
+    return _CACHE[key]
+
+
+def _cached(key, plan, solve) -> "TvlqrDesign":
+    """The design for ``key`` (computed by ``solve()`` once), as a new `TvlqrDesign` of ``plan``
+    (the trajectories are shared: designs are never modified in place, only replaced)."""
+    return dataclasses.replace(_remembered(key, solve), plan=plan)
 
 #: TVLQR state weight Q of (30) on [theta, theta_dot, psi, psi_dot]. theta is not a task
 #: variable, so it is weighted lightly; the ball's angle most.
@@ -274,6 +279,8 @@ def design_drive_balance_lqr(params: HoopParams | None = None, period: float = 0
     Returns
     -------
     DriveBalanceDesign
+        Solved once per parameters, period, time constant, command and weights in a process
+        (cached, as the TVLQR designs: every rig run of Task 2 asks for it; a copy is returned).
     """
     params = params if params is not None else HoopParams()
     period = check_positive("period", period)
@@ -281,12 +288,19 @@ def design_drive_balance_lqr(params: HoopParams | None = None, period: float = 0
     check_choice("speed_command", speed_command, DRIVE_SPEED_COMMANDS)
     Q = check_cost_weight("Q", DEFAULT_BALANCE_Q if Q is None else Q, 3)
     R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
-    Ad, Bd = _drive_model(params, period, tau, speed_command)
-    Qd = np.zeros_like(Ad)
-    Qd[:3, :3] = Q * period
-    K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Qd, R * period)
-    return DriveBalanceDesign(params=params, period=period, motor_time_constant=tau,
-                              speed_command=speed_command, K=K, S=S, Ad=Ad, Bd=Bd)
+
+    def solve():
+        Ad, Bd = _drive_model(params, period, tau, speed_command)
+        Qd = np.zeros_like(Ad)
+        Qd[:3, :3] = Q * period
+        K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Qd, R * period)
+        return DriveBalanceDesign(params=params, period=period, motor_time_constant=tau,
+                                  speed_command=speed_command, K=K, S=S, Ad=Ad, Bd=Bd)
+
+    key = ("drive", params, float(period), float(tau), speed_command, Q.tobytes(), R.tobytes())
+    design = _remembered(key, solve)
+    return dataclasses.replace(design, **{name: getattr(design, name).copy()
+                                          for name in ("K", "S", "Ad", "Bd")})
 
 
 def linearize_rolling(params: HoopParams, hoop: Hoop, x, u):
