@@ -208,6 +208,7 @@ def simulate_hybrid(
     accuracy: float = 1e-8,
     max_step: float | None = 1e-3,
     signals: dict | None = None,
+    held_signals: dict | None = None,
     simulator: Simulator | None = None,
     on_step: Callable | None = None,
     sample_period: float = 1e-3,
@@ -245,6 +246,13 @@ def simulate_hybrid(
         is much faster on smooth flows.
     signals : dict of str to OutputPort, optional
         Further output ports (of systems in ``system``) to sample at the same times.
+    held_signals : dict of str to OutputPort, optional
+        Further output ports whose values change only at the diagram's updates (discrete or
+        unrestricted events), such as the outputs of sampled systems: constant from the end of
+        one step to just before the end of the next. They are recorded like ``signals`` but
+        evaluated once per step at most (at the step's end only for the samples there), and
+        not again while no update happens. A port that changes between updates (with time or
+        with the continuous state) belongs in ``signals``.
     simulator : Simulator, optional
         A simulator to reuse (its context is then used).
     on_step : callable, optional
@@ -280,7 +288,8 @@ def simulate_hybrid(
     ------
     ValueError
         For a non-finite or negative ``t_final``, ``accuracy``, ``max_step`` or ``sample_period``,
-        an unknown ``integrator`` or ``record``, or a bad budget.
+        an unknown ``integrator`` or ``record``, a bad budget, or a name in both ``signals`` and
+        ``held_signals``.
     FloatingPointError
         At the first step whose state is not finite, or when error control cannot take a step
         (the run diverged).
@@ -295,6 +304,9 @@ def simulate_hybrid(
     if integrator is not None:
         check_choice("integrator", integrator, INTEGRATORS)
     check_choice("record", record, RECORDS)
+    shared = sorted(set(signals or {}) & set(held_signals or {}))
+    if shared:
+        raise ValueError(f"held_signals must not repeat a name of signals, got {shared}")
     budget = _Budget(max_steps, max_wall_time)
     if simulator is None:
         simulator = Simulator(system, context) if context is not None else Simulator(system)
@@ -308,7 +320,7 @@ def simulate_hybrid(
         stepper.set_maximum_step_size(max_step)
     stepper.set_target_accuracy(accuracy)
     recorder = _Recorder(system, plant, root, simulator, dict(signals or {}),
-                         sample_period if record == "samples" else None)
+                         sample_period if record == "samples" else None, dict(held_signals or {}))
     planner = _StepPlanner(plant, recorder.plant_context, event_tolerance)
 
     def monitor(ctx):
@@ -355,6 +367,8 @@ _STEP_TOO_SMALL = "Error control wants to select step smaller than minimum"
 _JOIN_RATIO = 0.125
 # Drake's witness isolation factor (isolation time = factor * context accuracy * 1 s).
 _WITNESS_SCALE = 0.01
+# A sample this close to a step's end (relative, at least 1 s) is at the end (held signals).
+_AT_END = 1e-12
 
 
 def _check_windows(windows):
@@ -477,10 +491,13 @@ class _Recorder:
     signals wait for the next step, which knows the state just after the jump.
     """
 
-    def __init__(self, system, plant, root, simulator, signals, sample_period):
+    def __init__(self, system, plant, root, simulator, signals, sample_period, held=None):
         self.system, self.plant, self.root, self.simulator = system, plant, root, simulator
         self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
-        self.signals = signals
+        held = dict(held or {})
+        self.signals = {**signals, **held}
+        self.held_cache = None  # (update counters, values) of the held signals inside a step
+        self.scratch_counters = None  # the update counters when the scratch was last copied
         self.period = sample_period
         self.t0 = root.get_time()
         self.next_index = 1
@@ -492,20 +509,24 @@ class _Recorder:
         self.previous_step = None  # (times, states, slopes, (mode, j)) of the last step
         self.held = None  # (chunk, times) of samples that the next step may refine
         self.events = []
-        self.tracking = sample_period is not None or bool(signals)
-        self.deferred = not signals and plant.mode_only_record
+        self.tracking = sample_period is not None or bool(self.signals)
+        # Rows of a plant whose vector is a function of the state and mode are formed at the end.
+        self.deferred = plant.mode_only_record
         self.scratch = root.Clone() if self.tracking else None
         if self.scratch is not None:
             self.scratch_plant = (plant.GetMyContextFromRoot(self.scratch) if plant is not system
                                   else self.scratch)
             self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
-                                  for name, port in signals.items()]
+                                  for name, port in self.signals.items()]
+            self.sampled_ports = [p for p in self.scratch_ports if p[0] not in held]
+            self.held_ports = [p for p in self.scratch_ports if p[0] in held]
             self.scratch.SetContinuousState(np.arange(self.scratch.num_continuous_states(),
                                                       dtype=float))
             self.plant_slice = (self.scratch_plant.get_continuous_state_vector().CopyToVector()
                                 .astype(int))
         self.root_ports = [(name, port, _subcontext(system, port, root))
-                           for name, port in signals.items()]
+                           for name, port in self.signals.items()]
+        self.root_held = [p for p in self.root_ports if p[0] in held]
 
     # -- hooks -------------------------------------------------------------------------------------
     def on_jump(self, t, from_mode, to_mode, before, after, state=None):
@@ -567,8 +588,11 @@ class _Recorder:
             start_x = start_x.copy()
             start_x[self.plant_slice] = post
         sampling = self.period is not None
-        if due or (updated and sampling):
+        if (due or (updated and sampling)) and self.scratch_counters != counters:
+            # Without an update since the last copy only the time and the continuous state,
+            # which every use sets, differ from the root's.
             self.scratch.SetTimeStateAndParametersFrom(self.root)
+            self.scratch_counters = counters
         if updated and sampling:  # an update at the step's start may have changed the slope
             self.scratch.SetTime(previous[0])
             self.scratch.SetContinuousState(start_x)
@@ -609,14 +633,11 @@ class _Recorder:
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
             self.next_index = last + 1
             nodes = joined if joined is not None else arc[:3]
-            values = None
-            if self.deferred:
-                rows = _Deferred(nodes, times, mode, j)
-            else:
-                states = _hermite(*nodes, times)
-                rows = self._rows(times, states)
-            if self.signals:
-                values = self._signal_values(times, states)
+            states = (_hermite(*nodes, times) if self.sampled_ports or not self.deferred
+                      else None)
+            rows = (_Deferred(nodes, times, mode, j) if self.deferred
+                    else self._rows(times, states))
+            values = self._signal_values(t, times, states) if self.signals else None
             n = len(times)
             chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
             if chunk is not None and joined is None:
@@ -628,15 +649,40 @@ class _Recorder:
         rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
         return np.asarray(rows, dtype=float).reshape(len(times), -1)
 
-    def _signal_values(self, times, states):
-        """The signals at each (time, state) sample, one row per sample."""
-        scratch, rows = self.scratch, {name: [] for name in self.signals}
-        for t, x in zip(times.tolist(), states):
-            scratch.SetTime(t)
-            scratch.SetContinuousState(x)
-            for name, port, sub in self.scratch_ports:
-                rows[name].append(port.Eval(sub))
-        return {name: np.array(v, dtype=float).reshape(len(times), -1) for name, v in rows.items()}
+    def _signal_values(self, t, times, states):
+        """The signals at the samples ``times`` (``states``) of the step ending at ``t``, one
+        row per sample: the held signals once (before the sampled ones move the scratch
+        context), the others at each sample."""
+        values = self._held_values(t, times, states) if self.held_ports else {}
+        scratch, rows = self.scratch, {name: [] for name, _, _ in self.sampled_ports}
+        if rows:
+            for time_, x in zip(times.tolist(), states):
+                scratch.SetTime(time_)
+                scratch.SetContinuousState(x)
+                for name, port, sub in self.sampled_ports:
+                    rows[name].append(port.Eval(sub))
+        values.update({name: np.array(v, dtype=float).reshape(len(times), -1)
+                       for name, v in rows.items()})
+        return values
+
+    def _held_values(self, t, times, states):
+        """The held signals at ``times``: inside the step their value after the last update
+        (kept while no update happens), at its end the root context's."""
+        at_end = int(np.count_nonzero(times >= t - _AT_END * max(1.0, abs(t))))
+        inside = len(times) - at_end
+        parts = []
+        if inside:
+            counters = self.end[3]
+            if self.held_cache is None or self.held_cache[0] != counters:
+                self.scratch.SetTime(float(times[0]))
+                if states is not None:
+                    self.scratch.SetContinuousState(states[0])
+                self.held_cache = (counters, self._eval(self.held_ports))
+            parts.append((self.held_cache[1], inside))
+        if at_end:
+            parts.append((self._eval(self.root_held), at_end))
+        return {name: np.concatenate([np.repeat(v[name][None, :], n, axis=0) for v, n in parts])
+                for name, _, _ in self.held_ports}
 
     def _eval_state(self, t, x):
         self.scratch.SetTime(t)

@@ -4,8 +4,9 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpdateEvent,
-                                       WitnessFunctionDirection)
+from pydrake.systems.framework import (BasicVector, DiagramBuilder, EventStatus,
+                                       UnrestrictedUpdateEvent, WitnessFunctionDirection)
+from pydrake.systems.primitives import ZeroOrderHold
 
 from drake_hoop.checks import check_finite_vector, check_positive
 from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, _hermite, simulate_hybrid
@@ -188,6 +189,45 @@ def test_signals_are_sampled_with_the_state(tmp_path):
     back = HybridTrajectory.load_npz(tmp_path / "r.npz")
     np.testing.assert_array_equal(back.signals["out"], record.signals["out"])
     assert back.events == record.events
+
+
+def _ball_with_hold(period):
+    """The toy ball and a `ZeroOrderHold` of its state every ``period`` in one diagram."""
+    builder = DiagramBuilder()
+    ball = builder.AddSystem(ToyBall())
+    hold = builder.AddSystem(ZeroOrderHold(period, 2))
+    builder.Connect(ball.GetOutputPort("state"), hold.get_input_port(0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    ball.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 0.0])
+    return diagram, ball, hold, context
+
+
+@pytest.mark.parametrize("hold_period", [0.01, 0.0123])
+@pytest.mark.parametrize("sample_period", [1e-3, 5e-3])
+def test_held_signals_are_recorded_as_if_sampled_at_every_sample(hold_period, sample_period):
+    # A held port (the hold's output changes only at its updates) recorded as held: once per
+    # step at most, yet the same values as the same port evaluated at every sample.
+    records = []
+    for kind in ("signals", "held_signals"):
+        diagram, ball, hold, context = _ball_with_hold(hold_period)
+        ports = {"signals": {"out": ball.GetOutputPort("state")}}
+        ports.setdefault(kind, {})["held"] = hold.get_output_port(0)
+        records.append(simulate_hybrid(diagram, ball, 1.2, context=context,
+                                       sample_period=sample_period, **ports))
+    every, held = records
+    np.testing.assert_array_equal(held.t, every.t)
+    np.testing.assert_array_equal(held.signals["held"], every.signals["held"])
+    np.testing.assert_array_equal(held.signals["out"], every.signals["out"])
+    assert len(np.unique(held.signals["held"][:, 0])) > 50  # it did change, at the holds
+
+
+def test_a_name_in_signals_and_held_signals_is_rejected():
+    diagram, ball, hold, context = _ball_with_hold(0.01)
+    port = hold.get_output_port(0)
+    with pytest.raises(ValueError, match=r"held_signals must not repeat a name of signals.*'x'"):
+        simulate_hybrid(diagram, ball, 0.1, context=context, signals={"x": port},
+                        held_signals={"x": port})
 
 
 @pytest.mark.parametrize("kwargs, message", [(dict(t_final=-1.0), "t_final"),

@@ -214,6 +214,10 @@ class EstimatorMemory:
     _HEAD = 13
     #: Index of ``mode_hat`` in the packed vector.
     MODE_HAT_INDEX = 12
+    #: Where the outputs' entries lie in the packed vector: x, x_hat, flight_hat, the frame
+    #: counts (used, missing, rejected, in flight) and (innovation, innovation_std).
+    X_SLICE, X_HAT_SLICE, FLIGHT_HAT_SLICE = slice(13, 17), slice(54, 58), slice(59, 64)
+    COUNTS_SLICE, INNOVATION_SLICE = slice(4, 8), slice(10, 12)
 
     def pack(self) -> np.ndarray:
         """The flat vector stored in the context."""
@@ -384,7 +388,8 @@ class DelayCompensatedEKF(LeafSystem):
         self._u_in = self.DeclareVectorInputPort("hoop_acceleration", 1)
         self._memory = self.DeclareDiscreteState(BasicVector(self.initial_memory().pack()))
         self._unpacked = None  # (packed bytes, EstimatorMemory) of the last up-to-date read
-        self._stepped = None  # ((packed bytes, step inputs), EstimatorMemory) of the last step
+        # ((packed bytes, step inputs), packed EstimatorMemory) of the last step
+        self._stepped = None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         # The command u[k] is read just after tick k (where the sampled controller has set it),
         # not at tick k + 1: then the outputs need not depend on it, and a supervisor that picks
@@ -396,21 +401,22 @@ class DelayCompensatedEKF(LeafSystem):
             self.input_port_ticket(port.get_index())
             for port in (self._psi_in, self._r_in, self._valid_in)}
 
-        def port(name, size, value):
+        def port(name, size, entries):
+            # Read from the packed memory: no unpacking when the outputs are read between ticks.
             self.DeclareVectorOutputPort(
                 name, BasicVector(size),
-                lambda context, out: out.SetFromVector(value(self.current_memory(context))),
+                lambda context, out: out.SetFromVector(self.current_packed(context)[entries]),
                 prerequisites_of_calc=deps)
 
-        port("state_estimate", 4, lambda m: m.x_hat)
-        port("mode_estimate", 1, lambda m: [float(m.mode_hat)])
-        port("delayed_estimate", 4, lambda m: m.x)
-        port("flight_estimate", 5, lambda m: m.flight_hat)
-        port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
-        port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
+        M = EstimatorMemory
+        port("state_estimate", 4, M.X_HAT_SLICE)
+        port("mode_estimate", 1, slice(M.MODE_HAT_INDEX, M.MODE_HAT_INDEX + 1))
+        port("delayed_estimate", 4, M.X_SLICE)
+        port("flight_estimate", 5, M.FLIGHT_HAT_SLICE)
+        port("frame_counts", 4, M.COUNTS_SLICE)
+        port("innovation", 2, M.INNOVATION_SLICE)
         # What a recorder samples, in one vector: one evaluation of the filter per sample.
-        port("estimates", 13, lambda m: np.concatenate([
-            m.x_hat, m.x, [float(m.mode_hat), m.used, m.missing, m.rejected, m.in_flight]]))
+        port("estimates", 13, np.r_[M.X_HAT_SLICE, M.X_SLICE, M.MODE_HAT_INDEX, M.COUNTS_SLICE])
         # The mode of the last processed tick, from the discrete state alone: for a command that
         # is held between ticks (the supervisor's), which then is not re-evaluated at every
         # derivative evaluation of the plant.
@@ -447,14 +453,18 @@ class DelayCompensatedEKF(LeafSystem):
 
     def current_memory(self, context) -> EstimatorMemory:
         """The memory as of the latest tick, computing that tick's step if it has not run yet."""
+        packed = self.current_packed(context)
+        key = packed.tobytes()
+        if self._unpacked is None or self._unpacked[0] != key:
+            self._unpacked = (key, EstimatorMemory.unpack(packed))
+        return self._unpacked[1]
+
+    def current_packed(self, context) -> np.ndarray:
+        """`current_memory` packed (`EstimatorMemory.pack`; do not modify it)."""
         stored = context.get_discrete_state(self._memory).get_value()
         k = tick_index(context.get_time(), self.period)
         if int(stored[0]) >= k:
-            # Up to date: the outputs are read far more often than the state changes.
-            key = stored.tobytes()
-            if self._unpacked is None or self._unpacked[0] != key:
-                self._unpacked = (key, EstimatorMemory.unpack(stored))
-            return self._unpacked[1]
+            return stored  # up to date: the outputs are read far more often than it changes
         index, u_prev = context.get_discrete_state(self._applied).CopyToVector()
         if int(round(index)) != k - 1:
             u_prev = 0.0  # no command was applied before the start
@@ -463,12 +473,11 @@ class DelayCompensatedEKF(LeafSystem):
         # Until the update runs, every evaluation at the tick asks for the same step.
         key = (stored.tobytes(), inputs)
         if self._stepped is None or self._stepped[0] != key:
-            self._stepped = (key, self.step(EstimatorMemory.unpack(stored), *inputs))
+            self._stepped = (key, self.step(EstimatorMemory.unpack(stored), *inputs).pack())
         return self._stepped[1]
 
     def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(
-            self.current_memory(context).pack())
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(self.current_packed(context))
 
     def _sample_command(self, context, discrete_state):
         k = tick_index(context.get_time(), self.period)

@@ -460,31 +460,35 @@ _PACKED_SIGNALS = {
 }
 
 
-def _recorded_ports(parts) -> dict:
-    """The ports `run_hardware` records; the EKF's and the camera's as their packed vectors."""
-    ports = {"estimates": parts["ekf"].GetOutputPort("estimates"),
-             "u_command": parts["command"],
-             "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
-             "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
-             "frame": parts["camera"].GetOutputPort("frame")}
-    ports.update(_extra_signals(parts))
-    return ports
+def _recorded_ports(parts) -> tuple[dict, dict]:
+    """The ports `run_hardware` records, the EKF's and the camera's as their packed vectors:
+    those held between the ticks (the sampled systems' outputs; the controller's command is
+    held by the contract of `build_hardware_diagram`) and those of the drive, which change
+    with the continuous state."""
+    held = {"estimates": parts["ekf"].GetOutputPort("estimates"), "u_command": parts["command"],
+            "frame": parts["camera"].GetOutputPort("frame")}
+    held.update(_extra_signals(parts))
+    drive = {"u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
+             "speed_command": parts["speed_command"].GetOutputPort("speed_command")}
+    return held, drive
 
 
-def _add_recorded_vector(builder, parts) -> list:
-    """One `Multiplexer` of every recorded port (the recorder then reads one port per sample);
-    its output is ``parts["recorded"]``. Returns the columns: (signal, first, end) in
-    `run_hardware`'s order, the packed ports split."""
-    ports = _recorded_ports(parts)
-    sizes = [port.size() for port in ports.values()]
-    mux = builder.AddNamedSystem("recorded_signals", Multiplexer(sizes))
-    columns, start = [], 0
-    for index, (name, port) in enumerate(ports.items()):
-        builder.Connect(port, mux.get_input_port(index))
-        parts_of = _PACKED_SIGNALS.get(name, ((name, 0, port.size()),))
-        columns += [(signal, start + lo, start + hi) for signal, lo, hi in parts_of]
-        start += port.size()
-    parts["recorded"] = mux.get_output_port(0)
+def _add_recorded_vectors(builder, parts) -> dict:
+    """One `Multiplexer` each of the held and of the drive's recorded ports (the recorder then
+    reads one port per kind); their outputs are ``parts["recorded_held"]`` and
+    ``parts["recorded_drive"]``. Returns the columns of each: kind to (signal, first, end),
+    the packed ports split."""
+    columns = {}
+    for kind, ports in zip(("held", "drive"), _recorded_ports(parts)):
+        sizes = [port.size() for port in ports.values()]
+        mux = builder.AddNamedSystem(f"recorded_{kind}_signals", Multiplexer(sizes))
+        columns[kind], start = [], 0
+        for index, (name, port) in enumerate(ports.items()):
+            builder.Connect(port, mux.get_input_port(index))
+            parts_of = _PACKED_SIGNALS.get(name, ((name, 0, port.size()),))
+            columns[kind] += [(signal, start + lo, start + hi) for signal, lo, hi in parts_of]
+            start += port.size()
+        parts[f"recorded_{kind}"] = mux.get_output_port(0)
     return columns
 
 
@@ -539,10 +543,10 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     config = check_config(config)
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
     t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
-    columns = []
+    columns = {}
 
     def hook(builder, parts):
-        columns.extend(_add_recorded_vector(builder, parts))
+        columns.update(_add_recorded_vectors(builder, parts))
         if builder_hook is not None:
             builder_hook(builder, parts)
 
@@ -556,13 +560,16 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     try:
         # The camera, EKF and controller are discrete (their events end the steps), the plant
         # and the motor smooth in between: the fifth-order step, free; samples every 2 ms, of
-        # the one recorded vector.
+        # the two recorded vectors (the held one evaluated once per step at most).
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals={"recorded": parts["recorded"]}, accuracy=accuracy,
-                                     integrator="runge_kutta5", max_step=None,
-                                     sample_period=2e-3)
-        recorded = trajectory.signals.pop("recorded")
-        trajectory.signals.update({name: recorded[:, lo:hi].copy() for name, lo, hi in columns})
+                                     signals={"drive": parts["recorded_drive"]},
+                                     held_signals={"held": parts["recorded_held"]},
+                                     accuracy=accuracy, integrator="runge_kutta5",
+                                     max_step=None, sample_period=2e-3)
+        for kind, kind_columns in columns.items():
+            recorded = trajectory.signals.pop(kind)
+            trajectory.signals.update({name: recorded[:, lo:hi].copy()
+                                       for name, lo, hi in kind_columns})
         if trajectory.termination:
             error = f"simulation terminated: {trajectory.termination}"
     except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
