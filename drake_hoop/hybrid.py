@@ -597,6 +597,10 @@ class _Recorder:
             self.scratch.SetTime(previous[0])
             self.scratch.SetContinuousState(start_x)
             start_slope = self.system.EvalTimeDerivatives(self.scratch).CopyToVector()
+            # Discrete updates alone that left the slope as it was (e.g. a filter sampling its
+            # input) leave the flow smooth there: the steps may join.
+            updated = previous[3][0] != counters[0] or not np.array_equal(start_slope,
+                                                                          previous[2])
         if not (due or sampling):
             return None
         slopes = np.vstack([start_slope, slope]) if sampling else None

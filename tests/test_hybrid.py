@@ -4,7 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import (BasicVector, DiagramBuilder, EventStatus,
+from pydrake.systems.framework import (BasicVector, DiagramBuilder, EventStatus, LeafSystem,
                                        UnrestrictedUpdateEvent, WitnessFunctionDirection)
 from pydrake.systems.primitives import ZeroOrderHold
 
@@ -220,6 +220,58 @@ def test_held_signals_are_recorded_as_if_sampled_at_every_sample(hold_period, sa
     np.testing.assert_array_equal(held.signals["held"], every.signals["held"])
     np.testing.assert_array_equal(held.signals["out"], every.signals["out"])
     assert len(np.unique(held.signals["held"][:, 0])) > 50  # it did change, at the holds
+
+
+class Oscillator(HybridLeafSystem):
+    """x'' = -x, one mode, no jumps: a flow that a cubic between step ends does not follow."""
+
+    def __init__(self):
+        super().__init__(initial_mode=0, state_names=("x", "v"))
+        self.DeclareContinuousState(1, 1, 0)
+
+    def recorded_vector(self, context):
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x, v = context.get_continuous_state_vector().CopyToVector()
+        derivatives.get_mutable_vector().SetFromVector([v, -x])
+
+
+class Ticks(LeafSystem):
+    """Events every 10 ms that end the steps and change nothing of the flow: a publish, or a
+    discrete update of a counter."""
+
+    def __init__(self, update):
+        super().__init__()
+        if update:
+            self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(0.01, 0.0, self._count)
+        else:
+            self.DeclarePeriodicPublishEvent(0.01, 0.0, lambda context: EventStatus.DidNothing())
+
+    @staticmethod
+    def _count(context, state):
+        state.get_mutable_vector(0).SetAtIndex(0, context.get_discrete_state(0).GetAtIndex(0) + 1)
+
+
+def test_an_update_that_leaves_the_flow_smooth_interpolates_as_a_publish_does():
+    # Both end the steps at the same times; only the update is counted by the simulator. The
+    # samples after it are still interpolated over two joined steps (the slope did not change).
+    records = []
+    for update in (False, True):
+        builder = DiagramBuilder()
+        plant = builder.AddSystem(Oscillator())
+        builder.AddSystem(Ticks(update))
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 0.0])
+        records.append(simulate_hybrid(diagram, plant, 0.5, context=context, accuracy=1e-6,
+                                       integrator="runge_kutta5", max_step=None,
+                                       sample_period=1e-3))
+    published, updated = records
+    np.testing.assert_array_equal(updated.t, published.t)
+    np.testing.assert_array_equal(updated.state, published.state)
+    np.testing.assert_allclose(updated.state[:, 0], np.cos(updated.t), rtol=0, atol=1e-6)
 
 
 def test_a_name_in_signals_and_held_signals_is_rejected():

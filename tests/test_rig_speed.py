@@ -7,13 +7,15 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
 from drake_hoop.hoop import THROW
 from drake_hoop.hoop.dynamics import rolling_derivatives
 from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+from drake_hoop.hoop.rig.applied import AppliedCommand
+from drake_hoop.hoop.rig.camera import tick_index
 from drake_hoop.hoop.rig.estimation import rolling_jacobian, rolling_step
 from drake_hoop.hoop.rig.landing import LandingSpeedMatcher
 from drake_hoop.hoop.rig.loop import _initial_context
@@ -147,3 +149,52 @@ def test_memory_copy_is_deep_and_equal():
     copy.x[2] = 9.0
     copy.P[0, 0] = 9.0
     assert memory.x[2] == 0.3 and memory.P[0, 0] == 0.0
+
+
+class _Commander(LeafSystem):
+    """A held command: k from tick k on, and -1 from ``change`` on (a change inside a period)."""
+
+    def __init__(self, change):
+        super().__init__()
+        held = self.DeclareDiscreteState(1)
+        self.DeclarePeriodicDiscreteUpdateEvent(T, 0.0, self._tick)
+        self.DeclarePeriodicDiscreteUpdateEvent(1e6, change, self._change)
+        self.DeclareStateOutputPort("command", held)
+
+    def _tick(self, context, state):
+        state.get_mutable_vector(0).SetAtIndex(0, float(tick_index(context.get_time(), T)))
+
+    def _change(self, context, state):
+        state.get_mutable_vector(0).SetAtIndex(0, -1.0)
+
+
+class _AppliedProbe(LeafSystem):
+    """Reads u[k - 1] of its input at every tick k (before the updates there)."""
+
+    def __init__(self):
+        super().__init__()
+        self.applied = AppliedCommand(self, self.DeclareVectorInputPort("command", 1), T)
+        self.read = []
+        self.DeclarePeriodicDiscreteUpdateEvent(T, 0.0, self._tick)
+
+    def _tick(self, context, state):
+        k = tick_index(context.get_time(), T)
+        if k > 0:
+            self.read.append(self.applied.before_tick(context, k))
+
+
+@pytest.mark.parametrize("max_step", [T / 3, 1.0])  # steps starting inside each period, or none
+def test_applied_command_is_the_command_just_after_each_tick(max_step):
+    builder = DiagramBuilder()
+    commander = builder.AddSystem(_Commander(change=2.4 * T))
+    probe = builder.AddSystem(_AppliedProbe())
+    source = builder.AddSystem(ConstantVectorSource([1.0]))
+    integral = builder.AddSystem(Integrator(1))  # a continuous state, so that there are steps
+    builder.Connect(source.get_output_port(), integral.get_input_port())
+    builder.Connect(commander.get_output_port(0), probe.get_input_port(0))
+    simulator = Simulator(builder.Build())
+    simulator.get_mutable_integrator().set_maximum_step_size(max_step)
+    simulator.AdvanceTo(6.5 * T)
+    # u[k] = k as set at tick k: the change to -1 at 2.4 T comes after u[2] was applied, and
+    # tick 3 sets the command again.
+    assert probe.read == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]

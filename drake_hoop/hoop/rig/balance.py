@@ -20,7 +20,8 @@ from ...checks import check_instance, check_positive
 from ..dynamics import wrap_angle
 from ..lqr import DriveBalanceDesign
 from ..plant import Mode
-from .estimation import U_SAMPLE_OFFSET
+from .applied import AppliedCommand
+from .camera import tick_index
 from .override import HeldCommandOverride
 
 __all__ = ["DriveBalancer", "drive_lag_step"]
@@ -66,8 +67,8 @@ class DriveBalancer(HeldCommandOverride):
     """
 
     def __init__(self, design: DriveBalanceDesign, u_max: float = 300.0):
-        # [balancing, u held, e, p, u sent over the current period]
-        super().__init__("balancing", np.zeros(5))
+        # [balancing, u held, e, p]
+        super().__init__("balancing", np.zeros(4))
         self.design = check_instance("design", design, DriveBalanceDesign,
                                      "a DriveBalanceDesign")
         self.u_max = check_positive("u_max", u_max)
@@ -77,8 +78,7 @@ class DriveBalancer(HeldCommandOverride):
         self._mode = self.DeclareVectorInputPort("mode", 1)
         self._state_in = self.DeclareVectorInputPort("state", 4)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
-                                                self._record_sent)
+        self._sent = AppliedCommand(self, self.get_output_port(0), self.period)
 
     def law(self, x, lag: float, pending: float) -> float:
         """sat(-K z) for the estimate ``x`` = [theta, theta_dot, psi, psi_dot] and the drive's
@@ -88,16 +88,13 @@ class DriveBalancer(HeldCommandOverride):
         return min(max(u, -self.u_max), self.u_max)
 
     def _tick(self, context, discrete_state):
-        _, u, lag, pending, sent = context.get_discrete_state(self._memory).CopyToVector()
-        if context.get_time() > 0.0:
+        _, u, lag, pending = context.get_discrete_state(self._memory).CopyToVector()
+        t = context.get_time()
+        if t > 0.0:  # the drive over the period that ends here, under the u sent over it
+            sent = self._sent.before_tick(context, tick_index(t, self.period))
             lag, pending = drive_lag_step(lag, pending, sent, self.period,
                                           self.design.motor_time_constant, self._staircase)
         balancing = Mode(int(round(self._mode.Eval(context)[0]))) is Mode.INNER
         u = self.law(self._state_in.Eval(context), lag, pending) if balancing else 0.0
         discrete_state.get_mutable_vector(self._memory).SetFromVector(
-            [float(balancing), u, lag, pending, sent])
-
-    def _record_sent(self, context, discrete_state):
-        memory = context.get_discrete_state(self._memory).CopyToVector()
-        memory[4] = self.get_output_port(0).Eval(context)[0]
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+            [float(balancing), u, lag, pending])

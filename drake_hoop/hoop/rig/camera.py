@@ -35,8 +35,8 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from ...checks import (check_bool, check_finite_vector, check_integer, check_positive,
                        check_probability)
 
-__all__ = ["Camera", "tick_index", "psi_noise_std", "check_blackout", "DEFAULT_PIXEL_SIZE",
-           "DEFAULT_PIXEL_NOISE"]
+__all__ = ["Camera", "tick_index", "at_tick", "psi_noise_std", "check_blackout",
+           "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
 
 #: Hoop-plane size of one pixel, m (640 px across about 240 mm).
 DEFAULT_PIXEL_SIZE = 0.4e-3
@@ -50,6 +50,11 @@ _TICK_SLACK = 1e-6
 def tick_index(t: float, period: float) -> int:
     """The index ``k`` of the latest tick ``k T <= t`` (robust to rounding of ``k T``)."""
     return int(math.floor(t / period + _TICK_SLACK))
+
+
+def at_tick(t: float, period: float) -> bool:
+    """Whether ``t`` is a tick ``k T`` (within the rounding `tick_index` allows)."""
+    return t / period - tick_index(t, period) < _TICK_SLACK
 
 
 def psi_noise_std(radius: float, pixel_size: float = DEFAULT_PIXEL_SIZE,

@@ -61,6 +61,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance_or_default,
                        check_integer, check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
+from .applied import AppliedCommand
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
 from ..params import Hoop, HoopParams, rolling_coefficients
@@ -69,7 +70,8 @@ from ..plant import Mode, parse_mode
 __all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
            "rolling_step", "rolling_jacobian"]
 
-#: The EKF reads the applied command this fraction of a period after each tick.
+#: The Euler staircase's input hold samples the command this fraction of a period after each
+#: tick (`drake_hoop.hoop.rig.loop`).
 U_SAMPLE_OFFSET = 1e-4
 
 #: Allowed values of ``flight_model``.
@@ -259,7 +261,7 @@ class DelayCompensatedEKF(LeafSystem):
     input ``r_measured`` (1): the camera frame's ball radius, m (mode check, flight position).
     input ``frame_valid`` (1): 1 if the frame exists (not dropped), else 0.
     input ``hoop_acceleration`` (1): the commanded u (held by the sampled controller), rad/s^2;
-    sampled `U_SAMPLE_OFFSET` periods after each tick k as u[k].
+    u[k] is its value just after tick k (`AppliedCommand`).
     output ``state_estimate`` (4): x[k] = [theta, theta_dot, psi, psi_dot], after compensation.
     output ``mode_estimate`` (1): the predicted mode at step k (1 OUTER, 2 FREE, 3 INNER).
     output ``delayed_estimate`` (4): the filtered x[k-L] (the time the frame was taken).
@@ -275,8 +277,10 @@ class DelayCompensatedEKF(LeafSystem):
 
     At a tick the outputs already hold that tick's result (computed from the camera inputs if
     the discrete update has not run yet), so a controller sampling at the same tick gets x[k],
-    not x[k-1]. They depend on the camera inputs, not on ``hoop_acceleration``: the command must
-    be held over each period (a sampled controller, or a switch of sampled ones).
+    not x[k-1]. At a tick they may read ``hoop_acceleration`` (u[k-1], when no step started
+    inside the period): the command must be held over each period (a sampled controller, or a
+    switch of sampled ones, whose outputs depend on their state only; else the loop is
+    algebraic).
 
     Parameters
     ----------
@@ -391,15 +395,11 @@ class DelayCompensatedEKF(LeafSystem):
         # ((packed bytes, step inputs), packed EstimatorMemory) of the last step
         self._stepped = None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        # The command u[k] is read just after tick k (where the sampled controller has set it),
-        # not at tick k + 1: then the outputs need not depend on it, and a supervisor that picks
-        # the command from ``mode_estimate`` closes no algebraic loop.
-        self._applied = self.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
-                                                self._sample_command)
+        # u[k] as it stands just after tick k, where the sampled controller has set it.
+        self._applied = AppliedCommand(self, self._u_in, self.period)
         deps = {self.time_ticket(), self.xd_ticket()} | {
             self.input_port_ticket(port.get_index())
-            for port in (self._psi_in, self._r_in, self._valid_in)}
+            for port in (self._psi_in, self._r_in, self._valid_in, self._u_in)}
 
         def port(name, size, entries):
             # Read from the packed memory: no unpacking when the outputs are read between ticks.
@@ -465,9 +465,8 @@ class DelayCompensatedEKF(LeafSystem):
         k = tick_index(context.get_time(), self.period)
         if int(stored[0]) >= k:
             return stored  # up to date: the outputs are read far more often than it changes
-        index, u_prev = context.get_discrete_state(self._applied).CopyToVector()
-        if int(round(index)) != k - 1:
-            u_prev = 0.0  # no command was applied before the start
+        # No command was applied before the first step.
+        u_prev = 0.0 if int(stored[0]) < 0 else self._applied.before_tick(context, k)
         inputs = (k, float(self._psi_in.Eval(context)[0]), float(self._r_in.Eval(context)[0]),
                   bool(self._valid_in.Eval(context)[0] > 0.5), float(u_prev))
         # Until the update runs, every evaluation at the tick asks for the same step.
@@ -478,11 +477,6 @@ class DelayCompensatedEKF(LeafSystem):
 
     def _update(self, context, discrete_state):
         discrete_state.get_mutable_vector(self._memory).SetFromVector(self.current_packed(context))
-
-    def _sample_command(self, context, discrete_state):
-        k = tick_index(context.get_time(), self.period)
-        discrete_state.get_mutable_vector(self._applied).SetFromVector(
-            [float(k), float(self._u_in.Eval(context)[0])])
 
     # -- the model ---------------------------------------------------------------------------------------
     def classify(self, radius: float) -> Mode:
