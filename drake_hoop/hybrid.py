@@ -13,6 +13,7 @@ isolation enabled and returns the record.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import time
@@ -498,6 +499,7 @@ class _Recorder:
         self.signals = {**signals, **held}
         self.held_cache = None  # (update counters, values) of the held signals inside a step
         self.scratch_counters = None  # the update counters when the scratch was last copied
+        self.mode_cache = None  # (update counters, mode, jump counter) at the last step's end
         self.period = sample_period
         self.t0 = root.get_time()
         self.next_index = 1
@@ -547,7 +549,7 @@ class _Recorder:
         t = ctx.get_time()
         self.jumps_since_step = 0
         x = ctx.get_continuous_state_vector().CopyToVector()
-        if not np.isfinite(x.sum()):
+        if not math.isfinite(x.sum()):
             # Stop at the first bad step: a reset or witness evaluated on NaN fails obscurely.
             raise FloatingPointError(
                 f"the simulation produced a non-finite state at t = {t:.6g} s: "
@@ -603,8 +605,8 @@ class _Recorder:
                                                                           previous[2])
         if not (due or sampling):
             return None
-        slopes = np.vstack([start_slope, slope]) if sampling else None
-        return np.array([previous[0], t]), np.vstack([start_x, x]), slopes, updated
+        slopes = np.array([start_slope, slope]) if sampling else None
+        return np.array([previous[0], t]), np.array([start_x, x]), slopes, updated
 
     def _joined(self, arc, key):
         """The nodes of the previous step and this one if they join smoothly, else None.
@@ -624,14 +626,18 @@ class _Recorder:
     def _grid_samples(self, t, arc):
         """Samples of the grid times in this step; a step that does not join the previous one
         is recorded with its cubic and refined when the next step joins it."""
-        mode, j = self.plant.mode_of(self.plant_context), self.plant.jumps_of(self.plant_context)
+        counters = self.end[3]
+        if self.mode_cache is None or self.mode_cache[0] != counters:  # only updates change them
+            self.mode_cache = (counters, self.plant.mode_of(self.plant_context),
+                               self.plant.jumps_of(self.plant_context))
+        mode, j = self.mode_cache[1:]
         joined = self._joined(arc, (mode, j))
         held, self.held = self.held, None
         if held is not None and joined is not None:  # refine the previous step's samples
             chunk, times = held
             chunk[1] = (_Deferred(joined, chunk[0], mode, j) if self.deferred
                         else self._rows(times, _hermite(*joined, times)))
-        last = int(np.floor((t - self.t0) / self.period * (1 + 1e-12)))
+        last = math.floor((t - self.t0) / self.period * (1 + 1e-12))
         if last >= self.next_index:
             # The tolerance of `last` may admit a grid time a rounding error past t: clip it.
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
@@ -672,8 +678,7 @@ class _Recorder:
     def _held_values(self, t, times, states):
         """The held signals at ``times``: inside the step their value after the last update
         (kept while no update happens), at its end the root context's."""
-        at_end = int(np.count_nonzero(times >= t - _AT_END * max(1.0, abs(t))))
-        inside = len(times) - at_end
+        inside = bisect.bisect_left(times.tolist(), t - _AT_END * max(1.0, abs(t)))
         parts = []
         if inside:
             counters = self.end[3]
@@ -683,8 +688,11 @@ class _Recorder:
                     self.scratch.SetContinuousState(states[0])
                 self.held_cache = (counters, self._eval(self.held_ports))
             parts.append((self.held_cache[1], inside))
-        if at_end:
-            parts.append((self._eval(self.root_held), at_end))
+        if inside < len(times):
+            parts.append((self._eval(self.root_held), len(times) - inside))
+        if len(parts) == 1:
+            values, n = parts[0]
+            return {name: np.repeat(v[None, :], n, axis=0) for name, v in values.items()}
         return {name: np.concatenate([np.repeat(v[name][None, :], n, axis=0) for v, n in parts])
                 for name, _, _ in self.held_ports}
 
@@ -772,22 +780,27 @@ def _hermite(nodes, values, slopes, times) -> np.ndarray:
     row per node; returns one row per time.
     """
     dt = np.asarray(times, dtype=float)[:, None]
+    if np.ndim(nodes) == 1:  # one step's nodes (every step): Python floats, the same arithmetic
+        nodes = [float(node) for node in nodes]
     a, b = nodes[0], nodes[1]
     xa, xb, da, db = values[0], values[1], slopes[0], slopes[1]
-    ab = (xb - xa) / (b - a)
-    aab, abb = (ab - da) / (b - a), (db - ab) / (b - a)
-    aabb = (abb - aab) / (b - a)
+    ba = b - a
+    ab = (xb - xa) / ba
+    aab, abb = (ab - da) / ba, (db - ab) / ba
+    aabb = (abb - aab) / ba
+    from_a, from_b = dt - a, dt - b
     if len(nodes) == 2:
-        tail = aab + (dt - b) * aabb
+        tail = aab + from_b * aabb
     else:
         c, xc, dc = nodes[2], values[2], slopes[2]
-        bc = (xc - xb) / (c - b)
-        bbc, bcc = (bc - db) / (c - b), (dc - bc) / (c - b)
-        abbc, bbcc = (bbc - abb) / (c - a), (bcc - bbc) / (c - b)
-        aabbc, abbcc = (abbc - aabb) / (c - a), (bbcc - abbc) / (c - a)
-        aabbcc = (abbcc - aabbc) / (c - a)
-        tail = aab + (dt - b) * (aabb + (dt - b) * (aabbc + (dt - c) * aabbcc))
-    return xa + (dt - a) * (da + (dt - a) * tail)
+        cb, ca = c - b, c - a
+        bc = (xc - xb) / cb
+        bbc, bcc = (bc - db) / cb, (dc - bc) / cb
+        abbc, bbcc = (bbc - abb) / ca, (bcc - bbc) / cb
+        aabbc, abbcc = (abbc - aabb) / ca, (bbcc - abbc) / ca
+        aabbcc = (abbcc - aabbc) / ca
+        tail = aab + from_b * (aabb + from_b * (aabbc + (dt - c) * aabbcc))
+    return xa + from_a * (da + from_a * tail)
 
 
 def _subcontext(system, port, root):
