@@ -500,6 +500,9 @@ class _Recorder:
         self.held_cache = None  # (update counters, values) of the held signals inside a step
         self.scratch_counters = None  # the update counters when the scratch was last copied
         self.mode_cache = None  # (update counters, mode, jump counter) at the last step's end
+        # (update counters, discrete state, abstract state) of the steps whose sampled signals
+        # wait for the end of the run
+        self.snapshot = None
         self.period = sample_period
         self.t0 = root.get_time()
         self.next_index = 1
@@ -635,7 +638,7 @@ class _Recorder:
         held, self.held = self.held, None
         if held is not None and joined is not None:  # refine the previous step's samples
             chunk, times = held
-            chunk[1] = (_Deferred(joined, chunk[0], mode, j) if self.deferred
+            chunk[1] = (_Deferred(joined, chunk[0], (mode, j)) if self.deferred
                         else self._rows(times, _hermite(*joined, times)))
         last = math.floor((t - self.t0) / self.period * (1 + 1e-12))
         if last >= self.next_index:
@@ -643,11 +646,9 @@ class _Recorder:
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
             self.next_index = last + 1
             nodes = joined if joined is not None else arc[:3]
-            states = (_hermite(*nodes, times) if self.sampled_ports or not self.deferred
-                      else None)
-            rows = (_Deferred(nodes, times, mode, j) if self.deferred
-                    else self._rows(times, states))
-            values = self._signal_values(t, times, states) if self.signals else None
+            rows = (_Deferred(nodes, times, (mode, j)) if self.deferred
+                    else self._rows(times, _hermite(*nodes, times)))
+            values = self._signal_values(t, times, nodes) if self.signals else None
             n = len(times)
             chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
             if chunk is not None and joined is None:
@@ -659,23 +660,21 @@ class _Recorder:
         rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
         return np.asarray(rows, dtype=float).reshape(len(times), -1)
 
-    def _signal_values(self, t, times, states):
-        """The signals at the samples ``times`` (``states``) of the step ending at ``t``, one
-        row per sample: the held signals once (before the sampled ones move the scratch
-        context), the others at each sample."""
-        values = self._held_values(t, times, states) if self.held_ports else {}
-        scratch, rows = self.scratch, {name: [] for name, _, _ in self.sampled_ports}
-        if rows:
-            for time_, x in zip(times.tolist(), states):
-                scratch.SetTime(time_)
-                scratch.SetContinuousState(x)
-                for name, port, sub in self.sampled_ports:
-                    rows[name].append(port.Eval(sub))
-        values.update({name: np.array(v, dtype=float).reshape(len(times), -1)
-                       for name, v in rows.items()})
+    def _signal_values(self, t, times, nodes):
+        """The signals at the samples ``times`` of the step ending at ``t`` (Hermite ``nodes``),
+        one row per sample: the held signals now, the others evaluated at the end of the run
+        (`_resolve_signals`) in the discrete state of the step, kept until then."""
+        values = self._held_values(t, times) if self.held_ports else {}
+        if self.sampled_ports:
+            counters = self.end[3]
+            if self.snapshot is None or self.snapshot[0] != counters:
+                self.snapshot = (counters, self.root.get_discrete_state().Clone(),
+                                 self.root.get_abstract_state().Clone())
+            values.update({name: _Deferred(nodes, times, (self.snapshot, name))
+                           for name, _, _ in self.sampled_ports})
         return values
 
-    def _held_values(self, t, times, states):
+    def _held_values(self, t, times):
         """The held signals at ``times``: inside the step their value after the last update
         (kept while no update happens), at its end the root context's."""
         inside = bisect.bisect_left(times.tolist(), t - _AT_END * max(1.0, abs(t)))
@@ -683,9 +682,7 @@ class _Recorder:
         if inside:
             counters = self.end[3]
             if self.held_cache is None or self.held_cache[0] != counters:
-                self.scratch.SetTime(float(times[0]))
-                if states is not None:
-                    self.scratch.SetContinuousState(states[0])
+                self.scratch.SetTime(float(times[0]))  # (the scratch holds the step's end)
                 self.held_cache = (counters, self._eval(self.held_ports))
             parts.append((self.held_cache[1], inside))
         if inside < len(times):
@@ -734,23 +731,45 @@ class _Recorder:
         groups = {}
         for chunk in self.chunks:
             if isinstance(chunk[1], _Deferred):
-                groups.setdefault((len(chunk[1].nodes[0]), chunk[1].mode), []).append(chunk)
+                groups.setdefault((len(chunk[1].nodes[0]), chunk[1].tag[0]), []).append(chunk)
         for (_, mode), chunks in groups.items():
-            counts = [len(c[1].times) for c in chunks]
-            def stacked(i):
-                return np.concatenate([np.repeat(c[1].nodes[i][:, None], n, axis=1)
-                                       for c, n in zip(chunks, counts)], axis=1)
-            nodes, values, slopes = stacked(0)[..., None], stacked(1), stacked(2)
-            times = np.concatenate([c[1].times for c in chunks])
-            states = _hermite(nodes, values, slopes, times)
-            self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].jumps)
+            times, states, counts = _interpolate([c[1] for c in chunks])
+            self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].tag[1])
             rows = self._rows(times, states)
             for chunk, part in zip(chunks, np.split(rows, np.cumsum(counts)[:-1])):
                 chunk[1] = part
 
+    def _resolve_signals(self):
+        """The sampled signals' deferred samples, evaluated per discrete state of their steps
+        (interpolated per node count at once)."""
+        groups = {}
+        for chunk in self.chunks:
+            for name, value in (chunk[4] or {}).items():
+                if isinstance(value, _Deferred):
+                    snapshot = value.tag[0]
+                    key = (id(snapshot), len(value.nodes[0]))
+                    groups.setdefault(key, (snapshot, []))[1].append((chunk, name, value))
+        ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
+        scratch = self.scratch
+        for (_, _), (snapshot, entries) in groups.items():
+            scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
+            scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            times, states, counts = _interpolate([value for _, _, value in entries])
+            rows = []
+            for (_, name, _), first, n in zip(entries, np.cumsum(counts) - counts, counts):
+                port, sub = ports[name]
+                for t, x in zip(times[first:first + n].tolist(), states[first:first + n]):
+                    scratch.SetTime(t)
+                    scratch.SetContinuousState(x)
+                    rows.append(port.Eval(sub))
+            for (chunk, name, _), first, n in zip(entries, np.cumsum(counts) - counts, counts):
+                chunk[4][name] = np.array(rows[first:first + n], dtype=float).reshape(n, -1)
+
     def trajectory(self) -> HybridTrajectory:
         if self.deferred:
             self._resolve()
+        if self.tracking and self.sampled_ports:
+            self._resolve_signals()
         chunks = self.chunks
         t = np.concatenate([c[0] for c in chunks])
         state = np.concatenate([c[1] for c in chunks])
@@ -763,13 +782,27 @@ class _Recorder:
 
 class _Deferred:
     """Samples whose interpolation waits for the end of the run: Hermite ``nodes`` (times,
-    states, slopes) of their step, the sample ``times``, the step's mode and jump counter."""
+    states, slopes) of their step, the sample ``times`` and a ``tag``: for the plant's rows
+    the step's (mode, jump counter), for a sampled signal (the step's discrete state, name)."""
 
-    def __init__(self, nodes, times, mode, jumps):
-        self.nodes, self.times, self.mode, self.jumps = nodes, times, mode, jumps
+    def __init__(self, nodes, times, tag):
+        self.nodes, self.times, self.tag = nodes, times, tag
 
     def __getitem__(self, key):  # a chunk's leading row dropped (`_Recorder._add`)
-        return _Deferred(self.nodes, self.times[key], self.mode, self.jumps)
+        return _Deferred(self.nodes, self.times[key], self.tag)
+
+
+def _interpolate(samples):
+    """The times and Hermite-interpolated states of ``samples`` (`_Deferred`, all with as many
+    nodes) in one evaluation, and the count of each."""
+    counts = [len(s.times) for s in samples]
+
+    def stacked(i):
+        return np.concatenate([np.repeat(s.nodes[i][:, None], n, axis=1)
+                               for s, n in zip(samples, counts)], axis=1)
+
+    times = np.concatenate([s.times for s in samples])
+    return times, _hermite(stacked(0)[..., None], stacked(1), stacked(2), times), counts
 
 
 def _hermite(nodes, values, slopes, times) -> np.ndarray:
