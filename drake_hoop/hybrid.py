@@ -740,30 +740,32 @@ class _Recorder:
                 chunk[1] = part
 
     def _resolve_signals(self):
-        """The sampled signals' deferred samples, evaluated per discrete state of their steps
-        (interpolated per node count at once)."""
-        groups = {}
-        for chunk in self.chunks:
-            for name, value in (chunk[4] or {}).items():
-                if isinstance(value, _Deferred):
-                    snapshot = value.tag[0]
-                    key = (id(snapshot), len(value.nodes[0]))
-                    groups.setdefault(key, (snapshot, []))[1].append((chunk, name, value))
+        """The sampled signals' deferred samples: interpolated per node count at once, then
+        evaluated in the discrete state of their steps."""
+        entries = [(chunk, name, value) for chunk in self.chunks
+                   for name, value in (chunk[4] or {}).items() if isinstance(value, _Deferred)]
+        by_nodes = {}
+        for entry in entries:
+            by_nodes.setdefault(len(entry[2].nodes[0]), []).append(entry)
+        states = {}
+        for group in by_nodes.values():
+            _, group_states, counts = _interpolate([value for _, _, value in group])
+            for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
+                states[id(entry[2])] = part
         ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
-        scratch = self.scratch
-        for (_, _), (snapshot, entries) in groups.items():
-            scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
-            scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
-            times, states, counts = _interpolate([value for _, _, value in entries])
+        scratch, snapshot = self.scratch, None
+        for chunk, name, value in entries:
+            if value.tag[0] is not snapshot:
+                snapshot = value.tag[0]
+                scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
+                scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            port, sub = ports[name]
             rows = []
-            for (_, name, _), first, n in zip(entries, np.cumsum(counts) - counts, counts):
-                port, sub = ports[name]
-                for t, x in zip(times[first:first + n].tolist(), states[first:first + n]):
-                    scratch.SetTime(t)
-                    scratch.SetContinuousState(x)
-                    rows.append(port.Eval(sub))
-            for (chunk, name, _), first, n in zip(entries, np.cumsum(counts) - counts, counts):
-                chunk[4][name] = np.array(rows[first:first + n], dtype=float).reshape(n, -1)
+            for t, x in zip(value.times.tolist(), states[id(value)]):
+                scratch.SetTime(t)
+                scratch.SetContinuousState(x)
+                rows.append(port.Eval(sub))
+            chunk[4][name] = np.array(rows, dtype=float).reshape(len(rows), -1)
 
     def trajectory(self) -> HybridTrajectory:
         if self.deferred:
@@ -796,10 +798,10 @@ def _interpolate(samples):
     """The times and Hermite-interpolated states of ``samples`` (`_Deferred`, all with as many
     nodes) in one evaluation, and the count of each."""
     counts = [len(s.times) for s in samples]
+    owner = np.repeat(np.arange(len(samples)), counts)  # the sample's step
 
-    def stacked(i):
-        return np.concatenate([np.repeat(s.nodes[i][:, None], n, axis=1)
-                               for s, n in zip(samples, counts)], axis=1)
+    def stacked(i):  # node-major: (nodes, samples, ...)
+        return np.swapaxes(np.array([s.nodes[i] for s in samples])[owner], 0, 1)
 
     times = np.concatenate([s.times for s in samples])
     return times, _hermite(stacked(0)[..., None], stacked(1), stacked(2), times), counts
