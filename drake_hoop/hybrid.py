@@ -24,6 +24,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromF
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .checks import check_choice, check_integer, check_positive
+from .interpolation import DeferredSamples, hermite, interpolate_samples
 
 __all__ = [
     "HybridTrajectory",
@@ -638,16 +639,16 @@ class _Recorder:
         held, self.held = self.held, None
         if held is not None and joined is not None:  # refine the previous step's samples
             chunk, times = held
-            chunk[1] = (_Deferred(joined, chunk[0], (mode, j)) if self.deferred
-                        else self._rows(times, _hermite(*joined, times)))
+            chunk[1] = (DeferredSamples(joined, chunk[0], (mode, j)) if self.deferred
+                        else self._rows(times, hermite(*joined, times)))
         last = math.floor((t - self.t0) / self.period * (1 + 1e-12))
         if last >= self.next_index:
             # The tolerance of `last` may admit a grid time a rounding error past t: clip it.
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
             self.next_index = last + 1
             nodes = joined if joined is not None else arc[:3]
-            rows = (_Deferred(nodes, times, (mode, j)) if self.deferred
-                    else self._rows(times, _hermite(*nodes, times)))
+            rows = (DeferredSamples(nodes, times, (mode, j)) if self.deferred
+                    else self._rows(times, hermite(*nodes, times)))
             values = self._signal_values(t, times, nodes) if self.signals else None
             n = len(times)
             chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
@@ -670,7 +671,7 @@ class _Recorder:
             if self.snapshot is None or self.snapshot[0] != counters:
                 self.snapshot = (counters, self.root.get_discrete_state().Clone(),
                                  self.root.get_abstract_state().Clone())
-            values.update({name: _Deferred(nodes, times, (self.snapshot, name))
+            values.update({name: DeferredSamples(nodes, times, (self.snapshot, name))
                            for name, _, _ in self.sampled_ports})
         return values
 
@@ -730,10 +731,10 @@ class _Recorder:
         """The deferred samples' rows, interpolated and formed per (node count, mode) at once."""
         groups = {}
         for chunk in self.chunks:
-            if isinstance(chunk[1], _Deferred):
+            if isinstance(chunk[1], DeferredSamples):
                 groups.setdefault((len(chunk[1].nodes[0]), chunk[1].tag[0]), []).append(chunk)
         for (_, mode), chunks in groups.items():
-            times, states, counts = _interpolate([c[1] for c in chunks])
+            times, states, counts = interpolate_samples([c[1] for c in chunks])
             self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].tag[1])
             rows = self._rows(times, states)
             for chunk, part in zip(chunks, np.split(rows, np.cumsum(counts)[:-1])):
@@ -743,13 +744,14 @@ class _Recorder:
         """The sampled signals' deferred samples: interpolated per node count at once, then
         evaluated in the discrete state of their steps."""
         entries = [(chunk, name, value) for chunk in self.chunks
-                   for name, value in (chunk[4] or {}).items() if isinstance(value, _Deferred)]
+                   for name, value in (chunk[4] or {}).items()
+                   if isinstance(value, DeferredSamples)]
         by_nodes = {}
         for entry in entries:
             by_nodes.setdefault(len(entry[2].nodes[0]), []).append(entry)
         states = {}
         for group in by_nodes.values():
-            _, group_states, counts = _interpolate([value for _, _, value in group])
+            _, group_states, counts = interpolate_samples([value for _, _, value in group])
             for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
                 states[id(entry[2])] = part
         ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
@@ -780,62 +782,6 @@ class _Recorder:
         return HybridTrajectory(t, state, np.concatenate([c[2] for c in chunks]).astype(int),
                                 np.concatenate([c[3] for c in chunks]).astype(int),
                                 list(self.events), self.plant.state_names, values)
-
-
-class _Deferred:
-    """Samples whose interpolation waits for the end of the run: Hermite ``nodes`` (times,
-    states, slopes) of their step, the sample ``times`` and a ``tag``: for the plant's rows
-    the step's (mode, jump counter), for a sampled signal (the step's discrete state, name)."""
-
-    def __init__(self, nodes, times, tag):
-        self.nodes, self.times, self.tag = nodes, times, tag
-
-    def __getitem__(self, key):  # a chunk's leading row dropped (`_Recorder._add`)
-        return _Deferred(self.nodes, self.times[key], self.tag)
-
-
-def _interpolate(samples):
-    """The times and Hermite-interpolated states of ``samples`` (`_Deferred`, all with as many
-    nodes) in one evaluation, and the count of each."""
-    counts = [len(s.times) for s in samples]
-    owner = np.repeat(np.arange(len(samples)), counts)  # the sample's step
-
-    def stacked(i):  # node-major: (nodes, samples, ...)
-        return np.swapaxes(np.array([s.nodes[i] for s in samples])[owner], 0, 1)
-
-    times = np.concatenate([s.times for s in samples])
-    return times, _hermite(stacked(0)[..., None], stacked(1), stacked(2), times), counts
-
-
-def _hermite(nodes, values, slopes, times) -> np.ndarray:
-    """The Hermite interpolant through ``values`` and ``slopes`` at 2 or 3 ``nodes``, at ``times``.
-
-    Newton's divided differences on the doubled nodes (cubic for two nodes, quintic for three),
-    written out because the monitor calls this every step. ``values`` and ``slopes`` have one
-    row per node; returns one row per time.
-    """
-    dt = np.asarray(times, dtype=float)[:, None]
-    if np.ndim(nodes) == 1:  # one step's nodes (every step): Python floats, the same arithmetic
-        nodes = [float(node) for node in nodes]
-    a, b = nodes[0], nodes[1]
-    xa, xb, da, db = values[0], values[1], slopes[0], slopes[1]
-    ba = b - a
-    ab = (xb - xa) / ba
-    aab, abb = (ab - da) / ba, (db - ab) / ba
-    aabb = (abb - aab) / ba
-    from_a, from_b = dt - a, dt - b
-    if len(nodes) == 2:
-        tail = aab + from_b * aabb
-    else:
-        c, xc, dc = nodes[2], values[2], slopes[2]
-        cb, ca = c - b, c - a
-        bc = (xc - xb) / cb
-        bbc, bcc = (bc - db) / cb, (dc - bc) / cb
-        abbc, bbcc = (bbc - abb) / ca, (bcc - bbc) / cb
-        aabbc, abbcc = (abbc - aabb) / ca, (bbcc - abbc) / ca
-        aabbcc = (abbcc - aabbc) / ca
-        tail = aab + from_b * (aabb + from_b * (aabbc + (dt - c) * aabbcc))
-    return xa + from_a * (da + from_a * tail)
 
 
 def _subcontext(system, port, root):

@@ -9,7 +9,8 @@ from pydrake.systems.framework import (BasicVector, DiagramBuilder, EventStatus,
 from pydrake.systems.primitives import ZeroOrderHold
 
 from drake_hoop.checks import check_finite_vector, check_positive
-from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, _hermite, simulate_hybrid
+from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, simulate_hybrid
+from drake_hoop.interpolation import hermite
 
 G, E = 9.81, 0.5
 
@@ -167,11 +168,11 @@ def test_hermite_interpolant_is_exact_for_polynomials_of_its_degree():
 
     times = np.linspace(0, 1, 11)
     values, slopes = p(nodes)[:, None], p(nodes, 1)[:, None]
-    np.testing.assert_allclose(_hermite(nodes, values, slopes, times)[:, 0], p(times), atol=1e-12)
+    np.testing.assert_allclose(hermite(nodes, values, slopes, times)[:, 0], p(times), atol=1e-12)
     cubic = np.polynomial.Polynomial(coefficients[:4])
     two = np.array([0.0, 1.0])
     np.testing.assert_allclose(
-        _hermite(two, cubic(two)[:, None], cubic.deriv()(two)[:, None], times)[:, 0],
+        hermite(two, cubic(two)[:, None], cubic.deriv()(two)[:, None], times)[:, 0],
         cubic(times), atol=1e-12)
 
 
