@@ -16,7 +16,7 @@ from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
 from drake_hoop.hoop.rig.applied import AppliedCommand
 from drake_hoop.hoop.rig.camera import tick_index
-from drake_hoop.hoop.rig.estimation import rolling_jacobian, rolling_step
+from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_jacobian, rolling_step
 from drake_hoop.hoop.rig.landing import LandingSpeedMatcher
 from drake_hoop.hoop.rig.loop import _initial_context
 from drake_hoop.hoop.rig.motor import SpeedCommandIntegrator
@@ -141,8 +141,6 @@ def test_rolling_step_rejects_inputs_that_are_not_one_per_substep():
 
 
 def test_memory_copy_is_deep_and_equal():
-    from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF
-
     memory = DelayCompensatedEKF().initial_memory([0.1, 0.2, 0.3, 0.4])
     copy = memory.copy()
     np.testing.assert_array_equal(copy.pack(), memory.pack())
@@ -171,9 +169,9 @@ class _Commander(LeafSystem):
 class _AppliedProbe(LeafSystem):
     """Reads u[k - 1] of its input at every tick k (before the updates there)."""
 
-    def __init__(self):
+    def __init__(self, changes):
         super().__init__()
-        self.applied = AppliedCommand(self, self.DeclareVectorInputPort("command", 1), T)
+        self.applied = AppliedCommand(self, self.DeclareVectorInputPort("command", 1), T, changes)
         self.read = []
         self.DeclarePeriodicDiscreteUpdateEvent(T, 0.0, self._tick)
 
@@ -183,18 +181,26 @@ class _AppliedProbe(LeafSystem):
             self.read.append(self.applied.before_tick(context, k))
 
 
-@pytest.mark.parametrize("max_step", [T / 3, 1.0])  # steps starting inside each period, or none
-def test_applied_command_is_the_command_just_after_each_tick(max_step):
+@pytest.mark.parametrize("changes, expected", [
+    ((2.4 * T, 5.0 * T), [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]),  # told of the change (and of a tick)
+    ((), [0.0, 1.0, -1.0, 3.0, 4.0, 5.0])])  # not told: the command at the period's end
+def test_applied_command_is_the_command_just_after_each_tick(changes, expected):
     builder = DiagramBuilder()
     commander = builder.AddSystem(_Commander(change=2.4 * T))
-    probe = builder.AddSystem(_AppliedProbe())
+    probe = builder.AddSystem(_AppliedProbe(changes))
     source = builder.AddSystem(ConstantVectorSource([1.0]))
     integral = builder.AddSystem(Integrator(1))  # a continuous state, so that there are steps
     builder.Connect(source.get_output_port(), integral.get_input_port())
     builder.Connect(commander.get_output_port(0), probe.get_input_port(0))
     simulator = Simulator(builder.Build())
-    simulator.get_mutable_integrator().set_maximum_step_size(max_step)
+    simulator.get_mutable_integrator().set_maximum_step_size(T / 3)
     simulator.AdvanceTo(6.5 * T)
     # u[k] = k as set at tick k: the change to -1 at 2.4 T comes after u[2] was applied, and
     # tick 3 sets the command again.
-    assert probe.read == [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]
+    assert probe.read == expected
+
+
+@pytest.mark.parametrize("changes", [["soon"], [float("nan")], "0.1"])
+def test_bad_command_changes_are_rejected_by_name(changes):
+    with pytest.raises(ValueError, match="command_changes"):
+        DelayCompensatedEKF(command_changes=changes)

@@ -1,22 +1,25 @@
 """The command applied over each control period, kept in a rig block's own discrete state without
-an event of its own (docs/modelling.md, "The rig").
+an event after every tick (docs/modelling.md, "The rig").
 
-The EKF predicts with u[k], and the drive balancer's drive model steps with it: the command held
-over the period from tick k, as it stands just after the updates at the tick. An event just
-after each tick would read it, at the cost of one more integration step per period. Here a
-per-step update reads it at the first step that starts inside the period instead: the steps end
-at every update (the held command changes only there), so nothing has changed the command
-between the tick and that step's start. A period that is one step long has no such start: at the
-next tick, before the updates there, the command is still the one applied over it.
+The EKF predicts with u[k], and the drive balancer's drive model steps with it: the held command
+as it stands just after the updates at tick k. An event just after each tick would read it, at
+the cost of one more integration step per period. The command is held: it changes only at the
+ticks and at a few known times between them (a sampled controller's extra sample at the end of
+its plan). So u[k] is read at tick k + 1 before the updates there, unless such a change came in
+between: then it is read just before the change, by an update at that time.
 """
 
 from __future__ import annotations
 
-from pydrake.systems.framework import BasicVector, EventStatus
+from pydrake.systems.framework import BasicVector
 
+from ...checks import check_finite_vector
 from .camera import at_tick, tick_index
 
 __all__ = ["AppliedCommand"]
+
+#: Period of the one-shot reads before the changes (longer than any run), s.
+_ONE_SHOT_PERIOD = 1e6
 
 
 class AppliedCommand:
@@ -25,27 +28,29 @@ class AppliedCommand:
     Parameters
     ----------
     system : LeafSystem
-        The system that declares the state (``[k, u[k]]``, ``k = -1`` before the first period)
-        and the per-step update; call this from its constructor.
+        The system that declares the state (``[k, u[k]]`` read before a change, ``k = -1``
+        before any) and the updates; call this from its constructor.
     port : InputPort or OutputPort
         The held command (1), of ``system``.
     period : float
         The control period T, s; the ticks are k T.
+    command_changes : sequence of float
+        The times between ticks at which the command changes, s (times at a tick are ignored:
+        the reading at the next tick sees their command, as it sees the tick's).
     """
 
-    def __init__(self, system, port, period: float):
+    def __init__(self, system, port, period: float, command_changes=()):
         self.port, self.period = port, period
         self.index = system.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
-        system.DeclarePerStepDiscreteUpdateEvent(self._sample)
+        times = check_finite_vector("command_changes", command_changes)
+        for t in sorted(set(float(t) for t in times if t > 0.0 and not at_tick(t, period))):
+            system.DeclarePeriodicDiscreteUpdateEvent(_ONE_SHOT_PERIOD, t, self._read)
 
-    def _sample(self, context, discrete_state):
-        t = context.get_time()
-        k = tick_index(t, self.period)
-        if at_tick(t, self.period) or context.get_discrete_state(self.index).GetAtIndex(0) >= k:
-            return EventStatus.DidNothing()  # not counted as an update, nothing written
-        discrete_state.get_mutable_vector(self.index).SetFromVector(
-            [float(k), float(self.port.Eval(context)[0])])
-        return EventStatus.Succeeded()
+    def _read(self, context, discrete_state):
+        k = tick_index(context.get_time(), self.period)
+        if context.get_discrete_state(self.index).GetAtIndex(0) < k:  # the first change since k
+            discrete_state.get_mutable_vector(self.index).SetFromVector(
+                [float(k), float(self.port.Eval(context)[0])])
 
     def before_tick(self, context, k: int) -> float:
         """u[k - 1], read at tick k before the updates there."""

@@ -64,9 +64,12 @@ class DriveBalancer(HeldCommandOverride):
     design : DriveBalanceDesign
     u_max : float
         Saturation, rad/s^2.
+    command_changes : sequence of float
+        Times between the ticks at which the upstream command changes, s (`AppliedCommand`:
+        the u sent over a period is read at its end, or before such a change).
     """
 
-    def __init__(self, design: DriveBalanceDesign, u_max: float = 300.0):
+    def __init__(self, design: DriveBalanceDesign, u_max: float = 300.0, command_changes=()):
         # [balancing, u held, e, p]
         super().__init__("balancing", np.zeros(4))
         self.design = check_instance("design", design, DriveBalanceDesign,
@@ -78,7 +81,7 @@ class DriveBalancer(HeldCommandOverride):
         self._mode = self.DeclareVectorInputPort("mode", 1)
         self._state_in = self.DeclareVectorInputPort("state", 4)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._tick)
-        self._sent = AppliedCommand(self, self.get_output_port(0), self.period)
+        self._sent = AppliedCommand(self, self.get_output_port(0), self.period, command_changes)
 
     def law(self, x, lag: float, pending: float) -> float:
         """sat(-K z) for the estimate ``x`` = [theta, theta_dot, psi, psi_dot] and the drive's

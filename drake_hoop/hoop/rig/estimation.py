@@ -261,7 +261,8 @@ class DelayCompensatedEKF(LeafSystem):
     input ``r_measured`` (1): the camera frame's ball radius, m (mode check, flight position).
     input ``frame_valid`` (1): 1 if the frame exists (not dropped), else 0.
     input ``hoop_acceleration`` (1): the commanded u (held by the sampled controller), rad/s^2;
-    u[k] is its value just after tick k (`AppliedCommand`).
+    u[k] is its value just after tick k (`AppliedCommand`: read at tick k + 1, or before a
+    change in ``command_changes``).
     output ``state_estimate`` (4): x[k] = [theta, theta_dot, psi, psi_dot], after compensation.
     output ``mode_estimate`` (1): the predicted mode at step k (1 OUTER, 2 FREE, 3 INNER).
     output ``delayed_estimate`` (4): the filtered x[k-L] (the time the frame was taken).
@@ -277,10 +278,9 @@ class DelayCompensatedEKF(LeafSystem):
 
     At a tick the outputs already hold that tick's result (computed from the camera inputs if
     the discrete update has not run yet), so a controller sampling at the same tick gets x[k],
-    not x[k-1]. At a tick they may read ``hoop_acceleration`` (u[k-1], when no step started
-    inside the period): the command must be held over each period (a sampled controller, or a
-    switch of sampled ones, whose outputs depend on their state only; else the loop is
-    algebraic).
+    not x[k-1]. At a tick they read ``hoop_acceleration`` (u[k-1]): the command must be held
+    (a sampled controller, or a switch of sampled ones, whose outputs depend on their state
+    only; else the loop is algebraic), changing only at the ticks and at ``command_changes``.
 
     Parameters
     ----------
@@ -335,6 +335,9 @@ class DelayCompensatedEKF(LeafSystem):
         the commands through this first-order lag (see the module docstring). None (the
         default): theta_dot is the integral of u, as in the paper. The hardware loop passes its
         motor's (`HardwareConfig.motor_time_constant`, `HardwareConfig.estimator_motor_model`).
+    command_changes : sequence of float
+        Times between the ticks at which the command changes, s (none by default; the hardware
+        loop passes the plan's Tf, where the sampled controller hands over).
     """
 
     def __init__(self, params: HoopParams | None = None, period: float = 0.02,
@@ -346,7 +349,8 @@ class DelayCompensatedEKF(LeafSystem):
                  max_consecutive_rejections: int = 3, flight_model: str = "ballistic",
                  filter_substeps: int = 10, compensation_substeps: int = 1,
                  contact_tolerance: float = 2e-3, revert_periods: int = 3,
-                 motor_time_constant: float | None = None, keep_takeoffs: bool = False):
+                 motor_time_constant: float | None = None, keep_takeoffs: bool = False,
+                 command_changes=()):
         super().__init__()
         self.params = check_instance_or_default("params", params, HoopParams)
         self.period = check_positive("period", period)
@@ -396,7 +400,7 @@ class DelayCompensatedEKF(LeafSystem):
         self._stepped = None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         # u[k] as it stands just after tick k, where the sampled controller has set it.
-        self._applied = AppliedCommand(self, self._u_in, self.period)
+        self._applied = AppliedCommand(self, self._u_in, self.period, command_changes)
         deps = {self.time_ticket(), self.xd_ticket()} | {
             self.input_port_ticket(port.get_index())
             for port in (self._psi_in, self._r_in, self._valid_in, self._u_in)}

@@ -322,7 +322,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         compensation_substeps=config.compensation_substeps,
         motor_time_constant=_estimator_motor_lag(config),
         keep_takeoffs=config.keep_takeoffs if config.keep_takeoffs is not None
-        else isinstance(task, ThrowTask)))
+        else isinstance(task, ThrowTask), command_changes=_command_changes(plan, controller)))
     if controller is not None:
         controller = builder.AddNamedSystem("controller", controller)
         parts = {"controller": controller}
@@ -337,7 +337,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         command = _add_landing_matcher(builder, parts, command, ekf, model, config,
                                        config.controller_saturation)
     if controller is None and isinstance(task, ThrowTask) and config.balance_design == "drive":
-        command = _add_drive_balancer(builder, parts, command, ekf, model, config,
+        command = _add_drive_balancer(builder, parts, command, ekf, plan, config,
                                       config.controller_saturation)
     integrator = builder.AddNamedSystem("speed_command", make_speed_command(
         config.speed_command, period=T, max_speed=config.max_hoop_speed))
@@ -380,6 +380,12 @@ def _euler_input(builder, parts, command, config):
     return hold.get_output_port(0)
 
 
+def _command_changes(plan, controller):
+    """When the command changes between ticks: at Tf, where the task's sampled controller takes
+    one more sample to hand over (none for a custom ``controller``, sampled at the ticks)."""
+    return (plan.Tf,) if controller is None else ()
+
+
 def _throw_design(task, plan, config):
     """Task 2's sampled throw TVLQR with its nominal input led by ``config.throw_lead``
     (`lead_nominal_input`); None (the task's own design) for Task 1 or no lead."""
@@ -411,11 +417,12 @@ def _add_landing_matcher(builder, parts, command, ekf, model, config, u_max):
     return matcher.GetOutputPort("hoop_acceleration")
 
 
-def _add_drive_balancer(builder, parts, command, ekf, model, config, u_max):
+def _add_drive_balancer(builder, parts, command, ekf, plan, config, u_max):
     """Put a `DriveBalancer` after ``command``; returns the new command port."""
-    design = design_drive_balance_lqr(model, config.period, config.motor_time_constant,
+    design = design_drive_balance_lqr(plan.params, config.period, config.motor_time_constant,
                                       config.speed_command)
-    balancer = builder.AddNamedSystem("drive_balancer", DriveBalancer(design, u_max))
+    balancer = builder.AddNamedSystem("drive_balancer", DriveBalancer(
+        design, u_max, command_changes=_command_changes(plan, None)))
     builder.Connect(command, balancer.GetInputPort("command"))
     for port, source in (("mode", "mode_estimate"), ("state", "state_estimate")):
         builder.Connect(ekf.GetOutputPort(source), balancer.GetInputPort(port))
