@@ -19,7 +19,7 @@ from drake_hoop.hoop.rig.camera import tick_index
 from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_jacobian, rolling_step
 from drake_hoop.hoop.rig.landing import LandingSpeedMatcher
 from drake_hoop.hoop.rig.loop import _initial_context
-from drake_hoop.hoop.rig.motor import SpeedCommandIntegrator
+from drake_hoop.hoop.rig.motor import EulerSpeedCommand, SpeedCommandIntegrator
 
 T = 0.02
 STATES = [[0.0, 0.0, 0.0, 0.0], [0.3, 1.0, 2.0, -4.0], [-2.0, 25.0, -6.5, 12.0],
@@ -204,3 +204,18 @@ def test_applied_command_is_the_command_just_after_each_tick(changes, expected):
 def test_bad_command_changes_are_rejected_by_name(changes):
     with pytest.raises(ValueError, match="command_changes"):
         DelayCompensatedEKF(command_changes=changes)
+
+
+@pytest.mark.parametrize("changes, integral", [((2.4 * T,), 15.0), ((), 12.0)])
+def test_euler_staircase_integrates_the_command_just_after_each_tick(changes, integral):
+    # Closed form: T (u[0] + ... + u[5]) with u[k] = k; not told of the change to -1 at 2.4 T,
+    # the staircase takes the command at the end of that period instead of u[2] = 2.
+    builder = DiagramBuilder()
+    commander = builder.AddSystem(_Commander(change=2.4 * T))
+    staircase = builder.AddSystem(EulerSpeedCommand(T, command_changes=changes))
+    builder.Connect(commander.get_output_port(0), staircase.GetInputPort("hoop_acceleration"))
+    simulator = Simulator(builder.Build())
+    simulator.AdvanceTo(6.5 * T)
+    context = staircase.GetMyContextFromRoot(simulator.get_context())
+    assert staircase.GetOutputPort("speed_command").Eval(context)[0] == pytest.approx(
+        T * integral, abs=1e-12)

@@ -178,15 +178,21 @@ def test_a_young_kept_flight_does_not_land_back_on_the_outer_hoop(keep_takeoffs,
 # -- the loop ------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("speed_command, held", [("exact", False), ("euler", True)])
-def test_the_euler_staircase_integrates_the_command_held_after_each_tick(throw_plan,
-                                                                         speed_command, held):
-    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+def test_the_euler_staircase_steps_by_the_command_held_after_each_tick(throw_plan):
+    # theta_dot_des[k] - theta_dot_des[k-1] = T u[k-1], u[k-1] as it stood just after tick
+    # k-1: also over the period of Tf, where the throw controller hands over to coasting.
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
-    _, parts = build_hardware_diagram(THROW, throw_plan,
-                                      HardwareConfig(speed_command=speed_command))
-    assert ("euler_input_hold" in parts) == held
-    assert "drive_balancer" in parts
+    trajectory, _ = run_hardware(THROW, throw_plan, HardwareConfig(**RIG_EULER),
+                                 t_final=throw_plan.Tf + 0.2)
+    t, speed = trajectory.t, trajectory.signals["speed_command"][:, 0]
+    u = trajectory.signals["u_command"][:, 0]
+    after = [int(np.searchsorted(t, k * T + 1e-6)) for k in range(int(t[-1] / T))]
+    steps = np.diff(speed[after])
+    np.testing.assert_allclose(steps, T * u[after[:-1]], rtol=0, atol=1e-9)
+    # Tf lies inside a period: the command changed there (the staircase took the one before).
+    k_tf, at_tf = int(throw_plan.Tf / T), int(np.searchsorted(t, throw_plan.Tf + 1e-6))
+    assert k_tf * T < throw_plan.Tf < (k_tf + 1) * T and u[at_tf] != u[after[k_tf]]
 
 
 def test_balance_design_is_checked_and_described(throw_plan):

@@ -67,12 +67,9 @@ from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, to
 from ..params import Hoop, HoopParams, rolling_coefficients
 from ..plant import Mode, parse_mode
 
-__all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
+__all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS",
            "rolling_step", "rolling_jacobian"]
 
-#: The Euler staircase's input hold samples the command this fraction of a period after each
-#: tick (`drake_hoop.hoop.rig.loop`).
-U_SAMPLE_OFFSET = 1e-4
 
 #: Allowed values of ``flight_model``.
 FLIGHT_MODELS = ("ballistic", "hold")

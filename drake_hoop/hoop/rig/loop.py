@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import Multiplexer
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
                        check_integer, check_positive, check_probability)
@@ -36,7 +36,7 @@ from ..lqr import design_drive_balance_lqr, lead_nominal_input
 from ..tasks import LoopTask, ThrowTask
 from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, check_blackout,
                      psi_noise_std, tick_index)
-from .estimation import FLIGHT_MODELS, U_SAMPLE_OFFSET, DelayCompensatedEKF
+from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
                     Motor, check_max_speed, make_speed_command)
 from .landing import LandingSpeedMatcher
@@ -340,7 +340,8 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         command = _add_drive_balancer(builder, parts, command, ekf, plan, config,
                                       config.controller_saturation)
     integrator = builder.AddNamedSystem("speed_command", make_speed_command(
-        config.speed_command, period=T, max_speed=config.max_hoop_speed))
+        config.speed_command, period=T, max_speed=config.max_hoop_speed,
+        command_changes=_command_changes(plan, controller)))
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
                                                   config.motor_max_acceleration))
 
@@ -351,8 +352,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         builder.Connect(ekf.GetOutputPort("state_estimate"), port)
     for port in mode_inputs:  # the supervisor's command holds between ticks
         builder.Connect(ekf.GetOutputPort("held_mode_estimate"), port)
-    builder.Connect(_euler_input(builder, parts, command, config),
-                    integrator.GetInputPort("hoop_acceleration"))
+    builder.Connect(command, integrator.GetInputPort("hoop_acceleration"))
     builder.Connect(command, ekf.GetInputPort("hoop_acceleration"))
     builder.Connect(_add_lost_ball_stop(builder, parts, integrator, camera, config),
                     motor.GetInputPort("speed_command"))
@@ -364,20 +364,6 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     diagram = builder.Build()
     diagram.set_name(f"{task.name}_hardware")
     return diagram, parts
-
-
-def _euler_input(builder, parts, command, config):
-    """The command port the speed command integrates: ``command`` itself, or for the Euler
-    staircase ``command`` sampled just after each tick (`U_SAMPLE_OFFSET`), so that the step at
-    tick k uses the u held over the period that ends there, as the EKF assumes, even where the
-    supervisor's choice changes at the tick with the EKF's mode."""
-    if config.speed_command != "euler":
-        return command
-    hold = builder.AddNamedSystem("euler_input_hold", ZeroOrderHold(
-        config.period, 1, U_SAMPLE_OFFSET * config.period))
-    builder.Connect(command, hold.get_input_port(0))
-    parts["euler_input_hold"] = hold
-    return hold.get_output_port(0)
 
 
 def _command_changes(plan, controller):

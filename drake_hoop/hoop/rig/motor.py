@@ -23,10 +23,13 @@ reached only by feedback transients.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus,
+                                       LeafSystem)
 from pydrake.systems.primitives import Gain, Integrator, MatrixGain, Multiplexer, Saturation
 
 from ...checks import check_choice, check_finite_number, check_positive
+from .applied import AppliedCommand
+from .camera import tick_index
 
 __all__ = ["SpeedCommandIntegrator", "EulerSpeedCommand", "Motor", "make_speed_command",
            "check_max_speed", "SPEED_COMMANDS", "DEFAULT_MOTOR_TIME_CONSTANT",
@@ -140,8 +143,9 @@ class EulerSpeedCommand(LeafSystem):
     """theta_dot_des[k+1] = clip(theta_dot_des[k] + T u[k]): the speed command as a sampled
     controller computes it, a staircase held between ticks (sec. 4.1).
 
-    At tick k the step uses the u held over the period that ends there, so the staircase lags
-    the exact integral of a zero-order-held u by about half a period.
+    At tick k the step uses the u held over the period that ends there (u[k-1] as it stood
+    just after tick k-1, `AppliedCommand`), so the staircase lags the exact integral of a
+    zero-order-held u by about half a period.
 
     Ports
     -----
@@ -154,17 +158,22 @@ class EulerSpeedCommand(LeafSystem):
         Update period T, s (0.02).
     initial_speed, max_speed : float
         As in `SpeedCommandIntegrator` (``max_speed`` None: no limit).
+    command_changes : sequence of float
+        Times between the ticks at which the held u changes, s (`AppliedCommand`).
     """
 
     def __init__(self, period: float = 0.02, initial_speed: float = 0.0,
-                 max_speed: float | None = None):
+                 max_speed: float | None = None, command_changes=()):
         super().__init__()
         self.period = check_positive("period", period)
         self.initial_speed = check_finite_number("initial_speed", initial_speed)
         self.max_speed = check_max_speed("max_speed", max_speed)
-        self.DeclareVectorInputPort("hoop_acceleration", 1)
+        command = self.DeclareVectorInputPort("hoop_acceleration", 1)
         self._speed = self.DeclareDiscreteState(BasicVector([self.initial_speed]))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, self.period, self._step)
+        self._applied = AppliedCommand(self, command, self.period, command_changes)
+        # At the ticks k T themselves (the times of the other blocks' updates, which it must not
+        # see), from the first: nothing was applied before tick 0.
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._step)
         self.DeclareVectorOutputPort(
             "speed_command", BasicVector(1),
             lambda context, out: out.SetFromVector(context.get_discrete_state(self._speed).value()),
@@ -175,20 +184,25 @@ class EulerSpeedCommand(LeafSystem):
         context.SetDiscreteState(self._speed, [check_finite_number("speed", speed)])
 
     def _step(self, context, discrete_state):
+        k = tick_index(context.get_time(), self.period)
+        if k < 1:
+            return EventStatus.DidNothing()
         speed = context.get_discrete_state(self._speed).GetAtIndex(0)
-        u = self.get_input_port(0).Eval(context)[0]
+        u = self._applied.before_tick(context, k)
         discrete_state.get_mutable_vector(self._speed).SetAtIndex(
             0, _clip(speed + self.period * u, self.max_speed))
+        return EventStatus.Succeeded()
 
 
 def make_speed_command(kind: str = "exact", *, period: float = 0.02,
-                       max_speed: float | None = None):
+                       max_speed: float | None = None, command_changes=()):
     """The speed command ``kind`` (`SPEED_COMMANDS`): ``"exact"``, `SpeedCommandIntegrator`;
-    ``"euler"``, `EulerSpeedCommand` at ``period``; either clipped at ``max_speed``."""
+    ``"euler"``, `EulerSpeedCommand` at ``period`` (with ``command_changes``); either clipped
+    at ``max_speed``."""
     kind = check_choice("speed_command", kind, SPEED_COMMANDS)
     if kind == "exact":
         return SpeedCommandIntegrator(max_speed=max_speed)
-    return EulerSpeedCommand(period, max_speed=max_speed)
+    return EulerSpeedCommand(period, max_speed=max_speed, command_changes=command_changes)
 
 
 class Motor(_SpeedState):
