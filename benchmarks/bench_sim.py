@@ -7,9 +7,9 @@ call with the simulation at accuracy 1e-10 as the accuracy baseline measured in 
 
 With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10,
 baseline 1e-12). Printed per row: the real-time factor (simulated s / wall s) of the whole call
-(the TVLQR designs are cached, so a repeated call does not redesign) and of its simulation alone,
-the same per CPU second of this process (steadier when the machine is shared), the ratio to the
-baseline's, the largest event-time difference and final-state differences from the baseline (all
+(the TVLQR designs are cached, so a repeated call does not redesign), the same per CPU second of
+this process (steadier when the machine is shared), the two of its simulation alone, the ratio
+to the baseline's, the largest event-time difference and final-state differences from the baseline (all
 recorded states, and the ball and hoop rates theta_dot, psi, psi_dot alone: theta and the spin
 angle phi are integrators that carry an event-time difference along), and the integrator's step
 and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
@@ -76,10 +76,10 @@ def _measure(probe, call, options, accuracy=None, repeats=2):
     best = None
     for _ in range(repeats):
         probe.accuracy, probe.options, probe.runs = accuracy, options, []
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         call()
         wall = time.perf_counter() - start
-        run = dict(probe.runs[-1], call_wall=wall)
+        run = dict(probe.runs[-1], call_wall=wall, call_cpu=time.process_time() - cpu)
         if best is None or wall < best["call_wall"]:
             best = run
     probe.accuracy, probe.options = None, {}
@@ -132,7 +132,8 @@ def main() -> int:
     probe = _Probe()
     rows = [row for row in _rows() if selected is None or row[0] in selected]
     probe.install()
-    print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF base':>9} "
+    print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'call cpu':>9} {'RTF sim':>8} {'RTF cpu':>8} "
+          f"{'RTF base':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "
           f"{'|dx| rates':>10} {'steps':>6} {'derivs':>7} {'steps base':>11}")
     variants = [("", {}, BASELINE_ACCURACY)]
@@ -151,6 +152,7 @@ def main() -> int:
             continue
         dt, dx, dx_rates, note = _differences(run, base)
         print(f"{name + suffix:>16} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
+              f"{seconds / run['call_cpu']:8.1f}x "
               f"{seconds / run['wall']:7.1f}x {seconds / run['cpu']:7.1f}x "
               f"{seconds / base['wall']:8.1f}x "
               f"{base['wall'] / run['wall']:7.2f}x {TARGETS[name]:5.0f}x {dt:14.2e} {dx:14.2e} "
