@@ -5,16 +5,16 @@ loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and 
 (`run_hardware` for both tasks). Each row is the library call as callers make it, and the same
 call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
 
-With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10,
-baseline 1e-12). Printed per row: the real-time factor (simulated s / wall s) of the whole call
-(the TVLQR designs are cached, so a repeated call does not redesign), the same per CPU second of
-this process (steadier when the machine is shared), the two of its simulation alone, the ratio
-to the baseline's, the largest event-time difference and final-state differences from the baseline (all
+With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10, baseline
+1e-12). Printed per row: the real-time factor (simulated s / wall s) of the whole call (the TVLQR
+designs are cached, so a repeated call does not redesign), the same per CPU second of this process
+(steadier when the machine is shared), the two of its simulation alone, the ratio to the
+baseline's, the largest event-time difference and final-state differences from the baseline (all
 recorded states, and the ball and hoop rates theta_dot, psi, psi_dot alone: theta and the spin
-angle phi are integrators that carry an event-time difference along), and the integrator's step
-and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
-wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
-script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``;
+angle phi are integrators that carry an event-time difference along), and the integrator's step and
+derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by wrapping
+`drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the script measures
+the public calls unchanged. Run: ``python benchmarks/bench_sim.py``;
 ``--rows "rig task1,rig task2"`` runs only the named rows.
 """
 
