@@ -56,7 +56,8 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance_or_default,
                        check_integer, check_positive)
@@ -401,13 +402,21 @@ class DelayCompensatedEKF(LeafSystem):
         deps = {self.time_ticket(), self.xd_ticket()} | {
             self.input_port_ticket(port.get_index())
             for port in (self._psi_in, self._r_in, self._valid_in, self._u_in)}
+        # The packed memory as of the latest tick, once per context and change of its sources
+        # (the outputs read it; at a tick several blocks read them before the update).
+        size = len(self.initial_memory().pack())
+        self._packed = self.DeclareCacheEntry(
+            description="packed memory as of the latest tick", value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.zeros(size)),
+                calc=lambda context, value: value.set_value(self._packed_now(context))),
+            prerequisites_of_calc=deps)
 
         def port(name, size, entries):
             # Read from the packed memory: no unpacking when the outputs are read between ticks.
             self.DeclareVectorOutputPort(
                 name, BasicVector(size),
                 lambda context, out: out.SetFromVector(self.current_packed(context)[entries]),
-                prerequisites_of_calc=deps)
+                prerequisites_of_calc={self._packed.ticket()})
 
         M = EstimatorMemory
         port("state_estimate", 4, M.X_HAT_SLICE)
@@ -462,10 +471,13 @@ class DelayCompensatedEKF(LeafSystem):
 
     def current_packed(self, context) -> np.ndarray:
         """`current_memory` packed (`EstimatorMemory.pack`; do not modify it)."""
+        return self._packed.Eval(context)
+
+    def _packed_now(self, context) -> np.ndarray:
         stored = context.get_discrete_state(self._memory).get_value()
         k = tick_index(context.get_time(), self.period)
         if int(stored[0]) >= k:
-            return stored  # up to date: the outputs are read far more often than it changes
+            return stored.copy()  # up to date: the outputs are read far more often than it changes
         # No command was applied before the first step.
         u_prev = 0.0 if int(stored[0]) < 0 else self._applied.before_tick(context, k)
         inputs = (k, float(self._psi_in.Eval(context)[0]), float(self._r_in.Eval(context)[0]),
