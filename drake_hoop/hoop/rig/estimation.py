@@ -399,6 +399,10 @@ class DelayCompensatedEKF(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
         # u[k] as it stands just after tick k, where the sampled controller has set it.
         self._applied = AppliedCommand(self, self._u_in, self.period, command_changes)
+        self._declare_outputs()
+
+    def _declare_outputs(self):
+        """The outputs, all read from the packed memory as of the latest tick."""
         deps = {self.time_ticket(), self.xd_ticket()} | {
             self.input_port_ticket(port.get_index())
             for port in (self._psi_in, self._r_in, self._valid_in, self._u_in)}
