@@ -5,17 +5,17 @@ loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and 
 (`run_hardware` for both tasks). Each row is the library call as callers make it, and the same
 call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
 
-With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10,
-baseline 1e-12). Printed per row: the real-time factor (simulated s / wall s) of the whole call
-(the TVLQR designs are cached, so a repeated call does not redesign) and of its simulation alone,
-the same per CPU second of this process (steadier when the machine is shared), the ratio to the
+With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10, baseline
+1e-12). Printed per row: the real-time factor (simulated s / wall s) of the whole call (the TVLQR
+designs are cached, so a repeated call does not redesign), the same per CPU second of this process
+(steadier when the machine is shared), the two of its simulation alone, the ratio to the
 baseline's, the largest event-time difference and final-state differences from the baseline (all
 recorded states, and the ball and hoop rates theta_dot, psi, psi_dot alone: theta and the spin
-angle phi are integrators that carry an event-time difference along), and the integrator's step
-and derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by
-wrapping `drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the
-script measures the public calls unchanged. Run: ``python benchmarks/bench_sim.py``;
-``--rows "task1 loop,drop"`` runs the named rows only.
+angle phi are integrators that carry an event-time difference along), and the integrator's step and
+derivative-evaluation counts (`IntegratorBase` statistics). The simulator is reached by wrapping
+`drake_hoop.hybrid.simulate_hybrid` where the library modules imported it, so the script measures
+the public calls unchanged. Run: ``python benchmarks/bench_sim.py``;
+``--rows "rig task1,rig task2"`` runs only the named rows.
 """
 
 from __future__ import annotations
@@ -76,10 +76,10 @@ def _measure(probe, call, options, accuracy=None, repeats=2):
     best = None
     for _ in range(repeats):
         probe.accuracy, probe.options, probe.runs = accuracy, options, []
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         call()
         wall = time.perf_counter() - start
-        run = dict(probe.runs[-1], call_wall=wall)
+        run = dict(probe.runs[-1], call_wall=wall, call_cpu=time.process_time() - cpu)
         if best is None or wall < best["call_wall"]:
             best = run
     probe.accuracy, probe.options = None, {}
@@ -96,14 +96,16 @@ def _differences(run, baseline):
     return dt, float(np.max(difference)), float(np.max(difference[1:4])), ""
 
 
-def _selected_rows(argv):
-    """The row names after ``--rows`` (comma-separated), or None for all rows."""
+def _selected(argv):
+    """The row names after ``--rows`` (comma-separated), or None for every row."""
     if "--rows" not in argv:
         return None
-    names = {name.strip() for name in argv[argv.index("--rows") + 1].split(",")}
-    unknown = names - set(TARGETS)
-    if unknown:
-        raise ValueError(f"--rows: unknown rows {sorted(unknown)}; rows are {list(TARGETS)}")
+    index = argv.index("--rows") + 1
+    names = argv[index].split(",") if index < len(argv) else []
+    unknown = [name for name in names if name not in TARGETS]
+    if not names or unknown:
+        raise SystemExit(f"--rows takes a comma-separated list of {sorted(TARGETS)}, "
+                         f"got {argv[index:index + 1]}")
     return names
 
 
@@ -126,11 +128,12 @@ def _rows():
 
 
 def main() -> int:
+    selected = _selected(sys.argv[1:])
     probe = _Probe()
-    selected = _selected_rows(sys.argv[1:])
     rows = [row for row in _rows() if selected is None or row[0] in selected]
     probe.install()
-    print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'RTF sim':>8} {'RTF cpu':>8} {'RTF base':>9} "
+    print(f"{'row':>16} {'sim s':>6} {'RTF call':>9} {'call cpu':>9} {'RTF sim':>8} {'RTF cpu':>8} "
+          f"{'RTF base':>9} "
           f"{'speed-up':>8} {'target':>6} {'max |dt_event|':>14} {'max |dx_final|':>14} "
           f"{'|dx| rates':>10} {'steps':>6} {'derivs':>7} {'steps base':>11}")
     variants = [("", {}, BASELINE_ACCURACY)]
@@ -149,6 +152,7 @@ def main() -> int:
             continue
         dt, dx, dx_rates, note = _differences(run, base)
         print(f"{name + suffix:>16} {seconds:6.2f} {seconds / run['call_wall']:8.1f}x "
+              f"{seconds / run['call_cpu']:8.1f}x "
               f"{seconds / run['wall']:7.1f}x {seconds / run['cpu']:7.1f}x "
               f"{seconds / base['wall']:8.1f}x "
               f"{base['wall'] / run['wall']:7.2f}x {TARGETS[name]:5.0f}x {dt:14.2e} {dx:14.2e} "

@@ -13,6 +13,7 @@ isolation enabled and returns the record.
 
 from __future__ import annotations
 
+import bisect
 import dataclasses
 import math
 import time
@@ -23,6 +24,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromF
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .checks import check_choice, check_integer, check_positive
+from .interpolation import DeferredSamples, hermite, interpolate_samples
 
 __all__ = [
     "HybridTrajectory",
@@ -211,6 +213,7 @@ def simulate_hybrid(
     accuracy: float = 1e-8,
     max_step: float | None = 1e-3,
     signals: dict | None = None,
+    held_signals: dict | None = None,
     simulator: Simulator | None = None,
     on_step: Callable | None = None,
     sample_period: float = 1e-3,
@@ -248,6 +251,13 @@ def simulate_hybrid(
         is much faster on smooth flows.
     signals : dict of str to OutputPort, optional
         Further output ports (of systems in ``system``) to sample at the same times.
+    held_signals : dict of str to OutputPort, optional
+        Further output ports whose values change only at the diagram's updates (discrete or
+        unrestricted events), such as the outputs of sampled systems: constant from the end of
+        one step to just before the end of the next. They are recorded like ``signals`` but
+        evaluated once per step at most (at the step's end only for the samples there), and
+        not again while no update happens. A port that changes between updates (with time or
+        with the continuous state) belongs in ``signals``.
     simulator : Simulator, optional
         A simulator to reuse (its context is then used).
     on_step : callable, optional
@@ -283,7 +293,8 @@ def simulate_hybrid(
     ------
     ValueError
         For a non-finite or negative ``t_final``, ``accuracy``, ``max_step`` or ``sample_period``,
-        an unknown ``integrator`` or ``record``, or a bad budget.
+        an unknown ``integrator`` or ``record``, a bad budget, or a name in both ``signals`` and
+        ``held_signals``.
     FloatingPointError
         At the first step whose state is not finite, or when error control cannot take a step
         (the run diverged).
@@ -298,6 +309,9 @@ def simulate_hybrid(
     if integrator is not None:
         check_choice("integrator", integrator, INTEGRATORS)
     check_choice("record", record, RECORDS)
+    shared = sorted(set(signals or {}) & set(held_signals or {}))
+    if shared:
+        raise ValueError(f"held_signals must not repeat a name of signals, got {shared}")
     budget = _Budget(max_steps, max_wall_time)
     if simulator is None:
         simulator = Simulator(system, context) if context is not None else Simulator(system)
@@ -311,7 +325,7 @@ def simulate_hybrid(
         stepper.set_maximum_step_size(max_step)
     stepper.set_target_accuracy(accuracy)
     recorder = _Recorder(system, plant, root, simulator, dict(signals or {}),
-                         sample_period if record == "samples" else None)
+                         sample_period if record == "samples" else None, dict(held_signals or {}))
     planner = _StepPlanner(system, root, simulator, event_tolerance)
 
     def monitor(ctx):
@@ -358,6 +372,8 @@ _STEP_TOO_SMALL = "Error control wants to select step smaller than minimum"
 _JOIN_RATIO = 0.125
 # Drake's witness isolation factor (isolation time = factor * context accuracy * 1 s).
 _WITNESS_SCALE = 0.01
+# A sample this close to a step's end (relative, at least 1 s) is at the end (held signals).
+_AT_END = 1e-12
 
 
 def _check_windows(windows):
@@ -503,10 +519,17 @@ class _Recorder:
     signals wait for the next step, which knows the state just after the jump.
     """
 
-    def __init__(self, system, plant, root, simulator, signals, sample_period):
+    def __init__(self, system, plant, root, simulator, signals, sample_period, held=None):
         self.system, self.plant, self.root, self.simulator = system, plant, root, simulator
         self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
-        self.signals = signals
+        held = dict(held or {})
+        self.signals = {**signals, **held}
+        self.held_cache = None  # (update counters, values) of the held signals inside a step
+        self.scratch_counters = None  # the update counters when the scratch was last copied
+        self.mode_cache = None  # (update counters, mode, jump counter) at the last step's end
+        # (update counters, discrete state, abstract state) of the steps whose sampled signals
+        # wait for the end of the run
+        self.snapshot = None
         self.period = sample_period
         self.t0 = root.get_time()
         self.next_index = 1
@@ -518,20 +541,24 @@ class _Recorder:
         self.previous_step = None  # (times, states, slopes, (mode, j)) of the last step
         self.held = None  # (chunk, times) of samples that the next step may refine
         self.events = []
-        self.tracking = sample_period is not None or bool(signals)
-        self.deferred = not signals and plant.mode_only_record
+        self.tracking = sample_period is not None or bool(self.signals)
+        # Rows of a plant whose vector is a function of the state and mode are formed at the end.
+        self.deferred = plant.mode_only_record
         self.scratch = root.Clone() if self.tracking else None
         if self.scratch is not None:
             self.scratch_plant = (plant.GetMyContextFromRoot(self.scratch) if plant is not system
                                   else self.scratch)
             self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
-                                  for name, port in signals.items()]
+                                  for name, port in self.signals.items()]
+            self.sampled_ports = [p for p in self.scratch_ports if p[0] not in held]
+            self.held_ports = [p for p in self.scratch_ports if p[0] in held]
             self.scratch.SetContinuousState(np.arange(self.scratch.num_continuous_states(),
                                                       dtype=float))
             self.plant_slice = (self.scratch_plant.get_continuous_state_vector().CopyToVector()
                                 .astype(int))
         self.root_ports = [(name, port, _subcontext(system, port, root))
-                           for name, port in signals.items()]
+                           for name, port in self.signals.items()]
+        self.root_held = [p for p in self.root_ports if p[0] in held]
 
     # -- hooks -------------------------------------------------------------------------------------
     def on_jump(self, t, from_mode, to_mode, before, after, state=None):
@@ -552,7 +579,7 @@ class _Recorder:
         t = ctx.get_time()
         self.jumps_since_step = 0
         x = ctx.get_continuous_state_vector().CopyToVector()
-        if not np.isfinite(x.sum()):
+        if not math.isfinite(x.sum()):
             # Stop at the first bad step: a reset or witness evaluated on NaN fails obscurely.
             raise FloatingPointError(
                 f"the simulation produced a non-finite state at t = {t:.6g} s: "
@@ -593,16 +620,23 @@ class _Recorder:
             start_x = start_x.copy()
             start_x[self.plant_slice] = post
         sampling = self.period is not None
-        if due or (updated and sampling):
+        if (due or (updated and sampling)) and self.scratch_counters != counters:
+            # Without an update since the last copy only the time and the continuous state,
+            # which every use sets, differ from the root's.
             self.scratch.SetTimeStateAndParametersFrom(self.root)
+            self.scratch_counters = counters
         if updated and sampling:  # an update at the step's start may have changed the slope
             self.scratch.SetTime(previous[0])
             self.scratch.SetContinuousState(start_x)
             start_slope = self.system.EvalTimeDerivatives(self.scratch).CopyToVector()
+            # Discrete updates alone that left the slope as it was (e.g. a filter sampling its
+            # input) leave the flow smooth there: the steps may join.
+            updated = previous[3][0] != counters[0] or not np.array_equal(start_slope,
+                                                                          previous[2])
         if not (due or sampling):
             return None
-        slopes = np.vstack([start_slope, slope]) if sampling else None
-        return np.array([previous[0], t]), np.vstack([start_x, x]), slopes, updated
+        slopes = np.array([start_slope, slope]) if sampling else None
+        return np.array([previous[0], t]), np.array([start_x, x]), slopes, updated
 
     def _joined(self, arc, key):
         """The nodes of the previous step and this one if they join smoothly, else None.
@@ -622,27 +656,26 @@ class _Recorder:
     def _grid_samples(self, t, arc):
         """Samples of the grid times in this step; a step that does not join the previous one
         is recorded with its cubic and refined when the next step joins it."""
-        mode, j = self.plant.mode_of(self.plant_context), self.plant.jumps_of(self.plant_context)
+        counters = self.end[3]
+        if self.mode_cache is None or self.mode_cache[0] != counters:  # only updates change them
+            self.mode_cache = (counters, self.plant.mode_of(self.plant_context),
+                               self.plant.jumps_of(self.plant_context))
+        mode, j = self.mode_cache[1:]
         joined = self._joined(arc, (mode, j))
         held, self.held = self.held, None
         if held is not None and joined is not None:  # refine the previous step's samples
             chunk, times = held
-            chunk[1] = (_Deferred(joined, chunk[0], mode, j) if self.deferred
-                        else self._rows(times, _hermite(*joined, times)))
-        last = int(np.floor((t - self.t0) / self.period * (1 + 1e-12)))
+            chunk[1] = (DeferredSamples(joined, chunk[0], (mode, j)) if self.deferred
+                        else self._rows(times, hermite(*joined, times)))
+        last = math.floor((t - self.t0) / self.period * (1 + 1e-12))
         if last >= self.next_index:
             # The tolerance of `last` may admit a grid time a rounding error past t: clip it.
             times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
             self.next_index = last + 1
             nodes = joined if joined is not None else arc[:3]
-            values = None
-            if self.deferred:
-                rows = _Deferred(nodes, times, mode, j)
-            else:
-                states = _hermite(*nodes, times)
-                rows = self._rows(times, states)
-            if self.signals:
-                values = self._signal_values(times, states)
+            rows = (DeferredSamples(nodes, times, (mode, j)) if self.deferred
+                    else self._rows(times, hermite(*nodes, times)))
+            values = self._signal_values(t, times, nodes) if self.signals else None
             n = len(times)
             chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
             if chunk is not None and joined is None:
@@ -654,15 +687,38 @@ class _Recorder:
         rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
         return np.asarray(rows, dtype=float).reshape(len(times), -1)
 
-    def _signal_values(self, times, states):
-        """The signals at each (time, state) sample, one row per sample."""
-        scratch, rows = self.scratch, {name: [] for name in self.signals}
-        for t, x in zip(times.tolist(), states):
-            scratch.SetTime(t)
-            scratch.SetContinuousState(x)
-            for name, port, sub in self.scratch_ports:
-                rows[name].append(port.Eval(sub))
-        return {name: np.array(v, dtype=float).reshape(len(times), -1) for name, v in rows.items()}
+    def _signal_values(self, t, times, nodes):
+        """The signals at the samples ``times`` of the step ending at ``t`` (Hermite ``nodes``),
+        one row per sample: the held signals now, the others evaluated at the end of the run
+        (`_resolve_signals`) in the discrete state of the step, kept until then."""
+        values = self._held_values(t, times) if self.held_ports else {}
+        if self.sampled_ports:
+            counters = self.end[3]
+            if self.snapshot is None or self.snapshot[0] != counters:
+                self.snapshot = (counters, self.root.get_discrete_state().Clone(),
+                                 self.root.get_abstract_state().Clone())
+            values.update({name: DeferredSamples(nodes, times, (self.snapshot, name))
+                           for name, _, _ in self.sampled_ports})
+        return values
+
+    def _held_values(self, t, times):
+        """The held signals at ``times``: inside the step their value after the last update
+        (kept while no update happens), at its end the root context's."""
+        inside = bisect.bisect_left(times.tolist(), t - _AT_END * max(1.0, abs(t)))
+        parts = []
+        if inside:
+            counters = self.end[3]
+            if self.held_cache is None or self.held_cache[0] != counters:
+                self.scratch.SetTime(float(times[0]))  # (the scratch holds the step's end)
+                self.held_cache = (counters, self._eval(self.held_ports))
+            parts.append((self.held_cache[1], inside))
+        if inside < len(times):
+            parts.append((self._eval(self.root_held), len(times) - inside))
+        if len(parts) == 1:
+            values, n = parts[0]
+            return {name: np.repeat(v[None, :], n, axis=0) for name, v in values.items()}
+        return {name: np.concatenate([np.repeat(v[name][None, :], n, axis=0) for v, n in parts])
+                for name, _, _ in self.held_ports}
 
     def _eval_state(self, t, x):
         self.scratch.SetTime(t)
@@ -701,24 +757,49 @@ class _Recorder:
         """The deferred samples' rows, interpolated and formed per (node count, mode) at once."""
         groups = {}
         for chunk in self.chunks:
-            if isinstance(chunk[1], _Deferred):
-                groups.setdefault((len(chunk[1].nodes[0]), chunk[1].mode), []).append(chunk)
+            if isinstance(chunk[1], DeferredSamples):
+                groups.setdefault((len(chunk[1].nodes[0]), chunk[1].tag[0]), []).append(chunk)
         for (_, mode), chunks in groups.items():
-            counts = [len(c[1].times) for c in chunks]
-            def stacked(i):
-                return np.concatenate([np.repeat(c[1].nodes[i][:, None], n, axis=1)
-                                       for c, n in zip(chunks, counts)], axis=1)
-            nodes, values, slopes = stacked(0)[..., None], stacked(1), stacked(2)
-            times = np.concatenate([c[1].times for c in chunks])
-            states = _hermite(nodes, values, slopes, times)
-            self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].jumps)
+            times, states, counts = interpolate_samples([c[1] for c in chunks])
+            self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].tag[1])
             rows = self._rows(times, states)
             for chunk, part in zip(chunks, np.split(rows, np.cumsum(counts)[:-1])):
                 chunk[1] = part
 
+    def _resolve_signals(self):
+        """The sampled signals' deferred samples: interpolated per node count at once, then
+        evaluated in the discrete state of their steps."""
+        entries = [(chunk, name, value) for chunk in self.chunks
+                   for name, value in (chunk[4] or {}).items()
+                   if isinstance(value, DeferredSamples)]
+        by_nodes = {}
+        for entry in entries:
+            by_nodes.setdefault(len(entry[2].nodes[0]), []).append(entry)
+        states = {}
+        for group in by_nodes.values():
+            _, group_states, counts = interpolate_samples([value for _, _, value in group])
+            for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
+                states[id(entry[2])] = part
+        ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
+        scratch, snapshot = self.scratch, None
+        for chunk, name, value in entries:
+            if value.tag[0] is not snapshot:
+                snapshot = value.tag[0]
+                scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
+                scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            port, sub = ports[name]
+            rows = []
+            for t, x in zip(value.times.tolist(), states[id(value)]):
+                scratch.SetTime(t)
+                scratch.SetContinuousState(x)
+                rows.append(port.Eval(sub))
+            chunk[4][name] = np.array(rows, dtype=float).reshape(len(rows), -1)
+
     def trajectory(self) -> HybridTrajectory:
         if self.deferred:
             self._resolve()
+        if self.tracking and self.sampled_ports:
+            self._resolve_signals()
         chunks = self.chunks
         t = np.concatenate([c[0] for c in chunks])
         state = np.concatenate([c[1] for c in chunks])
@@ -727,43 +808,6 @@ class _Recorder:
         return HybridTrajectory(t, state, np.concatenate([c[2] for c in chunks]).astype(int),
                                 np.concatenate([c[3] for c in chunks]).astype(int),
                                 list(self.events), self.plant.state_names, values)
-
-
-class _Deferred:
-    """Samples whose interpolation waits for the end of the run: Hermite ``nodes`` (times,
-    states, slopes) of their step, the sample ``times``, the step's mode and jump counter."""
-
-    def __init__(self, nodes, times, mode, jumps):
-        self.nodes, self.times, self.mode, self.jumps = nodes, times, mode, jumps
-
-    def __getitem__(self, key):  # a chunk's leading row dropped (`_Recorder._add`)
-        return _Deferred(self.nodes, self.times[key], self.mode, self.jumps)
-
-
-def _hermite(nodes, values, slopes, times) -> np.ndarray:
-    """The Hermite interpolant through ``values`` and ``slopes`` at 2 or 3 ``nodes``, at ``times``.
-
-    Newton's divided differences on the doubled nodes (cubic for two nodes, quintic for three),
-    written out because the monitor calls this every step. ``values`` and ``slopes`` have one
-    row per node; returns one row per time.
-    """
-    dt = np.asarray(times, dtype=float)[:, None]
-    a, b = nodes[0], nodes[1]
-    xa, xb, da, db = values[0], values[1], slopes[0], slopes[1]
-    ab = (xb - xa) / (b - a)
-    aab, abb = (ab - da) / (b - a), (db - ab) / (b - a)
-    aabb = (abb - aab) / (b - a)
-    if len(nodes) == 2:
-        tail = aab + (dt - b) * aabb
-    else:
-        c, xc, dc = nodes[2], values[2], slopes[2]
-        bc = (xc - xb) / (c - b)
-        bbc, bcc = (bc - db) / (c - b), (dc - bc) / (c - b)
-        abbc, bbcc = (bbc - abb) / (c - a), (bcc - bbc) / (c - b)
-        aabbc, abbcc = (abbc - aabb) / (c - a), (bbcc - abbc) / (c - a)
-        aabbcc = (abbcc - aabbc) / (c - a)
-        tail = aab + (dt - b) * (aabb + (dt - b) * (aabbc + (dt - c) * aabbcc))
-    return xa + (dt - a) * (da + (dt - a) * tail)
 
 
 def _subcontext(system, port, root):

@@ -4,11 +4,13 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.systems.framework import (BasicVector, EventStatus, UnrestrictedUpdateEvent,
-                                       WitnessFunctionDirection)
+from pydrake.systems.framework import (BasicVector, DiagramBuilder, EventStatus, LeafSystem,
+                                       UnrestrictedUpdateEvent, WitnessFunctionDirection)
+from pydrake.systems.primitives import ZeroOrderHold
 
 from drake_hoop.checks import check_finite_vector, check_positive
-from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, _hermite, simulate_hybrid
+from drake_hoop.hybrid import HybridLeafSystem, HybridTrajectory, simulate_hybrid
+from drake_hoop.interpolation import hermite
 
 G, E = 9.81, 0.5
 
@@ -166,11 +168,11 @@ def test_hermite_interpolant_is_exact_for_polynomials_of_its_degree():
 
     times = np.linspace(0, 1, 11)
     values, slopes = p(nodes)[:, None], p(nodes, 1)[:, None]
-    np.testing.assert_allclose(_hermite(nodes, values, slopes, times)[:, 0], p(times), atol=1e-12)
+    np.testing.assert_allclose(hermite(nodes, values, slopes, times)[:, 0], p(times), atol=1e-12)
     cubic = np.polynomial.Polynomial(coefficients[:4])
     two = np.array([0.0, 1.0])
     np.testing.assert_allclose(
-        _hermite(two, cubic(two)[:, None], cubic.deriv()(two)[:, None], times)[:, 0],
+        hermite(two, cubic(two)[:, None], cubic.deriv()(two)[:, None], times)[:, 0],
         cubic(times), atol=1e-12)
 
 
@@ -188,6 +190,97 @@ def test_signals_are_sampled_with_the_state(tmp_path):
     back = HybridTrajectory.load_npz(tmp_path / "r.npz")
     np.testing.assert_array_equal(back.signals["out"], record.signals["out"])
     assert back.events == record.events
+
+
+def _ball_with_hold(period):
+    """The toy ball and a `ZeroOrderHold` of its state every ``period`` in one diagram."""
+    builder = DiagramBuilder()
+    ball = builder.AddSystem(ToyBall())
+    hold = builder.AddSystem(ZeroOrderHold(period, 2))
+    builder.Connect(ball.GetOutputPort("state"), hold.get_input_port(0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    ball.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 0.0])
+    return diagram, ball, hold, context
+
+
+@pytest.mark.parametrize("hold_period", [0.01, 0.0123])
+@pytest.mark.parametrize("sample_period", [1e-3, 5e-3])
+def test_held_signals_are_recorded_as_if_sampled_at_every_sample(hold_period, sample_period):
+    # A held port (the hold's output changes only at its updates) recorded as held: once per
+    # step at most, yet the same values as the same port evaluated at every sample.
+    records = []
+    for kind in ("signals", "held_signals"):
+        diagram, ball, hold, context = _ball_with_hold(hold_period)
+        ports = {"signals": {"out": ball.GetOutputPort("state")}}
+        ports.setdefault(kind, {})["held"] = hold.get_output_port(0)
+        records.append(simulate_hybrid(diagram, ball, 1.2, context=context,
+                                       sample_period=sample_period, **ports))
+    every, held = records
+    np.testing.assert_array_equal(held.t, every.t)
+    np.testing.assert_array_equal(held.signals["held"], every.signals["held"])
+    np.testing.assert_array_equal(held.signals["out"], every.signals["out"])
+    assert len(np.unique(held.signals["held"][:, 0])) > 50  # it did change, at the holds
+
+
+class Oscillator(HybridLeafSystem):
+    """x'' = -x, one mode, no jumps: a flow that a cubic between step ends does not follow."""
+
+    def __init__(self):
+        super().__init__(initial_mode=0, state_names=("x", "v"))
+        self.DeclareContinuousState(1, 1, 0)
+
+    def recorded_vector(self, context):
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x, v = context.get_continuous_state_vector().CopyToVector()
+        derivatives.get_mutable_vector().SetFromVector([v, -x])
+
+
+class Ticks(LeafSystem):
+    """Events every 10 ms that end the steps and change nothing of the flow: a publish, or a
+    discrete update of a counter."""
+
+    def __init__(self, update):
+        super().__init__()
+        if update:
+            self.DeclareDiscreteState(1)
+            self.DeclarePeriodicDiscreteUpdateEvent(0.01, 0.0, self._count)
+        else:
+            self.DeclarePeriodicPublishEvent(0.01, 0.0, lambda context: EventStatus.DidNothing())
+
+    @staticmethod
+    def _count(context, state):
+        state.get_mutable_vector(0).SetAtIndex(0, context.get_discrete_state(0).GetAtIndex(0) + 1)
+
+
+def test_an_update_that_leaves_the_flow_smooth_interpolates_as_a_publish_does():
+    # Both end the steps at the same times; only the update is counted by the simulator. The
+    # samples after it are still interpolated over two joined steps (the slope did not change).
+    records = []
+    for update in (False, True):
+        builder = DiagramBuilder()
+        plant = builder.AddSystem(Oscillator())
+        builder.AddSystem(Ticks(update))
+        diagram = builder.Build()
+        context = diagram.CreateDefaultContext()
+        plant.GetMyMutableContextFromRoot(context).SetContinuousState([1.0, 0.0])
+        records.append(simulate_hybrid(diagram, plant, 0.5, context=context, accuracy=1e-6,
+                                       integrator="runge_kutta5", max_step=None,
+                                       sample_period=1e-3))
+    published, updated = records
+    np.testing.assert_array_equal(updated.t, published.t)
+    np.testing.assert_array_equal(updated.state, published.state)
+    np.testing.assert_allclose(updated.state[:, 0], np.cos(updated.t), rtol=0, atol=1e-6)
+
+
+def test_a_name_in_signals_and_held_signals_is_rejected():
+    diagram, ball, hold, context = _ball_with_hold(0.01)
+    port = hold.get_output_port(0)
+    with pytest.raises(ValueError, match=r"held_signals must not repeat a name of signals.*'x'"):
+        simulate_hybrid(diagram, ball, 0.1, context=context, signals={"x": port},
+                        held_signals={"x": port})
 
 
 @pytest.mark.parametrize("kwargs, message", [(dict(t_final=-1.0), "t_final"),

@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from drake_hoop.hoop import THROW
-from drake_hoop.hoop.lqr import design_balance_lqr, design_drive_balance_lqr
+from drake_hoop.hoop.lqr import clear_design_cache, design_balance_lqr, design_drive_balance_lqr
 from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.plant import Mode
 from drake_hoop.hoop.rig.balance import DriveBalancer, drive_lag_step
@@ -66,6 +66,21 @@ def test_drive_balance_gain_solves_the_discrete_riccati_equation_and_stabilises(
     R = 0.01 * T
     np.testing.assert_allclose(K, np.linalg.solve(R + Bd.T @ S @ Bd, Bd.T @ S @ Ad), rtol=1e-8)
     assert np.max(np.abs(np.linalg.eigvals(Ad - Bd @ K))) < 1.0
+
+
+@pytest.mark.parametrize("speed_command", ["exact", "euler"])
+def test_drive_balance_design_is_cached_and_returned_as_a_copy(speed_command):
+    clear_design_cache()
+    first = design_drive_balance_lqr(speed_command=speed_command)
+    first.K[:] = 0.0  # a caller that changes its design leaves the cached one as it was
+    second = design_drive_balance_lqr(speed_command=speed_command)
+    clear_design_cache()
+    fresh = design_drive_balance_lqr(speed_command=speed_command)
+    for name in ("K", "S", "Ad", "Bd"):
+        np.testing.assert_array_equal(getattr(second, name), getattr(fresh, name))
+    assert np.all(second.K != 0.0)
+    other = design_drive_balance_lqr(speed_command=speed_command, R=[[0.02]])
+    assert not np.allclose(other.K, fresh.K)
 
 
 @pytest.mark.parametrize("kwargs, word", [
@@ -163,15 +178,21 @@ def test_a_young_kept_flight_does_not_land_back_on_the_outer_hoop(keep_takeoffs,
 # -- the loop ------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("speed_command, held", [("exact", False), ("euler", True)])
-def test_the_euler_staircase_integrates_the_command_held_after_each_tick(throw_plan,
-                                                                         speed_command, held):
-    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+def test_the_euler_staircase_steps_by_the_command_held_after_each_tick(throw_plan):
+    # theta_dot_des[k] - theta_dot_des[k-1] = T u[k-1], u[k-1] as it stood just after tick
+    # k-1: also over the period of Tf, where the throw controller hands over to coasting.
+    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
 
-    _, parts = build_hardware_diagram(THROW, throw_plan,
-                                      HardwareConfig(speed_command=speed_command))
-    assert ("euler_input_hold" in parts) == held
-    assert "drive_balancer" in parts
+    trajectory, _ = run_hardware(THROW, throw_plan, HardwareConfig(**RIG_EULER),
+                                 t_final=throw_plan.Tf + 0.2)
+    t, speed = trajectory.t, trajectory.signals["speed_command"][:, 0]
+    u = trajectory.signals["u_command"][:, 0]
+    after = [int(np.searchsorted(t, k * T + 1e-6)) for k in range(int(t[-1] / T))]
+    steps = np.diff(speed[after])
+    np.testing.assert_allclose(steps, T * u[after[:-1]], rtol=0, atol=1e-9)
+    # Tf lies inside a period: the command changed there (the staircase took the one before).
+    k_tf, at_tf = int(throw_plan.Tf / T), int(np.searchsorted(t, throw_plan.Tf + 1e-6))
+    assert k_tf * T < throw_plan.Tf < (k_tf + 1) * T and u[at_tf] != u[after[k_tf]]
 
 
 def test_balance_design_is_checked_and_described(throw_plan):

@@ -56,21 +56,21 @@ import dataclasses
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance_or_default,
                        check_integer, check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
+from .applied import AppliedCommand
 from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
                         wrap_angle)
 from ..params import Hoop, HoopParams, rolling_coefficients
 from ..plant import Mode, parse_mode
 
-__all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS", "U_SAMPLE_OFFSET",
+__all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS",
            "rolling_step", "rolling_jacobian"]
 
-#: The EKF reads the applied command this fraction of a period after each tick.
-U_SAMPLE_OFFSET = 1e-4
 
 #: Allowed values of ``flight_model``.
 FLIGHT_MODELS = ("ballistic", "hold")
@@ -214,6 +214,10 @@ class EstimatorMemory:
     _HEAD = 13
     #: Index of ``mode_hat`` in the packed vector.
     MODE_HAT_INDEX = 12
+    #: Where the outputs' entries lie in the packed vector: x, x_hat, flight_hat, the frame
+    #: counts (used, missing, rejected, in flight) and (innovation, innovation_std).
+    X_SLICE, X_HAT_SLICE, FLIGHT_HAT_SLICE = slice(13, 17), slice(54, 58), slice(59, 64)
+    COUNTS_SLICE, INNOVATION_SLICE = slice(4, 8), slice(10, 12)
 
     def pack(self) -> np.ndarray:
         """The flat vector stored in the context."""
@@ -255,7 +259,8 @@ class DelayCompensatedEKF(LeafSystem):
     input ``r_measured`` (1): the camera frame's ball radius, m (mode check, flight position).
     input ``frame_valid`` (1): 1 if the frame exists (not dropped), else 0.
     input ``hoop_acceleration`` (1): the commanded u (held by the sampled controller), rad/s^2;
-    sampled `U_SAMPLE_OFFSET` periods after each tick k as u[k].
+    u[k] is its value just after tick k (`AppliedCommand`: read at tick k + 1, or before a
+    change in ``command_changes``).
     output ``state_estimate`` (4): x[k] = [theta, theta_dot, psi, psi_dot], after compensation.
     output ``mode_estimate`` (1): the predicted mode at step k (1 OUTER, 2 FREE, 3 INNER).
     output ``delayed_estimate`` (4): the filtered x[k-L] (the time the frame was taken).
@@ -271,8 +276,9 @@ class DelayCompensatedEKF(LeafSystem):
 
     At a tick the outputs already hold that tick's result (computed from the camera inputs if
     the discrete update has not run yet), so a controller sampling at the same tick gets x[k],
-    not x[k-1]. They depend on the camera inputs, not on ``hoop_acceleration``: the command must
-    be held over each period (a sampled controller, or a switch of sampled ones).
+    not x[k-1]. At a tick they read ``hoop_acceleration`` (u[k-1]): the command must be held
+    (a sampled controller, or a switch of sampled ones, whose outputs depend on their state
+    only; else the loop is algebraic), changing only at the ticks and at ``command_changes``.
 
     Parameters
     ----------
@@ -327,6 +333,9 @@ class DelayCompensatedEKF(LeafSystem):
         the commands through this first-order lag (see the module docstring). None (the
         default): theta_dot is the integral of u, as in the paper. The hardware loop passes its
         motor's (`HardwareConfig.motor_time_constant`, `HardwareConfig.estimator_motor_model`).
+    command_changes : sequence of float
+        Times between the ticks at which the command changes, s (none by default; the hardware
+        loop passes the plan's Tf, where the sampled controller hands over).
     """
 
     def __init__(self, params: HoopParams | None = None, period: float = 0.02,
@@ -338,7 +347,8 @@ class DelayCompensatedEKF(LeafSystem):
                  max_consecutive_rejections: int = 3, flight_model: str = "ballistic",
                  filter_substeps: int = 10, compensation_substeps: int = 1,
                  contact_tolerance: float = 2e-3, revert_periods: int = 3,
-                 motor_time_constant: float | None = None, keep_takeoffs: bool = False):
+                 motor_time_constant: float | None = None, keep_takeoffs: bool = False,
+                 command_changes=()):
         super().__init__()
         self.params = check_instance_or_default("params", params, HoopParams)
         self.period = check_positive("period", period)
@@ -384,33 +394,43 @@ class DelayCompensatedEKF(LeafSystem):
         self._u_in = self.DeclareVectorInputPort("hoop_acceleration", 1)
         self._memory = self.DeclareDiscreteState(BasicVector(self.initial_memory().pack()))
         self._unpacked = None  # (packed bytes, EstimatorMemory) of the last up-to-date read
-        self._stepped = None  # ((packed bytes, step inputs), EstimatorMemory) of the last step
+        # ((packed bytes, step inputs), packed EstimatorMemory) of the last step
+        self._stepped = None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        # The command u[k] is read just after tick k (where the sampled controller has set it),
-        # not at tick k + 1: then the outputs need not depend on it, and a supervisor that picks
-        # the command from ``mode_estimate`` closes no algebraic loop.
-        self._applied = self.DeclareDiscreteState(BasicVector([-1.0, 0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, U_SAMPLE_OFFSET * self.period,
-                                                self._sample_command)
+        # u[k] as it stands just after tick k, where the sampled controller has set it.
+        self._applied = AppliedCommand(self, self._u_in, self.period, command_changes)
+        self._declare_outputs()
+
+    def _declare_outputs(self):
+        """The outputs, all read from the packed memory as of the latest tick."""
         deps = {self.time_ticket(), self.xd_ticket()} | {
             self.input_port_ticket(port.get_index())
-            for port in (self._psi_in, self._r_in, self._valid_in)}
+            for port in (self._psi_in, self._r_in, self._valid_in, self._u_in)}
+        # The packed memory as of the latest tick, once per context and change of its sources
+        # (the outputs read it; at a tick several blocks read them before the update).
+        size = len(self.initial_memory().pack())
+        self._packed = self.DeclareCacheEntry(
+            description="packed memory as of the latest tick", value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.zeros(size)),
+                calc=lambda context, value: value.set_value(self._packed_now(context))),
+            prerequisites_of_calc=deps)
 
-        def port(name, size, value):
+        def port(name, size, entries):
+            # Read from the packed memory: no unpacking when the outputs are read between ticks.
             self.DeclareVectorOutputPort(
                 name, BasicVector(size),
-                lambda context, out: out.SetFromVector(value(self.current_memory(context))),
-                prerequisites_of_calc=deps)
+                lambda context, out: out.SetFromVector(self.current_packed(context)[entries]),
+                prerequisites_of_calc={self._packed.ticket()})
 
-        port("state_estimate", 4, lambda m: m.x_hat)
-        port("mode_estimate", 1, lambda m: [float(m.mode_hat)])
-        port("delayed_estimate", 4, lambda m: m.x)
-        port("flight_estimate", 5, lambda m: m.flight_hat)
-        port("frame_counts", 4, lambda m: [m.used, m.missing, m.rejected, m.in_flight])
-        port("innovation", 2, lambda m: [m.innovation, m.innovation_std])
+        M = EstimatorMemory
+        port("state_estimate", 4, M.X_HAT_SLICE)
+        port("mode_estimate", 1, slice(M.MODE_HAT_INDEX, M.MODE_HAT_INDEX + 1))
+        port("delayed_estimate", 4, M.X_SLICE)
+        port("flight_estimate", 5, M.FLIGHT_HAT_SLICE)
+        port("frame_counts", 4, M.COUNTS_SLICE)
+        port("innovation", 2, M.INNOVATION_SLICE)
         # What a recorder samples, in one vector: one evaluation of the filter per sample.
-        port("estimates", 13, lambda m: np.concatenate([
-            m.x_hat, m.x, [float(m.mode_hat), m.used, m.missing, m.rejected, m.in_flight]]))
+        port("estimates", 13, np.r_[M.X_HAT_SLICE, M.X_SLICE, M.MODE_HAT_INDEX, M.COUNTS_SLICE])
         # The mode of the last processed tick, from the discrete state alone: for a command that
         # is held between ticks (the supervisor's), which then is not re-evaluated at every
         # derivative evaluation of the plant.
@@ -447,33 +467,33 @@ class DelayCompensatedEKF(LeafSystem):
 
     def current_memory(self, context) -> EstimatorMemory:
         """The memory as of the latest tick, computing that tick's step if it has not run yet."""
+        packed = self.current_packed(context)
+        key = packed.tobytes()
+        if self._unpacked is None or self._unpacked[0] != key:
+            self._unpacked = (key, EstimatorMemory.unpack(packed))
+        return self._unpacked[1]
+
+    def current_packed(self, context) -> np.ndarray:
+        """`current_memory` packed (`EstimatorMemory.pack`; do not modify it)."""
+        return self._packed.Eval(context)
+
+    def _packed_now(self, context) -> np.ndarray:
         stored = context.get_discrete_state(self._memory).get_value()
         k = tick_index(context.get_time(), self.period)
         if int(stored[0]) >= k:
-            # Up to date: the outputs are read far more often than the state changes.
-            key = stored.tobytes()
-            if self._unpacked is None or self._unpacked[0] != key:
-                self._unpacked = (key, EstimatorMemory.unpack(stored))
-            return self._unpacked[1]
-        index, u_prev = context.get_discrete_state(self._applied).CopyToVector()
-        if int(round(index)) != k - 1:
-            u_prev = 0.0  # no command was applied before the start
+            return stored.copy()  # up to date: the outputs are read far more often than it changes
+        # No command was applied before the first step.
+        u_prev = 0.0 if int(stored[0]) < 0 else self._applied.before_tick(context, k)
         inputs = (k, float(self._psi_in.Eval(context)[0]), float(self._r_in.Eval(context)[0]),
                   bool(self._valid_in.Eval(context)[0] > 0.5), float(u_prev))
         # Until the update runs, every evaluation at the tick asks for the same step.
         key = (stored.tobytes(), inputs)
         if self._stepped is None or self._stepped[0] != key:
-            self._stepped = (key, self.step(EstimatorMemory.unpack(stored), *inputs))
+            self._stepped = (key, self.step(EstimatorMemory.unpack(stored), *inputs).pack())
         return self._stepped[1]
 
     def _update(self, context, discrete_state):
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(
-            self.current_memory(context).pack())
-
-    def _sample_command(self, context, discrete_state):
-        k = tick_index(context.get_time(), self.period)
-        discrete_state.get_mutable_vector(self._applied).SetFromVector(
-            [float(k), float(self._u_in.Eval(context)[0])])
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(self.current_packed(context))
 
     # -- the model ---------------------------------------------------------------------------------------
     def classify(self, radius: float) -> Mode:

@@ -25,7 +25,7 @@ from typing import Callable
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import Multiplexer, ZeroOrderHold
+from pydrake.systems.primitives import Multiplexer
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
                        check_integer, check_positive, check_probability)
@@ -36,7 +36,7 @@ from ..lqr import design_drive_balance_lqr, lead_nominal_input
 from ..tasks import LoopTask, ThrowTask
 from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, check_blackout,
                      psi_noise_std, tick_index)
-from .estimation import FLIGHT_MODELS, U_SAMPLE_OFFSET, DelayCompensatedEKF
+from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
                     Motor, check_max_speed, make_speed_command)
 from .landing import LandingSpeedMatcher
@@ -322,7 +322,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         compensation_substeps=config.compensation_substeps,
         motor_time_constant=_estimator_motor_lag(config),
         keep_takeoffs=config.keep_takeoffs if config.keep_takeoffs is not None
-        else isinstance(task, ThrowTask)))
+        else isinstance(task, ThrowTask), command_changes=_command_changes(plan, controller)))
     if controller is not None:
         controller = builder.AddNamedSystem("controller", controller)
         parts = {"controller": controller}
@@ -337,10 +337,11 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         command = _add_landing_matcher(builder, parts, command, ekf, model, config,
                                        config.controller_saturation)
     if controller is None and isinstance(task, ThrowTask) and config.balance_design == "drive":
-        command = _add_drive_balancer(builder, parts, command, ekf, model, config,
+        command = _add_drive_balancer(builder, parts, command, ekf, plan, config,
                                       config.controller_saturation)
     integrator = builder.AddNamedSystem("speed_command", make_speed_command(
-        config.speed_command, period=T, max_speed=config.max_hoop_speed))
+        config.speed_command, period=T, max_speed=config.max_hoop_speed,
+        command_changes=_command_changes(plan, controller)))
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
                                                   config.motor_max_acceleration))
 
@@ -351,8 +352,7 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
         builder.Connect(ekf.GetOutputPort("state_estimate"), port)
     for port in mode_inputs:  # the supervisor's command holds between ticks
         builder.Connect(ekf.GetOutputPort("held_mode_estimate"), port)
-    builder.Connect(_euler_input(builder, parts, command, config),
-                    integrator.GetInputPort("hoop_acceleration"))
+    builder.Connect(command, integrator.GetInputPort("hoop_acceleration"))
     builder.Connect(command, ekf.GetInputPort("hoop_acceleration"))
     builder.Connect(_add_lost_ball_stop(builder, parts, integrator, camera, config),
                     motor.GetInputPort("speed_command"))
@@ -366,18 +366,10 @@ def build_hardware_diagram(task, plan, config: HardwareConfig | None = None, *,
     return diagram, parts
 
 
-def _euler_input(builder, parts, command, config):
-    """The command port the speed command integrates: ``command`` itself, or for the Euler
-    staircase ``command`` sampled just after each tick (`U_SAMPLE_OFFSET`), so that the step at
-    tick k uses the u held over the period that ends there, as the EKF assumes, even where the
-    supervisor's choice changes at the tick with the EKF's mode."""
-    if config.speed_command != "euler":
-        return command
-    hold = builder.AddNamedSystem("euler_input_hold", ZeroOrderHold(
-        config.period, 1, U_SAMPLE_OFFSET * config.period))
-    builder.Connect(command, hold.get_input_port(0))
-    parts["euler_input_hold"] = hold
-    return hold.get_output_port(0)
+def _command_changes(plan, controller):
+    """When the command changes between ticks: at Tf, where the task's sampled controller takes
+    one more sample to hand over (none for a custom ``controller``, sampled at the ticks)."""
+    return (plan.Tf,) if controller is None else ()
 
 
 def _throw_design(task, plan, config):
@@ -411,11 +403,12 @@ def _add_landing_matcher(builder, parts, command, ekf, model, config, u_max):
     return matcher.GetOutputPort("hoop_acceleration")
 
 
-def _add_drive_balancer(builder, parts, command, ekf, model, config, u_max):
+def _add_drive_balancer(builder, parts, command, ekf, plan, config, u_max):
     """Put a `DriveBalancer` after ``command``; returns the new command port."""
-    design = design_drive_balance_lqr(model, config.period, config.motor_time_constant,
+    design = design_drive_balance_lqr(plan.params, config.period, config.motor_time_constant,
                                       config.speed_command)
-    balancer = builder.AddNamedSystem("drive_balancer", DriveBalancer(design, u_max))
+    balancer = builder.AddNamedSystem("drive_balancer", DriveBalancer(
+        design, u_max, command_changes=_command_changes(plan, None)))
     builder.Connect(command, balancer.GetInputPort("command"))
     for port, source in (("mode", "mode_estimate"), ("state", "state_estimate")):
         builder.Connect(ekf.GetOutputPort(source), balancer.GetInputPort(port))
@@ -460,31 +453,35 @@ _PACKED_SIGNALS = {
 }
 
 
-def _recorded_ports(parts) -> dict:
-    """The ports `run_hardware` records; the EKF's and the camera's as their packed vectors."""
-    ports = {"estimates": parts["ekf"].GetOutputPort("estimates"),
-             "u_command": parts["command"],
-             "u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
-             "speed_command": parts["speed_command"].GetOutputPort("speed_command"),
-             "frame": parts["camera"].GetOutputPort("frame")}
-    ports.update(_extra_signals(parts))
-    return ports
+def _recorded_ports(parts) -> tuple[dict, dict]:
+    """The ports `run_hardware` records, the EKF's and the camera's as their packed vectors:
+    those held between the ticks (the sampled systems' outputs; the controller's command is
+    held by the contract of `build_hardware_diagram`) and those of the drive, which change
+    with the continuous state."""
+    held = {"estimates": parts["ekf"].GetOutputPort("estimates"), "u_command": parts["command"],
+            "frame": parts["camera"].GetOutputPort("frame")}
+    held.update(_extra_signals(parts))
+    drive = {"u_motor": parts["motor"].GetOutputPort("hoop_acceleration"),
+             "speed_command": parts["speed_command"].GetOutputPort("speed_command")}
+    return held, drive
 
 
-def _add_recorded_vector(builder, parts) -> list:
-    """One `Multiplexer` of every recorded port (the recorder then reads one port per sample);
-    its output is ``parts["recorded"]``. Returns the columns: (signal, first, end) in
-    `run_hardware`'s order, the packed ports split."""
-    ports = _recorded_ports(parts)
-    sizes = [port.size() for port in ports.values()]
-    mux = builder.AddNamedSystem("recorded_signals", Multiplexer(sizes))
-    columns, start = [], 0
-    for index, (name, port) in enumerate(ports.items()):
-        builder.Connect(port, mux.get_input_port(index))
-        parts_of = _PACKED_SIGNALS.get(name, ((name, 0, port.size()),))
-        columns += [(signal, start + lo, start + hi) for signal, lo, hi in parts_of]
-        start += port.size()
-    parts["recorded"] = mux.get_output_port(0)
+def _add_recorded_vectors(builder, parts) -> dict:
+    """One `Multiplexer` each of the held and of the drive's recorded ports (the recorder then
+    reads one port per kind); their outputs are ``parts["recorded_held"]`` and
+    ``parts["recorded_drive"]``. Returns the columns of each: kind to (signal, first, end),
+    the packed ports split."""
+    columns = {}
+    for kind, ports in zip(("held", "drive"), _recorded_ports(parts)):
+        sizes = [port.size() for port in ports.values()]
+        mux = builder.AddNamedSystem(f"recorded_{kind}_signals", Multiplexer(sizes))
+        columns[kind], start = [], 0
+        for index, (name, port) in enumerate(ports.items()):
+            builder.Connect(port, mux.get_input_port(index))
+            parts_of = _PACKED_SIGNALS.get(name, ((name, 0, port.size()),))
+            columns[kind] += [(signal, start + lo, start + hi) for signal, lo, hi in parts_of]
+            start += port.size()
+        parts[f"recorded_{kind}"] = mux.get_output_port(0)
     return columns
 
 
@@ -539,10 +536,10 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     config = check_config(config)
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
     t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
-    columns = []
+    columns = {}
 
     def hook(builder, parts):
-        columns.extend(_add_recorded_vector(builder, parts))
+        columns.update(_add_recorded_vectors(builder, parts))
         if builder_hook is not None:
             builder_hook(builder, parts)
 
@@ -556,13 +553,16 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
     try:
         # The camera, EKF and controller are discrete (their events end the steps), the plant
         # and the motor smooth in between: the fifth-order step, free; samples every 2 ms, of
-        # the one recorded vector.
+        # the two recorded vectors (the held one evaluated once per step at most).
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals={"recorded": parts["recorded"]}, accuracy=accuracy,
-                                     integrator="runge_kutta5", max_step=None,
-                                     sample_period=2e-3)
-        recorded = trajectory.signals.pop("recorded")
-        trajectory.signals.update({name: recorded[:, lo:hi].copy() for name, lo, hi in columns})
+                                     signals={"drive": parts["recorded_drive"]},
+                                     held_signals={"held": parts["recorded_held"]},
+                                     accuracy=accuracy, integrator="runge_kutta5",
+                                     max_step=None, sample_period=2e-3)
+        for kind, kind_columns in columns.items():
+            recorded = trajectory.signals.pop(kind)
+            trajectory.signals.update({name: recorded[:, lo:hi].copy()
+                                       for name, lo, hi in kind_columns})
         if trajectory.termination:
             error = f"simulation terminated: {trajectory.termination}"
     except (RuntimeError, FloatingPointError) as err:  # a failed run is a failed trial, said so
