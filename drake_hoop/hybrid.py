@@ -24,7 +24,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromF
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .checks import check_choice, check_integer, check_positive
-from .interpolation import DeferredSamples, hermite, interpolate_samples
+from .interpolation import DeferredSamples, VectorisedSignal, hermite, interpolate_samples
 
 __all__ = [
     "HybridTrajectory",
@@ -249,8 +249,9 @@ def simulate_hybrid(
         do not depend on it (``sample_period`` sets them); the default cap keeps the results of
         callers that relied on it, and a free step (None) with ``integrator="runge_kutta5"``
         is much faster on smooth flows.
-    signals : dict of str to OutputPort, optional
-        Further output ports (of systems in ``system``) to sample at the same times.
+    signals : dict of str to OutputPort or VectorisedSignal, optional
+        Further output ports (of systems in ``system``) to sample at the same times (a
+        `drake_hoop.interpolation.VectorisedSignal` formed many samples at once).
     held_signals : dict of str to OutputPort, optional
         Further output ports whose values change only at the diagram's updates (discrete or
         unrestricted events), such as the outputs of sampled systems: constant from the end of
@@ -523,6 +524,10 @@ class _Recorder:
         self.system, self.plant, self.root, self.simulator = system, plant, root, simulator
         self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
         held = dict(held or {})
+        self.vectorised = {name: signal.rows for name, signal in signals.items()
+                           if isinstance(signal, VectorisedSignal)}
+        signals = {name: signal.port if isinstance(signal, VectorisedSignal) else signal
+                   for name, signal in signals.items()}
         self.signals = {**signals, **held}
         self.held_cache = None  # (update counters, values) of the held signals inside a step
         self.scratch_counters = None  # the update counters when the scratch was last copied
@@ -781,12 +786,18 @@ class _Recorder:
             for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
                 states[id(entry[2])] = part
         ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
-        scratch, snapshot = self.scratch, None
-        for chunk, name, value in entries:
-            if value.tag[0] is not snapshot:
+        scratch, snapshot, batches = self.scratch, None, {}
+        for chunk, name, value in entries + [(None, None, None)]:
+            if value is None or value.tag[0] is not snapshot:
+                self._flush(batches, states)  # (in the snapshot's discrete state)
+                if value is None:
+                    break
                 snapshot = value.tag[0]
                 scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
                 scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            if name in self.vectorised:  # formed per snapshot at once
+                batches.setdefault(name, []).append((chunk, value))
+                continue
             port, sub = ports[name]
             rows = []
             for t, x in zip(value.times.tolist(), states[id(value)]):
@@ -794,6 +805,18 @@ class _Recorder:
                 scratch.SetContinuousState(x)
                 rows.append(port.Eval(sub))
             chunk[4][name] = np.array(rows, dtype=float).reshape(len(rows), -1)
+
+    def _flush(self, batches, states):
+        """The vectorised signals' rows of the samples in ``batches`` (name to (chunk, samples)
+        of one snapshot, which the scratch holds), formed at once per signal; empties it."""
+        for name, batch in batches.items():
+            parts = [states[id(value)] for _, value in batch]
+            counts = [len(part) for part in parts]
+            rows = np.asarray(self.vectorised[name](self.scratch, np.concatenate(parts)),
+                              dtype=float).reshape(sum(counts), -1)
+            for (chunk, _), part in zip(batch, np.split(rows, np.cumsum(counts)[:-1])):
+                chunk[4][name] = part
+        batches.clear()
 
     def trajectory(self) -> HybridTrajectory:
         if self.deferred:

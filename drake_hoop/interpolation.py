@@ -1,11 +1,15 @@
 """Hermite interpolation between the ends of a simulation's steps, one step's samples at a time
-or many steps' at once (the recorder of `drake_hoop.hybrid`)."""
+or many steps' at once, and signals whose samples are formed many at once (the recorder of
+`drake_hoop.hybrid`)."""
 
 from __future__ import annotations
 
+import dataclasses
+from typing import Callable
+
 import numpy as np
 
-__all__ = ["DeferredSamples", "interpolate_samples", "hermite"]
+__all__ = ["DeferredSamples", "VectorisedSignal", "interpolate_samples", "hermite"]
 
 
 class DeferredSamples:
@@ -28,6 +32,26 @@ class DeferredSamples:
 
     def __getitem__(self, key):  # a chunk's leading row dropped
         return DeferredSamples(self.nodes, self.times[key], self.tag)
+
+
+@dataclasses.dataclass(frozen=True)
+class VectorisedSignal:
+    """A signal of `simulate_hybrid` whose grid samples are formed many at once.
+
+    Attributes
+    ----------
+    port : OutputPort
+        The signal (evaluated at the jump and end samples).
+    rows : callable
+        ``rows(context, states)`` -> ndarray (n, size): the port's values with the root
+        continuous states ``states`` (n, one row per sample) in the discrete and abstract state
+        of ``context`` (a root context of the simulated system; its time and continuous state
+        are arbitrary), equal to evaluating ``port`` at each sample. For a port that depends on
+        the time only through the state.
+    """
+
+    port: object
+    rows: Callable
 
 
 def interpolate_samples(samples):

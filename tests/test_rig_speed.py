@@ -219,3 +219,22 @@ def test_euler_staircase_integrates_the_command_just_after_each_tick(changes, in
     context = staircase.GetMyContextFromRoot(simulator.get_context())
     assert staircase.GetOutputPort("speed_command").Eval(context)[0] == pytest.approx(
         T * integral, abs=1e-12)
+
+
+@pytest.mark.parametrize("config", [
+    HardwareConfig(), HardwareConfig(max_hoop_speed=30.0),
+    HardwareConfig(speed_command="euler", max_hoop_speed=30.0)])
+def test_vectorised_drive_record_is_the_port_evaluated_per_sample(config, throw_plan, monkeypatch):
+    import drake_hoop.hoop.rig.loop as loop
+
+    def run():
+        trajectory, _ = loop.run_hardware(THROW, throw_plan, config, t_final=1.0)
+        return trajectory
+
+    fast = run()
+    monkeypatch.setattr(loop, "_recorded_drive", lambda diagram, parts: parts["recorded_drive"])
+    per_sample = run()
+    assert len(fast.t) > 400
+    for name in ("u_motor", "speed_command"):
+        # The same floats: the closed forms repeat the Drake blocks' arithmetic.
+        np.testing.assert_array_equal(fast.signals[name], per_sample.signals[name])

@@ -30,6 +30,7 @@ from pydrake.systems.primitives import Multiplexer
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
                        check_integer, check_positive, check_probability)
 from ...hybrid import HybridTrajectory, simulate_hybrid
+from ...interpolation import VectorisedSignal
 from ..params import HoopParams
 from ..plant import HoopPlant, Mode
 from ..lqr import design_drive_balance_lqr, lead_nominal_input
@@ -38,7 +39,7 @@ from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, Camera, check_blac
                      psi_noise_std, tick_index)
 from .estimation import FLIGHT_MODELS, DelayCompensatedEKF
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
-                    Motor, check_max_speed, make_speed_command)
+                    Motor, SpeedCommandIntegrator, check_max_speed, make_speed_command)
 from .landing import LandingSpeedMatcher
 from .balance import DriveBalancer
 from .safety import LostBallStop, check_lost_ball_frames
@@ -485,6 +486,38 @@ def _add_recorded_vectors(builder, parts) -> dict:
     return columns
 
 
+def _recorded_drive(diagram, parts):
+    """The recorded drive vector [u_motor, speed_command]: a `VectorisedSignal` formed from the
+    interpolated states of the speed command's integral and the motor (no port evaluation per
+    sample) when the motor follows the speed command directly; else the port itself."""
+    port, motor, command = parts["recorded_drive"], parts["motor"], parts["speed_command"]
+    if "lost_ball_stop" in parts:
+        return port
+    probe = diagram.CreateDefaultContext()  # each state's index in the root state vector
+    probe.SetContinuousState(np.arange(probe.num_continuous_states(), dtype=float))
+
+    def index(system):
+        return int(system.GetMyContextFromRoot(probe).get_continuous_state_vector().GetAtIndex(0))
+
+    omega = index(motor)
+    if isinstance(command, SpeedCommandIntegrator):
+        integral = index(command)
+
+        def speeds(context, states):
+            return command.speed_commands(states[:, integral])
+    else:  # a discrete speed command: held between the updates
+        def speeds(context, states):
+            held = command.GetOutputPort("speed_command").Eval(
+                command.GetMyContextFromRoot(context))
+            return np.full(len(states), held[0])
+
+    def rows(context, states):
+        commanded = speeds(context, states)
+        return np.column_stack([motor.accelerations(commanded, states[:, omega]), commanded])
+
+    return VectorisedSignal(port, rows)
+
+
 def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
     context = diagram.CreateDefaultContext()
     plant, ekf = parts["plant"], parts["ekf"]
@@ -555,7 +588,7 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
         # and the motor smooth in between: the fifth-order step, free; samples every 2 ms, of
         # the two recorded vectors (the held one evaluated once per step at most).
         trajectory = simulate_hybrid(diagram, parts["plant"], t_final, context=context,
-                                     signals={"drive": parts["recorded_drive"]},
+                                     signals={"drive": _recorded_drive(diagram, parts)},
                                      held_signals={"held": parts["recorded_held"]},
                                      accuracy=accuracy, integrator="runge_kutta5",
                                      max_step=None, sample_period=2e-3)

@@ -138,6 +138,14 @@ class SpeedCommandIntegrator(_SpeedState):
         builder.ExportOutput(integral.get_output_port(0), "speed_command")
         self._build(builder, integral)
 
+    def speed_commands(self, integrals) -> np.ndarray:
+        """The ``speed_command`` output for the integral values ``integrals`` (its state), all at
+        once: the same floats as the port's."""
+        integrals = np.asarray(integrals, dtype=float)
+        if self.max_speed is None:
+            return integrals
+        return np.minimum(np.maximum(integrals, -self.max_speed), self.max_speed)
+
 
 class EulerSpeedCommand(LeafSystem):
     """theta_dot_des[k+1] = clip(theta_dot_des[k] + T u[k]): the speed command as a sampled
@@ -255,6 +263,13 @@ class Motor(_SpeedState):
         self._acceleration = limit
         self._build(builder, omega)
         self.set_name("motor")
+
+    def accelerations(self, speed_commands, speeds) -> np.ndarray:
+        """The ``hoop_acceleration`` output for many (theta_dot_des, omega) at once, rad/s^2: the
+        same floats as the Drake blocks' (difference, gain 1 / time_constant, saturation)."""
+        demand = (1.0 / self.time_constant) * (np.asarray(speed_commands, dtype=float)
+                                               - np.asarray(speeds, dtype=float))
+        return np.minimum(np.maximum(demand, -self.max_acceleration), self.max_acceleration)
 
     def acceleration(self, context) -> float:
         """The delivered theta_ddot for this system's ``context``, rad/s^2."""
