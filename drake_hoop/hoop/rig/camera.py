@@ -184,9 +184,13 @@ class Camera(LeafSystem):
         """
         rng = np.random.default_rng((self.seed, int(index)))
         noise = rng.standard_normal(2) * self.noise_std_m
-        dropped = rng.random() < self.dropout_probability
-        outlier = rng.random() < self.outlier_probability
-        outlier_error = rng.uniform(self.outlier_min, math.pi) * rng.choice((-1.0, 1.0))
+        # Three uniform draws at once and a coin from `integers`: the stream of
+        # random(), random(), uniform(outlier_min, pi), choice((-1, 1)), drawn faster.
+        dropped_draw, outlier_draw, error_draw = rng.random(3).tolist()
+        dropped = dropped_draw < self.dropout_probability
+        outlier = outlier_draw < self.outlier_probability
+        outlier_error = ((self.outlier_min + (math.pi - self.outlier_min) * error_draw)
+                         * (1.0 if rng.integers(0, 2) else -1.0))
         # In a frame rotated so that the true centre lies on the first axis at distance r:
         along, across = r + noise[0], noise[1]
         if self.round_pixels:
@@ -218,9 +222,9 @@ class Camera(LeafSystem):
         k = tick_index(context.get_time(), self.period)
         x = self.get_input_port(0).Eval(context)
         frame = self.measure(k, x[2], x[4])
-        ring = context.get_discrete_state(self._buffer).CopyToVector().reshape(self._slots, 4)
-        ring = np.vstack([ring[1:], frame])
-        discrete_state.get_mutable_vector(self._buffer).SetFromVector(ring.reshape(-1))
+        ring = context.get_discrete_state(self._buffer).get_value()
+        discrete_state.get_mutable_vector(self._buffer).SetFromVector(
+            np.concatenate([ring[4:], frame]))  # the oldest frame out, this one in
 
     def _delivered(self, context) -> np.ndarray:
         """[capture time, psi, r, valid] of the frame delivered at the latest tick."""
