@@ -526,6 +526,8 @@ class _Recorder:
         held = dict(held or {})
         self.vectorised = {name: signal.rows for name, signal in signals.items()
                            if isinstance(signal, VectorisedSignal)}
+        self.context_free = {name for name, signal in signals.items()
+                             if isinstance(signal, VectorisedSignal) and not signal.reads_context}
         signals = {name: signal.port if isinstance(signal, VectorisedSignal) else signal
                    for name, signal in signals.items()}
         self.signals = {**signals, **held}
@@ -556,6 +558,7 @@ class _Recorder:
             self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
                                   for name, port in self.signals.items()]
             self.sampled_ports = [p for p in self.scratch_ports if p[0] not in held]
+            self.snapshot_ports = [p for p in self.sampled_ports if p[0] not in self.context_free]
             self.held_ports = [p for p in self.scratch_ports if p[0] in held]
             self.scratch.SetContinuousState(np.arange(self.scratch.num_continuous_states(),
                                                       dtype=float))
@@ -697,13 +700,13 @@ class _Recorder:
         one row per sample: the held signals now, the others evaluated at the end of the run
         (`_resolve_signals`) in the discrete state of the step, kept until then."""
         values = self._held_values(t, times) if self.held_ports else {}
-        if self.sampled_ports:
-            counters = self.end[3]
-            if self.snapshot is None or self.snapshot[0] != counters:
-                self.snapshot = (counters, self.root.get_discrete_state().Clone(),
-                                 self.root.get_abstract_state().Clone())
-            values.update({name: DeferredSamples(nodes, times, (self.snapshot, name))
-                           for name, _, _ in self.sampled_ports})
+        counters = self.end[3]
+        if self.snapshot_ports and (self.snapshot is None or self.snapshot[0] != counters):
+            self.snapshot = (counters, self.root.get_discrete_state().Clone(),
+                             self.root.get_abstract_state().Clone())
+        values.update({name: DeferredSamples(nodes, times, (
+            None if name in self.context_free else self.snapshot, name))
+            for name, _, _ in self.sampled_ports})
         return values
 
     def _held_values(self, t, times):
@@ -786,8 +789,11 @@ class _Recorder:
             for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
                 states[id(entry[2])] = part
         ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
-        scratch, snapshot, batches = self.scratch, None, {}
+        scratch, snapshot, batches, free = self.scratch, None, {}, {}
         for chunk, name, value in entries + [(None, None, None)]:
+            if name in self.context_free:  # all at once, after the loop
+                free.setdefault(name, []).append((chunk, value))
+                continue
             if value is None or value.tag[0] is not snapshot:
                 self._flush(batches, states)  # (in the snapshot's discrete state)
                 if value is None:
@@ -805,6 +811,7 @@ class _Recorder:
                 scratch.SetContinuousState(x)
                 rows.append(port.Eval(sub))
             chunk[4][name] = np.array(rows, dtype=float).reshape(len(rows), -1)
+        self._flush(free, states)
 
     def _flush(self, batches, states):
         """The vectorised signals' rows of the samples in ``batches`` (name to (chunk, samples)
@@ -812,7 +819,8 @@ class _Recorder:
         for name, batch in batches.items():
             parts = [states[id(value)] for _, value in batch]
             counts = [len(part) for part in parts]
-            rows = np.asarray(self.vectorised[name](self.scratch, np.concatenate(parts)),
+            context = None if name in self.context_free else self.scratch
+            rows = np.asarray(self.vectorised[name](context, np.concatenate(parts)),
                               dtype=float).reshape(sum(counts), -1)
             for (chunk, _), part in zip(batch, np.split(rows, np.cumsum(counts)[:-1])):
                 chunk[4][name] = part

@@ -48,10 +48,14 @@ class VectorisedSignal:
         of ``context`` (a root context of the simulated system; its time and continuous state
         are arbitrary), equal to evaluating ``port`` at each sample. For a port that depends on
         the time only through the state.
+    reads_context : bool
+        False for ``rows`` that use the continuous states alone (``context`` is then None): all
+        the run's samples are formed in one call, and no step's discrete state is kept for them.
     """
 
     port: object
     rows: Callable
+    reads_context: bool = True
 
 
 def interpolate_samples(samples):

@@ -515,7 +515,8 @@ def _recorded_drive(diagram, parts):
         commanded = speeds(context, states)
         return np.column_stack([motor.accelerations(commanded, states[:, omega]), commanded])
 
-    return VectorisedSignal(port, rows)
+    return VectorisedSignal(port, rows,
+                            reads_context=not isinstance(command, SpeedCommandIntegrator))
 
 
 def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
