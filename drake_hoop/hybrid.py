@@ -24,7 +24,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromF
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .checks import check_choice, check_integer, check_positive
-from .interpolation import DeferredSamples, hermite, interpolate_samples
+from .interpolation import DeferredSamples, VectorisedSignal, hermite, interpolate_samples
 
 __all__ = [
     "HybridTrajectory",
@@ -249,8 +249,9 @@ def simulate_hybrid(
         do not depend on it (``sample_period`` sets them); the default cap keeps the results of
         callers that relied on it, and a free step (None) with ``integrator="runge_kutta5"``
         is much faster on smooth flows.
-    signals : dict of str to OutputPort, optional
-        Further output ports (of systems in ``system``) to sample at the same times.
+    signals : dict of str to OutputPort or VectorisedSignal, optional
+        Further output ports (of systems in ``system``) to sample at the same times (a
+        `drake_hoop.interpolation.VectorisedSignal` formed many samples at once).
     held_signals : dict of str to OutputPort, optional
         Further output ports whose values change only at the diagram's updates (discrete or
         unrestricted events), such as the outputs of sampled systems: constant from the end of
@@ -523,6 +524,12 @@ class _Recorder:
         self.system, self.plant, self.root, self.simulator = system, plant, root, simulator
         self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
         held = dict(held or {})
+        self.vectorised = {name: signal.rows for name, signal in signals.items()
+                           if isinstance(signal, VectorisedSignal)}
+        self.context_free = {name for name, signal in signals.items()
+                             if isinstance(signal, VectorisedSignal) and not signal.reads_context}
+        signals = {name: signal.port if isinstance(signal, VectorisedSignal) else signal
+                   for name, signal in signals.items()}
         self.signals = {**signals, **held}
         self.held_cache = None  # (update counters, values) of the held signals inside a step
         self.scratch_counters = None  # the update counters when the scratch was last copied
@@ -551,6 +558,7 @@ class _Recorder:
             self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
                                   for name, port in self.signals.items()]
             self.sampled_ports = [p for p in self.scratch_ports if p[0] not in held]
+            self.snapshot_ports = [p for p in self.sampled_ports if p[0] not in self.context_free]
             self.held_ports = [p for p in self.scratch_ports if p[0] in held]
             self.scratch.SetContinuousState(np.arange(self.scratch.num_continuous_states(),
                                                       dtype=float))
@@ -692,13 +700,13 @@ class _Recorder:
         one row per sample: the held signals now, the others evaluated at the end of the run
         (`_resolve_signals`) in the discrete state of the step, kept until then."""
         values = self._held_values(t, times) if self.held_ports else {}
-        if self.sampled_ports:
-            counters = self.end[3]
-            if self.snapshot is None or self.snapshot[0] != counters:
-                self.snapshot = (counters, self.root.get_discrete_state().Clone(),
-                                 self.root.get_abstract_state().Clone())
-            values.update({name: DeferredSamples(nodes, times, (self.snapshot, name))
-                           for name, _, _ in self.sampled_ports})
+        counters = self.end[3]
+        if self.snapshot_ports and (self.snapshot is None or self.snapshot[0] != counters):
+            self.snapshot = (counters, self.root.get_discrete_state().Clone(),
+                             self.root.get_abstract_state().Clone())
+        values.update({name: DeferredSamples(nodes, times, (
+            None if name in self.context_free else self.snapshot, name))
+            for name, _, _ in self.sampled_ports})
         return values
 
     def _held_values(self, t, times):
@@ -781,12 +789,21 @@ class _Recorder:
             for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
                 states[id(entry[2])] = part
         ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
-        scratch, snapshot = self.scratch, None
-        for chunk, name, value in entries:
-            if value.tag[0] is not snapshot:
+        scratch, snapshot, batches, free = self.scratch, None, {}, {}
+        for chunk, name, value in entries + [(None, None, None)]:
+            if name in self.context_free:  # all at once, after the loop
+                free.setdefault(name, []).append((chunk, value))
+                continue
+            if value is None or value.tag[0] is not snapshot:
+                self._flush(batches, states)  # (in the snapshot's discrete state)
+                if value is None:
+                    break
                 snapshot = value.tag[0]
                 scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
                 scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            if name in self.vectorised:  # formed per snapshot at once
+                batches.setdefault(name, []).append((chunk, value))
+                continue
             port, sub = ports[name]
             rows = []
             for t, x in zip(value.times.tolist(), states[id(value)]):
@@ -794,6 +811,20 @@ class _Recorder:
                 scratch.SetContinuousState(x)
                 rows.append(port.Eval(sub))
             chunk[4][name] = np.array(rows, dtype=float).reshape(len(rows), -1)
+        self._flush(free, states)
+
+    def _flush(self, batches, states):
+        """The vectorised signals' rows of the samples in ``batches`` (name to (chunk, samples)
+        of one snapshot, which the scratch holds), formed at once per signal; empties it."""
+        for name, batch in batches.items():
+            parts = [states[id(value)] for _, value in batch]
+            counts = [len(part) for part in parts]
+            context = None if name in self.context_free else self.scratch
+            rows = np.asarray(self.vectorised[name](context, np.concatenate(parts)),
+                              dtype=float).reshape(sum(counts), -1)
+            for (chunk, _), part in zip(batch, np.split(rows, np.cumsum(counts)[:-1])):
+                chunk[4][name] = part
+        batches.clear()
 
     def trajectory(self) -> HybridTrajectory:
         if self.deferred:
