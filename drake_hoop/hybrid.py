@@ -516,11 +516,11 @@ class _Recorder:
     the monitor sees; its start is the previous end, with the post-jump plant state after a
     jump and the slope re-evaluated after any update at that instant. (Drake's dense output
     (`IntegratorBase.StartDenseIntegration`) is not used: it evaluates the derivatives at least
-    once more per step, error control shrinks more steps with it, and it throws "Times must be at least
-    ... apart" at the sub-ulp step left when a periodic event's time k T rounds just past the end
-    of a step of length T.) Rows are kept in
-    chunks (time, plant vector, mode, jump counter, signals) in time order; a post-jump chunk's
-    signals wait for the next step, which knows the state just after the jump.
+    once more per step, error control shrinks more steps with it, and it throws "Times must be
+    at least ... apart" at the sub-ulp step left when a periodic event's time k T rounds just
+    past the end of a step of length T.) Rows are kept in chunks (time, plant vector, mode, jump
+    counter, signals) in time order; a post-jump chunk's signals wait for the next step, which
+    knows the state just after the jump.
     """
 
     def __init__(self, system, plant, root, simulator, signals, sample_period, held=None):
