@@ -427,7 +427,7 @@ class _StepPlanner:
 
     #: A crossing is planned for when predicted within this many of the last step's lengths.
     LOOKAHEAD = 3.0
-    #: Planned steps in a row without a jump before planning waits for the next jump.
+    #: Planned steps in a row without an unrestricted update before planning waits for one.
     MAX_PLANNED = 12
 
     def __init__(self, system, root, simulator, window):

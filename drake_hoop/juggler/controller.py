@@ -468,13 +468,13 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         self.hold_position = hold
         # The tracked reference flows in `PistonTracking`: q integrates the segment's jerk, and
         # [j, dp, dv, da] set at each reset and segment switch anchor it to the segment.
-        self._segment_state = self.DeclareDiscreteState(4)
+        self._segment_anchor = self.DeclareDiscreteState(4)
         self._state_port = self.DeclareVectorInputPort("plant_state", 4)
         self._guard_port = self.DeclareVectorInputPort("impact_guard", 1)
         self._reference_input = self.DeclareVectorInputPort("reference", 2).get_index()
         self._flowing_port = self.DeclareVectorInputPort("flowing_reference", 3)
         state_only = {self.all_state_ticket()}
-        self.DeclareStateOutputPort("reference_segment", self._segment_state)
+        self.DeclareStateOutputPort("reference_segment", self._segment_anchor)
         self.DeclareVectorOutputPort("z", 2, self._calc_z,
                                      prerequisites_of_calc={self.all_state_ticket(),
                                                             self.time_ticket()})
@@ -485,7 +485,7 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
                                      prerequisites_of_calc=state_only)
         # The plan row in force and when the next one starts (inf for the last): the guard and
         # the prediction read the start without looking up the plan.
-        self._segment_index = int(self.DeclareDiscreteState(BasicVector([0.0, math.inf])))
+        self._segment_schedule = int(self.DeclareDiscreteState(BasicVector([0.0, math.inf])))
         self._w_impact = self.MakeWitnessFunction(
             "impact", WitnessFunctionDirection.kNegativeThenNonNegative, self._guard,
             UnrestrictedUpdateEvent(self._on_impact))
@@ -502,15 +502,12 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         # The plant's jump set D (5), seen through its impact_guard output.
         return self._guard_port.Eval(context)[0]
 
-    def _plan(self, context):
-        return context.get_discrete_state(self._plan_index).CopyToVector()
-
     def _segment(self, context) -> int:
-        return int(context.get_discrete_state(self._segment_index).GetAtIndex(0))
+        return int(context.get_discrete_state(self._segment_schedule).GetAtIndex(0))
 
     def _next_segment_start(self, context) -> float:
         """When the segment after the one in force starts, s (inf for the last)."""
-        return context.get_discrete_state(self._segment_index).GetAtIndex(1)
+        return context.get_discrete_state(self._segment_schedule).GetAtIndex(1)
 
     def _segment_guard(self, context) -> float:
         start = self._next_segment_start(context)
@@ -537,9 +534,9 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
         k = self._segment_at(rows, t)
         p, v, a = evaluate_rows(rows[k:k + 1], t)
         q = self._flowing_port.Eval(context)
-        state.get_mutable_discrete_state(self._segment_index).SetFromVector(
+        state.get_mutable_discrete_state(self._segment_schedule).SetFromVector(
             [float(k), rows[k + 1][0] if k + 1 < len(rows) else math.inf])
-        state.get_mutable_discrete_state(self._segment_state).SetFromVector(
+        state.get_mutable_discrete_state(self._segment_anchor).SetFromVector(
             [6.0 * rows[k][4], p - q[0], v - q[1], a - q[2]])
 
     def _value_in_force(self, context) -> tuple:
@@ -559,7 +556,7 @@ class HybridTrackingController(LeafSystem, _TrackingLogic):
 
     def _on_impact(self, context, event, state):
         t = context.get_time()
-        x = self.get_input_port(0).Eval(context)
+        x = self._state_port.Eval(context)
         r2 = self._reference_speed(context, state, t)
         memo = context.get_discrete_state(self._memo_index).CopyToVector()
         memo = self.estimator.update(memo, t, x[2], x[3], x[1])

@@ -228,9 +228,8 @@ class JugglerRun:
 #: `HybridTrackingController.time_to_event`), so steps end at the switches and isolation takes a
 #: few steps; it is recorded every 5 ms, which ends a step there. The implementation layer's
 #: 1 kHz events end a step at every sample, which one fifth-order step spans; its cap lies above
-#: the sample period because
-#: Drake's event time k T can round a few ulps past the end of a step of exactly T, which then
-#: leaves a step of 1e-16 s at every such tick. Its impact times follow the isolation tolerance
+#: the sample period because Drake's event time k T can round a few ulps past the end of a step
+#: of exactly T, which then leaves a step of 1e-16 s at every such tick. Its impact times follow the isolation tolerance
 #: (the detector's timing starts there), and it is recorded at every sample. `run_juggler` logs
 #: both layers' samples in Drake (`VectorLogSink`) and asks `simulate_hybrid` for the jumps.
 SIMULATION = {
@@ -324,12 +323,12 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         setup = dataclasses.replace(setup, **overrides)
     if t_final is None:
         n_periods = check_integer("n_periods", n_periods, minimum=1)
-    settings = dict(SIMULATION[setup.layer])
+    settings = dict(SIMULATION[setup.layer], record="events")
+    sample_period = settings.pop("sample_period")  # the samples are the sink's
     logged = {}
 
     def hook(builder, parts):
-        logged["sink"] = _add_sample_log(builder, parts, settings.pop("sample_period"))
-        settings["record"] = "events"
+        logged["sink"] = _add_sample_log(builder, parts, sample_period)
         if builder_hook is not None:
             builder_hook(builder, parts)
 

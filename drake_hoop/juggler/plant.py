@@ -163,9 +163,9 @@ class JugglerPlant(HybridLeafSystem):
         self._ball_acc_rising, self._ball_acc_falling = -float(p.g_u), -float(p.g_d)
         self._x21_max, self._x21_min, self._x11_max = (float(p.x21_max), float(p.x21_min),
                                                        float(p.x11_max))
-        # Group indices as plain ints: pybind converts a DiscreteStateIndex argument far more
-        # slowly than an int, and the hot path reads the mode and the stop at every call.
-        self._mode_group, self._stop_group = int(self._mode_index), int(self._stop_index)
+        # The stop's group as a plain int, like the mode's (`HybridLeafSystem`): pybind converts
+        # a DiscreteStateIndex argument far more slowly, and the hot path reads it at every call.
+        self._stop_group = int(self._stop_index)
 
     # -- set-up ----------------------------------------------------------------------------------------
     def set_initial_state(self, context, x0, resting: bool = False) -> None:
@@ -305,8 +305,7 @@ class JugglerPlant(HybridLeafSystem):
         # Jump set D (5): x11 <= x21; negative while the ball is above the piston.
         if self.hold_ball or context.get_discrete_state(self._mode_group).GetAtIndex(0) == _RESTING:
             return -1.0
-        xc = context.get_continuous_state_vector()
-        return xc.GetAtIndex(2) - xc.GetAtIndex(0)
+        return self._flight_gap(context)
 
     def _flight_gap(self, context) -> float:
         # `_impact_guard` where the impact witness is active (in flight): no mode to read.
