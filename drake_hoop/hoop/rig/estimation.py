@@ -63,7 +63,8 @@ from ...checks import (check_bool, check_choice, check_finite_vector, check_inst
                        check_integer, check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from .applied import AppliedCommand
-from ..dynamics import ballistic, leave_guard, takeoff, touchdown_psi_dot, wrap_angle
+from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
+                        wrap_angle)
 from ..params import Hoop, HoopParams, rolling_coefficients
 from ..plant import Mode, parse_mode
 
@@ -133,21 +134,15 @@ def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     elif inputs.shape != (substeps,):
         raise ValueError(f"u must be a number or {substeps} values (one per substep), got shape "
                          f"{inputs.shape}")
-    # In Python floats (the operations of `rolling_derivatives` and of I + h `rolling_jacobian`
-    # one by one, so the same floats): the filter runs this every substep.
-    c, (theta, theta_dot, psi, psi_dot) = coeffs, x.tolist()
-    inverse_a = 1.0 / c.a
-    rate_row = (h * (-c.d * inverse_a), 1.0 + h * (-c.b * inverse_a))
-    for u in inputs.tolist():
+    for u in inputs:
         if P is not None:  # F at the substep's start, as x is advanced from there
-            F = np.array([[1.0, h, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, h],
-                          [0.0, rate_row[0], h * (-(c.c * math.cos(psi)) * inverse_a),
-                           rate_row[1]]])
+            F = _IDENTITY + h * rolling_jacobian(x, coeffs)
             P = F @ P @ F.T
-        psi_ddot = (-c.b * psi_dot - c.c * math.sin(psi) - c.d * theta_dot + c.e * u) / c.a
-        theta, theta_dot, psi, psi_dot = (theta + h * theta_dot, theta_dot + h * u,
-                                          psi + h * psi_dot, psi_dot + h * psi_ddot)
-    return np.array([theta, theta_dot, psi, psi_dot]), P
+        x = x + h * rolling_derivatives(x, u, coeffs).astype(float)
+    return x, P
+
+
+_IDENTITY = np.eye(4)
 
 
 @dataclasses.dataclass
