@@ -7,7 +7,7 @@ baseline, the ratio of the two real-time factors, and the largest difference of 
 between the run and its baseline (the accuracy the default keeps; the target is 1e-6 s). The real-time factor is given per wall second
 and per CPU second of this process (`time.process_time`): on a machine shared with other work the
 CPU figure is the steadier one. The targets (ideal >= 50, implementation layer >= 10, wall) are
-printed beside the measurement; the exit code is 0 when the impact times agree, whether or not the
+printed beside the measurement (each figure the fastest of two calls); the exit code is 0 when the impact times agree, whether or not the
 speed targets are met (speed varies with the machine's load).
 Run: ``python benchmarks/bench_juggler.py``.
 """
@@ -28,12 +28,18 @@ IMPACT_TIME_TOLERANCE_S = 1e-6
 TARGETS = {"ideal": 50.0, "hardware": 10.0}
 
 
-def _timed_run(layer: str, accuracy=None):
-    """The run and its real-time factors (wall, CPU)."""
-    wall, cpu = time.perf_counter(), time.process_time()
-    run = run_juggler(JugglerSetup(period=PERIOD, layer=layer), n_periods=N_PERIODS,
-                      accuracy=accuracy)
-    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+def _timed_run(layer: str, accuracy=None, repeats: int = 2):
+    """The run and its real-time factors (wall, CPU), from the fastest of ``repeats`` calls (as
+    in bench_sim.py: the first call of a process also pays one-off imports and set-up)."""
+    best = None
+    for _ in range(repeats):
+        wall, cpu = time.perf_counter(), time.process_time()
+        run = run_juggler(JugglerSetup(period=PERIOD, layer=layer), n_periods=N_PERIODS,
+                          accuracy=accuracy)
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        if best is None or wall < best[1]:
+            best = run, wall, cpu
+    run, wall, cpu = best
     simulated = run.trajectory.t[-1]
     return run, simulated / wall, simulated / cpu
 

@@ -82,7 +82,7 @@ def interpolate_samples(samples):
     return times, hermite(stacked(0)[..., None], stacked(1), stacked(2), times), counts
 
 
-def hermite(nodes, values, slopes, times) -> np.ndarray:
+def hermite(nodes, values, slopes, times, derivative: int = 0) -> np.ndarray:
     """The Hermite interpolant through ``values`` and ``slopes`` at 2 or 3 ``nodes``, at ``times``.
 
     Newton's divided differences on the doubled nodes (cubic for two nodes, quintic for three),
@@ -96,11 +96,16 @@ def hermite(nodes, values, slopes, times) -> np.ndarray:
         The states and their time derivatives at the nodes.
     times : array_like (n)
         Where to interpolate.
+    derivative : {0, 1, 2}
+        The interpolant itself, or its first or second time derivative (two nodes only).
 
     Returns
     -------
     ndarray (n, k)
     """
+    if derivative not in (0, 1, 2) or (derivative and len(nodes) != 2):
+        raise ValueError(f"derivative must be 0, 1 or 2, and 0 with three nodes; got "
+                         f"{derivative!r} with {len(nodes)} nodes")
     dt = np.asarray(times, dtype=float)[:, None]
     if np.ndim(nodes) == 1:  # one step's nodes (every step): Python floats, the same arithmetic
         nodes = [float(node) for node in nodes]
@@ -111,6 +116,10 @@ def hermite(nodes, values, slopes, times) -> np.ndarray:
     aab, abb = (ab - da) / ba, (db - ab) / ba
     aabb = (abb - aab) / ba
     from_a, from_b = dt - a, dt - b
+    if derivative == 1:
+        return da + from_a * (2.0 * aab + (2.0 * from_b + from_a) * aabb)
+    if derivative == 2:
+        return 2.0 * aab + (2.0 * from_b + 4.0 * from_a) * aabb
     if len(nodes) == 2:
         tail = aab + from_b * aabb
     else:

@@ -176,6 +176,22 @@ def test_hermite_interpolant_is_exact_for_polynomials_of_its_degree():
         cubic(times), atol=1e-12)
 
 
+@pytest.mark.parametrize("derivative", [0, 1, 2])
+def test_two_node_hermite_derivatives_are_the_cubics(derivative):
+    """Closed form: the two-node interpolant of a cubic is the cubic, and so are its derivatives."""
+    cubic = np.polynomial.Polynomial([0.3, -1.2, 0.7, 2.1])
+    nodes, times = np.array([0.2, 0.9]), np.linspace(0.2, 0.9, 8)
+    got = hermite(nodes, cubic(nodes)[:, None], cubic.deriv()(nodes)[:, None], times, derivative)
+    np.testing.assert_allclose(got[:, 0], cubic.deriv(derivative)(times), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("nodes, derivative", [(2, 3), (2, -1), (3, 1)])
+def test_hermite_rejects_a_derivative_it_does_not_give(nodes, derivative):
+    times = np.linspace(0.0, 1.0, nodes)
+    with pytest.raises(ValueError, match=f"derivative must be 0, 1 or 2.*{derivative}"):
+        hermite(times, np.zeros((nodes, 1)), np.zeros((nodes, 1)), times, derivative)
+
+
 def test_termination_is_reported_not_hidden():
     record = run(ToyBall(stop_after=2))
     assert record.termination is not None and "bounce 2" in record.termination

@@ -7,8 +7,8 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
 from drake_hoop.juggler.ballistics import flight_state
 from drake_hoop.hybrid import simulate_hybrid
-from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, _signal_ports,
-                                     run_summary, tracking_start)
+from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, _add_sample_log,
+                                     _signal_ports, _with_samples, run_summary, tracking_start)
 from drake_hoop.juggler.plant import JugglerMode
 from drake_hoop.juggler.controller import POLICIES
 
@@ -226,6 +226,40 @@ def test_implementation_layer_log_is_the_sampled_record(seed, period):
     assert logged.signals.keys() == sampled.signals.keys()
     for name, values in sampled.signals.items():
         np.testing.assert_array_equal(logged.signals[name], values, err_msg=name)
+
+
+@pytest.mark.parametrize("period", [0.2, 0.35])
+def test_ideal_samples_from_the_step_ends_are_the_flow(period):
+    """The ideal loop's 5 ms samples are formed from its step ends: between two of them the flow
+    is a polynomial of degree at most three (ball under constant acceleration, piston on the
+    plan's cubic), so the cubic Hermite interpolant is exact. Checked against a Drake log that
+    ends a step at every sample, both at accuracy 1e-10."""
+    setup = JugglerSetup(period=period)
+    t_final = 0.45 + 2 * period
+    formed = run_juggler(setup, t_final, accuracy=1e-10).trajectory
+    logged = {}
+    diagram, parts = build_juggler_diagram("ideal", setup, builder_hook=lambda builder, parts:
+                                           logged.update(sink=_add_sample_log(builder, parts, 5e-3)))
+    context = diagram.CreateDefaultContext()
+    parts["plant"].set_initial_state(parts["plant"].GetMyMutableContextFromRoot(context),
+                                     [setup.drop_height, 0.0, setup.r1_star, 0.0])
+    settings = {k: v for k, v in SIMULATION["ideal"].items() if k != "sample_period"}
+    settings.update(accuracy=1e-10, event_tolerance=1e-12, record="events")
+    signals = _signal_ports(parts)
+    sampled = simulate_hybrid(diagram, parts["plant"], t_final, context=context, signals=signals,
+                              **settings)
+    log = logged["sink"].FindLog(context)
+    sampled = _with_samples(sampled, log.sample_times(), log.data(),
+                            {name: port.size() for name, port in signals.items()})
+    assert len(formed.events) >= 4 and len(formed.t) == len(sampled.t)
+    grid = ~np.isin(formed.t, [event[0] for event in formed.events])
+    assert grid.sum() >= (t_final - 0.1) / 5e-3
+    np.testing.assert_allclose(formed.t[grid], sampled.t[grid], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(formed.state[grid], sampled.state[grid], rtol=0, atol=1e-9)
+    for name, atol in (("reference", 1e-10), ("z", 1e-9), ("restitution", 0.0),
+                       ("piston_reference", [1e-9, 1e-8, 1e-6])):
+        error = np.abs(formed.signals[name][grid] - sampled.signals[name][grid]).max(axis=0)
+        assert np.all(error <= atol), (name, error)
 
 
 @pytest.mark.parametrize("bounce", [1, 2])

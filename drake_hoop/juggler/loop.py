@@ -15,6 +15,7 @@ from pydrake.systems.framework import DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
+from ..interpolation import hermite
 from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
                       check_positive)
 from .ballistics import flight_state, time_to_descend_to
@@ -226,14 +227,15 @@ class JugglerRun:
 #: not amplify the local error; the flow between the plan's segment switches is polynomial, and
 #: the plant and the controller predict their crossings (`JugglerPlant.time_to_event`,
 #: `HybridTrackingController.time_to_event`), so steps end at the switches and isolation takes a
-#: few steps; it is recorded every 5 ms, which ends a step there. The implementation layer's
+#: few steps. Its record is logged at the end of every step, which ends no step, and its 5 ms
+#: samples are formed from the step ends afterwards (`_samples_from_steps`). The implementation layer's
 #: 1 kHz events end a step at every sample, which one fifth-order step spans; its cap lies above
 #: the sample period because Drake's event time k T can round a few ulps past the end of a step
 #: of exactly T, which then leaves a step of 1e-16 s at every such tick. Its impact times follow the isolation tolerance
 #: (the detector's timing starts there), and it is recorded at every sample. `run_juggler` logs
-#: both layers' samples in Drake (`VectorLogSink`) and asks `simulate_hybrid` for the jumps.
+#: both layers in Drake (`VectorLogSink`) and asks `simulate_hybrid` for the jumps.
 SIMULATION = {
-    "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, event_tolerance=1e-7, max_step=2e-2,
+    "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, event_tolerance=1e-7, max_step=4e-2,
                   sample_period=5e-3),
     "hardware": dict(integrator="runge_kutta5", accuracy=1e-6, event_tolerance=3e-8, max_step=2e-3,
                      sample_period=1e-3),
@@ -256,6 +258,16 @@ def _signal_ports(parts) -> dict:
     return ports
 
 
+def _add_log(builder, ports, triggers, period: float = 0.0):
+    """A Drake `VectorLogSink` of ``ports`` (one column per sample, in the order of ``ports``)."""
+    mux = builder.AddNamedSystem("sample_log_inputs", Multiplexer([p.size() for p in ports]))
+    for i, port in enumerate(ports):
+        builder.Connect(port, mux.get_input_port(i))
+    sink = LogVectorOutput(mux.get_output_port(), builder, triggers, period)
+    sink.set_name("sample_log")
+    return sink
+
+
 def _add_sample_log(builder, parts, period: float):
     """A Drake `VectorLogSink` of the plant state and the recorded signals, every ``period``.
 
@@ -263,13 +275,63 @@ def _add_sample_log(builder, parts, period: float):
     own code, after the step and before any update of that instant), so a sample costs no
     Python call; the implementation layer's steps end at its samples anyway.
     """
-    ports = [parts["plant"].GetOutputPort("state"), *_signal_ports(parts).values()]
-    mux = builder.AddNamedSystem("sample_log_inputs", Multiplexer([p.size() for p in ports]))
-    for i, port in enumerate(ports):
-        builder.Connect(port, mux.get_input_port(i))
-    sink = LogVectorOutput(mux.get_output_port(), builder, {TriggerType.kPeriodic}, period)
-    sink.set_name("sample_log")
-    return sink
+    return _add_log(builder, [parts["plant"].GetOutputPort("state"),
+                              *_signal_ports(parts).values()], {TriggerType.kPeriodic}, period)
+
+
+def _add_step_log(builder, parts):
+    """A Drake `VectorLogSink` of the ideal loop's flow at the end of every step: the plant state,
+    ``piston_tracking.flowing_reference`` and ``controller.reference_segment``. Drake serves all
+    three from state, so the log costs no Python call and, unlike a periodic one, ends no step.
+    """
+    return _add_log(builder, [parts["plant"].GetOutputPort("state"),
+                              parts["piston_tracking"].GetOutputPort("flowing_reference"),
+                              parts["controller"].GetOutputPort("reference_segment")],
+                    {TriggerType.kPerStep})
+
+
+def _samples_from_steps(traj: HybridTrajectory, times, data, period: float, reference_at):
+    """The ideal loop's samples every ``period`` s, formed from its step-end log (``times``,
+    ``data`` of `_add_step_log`), as `_with_samples` takes them: (times, columns).
+
+    Between two step ends nothing jumps and the flow is a polynomial of degree at most three:
+    the ball's acceleration is constant (its apex ends a step), and the piston reference is the
+    cubic of the plan segment in force (a switch ends a step), which the piston follows. So the
+    cubic Hermite interpolant through the positions and velocities at the two ends gives the
+    state and, with its derivatives, the piston reference (p, p_dot, p_ddot) of the step. A step
+    that starts at a jump starts from the record's post-jump row. ``z`` is a ramp and the
+    restitution a constant between the record's rows (both change at impacts only);
+    ``reference_at(t)`` gives the reference in closed form.
+    """
+    t_log, log = np.asarray(times, dtype=float), np.asarray(data, dtype=float).T
+    count = int(math.floor((traj.t[-1] - traj.t[0]) / period))
+    grid = traj.t[0] + period * np.arange(1, count + 1)
+    grid = grid[(grid < traj.t[-1]) & ~np.isin(grid, traj.t)]
+    end = np.searchsorted(t_log, grid, side="left")  # the step (t_log[end - 1], t_log[end]]
+    start = end - 1
+    x_start, x_end = log[start, :4], log[end, :4]
+    row = np.searchsorted(traj.t, t_log[start], side="right") - 1
+    reset = traj.t[row] == t_log[start]
+    x_start[reset] = traj.state[row[reset]]
+    offsets = log[end, 8:11]  # (dp, dv, da) of the segment in force over the step
+    ref_start, ref_end = log[start, 4:7] + offsets, log[end, 4:7] + offsets
+    nodes = np.stack([t_log[start], t_log[end]])[..., None]
+    positions = np.stack([np.column_stack([x[:, 0], x[:, 2], r[:, 0]])
+                          for x, r in ((x_start, ref_start), (x_end, ref_end))])
+    rates = np.stack([np.column_stack([x[:, 1], x[:, 3], r[:, 1]])
+                      for x, r in ((x_start, ref_start), (x_end, ref_end))])
+    position = hermite(nodes, positions, rates, grid)
+    rate = hermite(nodes, positions, rates, grid, derivative=1)
+    acceleration = hermite(nodes, positions[..., 2:], rates[..., 2:], grid, derivative=2)
+    before = np.searchsorted(traj.t, grid, side="right") - 1
+    weight = ((grid - traj.t[before]) / (traj.t[before + 1] - traj.t[before]))[:, None]
+    z = traj.signals["z"]
+    columns = [position[:, :1], rate[:, :1], position[:, 1:2], rate[:, 1:2],
+               np.array([reference_at(t) for t in grid]).reshape(-1, 2),
+               z[before] + weight * (z[before + 1] - z[before]),
+               position[:, 2:], rate[:, 2:], acceleration,
+               traj.signals["restitution"][before]]
+    return grid, np.hstack(columns).T
 
 
 def _with_samples(traj: HybridTrajectory, times, data, sizes: dict) -> HybridTrajectory:
@@ -311,8 +373,9 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         Integrator accuracy; default `DEFAULT_ACCURACY` of the layer. The witness isolation
         tolerance is the layer's, or 0.01 s times ``accuracy`` if that is tighter. Integrator,
         step cap and record spacing are the layer's `SIMULATION` settings: a Drake
-        `VectorLogSink` records the ideal loop every 5 ms and the implementation layer every
-        1 ms (at its samples), and `drake_hoop.hybrid.simulate_hybrid` every jump.
+        `VectorLogSink` logs the ideal loop at every step end, from which its samples every 5 ms
+        are formed, and the implementation layer every 1 ms (at its samples);
+        `drake_hoop.hybrid.simulate_hybrid` records every jump.
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
     """
@@ -324,11 +387,12 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     if t_final is None:
         n_periods = check_integer("n_periods", n_periods, minimum=1)
     settings = dict(SIMULATION[setup.layer], record="events")
-    sample_period = settings.pop("sample_period")  # the samples are the sink's
+    sample_period = settings.pop("sample_period")  # the samples come from the sink
     logged = {}
 
     def hook(builder, parts):
-        logged["sink"] = _add_sample_log(builder, parts, sample_period)
+        logged["sink"] = (_add_step_log(builder, parts) if setup.layer == "ideal"
+                          else _add_sample_log(builder, parts, sample_period))
         if builder_hook is not None:
             builder_hook(builder, parts)
 
@@ -350,9 +414,12 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
                                           0.01 * settings["accuracy"])
     traj = simulate_hybrid(diagram, plant, t_final, context=context, signals=signals, **settings)
     log = logged["sink"].FindLog(context)
-    traj = _with_samples(traj, log.sample_times(), log.data(),
-                         {name: port.size() for name, port in signals.items()})
     start = ctrl.reference_start(ctrl.GetMyContextFromRoot(context))
+    samples = (log.sample_times(), log.data())
+    if setup.layer == "ideal":
+        samples = _samples_from_steps(traj, *samples, sample_period,
+                                      lambda t: reference.triggered_state(t, start))
+    traj = _with_samples(traj, *samples, {name: port.size() for name, port in signals.items()})
     ref_times = (reference.impact_times(t_final, first_impact_time=start) if start >= 0
                  else np.zeros(0))
     return JugglerRun(setup, traj, impact_table(traj, ref_times, reference.r2_star),

@@ -152,15 +152,17 @@ class BouncingReference(HybridLeafSystem):
         k1 = math.floor((t_end - first) / self.period + 1e-9)
         return first + self.period * np.arange(k0, k1 + 1)
 
-    def _calc_triggered(self, context, output):
-        start = self._start_port.Eval(context)[0]
-        t = context.get_time()
+    def triggered_state(self, t: float, start: float) -> tuple:
+        """The triggered reference's (r1, r2) at ``t`` for a start at ``start`` s: (r1*, 0) before
+        it (or with ``start`` < 0, not started), then the periodic flight (1)."""
         if start < 0 or t < start:
-            output.SetFromVector((self.r1_star, 0.0))
-            return
+            return self.r1_star, 0.0
         p = self.params
-        output.SetFromVector(flight_state(self.r1_star, self.r2_star, (t - start) % self.period,
-                                          p.g_u, p.g_d))
+        return flight_state(self.r1_star, self.r2_star, (t - start) % self.period, p.g_u, p.g_d)
+
+    def _calc_triggered(self, context, output):
+        output.SetFromVector(self.triggered_state(context.get_time(),
+                                                  self._start_port.Eval(context)[0]))
 
     def set_initial_state(self, context, t: float = 0.0) -> None:
         """Put the reference on its orbit at time ``t`` in its own ``context`` (not if triggered)."""
