@@ -296,9 +296,11 @@ def _samples_from_steps(traj: HybridTrajectory, times, data, period: float, refe
 
     Between two step ends nothing jumps and the flow is a polynomial of degree at most three:
     the ball's acceleration is constant (its apex ends a step), and the piston reference is the
-    cubic of the plan segment in force (a switch ends a step), which the piston follows. So the
-    cubic Hermite interpolant through the positions and velocities at the two ends gives the
-    state and, with its derivatives, the piston reference (p, p_dot, p_ddot) of the step. A step
+    cubic of the plan segment in force (a switch ends a step), which the piston follows (exactly
+    when its mass is the one the law believes; otherwise the interpolant is of fourth order in
+    the step). So the cubic Hermite interpolant through the positions and velocities at the two
+    ends gives the state and, with its derivatives, the piston reference (p, p_dot, p_ddot) of
+    the step. A step
     that starts at a jump starts from the record's post-jump row. ``z`` is a ramp and the
     restitution a constant between the record's rows (both change at impacts only);
     ``reference_at(t)`` gives the reference in closed form.
