@@ -91,8 +91,9 @@ class JugglerPlant(HybridLeafSystem):
     Witness functions (only the current mode's are active)
     -------------------------------------------------------
     ``impact`` (flight): x21 - x11 - reset (9). ``friction_switch`` (RISING): -x12, the apex, switches
-    the friction branch. ``upper_stop`` / ``lower_stop`` (free piston): x21 - x21_max, x21_min - x21 -
-    the piston stops dead. ``stop_release`` (piston on a stop): the force pulling it away. ``separation``
+    the friction branch. ``piston_stop`` (free piston): the larger of x21 - x21_max and x21_min - x21
+    - the piston stops dead at the end of the stroke it reached (one witness for both ends: each
+    active witness is evaluated at both ends of every step). ``stop_release`` (piston on a stop): the force pulling it away. ``separation``
     (RESTING): the piston accelerating downward faster than the free ball would (``g_u`` moving up,
     ``g_d`` moving down: friction acts on the free ball). ``rod_top`` (flight): x11 - x11_max, ends the
     run (the set X of (3)). Each is negative while its mode is valid, hence the direction
@@ -148,8 +149,7 @@ class JugglerPlant(HybridLeafSystem):
 
         self._w_impact = witness("impact", self._flight_gap, self._on_impact)
         self._w_apex = witness("friction_switch", self._apex_guard, self._on_apex)
-        self._w_upper = witness("upper_stop", self._upper_stop_guard, self._on_upper_stop)
-        self._w_lower = witness("lower_stop", self._lower_stop_guard, self._on_lower_stop)
+        self._w_stop = witness("piston_stop", self._stop_guard, self._on_stop)
         self._w_release = witness("stop_release", self._release_guard, self._on_release)
         self._w_separation = witness("separation", self._separation_guard, self._on_separation)
         self._w_rod_top = witness("rod_top", self._rod_top_guard, self._on_rod_top)
@@ -163,6 +163,7 @@ class JugglerPlant(HybridLeafSystem):
         self._ball_acc_rising, self._ball_acc_falling = -float(p.g_u), -float(p.g_d)
         self._x21_max, self._x21_min, self._x11_max = (float(p.x21_max), float(p.x21_min),
                                                        float(p.x11_max))
+        self._x21_mid = 0.5 * (self._x21_max + self._x21_min)
         # The stop's group as a plain int, like the mode's (`HybridLeafSystem`): pybind converts
         # a DiscreteStateIndex argument far more slowly, and the hot path reads it at every call.
         self._stop_group = int(self._stop_index)
@@ -297,7 +298,7 @@ class JugglerPlant(HybridLeafSystem):
                     out.append(self._w_apex)
             if mode == _RESTING:
                 out.append(self._w_separation)
-            out += [self._w_upper, self._w_lower] if free else [self._w_release]
+            out.append(self._w_stop if free else self._w_release)
             self.__dict__.setdefault("_witness_sets", {})[key] = out
         return out
 
@@ -319,11 +320,10 @@ class JugglerPlant(HybridLeafSystem):
     def _rod_top_guard(self, context) -> float:
         return context.get_continuous_state_vector().GetAtIndex(0) - self._x11_max
 
-    def _upper_stop_guard(self, context) -> float:
-        return context.get_continuous_state_vector().GetAtIndex(2) - self._x21_max
-
-    def _lower_stop_guard(self, context) -> float:
-        return self._x21_min - context.get_continuous_state_vector().GetAtIndex(2)
+    def _stop_guard(self, context) -> float:
+        # Negative inside the stroke; reaches 0 at whichever end the piston meets.
+        x21 = context.get_continuous_state_vector().GetAtIndex(2)
+        return max(x21 - self._x21_max, self._x21_min - x21)
 
     def _release_guard(self, context) -> float:
         # Negative while the load presses the piston into its stop; the piston leaves when it pulls away.
@@ -450,11 +450,9 @@ class JugglerPlant(HybridLeafSystem):
             return self._commit(context, state, x, to_mode, 0)
         return self._commit(context, state, x, to_mode, side)
 
-    def _on_upper_stop(self, context, event, state):
-        return self._hit_stop(context, state, +1)
-
-    def _on_lower_stop(self, context, event, state):
-        return self._hit_stop(context, state, -1)
+    def _on_stop(self, context, event, state):
+        side = +1 if context.get_continuous_state_vector().GetAtIndex(2) > self._x21_mid else -1
+        return self._hit_stop(context, state, side)
 
     def _on_release(self, context, event, state):
         x = self._x(context)
