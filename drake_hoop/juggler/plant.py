@@ -92,11 +92,12 @@ class JugglerPlant(HybridLeafSystem):
     -------------------------------------------------------
     ``impact`` (flight): x21 - x11 - reset (9). ``friction_switch`` (RISING): -x12, the apex, switches
     the friction branch. ``piston_stop`` (free piston): the larger of x21 - x21_max and x21_min - x21
-    - the piston stops dead at the end of the stroke it reached (one witness for both ends: each
-    active witness is evaluated at both ends of every step). ``stop_release`` (piston on a stop): the force pulling it away. ``separation``
-    (RESTING): the piston accelerating downward faster than the free ball would (``g_u`` moving up,
-    ``g_d`` moving down: friction acts on the free ball). ``rod_top`` (flight): x11 - x11_max, ends the
-    run (the set X of (3)). Each is negative while its mode is valid, hence the direction
+    - the piston stops dead at the stroke's end it reached (one witness for both ends: every active
+    witness is evaluated at both ends of every step). ``stop_release`` (piston on a stop): the force
+    pulling it away. ``separation`` (RESTING): the piston accelerating downward faster than the free
+    ball would (``g_u`` moving up, ``g_d`` moving down: friction acts on the free ball). ``rod_top``
+    (RISING; a falling ball cannot reach the top): x11 - x11_max, ends the run (the set X of (3)).
+    Each is negative while its mode is valid, hence the direction
     negative-then-non-negative throughout.
 
     A witness that is already non-negative when its mode starts never triggers, so the states where
@@ -293,9 +294,10 @@ class JugglerPlant(HybridLeafSystem):
         if out is None:
             out = []
             if mode != _RESTING and not self.hold_ball:
-                out += [self._w_impact, self._w_rod_top]
+                out.append(self._w_impact)
                 if mode == _RISING:
-                    out.append(self._w_apex)
+                    # Only a rising ball can reach the rod's top: a falling one keeps x12 <= 0.
+                    out += [self._w_apex, self._w_rod_top]
             if mode == _RESTING:
                 out.append(self._w_separation)
             out.append(self._w_stop if free else self._w_release)
