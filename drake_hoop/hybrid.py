@@ -329,18 +329,14 @@ def simulate_hybrid(
                          sample_period if record == "samples" else None, dict(held_signals or {}))
     planner = _StepPlanner(system, root, simulator, event_tolerance)
 
-    did_nothing = EventStatus.DidNothing()  # made once: the monitor runs at every step
-
     def monitor(ctx):
         recorder.on_step(ctx)
         if on_step is not None:
             on_step(ctx)
         status = budget.check(plant)
-        if status is not None:
-            return status
-        if planner.after_step(ctx):
+        if status.severity() == EventStatus.Severity.kDidNothing and planner.after_step(ctx):
             return EventStatus.ReachedTermination(plant, "step planned")
-        return did_nothing
+        return status
 
     plant._jump_log = recorder.on_jump
     try:
@@ -460,13 +456,8 @@ class _StepPlanner:
         updates = self.simulator.get_num_unrestricted_updates()
         if updates != self.updates:
             self.updates, self.planned = updates, 0
-        if self.planned >= self.MAX_PLANNED:
-            tau = math.inf
-        elif len(self.predictors) == 1:  # the common case, without a generator per step
-            system, context = self.predictors[0]
-            tau = system.time_to_event(context)
-        else:
-            tau = min(s.time_to_event(c) for s, c in self.predictors)
+        tau = (min(s.time_to_event(c) for s, c in self.predictors)
+               if self.planned < self.MAX_PLANNED else math.inf)
         crossing, self.crossing = self.crossing, None
         if 0.0 < tau < self.LOOKAHEAD * self.step:
             half = 0.5 * self.window
@@ -508,7 +499,6 @@ class _Budget:
         self.start = time.perf_counter()
 
     def check(self, system):
-        """The termination status once a budget is spent, else None."""
         self.steps += 1
         if self.max_steps is not None and self.steps >= self.max_steps:
             return EventStatus.ReachedTermination(
@@ -516,7 +506,7 @@ class _Budget:
         if self.max_wall_time is not None and time.perf_counter() - self.start > self.max_wall_time:
             return EventStatus.ReachedTermination(
                 system, f"wall-time budget reached: max_wall_time = {self.max_wall_time:g} s")
-        return None
+        return EventStatus.DidNothing()
 
 
 class _Recorder:
@@ -627,10 +617,6 @@ class _Recorder:
         """
         sim = self.simulator
         counters = (sim.get_num_unrestricted_updates(), sim.get_num_discrete_updates())
-        if self.period is None and not self.pending:
-            # Jumps only and no post-jump row waiting: what follows would only keep the end.
-            self.end, self.post_jump_state = (t, x, None, counters), None
-            return None
         due = self.pending or (self.period is not None and
                                self.t0 + self.next_index * self.period <= t)
         # The end slope is the integrator's last (cached) evaluation; the next step starts there.
