@@ -1,5 +1,6 @@
 """Plant edge cases of the juggler against closed forms: a ball starting inside the jump set D (5), a
-resting ball whose separation condition holds, the rod top and the force limit (the set X of (3))."""
+resting ball whose separation condition holds, the rod top, the stroke's ends and the force limit
+(the set X of (3))."""
 
 import math
 
@@ -92,6 +93,20 @@ def test_force_input_is_saturated_at_u_max(force):
         assert tr.state[-1, 2] == pytest.approx(0.5 * acc * t * t, abs=1e-9)
     else:
         assert abs(tr.state[-1, 2]) == pytest.approx(P.x21_max, abs=1e-9)
+
+
+@pytest.mark.parametrize("force", [30.0, -30.0])
+def test_the_piston_stops_dead_at_either_end_of_its_stroke(force):
+    """Closed form: from rest at mid-stroke under a constant force the piston reaches the stop
+    of its side at sqrt(2 x21_max m_p / |u|) and stays there (one witness guards both ends)."""
+    tr = _run([0.5, 0.0, 0.0, 0.0], force, 0.02)
+    end = P.x21_max if force > 0 else P.x21_min
+    t_stop = math.sqrt(2 * abs(end) * P.m_p / abs(force))
+    hits = [t for t, a, b in tr.events if a == b == JugglerMode.FALLING]
+    assert len(hits) == 1 and hits[0] == pytest.approx(t_stop, abs=1e-8)
+    assert tr.state[-1, 2] == end and tr.state[-1, 3] == 0.0
+    # (the sample just before the stop lies within the isolation window past it)
+    assert P.x21_min - 1e-9 <= tr.column("x21").min() and tr.column("x21").max() <= P.x21_max + 1e-9
 
 
 @pytest.mark.parametrize("value", [0.0, -5.0, float("nan")])
