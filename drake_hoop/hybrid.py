@@ -13,7 +13,6 @@ isolation enabled and returns the record.
 
 from __future__ import annotations
 
-import bisect
 import dataclasses
 import math
 import time
@@ -24,7 +23,7 @@ from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromF
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from .checks import check_choice, check_integer, check_positive
-from .interpolation import DeferredSamples, VectorisedSignal, hermite, interpolate_samples
+from .recording import StepRecorder
 
 __all__ = [
     "HybridTrajectory",
@@ -325,8 +324,8 @@ def simulate_hybrid(
     if max_step is not None:
         stepper.set_maximum_step_size(max_step)
     stepper.set_target_accuracy(accuracy)
-    recorder = _Recorder(system, plant, root, simulator, dict(signals or {}),
-                         sample_period if record == "samples" else None, dict(held_signals or {}))
+    recorder = StepRecorder(system, plant, root, simulator, dict(signals or {}),
+                            sample_period if record == "samples" else None, held_signals)
     planner = _StepPlanner(system, root, simulator, event_tolerance)
 
     def monitor(ctx):
@@ -357,7 +356,7 @@ def simulate_hybrid(
     finally:
         plant._jump_log = None
         simulator.clear_monitor()
-    trajectory = recorder.trajectory()
+    trajectory = HybridTrajectory(**recorder.record())
     if (status.reason() == status.ReturnReason.kReachedTerminationCondition
             and not planner.interrupted):  # not a stop of the step planner's
         trajectory.termination = status.FormatMessage()
@@ -368,13 +367,8 @@ def simulate_hybrid(
 _DEFAULT_MAX_STEP = 0.1
 # Drake's message when error control gives up (a diverging run, like a non-finite state).
 _STEP_TOO_SMALL = "Error control wants to select step smaller than minimum"
-# Two steps join into one quintic only if the shorter is at least this fraction of the longer
-# (the steps that end just short of a jump and cross it are far shorter than their neighbours).
-_JOIN_RATIO = 0.125
 # Drake's witness isolation factor (isolation time = factor * context accuracy * 1 s).
 _WITNESS_SCALE = 0.01
-# A sample this close to a step's end (relative, at least 1 s) is at the end (held signals).
-_AT_END = 1e-12
 
 
 def _check_windows(windows):
@@ -507,343 +501,3 @@ class _Budget:
             return EventStatus.ReachedTermination(
                 system, f"wall-time budget reached: max_wall_time = {self.max_wall_time:g} s")
         return EventStatus.DidNothing()
-
-
-class _Recorder:
-    """Collects a run's samples: interpolated grid samples, jump and end samples.
-
-    Every step's ends give Hermite nodes (time, state, slope): the end of a step is the context
-    the monitor sees; its start is the previous end, with the post-jump plant state after a
-    jump and the slope re-evaluated after any update at that instant. (Drake's dense output
-    (`IntegratorBase.StartDenseIntegration`) is not used: it evaluates the derivatives at least
-    once more per step, error control shrinks more steps with it, and it throws "Times must be
-    at least ... apart" at the sub-ulp step left when a periodic event's time k T rounds just
-    past the end of a step of length T.) Rows are kept in chunks (time, plant vector, mode, jump
-    counter, signals) in time order; a post-jump chunk's signals wait for the next step, which
-    knows the state just after the jump.
-    """
-
-    def __init__(self, system, plant, root, simulator, signals, sample_period, held=None):
-        self.system, self.plant, self.root, self.simulator = system, plant, root, simulator
-        self.plant_context = plant.GetMyContextFromRoot(root) if plant is not system else root
-        held = dict(held or {})
-        self.vectorised = {name: signal.rows for name, signal in signals.items()
-                           if isinstance(signal, VectorisedSignal)}
-        self.context_free = {name for name, signal in signals.items()
-                             if isinstance(signal, VectorisedSignal) and not signal.reads_context}
-        signals = {name: signal.port if isinstance(signal, VectorisedSignal) else signal
-                   for name, signal in signals.items()}
-        self.signals = {**signals, **held}
-        self.held_cache = None  # (update counters, values) of the held signals inside a step
-        self.scratch_counters = None  # the update counters when the scratch was last copied
-        self.mode_cache = None  # (update counters, mode, jump counter) at the last step's end
-        # (update counters, discrete state, abstract state) of the steps whose sampled signals
-        # wait for the end of the run
-        self.snapshot = None
-        self.period = sample_period
-        self.t0 = root.get_time()
-        self.next_index = 1
-        self.chunks = []
-        self.pending = []  # post-jump chunks whose signals wait for the next step
-        self.jumps_since_step = 0
-        self.end = None  # (t, x, slope, update counters) at the end of the last step
-        self.post_jump_state = None  # the plant's continuous state after this instant's jumps
-        self.previous_step = None  # (times, states, slopes, (mode, j)) of the last step
-        self.held = None  # (chunk, times) of samples that the next step may refine
-        self.events = []
-        self.tracking = sample_period is not None or bool(self.signals)
-        # Rows of a plant whose vector is a function of the state and mode are formed at the end.
-        self.deferred = plant.mode_only_record
-        self.scratch = root.Clone() if self.tracking else None
-        if self.scratch is not None:
-            self.scratch_plant = (plant.GetMyContextFromRoot(self.scratch) if plant is not system
-                                  else self.scratch)
-            self.scratch_ports = [(name, port, _subcontext(system, port, self.scratch))
-                                  for name, port in self.signals.items()]
-            self.sampled_ports = [p for p in self.scratch_ports if p[0] not in held]
-            self.snapshot_ports = [p for p in self.sampled_ports if p[0] not in self.context_free]
-            self.held_ports = [p for p in self.scratch_ports if p[0] in held]
-            self.scratch.SetContinuousState(np.arange(self.scratch.num_continuous_states(),
-                                                      dtype=float))
-            self.plant_slice = (self.scratch_plant.get_continuous_state_vector().CopyToVector()
-                                .astype(int))
-        self.root_ports = [(name, port, _subcontext(system, port, root))
-                           for name, port in self.signals.items()]
-        self.root_held = [p for p in self.root_ports if p[0] in held]
-
-    # -- hooks -------------------------------------------------------------------------------------
-    def on_jump(self, t, from_mode, to_mode, before, after, state=None):
-        """Called by `HybridLeafSystem.record_jump` inside a reset (the root is still pre-jump)."""
-        self.events.append((t, from_mode, to_mode))
-        j = self.plant.jumps_of(self.plant_context) + self.jumps_since_step
-        self.jumps_since_step += 1
-        if state is not None:
-            self.post_jump_state = np.array(state, dtype=float)
-        pre = self._point(t, before, from_mode, j, self._eval(self.root_ports))
-        self._add(pre)
-        post = self._add(self._point(t, after, to_mode, j + 1, None))
-        if post is not None:
-            self.pending.append(post)
-
-    def on_step(self, ctx, final=False):
-        """Called after every step: grid samples of the step, pending post-jump signals."""
-        t = ctx.get_time()
-        self.jumps_since_step = 0
-        x = ctx.get_continuous_state_vector().CopyToVector()
-        if not math.isfinite(x.sum()):
-            # Stop at the first bad step: a reset or witness evaluated on NaN fails obscurely.
-            raise FloatingPointError(
-                f"the simulation produced a non-finite state at t = {t:.6g} s: "
-                f"{np.asarray(self.plant.recorded_vector(self.plant_context)).tolist()}")
-        arc = self._last_step(ctx, t, x) if self.tracking else None
-        for chunk in self.pending:
-            values = (self._eval(self.root_ports) if arc is None else
-                      self._eval_state(arc[0][0], arc[1][0]))
-            chunk[4] = {k: v.reshape(1, -1) for k, v in values.items()}
-        self.pending = []
-        if self.period is not None and arc is not None:
-            self._grid_samples(t, arc)
-        if final or not self.chunks:
-            self._add(self._point(t, self.plant.recorded_vector(self.plant_context),
-                                  self.plant.mode_of(self.plant_context),
-                                  self.plant.jumps_of(self.plant_context),
-                                  self._eval(self.root_ports)))
-
-    # -- sampling ----------------------------------------------------------------------------------
-    def _last_step(self, ctx, t, x):
-        """Hermite nodes (times, states, slopes) of the step just taken, or None (no step).
-
-        Also refreshes the scratch context (the discrete state of the step) when it is needed.
-        """
-        sim = self.simulator
-        counters = (sim.get_num_unrestricted_updates(), sim.get_num_discrete_updates())
-        due = self.pending or (self.period is not None and
-                               self.t0 + self.next_index * self.period <= t)
-        # The end slope is the integrator's last (cached) evaluation; the next step starts there.
-        slope = self.system.EvalTimeDerivatives(ctx).CopyToVector() if self.period else None
-        previous, self.end = self.end, (t, x, slope, counters)
-        post, self.post_jump_state = self.post_jump_state, None
-        if previous is None or previous[0] == t:
-            return None
-        start_x, start_slope = previous[1], previous[2]
-        updated = previous[3] != counters
-        if updated and post is not None:
-            start_x = start_x.copy()
-            start_x[self.plant_slice] = post
-        sampling = self.period is not None
-        if (due or (updated and sampling)) and self.scratch_counters != counters:
-            # Without an update since the last copy only the time and the continuous state,
-            # which every use sets, differ from the root's.
-            self.scratch.SetTimeStateAndParametersFrom(self.root)
-            self.scratch_counters = counters
-        if updated and sampling:  # an update at the step's start may have changed the slope
-            self.scratch.SetTime(previous[0])
-            self.scratch.SetContinuousState(start_x)
-            start_slope = self.system.EvalTimeDerivatives(self.scratch).CopyToVector()
-            # Discrete updates alone that left the slope as it was (e.g. a filter sampling its
-            # input) leave the flow smooth there: the steps may join.
-            updated = previous[3][0] != counters[0] or not np.array_equal(start_slope,
-                                                                          previous[2])
-        if not (due or sampling):
-            return None
-        slopes = np.array([start_slope, slope]) if sampling else None
-        return np.array([previous[0], t]), np.array([start_x, x]), slopes, updated
-
-    def _joined(self, arc, key):
-        """The nodes of the previous step and this one if they join smoothly, else None.
-
-        They join when the arc (mode, jump counter) is the same, no update (jump, discrete
-        or unrestricted event) happened at the shared instant and their lengths are alike; the
-        three nodes then give a quintic Hermite interpolant instead of the step's own cubic.
-        """
-        previous = self.previous_step
-        if previous is None or arc[3] or previous[3] != key or previous[0][1] != arc[0][0]:
-            return None
-        lengths = previous[0][1] - previous[0][0], arc[0][1] - arc[0][0]
-        if min(lengths) < _JOIN_RATIO * max(lengths):
-            return None  # nearly coincident nodes: the quintic's differences lose all digits
-        return tuple(np.concatenate([previous[i][:1], arc[i]]) for i in range(3))
-
-    def _grid_samples(self, t, arc):
-        """Samples of the grid times in this step; a step that does not join the previous one
-        is recorded with its cubic and refined when the next step joins it."""
-        counters = self.end[3]
-        if self.mode_cache is None or self.mode_cache[0] != counters:  # only updates change them
-            self.mode_cache = (counters, self.plant.mode_of(self.plant_context),
-                               self.plant.jumps_of(self.plant_context))
-        mode, j = self.mode_cache[1:]
-        joined = self._joined(arc, (mode, j))
-        held, self.held = self.held, None
-        if held is not None and joined is not None:  # refine the previous step's samples
-            chunk, times = held
-            chunk[1] = (DeferredSamples(joined, chunk[0], (mode, j)) if self.deferred
-                        else self._rows(times, hermite(*joined, times)))
-        last = math.floor((t - self.t0) / self.period * (1 + 1e-12))
-        if last >= self.next_index:
-            # The tolerance of `last` may admit a grid time a rounding error past t: clip it.
-            times = np.minimum(self.t0 + self.period * np.arange(self.next_index, last + 1), t)
-            self.next_index = last + 1
-            nodes = joined if joined is not None else arc[:3]
-            rows = (DeferredSamples(nodes, times, (mode, j)) if self.deferred
-                    else self._rows(times, hermite(*nodes, times)))
-            values = self._signal_values(t, times, nodes) if self.signals else None
-            n = len(times)
-            chunk = self._add([times, rows, np.full(n, mode), np.full(n, j), values])
-            if chunk is not None and joined is None:
-                self.held = (chunk, chunk[0])
-        self.previous_step = (*arc[:3], (mode, j))
-
-    def _rows(self, times, states):
-        plant_states = states[:, self.plant_slice] if self.plant is not self.system else states
-        rows = self.plant.recorded_vectors(self.scratch_plant, times, plant_states)
-        return np.asarray(rows, dtype=float).reshape(len(times), -1)
-
-    def _signal_values(self, t, times, nodes):
-        """The signals at the samples ``times`` of the step ending at ``t`` (Hermite ``nodes``),
-        one row per sample: the held signals now, the others evaluated at the end of the run
-        (`_resolve_signals`) in the discrete state of the step, kept until then."""
-        values = self._held_values(t, times) if self.held_ports else {}
-        counters = self.end[3]
-        if self.snapshot_ports and (self.snapshot is None or self.snapshot[0] != counters):
-            self.snapshot = (counters, self.root.get_discrete_state().Clone(),
-                             self.root.get_abstract_state().Clone())
-        values.update({name: DeferredSamples(nodes, times, (
-            None if name in self.context_free else self.snapshot, name))
-            for name, _, _ in self.sampled_ports})
-        return values
-
-    def _held_values(self, t, times):
-        """The held signals at ``times``: inside the step their value after the last update
-        (kept while no update happens), at its end the root context's."""
-        inside = bisect.bisect_left(times.tolist(), t - _AT_END * max(1.0, abs(t)))
-        parts = []
-        if inside:
-            counters = self.end[3]
-            if self.held_cache is None or self.held_cache[0] != counters:
-                self.scratch.SetTime(float(times[0]))  # (the scratch holds the step's end)
-                self.held_cache = (counters, self._eval(self.held_ports))
-            parts.append((self.held_cache[1], inside))
-        if inside < len(times):
-            parts.append((self._eval(self.root_held), len(times) - inside))
-        if len(parts) == 1:
-            values, n = parts[0]
-            return {name: np.repeat(v[None, :], n, axis=0) for name, v in values.items()}
-        return {name: np.concatenate([np.repeat(v[name][None, :], n, axis=0) for v, n in parts])
-                for name, _, _ in self.held_ports}
-
-    def _eval_state(self, t, x):
-        self.scratch.SetTime(t)
-        self.scratch.SetContinuousState(x)
-        return self._eval(self.scratch_ports)
-
-    @staticmethod
-    def _eval(ports):
-        return {name: np.array(port.Eval(sub), dtype=float).reshape(-1) for name, port, sub in ports}
-
-    # -- storage -----------------------------------------------------------------------------------
-    @staticmethod
-    def _point(t, vector, mode, j, values):
-        row = np.asarray(vector, dtype=float).reshape(1, -1)
-        values = None if values is None else {k: v.reshape(1, -1) for k, v in values.items()}
-        return [np.array([float(t)]), row, np.array([int(mode)]), np.array([int(j)]), values]
-
-    def _add(self, chunk):
-        """Append ``chunk`` without a leading row that repeats the last (t, j); the stored chunk,
-        or None when nothing was left."""
-        if self.chunks:
-            last = self.chunks[-1]
-            if chunk[0][0] == last[0][-1] and chunk[3][0] == last[3][-1]:
-                waiting = [k for k, p in enumerate(self.pending) if p is last]
-                if last[4] is None and chunk[4] is not None and waiting:
-                    last[4] = {k: v[:1] for k, v in chunk[4].items()}
-                    del self.pending[waiting[0]]
-                chunk = [c[1:] for c in chunk[:4]] + [
-                    None if chunk[4] is None else {k: v[1:] for k, v in chunk[4].items()}]
-                if len(chunk[0]) == 0:
-                    return None
-        self.chunks.append(chunk)
-        return chunk
-
-    def _resolve(self):
-        """The deferred samples' rows, interpolated and formed per (node count, mode) at once."""
-        groups = {}
-        for chunk in self.chunks:
-            if isinstance(chunk[1], DeferredSamples):
-                groups.setdefault((len(chunk[1].nodes[0]), chunk[1].tag[0]), []).append(chunk)
-        for (_, mode), chunks in groups.items():
-            times, states, counts = interpolate_samples([c[1] for c in chunks])
-            self.plant.set_mode(self.scratch_plant, mode, chunks[0][1].tag[1])
-            rows = self._rows(times, states)
-            for chunk, part in zip(chunks, np.split(rows, np.cumsum(counts)[:-1])):
-                chunk[1] = part
-
-    def _resolve_signals(self):
-        """The sampled signals' deferred samples: interpolated per node count at once, then
-        evaluated in the discrete state of their steps."""
-        entries = [(chunk, name, value) for chunk in self.chunks
-                   for name, value in (chunk[4] or {}).items()
-                   if isinstance(value, DeferredSamples)]
-        by_nodes = {}
-        for entry in entries:
-            by_nodes.setdefault(len(entry[2].nodes[0]), []).append(entry)
-        states = {}
-        for group in by_nodes.values():
-            _, group_states, counts = interpolate_samples([value for _, _, value in group])
-            for entry, part in zip(group, np.split(group_states, np.cumsum(counts)[:-1])):
-                states[id(entry[2])] = part
-        ports = {name: (port, sub) for name, port, sub in self.sampled_ports}
-        scratch, snapshot, batches, free = self.scratch, None, {}, {}
-        for chunk, name, value in entries + [(None, None, None)]:
-            if name in self.context_free:  # all at once, after the loop
-                free.setdefault(name, []).append((chunk, value))
-                continue
-            if value is None or value.tag[0] is not snapshot:
-                self._flush(batches, states)  # (in the snapshot's discrete state)
-                if value is None:
-                    break
-                snapshot = value.tag[0]
-                scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
-                scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
-            if name in self.vectorised:  # formed per snapshot at once
-                batches.setdefault(name, []).append((chunk, value))
-                continue
-            port, sub = ports[name]
-            rows = []
-            for t, x in zip(value.times.tolist(), states[id(value)]):
-                scratch.SetTime(t)
-                scratch.SetContinuousState(x)
-                rows.append(port.Eval(sub))
-            chunk[4][name] = np.array(rows, dtype=float).reshape(len(rows), -1)
-        self._flush(free, states)
-
-    def _flush(self, batches, states):
-        """The vectorised signals' rows of the samples in ``batches`` (name to (chunk, samples)
-        of one snapshot, which the scratch holds), formed at once per signal; empties it."""
-        for name, batch in batches.items():
-            parts = [states[id(value)] for _, value in batch]
-            counts = [len(part) for part in parts]
-            context = None if name in self.context_free else self.scratch
-            rows = np.asarray(self.vectorised[name](context, np.concatenate(parts)),
-                              dtype=float).reshape(sum(counts), -1)
-            for (chunk, _), part in zip(batch, np.split(rows, np.cumsum(counts)[:-1])):
-                chunk[4][name] = part
-        batches.clear()
-
-    def trajectory(self) -> HybridTrajectory:
-        if self.deferred:
-            self._resolve()
-        if self.tracking and self.sampled_ports:
-            self._resolve_signals()
-        chunks = self.chunks
-        t = np.concatenate([c[0] for c in chunks])
-        state = np.concatenate([c[1] for c in chunks])
-        # Every chunk has its signals by now: a post-jump chunk gets them at the next step.
-        values = {name: np.concatenate([c[4][name] for c in chunks]) for name in self.signals}
-        return HybridTrajectory(t, state, np.concatenate([c[2] for c in chunks]).astype(int),
-                                np.concatenate([c[3] for c in chunks]).astype(int),
-                                list(self.events), self.plant.state_names, values)
-
-
-def _subcontext(system, port, root):
-    owner = port.get_system()
-    return owner.GetMyContextFromRoot(root) if owner is not system else root

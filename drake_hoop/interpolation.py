@@ -1,6 +1,6 @@
 """Hermite interpolation between the ends of a simulation's steps, one step's samples at a time
 or many steps' at once, and signals whose samples are formed many at once (the recorder of
-`drake_hoop.hybrid`)."""
+`drake_hoop.recording`)."""
 
 from __future__ import annotations
 
@@ -9,29 +9,7 @@ from typing import Callable
 
 import numpy as np
 
-__all__ = ["DeferredSamples", "VectorisedSignal", "interpolate_samples", "hermite"]
-
-
-class DeferredSamples:
-    """Samples whose interpolation waits for the end of the run.
-
-    Parameters
-    ----------
-    nodes : tuple of ndarray
-        The Hermite nodes of their step (or two joined steps): node times (2 or 3), the states
-        there (one row per node) and the slopes.
-    times : ndarray
-        The sample times.
-    tag : tuple
-        What the samples are of, for the recorder: the plant's rows, (mode, jump counter); a
-        sampled signal, (the step's discrete state, the signal's name).
-    """
-
-    def __init__(self, nodes, times, tag):
-        self.nodes, self.times, self.tag = nodes, times, tag
-
-    def __getitem__(self, key):  # a chunk's leading row dropped
-        return DeferredSamples(self.nodes, self.times[key], self.tag)
+__all__ = ["VectorisedSignal", "hermite"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,35 +36,11 @@ class VectorisedSignal:
     reads_context: bool = True
 
 
-def interpolate_samples(samples):
-    """All the samples of many steps interpolated in one evaluation of `hermite`.
-
-    Parameters
-    ----------
-    samples : sequence of DeferredSamples
-        All with the same number of nodes.
-
-    Returns
-    -------
-    (ndarray, ndarray, list of int)
-        The sample times in order, the states there (one row per sample) and the number of
-        samples of each entry of ``samples``.
-    """
-    counts = [len(s.times) for s in samples]
-    owner = np.repeat(np.arange(len(samples)), counts)  # the sample's step
-
-    def stacked(i):  # node-major: (nodes, samples, ...)
-        return np.swapaxes(np.array([s.nodes[i] for s in samples])[owner], 0, 1)
-
-    times = np.concatenate([s.times for s in samples])
-    return times, hermite(stacked(0)[..., None], stacked(1), stacked(2), times), counts
-
-
 def hermite(nodes, values, slopes, times) -> np.ndarray:
     """The Hermite interpolant through ``values`` and ``slopes`` at 2 or 3 ``nodes``, at ``times``.
 
     Newton's divided differences on the doubled nodes (cubic for two nodes, quintic for three),
-    written out because the recorder calls this for every step with samples.
+    written out (the same arithmetic for one step's nodes and for many steps' at once).
 
     Parameters
     ----------
