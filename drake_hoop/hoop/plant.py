@@ -235,14 +235,14 @@ class HoopPlant(HybridLeafSystem):
         self._touchdown_cache = None
 
     def _mode_value(self, context) -> float:
-        return context.get_discrete_state(self._mode_index)[0]
+        return context.get_discrete_state(self._mode_group)[0]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
         # The integrator's hot path: one read of the state as floats, one of the input and the
         # mode, a tuple written back (no array or view built per call).
         x = context.get_continuous_state_vector().CopyToVector().tolist()
         u = self._input.Eval(context)[0]
-        mode = context.get_discrete_state(self._mode_index)[0]
+        mode = context.get_discrete_state(self._mode_group)[0]
         if mode == _FREE:
             # (9): x_ddot = g, y_ddot = 0; the hoop is still driven; psi integrates the polar rate.
             px, py, vx, vy = x[4], x[5], x[6], x[7]

@@ -134,11 +134,11 @@ def rolling_step(x, u, coeffs, dt, substeps=1, covariance=None):
     elif inputs.shape != (substeps,):
         raise ValueError(f"u must be a number or {substeps} values (one per substep), got shape "
                          f"{inputs.shape}")
-    for u in inputs:
+    for u in inputs.tolist():  # (Python floats: the same arithmetic, less overhead)
         if P is not None:  # F at the substep's start, as x is advanced from there
             F = _IDENTITY + h * rolling_jacobian(x, coeffs)
             P = F @ P @ F.T
-        x = x + h * rolling_derivatives(x, u, coeffs).astype(float)
+        x = x + h * rolling_derivatives(x, u, coeffs)
     return x, P
 
 
