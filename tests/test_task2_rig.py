@@ -304,3 +304,22 @@ def test_the_led_throw_lands_more_trials_on_the_real_rigs_drive(throw_plan):
     unled, _ = successes(HardwareConfig(**RIG_EULER, throw_feedforward_lead=0.0))
     assert led >= 28, reasons
     assert led >= unled, (led, unled)
+
+
+def test_a_second_run_of_the_same_rig_diagram_repeats_the_first(throw_plan):
+    """The plant keeps its last touchdown prediction between calls (the throw's flight updates
+    it late in the flight); a later run from the start must not take it up, or its steps, and so
+    its events, would depend on the earlier run."""
+    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+    from drake_hoop.hoop.rig.loop import _initial_context
+    from drake_hoop.hybrid import simulate_hybrid
+
+    config = HardwareConfig()
+    diagram, parts = build_hardware_diagram(THROW, throw_plan, config)
+    context = _initial_context(diagram, parts, throw_plan.x_traj.value(0.0).ravel(), config)
+    runs = [simulate_hybrid(diagram, parts["plant"], throw_plan.Tf + 0.3, context=context.Clone(),
+                            accuracy=1e-5, integrator="runge_kutta5", max_step=None,
+                            record="events") for _ in range(2)]
+    assert len(runs[0].events) == 2  # the throw's release and its landing
+    assert runs[1].events == runs[0].events
+    np.testing.assert_array_equal(runs[1].state, runs[0].state)

@@ -368,8 +368,11 @@ class HoopPlant(HybridLeafSystem):
         # |p(t)|^2 for p(t) = (px + vx t + g t^2 / 2, py + vy t), highest power first.
         square = (half_g * half_g, 2.0 * half_g * vx, vx * vx + vy * vy + 2.0 * half_g * px,
                   2.0 * (px * vx + py * vy), px * px + py * py)
-        cached = self._touchdown_cache  # (vy, hoop radius, touchdown time) of the last flight
-        if cached is not None and cached[0] == vy:  # vy is constant in flight: the same one
+        # (vy, hoop radius, touchdown time, time of the prediction) of the last flight
+        cached = self._touchdown_cache
+        # vy is constant in flight: the same one, unless the prediction lies ahead of now (a
+        # later run of the same plant: without the check its result would depend on the last)
+        if cached is not None and cached[0] == vy and cached[3] <= t_now:
             poly = square[:4] + (square[4] - cached[1] * cached[1],)
             tau = cached[2] - t_now
             slope = _polynomial_slope(poly, tau)
@@ -384,7 +387,7 @@ class HoopPlant(HybridLeafSystem):
             for t in _real_roots(poly):
                 if 0.0 < t < best and (_polynomial_slope(poly, t) > 0.0) == outward:
                     best, radius = t, rho
-        self._touchdown_cache = None if radius is None else (vy, radius, t_now + best)
+        self._touchdown_cache = None if radius is None else (vy, radius, t_now + best, t_now)
         return best
 
     # -- resets --------------------------------------------------------------------------------------------
