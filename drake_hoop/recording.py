@@ -272,10 +272,12 @@ class StepRecorder:
     # -- after the run -----------------------------------------------------------------------------
     def record(self) -> dict:
         """The record's fields (`drake_hoop.hybrid.HybridTrajectory`'s arguments)."""
-        grid = _GridSamples(self) if self.steps and self.period is not None else None
-        parts = []
+        grid, parts = None, []
         for chunk in self.chunks:
-            parts.append(grid.run(chunk) if isinstance(chunk, _GridRun) else chunk)
+            if isinstance(chunk, _GridRun):
+                grid = grid or _GridSamples(self)  # (formed once, if there is a grid sample)
+                chunk = grid.run(chunk)
+            parts.append(chunk)
         # Every point has its signals by now: a post-jump point gets them at the next step.
         values = {name: np.concatenate([c[4][name] for c in parts]) for name in self.signals}
         return dict(t=np.concatenate([c[0] for c in parts]),
