@@ -52,6 +52,7 @@ Choices (the paper leaves them open):
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -212,6 +213,7 @@ class EstimatorMemory:
     flight_hat: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(5))
 
     _HEAD = 13
+    _ARRAYS = ("x", "P", "flight", "Pf", "u_history", "x_hat", "flight_hat")
     #: Index of ``mode_hat`` in the packed vector.
     MODE_HAT_INDEX = 12
     #: Where the outputs' entries lie in the packed vector: x, x_hat, flight_hat, the frame
@@ -231,21 +233,22 @@ class EstimatorMemory:
     @classmethod
     def unpack(cls, v) -> "EstimatorMemory":
         """Inverse of `pack`."""
-        v = np.asarray(v, dtype=float)
-        i = lambda j: int(round(v[j]))  # noqa: E731
-        return cls(tick=i(0), mode=i(1), flight_periods=i(2), left_mode=i(3), used=i(4),
-                   missing=i(5), rejected=i(6), in_flight=i(7), consecutive=i(8),
-                   seen_frame=bool(v[9] > 0.5), innovation=float(v[10]),
-                   innovation_std=float(v[11]), mode_hat=i(12), x=v[13:17].copy(),
-                   P=v[17:33].reshape(4, 4).copy(), flight=v[33:38].copy(),
-                   Pf=v[38:54].reshape(4, 4).copy(), x_hat=v[54:58].copy(),
-                   speed_lag=float(v[58]), flight_hat=v[59:64].copy(),
-                   u_history=v[64:].copy())
+        v = np.array(v, dtype=float)  # one copy, of which the array fields are views
+        head = [int(round(value)) for value in v[:cls._HEAD].tolist()]
+        return cls(tick=head[0], mode=head[1], flight_periods=head[2], left_mode=head[3],
+                   used=head[4], missing=head[5], rejected=head[6], in_flight=head[7],
+                   consecutive=head[8], seen_frame=bool(v[9] > 0.5), innovation=float(v[10]),
+                   innovation_std=float(v[11]), mode_hat=head[12], x=v[13:17],
+                   P=v[17:33].reshape(4, 4), flight=v[33:38], Pf=v[38:54].reshape(4, 4),
+                   x_hat=v[54:58], speed_lag=float(v[58]), flight_hat=v[59:64],
+                   u_history=v[64:])
 
     def copy(self) -> "EstimatorMemory":
         """A deep copy."""
-        return dataclasses.replace(self, **{name: getattr(self, name).copy() for name in (
-            "x", "P", "flight", "Pf", "u_history", "x_hat", "flight_hat")})
+        new = copy.copy(self)
+        for name in self._ARRAYS:
+            setattr(new, name, getattr(self, name).copy())
+        return new
 
 
 class DelayCompensatedEKF(LeafSystem):
