@@ -534,7 +534,7 @@ def _initial_context(diagram, parts, x0, config, mode=Mode.OUTER):
 
 def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
                  t_final: float | None = None, controller=None, builder_hook=None,
-                 success: Callable | None = None, accuracy: float = 1e-5,
+                 success: Callable | None = None, accuracy: float = 2e-5,
                  initial_mode: Mode = Mode.OUTER):
     """Simulate the hardware loop once and summarise it.
 
@@ -554,7 +554,8 @@ def run_hardware(task, plan, config: HardwareConfig | None = None, *, x0=None,
         task's judge by default (see `hardware_summary`).
     accuracy : float
         Integrator and witness accuracy (the loop's commands are piecewise constant and the
-        motor lags, so a tighter accuracy costs steps without a visible change).
+        motor lags, so a tighter accuracy costs steps without a visible change; the default's
+        final rates stay within 1e-5 of a run at 1e-10, `benchmarks/bench_sim.py`).
     initial_mode : Mode
         The plant's (and the EKF's) initial rolling mode (OUTER; INNER to probe the balancing
         controller alone).
