@@ -204,6 +204,35 @@ def test_a_failed_rerun_is_one_line_and_leaves_whole_files(tmp_path, run_cli, mo
         assert data["t"][-1] == pytest.approx(0.03)
 
 
+@pytest.mark.parametrize("swallowed_as", [TypeError("incompatible function arguments"), None],
+                         ids=["as another error", "silently"])
+def test_ctrl_c_that_a_binding_swallows_still_ends_the_run_as_interrupted(tmp_path, run_cli,
+                                                                         monkeypatch,
+                                                                         swallowed_as):
+    """pybind takes a `KeyboardInterrupt` raised while it converts a call's arguments for a
+    failed conversion: it comes out as a `TypeError`, or the call goes on. Ctrl-C is remembered."""
+    import os
+    import signal
+    import threading
+
+    import drake_hoop.app.hoop as hoop_commands
+
+    if threading.current_thread() is not threading.main_thread():
+        pytest.skip("signal handlers can only be set in the main thread")
+
+    def swallowing(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # its handler runs at the next bytecode
+        except KeyboardInterrupt:
+            if swallowed_as is not None:
+                raise swallowed_as from None
+        return 0
+
+    monkeypatch.setattr(hoop_commands, "run_drop", swallowing)
+    code, err = run_cli([*DROP, "--out", str(tmp_path)])
+    assert (code, err) == (130, ["drake-hoop drop: error: interrupted"])
+
+
 def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp_path,
                                                                                   run_cli):
     code, err = run_cli(["drop", "--t-final", "60", "--max-wall-time", "0.2", "--out",
@@ -258,6 +287,6 @@ def test_ctrl_c_during_a_run_is_one_line_exit_130_and_no_partial_file(tmp_path):
         _, err = child.communicate(timeout=60)
     finally:
         child.kill()
-    assert child.returncode == 130
+    assert child.returncode == 130, err
     assert err.strip().splitlines() == ["drake-hoop drop: error: interrupted"]
     assert sorted(p.name for p in out.iterdir()) == []  # interrupted before any file was complete

@@ -18,8 +18,9 @@ Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...`
   (the run reached its wall-time or step budget; its files hold the run up to there) or a
   `ReplayFailed` (the run's files are written, a replay page is not); the line says why and what
   to change.
-- 130: interrupted (Ctrl-C); the line says ``interrupted``. Files are written whole or not at all
-  (`drake_hoop.app.io`), so the folder holds only complete files.
+- 130: interrupted (Ctrl-C, also when a binding took the interrupt for another error); the line
+  says ``interrupted``. Files are written whole or not at all (`drake_hoop.app.io`), so the
+  folder holds only complete files.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import re
+import signal
 import sys
 import time
 
@@ -99,25 +101,66 @@ def main(argv=None) -> int:
     import matplotlib
 
     matplotlib.use("Agg")  # commands write figures to files; no window
-    from ..hoop.planning import PlanningError
     from .io import written_files
 
     first = len(written_files())
-    try:
-        code = int(args.func(args) or 0)
-        if code == 0:
-            _write_replays(args, written_files(since=first, suffix=".npz"))
-    except KeyboardInterrupt:
+    code, interrupted = None, False
+    with _RememberedInterrupt() as interrupt:
+        try:
+            code = int(args.func(args) or 0)
+            if code == 0:
+                _write_replays(args, written_files(since=first, suffix=".npz"))
+        except KeyboardInterrupt:
+            interrupted = True
+        except BaseException as err:
+            if not interrupt.pressed:
+                return _failure(args, err)
+    # A command that reports its interruption itself (a campaign) has returned 130.
+    if interrupted or (interrupt.pressed and code != 130):
         return _error(args, "interrupted", 130)
-    except (ValueError, OverflowError) as err:
-        return _error(args, err, 2)
-    except OSError as err:
-        return _error(args, _describe_os_error(err), 2)
-    except PlanningError as err:
-        return _error(args, _options_that_exist(args, str(err)), 1)
-    except (FloatingPointError, BudgetExceeded, ReplayFailed) as err:
-        return _error(args, err, 1)
     return code
+
+
+class _RememberedInterrupt:
+    """Ctrl-C raises `KeyboardInterrupt` as usual, and is remembered: a `KeyboardInterrupt`
+    raised while pybind converts a call's arguments is taken for a failed conversion and comes
+    out as a `TypeError` (or not at all), and the run must still end as interrupted."""
+
+    def __init__(self):
+        self.pressed = False
+        self._previous = None
+
+    def _handler(self, signum, frame):
+        self.pressed = True
+        signal.default_int_handler(signum, frame)
+
+    def __enter__(self):
+        try:
+            self._previous = signal.signal(signal.SIGINT, self._handler)
+        except ValueError:  # not the main thread (a test calling main): nothing to remember
+            self._previous = None
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous is not None:
+            signal.signal(signal.SIGINT, self._previous)
+        return False
+
+
+def _failure(args, err: BaseException) -> int:
+    """The exit code of a run that raised ``err``, its one line printed; ``err`` re-raised if it
+    is none of the failures the module docstring lists."""
+    from ..hoop.planning import PlanningError
+
+    if isinstance(err, (ValueError, OverflowError)):
+        return _error(args, err, 2)
+    if isinstance(err, OSError):
+        return _error(args, _describe_os_error(err), 2)
+    if isinstance(err, PlanningError):
+        return _error(args, _options_that_exist(args, str(err)), 1)
+    if isinstance(err, (FloatingPointError, BudgetExceeded, ReplayFailed)):
+        return _error(args, err, 1)
+    raise err
 
 
 #: Planner hints that name a library argument, and the pattern that drops the hint when the
