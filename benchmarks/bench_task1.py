@@ -12,7 +12,7 @@ the equations are the package's.
 
 Prints, for Task 1 at knots = 31, 51, 101 and for Task 2 at 51 knots: ours (`plan_loop` /
 `plan_throw` with ``cache=False``) and CasADi's wall times (solver calls, and total with the
-problem's construction), their ratios, both costs, and the maximum of gamma_1 on a dense grid
+problem's construction; each the fastest of `REPEATS` calls), their ratios, both costs, and the maximum of gamma_1 on a dense grid
 (40 points per interval) of each side's reconstructed cubic Hermite trajectory, and our plan's
 proven bound of gamma_1 between those points (`PlannedTrajectory.guard_bound`). The target is a
 total-time ratio <= 1 with a cost no higher than CasADi's (to 1e-6 relative) and a dense guard
@@ -38,6 +38,8 @@ from drake_hoop.hoop.throw import release_state, theta_dot_des
 
 KNOTS = (31, 51, 101)
 THROW_KNOTS = 51
+#: Each side's time is the fastest of this many calls.
+REPEATS = 3
 U_MAX, T_MAX, MARGIN = 100.0, 3.0, 1.0
 
 
@@ -154,14 +156,21 @@ def solve_ours(task, knots):
             "guard_max": plan.guard_max, "guard_bound": plan.guard_bound}
 
 
+def _fastest(solve, repeats: int = REPEATS):
+    """The fastest (by total time) of ``repeats`` calls of ``solve``: one slow call on a shared
+    machine does not decide a row."""
+    return min((solve() for _ in range(repeats)), key=lambda run: run["total_s"])
+
+
 def _rows():
     throw = release_state(HoopParams(), 1)
     throw_final = {1: theta_dot_des(throw, HoopParams()), 2: throw.psi, 3: throw.psi_dot}
     for knots in KNOTS:
-        yield "Task 1", knots, solve_ours("loop", knots), solve_casadi(
-            knots, {1: 0.0, 2: LOOP_PSI_FINAL, 3: 0.0})
-    yield "Task 2", THROW_KNOTS, solve_ours("throw", THROW_KNOTS), solve_casadi(
-        THROW_KNOTS, throw_final, release_at_end=True)
+        final = {1: 0.0, 2: LOOP_PSI_FINAL, 3: 0.0}
+        yield "Task 1", knots, _fastest(lambda: solve_ours("loop", knots)), _fastest(
+            lambda: solve_casadi(knots, final))
+    yield "Task 2", THROW_KNOTS, _fastest(lambda: solve_ours("throw", THROW_KNOTS)), _fastest(
+        lambda: solve_casadi(THROW_KNOTS, throw_final, release_at_end=True))
 
 
 def main() -> int:
