@@ -18,11 +18,11 @@ from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..interpolation import hermite
 from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
                       check_positive)
-from .ballistics import flight_state, time_to_descend_to
+from .ballistics import time_to_descend_to
 from .controller import HybridTrackingController, PistonTracking, SampledTrackingController
 from .params import JugglerParams
 from .plant import JugglerPlant
-from .reference import BouncingReference
+from .reference import BouncingReference, triggered_reference_state
 
 __all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
            "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary",
@@ -209,14 +209,12 @@ class JugglerRun:
     r2_star: float
     reference_start: float = -1.0
 
-    def reference_state(self, t: float) -> tuple:
+    def reference_state(self, t: float) -> np.ndarray:
         """The reference (r1, r2) of this run at time ``t`` (closed form; (r1*, 0) before its start)."""
-        s = self.setup
-        if self.reference_start < 0 or t < self.reference_start:
-            return s.r1_star, 0.0
-        p = s.believed
-        return flight_state(s.r1_star, self.r2_star, (t - self.reference_start) % s.period,
-                            p.g_u, p.g_d)
+        s, p = self.setup, self.setup.believed
+        return triggered_reference_state(t, self.reference_start, r1_star=s.r1_star,
+                                         r2_star=self.r2_star, period=s.period, g_u=p.g_u,
+                                         g_d=p.g_d)
 
 
 #: How `run_juggler` simulates each layer (`drake_hoop.hybrid.simulate_hybrid` arguments): the
@@ -228,12 +226,13 @@ class JugglerRun:
 #: the plant and the controller predict their crossings (`JugglerPlant.time_to_event`,
 #: `HybridTrackingController.time_to_event`), so steps end at the switches and isolation takes a
 #: few steps. Its record is logged at the end of every step, which ends no step, and its 5 ms
-#: samples are formed from the step ends afterwards (`_samples_from_steps`). The implementation layer's
-#: 1 kHz events end a step at every sample, which one fifth-order step spans; its cap lies above
-#: the sample period because Drake's event time k T can round a few ulps past the end of a step
-#: of exactly T, which then leaves a step of 1e-16 s at every such tick. Its impact times follow the isolation tolerance
-#: (the detector's timing starts there), and it is recorded at every sample. `run_juggler` logs
-#: both layers in Drake (`VectorLogSink`) and asks `simulate_hybrid` for the jumps.
+#: samples are formed from the step ends afterwards (`_samples_from_steps`). The implementation
+#: layer's 1 kHz events end a step at every sample, which one fifth-order step spans; its cap
+#: lies above the sample period because Drake's event time k T can round a few ulps past the end
+#: of a step of exactly T, which then leaves a step of 1e-16 s at every such tick. Its impact
+#: times follow the isolation tolerance (the detector's timing starts there), and it is recorded
+#: at every sample. `run_juggler` logs both layers in Drake (`VectorLogSink`) and asks
+#: `simulate_hybrid` for the jumps.
 SIMULATION = {
     "ideal": dict(integrator="runge_kutta3", accuracy=1e-5, event_tolerance=1e-7, max_step=4e-2,
                   sample_period=5e-3),
@@ -300,9 +299,8 @@ def _samples_from_steps(traj: HybridTrajectory, times, data, period: float, refe
     when its mass is the one the law believes; otherwise the interpolant is of fourth order in
     the step). So the cubic Hermite interpolant through the positions and velocities at the two
     ends gives the state and, with its derivatives, the piston reference (p, p_dot, p_ddot) of
-    the step. A step
-    that starts at a jump starts from the record's post-jump row. ``z`` is a ramp and the
-    restitution a constant between the record's rows (both change at impacts only);
+    the step. A step that starts at a jump starts from the record's post-jump row. ``z`` is a
+    ramp and the restitution a constant between the record's rows (both change at impacts only);
     ``reference_at(t)`` gives the reference in closed form.
     """
     t_log, log = np.asarray(times, dtype=float), np.asarray(data, dtype=float).T

@@ -22,7 +22,8 @@ from ..checks import check_finite_number, check_instance_or_default, check_posit
 from .ballistics import flight_state
 from .params import JugglerParams, consistent_post_impact_speed
 
-__all__ = ["BouncingReference", "reference_state_at", "RISING", "FALLING"]
+__all__ = ["BouncingReference", "reference_state_at", "triggered_reference_state", "RISING",
+           "FALLING"]
 
 RISING, FALLING = 0, 1
 
@@ -46,6 +47,24 @@ def reference_state_at(t: float, *, r1_star: float, r2_star: float, period: floa
     """
     phase = (t - first_impact_time) % period
     return np.array(flight_state(r1_star, r2_star, phase, g_u, g_d))
+
+
+def triggered_reference_state(t: float, start: float, *, r1_star: float, r2_star: float,
+                              period: float, g_u: float, g_d: float) -> np.ndarray:
+    """The triggered reference (r1, r2) at time ``t``: (r1*, 0) before its ``start`` (or when
+    ``start`` < 0, it has not started), then `reference_state_at` with its first impact there.
+
+    Parameters
+    ----------
+    t, start : float
+        Time and the reference's start (its first impact, or -1 before it), s.
+    r1_star, r2_star, period, g_u, g_d : float
+        As in `reference_state_at`.
+    """
+    if start < 0 or t < start:
+        return np.array([r1_star, 0.0])
+    return reference_state_at(t, r1_star=r1_star, r2_star=r2_star, period=period,
+                              first_impact_time=start, g_u=g_u, g_d=g_d)
 
 
 class BouncingReference(HybridLeafSystem):
@@ -152,13 +171,11 @@ class BouncingReference(HybridLeafSystem):
         k1 = math.floor((t_end - first) / self.period + 1e-9)
         return first + self.period * np.arange(k0, k1 + 1)
 
-    def triggered_state(self, t: float, start: float) -> tuple:
-        """The triggered reference's (r1, r2) at ``t`` for a start at ``start`` s: (r1*, 0) before
-        it (or with ``start`` < 0, not started), then the periodic flight (1)."""
-        if start < 0 or t < start:
-            return self.r1_star, 0.0
+    def triggered_state(self, t: float, start: float) -> np.ndarray:
+        """`triggered_reference_state` of this reference at ``t`` for a start at ``start`` s."""
         p = self.params
-        return flight_state(self.r1_star, self.r2_star, (t - start) % self.period, p.g_u, p.g_d)
+        return triggered_reference_state(t, start, r1_star=self.r1_star, r2_star=self.r2_star,
+                                         period=self.period, g_u=p.g_u, g_d=p.g_d)
 
     def _calc_triggered(self, context, output):
         output.SetFromVector(self.triggered_state(context.get_time(),
