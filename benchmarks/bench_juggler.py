@@ -7,8 +7,9 @@ baseline, the ratio of the two real-time factors, and the largest difference of 
 between the run and its baseline (the accuracy the default keeps; the target is 1e-6 s). The real-time factor is given per wall second
 and per CPU second of this process (`time.process_time`): on a machine shared with other work the
 CPU figure is the steadier one. The targets (ideal >= 50, implementation layer >= 10, wall) are
-printed beside the measurement (each figure the fastest of two calls); the exit code is 0 when the impact times agree, whether or not the
-speed targets are met (speed varies with the machine's load).
+printed beside the measurement (each figure the fastest of two calls); the exit code is 0 when
+the impact times agree, whether or not the speed targets are met (speed varies with the
+machine's load).
 Run: ``python benchmarks/bench_juggler.py``.
 """
 

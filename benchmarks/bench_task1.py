@@ -12,12 +12,13 @@ the equations are the package's.
 
 Prints, for Task 1 at knots = 31, 51, 101 and for Task 2 at 51 knots: ours (`plan_loop` /
 `plan_throw` with ``cache=False``) and CasADi's wall times (solver calls, and total with the
-problem's construction; each the fastest of `REPEATS` calls), their ratios, both costs, and the maximum of gamma_1 on a dense grid
-(40 points per interval) of each side's reconstructed cubic Hermite trajectory, and our plan's
-proven bound of gamma_1 between those points (`PlannedTrajectory.guard_bound`). The target is a
-total-time ratio <= 1 with a cost no higher than CasADi's (to 1e-6 relative) and a dense guard
-<= 0; the exit code is the number of rows that miss it. Run: ``python benchmarks/bench_task1.py``
-(``make bench`` runs every benchmark). CasADi is in the ``bench`` extra.
+problem's construction; each the fastest of `REPEATS` calls), their ratios, both costs, and the
+maximum of gamma_1 on a dense grid (40 points per interval) of each side's reconstructed cubic
+Hermite trajectory, and our plan's proven bound of gamma_1 between those points
+(`PlannedTrajectory.guard_bound`). The target is a total-time ratio <= 1 with a cost no higher
+than CasADi's (to 1e-6 relative) and a dense guard <= 0; the exit code is the number of rows that
+miss it. Run: ``python benchmarks/bench_task1.py`` (``make bench`` runs every benchmark). CasADi
+is in the ``bench`` extra.
 """
 
 from __future__ import annotations
