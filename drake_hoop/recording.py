@@ -351,9 +351,7 @@ class _GridSamples:
                 parts.append((group, r.plant.recorded_vectors(r.scratch_plant, self.times[group],
                                                               states[group])))
         else:
-            for group, snapshot in self._by_snapshot(self.row_step):
-                r.scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
-                r.scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            for group in self._by_snapshot(self.row_step):
                 parts.append((group, r.plant.recorded_vectors(r.scratch_plant, self.times[group],
                                                               states[group])))
         rows = None
@@ -365,12 +363,17 @@ class _GridSamples:
         return rows
 
     def _by_snapshot(self, steps):
-        """(sample indices, snapshot) for each run of samples whose ``steps`` share one."""
+        """The sample indices of each run of samples whose ``steps`` share a snapshot, with the
+        recorder's scratch context in that snapshot's discrete and abstract state."""
+        scratch = self.recorder.scratch
         keys = np.array([id(self.snapshots[s]) for s in range(len(self.snapshots))])[steps]
         edges = np.flatnonzero(keys[1:] != keys[:-1]) + 1
         for group in np.split(np.arange(len(steps)), edges):
             if len(group):
-                yield group, self.snapshots[steps[group[0]]]
+                _, discrete, abstract = self.snapshots[steps[group[0]]]
+                scratch.get_mutable_discrete_state().SetFrom(discrete)
+                scratch.get_mutable_abstract_state().SetFrom(abstract)
+                yield group
 
     def _signal_values(self, ends):
         """The signals of every sample: the held ones from the values stored per step, the
@@ -390,9 +393,7 @@ class _GridSamples:
                 values[name] = self._formed(r.vectorised[name](None, self.signal_states))
                 continue
             out = []
-            for group, snapshot in self._by_snapshot(self.owner):
-                r.scratch.get_mutable_discrete_state().SetFrom(snapshot[1])
-                r.scratch.get_mutable_abstract_state().SetFrom(snapshot[2])
+            for group in self._by_snapshot(self.owner):
                 if name in r.vectorised:
                     rows = r.vectorised[name](r.scratch, self.signal_states[group])
                     out.append(self._formed(rows))
