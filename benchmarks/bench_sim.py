@@ -2,7 +2,7 @@
 
 Rows: the drop (`simulate_hoop`, 1 s, from psi = 2.6 rad, psi_dot = 3 rad/s), the Task 1 ideal
 loop (`run_loop`, TVLQR and hold), the Task 2 ideal loop (`run_throw`, 6 s) and the rig loops
-(`run_hardware` for both tasks). Each row is the library call as callers make it, and the same
+(`run_rig` for both tasks). Each row is the library call as callers make it, and the same
 call with the simulation at accuracy 1e-10 as the accuracy baseline measured in the same run.
 
 With ``--fast`` the loops also run with `FAST` (a free fifth-order step at accuracy 1e-10, baseline
@@ -121,9 +121,9 @@ def _rows():
                                                             x0=[0, 0, 0.05, 0], t_final=loop_t)))
     rows.append(("task2 throw", 6.0, lambda: hoop.run_throw(throw_plan, t_final=6.0)))
     rows.append(("rig task1", loop_plan.Tf + 2.0,
-                 lambda: hoop.run_hardware(hoop.LOOP, loop_plan)))
+                 lambda: hoop.run_rig(hoop.LOOP, loop_plan)))
     rows.append(("rig task2", throw_plan.Tf + 2.0,
-                 lambda: hoop.run_hardware(hoop.THROW, throw_plan, t_final=throw_plan.Tf + 2.0)))
+                 lambda: hoop.run_rig(hoop.THROW, throw_plan, t_final=throw_plan.Tf + 2.0)))
     return rows
 
 

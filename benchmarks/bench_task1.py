@@ -30,12 +30,12 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_hoop.hoop import HoopParams
-from drake_hoop.hoop.dynamics import rolling_derivatives
-from drake_hoop.hoop.ocp import dense_guard
-from drake_hoop.hoop.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.planning import (GUARD_POINTS, LOOP_PSI_FINAL, initial_guess_loop,
-                                      plan_loop, plan_throw)
-from drake_hoop.hoop.throw import release_state, theta_dot_des
+from drake_hoop.hoop.model.dynamics import rolling_derivatives
+from drake_hoop.hoop.planning.ocp import dense_guard
+from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
+from drake_hoop.hoop.planning.ocp import GUARD_POINTS
+from drake_hoop.hoop.planning.plans import LOOP_PSI_FINAL, initial_guess_loop, plan_loop, plan_throw
+from drake_hoop.hoop.planning.throw import release_state, theta_dot_des
 
 KNOTS = (31, 51, 101)
 THROW_KNOTS = 51

@@ -147,7 +147,7 @@ def check_choice(name: str, value, choices):
 
 def check_instance(name: str, value, types, allowed: str):
     """Return ``value`` if it is an instance of ``types``, else raise `ValueError` saying that
-    ``name`` must be ``allowed`` (e.g. "a HardwareConfig")."""
+    ``name`` must be ``allowed`` (e.g. "a RigConfig")."""
     if not isinstance(value, types):
         raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return value

@@ -187,9 +187,9 @@ class HoopScene:
 
     def __init__(self, meshcat: Meshcat, params=None, prefix: str = "/hoop",
                  trace_points: int = 200, trace_period: float = 1 / FRAMES_PER_SECOND):
-        from .hoop.figures import MODE_COLORS
-        from .hoop.params import HoopParams
-        from .hoop.plant import Mode
+        from .hoop.analysis.figures import MODE_COLORS
+        from .hoop.model.params import HoopParams
+        from .hoop.model.plant import Mode
 
         if int(trace_points) < 1:
             raise ValueError(f"trace_points must be >= 1, got {trace_points!r}")
@@ -244,7 +244,7 @@ class HoopScene:
         mode : int
             1 OUTER, 2 FREE, 3 INNER.
         """
-        from .hoop.plant import Mode
+        from .hoop.model.plant import Mode
 
         theta, _, psi, _, r, _, phi, _ = check_finite_vector("state", state, 8)
         try:

@@ -11,6 +11,7 @@ import pytest
 
 from drake_hoop import hoop as H
 from drake_hoop import juggler as J
+from drake_hoop.campaign import robustness
 
 NAN, INF = float("nan"), float("inf")
 
@@ -95,23 +96,23 @@ KAPPA = dict(r1_star=0.0, r2_star=1.0, period=0.2, delta=0.1, a=P.a, b=P.b, g_u=
                                              [0, 0, NAN, 0]), "x0 must be finite"),
     (lambda: H.HoopPlant().set_initial_state(H.HoopPlant().CreateDefaultContext(), [0, 0, 1]),
      "x0 must have 4 entries"),
-    (lambda: H.HardwareConfig(period=0), "period must be finite and > 0"),
-    (lambda: H.HardwareConfig(period=NAN), "period must be finite and > 0"),
-    (lambda: H.HardwareConfig(latency_periods=1.5), "latency_periods must be an integer >= 0"),
-    (lambda: H.HardwareConfig(dropout_probability=2), "dropout_probability must be in [0, 1)"),
-    (lambda: H.HardwareConfig(outlier_probability=NAN), "outlier_probability must be in [0, 1)"),
-    (lambda: H.HardwareConfig(seed=-1), "seed must be an integer >= 0"),
-    (lambda: H.HardwareConfig(flight_model="x"), "flight_model must be one of"),
-    (lambda: H.HardwareConfig(initial_estimate_error=(NAN, 0.0)), "initial_estimate_error must be finite"),
-    (lambda: H.HardwareConfig(initial_estimate_error=(0.0,)), "must have 2 entries"),
-    (lambda: H.HardwareConfig(controller_u_max=-5), "controller_u_max must be finite and > 0"),
-    (lambda: H.HardwareConfig(plant_params="x"), "plant_params must be a HoopParams"),
-    (lambda: H.HardwareConfig(compensation_substeps=0), "compensation_substeps must be an integer >= 1"),
-    (lambda: H.HardwareConfig().replace(motor_time_constant=0), "motor_time_constant must be"),
+    (lambda: H.RigConfig(period=0), "period must be finite and > 0"),
+    (lambda: H.RigConfig(period=NAN), "period must be finite and > 0"),
+    (lambda: H.RigConfig(latency_periods=1.5), "latency_periods must be an integer >= 0"),
+    (lambda: H.RigConfig(dropout_probability=2), "dropout_probability must be in [0, 1)"),
+    (lambda: H.RigConfig(outlier_probability=NAN), "outlier_probability must be in [0, 1)"),
+    (lambda: H.RigConfig(seed=-1), "seed must be an integer >= 0"),
+    (lambda: H.RigConfig(flight_model="x"), "flight_model must be one of"),
+    (lambda: H.RigConfig(initial_estimate_error=(NAN, 0.0)), "initial_estimate_error must be finite"),
+    (lambda: H.RigConfig(initial_estimate_error=(0.0,)), "must have 2 entries"),
+    (lambda: H.RigConfig(controller_u_max=-5), "controller_u_max must be finite and > 0"),
+    (lambda: H.RigConfig(plant_params="x"), "plant_params must be a HoopParams"),
+    (lambda: H.RigConfig(compensation_substeps=0), "compensation_substeps must be an integer >= 1"),
+    (lambda: H.RigConfig().replace(motor_time_constant=0), "motor_time_constant must be"),
     # robustness validates before planning: not 100 "failed" trials after minutes of work
-    (lambda: H.robustness(H.LOOP, dropout_probability=NAN), "dropout_probability must be in [0, 1)"),
-    (lambda: H.robustness(H.LOOP, mismatch="x"), "mismatch must be a number"),
-    (lambda: H.robustness(H.LOOP, config="x"), "config must be a HardwareConfig"),
+    (lambda: robustness(H.LOOP, dropout_probability=NAN), "dropout_probability must be in [0, 1)"),
+    (lambda: robustness(H.LOOP, mismatch="x"), "mismatch must be a number"),
+    (lambda: robustness(H.LOOP, config="x"), "config must be a RigConfig"),
     # the juggler
     (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "period": 0.0}), "kappa_c: period must be"),
     (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "period": NAN}), "kappa_c: period must be"),
@@ -232,7 +233,7 @@ WRONG_TYPE_CALLS = [
     (H.run_loop, "plan", "PlannedTrajectory"), (H.run_throw, "plan", "PlannedTrajectory"),
     (H.build_loop_diagram, "plan", "PlannedTrajectory"),
     (H.build_throw_diagram, "plan", "PlannedTrajectory"),
-    (partial(H.robustness, H.LOOP), "config", "HardwareConfig"),
+    (partial(robustness, H.LOOP), "config", "RigConfig"),
     (J.JugglerPlant, "params", "JugglerParams"), (J.BouncingReference, "params", "JugglerParams"),
     (J.simulate_mocap, "params", "JugglerParams"), (J.run_juggler, "setup", "JugglerSetup"),
     (J.build_juggler_diagram, "setup", "JugglerSetup"),
@@ -290,7 +291,7 @@ def test_an_entry_that_is_not_a_real_number_is_a_value_error(bad):
     (lambda: J.JugglerSetup(estimate_restitution="no"), "estimate_restitution must be True or False"),
     (lambda: J.JugglerSetup(seed=True), "seed must be an integer"),
     (lambda: H.DelayCompensatedEKF(initial_mode=True), "unknown mode True"),
-    (lambda: H.run_hardware(H.LOOP, None, config="x"), "config must be"),
+    (lambda: H.run_rig(H.LOOP, None, config="x"), "config must be"),
 ], ids=["mode", "direction", "estimate_restitution", "seed", "ekf mode", "rig config"])
 def test_a_bool_is_not_a_choice_and_a_string_is_not_a_bool(call, says):
     with pytest.raises(ValueError, match=None) as info:

@@ -70,7 +70,7 @@ def test_trials_cycle_through_the_points_and_settings_round_trip(kind, points):
 
 
 def test_robustness_inputs_are_todays_perturbations():
-    from drake_hoop.hoop.rig.montecarlo import draw_perturbation
+    from drake_hoop.hoop.rig.perturbation import draw_perturbation
 
     settings = CampaignSettings(kind="robustness", trials=20, seed=7)
     for i in range(20):
@@ -326,7 +326,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_computes_only_the_rest(tmp_p
 @pytest.mark.slow
 def test_run_robustness_campaign_gives_robustness_outcomes(loop_plan):
     from drake_hoop.campaign import run_robustness_campaign
-    from drake_hoop.hoop.rig.montecarlo import draw_perturbation
+    from drake_hoop.hoop.rig.perturbation import draw_perturbation
 
     seen = []
     result = run_robustness_campaign("task1", trials=2, seed=1, processes=2, plan=loop_plan,
@@ -342,7 +342,7 @@ def test_run_robustness_campaign_gives_robustness_outcomes(loop_plan):
 @pytest.mark.parametrize("kwargs, word", [({"trials": 0}, "trials"), ({"seed": -1}, "seed"),
                                           ({"processes": 0}, "processes"),
                                           ({"mismatch": 1.5}, "mismatch"),
-                                          ({"config": "x"}, "config must be a HardwareConfig")])
+                                          ({"config": "x"}, "config must be a RigConfig")])
 def test_run_robustness_campaign_rejects_bad_arguments_before_planning(kwargs, word):
     from drake_hoop.campaign import run_robustness_campaign
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from drake_hoop.hoop import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.dynamics import RollingBall, rolling_derivatives
-from drake_hoop.hoop.plant import HoopPlant, Mode
+from drake_hoop.hoop.model.dynamics import RollingBall, rolling_derivatives
+from drake_hoop.hoop.model.plant import HoopPlant, Mode
 
 
 @pytest.mark.parametrize("field", ["c_o", "c_i"])

@@ -10,7 +10,7 @@ from scipy.optimize import brentq
 
 from drake_hoop.hoop import HoopParams
 from drake_hoop.hoop import Hoop, HoopPlant, Mode, rolling_coefficients, simulate_hoop
-from drake_hoop.hoop.dynamics import leave_guard
+from drake_hoop.hoop.model.dynamics import leave_guard
 from drake_hoop.hybrid import simulate_hybrid
 
 PARAMS = HoopParams()
@@ -243,7 +243,7 @@ def test_simulate_hoop_rejects_bad_input(kwargs, message):
 @pytest.mark.parametrize("theta_dot, psi_dot", [(0.0, 2.0), (3.0, -1.5), (-4.0, 0.0)])
 def test_zero_length_flight(hoop, theta_dot, psi_dot):
     """docs/modelling.md, "Resets": the paper's touchdown is not the identity for a zero-length flight; no-slip is."""
-    from drake_hoop.hoop.dynamics import takeoff, touchdown_psi_dot, touchdown_psi_dot_no_slip
+    from drake_hoop.hoop.model.dynamics import takeoff, touchdown_psi_dot, touchdown_psi_dot_no_slip
 
     c = rolling_coefficients(PARAMS, hoop)
     px, py, vx, vy, _, phi_dot = takeoff([0.0, theta_dot, 0.4, psi_dot], c)
@@ -304,7 +304,7 @@ def test_a_runaway_input_stops_at_the_step_budget():
 @pytest.mark.parametrize("x, u", [([0.1, -2.0, 2.5, 7.0], 60.0), ([3.0, 4.0, -1.0, 0.0], -20.0)])
 def test_plant_flow_is_the_planner_flow(hoop, x, u):
     """The plant's inlined rolling flow equals `rolling_derivatives` (what the planner uses)."""
-    from drake_hoop.hoop.dynamics import rolling_derivatives
+    from drake_hoop.hoop.model.dynamics import rolling_derivatives
 
     plant = HoopPlant()
     context = plant.CreateDefaultContext()
@@ -354,7 +354,7 @@ def test_predicted_touchdown_is_the_simulated_one(x0, landing):
 def test_controllers_selector_is_the_state_output_in_every_mode(x0):
     """``rolling_state`` (of ``continuous_state`` and ``mode``, no Python) equals the ``state``
     output's first four entries along a drop through all three modes."""
-    from drake_hoop.hoop.loops import add_plant_and_selector
+    from drake_hoop.hoop.control.loops import add_plant_and_selector
 
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, PARAMS)

@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 
 from drake_hoop.hoop import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.rig.loop import HardwareConfig
-from drake_hoop.hoop.sysid import (DEFAULT_AMPLITUDE, EXCITATIONS, MAX_DURATION, MIN_DURATION,
-                                   HoopExperiment, excitation_signal, format_table, identify_hoop,
-                                   simulate_hoop_experiment, table_rows)
+from drake_hoop.hoop.rig.config import RigConfig
+from drake_hoop.hoop.analysis.sysid import (DEFAULT_AMPLITUDE, EXCITATIONS, MAX_DURATION,
+                                            MIN_DURATION, HoopExperiment, excitation_signal,
+                                            format_table, identify_hoop, simulate_hoop_experiment,
+                                            table_rows)
 
 NAMES = ("I", "b", "c_o")
 
@@ -72,7 +73,7 @@ def test_excitation_rejects_bad_arguments(kwargs, match):
     (dict(duration=float("nan")), "duration"),
     (dict(seed=-1), "seed"), (dict(seed=1.5), "seed"), (dict(seed=True), "seed"),
     (dict(params="table1"), "params must be a HoopParams"),
-    (dict(config={"period": 0.02}), "config must be a HardwareConfig"),
+    (dict(config={"period": 0.02}), "config must be a RigConfig"),
     (dict(amplitude=-2.0), "amplitude"),
 ])
 def test_experiment_rejects_bad_arguments(kwargs, match):
@@ -179,7 +180,7 @@ def test_noise_free_run_recovers_the_truth_exactly(excitation, truth_name):
     estimates match the truth to 1e-4 relative, a check of the fit model against the plant."""
     truth = TRUTHS[truth_name]
     record = simulate_hoop_experiment(truth, excitation, 10.0, seed=0,
-                                      config=HardwareConfig(pixel_noise=0.0))
+                                      config=RigConfig(pixel_noise=0.0))
     result = identify_hoop(record, known_part(truth))
     for name in NAMES:
         assert result.estimates[name]["value"] == pytest.approx(true_value(truth, name), rel=1e-4)
@@ -257,12 +258,12 @@ def test_identified_params_plan_task_1_that_runs_on_the_true_plant():
     """Identify the rig (truth: `HoopParams.identified`) from a chirp, plan Task 1 with the
     estimate, and run the plan's controller on a `HoopPlant` of the truth: ideally (the plan's
     `make_loop_controller` around the true plant, wired here because `run_loop` simulates the
-    plan's own parameters) and in the rig loop (`run_hardware` with ``plant_params`` = truth)."""
+    plan's own parameters) and in the rig loop (`run_rig` with ``plant_params`` = truth)."""
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import MatrixGain
 
     from drake_hoop.hoop import LOOP, HoopPlant, loop_summary, make_loop_controller, plan_loop
-    from drake_hoop.hoop.rig.loop import run_hardware
+    from drake_hoop.hoop.rig.loop import run_rig
     from drake_hoop.hybrid import simulate_hybrid
 
     truth = HoopParams.identified()
@@ -288,5 +289,5 @@ def test_identified_params_plan_task_1_that_runs_on_the_true_plant():
                                          accuracy=1e-6, max_step=0.01), plan.x_final[2])
     assert ideal["completed_loop"], ideal
 
-    _, rig = run_hardware(LOOP, plan, HardwareConfig(plant_params=truth))
+    _, rig = run_rig(LOOP, plan, RigConfig(plant_params=truth))
     assert rig["success"], rig

@@ -138,18 +138,18 @@ HW_TIMING_BOUND_S, HW_SPEED_BOUND_M_S = 3e-3, 0.03
 
 
 @pytest.fixture(scope="module")
-def hardware_runs():
+def implementation_runs():
     return {(T, seed): run_juggler(JugglerSetup(period=T, layer="hardware", seed=seed), n_periods=10)
             for T in HW_PERIODS for seed in HW_SEEDS}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("period", HW_PERIODS)
-def test_implementation_layer_tracks_from_impact_5_at_every_seed(hardware_runs, period):
+def test_implementation_layer_tracks_from_impact_5_at_every_seed(implementation_runs, period):
     """Worst case over the seeds: every impact from the fifth within 3 ms and 0.03 m/s."""
     worst_t = worst_v = 0.0
     for seed in HW_SEEDS:
-        run = hardware_runs[period, seed]
+        run = implementation_runs[period, seed]
         rows = run.impacts[STEADY_FROM_IMPACT - 1:]
         assert len(rows) >= 6, f"seed {seed}: the loop lost the ball"
         worst_t = max(worst_t, max(abs(r["timing_error_s"]) for r in rows))
@@ -173,9 +173,9 @@ def test_implementation_layer_at_the_shortest_period(seed):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("period", HW_PERIODS)
-def test_detector_counts_every_impact_once(hardware_runs, period):
+def test_detector_counts_every_impact_once(implementation_runs, period):
     for seed in HW_SEEDS:
-        run = hardware_runs[period, seed]
+        run = implementation_runs[period, seed]
         counted = run.trajectory.signals["bounce_count"][-1, 0]
         # The last impact may be too recent for its detection to have reached the output.
         late = run.impacts and run.trajectory.t[-1] - run.impacts[-1]["t"] < 3e-3
@@ -184,10 +184,10 @@ def test_detector_counts_every_impact_once(hardware_runs, period):
 
 
 @pytest.mark.slow
-def test_epsilon_of_definition_3_1_is_small_on_the_implementation_layer(hardware_runs):
+def test_epsilon_of_definition_3_1_is_small_on_the_implementation_layer(implementation_runs):
     """Worst case over periods and seeds: epsilon after impact 5 below 0.05 (m and m/s together:
     a timing error of a few ms moves the velocity by g_d times it at a jump)."""
-    worst = max(run_summary(run)["epsilon_tracking"]["epsilon"] for run in hardware_runs.values())
+    worst = max(run_summary(run)["epsilon_tracking"]["epsilon"] for run in implementation_runs.values())
     assert 0 < worst < 0.05, worst
 
 

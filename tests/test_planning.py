@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from drake_hoop.hoop.dynamics import leave_guard
+from drake_hoop.hoop.model.dynamics import leave_guard
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_hoop.hoop.ocp import (GUARD_POINTS, GuardBlock, ViaPoint, guard_upper_bound,
-                                 hermite_state, solve_rolling_ocp)
-from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.planning import plan_loop, plan_swing, swing_amplitude_limit
+from drake_hoop.hoop.planning.ocp import (GUARD_POINTS, GuardBlock, ViaPoint, guard_upper_bound,
+                                          hermite_state, solve_rolling_ocp)
+from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
+from drake_hoop.hoop.planning.plans import plan_loop, plan_swing, swing_amplitude_limit
 
 OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
 

@@ -11,10 +11,10 @@ import pytest
 
 from drake_hoop.app.cli import main
 from drake_hoop.hoop import run_balance
-from drake_hoop.hoop.dynamics import leave_guard, rolling_derivatives
-from drake_hoop.hoop.params import rolling_coefficients
-from drake_hoop.hoop.regions import (STATE_NAMES, balance_region, hold_region, loop_funnel,
-                                     sample_ellipsoid, validate_region)
+from drake_hoop.hoop.model.dynamics import leave_guard, rolling_derivatives
+from drake_hoop.hoop.model.params import rolling_coefficients
+from drake_hoop.hoop.analysis.regions import (STATE_NAMES, balance_region, hold_region, loop_funnel,
+                                              sample_ellipsoid, validate_region)
 
 REGIONS = ("balance", "hold")
 
@@ -131,7 +131,7 @@ def test_a_state_just_beyond_a_sampled_failure_is_not_inside(regions, validation
 @pytest.mark.slow
 def test_the_funnel_contains_the_plan_and_runs_from_inside_complete_the_loop():
     from drake_hoop.hoop import run_loop
-    from drake_hoop.hoop.planning import plan_loop
+    from drake_hoop.hoop.planning.plans import plan_loop
 
     plan = plan_loop(knots=31)
     funnel = loop_funnel(plan, samples=2, iterations=2, rho_start=4.0)

@@ -11,9 +11,9 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, Integrator
 
 from drake_hoop.hoop import THROW
-from drake_hoop.hoop.dynamics import rolling_derivatives
-from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+from drake_hoop.hoop.model.dynamics import rolling_derivatives
+from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
+from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
 from drake_hoop.hoop.rig.applied import AppliedCommand
 from drake_hoop.hoop.rig.camera import tick_index
 from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_jacobian, rolling_step
@@ -93,11 +93,11 @@ def throw_loop(throw_plan):
 
     LandingSpeedMatcher._calc = counting
     try:
-        diagram, parts = build_hardware_diagram(THROW, throw_plan, HardwareConfig())
+        diagram, parts = build_rig_diagram(THROW, throw_plan, RigConfig())
     finally:
         LandingSpeedMatcher._calc = original
     context = _initial_context(diagram, parts, throw_plan.x_traj.value(0.0).ravel(),
-                               HardwareConfig())
+                               RigConfig())
     simulator = Simulator(diagram, context)
     simulator.get_mutable_context().SetAccuracy(1e-5)
     simulator.Initialize()
@@ -222,17 +222,17 @@ def test_euler_staircase_integrates_the_command_just_after_each_tick(changes, in
 
 
 @pytest.mark.parametrize("config", [
-    HardwareConfig(), HardwareConfig(max_hoop_speed=30.0),
-    HardwareConfig(speed_command="euler", max_hoop_speed=30.0)])
+    RigConfig(), RigConfig(max_hoop_speed=30.0),
+    RigConfig(speed_command="euler", max_hoop_speed=30.0)])
 def test_vectorised_drive_record_is_the_port_evaluated_per_sample(config, throw_plan, monkeypatch):
     import drake_hoop.hoop.rig.loop as loop
 
     def run():
-        trajectory, _ = loop.run_hardware(THROW, throw_plan, config, t_final=1.0)
+        trajectory, _ = loop.run_rig(THROW, throw_plan, config, t_final=1.0)
         return trajectory
 
     fast = run()
-    monkeypatch.setattr(loop, "_recorded_drive", lambda diagram, parts: parts["recorded_drive"])
+    monkeypatch.setattr(loop, "recorded_drive", lambda diagram, parts: parts["recorded_drive"])
     per_sample = run()
     assert len(fast.t) > 400
     for name in ("u_motor", "speed_command"):

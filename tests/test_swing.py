@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from drake_hoop.app.cli import main
-from drake_hoop.hoop import (LOOP, SWING, HardwareConfig, SwingTask, ViaPoint, judge_swing,
-                             run_hardware, run_loop, solve_rolling_ocp, swing_summary)
-from drake_hoop.hoop.figures import plot_task1
-from drake_hoop.hoop.rig.loop import check_task
-from drake_hoop.hoop.swing import SWING_AMPLITUDE_TOLERANCE, plan_peak
+from drake_hoop.hoop import (LOOP, SWING, RigConfig, SwingTask, ViaPoint, judge_swing,
+                             run_rig, run_loop, solve_rolling_ocp, swing_summary)
+from drake_hoop.hoop.analysis.figures import plot_task1
+from drake_hoop.hoop.rig.config import check_task
+from drake_hoop.hoop.control.swing import SWING_AMPLITUDE_TOLERANCE, plan_peak
 
 AMPLITUDE = math.radians(70.0)
 X0 = [0.0, 0.0, 0.05, 0.0]  # the perturbed start of the task figures
@@ -40,7 +40,7 @@ def test_the_swing_task_is_a_loop_task_the_rig_accepts(swing_plan):
     assert check_task(SWING) is SWING
     assert SWING.psi_target(swing_plan) == pytest.approx(AMPLITUDE, abs=1e-6)
     # on the rig its controllers saturate at the motor's limit, as the loop's do
-    config = HardwareConfig()
+    config = RigConfig()
     assert config.controller_saturation == config.motor_max_acceleration
 
 
@@ -105,7 +105,7 @@ def test_the_swing_figure_carries_its_title_and_marks_the_amplitude(swing_plan, 
 @pytest.mark.slow
 def test_the_swing_through_the_rig_loop_succeeds_on_most_seeds(swing_plan):
     """Camera noise, 40 ms latency, EKF, motor: at least 2 of 3 seeds succeed (stated bound)."""
-    outcomes = [run_hardware(SWING, swing_plan, HardwareConfig(seed=seed))[1]
+    outcomes = [run_rig(SWING, swing_plan, RigConfig(seed=seed))[1]
                 for seed in range(3)]
     assert sum(o["success"] for o in outcomes) >= 2, [o["failure_reason"] for o in outcomes]
     for o in outcomes:

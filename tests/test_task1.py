@@ -19,12 +19,12 @@ from drake_hoop.hoop import (
     plan_loop,
     run_loop,
 )
-from drake_hoop.hoop.dynamics import leave_guard, rolling_derivatives
-from drake_hoop.hoop.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.planning import (GUARD_POINTS, LOOP_GUARD_MARGIN, MODELS, hermite_state,
-                                      rolling_model)
-from drake_hoop.hoop.rig import HardwareConfig
-from drake_hoop.hoop.tasks import LOOP_REST_RATE
+from drake_hoop.hoop.model.dynamics import leave_guard, rolling_derivatives
+from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
+from drake_hoop.hoop.planning.ocp import GUARD_POINTS, MODELS, hermite_state, rolling_model
+from drake_hoop.hoop.planning.plans import LOOP_GUARD_MARGIN
+from drake_hoop.hoop.rig import RigConfig
+from drake_hoop.hoop.control.tasks import LOOP_REST_RATE
 
 OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
 
@@ -248,10 +248,10 @@ def test_the_loop_judge_asks_for_the_ball_at_rest_at_the_end(plan, runs, rate):
     assert (reason == "") if ok else ("did not come to rest" in reason and f"{rate:+.3f}" in reason)
 
 
-@pytest.mark.parametrize("u_max, expected", [(None, HardwareConfig().motor_max_acceleration),
+@pytest.mark.parametrize("u_max, expected", [(None, RigConfig().motor_max_acceleration),
                                              (80.0, 80.0)])
 def test_the_loop_controllers_on_the_rig_saturate_at_the_motor_limit_unless_told(u_max, expected):
-    assert HardwareConfig(controller_u_max=u_max).controller_saturation == expected
+    assert RigConfig(controller_u_max=u_max).controller_saturation == expected
 
 
 def test_sampled_controller_at_50_hz_still_completes(plan, design):
@@ -293,7 +293,7 @@ def test_task1_command_rejects_bad_options(tmp_path, argv, capsys):
 def test_ideal_loop_matches_a_run_at_accuracy_1e_10(plan, x0, monkeypatch):
     """`LOOP_SIMULATION` against the same run at accuracy 1e-10: event times within 1e-6 s,
     the final state within 1e-5 (the issue's bounds)."""
-    import drake_hoop.hoop.loops as loops
+    import drake_hoop.hoop.control.loops as loops
 
     run, _ = run_loop(plan, feedback=True, x0=x0, t_final=plan.Tf + 2.0)
     monkeypatch.setitem(loops.LOOP_SIMULATION, "accuracy", 1e-10)

@@ -21,10 +21,10 @@ from drake_hoop.hoop import (
     run_throw,
     theta_dot_des,
 )
-from drake_hoop.hoop.dynamics import leave_guard
-from drake_hoop.hoop.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.simulate import simulate_hoop
-from drake_hoop.hoop.throw import free_flight, free_flight_state, landing_psi_dot
+from drake_hoop.hoop.model.dynamics import leave_guard
+from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
+from drake_hoop.hoop.model.simulate import simulate_hoop
+from drake_hoop.hoop.planning.throw import free_flight, free_flight_state, landing_psi_dot
 
 PARAMS = HoopParams()
 OUTER = rolling_coefficients(PARAMS, Hoop.OUTER)
@@ -262,7 +262,7 @@ def test_ideal_throw_matches_a_run_at_accuracy_1e_10(plan, design, psi0, monkeyp
     """`throw_simulation` (`THROW_RELEASE_ACCURACY` over the release window) against the whole run at
     1e-10: the release and landing times within 1e-6 s and the final state, theta and the
     spin angle phi included, within 1e-5 (the issue's bounds)."""
-    import drake_hoop.hoop.loops as loops
+    import drake_hoop.hoop.control.loops as loops
 
     run, _ = run_throw(plan, x0=[0, 0, psi0, 0], t_final=6.0, design=design)
     monkeypatch.setitem(loops.THROW_SIMULATION, "accuracy", 1e-10)
@@ -275,8 +275,8 @@ def test_ideal_throw_matches_a_run_at_accuracy_1e_10(plan, design, psi0, monkeyp
 
 
 def test_throw_simulation_tightens_the_release_window(plan):
-    from drake_hoop.hoop.loops import (THROW_RELEASE_ACCURACY, THROW_RELEASE_WINDOW,
-                                       THROW_SIMULATION, throw_simulation)
+    from drake_hoop.hoop.control.loops import (THROW_RELEASE_ACCURACY, THROW_RELEASE_WINDOW,
+                                               THROW_SIMULATION, throw_simulation)
 
     settings = throw_simulation(plan)
     (start, end, accuracy), = settings["accuracy_windows"]

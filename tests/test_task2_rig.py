@@ -10,9 +10,10 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from drake_hoop.hoop import THROW
-from drake_hoop.hoop.lqr import clear_design_cache, design_balance_lqr, design_drive_balance_lqr
-from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.plant import Mode
+from drake_hoop.hoop.control.lqr import (clear_design_cache, design_balance_lqr,
+                                         design_drive_balance_lqr)
+from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
+from drake_hoop.hoop.model.plant import Mode
 from drake_hoop.hoop.rig.balance import DriveBalancer, drive_lag_step
 from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF
 
@@ -23,7 +24,7 @@ RIG_EULER = dict(speed_command="euler", max_hoop_speed=108.0, round_pixels=True)
 
 @pytest.fixture(scope="module")
 def throw_plan():
-    from drake_hoop.hoop.planning import plan_throw
+    from drake_hoop.hoop.planning.plans import plan_throw
 
     return plan_throw()
 
@@ -116,12 +117,12 @@ def test_drive_balancer_catches_a_fast_landing_that_the_sampled_continuous_lqr_d
     # A rate over three camera seeds: the ball put on the inner hoop 0.05 rad beside the top,
     # rolling away at 7 rad/s. The sampled-drive design catches it in at least two, the
     # continuous design sampled every period in at most one.
-    from drake_hoop.hoop.loops import balance_outcome
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.control.loops import balance_outcome
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
     def successes(design):
-        return sum(run_hardware(
-            THROW, throw_plan, HardwareConfig(balance_design=design, seed=seed),
+        return sum(run_rig(
+            THROW, throw_plan, RigConfig(balance_design=design, seed=seed),
             x0=[0.0, 0.0, math.pi + 0.05, 7.0], t_final=1.5, success=balance_outcome,
             initial_mode=Mode.INNER)[1]["success"] for seed in range(3))
 
@@ -141,7 +142,7 @@ def test_a_flight_through_the_inner_hoop_lands_at_once_where_it_is():
     # inwards and sideways: it lands at s = 0 where it is (touchdown map (20) of its polar rate
     # there) and rolls on the inner hoop for the whole period, not after flying on through the
     # hoop for it.
-    from drake_hoop.hoop.dynamics import touchdown_psi_dot
+    from drake_hoop.hoop.model.dynamics import touchdown_psi_dot
 
     ekf = _ekf(True)
     c = rolling_coefficients(HoopParams(), Hoop.INNER)
@@ -181,9 +182,9 @@ def test_a_young_kept_flight_does_not_land_back_on_the_outer_hoop(keep_takeoffs,
 def test_the_euler_staircase_steps_by_the_command_held_after_each_tick(throw_plan):
     # theta_dot_des[k] - theta_dot_des[k-1] = T u[k-1], u[k-1] as it stood just after tick
     # k-1: also over the period of Tf, where the throw controller hands over to coasting.
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    trajectory, _ = run_hardware(THROW, throw_plan, HardwareConfig(**RIG_EULER),
+    trajectory, _ = run_rig(THROW, throw_plan, RigConfig(**RIG_EULER),
                                  t_final=throw_plan.Tf + 0.2)
     t, speed = trajectory.t, trajectory.signals["speed_command"][:, 0]
     u = trajectory.signals["u_command"][:, 0]
@@ -196,13 +197,13 @@ def test_the_euler_staircase_steps_by_the_command_held_after_each_tick(throw_pla
 
 
 def test_balance_design_is_checked_and_described(throw_plan):
-    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+    from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
 
     with pytest.raises(ValueError, match="balance_design"):
-        HardwareConfig(balance_design="fast")
-    config = HardwareConfig(balance_design="continuous")
+        RigConfig(balance_design="fast")
+    config = RigConfig(balance_design="continuous")
     assert config.describe()["balance_design"] == "continuous"
-    _, parts = build_hardware_diagram(THROW, throw_plan, config)
+    _, parts = build_rig_diagram(THROW, throw_plan, config)
     assert "drive_balancer" not in parts
 
 
@@ -212,10 +213,10 @@ def test_task2_on_the_real_rigs_drive_balances_most_perturbed_trials(throw_plan)
     # rig's Euler staircase, the 108 rad/s speed clip and whole-pixel centroids: at least 9 of
     # 12 balance.
     from drake_hoop.hoop import robustness
-    from drake_hoop.hoop.rig import HardwareConfig
+    from drake_hoop.hoop.rig import RigConfig
 
     result = robustness(THROW, trials=12, seed=2, processes=1, plan=throw_plan,
-                        config=HardwareConfig(**RIG_EULER))
+                        config=RigConfig(**RIG_EULER))
     assert result["successes"] >= 9, [o["failure_reason"] for o in result["outcomes"]]
 
 
@@ -226,7 +227,7 @@ def test_task2_on_the_real_rigs_drive_balances_most_perturbed_trials(throw_plan)
 def test_led_nominal_input_integrates_the_plans_input_after_the_lead(throw_plan, lead):
     # Closed form: the led holds u_k over dt_k integrate u* over [lead, Tf] (u* = 0 after Tf),
     # exactly (u* is first-order hold); the gains and k0 stay the design's.
-    from drake_hoop.hoop.lqr import design_throw_tvlqr, lead_nominal_input
+    from drake_hoop.hoop.control.lqr import design_throw_tvlqr, lead_nominal_input
 
     design = design_throw_tvlqr(throw_plan, T)
     led = lead_nominal_input(design, lead)
@@ -245,14 +246,14 @@ def test_led_nominal_input_integrates_the_plans_input_after_the_lead(throw_plan,
 @pytest.mark.parametrize("lead, word", [(-0.01, "lead"), ("0.02", "lead"), (float("nan"), "lead"),
                                         (True, "lead")])
 def test_lead_nominal_input_rejects_bad_leads(throw_plan, lead, word):
-    from drake_hoop.hoop.lqr import design_throw_tvlqr, lead_nominal_input
+    from drake_hoop.hoop.control.lqr import design_throw_tvlqr, lead_nominal_input
 
     with pytest.raises(ValueError, match=word):
         lead_nominal_input(design_throw_tvlqr(throw_plan, T), lead)
 
 
 def test_lead_nominal_input_needs_a_sampled_design(throw_plan):
-    from drake_hoop.hoop.lqr import design_throw_tvlqr, lead_nominal_input
+    from drake_hoop.hoop.control.lqr import design_throw_tvlqr, lead_nominal_input
 
     with pytest.raises(ValueError, match="sampled"):
         lead_nominal_input(design_throw_tvlqr(throw_plan), 0.02)
@@ -267,13 +268,13 @@ def test_lead_nominal_input_needs_a_sampled_design(throw_plan):
 ])
 def test_throw_lead_defaults_to_the_drives_unmodelled_lag_and_is_built(throw_plan, settings,
                                                                         lead):
-    from drake_hoop.hoop.lqr import design_throw_tvlqr
-    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+    from drake_hoop.hoop.control.lqr import design_throw_tvlqr
+    from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
 
-    config = HardwareConfig(**settings)
+    config = RigConfig(**settings)
     assert config.throw_lead == pytest.approx(lead)
     assert config.describe()["throw_feedforward_lead"] == settings.get("throw_feedforward_lead")
-    _, parts = build_hardware_diagram(THROW, throw_plan, config)
+    _, parts = build_rig_diagram(THROW, throw_plan, config)
     u_samples = parts["throw_controller"].design.u_samples
     nominal = design_throw_tvlqr(throw_plan, T).u_samples
     assert np.array_equal(u_samples, nominal) == (lead == 0.0)
@@ -281,10 +282,10 @@ def test_throw_lead_defaults_to_the_drives_unmodelled_lag_and_is_built(throw_pla
 
 @pytest.mark.parametrize("value", [-0.01, "0.02", float("inf"), False])
 def test_throw_feedforward_lead_is_checked(value):
-    from drake_hoop.hoop.rig import HardwareConfig
+    from drake_hoop.hoop.rig import RigConfig
 
     with pytest.raises(ValueError, match="throw_feedforward_lead"):
-        HardwareConfig(throw_feedforward_lead=value)
+        RigConfig(throw_feedforward_lead=value)
 
 
 @pytest.mark.slow
@@ -293,15 +294,15 @@ def test_the_led_throw_lands_more_trials_on_the_real_rigs_drive(throw_plan):
     # c_o, camera noise, 5 % dropped frames) on the rig's Euler staircase: with the default lead
     # at least 28 of the 30 throws balance, and no fewer than without the lead on the same trials.
     from drake_hoop.hoop import robustness
-    from drake_hoop.hoop.rig import HardwareConfig
+    from drake_hoop.hoop.rig import RigConfig
 
     def successes(config):
         result = robustness(THROW, trials=30, seed=5, processes=2, plan=throw_plan, config=config)
         return result["successes"], [o["failure_reason"] for o in result["outcomes"]
                                      if not o["success"]]
 
-    led, reasons = successes(HardwareConfig(**RIG_EULER))
-    unled, _ = successes(HardwareConfig(**RIG_EULER, throw_feedforward_lead=0.0))
+    led, reasons = successes(RigConfig(**RIG_EULER))
+    unled, _ = successes(RigConfig(**RIG_EULER, throw_feedforward_lead=0.0))
     assert led >= 28, reasons
     assert led >= unled, (led, unled)
 
@@ -310,12 +311,12 @@ def test_a_second_run_of_the_same_rig_diagram_repeats_the_first(throw_plan):
     """The plant keeps its last touchdown prediction between calls (the throw's flight updates
     it late in the flight); a later run from the start must not take it up, or its steps, and so
     its events, would depend on the earlier run."""
-    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+    from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
     from drake_hoop.hoop.rig.loop import _initial_context
     from drake_hoop.hybrid import simulate_hybrid
 
-    config = HardwareConfig()
-    diagram, parts = build_hardware_diagram(THROW, throw_plan, config)
+    config = RigConfig()
+    diagram, parts = build_rig_diagram(THROW, throw_plan, config)
     context = _initial_context(diagram, parts, throw_plan.x_traj.value(0.0).ravel(), config)
     runs = [simulate_hybrid(diagram, parts["plant"], throw_plan.Tf + 0.3, context=context.Clone(),
                             accuracy=1e-5, integrator="runge_kutta5", max_step=None,

@@ -15,9 +15,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_hoop import viz
-from drake_hoop.hoop.params import HoopParams
-from drake_hoop.hoop.plant import HoopPlant, Mode
-from drake_hoop.hoop.simulate import input_source
+from drake_hoop.hoop.model.params import HoopParams
+from drake_hoop.hoop.model.plant import HoopPlant, Mode
+from drake_hoop.hoop.model.simulate import input_source
 from drake_hoop.hybrid import simulate_hybrid
 
 CHROMIUM = shutil.which("chromium") or (os.path.exists("/usr/bin/chromium") and "/usr/bin/chromium")
@@ -80,7 +80,7 @@ def _hue(image, rgb, dh=0.03, min_saturation=0.35):
 def _mode_rgb(mode):
     from matplotlib.colors import to_rgb
 
-    from drake_hoop.hoop.figures import MODE_COLORS
+    from drake_hoop.hoop.analysis.figures import MODE_COLORS
 
     return np.array(to_rgb(MODE_COLORS[Mode(mode)])) * 255
 
@@ -200,7 +200,7 @@ def test_live_run_as_builder_hook_prints_url_and_plays_in_real_time(capsys, tmp_
 
 
 def simulate_hoop_short():
-    from drake_hoop.hoop.simulate import simulate_hoop
+    from drake_hoop.hoop.model.simulate import simulate_hoop
 
     return simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.1)
 
@@ -221,7 +221,7 @@ def test_simulator_target_realtime_rate_with_a_visualizer(tmp_path):
 
 
 def test_write_replays_for_every_record(tmp_path):
-    from drake_hoop.hoop.simulate import simulate_hoop
+    from drake_hoop.hoop.model.simulate import simulate_hoop
 
     simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.1).save_npz(tmp_path / "swing.npz")
     t = np.linspace(0, 0.5, 51)
@@ -235,7 +235,7 @@ def test_write_replays_for_every_record(tmp_path):
 
 
 def test_replay_hoop_from_record_and_bad_input(tmp_path):
-    from drake_hoop.hoop.simulate import simulate_hoop
+    from drake_hoop.hoop.model.simulate import simulate_hoop
 
     trajectory = simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.2)
     path = viz.replay_hoop(trajectory, tmp_path / "swing.html")

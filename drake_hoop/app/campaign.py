@@ -264,18 +264,18 @@ def settings_from_args(args) -> CampaignSettings:
     values = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
     if getattr(args, "no_compensation", False):
         values["compensate_delay"] = False
-    hardware = rig_hardware_from_args(args)
+    hardware = rig_settings_from_args(args)
     if hardware:
         values["hardware"] = hardware
     return CampaignSettings(kind=args.kind, **values)
 
 
-#: The rig options of ``drake-hoop robustness`` and the `HardwareConfig` settings they set.
+#: The rig options of ``drake-hoop robustness`` and the `RigConfig` settings they set.
 _RIG_HARDWARE_OPTIONS = ("speed_command", "max_hoop_speed", "lost_ball_frames")
 
 
-def rig_hardware_from_args(args) -> dict:
-    """The `HardwareConfig` settings the rig options (``--speed-command``,
+def rig_settings_from_args(args) -> dict:
+    """The `RigConfig` settings the rig options (``--speed-command``,
     ``--max-hoop-speed``, ``--round-pixels``, ``--lost-ball-frames``) set."""
     hardware = {n: getattr(args, n) for n in _RIG_HARDWARE_OPTIONS
                 if getattr(args, n, None) is not None}
@@ -314,10 +314,10 @@ def run_robustness_command(args) -> int:
         settings = settings_from_args(args)
         outcomes = [robustness_outcome(r) for r in read_table(out / TABLE, settings)]
         from ..campaign import wilson_interval
-        from ..hoop.rig.loop import HardwareConfig
+        from ..hoop.rig.config import RigConfig
 
         successes = record["success"]["successes"]
-        config = HardwareConfig(latency_periods=settings.latency_periods,
+        config = RigConfig(latency_periods=settings.latency_periods,
                                 compensate_delay=settings.compensate_delay, **settings.hardware)
         write_json(out / "robustness.json", {
             "task": settings.task, "trials": settings.trials, "seed": settings.seed,
@@ -434,7 +434,7 @@ def register(subparsers) -> None:
 def register_robustness(subparsers) -> None:
     """Add ``robustness TASK``, the shorthand of ``campaign robustness --task TASK``."""
     p = subparsers.add_parser(
-        "robustness", help="Monte Carlo of the hardware loop (campaign robustness): noise, "
+        "robustness", help="Monte Carlo of the rig loop (campaign robustness): noise, "
                            "5 %% dropped frames, I, b, Rb, c_o off by up to --param-spread")
     p.add_argument("task", choices=("task1", "task2"), help="which task to run")
     p.add_argument("--param-spread", dest="mismatch", type=_number(0.0, MAX_SPREAD),

@@ -150,7 +150,7 @@ class _RememberedInterrupt:
 def _failure(args, err: BaseException) -> int:
     """The exit code of a run that raised ``err``, its one line printed; ``err`` re-raised if it
     is none of the failures the module docstring lists."""
-    from ..hoop.planning import PlanningError
+    from ..hoop.planning.ocp import PlanningError
 
     if isinstance(err, (ValueError, OverflowError)):
         return _error(args, err, 2)

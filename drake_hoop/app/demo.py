@@ -1,7 +1,7 @@
 """``drake-hoop demo``: run everything worth seeing and write one page, ``OUT/index.html``.
 
 Stages, each with a progress line: the drop (the hybrid hoop's modes), Task 1 (the loop), Task 2
-(the throw onto the inner hoop), the hardware loop of both tasks, the juggler and its system ID,
+(the throw onto the inner hoop), the rig loop of both tasks, the juggler and its system ID,
 and the diagram pictures. Each stage writes into its own folder ``OUT/<stage>/``: its figures, its
 records (``.npz``), its summary (``.json``) and a Meshcat replay (``<name>.html``) for every
 recorded run, made from the records by `drake_hoop.viz`. The page shows, per stage, the summary
@@ -82,10 +82,10 @@ def _stages() -> list[Stage]:
               ("task1_ideal", "task1_hardware")),
         Stage("task2", "Task 2: throw the ball onto the inner hoop",
               "Swing the ball up, release it at the planned state, let it fly onto the top of the "
-              "inner hoop and balance it there; ideal loop and hardware loop.",
+              "inner hoop and balance it there; ideal loop and rig loop.",
               ("task2_ideal", "task2_hardware")),
-        Stage("hardware", "Robustness of the hardware loop",
-              "A seeded Monte Carlo of Task 1 through the hardware loop: camera noise, 5 % dropped "
+        Stage("hardware", "Robustness of the rig loop",
+              "A seeded Monte Carlo of Task 1 through the rig loop: camera noise, 5 % dropped "
               "frames and up to 5 % error in the ball's I, b and Rb (the controllers keep the "
               "nominal model)."),
         Stage("juggler", "The 1-DOF juggler and its system ID",
@@ -101,10 +101,10 @@ STAGES = tuple(stage.key for stage in _stages())
 
 # -- the stages -------------------------------------------------------------------------------------
 def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
-    from ..hoop.figures import plot_drop
-    from ..hoop.params import HoopParams
-    from ..hoop.plant import Mode
-    from ..hoop.simulate import simulate_hoop
+    from ..hoop.analysis.figures import plot_drop
+    from ..hoop.model.params import HoopParams
+    from ..hoop.model.plant import Mode
+    from ..hoop.model.simulate import simulate_hoop
 
     params = HoopParams()
     t_final = 0.6 if quick else 1.5
@@ -119,8 +119,8 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
 
 def _stage_task(run_outputs):
     def run(out: pathlib.Path, quick: bool) -> dict:
-        # The hardware loop rides along in the same stage (its block lands in the task's JSON).
-        return run_outputs(out, quick=quick, loop="hardware")
+        # The rig loop rides along in the same stage (its block lands in the task's JSON).
+        return run_outputs(out, quick=quick, loop="rig")
     return run
 
 
@@ -129,9 +129,9 @@ ROBUSTNESS_TRIALS = (2, 12)
 ROBUSTNESS_PROCESSES = (1, 2)
 
 
-def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
-    from ..hoop.rig import robustness
-    from ..hoop.tasks import LOOP
+def _stage_rig(out: pathlib.Path, quick: bool) -> dict:
+    from ..campaign import robustness
+    from ..hoop.control.tasks import LOOP
 
     result = robustness(LOOP, trials=ROBUSTNESS_TRIALS[not quick],
                         processes=ROBUSTNESS_PROCESSES[not quick])
@@ -155,7 +155,7 @@ def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
 
 _RUNNERS = {"drop": _stage_drop, "task1": _stage_task(run_task1_outputs),
             "task2": _stage_task(run_task2_outputs),
-            "hardware": _stage_hardware, "juggler": _stage_juggler}
+            "hardware": _stage_rig, "juggler": _stage_juggler}
 
 
 def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:

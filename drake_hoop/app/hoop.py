@@ -20,11 +20,11 @@ from .cli import BudgetExceeded, stage
 from .io import output_dir as _out_dir
 from .io import quick_mode, save_figure, save_npz
 from .tasks import run_swing_outputs, run_task1_outputs, run_task2_outputs
-from ..hoop.figures import plot_drop
-from ..hoop.params import HoopParams
-from ..hoop.planning import swing_amplitude_limit
-from ..hoop.plant import Mode
-from ..hoop.simulate import simulate_hoop
+from ..hoop.analysis.figures import plot_drop
+from ..hoop.model.params import HoopParams
+from ..hoop.planning.plans import swing_amplitude_limit
+from ..hoop.model.plant import Mode
+from ..hoop.model.simulate import simulate_hoop
 
 __all__ = ["register", "run_drop", "run_task1", "run_task2", "run_swing"]
 
@@ -116,12 +116,20 @@ def _count(minimum: int, maximum: int | None = None):
     return parse
 
 
+#: The closed loops a task runs in; ``hardware`` is an alias of ``rig``.
+LOOPS = ("ideal", "rig")
+
+
+def _loop_name(text: str) -> str:
+    return "rig" if text == "hardware" else text
+
+
 def _add_task_options(p) -> None:
     """Options shared by ``task1`` and ``task2``."""
     p.add_argument("--out", default="out", help="output directory")
-    p.add_argument("--loop", choices=("ideal", "hardware"), default="ideal",
-                   help="ideal: continuous full-state feedback; hardware: the sampled rig loop "
-                        "of drake_hoop.hoop.rig")
+    p.add_argument("--loop", type=_loop_name, choices=LOOPS, default="ideal",
+                   help="ideal: continuous full-state feedback; rig: the sampled rig loop of "
+                        "drake_hoop.hoop.rig (also spelt 'hardware')")
     p.add_argument("--meshcat", action="store_true", help="attach a Meshcat visualiser")
     p.add_argument("--quick", action="store_true", help="coarse, fast settings")
 

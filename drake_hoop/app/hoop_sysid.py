@@ -13,9 +13,9 @@ import numpy as np
 
 from .cli import stage
 from .io import output_dir, save_figure, write_json, write_text
-from ..hoop.params import HoopParams
-from ..hoop.sysid import (EXCITATIONS, MAX_DURATION, MIN_DURATION, format_table, identify_hoop,
-                          simulate_hoop_experiment, table_rows)
+from ..hoop.model.params import HoopParams
+from ..hoop.analysis.sysid import (EXCITATIONS, MAX_DURATION, MIN_DURATION, format_table,
+                                   identify_hoop, simulate_hoop_experiment, table_rows)
 
 __all__ = ["register", "hoop_sysid", "write_hoop_sysid_outputs", "sysid_figure"]
 

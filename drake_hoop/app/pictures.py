@@ -21,10 +21,10 @@ import sys
 
 from .cli import stage
 from .io import write_text
-from ..hoop.loops import build_loop_diagram, build_throw_diagram
-from ..hoop.planning import plan_loop, plan_throw
-from ..hoop.rig import build_hardware_diagram
-from ..hoop.tasks import LOOP, THROW
+from ..hoop.control.loops import build_loop_diagram, build_throw_diagram
+from ..hoop.planning.plans import plan_loop, plan_throw
+from ..hoop.rig import build_rig_diagram
+from ..hoop.control.tasks import LOOP, THROW
 from ..juggler.loop import build_juggler_diagram
 
 __all__ = ["DIAGRAMS", "DEFAULT_DIR", "build_diagram", "graphviz_source", "normalize_graphviz",
@@ -45,7 +45,7 @@ def _ideal(build, plan):
 
 def _rig(task):
     """The rig loop of ``task`` around its default plan."""
-    return lambda: build_hardware_diagram(task, task.plan())[0]
+    return lambda: build_rig_diagram(task, task.plan())[0]
 
 
 def _juggler(layer):

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 from .cli import stage
 from .io import output_dir, quick_mode, save_figure, write_json
-from ..hoop.regions import balance_region, hold_region, loop_funnel, validate_region
-from ..hoop.regions_figures import plot_funnel, plot_region
+from ..hoop.analysis.regions import balance_region, hold_region, loop_funnel, validate_region
+from ..hoop.analysis.region_figures import plot_funnel, plot_region
 
 __all__ = ["register", "run_roa", "SAMPLE_COUNTS"]
 
@@ -39,7 +39,7 @@ def _stationary(args, counts) -> dict:
 
 
 def _funnel(args, counts) -> dict:
-    from ..hoop.planning import plan_loop
+    from ..hoop.planning.plans import plan_loop
 
     with stage("planning the loop"):
         plan = plan_loop(knots=31 if args.quick else 51)

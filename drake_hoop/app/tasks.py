@@ -1,7 +1,7 @@
 """The files of ``drake-hoop task1|task2|swing`` and of the demo's task stages.
 
 `run_task1_outputs`, `run_swing_outputs` (both through `run_rolling_outputs`) and
-`run_task2_outputs` plan, design, run and write; `run_task_hardware` adds the ``--loop hardware``
+`run_task2_outputs` plan, design, run and write; `run_task_rig` adds the ``--loop rig``
 block. The command-line names of the tasks, ``task1``, ``task2`` and ``swing``, map to the task
 objects in `TASKS`.
 """
@@ -10,16 +10,16 @@ from __future__ import annotations
 
 from .cli import stage
 from .io import output_dir, save_figure, save_npz, write_json
-from ..hoop.figures import plot_hardware, plot_task1, plot_task2
-from ..hoop.controllers import make_loop_controller
-from ..hoop.loops import run_throw
-from ..hoop.params import HoopParams
-from ..hoop.rig import HardwareConfig, run_hardware
-from ..hoop.tasks import LOOP, SWING, THROW
+from ..hoop.analysis.figures import plot_rig, plot_task1, plot_task2
+from ..hoop.control.controllers import make_loop_controller
+from ..hoop.control.loops import run_throw
+from ..hoop.model.params import HoopParams
+from ..hoop.rig import RigConfig, run_rig
+from ..hoop.control.tasks import LOOP, SWING, THROW
 
-__all__ = ["TASKS", "run_task1_outputs", "run_task2_outputs", "run_task_hardware",
-           "run_swing_outputs", "run_rolling_outputs", "run_rolling_hardware",
-           "hardware_config_from_args"]
+__all__ = ["TASKS", "run_task1_outputs", "run_task2_outputs", "run_task_rig",
+           "run_swing_outputs", "run_rolling_outputs", "run_rolling_rig",
+           "rig_config_from_args"]
 
 #: The tasks by their command-line names.
 TASKS = {"task1": LOOP, "task2": THROW, "swing": SWING}
@@ -40,51 +40,51 @@ def _arg(args, name, default):
     return default if value is None else value
 
 
-def hardware_config_from_args(args, **settings) -> HardwareConfig:
-    """The rig loop's `HardwareConfig` from the optional ``args`` attributes
+def rig_config_from_args(args, **settings) -> RigConfig:
+    """The rig loop's `RigConfig` from the optional ``args`` attributes
     ``latency_periods`` (2), ``seed`` (0), ``no_compensation`` (False) and ``dropout`` (0),
     and ``settings``; a latency of 0 stays 0."""
-    return HardwareConfig(latency_periods=_arg(args, "latency_periods", 2),
+    return RigConfig(latency_periods=_arg(args, "latency_periods", 2),
                           seed=_arg(args, "seed", 0),
                           compensate_delay=not _arg(args, "no_compensation", False),
                           dropout_probability=float(_arg(args, "dropout", 0.0)), **settings)
 
 
-def run_task_hardware(task_name: str, plan, args, out_dir, *, controller=None,
+def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
                       name: str | None = None, **settings) -> dict:
-    """``drake-hoop task1|task2 --loop hardware``: run the rig loop, write its PNG and record.
+    """``drake-hoop task1|task2 --loop rig``: run the rig loop, write its PNG and record.
 
-    Reads the optional ``args`` attributes of `hardware_config_from_args`. Writes
+    Reads the optional ``args`` attributes of `rig_config_from_args`. Writes
     ``<name>.png`` (estimate against truth) and ``<name>.npz`` into ``out_dir``
     (``name``: ``<task>_hardware`` by default).
 
     Parameters
     ----------
     controller : LeafSystem, optional
-        A sampled controller instead of the task's (see `build_hardware_diagram`).
+        A sampled controller instead of the task's (see `build_rig_diagram`).
     **settings
-        Further `HardwareConfig` settings (e.g. ``plant_params``).
+        Further `RigConfig` settings (e.g. ``plant_params``).
 
     Returns
     -------
     dict
-        The `drake_hoop.hoop.rig.loop.hardware_summary` block (the task JSON's ``"hardware"``),
+        The `drake_hoop.hoop.rig.judge.rig_summary` block (the task JSON's ``"hardware"``),
         with ``png`` and ``npz`` paths.
     """
     out = output_dir(out_dir)
-    config = hardware_config_from_args(args, **settings)
-    trajectory, summary = run_hardware(TASKS[task_name], plan, config, controller=controller)
+    config = rig_config_from_args(args, **settings)
+    trajectory, summary = run_rig(TASKS[task_name], plan, config, controller=controller)
     summary["task"] = task_name
     if trajectory is not None:
         name = name or f"{task_name}_hardware"
         png, npz = out / f"{name}.png", out / f"{name}.npz"
-        save_figure(plot_hardware(trajectory, summary, plan=plan), png, dpi=110)
+        save_figure(plot_rig(trajectory, summary, plan=plan), png, dpi=110)
         save_npz(npz, **trajectory.arrays())
         summary.update(png=str(png), npz=str(npz))
     return summary
 
 
-def run_rolling_hardware(task_name: str, plan, args, out_dir) -> dict:
+def run_rolling_rig(task_name: str, plan, args, out_dir) -> dict:
     """Figure 6 on the rig: the TVLQR and the planned input alone (FF) of a rolling task
     (``task1``, ``swing``) through the rig loop, with the identified rig
     (`HoopParams.identified`) as the true plant.
@@ -92,14 +92,14 @@ def run_rolling_hardware(task_name: str, plan, args, out_dir) -> dict:
     Returns
     -------
     dict
-        ``hardware`` (the TVLQR's `hardware_summary`) and ``feedforward_hardware`` (the FF run's
+        ``hardware`` (the TVLQR's `rig_summary`) and ``feedforward_hardware`` (the FF run's
         `loop_summary`, the keys of ``feedforward``, with ``success``, ``failure_reason`` and
         its files).
     """
     truth = HoopParams.identified()
-    tvlqr = run_task_hardware(task_name, plan, args, out_dir, plant_params=truth)
-    period = hardware_config_from_args(args).period
-    ff = run_task_hardware(task_name, plan, args, out_dir, plant_params=truth,
+    tvlqr = run_task_rig(task_name, plan, args, out_dir, plant_params=truth)
+    period = rig_config_from_args(args).period
+    ff = run_task_rig(task_name, plan, args, out_dir, plant_params=truth,
                            controller=make_loop_controller(plan, feedback=False, period=period),
                            name=f"{task_name}_feedforward_hardware")
     block = dict(ff.get("task_summary") or {})
@@ -123,7 +123,7 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
 
     Writes ``task1.json``, ``task1_plan.npz``, ``task1_feedback.npz``, ``task1_feedforward.npz`` and
     ``task1.png`` (the analogue of the hoop paper's figure 6) into ``out_dir``, printing a
-    progress line per stage. With ``loop="hardware"`` also `run_task1_hardware`'s two rig runs
+    progress line per stage. With ``loop="rig"`` also `run_task_rig`'s two rig runs
     (``"hardware"`` and ``"feedforward_hardware"`` in task1.json).
 
     Parameters
@@ -135,8 +135,8 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     **opts
         ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0.05 rad: the initial
         ball angle of both runs, the paper's perturbed start), ``loops`` (1) and ``direction``
-        (-1) of `drake_hoop.hoop.planning.plan_loop`, ``loop`` ("ideal" or "hardware"),
-        ``meshcat`` (bool), ``args`` (the parsed CLI arguments, handed to the hardware loop).
+        (-1) of `drake_hoop.hoop.planning.plan_loop`, ``loop`` ("ideal" or "rig"),
+        ``meshcat`` (bool), ``args`` (the parsed CLI arguments, handed to the rig loop).
 
     Returns
     -------
@@ -189,9 +189,9 @@ def run_rolling_outputs(task_name: str, out_dir, quick: bool, plan_options: dict
                "target": {**plan_options, "psi": task.psi_target(plan)},
                "feedback": {**fb_summary, "success": success, "failure_reason": reason},
                "feedforward": ff_summary}
-    if opts.get("loop", "ideal") == "hardware":
-        with stage("hardware loop (TVLQR and feedforward)"):
-            summary.update(run_rolling_hardware(task_name, plan, opts.get("args"), out))
+    if opts.get("loop", "ideal") == "rig":
+        with stage("rig loop (TVLQR and feedforward)"):
+            summary.update(run_rolling_rig(task_name, plan, opts.get("args"), out))
     files = {"json": out / f"{task_name}.json", "plan": out / f"{task_name}_plan.npz",
              "feedback": out / f"{task_name}_feedback.npz",
              "feedforward": out / f"{task_name}_feedforward.npz",
@@ -241,9 +241,9 @@ def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
                "release": plan_block["release"], "theta_dot_des": plan.theta_dot_des,
                "predicted_landing": plan_block["predicted_landing"], "psi0": psi0,
                "closed_loop": closed_summary}
-    if opts.get("loop", "ideal") == "hardware":
-        with stage("hardware loop"):
-            summary["hardware"] = run_task_hardware("task2", plan, opts.get("args"), out)
+    if opts.get("loop", "ideal") == "rig":
+        with stage("rig loop"):
+            summary["hardware"] = run_task_rig("task2", plan, opts.get("args"), out)
     files = {"json": out / "task2.json", "plan": out / "task2_plan.npz",
              "closed_loop": out / "task2_closed_loop.npz", "figure": out / "task2.png"}
     save_npz(files["plan"], **plan.npz_arrays())

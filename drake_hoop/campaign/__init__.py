@@ -17,16 +17,25 @@ report
     The table's columns and text form, `wilson_interval`, `summarize`, `outcome_figure`.
 runner
     `run_campaign` on Dask, `run_robustness_campaign` (``robustness()``'s summary).
+robustness
+    `robustness`, the rig's seeded Monte Carlo of one hoop task.
+plans
+    `portable_plan` / `restore_plan`: plans as picklable data for the workers.
+
+May import: ``drake_hoop.hoop``, ``drake_hoop.juggler`` and the shared bottom layers.
 """
 
+from .plans import portable_plan, restore_plan
 from .report import columns, format_row, outcome_figure, parse_row, summarize, wilson_interval
 from .runner import (MAX_WORKERS, CampaignResult, dask_client, run_campaign,
                      run_robustness_campaign)
 from .settings import KINDS, MAX_TRIALS, CampaignSettings, trial_seed
+from .robustness import robustness
 from .trials import run_trial, trial_inputs
 
 __all__ = [
     "KINDS", "MAX_TRIALS", "MAX_WORKERS", "CampaignSettings", "CampaignResult", "trial_seed",
     "trial_inputs", "run_trial", "run_campaign", "run_robustness_campaign", "dask_client",
     "columns", "format_row", "parse_row", "wilson_interval", "summarize", "outcome_figure",
+    "robustness", "portable_plan", "restore_plan",
 ]

@@ -21,7 +21,7 @@ from typing import Callable
 from ..checks import check_integer
 from .report import summarize, wilson_interval
 from .settings import CampaignSettings
-from .trials import OUTPUT_COLUMNS, hardware_overrides, prepare_context, run_trial, trial_inputs
+from .trials import OUTPUT_COLUMNS, rig_overrides, prepare_context, run_trial, trial_inputs
 
 __all__ = ["CampaignResult", "MAX_WORKERS", "CONNECT_TIMEOUT_S", "run_campaign", "run_robustness_campaign",
            "dask_client", "robustness_outcome"]
@@ -252,7 +252,7 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
         Workers of the local Dask cluster (all cores by default).
     plan : optional
         The task's plan (planned with its defaults if omitted).
-    config : HardwareConfig, optional
+    config : RigConfig, optional
         The unperturbed settings; its latency and compensation become the campaign's.
     mismatch, dropout_probability : float
         The perturbation's largest relative error of I, b, Rb and its frame-drop probability.
@@ -270,21 +270,21 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
         perturbation drawn, success, failure reason, tracking error, frames, seconds) and
         ``seconds``.
     """
-    from ..hoop.rig.loop import HardwareConfig
-    from ..hoop.tasks import LOOP, THROW
+    from ..hoop.rig.config import RigConfig
+    from ..hoop.control.tasks import LOOP, THROW
 
     if task in (LOOP, THROW):
         task = "task1" if task is LOOP else "task2"
     if processes is not None:
         check_integer("processes", processes, minimum=1, maximum=MAX_WORKERS)
-    config = config if config is not None else HardwareConfig()
-    if not isinstance(config, HardwareConfig):
-        raise ValueError(f"config must be a HardwareConfig, got {config!r}")
+    config = config if config is not None else RigConfig()
+    if not isinstance(config, RigConfig):
+        raise ValueError(f"config must be a RigConfig, got {config!r}")
     settings = CampaignSettings(kind="robustness", task=task, trials=trials, seed=seed,
                                 mismatch=mismatch, dropout_probability=dropout_probability,
                                 latency_periods=config.latency_periods,
                                 compensate_delay=config.compensate_delay,
-                                hardware=hardware_overrides(config))
+                                hardware=rig_overrides(config))
     result = run_campaign(settings, client=client, scheduler=scheduler, workers=processes,
                           plan=plan, on_row=progress)
     outcomes = [robustness_outcome(row) for row in result.rows]

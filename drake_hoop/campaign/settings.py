@@ -115,7 +115,7 @@ class CampaignSettings:
     dropout_probability : float
         Probability of a dropped camera frame (rig kinds).
     hardware : dict
-        Other `HardwareConfig` settings of the rig (e.g. ``{"pixel_noise": 2.0}``).
+        Other `RigConfig` settings of the rig (e.g. ``{"pixel_noise": 2.0}``).
     periods : tuple of float
         Juggler reference periods T_r swept, s (juggle).
     juggle_periods : int
@@ -159,7 +159,7 @@ class CampaignSettings:
         set_("spreads", _tuple_of("spreads", self.spreads, _spread))
         set_("periods", _tuple_of("periods", self.periods, _period))
         if not isinstance(self.hardware, dict):
-            raise ValueError(f"hardware must be a dict of HardwareConfig settings, got "
+            raise ValueError(f"hardware must be a dict of RigConfig settings, got "
                              f"{self.hardware!r}")
         set_("hardware", dict(self.hardware))
         total = self.trials * len(self.points())

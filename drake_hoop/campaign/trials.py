@@ -3,7 +3,7 @@
 `trial_inputs` draws a trial's inputs from (settings, index); `run_trial` runs it and returns its
 row. The calls into the other libraries are all here:
 
-- hoop rig: ``HardwareConfig``, ``run_hardware``, ``draw_perturbation``, ``perturbed_config``,
+- hoop rig: ``RigConfig``, ``run_rig``, ``draw_perturbation``, ``perturbed_config``,
   the plan shipping helpers ``portable_plan`` / ``restore_plan`` (Drake trajectories do not
   pickle), and the task objects named by the settings' ``"task1"`` / ``"task2"``;
 - juggler: ``JugglerSetup``, ``run_juggler``, ``run_summary``.
@@ -24,7 +24,7 @@ __all__ = [
     "trial_inputs",
     "prepare_context",
     "run_trial",
-    "hardware_overrides",
+    "rig_overrides",
     "hoop_task",
 ]
 
@@ -41,7 +41,7 @@ OUTPUT_COLUMNS = {"robustness": _RIG_OUTPUTS, "latency": _RIG_OUTPUTS, "spread":
                   "juggle": ["tracking_from_impact", "max_timing_error_s", "max_speed_error_m_s",
                              "n_impacts"]}
 
-#: `HardwareConfig` settings each trial sets itself (not allowed in ``settings.hardware``).
+#: `RigConfig` settings each trial sets itself (not allowed in ``settings.hardware``).
 CONTROLLED_HARDWARE_SETTINGS = ("latency_periods", "compensate_delay", "seed",
                                 "dropout_probability", "plant_params")
 
@@ -59,7 +59,7 @@ def trial_inputs(settings: CampaignSettings, index: int) -> dict:
         return {"period": point["period"], "replicate": replicate,
                 "juggler_seed": int(state & 0x7FFFFFFF), "layer": settings.layer,
                 "juggle_periods": settings.juggle_periods}
-    from ..hoop.rig.montecarlo import draw_perturbation
+    from ..hoop.rig.perturbation import draw_perturbation
 
     spread = point.get("spread", settings.mismatch)
     drawn = draw_perturbation(settings.seed, replicate, spread, settings.dropout_probability)
@@ -76,32 +76,32 @@ def trial_inputs(settings: CampaignSettings, index: int) -> dict:
 def hoop_task(name: str):
     """The hoop task object a campaign's ``task`` setting names (``"task1"``: the loop,
     ``"task2"``: the throw)."""
-    from ..hoop.tasks import LOOP, THROW
+    from ..hoop.control.tasks import LOOP, THROW
 
     return {"task1": LOOP, "task2": THROW}[name]
 
 
-def hardware_overrides(config) -> dict:
-    """The settings of a `HardwareConfig` that differ from its defaults, less those each trial
+def rig_overrides(config) -> dict:
+    """The settings of a `RigConfig` that differ from its defaults, less those each trial
     sets itself (`CONTROLLED_HARDWARE_SETTINGS`), as ``CampaignSettings.hardware``."""
-    from ..hoop.rig.loop import HardwareConfig
+    from ..hoop.rig.config import RigConfig
 
-    default = HardwareConfig().describe()
+    default = RigConfig().describe()
     return {k: v for k, v in config.describe().items()
             if k not in CONTROLLED_HARDWARE_SETTINGS and v != default[k]}
 
 
 def _base_config(settings: CampaignSettings):
-    from ..hoop.rig.loop import HardwareConfig
+    from ..hoop.rig.config import RigConfig
 
     fixed = sorted(set(settings.hardware) & set(CONTROLLED_HARDWARE_SETTINGS))
     if fixed:
         raise ValueError(f"hardware must not set {fixed}: each trial sets them")
     try:
-        return HardwareConfig(**settings.hardware)
+        return RigConfig(**settings.hardware)
     except TypeError:
-        allowed = sorted(f.name for f in dataclasses.fields(HardwareConfig))
-        raise ValueError(f"hardware holds settings HardwareConfig does not have: "
+        allowed = sorted(f.name for f in dataclasses.fields(RigConfig))
+        raise ValueError(f"hardware holds settings RigConfig does not have: "
                          f"{sorted(settings.hardware)}; allowed: {allowed}") from None
 
 
@@ -112,11 +112,11 @@ def prepare_context(settings: CampaignSettings, plan=None) -> dict:
     Raises
     ------
     ValueError
-        If ``settings.hardware`` is not a valid set of `HardwareConfig` settings.
+        If ``settings.hardware`` is not a valid set of `RigConfig` settings.
     """
     if not settings.rig:
         return {"key": None}
-    from ..hoop.rig.montecarlo import portable_plan
+    from .plans import portable_plan
 
     _base_config(settings)
     plan = plan if plan is not None else hoop_task(settings.task).plan()
@@ -128,7 +128,7 @@ _PLANS: dict = {}
 
 def _plan(context):
     """The context's plan as Drake objects, restored once per process."""
-    from ..hoop.rig.montecarlo import restore_plan
+    from .plans import restore_plan
 
     key = context["key"]
     if key not in _PLANS:
@@ -139,14 +139,14 @@ def _plan(context):
 
 
 def _rig_outcome(settings, inputs, context):
-    from ..hoop.rig.loop import run_hardware
-    from ..hoop.rig.montecarlo import perturbed_config
+    from ..hoop.rig.loop import run_rig
+    from ..hoop.rig.perturbation import perturbed_config
 
     plan = _plan(context)
     config = _base_config(settings).replace(latency_periods=inputs["latency_periods"],
                                             compensate_delay=inputs["compensate_delay"])
     config = perturbed_config(config, plan.params, inputs)
-    _, s = run_hardware(hoop_task(inputs["task"]), plan, config)
+    _, s = run_rig(hoop_task(inputs["task"]), plan, config)
     return s["success"], s["failure_reason"], {
         "tracking_psi_rms": s.get("tracking", {}).get("psi_rms"),
         "frames_dropped": s.get("frames", {}).get("dropped"),

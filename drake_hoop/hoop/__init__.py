@@ -1,24 +1,32 @@
 """The ball in a double hoop: hybrid plant, simulation, planning, control, the two tasks (and the
-swing) and the rig loop."""
+swing) and the rig loop.
 
-from .controllers import (ModeSupervisor, StationaryLqr, TrajectoryStabilizer,
-                          make_balance_controller, make_loop_controller)
-from .dynamics import RollingBall, RollingBall_
-from .loops import (add_throw_controllers, build_loop_diagram, build_throw_diagram, loop_summary,
-                    run_balance, run_loop, run_throw, throw_summary)
-from .lqr import (StationaryDesign, TvlqrDesign, design_balance_lqr, design_hold_lqr,
-                  design_loop_tvlqr, design_sampled_tvlqr, design_throw_tvlqr, design_tvlqr)
-from .params import Hoop, HoopParams, rolling_coefficients
-from .planning import PlannedThrow, PlannedTrajectory, PlanningError, plan_loop, plan_throw
-from .plant import OUTPUT_NAMES, HoopPlant, Mode
-from .rig import (Camera, DelayCompensatedEKF, HardwareConfig, Motor, SpeedCommandIntegrator,
-                  build_hardware_diagram, latency_sweep, robustness, run_hardware)
-from .simulate import simulate_hoop
-from .tasks import LOOP, THROW, LoopTask, ThrowTask
-from .planning import ViaPoint, plan_swing, solve_rolling_ocp
-from .swing import judge_swing, swing_summary
-from .tasks import SWING, SwingTask
-from .throw import release_state, theta_dot_des
+Parts, bottom up (each may import only those before it): `model` (parameters, dynamics, the
+hybrid plant), `planning` (the OCP and the task plans), `control` (designs, controller systems,
+the ideal loops, the task objects), `rig` (the simulated rig), `analysis` (regions of attraction,
+identification, figures). The names below are the public API; ``HardwareConfig``,
+``run_hardware`` and ``build_hardware_diagram`` are aliases of the rig's names. The rig's Monte
+Carlo is `drake_hoop.campaign.robustness`.
+"""
+
+from .control.controllers import (ModeSupervisor, StationaryLqr, TrajectoryStabilizer,
+                                  make_balance_controller, make_loop_controller)
+from .control.loops import (add_throw_controllers, build_loop_diagram, build_throw_diagram,
+                            loop_summary, run_balance, run_loop, run_throw, throw_summary)
+from .control.lqr import (StationaryDesign, TvlqrDesign, design_balance_lqr, design_hold_lqr,
+                          design_loop_tvlqr, design_sampled_tvlqr, design_throw_tvlqr, design_tvlqr)
+from .control.swing import judge_swing, swing_summary
+from .control.tasks import LOOP, SWING, THROW, LoopTask, SwingTask, ThrowTask
+from .model.dynamics import RollingBall, RollingBall_
+from .model.params import Hoop, HoopParams, rolling_coefficients
+from .model.plant import OUTPUT_NAMES, HoopPlant, Mode
+from .model.simulate import simulate_hoop
+from .planning.ocp import PlannedTrajectory, PlanningError, ViaPoint, solve_rolling_ocp
+from .planning.plans import PlannedThrow, plan_loop, plan_swing, plan_throw
+from .planning.throw import release_state, theta_dot_des
+from .rig import (Camera, DelayCompensatedEKF, HardwareConfig, Motor, RigConfig,
+                  SpeedCommandIntegrator, build_hardware_diagram, build_rig_diagram,
+                  latency_sweep, run_hardware, run_rig)
 
 __all__ = [
     "Hoop",
@@ -66,10 +74,12 @@ __all__ = [
     "loop_summary",
     "throw_summary",
     # the rig loop
+    "RigConfig",
+    "run_rig",
+    "build_rig_diagram",
+    "latency_sweep",
     "HardwareConfig",
     "run_hardware",
-    "robustness",
-    "latency_sweep",
     "build_hardware_diagram",
     "Camera",
     "Motor",

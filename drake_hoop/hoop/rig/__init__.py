@@ -1,14 +1,28 @@
 """The rig of the double hoop in simulation: camera, delay-compensated EKF, speed-mode motor, the
-closed rig loop with its lost-ball stop, Task 2's landing speed matcher and sampled-drive balancer, and its Monte Carlo (docs/modelling.md, "The rig")."""
+closed rig loop with its lost-ball stop, Task 2's landing speed matcher and sampled-drive
+balancer, and the perturbation of one Monte Carlo trial (docs/modelling.md, "The rig").
 
-from .camera import Camera
-from .estimation import DelayCompensatedEKF
-from .loop import HardwareConfig, build_hardware_diagram, latency_sweep, run_hardware
-from .landing import LandingSpeedMatcher
+May import: ``drake_hoop.hoop.model``, ``.planning``, ``.control`` and the shared bottom layers.
+
+``HardwareConfig``, ``run_hardware`` and ``build_hardware_diagram`` are aliases of `RigConfig`,
+`run_rig` and `build_rig_diagram`, so that scripts written with the older names run.
+"""
+
 from .balance import DriveBalancer
-from .montecarlo import draw_perturbation, perturbed_config, robustness
+from .builder import build_rig_diagram
+from .camera import Camera
+from .config import RigConfig
+from .estimation import DelayCompensatedEKF
+from .judge import rig_summary
+from .landing import LandingSpeedMatcher
+from .loop import latency_sweep, run_rig
 from .motor import EulerSpeedCommand, Motor, SpeedCommandIntegrator
+from .perturbation import draw_perturbation, perturbed_config
 from .safety import LostBallStop
+
+HardwareConfig = RigConfig
+run_hardware = run_rig
+build_hardware_diagram = build_rig_diagram
 
 __all__ = [
     "Camera",
@@ -19,11 +33,14 @@ __all__ = [
     "LostBallStop",
     "LandingSpeedMatcher",
     "DriveBalancer",
-    "HardwareConfig",
-    "build_hardware_diagram",
-    "run_hardware",
+    "RigConfig",
+    "build_rig_diagram",
+    "run_rig",
+    "rig_summary",
     "latency_sweep",
     "draw_perturbation",
     "perturbed_config",
-    "robustness",
+    "HardwareConfig",
+    "run_hardware",
+    "build_hardware_diagram",
 ]

@@ -17,9 +17,9 @@ import math
 import numpy as np
 
 from ...checks import check_instance, check_positive
-from ..dynamics import wrap_angle
-from ..lqr import DriveBalanceDesign
-from ..plant import Mode
+from ..model.dynamics import wrap_angle
+from ..control.lqr import DriveBalanceDesign
+from ..model.plant import Mode
 from .applied import AppliedCommand
 from .camera import tick_index
 from .override import HeldCommandOverride

@@ -64,10 +64,10 @@ from ...checks import (check_bool, check_choice, check_finite_vector, check_inst
                        check_integer, check_positive)
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from .applied import AppliedCommand
-from ..dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff, touchdown_psi_dot,
-                        wrap_angle)
-from ..params import Hoop, HoopParams, rolling_coefficients
-from ..plant import Mode, parse_mode
+from ..model.dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff,
+                              touchdown_psi_dot, wrap_angle)
+from ..model.params import Hoop, HoopParams, rolling_coefficients
+from ..model.plant import Mode, parse_mode
 
 __all__ = ["DelayCompensatedEKF", "EstimatorMemory", "FLIGHT_MODELS",
            "rolling_step", "rolling_jacobian"]
@@ -334,8 +334,8 @@ class DelayCompensatedEKF(LeafSystem):
     motor_time_constant : float, optional
         Time constant of the motor's speed loop, s: the filter predicts the hoop's speed from
         the commands through this first-order lag (see the module docstring). None (the
-        default): theta_dot is the integral of u, as in the paper. The hardware loop passes its
-        motor's (`HardwareConfig.motor_time_constant`, `HardwareConfig.estimator_motor_model`).
+        default): theta_dot is the integral of u, as in the paper. The rig loop passes its
+        motor's (`RigConfig.motor_time_constant`, `RigConfig.estimator_motor_model`).
     command_changes : sequence of float
         Times between the ticks at which the command changes, s (none by default; the hardware
         loop passes the plan's Tf, where the sampled controller hands over).

@@ -23,9 +23,9 @@ import math
 import numpy as np
 
 from ...checks import check_bool, check_positive
-from ..dynamics import ballistic, touchdown_psi_dot, wrap_angle
-from ..params import Hoop, HoopParams, rolling_coefficients
-from ..plant import Mode
+from ..model.dynamics import ballistic, touchdown_psi_dot, wrap_angle
+from ..model.params import Hoop, HoopParams, rolling_coefficients
+from ..model.plant import Mode
 from .override import HeldCommandOverride
 
 __all__ = ["LandingSpeedMatcher", "predict_touchdown", "capture_rate"]

@@ -21,7 +21,7 @@ from pydrake.math import cos, sin
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..checks import check_instance_or_default
+from ...checks import check_instance_or_default
 from .params import Hoop, HoopParams, RollingCoefficients, rolling_coefficients
 
 __all__ = [

@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import enum
 
-from ..checks import check_positive
+from ...checks import check_positive
 
 __all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
 

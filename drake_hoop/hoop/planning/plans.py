@@ -25,11 +25,10 @@ import numbers
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_instance_or_default, check_integer, check_positive
+from ...checks import check_instance_or_default, check_integer, check_positive
 from .ocp import (GUARD_POINTS, MODELS, SOLVERS, PlannedTrajectory, PlanningError, ViaPoint,
-                  check_horizon, clear_plan_cache, hermite_state, rolling_model,
-                  solve_rolling_ocp)
-from .params import HoopParams
+                  check_horizon, clear_plan_cache, hermite_state, rolling_model, solve_rolling_ocp)
+from ..model.params import HoopParams
 from .throw import predict_landing, release_state, theta_dot_des
 
 __all__ = [

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..checks import check_finite_number, check_positive
-from ..hybrid import HybridTrajectory
+from ...checks import check_finite_number, check_positive
+from ...hybrid import HybridTrajectory
 from .loops import loop_summary
 
 __all__ = ["SWING_AMPLITUDE_TOLERANCE", "SWING_REST_TOLERANCE", "plan_peak", "swing_summary",

@@ -24,10 +24,10 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from scipy.linalg import expm
 
-from ..checks import check_choice, check_cost_weight, check_instance, check_positive
-from .dynamics import RollingBall_, rolling_derivatives
-from .params import Hoop, HoopParams, rolling_coefficients
-from .planning import PlannedTrajectory
+from ...checks import check_choice, check_cost_weight, check_instance, check_positive
+from ..model.dynamics import RollingBall_, rolling_derivatives
+from ..model.params import Hoop, HoopParams, rolling_coefficients
+from ..planning.ocp import PlannedTrajectory
 
 __all__ = [
     "check_plan",

@@ -7,8 +7,8 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import Trajectory
 
-from ..hybrid import HybridTrajectory, simulate_hybrid
-from ..checks import check_finite_vector, check_instance_or_default, check_positive
+from ...hybrid import HybridTrajectory, simulate_hybrid
+from ...checks import check_finite_vector, check_instance_or_default, check_positive
 from .params import HoopParams
 from .plant import HoopPlant, Mode, parse_mode
 

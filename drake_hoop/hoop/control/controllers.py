@@ -34,10 +34,10 @@ from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSourc
                                         TrajectorySource, ZeroOrderHold)
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import check_positive
+from ...checks import check_positive
 from .lqr import (TICK_TOLERANCE, StationaryDesign, TvlqrDesign, design_balance_lqr,
                   design_hold_lqr, design_loop_tvlqr)
-from .params import HoopParams
+from ..model.params import HoopParams
 
 __all__ = [
     "StationaryLqr",

@@ -34,13 +34,13 @@ from pydrake.trajectories import PiecewisePolynomial
 from scipy.optimize import least_squares
 from scipy.signal import chirp, max_len_seq, savgol_filter
 
-from ..checks import check_integer, check_positive
-from ..hybrid import simulate_hybrid
-from .params import Hoop, HoopParams, rolling_coefficients
-from .plant import HoopPlant, Mode
-from .rig.camera import Camera
-from .rig.loop import HardwareConfig
-from .rig.motor import Motor, SpeedCommandIntegrator
+from ...checks import check_integer, check_positive
+from ...hybrid import simulate_hybrid
+from ..model.params import Hoop, HoopParams, rolling_coefficients
+from ..model.plant import HoopPlant, Mode
+from ..rig.camera import Camera
+from ..rig.config import RigConfig
+from ..rig.motor import Motor, SpeedCommandIntegrator
 
 __all__ = [
     "EXCITATIONS",
@@ -220,7 +220,7 @@ def _frames_by_tick(trajectory, n_ticks, period):
 
 def simulate_hoop_experiment(params: HoopParams | None = None, excitation: str = "chirp",
                              duration: float = 20.0, seed: int = 0,
-                             config: HardwareConfig | None = None,
+                             config: RigConfig | None = None,
                              amplitude: float | None = None) -> HoopExperiment:
     """Simulate the rig's identification run and return its record.
 
@@ -238,7 +238,7 @@ def simulate_hoop_experiment(params: HoopParams | None = None, excitation: str =
         Length of the run, s, in [`MIN_DURATION`, `MAX_DURATION`].
     seed : int
         Seed of the camera noise (and of the PRBS); replaces ``config.seed``.
-    config : HardwareConfig, optional
+    config : RigConfig, optional
         The rig: period, camera latency and noise, dropped frames, motor (defaults: the rig's).
     amplitude : float, optional
         Excitation amplitude, rad/s^2 (>= 0), `DEFAULT_AMPLITUDE` by default.
@@ -256,9 +256,9 @@ def simulate_hoop_experiment(params: HoopParams | None = None, excitation: str =
     params = params if params is not None else HoopParams()
     if not isinstance(params, HoopParams):
         raise ValueError(f"params must be a HoopParams, got {params!r}")
-    config = config if config is not None else HardwareConfig()
-    if not isinstance(config, HardwareConfig):
-        raise ValueError(f"config must be a HardwareConfig or None, got {config!r}")
+    config = config if config is not None else RigConfig()
+    if not isinstance(config, RigConfig):
+        raise ValueError(f"config must be a RigConfig or None, got {config!r}")
     duration = _check_duration(duration)
     seed = check_integer("seed", seed)
     if excitation not in EXCITATIONS:

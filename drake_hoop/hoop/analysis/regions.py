@@ -40,11 +40,11 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, CsdpSolver, MathematicalProgram, ScsSolver
 from pydrake.symbolic import Polynomial, Variables
 
-from ..checks import check_finite_vector, check_integer, check_positive, check_probability
-from .controllers import StationaryLqr, make_balance_controller
-from .loops import IDEAL_SIMULATION, run_balance, run_loop
-from .lqr import design_loop_tvlqr, design_stationary_lqr
-from .params import Hoop, HoopParams, rolling_coefficients
+from ...checks import check_finite_vector, check_integer, check_positive, check_probability
+from ..control.controllers import StationaryLqr, make_balance_controller
+from ..control.loops import IDEAL_SIMULATION, run_balance, run_loop
+from ..control.lqr import design_loop_tvlqr, design_stationary_lqr
+from ..model.params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
     "STATE_NAMES",
@@ -383,8 +383,8 @@ def _simulate_region(region: RegionOfAttraction, x0, t_final: float):
         return summary["stayed_on_inner"], trajectory.state[-1, :4]
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import MatrixGain
-    from ..hybrid import simulate_hybrid
-    from .plant import HoopPlant, Mode
+    from ...hybrid import simulate_hybrid
+    from ..model.plant import HoopPlant, Mode
 
     options = region.lqr_options
     lqr = StationaryLqr(design_stationary_lqr(region.params, Hoop.OUTER, region.x_eq[2],

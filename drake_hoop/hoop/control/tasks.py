@@ -19,11 +19,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import ClassVar
 
 from .controllers import make_loop_controller
 from .lqr import TvlqrDesign, design_loop_tvlqr, design_throw_tvlqr
 from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run_throw
-from .planning import plan_loop, plan_swing, plan_throw
+from ..planning.plans import plan_loop, plan_swing, plan_throw
 from .swing import judge_swing, plan_peak, swing_summary
 
 __all__ = ["LoopTask", "ThrowTask", "SwingTask", "LOOP", "THROW", "SWING", "LOOP_REST_RATE",
@@ -56,10 +57,17 @@ class LoopTask:
     """Task 1: the loop-the-loop (TVLQR along the plan, then the stationary hold).
 
     ``name`` (``"loop"``) names the task's rig diagram (``loop_hardware``) and its Monte Carlo
-    results.
+    results. The class attributes tell the rig loop (`drake_hoop.hoop.rig`) what the task needs
+    there beyond its controllers: ``rig_blocks``, the names of rig blocks put after the
+    controllers (none); ``keeps_takeoffs``, the EKF's default for a take-off it sees (off: the
+    ball stays on the outer hoop); ``leads_feedforward``, whether the rig may lead the nominal
+    input to cancel the drive's lag (no).
     """
 
     name: str = "loop"
+    rig_blocks: ClassVar[tuple] = ()
+    keeps_takeoffs: ClassVar[bool] = False
+    leads_feedforward: ClassVar[bool] = False
 
     def plan(self, **options):
         """`plan_loop` with ``options``."""
@@ -113,10 +121,15 @@ class LoopTask:
 class ThrowTask:
     """Task 2: the throw (throw TVLQR, coasting in flight, balancing LQR under the supervisor).
 
-    ``name`` is ``"throw"``.
+    ``name`` is ``"throw"``. On the rig the ball's flight is for good (``keeps_takeoffs``), the
+    `LandingSpeedMatcher` and the `DriveBalancer` follow the controllers (``rig_blocks``) and the
+    throw TVLQR's nominal input may lead (``leads_feedforward``; `RigConfig.throw_lead`).
     """
 
     name: str = "throw"
+    rig_blocks: ClassVar[tuple] = ("landing_matcher", "drive_balancer")
+    keeps_takeoffs: ClassVar[bool] = True
+    leads_feedforward: ClassVar[bool] = True
 
     def plan(self, **options):
         """`plan_throw` with ``options``."""

@@ -28,9 +28,9 @@ import math
 
 import numpy as np
 
-from ..checks import check_instance_or_default
-from .dynamics import ballistic, spin_angle, spin_rate, touchdown_psi_dot
-from .params import Hoop, HoopParams, rolling_coefficients
+from ...checks import check_instance_or_default
+from ..model.dynamics import ballistic, spin_angle, spin_rate, touchdown_psi_dot
+from ..model.params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
     "ReleaseState",

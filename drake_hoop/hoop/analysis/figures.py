@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .plant import Mode
-from .rig.camera import tick_index
+from ..model.plant import Mode
+from ..rig.camera import tick_index
 
 __all__ = ["plot_drop", "draw_hoops", "ball_xy", "MODE_COLORS", "plot_task1", "plot_task2",
-           "plot_hardware", "PLAN_COLORS"]
+           "plot_rig", "PLAN_COLORS"]
 
 #: One colour per mode, shared by every figure and the Meshcat views.
 MODE_COLORS = {Mode.OUTER: "tab:blue", Mode.FREE: "tab:red", Mode.INNER: "tab:green"}
@@ -241,7 +241,7 @@ def plot_task2(plan, closed_loop, path=None, instants=None):
     return _save(fig, path)
 
 
-def plot_hardware(trajectory, summary: dict, path=None, plan=None):
+def plot_rig(trajectory, summary: dict, path=None, plan=None):
     """The rig loop's figure: psi (truth, camera frames, the EKF's compensated estimate, the
     plan), the estimate's error against the noise band, commanded and delivered u, true and
     estimated mode.
@@ -249,7 +249,7 @@ def plot_hardware(trajectory, summary: dict, path=None, plan=None):
     Parameters
     ----------
     trajectory : HybridTrajectory
-        A `run_hardware` run.
+        A `run_rig` run.
     summary : dict
         Its summary.
     path : str or Path, optional
@@ -274,7 +274,7 @@ def plot_hardware(trajectory, summary: dict, path=None, plan=None):
         ax.plot(tp, xp[:, 2], "--", color="0.5", lw=1, label="plan psi*")
     ax.set_ylabel("psi [rad]")
     ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{summary['task']} through the hardware loop: "
+    ax.set_title(f"{summary['task']} through the rig loop: "
                  f"{'success' if summary['success'] else 'FAILED: ' + summary['failure_reason']}",
                  fontsize=10)
     ax = axes[1]

@@ -17,16 +17,16 @@ from pydrake.symbolic import Expression, MakeVectorVariable, if_then_else, logic
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
-from ..checks import (check_finite_number, check_finite_vector,
-                      check_instance_or_default, check_positive)
-from ..hybrid import HybridTrajectory, simulate_hybrid
+from ...checks import (check_finite_number, check_finite_vector, check_instance_or_default,
+                       check_positive)
+from ...hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import (ModeSupervisor, TrajectoryStabilizer, make_balance_controller,
                           make_loop_controller)
-from .dynamics import wrap_angle
+from ..model.dynamics import wrap_angle
 from .lqr import TvlqrDesign, check_plan, design_throw_tvlqr
-from .params import HoopParams
-from .plant import HoopPlant, HoopState, Mode
-from .planning import LOOP_PSI_FINAL
+from ..model.params import HoopParams
+from ..model.plant import HoopPlant, HoopState, Mode
+from ..planning.plans import LOOP_PSI_FINAL
 
 __all__ = [
     "build_loop_diagram",

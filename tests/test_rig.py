@@ -15,9 +15,9 @@ from drake_hoop.hoop.rig.camera import Camera, psi_noise_std
 from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_step
 from drake_hoop.hoop.rig.motor import DEFAULT_MOTOR_TIME_CONSTANT, Motor, SpeedCommandIntegrator
 from drake_hoop.hoop import LOOP, THROW
-from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.plant import HoopPlant, Mode
-from drake_hoop.hoop.simulate import FunctionSource
+from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
+from drake_hoop.hoop.model.plant import HoopPlant, Mode
+from drake_hoop.hoop.model.simulate import FunctionSource
 from drake_hoop.hybrid import simulate_hybrid
 
 T = 0.02
@@ -273,16 +273,16 @@ def test_ekf_rejects_bad_settings(kwargs, word):
 # -- the full loop --------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def loop_plan():
-    from drake_hoop.hoop.planning import plan_loop
+    from drake_hoop.hoop.planning.plans import plan_loop
 
     return plan_loop()
 
 
 @pytest.fixture(scope="module")
 def task1_runs(loop_plan):
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    return {comp: run_hardware(LOOP, loop_plan, HardwareConfig(compensate_delay=comp, seed=0))
+    return {comp: run_rig(LOOP, loop_plan, RigConfig(compensate_delay=comp, seed=0))
             for comp in (True, False)}
 
 
@@ -309,11 +309,11 @@ def test_turning_compensation_off_makes_tracking_worse(task1_runs):
     assert off["estimation"]["compensated"]["rms"] > 3 * on["estimation"]["compensated"]["rms"]
 
 
-def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
-    from drake_hoop.hoop.rig import HardwareConfig, build_hardware_diagram
+def test_build_rig_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
+    from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
 
     seen = {}
-    diagram, parts = build_hardware_diagram(LOOP, loop_plan,
+    diagram, parts = build_rig_diagram(LOOP, loop_plan,
                                             builder_hook=lambda b, p: seen.update(p))
     for name in ("plant", "camera", "ekf", "controller", "speed_command", "motor"):
         assert name in seen and name in parts
@@ -321,14 +321,14 @@ def test_build_hardware_diagram_names_its_blocks_and_calls_the_hook(loop_plan):
     for name in ("camera", "ekf", "controller", "speed_command", "motor", "hoop"):
         assert name in dot
     # The EKF's motor model is the motor's own time constant (one setting), or off.
-    config = HardwareConfig(motor_time_constant=0.02)
-    _, parts = build_hardware_diagram(LOOP, loop_plan, config)
+    config = RigConfig(motor_time_constant=0.02)
+    _, parts = build_rig_diagram(LOOP, loop_plan, config)
     assert parts["ekf"].motor_time_constant == parts["motor"].time_constant == 0.02
-    _, parts = build_hardware_diagram(LOOP, loop_plan,
+    _, parts = build_rig_diagram(LOOP, loop_plan,
                                       config.replace(estimator_motor_model=False))
     assert parts["ekf"].motor_time_constant is None
     with pytest.raises(ValueError, match="task"):
-        build_hardware_diagram("task3", loop_plan)
+        build_rig_diagram("task3", loop_plan)
 
 
 @pytest.mark.slow
@@ -336,9 +336,9 @@ def test_without_compensation_the_loop_fails_at_80_ms_where_the_compensated_one_
         loop_plan):
     # Seed 0, latencies 40 to 120 ms: uncompensated, the default loop completes at 40 ms
     # (tracking 17 times worse) and leaves the hoop from 60 ms on; compensated it completes.
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    on, off = (run_hardware(LOOP, loop_plan, HardwareConfig(latency_periods=4, seed=0,
+    on, off = (run_rig(LOOP, loop_plan, RigConfig(latency_periods=4, seed=0,
                                                            compensate_delay=comp))[1]
                for comp in (True, False))
     assert on["success"], on["failure_reason"]
@@ -347,11 +347,11 @@ def test_without_compensation_the_loop_fails_at_80_ms_where_the_compensated_one_
 
 def test_balancing_probe_on_the_inner_hoop_through_the_loop(loop_plan):
     from drake_hoop.hoop import make_balance_controller
-    from drake_hoop.hoop.loops import balance_outcome
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.control.loops import balance_outcome
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    _, summary = run_hardware(
-        THROW, loop_plan, HardwareConfig(), x0=[0.0, 0.0, math.pi + 0.05, 0.0], t_final=2.0,
+    _, summary = run_rig(
+        THROW, loop_plan, RigConfig(), x0=[0.0, 0.0, math.pi + 0.05, 0.0], t_final=2.0,
         controller=make_balance_controller(HoopParams(), period=T), success=balance_outcome,
         initial_mode=Mode.INNER)
     assert summary["success"], summary["failure_reason"]
@@ -371,7 +371,7 @@ def test_perturbations_are_seeded_and_within_five_percent():
 
 @pytest.mark.slow
 def test_robustness_runs_trials_in_processes_and_reports_each(loop_plan):
-    from drake_hoop.hoop import robustness
+    from drake_hoop.campaign import robustness
 
     reported = []
     result = robustness(LOOP, trials=4, seed=1, processes=2, plan=loop_plan,
@@ -390,7 +390,7 @@ def test_robustness_runs_trials_in_processes_and_reports_each(loop_plan):
                                           ({"processes": 0}, "processes"),
                                           ({"mismatch": 1.5}, "mismatch")])
 def test_robustness_rejects_bad_arguments(kwargs, word):
-    from drake_hoop.hoop import robustness
+    from drake_hoop.campaign import robustness
 
     with pytest.raises(ValueError, match=word):
         robustness(LOOP, **kwargs)
@@ -433,15 +433,15 @@ def test_robustness_command_rejects_bad_rig_options(option, capsys):
 # -- Task 2 -------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def throw_plan():
-    from drake_hoop.hoop.planning import plan_throw
+    from drake_hoop.hoop.planning.plans import plan_throw
 
     return plan_throw()
 
 
 def test_task2_through_the_full_loop_lands_and_balances_at_40_ms(throw_plan):
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    trajectory, summary = run_hardware(THROW, throw_plan, HardwareConfig())
+    trajectory, summary = run_rig(THROW, throw_plan, RigConfig())
     assert summary["success"], summary["failure_reason"]
     task = summary["task_summary"]
     assert task["landed"] and task["stayed_on_inner"]
@@ -457,9 +457,9 @@ def test_task2_through_the_full_loop_at_100_ms_lands_always_and_balances_for_hal
     # The outcome at one latency depends on the camera's noise draw, so it is a rate over four
     # seeds: at 100 ms every throw lands on the inner hoop and at least two of four balance (the
     # balancing at 50 Hz is the limit there, not the throw).
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    outcomes = [run_hardware(THROW, throw_plan, HardwareConfig(latency_periods=5, seed=seed))[1]
+    outcomes = [run_rig(THROW, throw_plan, RigConfig(latency_periods=5, seed=seed))[1]
                 for seed in range(4)]
     reasons = [s["failure_reason"] for s in outcomes]
     assert all(s["task_summary"]["landed"] for s in outcomes), reasons
@@ -472,10 +472,10 @@ def test_task2_at_the_plans_u_max_lands_and_with_the_motor_model_balances(throw_
     # 100 rad/s^2: with the paper's estimator (theta_dot the integral of u) the ball still lands
     # on the inner hoop in at least two; with the EKF's motor model it also balances in at least
     # two.
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
     def runs(motor_model):
-        return [run_hardware(THROW, throw_plan, HardwareConfig(
+        return [run_rig(THROW, throw_plan, RigConfig(
             seed=seed, controller_u_max=100.0, estimator_motor_model=motor_model))[1]
             for seed in range(3)]
 
@@ -491,9 +491,9 @@ def test_task2_lands_near_the_top_with_or_without_the_ekf_motor_model(throw_plan
     # lands, on average within 0.1 rad of the top of the inner hoop; with the model at least two
     # of three also balance (without it the landing rate is off by the motor's lag and most fall
     # off).
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    outcomes = [run_hardware(THROW, throw_plan, HardwareConfig(
+    outcomes = [run_rig(THROW, throw_plan, RigConfig(
         seed=seed, estimator_motor_model=motor_model))[1] for seed in range(3)]
     reasons = [s["failure_reason"] for s in outcomes]
     assert all(s["task_summary"]["landed"] for s in outcomes), reasons
@@ -504,12 +504,12 @@ def test_task2_lands_near_the_top_with_or_without_the_ekf_motor_model(throw_plan
     assert len(errors) >= 2 and np.mean(errors) < 0.1, errors
 
 
-def test_run_task_hardware_writes_the_png_and_returns_the_block(throw_plan, tmp_path):
+def test_run_task_rig_writes_the_png_and_returns_the_block(throw_plan, tmp_path):
     from types import SimpleNamespace
 
-    from drake_hoop.app.tasks import run_task_hardware
+    from drake_hoop.app.tasks import run_task_rig
 
-    block = run_task_hardware("task2", throw_plan, SimpleNamespace(seed=3), tmp_path)
+    block = run_task_rig("task2", throw_plan, SimpleNamespace(seed=3), tmp_path)
     assert (tmp_path / "task2_hardware.png").stat().st_size > 10_000
     for key in ("success", "estimation", "frames", "latency_s", "motor", "camera"):
         assert key in block
@@ -533,17 +533,17 @@ def test_run_task_hardware_writes_the_png_and_returns_the_block(throw_plan, tmp_
     ({"latency_periods": 1.5}, "latency_periods"), ({"plant_params": "identified"}, "plant_params"),
     ({"capture_gain": -1.0}, "capture_gain"),
 ])
-def test_hardware_config_rejects_bad_settings_naming_them(kwargs, word):
-    from drake_hoop.hoop.rig import HardwareConfig
+def test_rig_config_rejects_bad_settings_naming_them(kwargs, word):
+    from drake_hoop.hoop.rig import RigConfig
 
     with pytest.raises(ValueError, match=word):
-        HardwareConfig(**kwargs)
+        RigConfig(**kwargs)
 
 
-def test_hardware_config_keeps_valid_settings_and_describes_them():
-    from drake_hoop.hoop.rig import HardwareConfig
+def test_rig_config_keeps_valid_settings_and_describes_them():
+    from drake_hoop.hoop.rig import RigConfig
 
-    config = HardwareConfig(latency_periods=0, speed_command="euler", max_hoop_speed=108,
+    config = RigConfig(latency_periods=0, speed_command="euler", max_hoop_speed=108,
                             round_pixels=True, lost_ball_frames=5, camera_blackout=[0.5, 1.0])
     assert config.latency_periods == 0 and config.max_hoop_speed == 108.0
     assert config.camera_blackout == (0.5, 1.0)
@@ -555,22 +555,22 @@ def test_hardware_config_keeps_valid_settings_and_describes_them():
 
 
 def test_a_wrong_object_as_config_is_a_value_error(loop_plan):
-    from drake_hoop.hoop.rig import build_hardware_diagram, run_hardware
+    from drake_hoop.hoop.rig import build_rig_diagram, run_rig
 
-    for call in (build_hardware_diagram, run_hardware):
-        with pytest.raises(ValueError, match="config must be a HardwareConfig"):
+    for call in (build_rig_diagram, run_rig):
+        with pytest.raises(ValueError, match="config must be a RigConfig"):
             call(LOOP, loop_plan, {"latency_periods": 2})
 
 
 def test_latency_zero_from_the_command_line_stays_zero():
     from types import SimpleNamespace
 
-    from drake_hoop.app.tasks import hardware_config_from_args
+    from drake_hoop.app.tasks import rig_config_from_args
 
-    assert hardware_config_from_args(SimpleNamespace(latency_periods=0)).latency_periods == 0
-    assert hardware_config_from_args(SimpleNamespace()).latency_periods == 2
+    assert rig_config_from_args(SimpleNamespace(latency_periods=0)).latency_periods == 0
+    assert rig_config_from_args(SimpleNamespace()).latency_periods == 2
     with pytest.raises(ValueError, match="latency_periods"):
-        hardware_config_from_args(SimpleNamespace(latency_periods="2"))
+        rig_config_from_args(SimpleNamespace(latency_periods="2"))
 
 
 def _speed_commands(u, t_final, max_speed=None, samples=400):
@@ -639,10 +639,10 @@ def test_camera_blackout_invalidates_the_frames_in_its_window():
 
 @pytest.fixture(scope="module")
 def blackout_runs(loop_plan):
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    config = HardwareConfig(camera_blackout=(0.5, 10.0))
-    return {n: run_hardware(LOOP, loop_plan, config.replace(lost_ball_frames=n), t_final=1.2)
+    config = RigConfig(camera_blackout=(0.5, 10.0))
+    return {n: run_rig(LOOP, loop_plan, config.replace(lost_ball_frames=n), t_final=1.2)
             for n in (None, 5)}
 
 
@@ -662,9 +662,9 @@ def test_blackout_with_lost_ball_frames_stops_the_motor_and_says_so(blackout_run
 
 
 def test_a_noiseless_camera_gives_no_infinity_in_the_summary(loop_plan):
-    from drake_hoop.hoop.rig import HardwareConfig, run_hardware
+    from drake_hoop.hoop.rig import RigConfig, run_rig
 
-    _, summary = run_hardware(LOOP, loop_plan, HardwareConfig(pixel_noise=0.0), t_final=0.6)
+    _, summary = run_rig(LOOP, loop_plan, RigConfig(pixel_noise=0.0), t_final=0.6)
     text = json.dumps(summary, allow_nan=False)
     assert summary["estimation"]["delayed"]["rms_sigma"] is None and "Infinity" not in text
 
@@ -687,8 +687,8 @@ def test_predict_touchdown_of_a_drop_onto_the_inner_hoop_is_the_free_fall_time()
 def test_landing_speed_matcher_sets_the_touchdown_speed_for_the_wanted_rate():
     # The reset (20) is psi_dot+ = psi_dot- + theta_dot - s phi_dot / k: the matcher's
     # theta_dot* makes psi_dot+ the capture rate towards the top.
-    from drake_hoop.hoop.dynamics import touchdown_psi_dot
-    from drake_hoop.hoop.params import Hoop
+    from drake_hoop.hoop.model.dynamics import touchdown_psi_dot
+    from drake_hoop.hoop.model.params import Hoop
     from drake_hoop.hoop.rig.landing import LandingSpeedMatcher, capture_rate, predict_touchdown
 
     params = HoopParams()
@@ -704,8 +704,8 @@ def test_landing_speed_matcher_sets_the_touchdown_speed_for_the_wanted_rate():
 
 
 def test_perturbations_draw_c_o_within_the_spread():
-    from drake_hoop.hoop.rig import HardwareConfig, draw_perturbation, perturbed_config
-    from drake_hoop.hoop.params import Hoop
+    from drake_hoop.hoop.rig import RigConfig, draw_perturbation, perturbed_config
+    from drake_hoop.hoop.model.params import Hoop
 
     draws = [draw_perturbation(3, i, mismatch=0.1) for i in range(40)]
     c_o = np.array([d["c_o_factor"] for d in draws])
@@ -713,10 +713,10 @@ def test_perturbations_draw_c_o_within_the_spread():
     # The other draws are those of the I, b, Rb perturbation alone.
     assert draws[0]["camera_seed"] == draw_perturbation(3, 0, mismatch=0.1)["camera_seed"]
     model = HoopParams.identified()
-    truth = perturbed_config(HardwareConfig(), model, draws[0]).plant_params
+    truth = perturbed_config(RigConfig(), model, draws[0]).plant_params
     assert truth.c_o == pytest.approx(model.c_o * draws[0]["c_o_factor"])
     nominal = HoopParams()
-    truth = perturbed_config(HardwareConfig(), nominal, draws[1]).plant_params
+    truth = perturbed_config(RigConfig(), nominal, draws[1]).plant_params
     assert truth.c_o == pytest.approx(
         rolling_coefficients(nominal, Hoop.OUTER).c * draws[1]["c_o_factor"])
 
@@ -726,7 +726,7 @@ def test_perturbations_draw_c_o_within_the_spread():
 def test_task2_robustness_at_the_default_spread_over_seeds(throw_plan, seed):
     # A rate over 6 perturbed trials per seed (5 % spread of I, b, Rb, c_o, 5 % dropped
     # frames): at least 5 of 6 balance.
-    from drake_hoop.hoop import robustness
+    from drake_hoop.campaign import robustness
 
     result = robustness(THROW, trials=6, seed=seed, processes=2, plan=throw_plan)
     assert result["successes"] >= 5, [o["failure_reason"] for o in result["outcomes"]]
@@ -744,11 +744,11 @@ def test_figure_6_on_the_rig_the_feedforward_fails_and_the_tvlqr_completes(loop_
     # the ball on the hoop, but without feedback it does not come to rest at the bottom.
     from types import SimpleNamespace
 
-    from drake_hoop.app.tasks import run_rolling_hardware
-    from drake_hoop.hoop.planning import plan_loop
+    from drake_hoop.app.tasks import run_rolling_rig
+    from drake_hoop.hoop.planning.plans import plan_loop
 
     plan = loop_plan if margin is None else plan_loop(guard_margin=margin)
-    blocks = run_rolling_hardware("task1", plan, SimpleNamespace(seed=0), tmp_path)
+    blocks = run_rolling_rig("task1", plan, SimpleNamespace(seed=0), tmp_path)
     assert blocks["hardware"]["success"], blocks["hardware"]["failure_reason"]
     ff = blocks["feedforward_hardware"]
     assert not ff["success"]
@@ -772,9 +772,9 @@ def test_task1_robustness_at_a_ten_percent_spread_over_seeds(loop_plan, seed, dr
     # A rate over 6 perturbed trials per seed (10 % spread of I, b, Rb, c_o, 5 % dropped frames;
     # the second with the rig's drive and camera as built): at least 5 of 6 go round and come
     # to rest at the bottom.
-    from drake_hoop.hoop import robustness
-    from drake_hoop.hoop.rig import HardwareConfig
+    from drake_hoop.campaign import robustness
+    from drake_hoop.hoop.rig import RigConfig
 
     result = robustness(LOOP, trials=6, seed=seed, processes=2, plan=loop_plan,
-                        config=HardwareConfig(**drive), mismatch=0.10)
+                        config=RigConfig(**drive), mismatch=0.10)
     assert result["successes"] >= 5, [o["failure_reason"] for o in result["outcomes"]]

@@ -20,8 +20,8 @@ from pydrake.systems.framework import (
     WitnessFunctionDirection,
 )
 
-from ..hybrid import HybridLeafSystem
-from ..checks import check_finite_vector, check_instance_or_default
+from ...hybrid import HybridLeafSystem
+from ...checks import check_finite_vector, check_instance_or_default
 from .dynamics import TOUCHDOWN_MODELS, leave_guard, takeoff
 from .params import Hoop, HoopParams, rolling_coefficients
 

@@ -41,10 +41,10 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..checks import (check_choice, check_finite_number, check_instance_or_default, check_integer,
-                      check_positive)
-from .dynamics import RollingBall_, leave_guard, rolling_derivatives
-from .params import Hoop, HoopParams, rolling_coefficients
+from ...checks import (check_choice, check_finite_number, check_instance_or_default, check_integer,
+                       check_positive)
+from ..model.dynamics import RollingBall_, leave_guard, rolling_derivatives
+from ..model.params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
     "PlanningError",

@@ -1,0 +1,8 @@
+"""Analysis of the hoop: regions of attraction and the Task 1 funnel (`regions`,
+`region_figures`), system identification (`sysid`) and the figures of runs (`figures`).
+
+May import: every other part of ``drake_hoop.hoop`` and the shared bottom layers; nothing in the
+hoop imports it but the package's ``__init__``.
+"""
+
+__all__: list[str] = []

@@ -1,0 +1,8 @@
+"""Control of the hoop: LQR and TVLQR designs (`lqr`), the controller systems (`controllers`),
+the ideal closed loops and their judges (`loops`), the task objects (`tasks`) and the swing's
+judge (`swing`).
+
+May import: ``drake_hoop.hoop.model``, ``.planning`` and the shared bottom layers.
+"""
+
+__all__: list[str] = []

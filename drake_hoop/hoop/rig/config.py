@@ -1,0 +1,230 @@
+"""The settings of a rig run: `RigConfig` (alias `HardwareConfig`), and the checks of what a rig
+run is given (`check_task`, `check_config`)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
+                       check_integer, check_positive, check_probability)
+from ..model.params import HoopParams
+from ..control.tasks import LoopTask, ThrowTask
+from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, check_blackout
+from .estimation import FLIGHT_MODELS
+from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
+                    check_max_speed)
+from .safety import check_lost_ball_frames
+
+__all__ = ["RigConfig", "BALANCE_DESIGNS", "check_task", "check_config"]
+
+
+#: Allowed values of `RigConfig.balance_design`.
+BALANCE_DESIGNS = ("drive", "continuous")
+
+def check_task(task):
+    """Return ``task`` if it is a task object (`LOOP` or `THROW`), else raise `ValueError`."""
+    return check_instance("task", task, (LoopTask, ThrowTask), "a task (LOOP or THROW)")
+
+
+def check_config(config) -> "RigConfig":
+    """``config`` if it is a `RigConfig`, the defaults for None; else `ValueError`."""
+    if config is None:
+        return RigConfig()
+    return check_instance("config", config, RigConfig, "a RigConfig or None")
+
+
+@dataclasses.dataclass(frozen=True)
+class RigConfig:
+    """Settings of the simulated rig; the defaults are the paper's rig as far as it is described.
+
+    Parameters
+    ----------
+    period : float
+        Control, camera and EKF period T, s (0.02, 50 Hz: sec. 4.2).
+    latency_periods : int
+        Camera latency in periods (2: the measured 40 ms).
+    compensate_delay : bool
+        The EKF's two-step prediction (33)-(34) on (True) or off.
+    estimator_latency_periods : int, optional
+        The latency the EKF compensates; the camera's by default (a mismatch is for experiments).
+    pixel_size : float
+        Hoop-plane size of a pixel, m (0.4 mm: 640 px across 240 mm).
+    pixel_noise : float
+        Ball centroid noise, pixels per axis (1.0): psi std 4.5e-3 rad on the outer hoop.
+    dropout_probability : float
+        Probability of a lost frame (0; 0.05 in the robustness sweep).
+    outlier_probability : float
+        Probability of a wrong detection (0).
+    seed : int
+        Seed of the camera's noise, dropouts and outliers.
+    motor_time_constant : float
+        Speed-loop time constant of the motor, s (0.01).
+    motor_max_acceleration : float
+        The motor's acceleration limit, rad/s^2 (300).
+    estimator_motor_model : bool
+        The EKF predicts the hoop's speed from the commands it sent through the motor's
+        first-order lag with ``motor_time_constant`` (True, the default), or takes it as the
+        plain integral of u (False: the paper's "given by integration of the input u"). Either
+        way theta and theta_dot come from the inputs, not from a measurement (the ESC's speed is
+        not read). See `DelayCompensatedEKF`'s ``motor_time_constant``; the README carries the
+        measured effect.
+    process_noise : float
+        The EKF's psi_ddot process noise, rad/s^2 (5).
+    gate : float
+        The EKF's innovation gate, standard deviations (4).
+    flight_model : {"ballistic", "hold"}
+        The EKF in flight.
+    compensation_substeps : int
+        Euler substeps of each compensation step (1: (33)-(34) exactly).
+    plant_params : HoopParams, optional
+        The true plant; the plan's parameters (no mismatch) by default. The EKF and the
+        controllers always use the plan's.
+    initial_estimate_error : (float, float)
+        Error of the EKF's initial psi, psi_dot estimate (0, 0).
+    controller_u_max : float, optional
+        Saturation of the task's controllers. By default the motor's limit for both tasks: the
+        feedback that corrects a model error near the top of the loop, and the balancing of the
+        ball that lands with the estimator's and the motor's errors, need more than the plan's
+        bound (`controller_saturation`).
+    speed_command : {"exact", "euler"}
+        How u becomes the motor's speed command: the exact integral ("exact",
+        `SpeedCommandIntegrator`) or the forward-Euler staircase updated every period
+        ("euler", `EulerSpeedCommand`: about half a period more lag).
+    max_hoop_speed : float, optional
+        Clip of the speed command, rad/s (None: no limit).
+    round_pixels : bool
+        Round the measured centroid to whole pixels (False).
+    lost_ball_frames : int, optional
+        After this many consecutive frames without a valid measurement the speed command goes
+        to zero for the rest of the run (`LostBallStop`); None: never.
+    camera_blackout : (float, float), optional
+        ``(t_start, t_end)``, s: the camera sees nothing in that window (None).
+    landing_speed_match : bool
+        Task 2: in the flight, drive the hoop to the speed that lands the ball at rest or
+        rolling back to the top (`LandingSpeedMatcher`, True), or coast as planned (False).
+    capture_gain : float
+        `LandingSpeedMatcher`'s ``capture_gain`` (1.0).
+    keep_takeoffs : bool, optional
+        The EKF's ``keep_takeoffs``; None (the default): on for Task 2, whose ball leaves the
+        outer hoop for good, off for Task 1.
+    balance_design : {"drive", "continuous"}
+        Task 2's balancing on the inner hoop: the discrete-time LQR of the sampled drive (held
+        u, motor lag, the Euler staircase's step; `DriveBalancer`, "drive", the default) or the
+        task's continuous balancing LQR sampled every period ("continuous").
+    throw_feedforward_lead : float, optional
+        Task 2: the throw TVLQR's nominal input u* is read this long ahead, s (>= 0;
+        `lead_nominal_input`), to cancel the mean lag of the drive that its model does not
+        hold. None (the default): for the Euler staircase half a period (the staircase's mean
+        lag behind the exact integral) plus ``motor_time_constant``; 0 for the exact command.
+        See `throw_lead`.
+    """
+
+    period: float = 0.02
+    latency_periods: int = 2
+    compensate_delay: bool = True
+    estimator_latency_periods: int | None = None
+    pixel_size: float = DEFAULT_PIXEL_SIZE
+    pixel_noise: float = DEFAULT_PIXEL_NOISE
+    dropout_probability: float = 0.0
+    outlier_probability: float = 0.0
+    seed: int = 0
+    motor_time_constant: float = DEFAULT_MOTOR_TIME_CONSTANT
+    motor_max_acceleration: float = DEFAULT_MOTOR_MAX_ACCELERATION
+    estimator_motor_model: bool = True
+    process_noise: float = 5.0
+    gate: float = 4.0
+    flight_model: str = "ballistic"
+    compensation_substeps: int = 1
+    plant_params: HoopParams | None = None
+    initial_estimate_error: tuple = (0.0, 0.0)
+    controller_u_max: float | None = None
+    speed_command: str = "exact"
+    max_hoop_speed: float | None = None
+    round_pixels: bool = False
+    lost_ball_frames: int | None = None
+    camera_blackout: tuple | None = None
+    landing_speed_match: bool = True
+    capture_gain: float = 1.0
+    keep_takeoffs: bool | None = None
+    balance_design: str = "drive"
+    throw_feedforward_lead: float | None = None
+
+    def __post_init__(self):
+        # Checked here, once, so that a bad setting fails before any planning or simulation (and
+        # is not reported as every robustness trial failing); the rules are the blocks' own.
+        for name in ("period", "pixel_size", "motor_time_constant", "motor_max_acceleration",
+                     "gate"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
+        for name in ("pixel_noise", "process_noise", "capture_gain"):
+            object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
+        for name in ("dropout_probability", "outlier_probability"):
+            object.__setattr__(self, name, check_probability(name, getattr(self, name)))
+        for name in ("latency_periods", "seed"):
+            object.__setattr__(self, name, check_integer(name, getattr(self, name)))
+        if self.estimator_latency_periods is not None:
+            check_integer("estimator_latency_periods", self.estimator_latency_periods)
+        check_integer("compensation_substeps", self.compensation_substeps, minimum=1)
+        check_choice("flight_model", self.flight_model, FLIGHT_MODELS)
+        for name in ("compensate_delay", "estimator_motor_model", "round_pixels",
+                     "landing_speed_match"):
+            object.__setattr__(self, name, check_bool(name, getattr(self, name)))
+        check_choice("speed_command", self.speed_command, SPEED_COMMANDS)
+        check_choice("balance_design", self.balance_design, BALANCE_DESIGNS)
+        if self.keep_takeoffs is not None:
+            check_bool("keep_takeoffs", self.keep_takeoffs)
+        object.__setattr__(self, "max_hoop_speed",
+                           check_max_speed("max_hoop_speed", self.max_hoop_speed))
+        object.__setattr__(self, "lost_ball_frames",
+                           check_lost_ball_frames("lost_ball_frames", self.lost_ball_frames))
+        object.__setattr__(self, "camera_blackout",
+                           check_blackout("camera_blackout", self.camera_blackout))
+        if self.plant_params is not None:
+            check_instance("plant_params", self.plant_params, HoopParams, "a HoopParams or None")
+        object.__setattr__(self, "initial_estimate_error", tuple(float(v) for v in (
+            check_finite_vector("initial_estimate_error", self.initial_estimate_error, 2))))
+        if self.controller_u_max is not None:
+            check_positive("controller_u_max", self.controller_u_max)
+        if self.throw_feedforward_lead is not None:
+            object.__setattr__(self, "throw_feedforward_lead", check_positive(
+                "throw_feedforward_lead", self.throw_feedforward_lead, allow_zero=True))
+
+    def replace(self, **changes) -> "RigConfig":
+        """A copy with some settings changed."""
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def controller_saturation(self) -> float:
+        """The task controllers' saturation on the rig, rad/s^2: ``controller_u_max``, else the
+        motor's limit. The loop's plan uses nearly all of its own u_max near the top, where a
+        model error needs feedback beyond it, and balancing a landed ball needs more than the
+        throw plan's bound; the motor can give both."""
+        if self.controller_u_max is not None:
+            return self.controller_u_max
+        return self.motor_max_acceleration
+
+    @property
+    def throw_lead(self) -> float:
+        """The lead of the throw's nominal input, s: ``throw_feedforward_lead``, or its default
+        (half a period plus the motor's time constant for the Euler staircase, else 0)."""
+        if self.throw_feedforward_lead is not None:
+            return self.throw_feedforward_lead
+        if self.speed_command != "euler":
+            return 0.0
+        return 0.5 * self.period + self.motor_time_constant
+
+    @property
+    def latency_s(self) -> float:
+        """The camera latency, s."""
+        return self.latency_periods * self.period
+
+    def describe(self) -> dict:
+        """The settings as JSON-ready values (plant parameters as a dict)."""
+        out = {}
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, HoopParams):
+                value = dataclasses.asdict(value)
+            elif isinstance(value, tuple):
+                value = list(value)
+            out[f.name] = value
+        return out

@@ -1,0 +1,49 @@
+"""One trial of the rig's Monte Carlo: the perturbation drawn from its seed, and the rig settings
+it gives (camera noise seed, dropped frames, the true plant's parameter mismatch).
+
+The campaigns (`drake_hoop.campaign`) draw these per trial; the rig itself knows nothing of
+campaigns.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.params import Hoop, HoopParams, rolling_coefficients
+from .config import RigConfig
+
+__all__ = ["draw_perturbation", "perturbed_config"]
+
+
+def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
+                      dropout_probability: float = 0.05) -> dict:
+    """The perturbation of one robustness trial, drawn from ``default_rng((seed, trial))``.
+
+    I, b, Rb and the outer-hoop gravity coefficient c_o of the true plant are scaled by
+    independent factors uniform in [1 - mismatch, 1 + mismatch] (``mismatch`` is the relative
+    parameter spread); the camera gets its own seed (noise, dropouts) and drops frames with
+    ``dropout_probability``. (The c_o factor is drawn last, so that the other draws are those
+    of a perturbation of I, b and Rb alone.)
+    """
+    rng = np.random.default_rng((int(seed), int(trial)))
+    factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
+    camera_seed = int(rng.integers(0, 2**31 - 1))
+    c_o_factor = float(rng.uniform(1 - mismatch, 1 + mismatch))
+    return {"trial": int(trial), "camera_seed": camera_seed,
+            "I_factor": float(factors[0]), "b_factor": float(factors[1]),
+            "Rb_factor": float(factors[2]), "c_o_factor": c_o_factor,
+            "dropout_probability": float(dropout_probability)}
+
+
+def perturbed_config(base: RigConfig, model: HoopParams, p: dict) -> RigConfig:
+    """``base`` with the true plant of perturbation ``p`` (a `draw_perturbation` result) around
+    ``model``, and its camera seed and frame-drop probability.
+
+    The true c_o is the model's outer gravity coefficient (its ``c_o``, or m g (Ro - Rb))
+    times ``p["c_o_factor"]`` (1 if absent)."""
+    c_o = rolling_coefficients(model, Hoop.OUTER).c * p.get("c_o_factor", 1.0)
+    truth = model.replace(I=model.I * p["I_factor"], b=model.b * p["b_factor"],
+                          Rb=model.Rb * p["Rb_factor"],
+                          c_o=c_o if (model.c_o is not None or "c_o_factor" in p) else None)
+    return base.replace(plant_params=truth, seed=p["camera_seed"],
+                        dropout_probability=p["dropout_probability"])
