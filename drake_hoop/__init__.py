@@ -4,7 +4,15 @@ Subpackages: `drake_hoop.hoop` (the double hoop), `drake_hoop.juggler` (the jugg
 record of a hybrid run is `drake_hoop.hybrid.HybridTrajectory`.
 """
 
-from .hybrid import HybridTrajectory
-
 __all__ = ["HybridTrajectory"]
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    # Imported on first use: the command line's entry point must start (and take Ctrl-C) before
+    # pydrake loads.
+    if name == "HybridTrajectory":
+        from .hybrid import HybridTrajectory
+
+        return HybridTrajectory
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

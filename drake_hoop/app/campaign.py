@@ -60,7 +60,11 @@ def read_table(path, settings: CampaignSettings) -> list:
     whole = data[:data.rfind(b"\n") + 1]
     if len(whole) != len(data):
         os.truncate(path, len(whole))
-    lines = whole.decode("utf-8").splitlines()
+    try:
+        lines = whole.decode("utf-8").splitlines()
+    except UnicodeDecodeError as err:
+        raise ValueError(f"{path} is not a UTF-8 text table (byte {err.start}: {err.reason}); "
+                         f"use another --out") from None
     if not lines:
         return []
     header = next(csv.reader([lines[0]]))
@@ -159,6 +163,10 @@ class Progress:
 def _check_same_campaign(out, settings) -> None:
     """Refuse a folder that holds another campaign (or a table without its record)."""
     record, table = out / RECORD, out / TABLE
+    for name in (TABLE, RECORD, FIGURE):
+        if (out / name).is_dir():
+            raise ValueError(f"--out {str(out)!r} has a folder named {name} where the campaign "
+                             f"writes that file; use another --out")
     if not record.exists():
         if table.exists():
             raise ValueError(f"--out {str(out)!r} has a {TABLE} but no {RECORD}: not a campaign "
@@ -167,7 +175,8 @@ def _check_same_campaign(out, settings) -> None:
     import json
 
     try:
-        there = CampaignSettings.from_description(json.loads(record.read_text())["settings"])
+        there = CampaignSettings.from_description(
+            json.loads(record.read_text(encoding="utf-8"))["settings"])
     except (ValueError, KeyError, TypeError) as err:
         raise ValueError(f"--out {str(out)!r}: {RECORD} is not a campaign record ({err}); use "
                          f"another --out") from None
@@ -208,13 +217,17 @@ def execute(settings, out, *, scheduler=None, workers=None, stream=None) -> tupl
           f"{settings.total_trials - reused} to compute on {cluster}", file=stream, flush=True)
     start = time.perf_counter()
     base = dict(reused=reused, cluster=cluster)
-    write_json(out / RECORD, _record(settings, done, status="running", computed=0, wall_s=0.0,
-                                     workers=[], **base))
     finished = [r for r in done if r["trial"] < settings.total_trials]
     bar = Progress(f"campaign {settings.kind}", settings.total_trials, done=len(finished),
                    ok=sum(bool(r["success"]) for r in finished))
-    writer = TableWriter(out / TABLE, settings)
-    new_rows = []
+    writer, new_rows = None, []
+
+    def on_start(addresses):
+        # Only once the cluster answers: an unreachable scheduler leaves the folder untouched.
+        nonlocal writer
+        write_json(out / RECORD, _record(settings, done, status="running", computed=0,
+                                         wall_s=0.0, workers=addresses, **base))
+        writer = TableWriter(out / TABLE, settings)
 
     def on_row(row):
         writer.append(row)
@@ -223,15 +236,22 @@ def execute(settings, out, *, scheduler=None, workers=None, stream=None) -> tupl
 
     try:
         result = run_campaign(settings, done=done, scheduler=scheduler, workers=workers,
-                              on_row=on_row)
+                              on_row=on_row, on_start=on_start)
     except KeyboardInterrupt:
+        if writer is None:
+            raise  # nothing written yet
         writer.close()
         rows = done + new_rows
         write_json(out / RECORD, _record(settings, rows, status="interrupted",
                                          computed=len(new_rows), wall_s=time.perf_counter() - start,
                                          workers=sorted({r["worker"] for r in new_rows}), **base))
         return INTERRUPTED, None
-    writer.close()
+    except BaseException:
+        if writer is not None:
+            writer.close()
+        raise
+    if writer is not None:
+        writer.close()
     rows = result.rows + [r for r in done if r["trial"] >= settings.total_trials]
     _write_sorted(out / TABLE, settings, rows)
     record = _record(settings, rows, status="complete", computed=result.computed,
@@ -287,11 +307,8 @@ def rig_settings_from_args(args) -> dict:
 def run_campaign_command(args) -> int:
     """``drake-hoop campaign KIND``: run or resume the campaign into ``--out``."""
     settings = settings_from_args(args)
-    try:
-        code, record = execute(settings, args.out, scheduler=args.scheduler, workers=args.workers)
-    except ConnectionError as err:
-        print(f"drake-hoop campaign: error: {err}", file=sys.stderr)
-        return 1
+    # An unreachable scheduler is a ConnectionError: the command line's exit code 1.
+    code, record = execute(settings, args.out, scheduler=args.scheduler, workers=args.workers)
     if code == INTERRUPTED:
         print("interrupted", file=sys.stderr)
         return code
@@ -350,6 +367,16 @@ def _bounded(convert, what, minimum, maximum):
     return parse
 
 
+def _scheduler(text):
+    """The argparse type of ``--scheduler``: a Dask address with a port in [1, 65535]."""
+    from ..campaign.runner import check_scheduler_address
+
+    try:
+        return check_scheduler_address(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).replace("scheduler must be", "expected")) from None
+
+
 def _integer(minimum, maximum):
     return _bounded(int, "an integer", minimum, maximum)
 
@@ -375,7 +402,7 @@ def _add_cluster_options(p, trials_default) -> None:
     p.add_argument("--seed", type=_integer(0, 2**32 - 1), default=0, help="seed of the campaign (0)")
     p.add_argument("--workers", type=_integer(1, MAX_WORKERS), default=None,
                    help=f"worker processes of the local Dask cluster (all cores; <= {MAX_WORKERS})")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+    p.add_argument("--scheduler", type=_scheduler, default=None, metavar="ADDRESS",
                    help="run on the existing Dask cluster of this scheduler, e.g. "
                         "tcp://127.0.0.1:8786 (instead of a local cluster)")
     p.add_argument("--out", default="out/campaign",

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
 import signal
 import sys
@@ -96,42 +97,89 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
+    # The handler comes first: a Ctrl-C while the commands are still being imported is an
+    # interruption like any other (one line, exit code 130), not a traceback.
+    with _RememberedInterrupt(_command_of(argv)) as interrupt:
+        try:
+            return _run(argv, interrupt)
+        except BaseException as err:
+            if isinstance(err, KeyboardInterrupt) or (interrupt.pressed
+                                                       and not isinstance(err, SystemExit)):
+                return _error(argparse.Namespace(command=_command_of(argv)), "interrupted", 130)
+            raise
+
+
+def _command_of(argv) -> str:
+    """The command named in ``argv`` (the first word that is not an option), for a message
+    printed before the arguments are parsed."""
+    words = sys.argv[1:] if argv is None else list(argv)
+    return next((w for w in words if not w.startswith("-")), "").strip() or "(no command)"
+
+
+def _run(argv, interrupt) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = _parse(parser, argv)
     import matplotlib
 
     matplotlib.use("Agg")  # commands write figures to files; no window
-    from .io import written_files
+    from .io import run_set, written_files
+
+    interrupt.starting = False
 
     first = len(written_files())
     code, interrupted = None, False
-    with _RememberedInterrupt() as interrupt:
-        try:
+    try:
+        # One set: a run that fails or is interrupted leaves the folder's earlier files as they
+        # were; one that reached its budget or lost only a replay keeps what it wrote.
+        with run_set(args.out, keep=(BudgetExceeded, ReplayFailed)):
             code = int(args.func(args) or 0)
             if code == 0:
                 _write_replays(args, written_files(since=first, suffix=".npz"))
-        except KeyboardInterrupt:
-            interrupted = True
-        except BaseException as err:
-            if not interrupt.pressed:
-                return _failure(args, err)
+    except KeyboardInterrupt:
+        interrupted = True
+    except BaseException as err:
+        if not interrupt.pressed:
+            return _failure(args, err)
     # A command that reports its interruption itself (a campaign) has returned 130.
     if interrupted or (interrupt.pressed and code != 130):
         return _error(args, "interrupted", 130)
     return code
 
 
+def _parse(parser, argv):
+    """Parse ``argv``; an argument the command does not know is that command's error."""
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        sub = parser._subparsers._group_actions[0].choices[args.command]  # noqa: SLF001
+        kind = getattr(args, "kind", None)
+        if kind is not None and sub._subparsers is not None:  # noqa: SLF001
+            sub = sub._subparsers._group_actions[0].choices[kind]  # noqa: SLF001
+        sub.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 class _RememberedInterrupt:
     """Ctrl-C raises `KeyboardInterrupt` as usual, and is remembered: a `KeyboardInterrupt`
     raised while pybind converts a call's arguments is taken for a failed conversion and comes
-    out as a `TypeError` (or not at all), and the run must still end as interrupted."""
+    out as a `TypeError` (or not at all), and the run must still end as interrupted.
 
-    def __init__(self):
+    While ``starting`` (the commands and pydrake being imported, nothing written yet), Ctrl-C
+    ends the process at once with the ``interrupted`` line: an interrupt raised inside pydrake's
+    initialisation would be logged by it as a failed start, traceback and all."""
+
+    def __init__(self, command: str = ""):
         self.pressed = False
+        self.starting = True
+        self.command = command
         self._previous = None
 
     def _handler(self, signum, frame):
         self.pressed = True
+        if self.starting:
+            sys.stdout.flush()
+            sys.stderr.write(f"drake-hoop {self.command}: error: interrupted\n")
+            sys.stderr.flush()
+            os._exit(130)  # noqa: SLF001 - nothing to clean up yet
         signal.default_int_handler(signum, frame)
 
     def __enter__(self):
@@ -154,6 +202,8 @@ def _failure(args, err: BaseException) -> int:
 
     if isinstance(err, (ValueError, OverflowError)):
         return _error(args, err, 2)
+    if isinstance(err, ConnectionError):  # a valid scheduler address that does not answer
+        return _error(args, err, 1)
     if isinstance(err, OSError):
         return _error(args, _describe_os_error(err), 2)
     if isinstance(err, PlanningError):
@@ -194,7 +244,10 @@ def _write_replays(args, records) -> None:
     if args.command == "demo" or not records:
         return  # the demo writes its own, into each stage's folder
     from ..viz import write_replays
+    from .io import protect
 
+    for record in records:  # the replays are part of the run's set
+        protect(record.with_suffix(".html"))
     try:
         write_replays(records, overwrite=True, stream=sys.stdout)
     except (ValueError, RuntimeError) as err:  # not bad input: the run itself succeeded

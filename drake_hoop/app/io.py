@@ -1,9 +1,16 @@
-"""Output files of the app layer: one JSON writer, atomic writes, output folders, quick mode.
+"""Output files of the app layer: one JSON writer, atomic writes, run sets, output folders, quick
+mode.
 
 Every file a command writes goes through `atomic_write`: the content goes to a temporary file in
-the same folder, which is renamed over the target only once it is complete. An interrupted run or a
-full disk therefore leaves the previous file as it was, never a truncated one. Each file written is
-logged (`written_files`), so the command line writes replays for this run's records only.
+the same folder, which is renamed over the target only once it is complete, so a file is never
+seen truncated. A command's files are also written as one set (`run_set`): while a run set of the
+output folder is open, each file a write replaces is first kept (a hard link) in a staging folder
+inside the output folder; when the run succeeds the staging folder is dropped, and when it fails
+or is interrupted every replaced file is put back and every new one removed. An interrupted run,
+a failed one or a full disk therefore leaves every earlier file of the folder as it was, and no
+staging folder behind; a process killed outright leaves its staging folder, and the next run set
+of that folder rolls it back first. Each file written is logged (`written_files`), so the command
+line writes replays for this run's records only.
 """
 
 from __future__ import annotations
@@ -11,12 +18,15 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import enum
+import errno
 import json
 import math
 import os
 import pathlib
 import shutil
+import signal
 import tempfile
+import threading
 
 import numpy as np
 
@@ -27,8 +37,10 @@ __all__ = [
     "jsonable",
     "output_dir",
     "quick_mode",
+    "run_set",
     "save_figure",
     "save_npz",
+    "protect",
     "write_json",
     "write_text",
     "written_files",
@@ -87,25 +99,198 @@ def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Pat
 def atomic_write(path, mode: str = "wb"):
     """Open a temporary file beside ``path``; rename it to ``path`` when the block succeeds.
 
+    Inside a `run_set` of a folder holding ``path``, the file it replaces is kept until the set
+    ends. An `OSError` (a full disk, a folder in the way) names ``path``, not the temporary file.
+
     Examples
     --------
     >>> with atomic_write("out/run.json", "w") as f:  # doctest: +SKIP
     ...     f.write("{}")
     """
     path = pathlib.Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:200]}.", suffix=".tmp", dir=path.parent)
+    try:
+        if path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "a folder of that name is in the way", str(path))
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:200]}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        raise _naming(err, path) from None
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
         with os.fdopen(fd, mode, **({} if "b" in mode else {"encoding": "utf-8"})) as f:
             yield f
             f.flush()
             os.fsync(f.fileno())
+        protect(path)
         os.replace(tmp, path)
         _WRITTEN.append(path)
-    except BaseException:
+    except BaseException as err:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        if isinstance(err, OSError):
+            raise _naming(err, path) from None
         raise
+
+
+def _naming(err: OSError, path: pathlib.Path) -> OSError:
+    """``err`` as an `OSError` of the same kind whose file is ``path``."""
+    if err.errno is None:
+        return OSError(f"{path}: {err}")
+    named = type(err)(err.errno, err.strerror or os.strerror(err.errno), str(path))
+    return named
+
+
+# -- run sets -------------------------------------------------------------------------------------
+#: The name of a run set's staging folder inside the output folder: prefix, process id, random.
+STAGING_PREFIX = ".drake-hoop-run-"
+
+
+class _RunSet:
+    """One open run set: the output folder, its staging folder, the files kept and the new ones."""
+
+    def __init__(self, out: pathlib.Path):
+        self.out = pathlib.Path(os.path.abspath(out))
+        self.staging = pathlib.Path(tempfile.mkdtemp(prefix=f"{STAGING_PREFIX}{os.getpid()}-",
+                                                     dir=self.out))
+        self.kept: set = set()  # relative paths whose earlier file is in the staging folder
+        self.new: set = set()  # relative paths that did not exist before the run
+
+    def relative(self, path) -> pathlib.Path | None:
+        """``path`` relative to the output folder, or None outside it (or in the staging folder)."""
+        full = pathlib.Path(os.path.abspath(path))
+        try:
+            rel = full.relative_to(self.out)
+        except ValueError:
+            return None
+        return None if rel.parts and rel.parts[0].startswith(STAGING_PREFIX) else rel
+
+    def protect(self, path) -> None:
+        rel = self.relative(path)
+        if rel is None or rel in self.kept or rel in self.new:
+            return
+        target = self.out / rel
+        if not os.path.lexists(target):
+            self.new.add(rel)
+            return
+        backup = self.staging / rel
+        backup.parent.mkdir(parents=True, exist_ok=True)
+        try:
+            os.link(target, backup, follow_symlinks=False)
+        except OSError:  # no hard links here: a copy
+            shutil.copy2(target, backup, follow_symlinks=False)
+        self.kept.add(rel)
+
+    def roll_back(self) -> None:
+        """Put every kept file back, remove every new one, drop the staging folder."""
+        for rel in self.new:
+            with contextlib.suppress(OSError):
+                os.unlink(self.out / rel)
+        for rel in self.kept:
+            with contextlib.suppress(OSError):
+                os.replace(self.staging / rel, self.out / rel)
+        self.drop()
+
+    def drop(self) -> None:
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+#: The open run sets, innermost last.
+_RUN_SETS: list[_RunSet] = []
+
+
+def protect(path) -> None:
+    """Keep the file ``path`` (if any) so that the open `run_set` can put it back.
+
+    `atomic_write` does this itself; a writer that replaces a file by other means calls it first.
+    Outside a run set, or for a file outside its folder, it does nothing.
+    """
+    for run in _RUN_SETS:
+        run.protect(path)
+
+
+@contextlib.contextmanager
+def run_set(out, keep: tuple = ()):
+    """Write a run's files in the folder ``out`` as one set; yield the folder (created).
+
+    Parameters
+    ----------
+    out : str or Path
+        The output folder (checked as `output_dir` does).
+    keep : tuple of exception types
+        Exceptions after which the run's files are kept all the same (a run that reached its
+        budget has written a whole, shorter run).
+
+    When the block raises anything else (a failure, `KeyboardInterrupt`, a full disk), every file
+    of ``out`` that the block replaced is put back and every file it added is removed. Ctrl-C
+    during the commit or the roll-back waits until it is over. A staging folder that a killed
+    process left in ``out`` is rolled back first.
+    """
+    created = not os.path.lexists(out) if out is not None and str(out) else False
+    out = output_dir(out)
+    if any(run.relative(out) is not None for run in _RUN_SETS):
+        yield out  # inside an open set already: one set
+        return
+    _roll_back_abandoned(out)
+    run = _RunSet(out)
+    _RUN_SETS.append(run)
+    try:
+        yield out
+    except BaseException as err:
+        _RUN_SETS.remove(run)
+        with _interrupts_deferred():
+            if isinstance(err, keep):
+                run.drop()
+            else:
+                run.roll_back()
+                if created:  # the folder this run made, if nothing else is in it
+                    with contextlib.suppress(OSError):
+                        out.rmdir()
+        raise
+    _RUN_SETS.remove(run)
+    with _interrupts_deferred():
+        run.drop()
+
+
+def _roll_back_abandoned(out: pathlib.Path) -> None:
+    """Roll back the run sets in ``out`` whose process is gone (killed outright)."""
+    for staging in out.glob(f"{STAGING_PREFIX}*"):
+        pid = staging.name[len(STAGING_PREFIX):].split("-")[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        for backup in sorted(p for p in staging.rglob("*") if p.is_file() or p.is_symlink()):
+            with contextlib.suppress(OSError):
+                os.replace(backup, out / backup.relative_to(staging))
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def _interrupts_deferred():
+    """Hold Ctrl-C until the block is over, then deliver it (the main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pressed = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: pressed.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if pressed:
+            if callable(previous):
+                previous(signal.SIGINT, None)
+            elif previous != signal.SIG_IGN:
+                raise KeyboardInterrupt
 
 
 def _umask() -> int:

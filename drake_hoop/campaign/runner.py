@@ -23,13 +23,35 @@ from .report import summarize, wilson_interval
 from .settings import CampaignSettings
 from .trials import OUTPUT_COLUMNS, rig_overrides, prepare_context, run_trial, trial_inputs
 
-__all__ = ["CampaignResult", "MAX_WORKERS", "CONNECT_TIMEOUT_S", "run_campaign", "run_robustness_campaign",
-           "dask_client", "robustness_outcome"]
+__all__ = ["CampaignResult", "MAX_WORKERS", "CONNECT_TIMEOUT_S", "SCHEDULER_PROTOCOLS",
+           "check_scheduler_address", "run_campaign", "run_robustness_campaign", "dask_client",
+           "robustness_outcome"]
 
 #: Upper bound on the workers of a local cluster.
 MAX_WORKERS = 256
 #: How long a connection to a given scheduler is tried before it counts as unreachable, s.
 CONNECT_TIMEOUT_S = 10.0
+
+#: The address protocols of a scheduler given by address.
+SCHEDULER_PROTOCOLS = ("tcp", "tls")
+
+
+def check_scheduler_address(address) -> str:
+    """Return ``address`` if it is a Dask scheduler address ``[tcp://|tls://]HOST:PORT`` with a
+    port in [1, 65535], else raise `ValueError` saying what is allowed."""
+    allowed = ("a Dask scheduler address [tcp://|tls://]HOST:PORT with PORT in [1, 65535], "
+               "e.g. tcp://127.0.0.1:8786")
+    if not isinstance(address, str):
+        raise ValueError(f"scheduler must be {allowed}, got {address!r}")
+    protocol, _, rest = address.rpartition("://")
+    host, _, port = rest.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):  # an IPv6 address
+        host = host[1:-1]
+    if (protocol not in ("", *SCHEDULER_PROTOCOLS) or not host or any(c.isspace() for c in rest)
+            or not port.isascii() or not port.isdigit() or not 1 <= int(port) <= 65535):
+        raise ValueError(f"scheduler must be {allowed}, got {address!r}")
+    return address
+
 
 #: Queued trials per worker thread: enough to keep every worker busy between two results.
 _WINDOW_PER_THREAD = 8
@@ -106,9 +128,7 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
     from distributed import Client
 
     if scheduler is not None:
-        if not isinstance(scheduler, str) or "://" not in scheduler and ":" not in scheduler:
-            raise ValueError(f"scheduler must be a Dask address like tcp://127.0.0.1:8786, got "
-                             f"{scheduler!r}")
+        check_scheduler_address(scheduler)
         try:
             made = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
         except (OSError, TimeoutError) as err:
@@ -138,6 +158,21 @@ def _local_cluster(workers):
             signal.signal(signal.SIGINT, previous)
 
 
+def _checked_rows(settings, done) -> list:
+    """``done`` as a list of rows, each a dict with an integer ``trial``, else `ValueError`."""
+    if done is None:
+        return []
+    if isinstance(done, (str, bytes, dict)) or not hasattr(done, "__iter__"):
+        raise ValueError(f"done must be a sequence of rows (dicts), got {done!r}")
+    rows = list(done)
+    for number, row in enumerate(rows):
+        if not isinstance(row, dict) or not {"trial", "success", "failure_reason"} <= set(row):
+            raise ValueError(f"done[{number}] must be a row of a {settings.kind} campaign (a dict "
+                             f"with 'trial', 'success', 'failure_reason' and the columns), got {row!r}")
+        check_integer(f"done[{number}]['trial']", row["trial"])
+    return rows
+
+
 def _done_rows(settings, done) -> dict:
     rows = {}
     for row in done or ():
@@ -149,7 +184,7 @@ def _done_rows(settings, done) -> dict:
 
 def run_campaign(settings: CampaignSettings, *, done=(), client=None, scheduler: str | None = None,
                  workers: int | None = None, plan=None, on_row: Callable | None = None,
-                 retries: int = 2) -> CampaignResult:
+                 on_start: Callable | None = None, retries: int = 2) -> CampaignResult:
     """Run the campaign's missing trials on Dask; return every row.
 
     Parameters
@@ -168,6 +203,9 @@ def run_campaign(settings: CampaignSettings, *, done=(), client=None, scheduler:
         is missing).
     on_row : callable, optional
         ``on_row(row)`` with each computed row as it finishes (in the caller's process).
+    on_start : callable, optional
+        ``on_start(workers)`` once the cluster answers, before the first trial is submitted (with
+        the workers' addresses); not called when no trial is missing.
     retries : int
         Extra attempts of a trial whose task raised outside the trial function.
 
@@ -178,6 +216,11 @@ def run_campaign(settings: CampaignSettings, *, done=(), client=None, scheduler:
     if not isinstance(settings, CampaignSettings):
         raise ValueError(f"settings must be a CampaignSettings, got {settings!r}")
     retries = check_integer("retries", retries)
+    if scheduler is not None:
+        check_scheduler_address(scheduler)
+    if workers is not None:
+        check_integer("workers", workers, minimum=1, maximum=MAX_WORKERS)
+    done = _checked_rows(settings, done)
     start = time.perf_counter()
     reused = _done_rows(settings, done)
     missing = [i for i in range(settings.total_trials) if i not in reused]
@@ -186,6 +229,8 @@ def run_campaign(settings: CampaignSettings, *, done=(), client=None, scheduler:
         context = prepare_context(settings, plan)
         with dask_client(client, scheduler, workers) as dask:
             seen_workers = sorted(dask.scheduler_info()["workers"])
+            if on_start is not None:
+                on_start(seen_workers)
             computed = _compute(dask, settings, context, missing, on_row, retries)
             seen_workers = sorted(set(seen_workers) | set(dask.scheduler_info()["workers"]))
     rows = sorted(list(reused.values()) + computed, key=lambda r: r["trial"])
