@@ -22,6 +22,13 @@ CHEAP_SETTINGS = CampaignSettings(kind="juggle", periods=(0.2, 0.3), juggle_peri
 PYTHON = sys.executable
 
 
+def _counts(out) -> dict:
+    """The counts of ``out``'s campaign.json with this run's (computed, reused: timings.json)."""
+    counts = json.loads((out / "campaign.json").read_text())["counts"]
+    run = json.loads((out / "timings.json").read_text())["campaign.json"]["counts"]
+    return {**counts, **run}
+
+
 def _table(path) -> list:
     """trials.csv sorted by trial, without the columns that depend on where and how fast."""
     with open(path, newline="") as f:
@@ -264,12 +271,14 @@ def test_a_campaign_on_a_scheduler_with_two_workers_equals_the_local_run_and_res
     assert _table(remote / "trials.csv") == _table(local / "trials.csv")
     assert len(_table(remote / "trials.csv")) == 6
     record = json.loads((remote / "campaign.json").read_text())
-    assert record["counts"]["computed"] == 6 and record["workers"]["count"] == 2
+    timings = json.loads((remote / "timings.json").read_text())["campaign.json"]
+    assert _counts(remote)["computed"] == 6 and timings["workers"]["count"] == 2
+    assert "wall_s" not in record and timings["wall_s"] > 0
     assert record["status"] == "complete" and (remote / "campaign.png").stat().st_size > 0
     capsys.readouterr()
     assert main(["campaign"] + CHEAP + ["--scheduler", address, "--out", str(remote)]) == 0
     again = json.loads((remote / "campaign.json").read_text())
-    assert again["counts"]["computed"] == 0 and again["counts"]["reused"] == 6
+    assert _counts(remote)["computed"] == 0 and _counts(remote)["reused"] == 6
     assert again["success"] == record["success"]
     assert "computed 0, reused 6" in capsys.readouterr().out
 
@@ -315,8 +324,7 @@ def test_ctrl_c_keeps_the_finished_rows_and_a_rerun_computes_only_the_rest(tmp_p
     assert record["counts"]["finished"] == len(kept)
     done = subprocess.run(argv, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr
-    record = json.loads((out / "campaign.json").read_text())
-    counts = record["counts"]
+    counts = _counts(out)
     assert (counts["reused"], counts["computed"], counts["finished"]) == (len(kept),
                                                                           8 - len(kept), 8)
     final = _table(out / "trials.csv")
@@ -402,4 +410,4 @@ def test_the_robustness_shorthand_writes_the_campaign_and_robustness_json(tmp_pa
     assert {"success", "failure_reason", "perturbation"} <= set(outcome)
     assert outcome["perturbation"]["trial"] == 0
     record = json.loads((tmp_path / "campaign.json").read_text())
-    assert record["settings"]["kind"] == "robustness" and record["counts"]["computed"] == 1
+    assert record["settings"]["kind"] == "robustness" and _counts(tmp_path)["computed"] == 1

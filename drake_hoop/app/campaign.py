@@ -306,28 +306,30 @@ def rig_settings_from_args(args) -> dict:
 
 def run_campaign_command(args) -> int:
     """``drake-hoop campaign KIND``: run or resume the campaign into ``--out``."""
+    return _campaign(args)[0]
+
+
+def _campaign(args) -> tuple:
+    """Run the campaign of ``args``; (exit code, its record, or None when interrupted)."""
     settings = settings_from_args(args)
     # An unreachable scheduler is a ConnectionError: the command line's exit code 1.
     code, record = execute(settings, args.out, scheduler=args.scheduler, workers=args.workers)
     if code == INTERRUPTED:
         print("interrupted", file=sys.stderr)
-        return code
+        return code, None
     _print_record(record, pathlib.Path(args.out), sys.stdout)
-    return 0
+    return 0, record
 
 
 def run_robustness_command(args) -> int:
     """``drake-hoop robustness TASK``: ``campaign robustness --task TASK``, and
-    ``robustness.json`` as before (the summary of `run_robustness_campaign`'s form)."""
+    ``robustness.json`` (the summary of `run_robustness_campaign`'s form)."""
     args.kind, args.scheduler = "robustness", getattr(args, "scheduler", None)
-    code = run_campaign_command(args)
+    code, record = _campaign(args)
     if code == 0:
-        import json
-
         from ..campaign.runner import robustness_outcome
 
         out = pathlib.Path(args.out)
-        record = json.loads((out / RECORD).read_text())
         settings = settings_from_args(args)
         outcomes = [robustness_outcome(r) for r in read_table(out / TABLE, settings)]
         from ..campaign import wilson_interval

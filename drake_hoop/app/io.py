@@ -11,6 +11,12 @@ a failed one or a full disk therefore leaves every earlier file of the folder as
 staging folder behind; a process killed outright leaves its staging folder, and the next run set
 of that folder rolls it back first. Each file written is logged (`written_files`), so the command
 line writes replays for this run's records only.
+
+A rerun with the same arguments writes the same bytes: `write_json` keeps the fields that measure
+the run rather than its outcome (`TIMING_KEYS`: wall and solve times, rates, the cluster's workers, a
+resumed campaign's counts of computed and reused trials)
+out of the file it writes, in the folder's ``timings.json`` under the file's name, the one JSON
+file that differs between reruns.
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ import numpy as np
 
 __all__ = [
     "QUICK_ENV",
+    "TIMINGS",
+    "TIMING_KEYS",
     "atomic_write",
     "copy_file",
     "jsonable",
@@ -327,10 +335,60 @@ def jsonable(value):
     raise TypeError(f"cannot write a {type(value).__name__} as JSON: {value!r}")
 
 
+#: The file of a folder holding the `TIMING_KEYS` fields of its other JSON files.
+TIMINGS = "timings.json"
+#: Keys of a result that measure the run rather than its outcome (wall and solve times, rates,
+#: where it ran, how much of a resumed campaign it computed), whose values differ between
+#: reruns: `write_json` writes them into `TIMINGS` instead.
+TIMING_KEYS = frozenset({"solve_time", "solve_time_s", "wall_s", "wall_time_s", "seconds",
+                         "trials_per_second", "workers", "worker", "cluster", "processes",
+                         "computed", "reused"})
+
+
 def write_json(path, data) -> pathlib.Path:
-    """Write ``data`` (made `jsonable`) as indented JSON, atomically; return the path."""
-    text = json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n"
-    return write_text(path, text)
+    """Write ``data`` (made `jsonable`) as indented JSON, atomically; return the path.
+
+    Its `TIMING_KEYS` fields, at any depth, go to the folder's `TIMINGS` file instead, under the
+    file's name and the same nesting (a list of dicts becomes a list too).
+    """
+    path = pathlib.Path(path)
+    data, timings = _split_timings(jsonable(data))
+    write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+    if timings and path.name != TIMINGS:
+        _record_timings(path, timings)
+    return path
+
+
+def _split_timings(value):
+    """``(value without its TIMING_KEYS fields, those fields)``, at any depth."""
+    if isinstance(value, dict):
+        kept, timings = {}, {}
+        for key, item in value.items():
+            if key in TIMING_KEYS:
+                timings[key] = item
+                continue
+            kept[key], inner = _split_timings(item)
+            if inner:
+                timings[key] = inner
+        return kept, timings
+    if isinstance(value, list):
+        pairs = [_split_timings(item) for item in value]
+        timings = [t for _, t in pairs]
+        return [v for v, _ in pairs], (timings if any(timings) else None)
+    return value, None
+
+
+def _record_timings(path: pathlib.Path, timings) -> None:
+    """Put ``timings`` into ``path``'s folder's `TIMINGS` under ``path``'s name."""
+    where = path.parent / TIMINGS
+    try:
+        there = json.loads(where.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        there = {}
+    if not isinstance(there, dict):
+        there = {}
+    there[path.name] = timings
+    write_text(where, json.dumps(dict(sorted(there.items())), indent=2, allow_nan=False) + "\n")
 
 
 def write_text(path, text: str) -> pathlib.Path:
