@@ -4,6 +4,11 @@ Each returns the checked value (converted where the rule says so) or raises a `V
 names the argument, the bad value and what is allowed. Nothing is coerced silently: a string is
 not a number, a bool is neither a number nor an integer, ``"no"`` is not a bool, and a complex
 value is not a real one.
+
+Every count, size and duration of the public API has an upper bound, checked before the work
+starts: `check_integer`'s ``maximum`` for counts (e.g. `MAX_SAMPLES`, `MAX_ITERATIONS`), and
+`check_duration` for simulated times (at most `MAX_SIMULATED_TIME`). On the command line a number
+is read by `parse_real` / `parse_integer`: plain decimal words, no underscores (Python's ``1_0``).
 """
 
 from __future__ import annotations
@@ -15,9 +20,15 @@ import numbers
 import numpy as np
 
 __all__ = [
+    "MAX_GRID",
+    "MAX_ITERATIONS",
+    "MAX_PERIODS",
+    "MAX_SAMPLES",
+    "MAX_SIMULATED_TIME",
     "check_bool",
     "check_choice",
     "check_cost_weight",
+    "check_duration",
     "check_finite_number",
     "check_finite_vector",
     "check_instance",
@@ -26,8 +37,23 @@ __all__ = [
     "check_matrix",
     "check_positive",
     "check_probability",
+    "check_sign",
     "coerce_float_fields",
+    "parse_integer",
+    "parse_real",
 ]
+
+#: Upper bound of a simulated duration, s (an hour: the rig's tasks last seconds, the juggler's
+#: longest run a few minutes).
+MAX_SIMULATED_TIME = 3600.0
+#: Upper bound of a count of simulated samples or runs (each a simulation of seconds).
+MAX_SAMPLES = 10_000
+#: Upper bound of a count of search or bisection iterations.
+MAX_ITERATIONS = 1_000
+#: Upper bound of the points of a grid (a slice, a time grid).
+MAX_GRID = 100_000
+#: Upper bound of a count of periods to simulate (the juggler's).
+MAX_PERIODS = 10_000
 
 
 def _real(name: str, value, what: str = "a number") -> float:
@@ -130,6 +156,47 @@ def check_integer(name: str, value, minimum: int = 0, maximum: int | None = None
     return int(value)
 
 
+def check_duration(name: str, value, maximum: float = MAX_SIMULATED_TIME,
+                   allow_zero: bool = False) -> float:
+    """Return ``value`` as a float if it is a duration in (0, ``maximum``] (or [0, ...] with
+    ``allow_zero``), s, else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, used in the message.
+    value : float
+        The duration, s.
+    maximum : float
+        Its upper bound (`MAX_SIMULATED_TIME` by default).
+    allow_zero : bool
+        Whether 0 is allowed.
+    """
+    v = check_positive(name, value, allow_zero=allow_zero)
+    if v > maximum:
+        raise ValueError(f"{name} must be <= {maximum:g} s, got {value!r}")
+    return v
+
+
+def parse_real(text: str) -> float:
+    """A command-line word as a float: decimal or scientific notation (``inf`` and ``nan`` too,
+    for the caller's range check to refuse); underscores (Python's ``1_0``) and non-ASCII digits
+    raise `ValueError`."""
+    if not isinstance(text, str) or "_" in text or not text.isascii():
+        raise ValueError(f"expected a number, got {text!r}")
+    return float(text)
+
+
+def parse_integer(text: str) -> int:
+    """A command-line word as an int: an optional sign and ASCII digits only (no underscores, no
+    ``1e3``); else `ValueError`."""
+    word = text.strip() if isinstance(text, str) else ""
+    digits = word[1:] if word[:1] in "+-" else word
+    if not (digits.isascii() and digits.isdigit()):
+        raise ValueError(f"expected an integer, got {text!r}")
+    return int(word)
+
+
 def check_bool(name: str, value) -> bool:
     """Return ``value`` if it is a bool (numpy's too), else raise `ValueError` ("no" is not a bool)."""
     if not isinstance(value, (bool, np.bool_)):
@@ -157,6 +224,15 @@ def check_instance_or_default(name: str, value, cls):
     """Return ``cls()`` if ``value`` is None, ``value`` if it is a ``cls``, else raise `ValueError`
     (a string or a look-alike object is not a parameter set)."""
     return cls() if value is None else check_instance(name, value, cls, f"a {cls.__name__}")
+
+
+def check_sign(name: str, value) -> int:
+    """Return ``value`` as an int if it is the integer +1 or -1 (a direction; not a bool, not
+    ``1.0``), else raise `ValueError`."""
+    if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer))
+            or value not in (1, -1)):
+        raise ValueError(f"{name} must be +1 or -1, got {value!r} (an integer)")
+    return int(value)
 
 
 def check_probability(name: str, value) -> float:

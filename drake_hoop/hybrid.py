@@ -22,7 +22,7 @@ import numpy as np
 from pydrake.systems.analysis import GetIntegrationSchemes, ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
-from .checks import check_choice, check_integer, check_positive
+from .checks import check_choice, check_duration, check_integer, check_positive
 from .recording import StepRecorder
 
 __all__ = [
@@ -31,7 +31,13 @@ __all__ = [
     "simulate_hybrid",
     "INTEGRATORS",
     "RECORDS",
+    "DEFAULT_MAX_WALL_TIME",
 ]
+
+#: The wall-time budget of a simulation unless its caller sets another, s: far above any run of
+#: the tasks (seconds), the bound of a run that has gone wrong (a stiff input, a huge t_final).
+DEFAULT_MAX_WALL_TIME = 600.0
+
 
 
 @dataclasses.dataclass
@@ -219,7 +225,7 @@ def simulate_hybrid(
     integrator: str | None = "runge_kutta3",
     record: str = "samples",
     max_steps: int | None = None,
-    max_wall_time: float | None = None,
+    max_wall_time: float | None = DEFAULT_MAX_WALL_TIME,
     event_tolerance: float | None = None,
     accuracy_windows: Sequence | None = None,
 ) -> HybridTrajectory:
@@ -274,8 +280,9 @@ def simulate_hybrid(
         does not grow with the run's length.
     max_steps : int, optional
         Stop after this many integration steps, with a `HybridTrajectory.termination` saying so.
-    max_wall_time : float, optional
-        Stop once this much wall-clock time (s) has passed, likewise.
+    max_wall_time : float or None
+        Stop once this much wall-clock time (s) has passed, likewise: `DEFAULT_MAX_WALL_TIME`
+        by default, so that no simulation runs for hours unasked; None for no budget.
     event_tolerance : float, optional
         Time to which witness functions isolate a jump, s; Drake's ``0.01 accuracy`` (times
         1 s) by default. When the plant predicts its jumps (`HybridLeafSystem.time_to_event`),
@@ -299,7 +306,7 @@ def simulate_hybrid(
         At the first step whose state is not finite, or when error control cannot take a step
         (the run diverged).
     """
-    t_final = check_positive("t_final", t_final, allow_zero=True)
+    t_final = check_duration("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
     windows = _check_windows(accuracy_windows)
     event_tolerance = (_WITNESS_SCALE * accuracy if event_tolerance is None

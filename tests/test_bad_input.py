@@ -38,7 +38,7 @@ NAN, INF = float("nan"), float("inf")
     (["task1", "--direction", "+2"], "--direction: expected +1 or -1, got '+2'"),
     (["robustness", "task3"], "invalid choice: 'task3'"),
     (["robustness", "task1", "--trials", "0"], "--trials: expected an integer in [1, 100000]"),
-    (["juggle", "--periods", "0"], "n_periods must be an integer >= 1, got 0"),
+    (["juggle", "--periods", "0"], "n_periods must be an integer in [1, 10000], got 0"),
     (["juggle", "--period", "1"], "T_r must be <= 0.692 s"),
     (["juggle", "--period", "1e6"], "above the rod"),
     (["juggle", "--layer", "hardware", "--seed", "-1"], "seed must be an integer >= 0, got -1"),
@@ -74,7 +74,7 @@ def test_cli_infeasible_plan_is_one_line_and_exit_1(tmp_path, run_cli):
 @pytest.mark.filterwarnings("ignore::RuntimeWarning")  # numpy's overflow on the way to NaN
 def test_a_diverging_simulation_stops_at_once_with_a_floating_point_error():
     with pytest.raises(FloatingPointError, match="non-finite state at t =|diverged at t ="):
-        H.simulate_hoop([0.0, 0.0, 2.6, 3.0], u=1e300, t_final=1.0)
+        H.simulate_hoop([0.0, 0.0, 2.6, 3.0], u=lambda t: 1e300, t_final=1.0)
 
 
 P = J.JugglerParams()
@@ -119,8 +119,8 @@ KAPPA = dict(r1_star=0.0, r2_star=1.0, period=0.2, delta=0.1, a=P.a, b=P.b, g_u=
     (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "b": 0.0}), "kappa_c: b must be"),
     (lambda: J.kappa_c(0.1, -1.0, 0.0, 0.0, **{**KAPPA, "delta": NAN}), "kappa_c: delta must be"),
     (lambda: J.kappa_c("a", -1.0, 0.0, 0.0, **KAPPA), "kappa_c: x11 must be a vector of numbers"),
-    (lambda: J.run_juggler(n_periods=0), "n_periods must be an integer >= 1, got 0"),
-    (lambda: J.run_juggler(n_periods=2.7), "n_periods must be an integer >= 1, got 2.7"),
+    (lambda: J.run_juggler(n_periods=0), "n_periods must be an integer in [1, 10000], got 0"),
+    (lambda: J.run_juggler(n_periods=2.7), "n_periods must be an integer in [1, 10000], got 2.7"),
     (lambda: J.JugglerSetup(seed=-1), "seed must be an integer >= 0"),
     (lambda: J.BouncingReference(period=1.0), "T_r must be <= 0.692 s"),
     (lambda: J.simulate_mocap(rate=1e12), "rate * duration must be <= 1e+06"),

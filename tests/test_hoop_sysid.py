@@ -228,8 +228,8 @@ def test_command_writes_the_table_and_the_figure(tmp_path, capsys):
 @pytest.mark.parametrize("argv, match", [
     (["--duration", "1"], "duration must be in [5, 120] s"),
     (["--duration", "inf"], "duration must be finite"),
-    (["--duration", "x"], "invalid float value"), (["--seed", "-2"], "seed must be an integer >= 0"),
-    (["--seed", "1.5"], "invalid int value"), (["--excitation", "sine"], "invalid choice"),
+    (["--duration", "x"], "--duration: expected a number, got 'x'"), (["--seed", "-2"], "seed must be an integer >= 0"),
+    (["--seed", "1.5"], "--seed: expected an integer, got '1.5'"), (["--excitation", "sine"], "invalid choice"),
 ])
 def test_command_rejects_bad_arguments(tmp_path, capsys, argv, match):
     from drake_hoop.app.cli import main

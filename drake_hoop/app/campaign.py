@@ -28,6 +28,7 @@ import pathlib
 import sys
 import time
 
+from ..checks import parse_integer, parse_real
 from .io import output_dir, save_figure, write_json
 from ..campaign import (MAX_TRIALS, MAX_WORKERS, CampaignSettings, columns, format_row,
                         outcome_figure, parse_row, run_campaign, summarize)
@@ -358,7 +359,7 @@ def _bounded(convert, what, minimum, maximum):
 
     def parse(text):
         try:
-            value = convert(text)
+            value = (parse_real if convert is float else parse_integer)(text)
         except ValueError:
             value = None
         if value is None or not minimum <= value <= maximum:

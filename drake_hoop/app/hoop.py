@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from ..checks import parse_integer, parse_real
 from .campaign import register_robustness
 from .cli import BudgetExceeded, stage
 from .io import output_dir as _out_dir
@@ -52,7 +53,7 @@ def run_drop(args) -> int:
 
 def _finite(text: str) -> float:
     try:
-        value = float(text)
+        value = parse_real(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not np.isfinite(value):
@@ -103,7 +104,7 @@ def _count(minimum: int, maximum: int | None = None):
     """The parser of an integer in [``minimum``, ``maximum``]."""
     def parse(text: str) -> int:
         try:
-            value = int(text)
+            value = parse_integer(text)
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"expected an integer >= {minimum}, got {text!r}") from None

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from .cli import stage
+from .options import integer, real
 from .io import output_dir, save_figure, write_json, write_text
 from ..hoop.model.params import HoopParams
 from ..hoop.analysis.sysid import (EXCITATIONS, MAX_DURATION, MIN_DURATION, format_table,
@@ -93,9 +94,9 @@ def register(subparsers) -> None:
                     "hoop_sysid.md and hoop_sysid.png.")
     p.add_argument("--excitation", choices=EXCITATIONS, default="chirp",
                    help="hoop acceleration excitation (default chirp)")
-    p.add_argument("--duration", type=float, default=20.0,
+    p.add_argument("--duration", type=real(), default=20.0,
                    help=f"length of the run, s, in [{MIN_DURATION:g}, {MAX_DURATION:g}] "
                         "(default 20)")
-    p.add_argument("--seed", type=int, default=0, help="camera noise (and PRBS) seed, >= 0")
+    p.add_argument("--seed", type=integer(), default=0, help="camera noise (and PRBS) seed, >= 0")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=hoop_sysid)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from .cli import stage
+from .options import integer, real
 from .io import jsonable as _jsonable
 from .io import output_dir as _out_dir
 from .io import save_figure, save_npz, write_json, write_text
@@ -204,26 +205,26 @@ def run_demo(out_dir, quick: bool = False) -> dict:
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
     p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (the juggler paper)")
-    p.add_argument("--period", type=float, default=0.2,
+    p.add_argument("--period", type=real(), default=0.2,
                    help="reference period T_r, s, from 0.1 (then --delta below 0.1) up to the "
                         "period whose apex reaches the rod's top")
-    p.add_argument("--delta", type=float, default=0.1,
+    p.add_argument("--delta", type=real(), default=0.1,
                    help="delta of (16): minimum time after the next impact to the one after, s "
                         "(< the period; default 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
                    help="impact events from the plant, or the 1 kHz implementation layer")
-    p.add_argument("--restitution-true", type=float, default=None,
+    p.add_argument("--restitution-true", type=real(), default=None,
                    help="the plant's restitution (the controller assumes 0.742)")
     p.add_argument("--estimate-restitution", action="store_true",
                    help="estimate the restitution online from the impacts")
     p.add_argument("--policy", choices=("planned", "clipped_ramp", "ramp"), default="planned",
                    help="piston reference")
-    p.add_argument("--periods", type=int, default=10,
+    p.add_argument("--periods", type=integer(), default=10,
                    help=f"periods to simulate after the drop, 1 to {MAX_PERIODS}")
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer), >= 0")
-    p.add_argument("--peak-length", type=float, default=0.1,
+    p.add_argument("--seed", type=integer(), default=0, help="noise seed (hardware layer), >= 0")
+    p.add_argument("--peak-length", type=real(), default=0.1,
                    help="bounce detector's peak length, s (hardware layer; below the period, e.g. "
                         "0.08 at --period 0.1)")
     p.add_argument("--meshcat", action="store_true",
@@ -231,9 +232,9 @@ def register(subparsers) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=juggle)
     q = subparsers.add_parser("sysid", help="juggler: identify a_fu, a_fd, e (Table I analogue)")
-    q.add_argument("--rate", type=float, default=200.0,
+    q.add_argument("--rate", type=real(), default=200.0,
                    help="motion-capture rate, Hz (> 0; at most 1e6 samples per drop)")
-    q.add_argument("--noise", type=float, default=1e-4, help="height noise, m")
-    q.add_argument("--seed", type=int, default=0)
+    q.add_argument("--noise", type=real(), default=1e-4, help="height noise, m")
+    q.add_argument("--seed", type=integer(), default=0)
     q.add_argument("--out", required=True, help="output directory")
     q.set_defaults(func=sysid)

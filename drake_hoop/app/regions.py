@@ -8,6 +8,7 @@ simulated samples) or ``funnel.png`` (the funnel's psi band around the plan).
 from __future__ import annotations
 
 from .cli import stage
+from .options import integer, real
 from .io import output_dir, quick_mode, save_figure, write_json
 from ..hoop.analysis.regions import balance_region, hold_region, loop_funnel, validate_region
 from ..hoop.analysis.region_figures import plot_funnel, plot_region
@@ -73,6 +74,6 @@ def register(subparsers) -> None:
     p.add_argument("--out", default="out", help="output directory")
     p.add_argument("--solver", choices=("Clarabel", "CSDP", "SCS"), default=None,
                    help="SDP solver (the first available by default)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the validation samples")
+    p.add_argument("--seed", type=integer(), default=0, help="seed of the validation samples")
     p.add_argument("--quick", action="store_true", help="few samples, fast")
     p.set_defaults(func=run_roa)

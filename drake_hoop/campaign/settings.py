@@ -79,6 +79,33 @@ def _period(name, value):
     return value
 
 
+def _rig_settings(hardware) -> dict:
+    """``hardware`` if it is a dict of valid `RigConfig` settings (names and values), else
+    `ValueError`."""
+    from ..hoop.rig.config import RigConfig
+
+    if not isinstance(hardware, dict):
+        raise ValueError(f"hardware must be a dict of RigConfig settings, got {hardware!r}")
+    names = {f.name for f in dataclasses.fields(RigConfig)}
+    unknown = sorted(str(k) for k in hardware if k not in names)
+    if unknown:
+        raise ValueError(f"hardware has no RigConfig setting {', '.join(unknown)}; the settings "
+                         f"are {', '.join(sorted(names))}")
+    RigConfig(**hardware)  # its own rules: a NaN, a string, a value out of range
+    return dict(hardware)
+
+
+def _periods_of_the_juggler(periods) -> None:
+    """Refuse a reference period above the juggler's longest (the apex above the rod)."""
+    from ..juggler.reference import longest_period
+
+    longest = longest_period()
+    for k, period in enumerate(periods):
+        if period > longest:
+            raise ValueError(f"periods[{k}] = {period!r} s is above the juggler's longest "
+                             f"reference period ({longest:.3f} s: the apex reaches the rod's top)")
+
+
 def trial_seed(seed: int, replicate: int) -> np.random.SeedSequence:
     """The seed sequence of replicate ``replicate`` of a campaign with seed ``seed``."""
     return np.random.SeedSequence((int(seed), int(replicate)))
@@ -158,10 +185,9 @@ class CampaignSettings:
         set_("latencies", _tuple_of("latencies", self.latencies, _latency))
         set_("spreads", _tuple_of("spreads", self.spreads, _spread))
         set_("periods", _tuple_of("periods", self.periods, _period))
-        if not isinstance(self.hardware, dict):
-            raise ValueError(f"hardware must be a dict of RigConfig settings, got "
-                             f"{self.hardware!r}")
-        set_("hardware", dict(self.hardware))
+        set_("hardware", _rig_settings(self.hardware))
+        if self.kind == "juggle":
+            _periods_of_the_juggler(self.periods)
         total = self.trials * len(self.points())
         if total > MAX_TRIALS:
             raise ValueError(f"trials must give at most {MAX_TRIALS} trials in all, got "

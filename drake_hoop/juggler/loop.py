@@ -16,8 +16,8 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from ..hybrid import HybridTrajectory, simulate_hybrid
 from ..interpolation import hermite
-from ..checks import (check_bool, check_finite_number, check_instance, check_integer,
-                      check_positive)
+from ..checks import (MAX_PERIODS, check_bool, check_duration, check_finite_number,
+                      check_instance, check_integer, check_positive)
 from .ballistics import time_to_descend_to
 from .controller import HybridTrackingController, PistonTracking, SampledTrackingController
 from .params import JugglerParams
@@ -88,6 +88,10 @@ class JugglerSetup:
         check_positive("period", self.period)
         check_integer("seed", self.seed)
         check_positive("peak_length", self.peak_length)
+        if self.layer == "hardware" and self.peak_length >= self.period:
+            raise ValueError(f"peak_length must be below the period on the hardware layer (the "
+                             f"bounce detector would merge two bounces), got peak_length = "
+                             f"{self.peak_length!r} s with period = {self.period!r} s")
         check_finite_number("r1_star", self.r1_star)
         check_finite_number("delta", self.delta)
         check_positive("omega", self.omega)
@@ -366,9 +370,11 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     setup : JugglerSetup, optional
         Defaults to ``JugglerSetup(**overrides)``.
     t_final : float, optional
-        End time, s; default the first impact plus ``n_periods`` periods and a little.
+        End time, s (at most `drake_hoop.checks.MAX_SIMULATED_TIME`); default the first impact
+        plus ``n_periods`` periods and a little.
     n_periods : int
-        Periods to simulate after the first impact when ``t_final`` is not given (>= 1).
+        Periods to simulate after the first impact when ``t_final`` is not given (1 to
+        `drake_hoop.checks.MAX_PERIODS`).
     accuracy : float, optional
         Integrator accuracy; default `DEFAULT_ACCURACY` of the layer. The witness isolation
         tolerance is the layer's, or 0.01 s times ``accuracy`` if that is tighter. Integrator,
@@ -385,7 +391,7 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
     elif overrides:
         setup = dataclasses.replace(setup, **overrides)
     if t_final is None:
-        n_periods = check_integer("n_periods", n_periods, minimum=1)
+        n_periods = check_integer("n_periods", n_periods, minimum=1, maximum=MAX_PERIODS)
     settings = dict(SIMULATION[setup.layer], record="events")
     sample_period = settings.pop("sample_period")  # the samples come from the sink
     logged = {}
@@ -402,7 +408,7 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         # The run's length only: the controller is not told the drop height.
         t_final = (first_impact_time(setup.plant_params, setup.drop_height, setup.r1_star)
                    + (n_periods + 0.5) * setup.period)
-    t_final = check_positive("t_final", t_final)
+    t_final = check_duration("t_final", t_final)
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context),
                             [setup.drop_height, 0.0, setup.r1_star, 0.0])

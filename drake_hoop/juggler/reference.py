@@ -22,7 +22,7 @@ from ..checks import check_finite_number, check_instance_or_default, check_posit
 from .ballistics import flight_state
 from .params import JugglerParams, consistent_post_impact_speed
 
-__all__ = ["BouncingReference", "reference_state_at", "triggered_reference_state", "RISING",
+__all__ = ["BouncingReference", "longest_period", "reference_state_at", "triggered_reference_state", "RISING",
            "FALLING"]
 
 RISING, FALLING = 0, 1
@@ -65,6 +65,21 @@ def triggered_reference_state(t: float, start: float, *, r1_star: float, r2_star
         return np.array([r1_star, 0.0])
     return reference_state_at(t, r1_star=r1_star, r2_star=r2_star, period=period,
                               first_impact_time=start, g_u=g_u, g_d=g_d)
+
+
+def longest_period(params: JugglerParams | None = None, r1_star: float = 0.0) -> float:
+    """The longest reference period T_r whose apex stays below the rod's top ``x11_max``, s.
+
+    Parameters
+    ----------
+    params : JugglerParams, optional
+        The juggler (the defaults if omitted).
+    r1_star : float
+        The reference impact height, m.
+    """
+    params = check_instance_or_default("params", params, JugglerParams)
+    r1_star = check_finite_number("r1_star", r1_star)
+    return math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
 
 
 class BouncingReference(HybridLeafSystem):
@@ -122,7 +137,7 @@ class BouncingReference(HybridLeafSystem):
                              f"({params.x21_min}, {params.x21_max})")
         first_impact_time = check_finite_number("first_impact_time", first_impact_time)
         r2_star = consistent_post_impact_speed(params, period)
-        longest = math.sqrt(2.0 * params.g_u * (params.x11_max - r1_star)) * params.K
+        longest = longest_period(params, r1_star)
         if period > longest:
             ratio = min(period / longest, 1e100)  # the apex grows as the period squared
             apex = r1_star + ratio * ratio * (params.x11_max - r1_star)

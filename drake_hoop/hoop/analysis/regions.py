@@ -40,7 +40,8 @@ import numpy as np
 from pydrake.solvers import ClarabelSolver, CsdpSolver, MathematicalProgram, ScsSolver
 from pydrake.symbolic import Polynomial, Variables
 
-from ...checks import check_finite_vector, check_integer, check_positive, check_probability
+from ...checks import (MAX_GRID, MAX_ITERATIONS, MAX_SAMPLES, check_duration, check_finite_vector,
+                       check_instance, check_integer, check_positive, check_probability)
 from ..control.controllers import StationaryLqr, make_balance_controller
 from ..control.loops import IDEAL_SIMULATION, run_balance, run_loop
 from ..control.lqr import design_loop_tvlqr, design_stationary_lqr
@@ -48,6 +49,7 @@ from ..model.params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
     "STATE_NAMES",
+    "MAX_REGION_T_FINAL",
     "RegionOfAttraction",
     "certify_region",
     "balance_region",
@@ -60,6 +62,8 @@ __all__ = [
 
 #: The rolling state the regions live in.
 STATE_NAMES = ("theta", "theta_dot", "psi", "psi_dot")
+#: Longest validation run of `validate_region`, s (a certified region's runs settle in seconds).
+MAX_REGION_T_FINAL = 60.0
 #: SDP solvers tried in this order (open-source, shipped with Drake).
 _SOLVERS = (("Clarabel", ClarabelSolver), ("CSDP", CsdpSolver), ("SCS", ScsSolver))
 
@@ -264,7 +268,7 @@ def certify_region(lqr: StationaryLqr, params: HoopParams, name: str, *, lqr_opt
     """
     contact_margin = check_probability("contact_margin", contact_margin)
     eps = check_positive("eps", eps)
-    iterations = check_integer("iterations", iterations, minimum=1)
+    iterations = check_integer("iterations", iterations, minimum=1, maximum=MAX_ITERATIONS)
     solver_name, solver_class = _pick_solver(solver)
     S3, K3, u_max = np.asarray(lqr.S), np.asarray(lqr.K)[0, 1:], lqr.u_max
     parts = _closed_loop_parts(lqr, params)
@@ -354,6 +358,7 @@ def sample_ellipsoid(center, S, rho, count: int, rng, boundary: bool = False,
         Positive definite on the coordinates not in ``free``.
     rho : float
     count : int
+        Samples, 0 to `drake_hoop.checks.MAX_GRID`.
     rng : numpy.random.Generator
     boundary : bool
         True: on the surface V = rho (uniform direction); False: uniform in the volume.
@@ -364,6 +369,7 @@ def sample_ellipsoid(center, S, rho, count: int, rng, boundary: bool = False,
     -------
     ndarray (count, n)
     """
+    count = check_integer("count", count, minimum=0, maximum=MAX_GRID)
     center = np.asarray(center, dtype=float)
     keep = [i for i in range(center.size) if i not in free]
     L = np.linalg.cholesky(np.linalg.inv(np.asarray(S)[np.ix_(keep, keep)]))
@@ -421,11 +427,12 @@ def validate_region(region: RegionOfAttraction, *, inside: int = 20, boundary: i
     ----------
     region : RegionOfAttraction
     inside, boundary, grid : int
-        Sample counts: in the volume, on the surface V = rho, in the scaled slice.
+        Sample counts: in the volume, on the surface V = rho, in the scaled slice (each at most
+        `drake_hoop.checks.MAX_SAMPLES`: each sample is a run).
     spread : float
         Scale of the slice's sampled ellipse over the certified one (> 1).
     t_final : float
-        Length of each run, s.
+        Length of each run, s (at most `MAX_REGION_T_FINAL`).
     tolerance : float
         Convergence level, as a fraction of rho.
     seed : int
@@ -437,12 +444,14 @@ def validate_region(region: RegionOfAttraction, *, inside: int = 20, boundary: i
         V0}; ``counts``: per kind, total and converged; ``slice_converged``,
         ``slice_converged_in_region`` and ``coverage``.
     """
-    for name, value in (("inside", inside), ("boundary", boundary), ("grid", grid)):
-        check_integer(name, value, minimum=0)
+    check_instance("region", region, RegionOfAttraction, "a RegionOfAttraction")
+    for name, value in (("inside", inside), ("boundary", boundary)):
+        check_integer(name, value, minimum=0, maximum=MAX_SAMPLES)
+    check_integer("grid", grid, minimum=0, maximum=MAX_SAMPLES)
     spread = check_positive("spread", spread)
     if spread <= 1.0:
         raise ValueError(f"spread must be > 1 (the samples reach beyond the region), got {spread!r}")
-    t_final = check_positive("t_final", t_final)
+    t_final = check_duration("t_final", t_final, maximum=MAX_REGION_T_FINAL)
     tolerance = check_positive("tolerance", tolerance)
     if not region.certified:
         raise ValueError(f"region {region.name!r} is not certified (rho = {region.rho}): "
@@ -580,22 +589,25 @@ def loop_funnel(plan, design=None, *, samples: int = 8, iterations: int = 6,
     design : TvlqrDesign, optional
         `design_loop_tvlqr(plan)` by default.
     samples : int
-        Boundary runs per level tried (>= 1).
+        Boundary runs per level tried (1 to `drake_hoop.checks.MAX_SAMPLES`).
     iterations : int
-        Levels tried (>= 1).
+        Levels tried (1 to `drake_hoop.checks.MAX_ITERATIONS`).
     rho_start : float
     grid : int
-        Points of rho(t)'s grid (>= 2).
+        Points of rho(t)'s grid (2 to `drake_hoop.checks.MAX_GRID`).
     seed : int
 
     Returns
     -------
     Funnel
     """
-    samples = check_integer("samples", samples, minimum=1)
-    iterations = check_integer("iterations", iterations, minimum=1)
+    from ..control.tasks import LOOP
+
+    plan = LOOP.check_plan(plan)
+    samples = check_integer("samples", samples, minimum=1, maximum=MAX_SAMPLES)
+    iterations = check_integer("iterations", iterations, minimum=1, maximum=MAX_ITERATIONS)
     rho_start = check_positive("rho_start", rho_start)
-    grid = np.linspace(0.0, plan.Tf, check_integer("grid", grid, minimum=2))
+    grid = np.linspace(0.0, plan.Tf, check_integer("grid", grid, minimum=2, maximum=MAX_GRID))
     design = design_loop_tvlqr(plan) if design is None else design
     rng = np.random.default_rng(check_integer("seed", seed))
     x_start, S0 = plan.x_traj.value(0.0).ravel(), design.S.value(0.0)

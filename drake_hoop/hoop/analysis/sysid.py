@@ -276,9 +276,13 @@ def simulate_hoop_experiment(params: HoopParams | None = None, excitation: str =
     t_end = (n_ticks - 1 + config.latency_periods) * T + 0.5 * T
     # RK5 takes about one step per camera period here at this accuracy (RK3 many more); four
     # samples a period see every delivered frame and give the hoop speed at the ticks.
-    trajectory = simulate_hybrid(diagram, plant, t_end, context=context,
-                                 accuracy=_SIMULATION_ACCURACY, integrator="runge_kutta5",
-                                 max_step=T, sample_period=T / 4, signals=signals)
+    try:
+        trajectory = simulate_hybrid(diagram, plant, t_end, context=context,
+                                     accuracy=_SIMULATION_ACCURACY, integrator="runge_kutta5",
+                                     max_step=T, sample_period=T / 4, signals=signals)
+    except FloatingPointError as err:  # the input, not the simulation, is at fault
+        raise ValueError(f"the excitation ({excitation}, amplitude {float(amplitude)!r} rad/s^2) "
+                         f"drives the run out of range ({err}); use a smaller amplitude") from None
     if trajectory.events or np.any(trajectory.mode != Mode.OUTER):
         t_left = trajectory.events[0][0] if trajectory.events else float(trajectory.t[0])
         raise ValueError(f"the excitation ({excitation}, amplitude {float(amplitude)!r} rad/s^2) "
@@ -498,6 +502,9 @@ def identify_hoop(record: HoopExperiment, params: HoopParams | None = None) -> H
     start = prior if start is None else start
     model = _OutputErrorModel(record, known)
     measured = record.psi_measured[valid]
+    if np.ptp(measured) == 0.0:
+        raise ValueError(f"the record's measured psi is constant ({float(measured[0])!r} rad in "
+                         f"every frame): nothing to fit; excite the hoop (a nonzero amplitude)")
 
     def residual(scaled):
         return model.psi(scaled * start)[valid] - measured

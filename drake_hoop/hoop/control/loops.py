@@ -17,8 +17,8 @@ from pydrake.symbolic import Expression, MakeVectorVariable, if_then_else, logic
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Multiplexer, SymbolicVectorSystem
 
-from ...checks import (check_finite_number, check_finite_vector, check_instance_or_default,
-                       check_positive)
+from ...checks import (check_duration, check_finite_number, check_finite_vector,
+                       check_instance_or_default, check_positive)
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import (ModeSupervisor, TrajectoryStabilizer, make_balance_controller,
                           make_loop_controller)
@@ -29,6 +29,7 @@ from ..model.plant import HoopPlant, HoopState, Mode
 from ..planning.plans import LOOP_PSI_FINAL
 
 __all__ = [
+    "MAX_LOOP_T_FINAL",
     "build_loop_diagram",
     "run_loop",
     "loop_summary",
@@ -57,6 +58,8 @@ IDEAL_SIMULATION = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-8,
 #: keep the ball on the outer hoop (no jump) and pull the state back to the plan, so the
 #: integration error does not grow along the run, while the stiff TVLQR weights (`LOOP_Q`) make
 #: the steps short at the other loops' accuracy.
+#: Longest closed-loop run of the hoop, s (the tasks last seconds; the rig's drop 60 s at most).
+MAX_LOOP_T_FINAL = 60.0
 LOOP_SIMULATION = dict(IDEAL_SIMULATION, accuracy=1e-7)
 #: Task 2's: the same, with `THROW_RELEASE_ACCURACY` over the last `THROW_RELEASE_WINDOW`
 #: seconds of the throw plan. There the TVLQR's gains are high and the release time follows
@@ -210,7 +213,8 @@ def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
     x0 : array_like (4,), optional
         Initial [theta, theta_dot, psi, psi_dot]; the plan's x*(0) (rest at the bottom) by default.
     t_final : float, optional
-        End time, s; Tf + 2 s by default (time for the hold LQR to settle the ball).
+        End time, s, at most `MAX_LOOP_T_FINAL`; Tf + 2 s by default (time for the hold LQR
+        to settle the ball).
     design, period, u_max, builder_hook
         As in `build_loop_diagram`.
 
@@ -220,8 +224,8 @@ def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
         The run (with signal ``u``) and its `loop_summary`.
     """
     x0 = _initial_state(plan, x0)
-    t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final,
-                                                                    allow_zero=True)
+    t_final = plan.Tf + 2.0 if t_final is None else check_duration(
+        "t_final", t_final, maximum=MAX_LOOP_T_FINAL, allow_zero=True)
     diagram, parts = build_loop_diagram(plan, feedback=feedback, design=design, period=period,
                                         u_max=u_max, builder_hook=builder_hook)
     signals = {"u": parts["controller"].GetOutputPort("hoop_acceleration")}
@@ -403,7 +407,7 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
     x0 : array_like (4,), optional
         Initial rolling state; rest at the bottom (the plan's x*(0)) by default.
     t_final : float
-        End time, s.
+        End time, s (at most `MAX_LOOP_T_FINAL`).
     design, period, u_max, builder_hook
         As in `build_throw_diagram`.
 
@@ -414,7 +418,7 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
         `throw_summary`.
     """
     x0 = _initial_state(plan, x0)
-    t_final = check_positive("t_final", t_final, allow_zero=True)
+    t_final = check_duration("t_final", t_final, maximum=MAX_LOOP_T_FINAL, allow_zero=True)
     diagram, parts = build_throw_diagram(plan, feedback=feedback, design=design, period=period,
                                          u_max=u_max, builder_hook=builder_hook)
     supervisor = parts["supervisor"]
@@ -435,7 +439,7 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
     psi_offset : float
         Initial psi - pi, rad.
     t_final : float
-        Duration, s.
+        Duration, s (at most `MAX_LOOP_T_FINAL`).
     psi_dot0 : float
         Initial ball rate, rad/s.
     x0 : array_like (4,), optional
@@ -456,7 +460,7 @@ def run_balance(params: HoopParams | None = None, *, psi_offset: float = 0.1,
         x0 = [0.0, 0.0, math.pi + psi_offset, psi_dot0]
     else:
         x0 = check_finite_vector("x0", x0, 4)
-    t_final = check_positive("t_final", t_final, allow_zero=True)
+    t_final = check_duration("t_final", t_final, maximum=MAX_LOOP_T_FINAL, allow_zero=True)
     builder = DiagramBuilder()
     plant, selector = add_plant_and_selector(builder, params)
     lqr = builder.AddNamedSystem("balance_controller", make_balance_controller(

@@ -24,7 +24,8 @@ from typing import ClassVar
 from .controllers import make_loop_controller
 from .lqr import TvlqrDesign, design_loop_tvlqr, design_throw_tvlqr
 from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run_throw
-from ..planning.plans import plan_loop, plan_swing, plan_throw
+from ..planning.ocp import PlannedTrajectory
+from ..planning.plans import PlannedThrow, plan_loop, plan_swing, plan_throw
 from .swing import judge_swing, plan_peak, swing_summary
 
 __all__ = ["LoopTask", "ThrowTask", "SwingTask", "LOOP", "THROW", "SWING", "LOOP_REST_RATE",
@@ -72,6 +73,17 @@ class LoopTask:
     def plan(self, **options):
         """`plan_loop` with ``options``."""
         return plan_loop(**options)
+
+    def check_plan(self, plan):
+        """Return ``plan`` if it is a plan of this task (a rolling plan ending ``loops`` times
+        2 pi away, loops >= 1), else raise `ValueError`."""
+        _check_rolling(self, plan)
+        turns = float(plan.x_final[2]) / (2.0 * math.pi)
+        if round(turns) == 0 or abs(turns - round(turns)) > 1e-6:
+            raise ValueError(f"plan must be a plan of the {self.name} task (psi*(Tf) a nonzero "
+                             f"multiple of 2 pi), got one ending at psi = "
+                             f"{float(plan.x_final[2]):.4g} rad")
+        return plan
 
     def design(self, plan, period: float | None = None) -> TvlqrDesign:
         """The controller design: `design_loop_tvlqr` (a continuous design, also sampled)."""
@@ -135,6 +147,13 @@ class ThrowTask:
         """`plan_throw` with ``options``."""
         return plan_throw(**options)
 
+    def check_plan(self, plan):
+        """Return ``plan`` if it is a throw plan (`PlannedThrow`), else raise `ValueError`."""
+        if not isinstance(plan, PlannedThrow):
+            raise ValueError(f"plan must be a plan of the throw task (a PlannedThrow from "
+                             f"plan_throw), got {_plan_name(plan)}")
+        return plan
+
     def design(self, plan, period: float | None = None) -> TvlqrDesign:
         """The throw TVLQR for a continuous (``period=None``) or a sampled controller:
         `design_throw_tvlqr`."""
@@ -175,6 +194,15 @@ class SwingTask(LoopTask):
         """`plan_swing` ``(amplitude, **options)``, the amplitude in rad."""
         return plan_swing(amplitude, **options)
 
+    def check_plan(self, plan):
+        """Return ``plan`` if it is a swing plan (a rolling plan back at psi = 0 at Tf), else
+        raise `ValueError`."""
+        _check_rolling(self, plan)
+        if abs(float(plan.x_final[2])) > 1e-6:
+            raise ValueError(f"plan must be a plan of the swing task (back at psi = 0 at Tf), "
+                             f"got one ending at psi = {float(plan.x_final[2]):.4g} rad")
+        return plan
+
     def run(self, plan, **options):
         """The ideal closed loop (`run_loop` ``(plan, **options)``) and its `swing_summary`."""
         trajectory, _ = run_loop(plan, **options)
@@ -196,3 +224,15 @@ class SwingTask(LoopTask):
 
 #: The swing up to an amplitude and back.
 SWING = SwingTask()
+
+
+def _plan_name(plan) -> str:
+    return f"a {type(plan).__name__}" if isinstance(plan, PlannedTrajectory) else repr(plan)
+
+
+def _check_rolling(task, plan) -> None:
+    """Refuse anything but a rolling plan (a throw plan belongs to the throw)."""
+    if not isinstance(plan, PlannedTrajectory) or isinstance(plan, PlannedThrow):
+        raise ValueError(f"plan must be a plan of the {task.name} task (a PlannedTrajectory "
+                         f"from plan_{'loop' if task.name == 'loop' else task.name}), got "
+                         f"{_plan_name(plan)}")

@@ -8,10 +8,11 @@ from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
 from pydrake.trajectories import Trajectory
 
 from ...hybrid import HybridTrajectory, simulate_hybrid
-from ...checks import check_finite_vector, check_instance_or_default, check_positive
+from ...checks import (check_duration, check_finite_vector, check_instance_or_default,
+                       check_positive)
 from .params import HoopParams
 from .plant import HoopPlant, Mode, parse_mode
-
+__all__ = ["simulate_hoop", "FunctionSource", "input_source", "MAX_HOOP_ACCELERATION"]
 __all__ = ["simulate_hoop", "FunctionSource", "input_source"]
 
 
@@ -36,6 +37,11 @@ class FunctionSource(LeafSystem):
             raise ValueError(f"input function returned {value.tolist()} at t={t}; "
                              f"expected {output.size()} finite number(s)")
         output.SetFromVector(value)
+
+
+#: Largest constant hoop acceleration of `simulate_hoop`, rad/s^2 (beyond it the flow is too stiff
+#: to simulate in reasonable time, and far beyond the rig).
+MAX_HOOP_ACCELERATION = 1000.0
 
 
 def input_source(u, size: int = 1):
@@ -63,9 +69,10 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     mode : Mode, int or str
         The initial mode.
     u : float, callable or Trajectory
-        Hoop acceleration theta_ddot, rad/s^2: a constant, ``u(t)``, or a Drake trajectory.
+        Hoop acceleration theta_ddot, rad/s^2: a constant (of magnitude at most
+        `MAX_HOOP_ACCELERATION`), ``u(t)``, or a Drake trajectory.
     t_final : float
-        Duration, s (>= 0).
+        Duration, s (in [0, `drake_hoop.checks.MAX_SIMULATED_TIME`]).
     params : HoopParams, optional
     accuracy : float
         Integrator accuracy (of the fifth-order Runge-Kutta with a free step, the default here;
@@ -89,9 +96,14 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
     mode = parse_mode(mode)
     size = 8 if mode is Mode.FREE else 4
     x0 = check_finite_vector("x0", x0, size)  # the plant also checks r in free fall
-    t_final = check_positive("t_final", t_final, allow_zero=True)
+    t_final = check_duration("t_final", t_final, allow_zero=True)
     accuracy = check_positive("accuracy", accuracy)
     params = check_instance_or_default("params", params, HoopParams)
+    if not (callable(u) or isinstance(u, Trajectory)):
+        peak = float(np.max(np.abs(check_finite_vector("u", u))))
+        if peak > MAX_HOOP_ACCELERATION:
+            raise ValueError(f"u must be of magnitude <= {MAX_HOOP_ACCELERATION:g} rad/s^2 (the "
+                             f"rig's motor gives 300), got {u!r}")
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("hoop", HoopPlant(params, touchdown))
     source = builder.AddNamedSystem("input", input_source(u))

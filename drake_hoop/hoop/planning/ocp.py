@@ -41,8 +41,8 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from ...checks import (check_choice, check_finite_number, check_instance_or_default, check_integer,
-                       check_positive)
+from ...checks import (check_bool, check_choice, check_finite_number, check_instance_or_default,
+                       check_integer, check_positive)
 from ..model.dynamics import RollingBall_, leave_guard, rolling_derivatives
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 
@@ -113,6 +113,22 @@ class ViaPoint:
 
     fraction: float
     conditions: tuple
+
+    def __post_init__(self):
+        fraction = check_finite_number("ViaPoint.fraction", self.fraction)
+        if not 0.0 < fraction < 1.0:
+            raise ValueError(f"ViaPoint.fraction must be in (0, 1), got {self.fraction!r}")
+        object.__setattr__(self, "fraction", fraction)
+        pairs = self.conditions
+        if isinstance(pairs, (dict, str, bytes)) or not hasattr(pairs, "__iter__"):
+            raise ValueError(f"ViaPoint.conditions must be a tuple of (state index, value) pairs, "
+                             f"got {pairs!r}")
+        pairs = list(pairs)
+        if any(not isinstance(p, (tuple, list)) or len(p) != 2 for p in pairs):
+            raise ValueError(f"ViaPoint.conditions must be a tuple of (state index, value) pairs, "
+                             f"got {self.conditions!r}")
+        object.__setattr__(self, "conditions", _check_conditions("ViaPoint.conditions",
+                                                                 dict(pairs)))
 
     def knot(self, knots: int) -> int:
         """The knot index of the via-point for ``knots`` knots."""
@@ -437,9 +453,13 @@ def check_horizon(t_max, knots) -> tuple[float, int]:
 
 
 def _check_conditions(name, conditions) -> tuple:
+    """``{state index: value}`` as sorted (int, float) pairs; the indices integers of 0 to 3."""
+    if not isinstance(conditions, dict):
+        raise ValueError(f"{name} must be a dict {{state index: value}}, got {conditions!r}")
     checked = []
-    for index, value in dict(conditions).items():
-        if isinstance(index, bool) or index not in _STATE_NAMES:
+    for index, value in conditions.items():
+        if (isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer))
+                or index not in _STATE_NAMES):
             raise ValueError(f"{name}: state index must be one of {sorted(_STATE_NAMES)}, got "
                              f"{index!r}")
         checked.append((int(index), float(check_finite_number(f"{name}[{index}]", value))))
@@ -463,6 +483,8 @@ def _check_warm_start(warm_start, knots) -> int:
 
 def _check_via_points(via_points, knots) -> tuple:
     checked, used = [], set()
+    if isinstance(via_points, (str, bytes, dict)) or not hasattr(via_points, "__iter__"):
+        raise ValueError(f"via_points must be a sequence of ViaPoint objects, got {via_points!r}")
     for via in via_points:
         if not isinstance(via, ViaPoint):
             raise ValueError(f"via_points must hold ViaPoint objects, got {via!r}")
@@ -472,8 +494,7 @@ def _check_via_points(via_points, knots) -> tuple:
             raise ValueError(f"ViaPoint.fraction must fall on distinct interior knots in (0, 1), "
                              f"got {via.fraction!r} (knot {knot} of {knots})")
         used.add(knot)
-        checked.append(ViaPoint(fraction, _check_conditions("ViaPoint.conditions",
-                                                            via.conditions)))
+        checked.append(ViaPoint(fraction, via.conditions))
     return tuple(checked)
 
 
@@ -663,11 +684,13 @@ def solve_rolling_ocp(x_initial, final_conditions: dict, *, params: HoopParams |
         via_points=_check_via_points(via_points, knots), params=params,
         u_max=check_positive("u_max", u_max), t_max=t_max, knots=knots,
         guard_margin=check_positive("guard_margin", guard_margin),
-        solver=check_choice("solver", solver, SOLVERS), release_at_end=bool(release_at_end),
+        solver=check_choice("solver", solver, SOLVERS),
+        release_at_end=check_bool("release_at_end", release_at_end),
         model=check_choice("model", model, MODELS),
         solver_options=tuple(sorted((solver_options or {}).items())), task=str(task))
     coarse_knots = _check_warm_start(warm_start, knots)
-    coarse_points = GUARD_POINTS if warm_start_guard else ()
+    coarse_points = GUARD_POINTS if check_bool("warm_start_guard", warm_start_guard) else ()
+    cache = check_bool("cache", cache)
     key = (problem, _guess_key(initial_guess), coarse_knots, coarse_points)
     if cache and key in _CACHE:
         return _CACHE[key].copy()

@@ -25,7 +25,7 @@ import numbers
 import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
-from ...checks import check_instance_or_default, check_integer, check_positive
+from ...checks import check_instance_or_default, check_integer, check_positive, check_sign
 from .ocp import (GUARD_POINTS, MODELS, SOLVERS, PlannedTrajectory, PlanningError, ViaPoint,
                   check_horizon, clear_plan_cache, hermite_state, rolling_model, solve_rolling_ocp)
 from ..model.params import HoopParams
@@ -67,9 +67,7 @@ LOOP_GUARD_MARGIN = 3.5
 
 
 def _check_direction(direction) -> int:
-    if isinstance(direction, bool) or direction not in (1, -1):
-        raise ValueError(f"direction must be +1 or -1, got {direction!r}")
-    return int(direction)
+    return check_sign("direction", direction)
 
 
 def _default_t_guess(t_max, knots):

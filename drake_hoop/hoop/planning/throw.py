@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from ...checks import check_instance_or_default
+from ...checks import check_instance_or_default, check_sign
 from ..model.dynamics import ballistic, spin_angle, spin_rate, touchdown_psi_dot
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 
@@ -155,8 +155,7 @@ def release_state(params: HoopParams | None = None, direction: int = 1) -> Relea
         the top of the inner hoop.
     """
     params = check_instance_or_default("params", params, HoopParams)
-    if isinstance(direction, (bool, np.bool_)) or direction not in (1, -1):
-        raise ValueError(f"direction must be +1 or -1, got {direction!r}")
+    direction = check_sign("direction", direction)
     eps = 1e-6
     # Solve on (pi/2, pi) for direction +1; the other direction is its mirror image psi -> -psi.
     from scipy.optimize import brentq  # scipy.optimize loads argparse; only when solving

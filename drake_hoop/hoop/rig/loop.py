@@ -13,8 +13,9 @@ from typing import Callable
 
 import numpy as np
 
-from ...checks import check_finite_vector, check_positive
+from ...checks import check_duration, check_finite_vector, check_positive
 from ...hybrid import simulate_hybrid
+from ..control.loops import MAX_LOOP_T_FINAL
 from ..model.plant import Mode
 from .builder import add_recorded_vectors, build_rig_diagram, recorded_drive
 from .config import RigConfig, check_config, check_task
@@ -46,11 +47,13 @@ def run_rig(task, plan, config: RigConfig | None = None, *, x0=None,
     ----------
     task : LoopTask or ThrowTask
     plan : the task's plan
+        Checked to be one (`LoopTask.check_plan`) unless a ``controller`` is given.
     config : RigConfig, optional
     x0 : array_like (4), optional
         The plant's initial rolling state; the plan's x*(0) (rest at the bottom) by default.
     t_final : float, optional
-        End time, s; Tf + 2 s by default.
+        End time, s, at most `drake_hoop.hoop.control.loops.MAX_LOOP_T_FINAL`; Tf + 2 s by
+        default.
     controller, builder_hook
         As in `build_rig_diagram`.
     success : callable, optional
@@ -73,8 +76,11 @@ def run_rig(task, plan, config: RigConfig | None = None, *, x0=None,
     """
     task = check_task(task)
     config = check_config(config)
+    if controller is None:  # the task's own controllers follow the plan: it must be the task's
+        plan = task.check_plan(plan)
     x0 = plan.x_traj.value(0.0).ravel() if x0 is None else check_finite_vector("x0", x0, 4)
-    t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final)
+    t_final = plan.Tf + 2.0 if t_final is None else check_duration(
+        "t_final", t_final, maximum=MAX_LOOP_T_FINAL)
     columns = {}
 
     def hook(builder, parts):

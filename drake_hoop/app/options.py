@@ -1,0 +1,50 @@
+"""Argparse types of the command line's numbers, on the rules of `drake_hoop.checks`.
+
+A number on the command line is a plain decimal word: ``1_0`` (which Python's ``float`` and
+``int`` take for 10) is refused, and so is ``1.5`` where an integer is asked for. Range rules
+stay with the library (its `ValueError` names the argument and what is allowed) unless a bound is
+given here.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from ..checks import parse_integer, parse_real
+
+__all__ = ["real", "integer"]
+
+
+def real(minimum: float | None = None, maximum: float | None = None):
+    """The argparse type of a number (in [``minimum``, ``maximum``] when given)."""
+    def parse(text: str) -> float:
+        try:
+            value = parse_real(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+        _check_range(value, minimum, maximum, text, "a number")
+        return value
+
+    return parse
+
+
+def integer(minimum: int | None = None, maximum: int | None = None):
+    """The argparse type of an integer (in [``minimum``, ``maximum``] when given)."""
+    def parse(text: str) -> int:
+        try:
+            value = parse_integer(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        _check_range(value, minimum, maximum, text, "an integer")
+        return value
+
+    return parse
+
+
+def _check_range(value, minimum, maximum, text, what) -> None:
+    if (minimum is not None and not value >= minimum) or (maximum is not None
+                                                           and not value <= maximum):
+        low = "" if minimum is None else f" >= {minimum:g}"
+        high = "" if maximum is None else f" <= {maximum:g}"
+        joint = " and" if low and high else ""
+        raise argparse.ArgumentTypeError(f"expected {what}{low}{joint}{high}, got {text!r}")
