@@ -37,6 +37,9 @@ __all__ = [
 #: The wall-time budget of a simulation unless its caller sets another, s: far above any run of
 #: the tasks (seconds), the bound of a run that has gone wrong (a stiff input, a huge t_final).
 DEFAULT_MAX_WALL_TIME = 600.0
+#: Upper bounds of the budgets themselves: a day of wall time, 1e8 steps.
+MAX_WALL_TIME = 86400.0
+MAX_STEPS = 10**8
 
 
 
@@ -279,10 +282,11 @@ def simulate_hybrid(
         ``"events"`` keeps only the start, the pre- and post-jump samples and the end, so memory
         does not grow with the run's length.
     max_steps : int, optional
-        Stop after this many integration steps, with a `HybridTrajectory.termination` saying so.
+        Stop after this many integration steps (at most `MAX_STEPS`), with a `HybridTrajectory.termination` saying so.
     max_wall_time : float or None
         Stop once this much wall-clock time (s) has passed, likewise: `DEFAULT_MAX_WALL_TIME`
-        by default, so that no simulation runs for hours unasked; None for no budget.
+        by default, so that no simulation runs for hours unasked; None for no budget; at most
+        `MAX_WALL_TIME`.
     event_tolerance : float, optional
         Time to which witness functions isolate a jump, s; Drake's ``0.01 accuracy`` (times
         1 s) by default. When the plant predicts its jumps (`HybridLeafSystem.time_to_event`),
@@ -493,9 +497,10 @@ class _Budget:
     """The step and wall-time budget of one run, checked by the monitor."""
 
     def __init__(self, max_steps, max_wall_time):
-        self.max_steps = None if max_steps is None else check_integer("max_steps", max_steps, 1)
-        self.max_wall_time = (None if max_wall_time is None
-                              else check_positive("max_wall_time", max_wall_time))
+        self.max_steps = (None if max_steps is None
+                          else check_integer("max_steps", max_steps, 1, MAX_STEPS))
+        self.max_wall_time = (None if max_wall_time is None else check_duration(
+            "max_wall_time", max_wall_time, maximum=MAX_WALL_TIME))
         self.steps = -1  # Initialize calls the monitor once
         self.start = time.perf_counter()
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+from ..checks import check_integer, check_positive
 from .settings import CampaignSettings
 from .trials import INPUT_COLUMNS, OUTPUT_COLUMNS
 
@@ -89,6 +90,9 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple:
     For k successes in n trials, p = k / n: centre (p + z^2 / 2n) / (1 + z^2 / n), half-width
     z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n).
     """
+    trials = check_integer("trials", trials)
+    successes = check_integer("successes", successes, maximum=trials)
+    z = check_positive("z", z)
     if trials == 0:
         return 0.0, 1.0
     p = successes / trials

@@ -29,6 +29,8 @@ __all__ = ["CampaignResult", "MAX_WORKERS", "CONNECT_TIMEOUT_S", "SCHEDULER_PROT
 
 #: Upper bound on the workers of a local cluster.
 MAX_WORKERS = 256
+#: Upper bound on the extra attempts of a trial.
+MAX_RETRIES = 100
 #: How long a connection to a given scheduler is tried before it counts as unreachable, s.
 CONNECT_TIMEOUT_S = 10.0
 
@@ -207,7 +209,8 @@ def run_campaign(settings: CampaignSettings, *, done=(), client=None, scheduler:
         ``on_start(workers)`` once the cluster answers, before the first trial is submitted (with
         the workers' addresses); not called when no trial is missing.
     retries : int
-        Extra attempts of a trial whose task raised outside the trial function.
+        Extra attempts of a trial whose task raised outside the trial function (at most
+        `MAX_RETRIES`).
 
     Returns
     -------
@@ -215,7 +218,7 @@ def run_campaign(settings: CampaignSettings, *, done=(), client=None, scheduler:
     """
     if not isinstance(settings, CampaignSettings):
         raise ValueError(f"settings must be a CampaignSettings, got {settings!r}")
-    retries = check_integer("retries", retries)
+    retries = check_integer("retries", retries, maximum=MAX_RETRIES)
     if scheduler is not None:
         check_scheduler_address(scheduler)
     if workers is not None:

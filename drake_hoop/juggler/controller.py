@@ -28,7 +28,7 @@ from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
 from pydrake.systems.framework import (BasicVector, Diagram, DiagramBuilder, EventStatus, LeafSystem,
                                        UnrestrictedUpdateEvent, WitnessFunctionDirection)
 
-from ..checks import check_integer, check_positive
+from ..checks import check_finite_number, check_integer, check_positive
 from .ballistics import descending_speed_at, kappa_c, launch_speed_for_flight_time
 from .params import JugglerParams, impact_coefficients
 from .reference import BouncingReference, reference_state_at
@@ -123,10 +123,11 @@ def plan_piston_reference(t0: float, p0: float, v0: float, t_hit: float, p_hit: 
     -------
     ndarray, shape (N_SEGMENTS, 5)
     """
-    vals = dict(t0=t0, p0=p0, v0=v0, t_hit=t_hit, p_hit=p_hit, v_hit=v_hit)
-    for k, v in vals.items():
-        if not math.isfinite(v):
-            raise ValueError(f"plan_piston_reference: {k} must be finite, got {v!r}")
+    vals = dict(t0=t0, p0=p0, v0=v0, t_hit=t_hit, p_hit=p_hit, v_hit=v_hit, lower=lower,
+                upper=upper)
+    t0, p0, v0, t_hit, p_hit, v_hit, lower, upper = (
+        check_finite_number(f"plan_piston_reference: {k}", v) for k, v in vals.items())
+    max_cruise = check_positive("max_cruise", max_cruise)
     if not lower < p_hit < upper:
         raise ValueError(f"plan_piston_reference: p_hit = {p_hit!r} must be inside ({lower}, {upper})")
     if not t_hit > t0:

@@ -23,7 +23,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LinearSystem, MatrixGain, Multiplexer
 
-from ..checks import check_instance_or_default, check_positive
+from ..checks import check_finite_number, check_instance_or_default, check_positive
 from .params import JugglerParams
 
 __all__ = [
@@ -434,9 +434,10 @@ class RampReference(LeafSystem):
     def __init__(self, *, start: float = -0.008, stop: float = 0.008, speed: float = 0.1,
                  t0: float = 0.05):
         super().__init__()
-        self.start, self.stop = float(start), float(stop)
+        self.start = check_finite_number("start", start)
+        self.stop = check_finite_number("stop", stop)
         self.speed = check_positive("speed", speed)
-        self.t0 = float(t0)
+        self.t0 = check_finite_number("t0", t0)
         self.t1 = self.t0 + abs(self.stop - self.start) / self.speed
         self.DeclareVectorOutputPort("piston_reference", 3, self._calc,
                                      prerequisites_of_calc={self.time_ticket()})

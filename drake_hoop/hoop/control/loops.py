@@ -177,6 +177,7 @@ def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINA
         ``left_hoop_time`` (s or None), ``final_error`` (``psi``, ``psi_dot``, ``theta_dot`` at the
         end, rad and rad/s; psi relative to ``psi_target``), ``t_final``.
     """
+    psi_target = check_finite_number("psi_target", psi_target)
     leaves = [t for t, a, b in trajectory.events if a == Mode.OUTER and b == Mode.FREE]
     x_end = trajectory.state[-1]
     psi = trajectory.column("psi")
@@ -336,6 +337,7 @@ def throw_summary(trajectory: HybridTrajectory, plan=None, window: float = 2.0) 
         ``window`` seconds, psi wrapped, only if the ball was on the inner hoop all that time,
         else None), and, with ``plan``, the ``landing_time_error`` against the prediction.
     """
+    window = check_positive("window", window)
     events = trajectory.events
     releases = [t for t, a, b in events if a == Mode.OUTER and b == Mode.FREE]
     landings = [t for t, a, b in events if a == Mode.FREE and b == Mode.INNER]

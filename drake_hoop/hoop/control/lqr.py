@@ -24,7 +24,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from scipy.linalg import expm
 
-from ...checks import check_choice, check_cost_weight, check_instance, check_positive
+from ...checks import (check_choice, check_cost_weight, check_instance, check_integer,
+                       check_positive)
 from ..model.dynamics import RollingBall_, rolling_derivatives
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 from ..planning.ocp import PlannedTrajectory
@@ -57,6 +58,8 @@ __all__ = [
 
 #: Designs the cache keeps (TVLQR and drive balance; the oldest is forgotten first).
 DESIGN_CACHE_SIZE = 16
+#: Most RK4 steps per period of a sampled design's discretisation.
+MAX_SUBSTEPS = 1000
 _CACHE: dict = {}
 
 
@@ -519,7 +522,7 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
     Qf : array (4, 4), optional
         Final cost at Tf; Q by default.
     substeps : int
-        RK4 steps per period for the discretisation.
+        RK4 steps per period for the discretisation (1 to `MAX_SUBSTEPS`).
 
     Returns
     -------
@@ -529,6 +532,7 @@ def design_sampled_tvlqr(plan: PlannedTrajectory, period: float, Q=None, R=None,
     """
     check_plan(plan)
     period = check_positive("period", period)
+    substeps = check_integer("substeps", substeps, minimum=1, maximum=MAX_SUBSTEPS)
     Q = check_cost_weight("Q", DEFAULT_Q if Q is None else Q, 4)
     R = check_cost_weight("R", DEFAULT_R if R is None else R, 1, definite=True)
     Qf = check_cost_weight("Qf", Q.copy() if Qf is None else Qf, 4)

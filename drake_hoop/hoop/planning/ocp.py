@@ -41,8 +41,8 @@ from pydrake.symbolic import Variable
 from pydrake.systems.primitives import SymbolicVectorSystem
 from pydrake.trajectories import PiecewisePolynomial
 
-from ...checks import (check_bool, check_choice, check_finite_number, check_instance_or_default,
-                       check_integer, check_positive)
+from ...checks import (check_bool, check_choice, check_duration, check_finite_number,
+                       check_instance_or_default, check_integer, check_positive)
 from ..model.dynamics import RollingBall_, leave_guard, rolling_derivatives
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 
@@ -60,6 +60,8 @@ __all__ = [
     "check_horizon",
     "GUARD_POINTS",
     "WARM_START_KNOTS",
+    "MAX_T_MAX",
+    "MAX_KNOTS",
     "MIN_TIME_STEP",
     "PLAN_CACHE_SIZE",
     "SOLVERS",
@@ -80,6 +82,10 @@ MODELS = ("symbolic", "template")
 
 #: Knots of the coarse warm-start solve.
 WARM_START_KNOTS = 31
+#: Bounds of the horizon: T_max, s (the paper's is 3 s), and the knots (its 51, a few times over:
+#: beyond, the transcription is too large to solve in reasonable time).
+MAX_T_MAX = 30.0
+MAX_KNOTS = 401
 
 #: Intervals per `GuardBlock` constraint (a few Python calls per iteration, small dense blocks).
 GUARD_BLOCK_INTERVALS = 10
@@ -435,15 +441,16 @@ class GuardBlock:
 
 
 def check_horizon(t_max, knots) -> tuple[float, int]:
-    """Validate T_max and N together: ``t_max / (knots - 1) >= MIN_TIME_STEP``.
+    """Validate T_max (at most `MAX_T_MAX`) and N (5 to `MAX_KNOTS`) together:
+    ``t_max / (knots - 1) >= MIN_TIME_STEP``.
 
     Returns
     -------
     (float, int)
         ``(t_max, knots)``.
     """
-    t_max = check_positive("t_max", t_max)
-    knots = check_integer("knots", knots, minimum=5)
+    t_max = check_duration("t_max", t_max, maximum=MAX_T_MAX)
+    knots = check_integer("knots", knots, minimum=5, maximum=MAX_KNOTS)
     if t_max / (knots - 1) < MIN_TIME_STEP:
         raise ValueError(
             f"t_max / (knots - 1) must be >= {MIN_TIME_STEP:g} s (the shortest collocation "
@@ -478,7 +485,7 @@ def _check_warm_start(warm_start, knots) -> int:
     """The coarse solve's knots (0: no warm start)."""
     if isinstance(warm_start, bool):
         return min(WARM_START_KNOTS, knots) if warm_start else 0
-    return min(check_integer("warm_start", warm_start, minimum=5), knots)
+    return min(check_integer("warm_start", warm_start, minimum=5, maximum=MAX_KNOTS), knots)
 
 
 def _check_via_points(via_points, knots) -> tuple:

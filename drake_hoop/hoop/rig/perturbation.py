@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ...checks import check_integer, check_positive, check_probability
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 from .config import RigConfig
 
@@ -25,7 +26,12 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
     ``dropout_probability``. (The c_o factor is drawn last, so that the other draws are those
     of a perturbation of I, b and Rb alone.)
     """
-    rng = np.random.default_rng((int(seed), int(trial)))
+    seed, trial = check_integer("seed", seed), check_integer("trial", trial)
+    mismatch = check_positive("mismatch", mismatch, allow_zero=True)
+    if mismatch >= 1.0:  # a factor 1 - mismatch must stay positive
+        raise ValueError(f"mismatch must be in [0, 1), got {mismatch!r}")
+    dropout_probability = check_probability("dropout_probability", dropout_probability)
+    rng = np.random.default_rng((seed, trial))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
     camera_seed = int(rng.integers(0, 2**31 - 1))
     c_o_factor = float(rng.uniform(1 - mismatch, 1 + mismatch))
