@@ -85,13 +85,9 @@ class HybridTrajectory:
         out.update({f"signal_{k}": v for k, v in self.signals.items()})
         return out
 
-    def save_npz(self, path, **extra) -> None:
-        """Write the arrays of `arrays` (and ``extra``) to an ``.npz`` file."""
-        np.savez(path, **self.arrays(), **extra)
-
     @classmethod
     def load_npz(cls, path) -> "HybridTrajectory":
-        """Read a record written by `save_npz`."""
+        """Read a record: an ``.npz`` file of its `arrays` (``drake_hoop.app.io.save_npz``)."""
         with np.load(path) as data:
             signals = {k[len("signal_"):]: data[k] for k in data.files if k.startswith("signal_")}
             events = [(float(t), int(a), int(b)) for t, a, b in data["events"]]

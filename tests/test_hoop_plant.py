@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+
+from drake_hoop.app.io import save_npz
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from scipy.optimize import brentq
@@ -123,7 +125,7 @@ def test_each_transition_from_a_hand_built_state(name, x0, mode, t_final, expect
 def test_samples_are_dense_and_the_record_round_trips(tmp_path):
     tr = simulate_hoop([0, 0, 2.6, 3.0], t_final=0.5)
     assert np.max(np.diff(tr.t)) <= 1e-3 + 1e-12
-    tr.save_npz(tmp_path / "drop.npz")
+    save_npz(tmp_path / "drop.npz", **tr.arrays())
     back = type(tr).load_npz(tmp_path / "drop.npz")
     np.testing.assert_array_equal(back.state, tr.state)
     assert back.events == tr.events and back.state_names == tr.state_names

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+
+from drake_hoop.app.io import save_npz
 from pydrake.systems.framework import (BasicVector, DiagramBuilder, EventStatus, LeafSystem,
                                        UnrestrictedUpdateEvent, WitnessFunctionDirection)
 from pydrake.systems.primitives import ZeroOrderHold
@@ -202,7 +204,7 @@ def test_signals_are_sampled_with_the_state(tmp_path):
     ball = ToyBall()
     record = run(ball, signals={"out": ball.GetOutputPort("state")})
     assert record.signals["out"].shape == (len(record.t), 2)
-    record.save_npz(tmp_path / "r.npz")
+    save_npz(tmp_path / "r.npz", **record.arrays())
     back = HybridTrajectory.load_npz(tmp_path / "r.npz")
     np.testing.assert_array_equal(back.signals["out"], record.signals["out"])
     assert back.events == record.events

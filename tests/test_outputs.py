@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from drake_hoop.app import io
-from drake_hoop.viz import record_kind, write_replays
+from drake_hoop.app.replays import write_replays
+from drake_hoop.viz import record_kind
 
 DROP = ["drop", "--t-final", "0.02"]
 
@@ -246,7 +247,7 @@ def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp
 @pytest.mark.slow  # a planned loop and a 5 s closed-loop run
 def test_a_record_ending_on_a_grid_time_has_non_decreasing_times_for_its_replay(tmp_path):
     from drake_hoop.hoop import plan_loop, run_loop
-    from drake_hoop.viz import replay_hoop
+    from drake_hoop.app.replays import replay_hoop
 
     # With the paper's guard margin this plan ends at t_max = 3 s: the run goes to 5 s.
     plan = plan_loop(knots=31, u_max=1e308, guard_margin=1.0)
@@ -258,7 +259,7 @@ def test_a_record_ending_on_a_grid_time_has_non_decreasing_times_for_its_replay(
 
 def test_a_replay_that_fails_after_a_successful_run_is_exit_1_not_bad_input(tmp_path, run_cli,
                                                                             monkeypatch):
-    import drake_hoop.viz as viz
+    import drake_hoop.app.replays as viz
 
     def refuse(*args, **kwargs):
         raise ValueError("t must be a non-empty, finite, non-decreasing 1-D array")

@@ -212,7 +212,7 @@ def test_task2_on_the_real_rigs_drive_balances_most_perturbed_trials(throw_plan)
     # A rate over 12 perturbed trials (5 % spread of I, b, Rb, c_o, 5 % dropped frames) with the
     # rig's Euler staircase, the 108 rad/s speed clip and whole-pixel centroids: at least 9 of
     # 12 balance.
-    from drake_hoop.hoop import robustness
+    from drake_hoop.campaign import robustness
     from drake_hoop.hoop.rig import RigConfig
 
     result = robustness(THROW, trials=12, seed=2, processes=1, plan=throw_plan,
@@ -293,7 +293,7 @@ def test_the_led_throw_lands_more_trials_on_the_real_rigs_drive(throw_plan):
     # A rate over 30 perturbed trials, each with its own seeded draw (5 % spread of I, b, Rb,
     # c_o, camera noise, 5 % dropped frames) on the rig's Euler staircase: with the default lead
     # at least 28 of the 30 throws balance, and no fewer than without the lead on the same trials.
-    from drake_hoop.hoop import robustness
+    from drake_hoop.campaign import robustness
     from drake_hoop.hoop.rig import RigConfig
 
     def successes(config):

@@ -11,10 +11,13 @@ import urllib.request
 
 import numpy as np
 import pytest
+
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from drake_hoop import viz
+from drake_hoop.app import live_view, replays
+from drake_hoop.app.io import save_npz
 from drake_hoop.hoop.model.params import HoopParams
 from drake_hoop.hoop.model.plant import HoopPlant, Mode
 from drake_hoop.hoop.model.simulate import input_source
@@ -92,14 +95,14 @@ def _drop_with_visualizer(tmp_path, t_final=0.6):
     plant = builder.AddNamedSystem("plant", HoopPlant(params))
     source = builder.AddNamedSystem("input", input_source(0.0))
     builder.Connect(source.get_output_port(0), plant.get_input_port(0))
-    visualizer = viz.attach_meshcat(builder, {"plant": plant, "input": source}, live=False)
+    visualizer = viz.attach_meshcat(builder, {"plant": plant, "input": source})
     assert isinstance(visualizer, viz.HoopVisualizer)
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.4, 0.0, 2.6, 3.0])
     viz.start_recording()
     trajectory = simulate_hybrid(diagram, plant, t_final, context=context)
-    html = viz.write_replay(tmp_path / "drop.html")
+    html = replays.write_replay(tmp_path / "drop.html")
     return params, trajectory, html
 
 
@@ -148,7 +151,7 @@ def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
     state = np.c_[0.3 + 0.1 * t, np.zeros_like(t), 0.005 * np.ones_like(t), np.zeros_like(t)]
     reference = np.c_[0.35 * np.ones_like(t), np.zeros_like(t)]
     viz.HoopScene(viz.replay_meshcat())  # a hoop drawn before must not show in the juggler's page
-    html = viz.replay_juggler(t, state, reference, tmp_path / "juggle.html")
+    html = replays.replay_juggler(t, state, reference, tmp_path / "juggle.html")
     image = _screenshot(html, tmp_path / "shot.png", tmp_path / "profile", budget_ms=3000)
     from matplotlib.colors import to_rgb
 
@@ -180,7 +183,7 @@ def test_live_run_as_builder_hook_prints_url_and_plays_in_real_time(capsys, tmp_
     plant = builder.AddNamedSystem("plant", HoopPlant())
     source = builder.AddNamedSystem("input", input_source(0.0))
     builder.Connect(source.get_output_port(0), plant.get_input_port(0))
-    visualizer = viz.attach_meshcat(builder, {"plant": plant})
+    visualizer = live_view.live_meshcat_hook(builder, {"plant": plant})
     assert visualizer.realtime_rate == 1.0
     diagram = builder.Build()
     context = diagram.CreateDefaultContext()
@@ -192,9 +195,9 @@ def test_live_run_as_builder_hook_prints_url_and_plays_in_real_time(capsys, tmp_
     printed = capsys.readouterr().out
     assert viz.get_meshcat().web_url() in printed
     # A replay made meanwhile goes through the other server and leaves the live scene alone.
-    viz.replay_hoop(simulate_hoop_short(), tmp_path / "other.html")
+    replays.replay_hoop(simulate_hoop_short(), tmp_path / "other.html")
     assert viz.get_meshcat().HasPath("/hoop/ball")
-    written = viz.finish_live(tmp_path / "live.html", wait=False)
+    written = live_view.finish_live(tmp_path / "live.html", wait=False)
     assert "recording is loaded" in capsys.readouterr().out
     assert written.exists() and written.stat().st_size > 100_000
 
@@ -212,7 +215,7 @@ def test_simulator_target_realtime_rate_with_a_visualizer(tmp_path):
     plant = builder.AddNamedSystem("plant", HoopPlant())
     source = builder.AddNamedSystem("input", input_source(0.0))
     builder.Connect(source.get_output_port(0), plant.get_input_port(0))
-    viz.attach_meshcat(builder, {"plant": plant}, live=False)
+    viz.attach_meshcat(builder, {"plant": plant})
     simulator = Simulator(builder.Build())
     simulator.set_target_realtime_rate(1.0)
     start = time.perf_counter()
@@ -223,27 +226,27 @@ def test_simulator_target_realtime_rate_with_a_visualizer(tmp_path):
 def test_write_replays_for_every_record(tmp_path):
     from drake_hoop.hoop.model.simulate import simulate_hoop
 
-    simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.1).save_npz(tmp_path / "swing.npz")
+    save_npz(tmp_path / "swing.npz", **simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.1).arrays())
     t = np.linspace(0, 0.5, 51)
     np.savez(tmp_path / "juggle.npz", t=t, x=np.c_[0.2 + 0 * t, 0 * t, 0 * t, 0 * t],
              r=np.c_[0.2 + 0 * t, 0 * t])
     np.savez(tmp_path / "plan.npz", t=t, x=np.zeros((51, 4)))  # not a record of a run
-    written = viz.write_replays(tmp_path)
+    written = replays.write_replays(tmp_path)
     assert sorted(p.name for p in written) == ["juggle.html", "swing.html"]
     assert viz.record_kind(tmp_path / "plan.npz") is None
-    assert viz.write_replays(tmp_path) == written  # kept, not redone
+    assert replays.write_replays(tmp_path) == written  # kept, not redone
 
 
 def test_replay_hoop_from_record_and_bad_input(tmp_path):
     from drake_hoop.hoop.model.simulate import simulate_hoop
 
     trajectory = simulate_hoop([0.0, 0.0, 0.5, 0.0], t_final=0.2)
-    path = viz.replay_hoop(trajectory, tmp_path / "swing.html")
+    path = replays.replay_hoop(trajectory, tmp_path / "swing.html")
     assert path.read_text().count("<html") >= 1
     with pytest.raises(ValueError, match="html"):
-        viz.write_replay(tmp_path / "swing.png")
+        replays.write_replay(tmp_path / "swing.png")
     with pytest.raises(ValueError, match="does not exist"):
-        viz.write_replay(tmp_path / "missing" / "a.html")
+        replays.write_replay(tmp_path / "missing" / "a.html")
     scene = viz.HoopScene(viz.get_meshcat())
     with pytest.raises(ValueError, match="state must have 8 entries"):
         scene.draw(0.0, [0.0] * 4, 1)
@@ -256,7 +259,7 @@ def test_replay_hoop_from_record_and_bad_input(tmp_path):
     with pytest.raises(ValueError, match="realtime_rate"):
         viz.HoopVisualizer(realtime_rate=-1.0)
     with pytest.raises(ValueError, match=r"state must be \(11, 4\)"):
-        viz.replay_juggler(np.arange(11.0), np.zeros((11, 3)), np.zeros((11, 2)),
+        replays.replay_juggler(np.arange(11.0), np.zeros((11, 3)), np.zeros((11, 2)),
                            tmp_path / "j.html")
 
 
@@ -273,7 +276,7 @@ def test_attach_meshcat_to_the_juggler_loop(tmp_path):
 
     from drake_hoop.juggler.loop import build_juggler_diagram
 
-    hook = functools.partial(viz.attach_meshcat, meshcat=viz.replay_meshcat(), live=False)
+    hook = functools.partial(viz.attach_meshcat, meshcat=viz.replay_meshcat())
     diagram, parts = build_juggler_diagram("ideal", builder_hook=hook)
     visualizer = diagram.GetSubsystemByName("meshcat_visualizer")
     assert isinstance(visualizer, viz.JugglerVisualizer)
@@ -282,6 +285,6 @@ def test_attach_meshcat_to_the_juggler_loop(tmp_path):
     plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.3, 0.0, 0.0, 0.0])
     viz.start_recording(viz.replay_meshcat())
     simulate_hybrid(diagram, plant, 0.4, context=context, accuracy=1e-6)  # one impact or so
-    page = viz.write_replay(tmp_path / "juggle.html", viz.replay_meshcat())
+    page = replays.write_replay(tmp_path / "juggle.html", viz.replay_meshcat())
     assert page.stat().st_size > 100_000
     assert viz.replay_meshcat().HasPath("/juggler/ball")

@@ -193,7 +193,7 @@ def _write_replays(args, records) -> None:
     """A Meshcat replay ``<name>.html`` next to each record ``<name>.npz`` this run wrote."""
     if args.command == "demo" or not records:
         return  # the demo writes its own, into each stage's folder
-    from ..viz import write_replays
+    from .replays import write_replays
 
     try:
         write_replays(records, overwrite=True, stream=sys.stdout)

@@ -29,7 +29,7 @@ from .cli import stage as progress
 from .io import (copy_file, output_dir, quick_mode, save_figure, save_npz, write_json,
                  write_text, written_files)
 from .tasks import run_task1_outputs, run_task2_outputs
-from ..viz import write_replays
+from .replays import write_replays
 
 __all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_index"]
 

@@ -98,9 +98,9 @@ def juggle(args) -> int:
     with stage(f"simulate {args.layer} loop, T_r = {args.period} s"):
         hook = None
         if getattr(args, "meshcat", False):
-            from ..viz import attach_meshcat  # live Meshcat, paced to real time
+            from .live_view import live_meshcat_hook  # live Meshcat, paced to real time
 
-            hook = attach_meshcat
+            hook = live_meshcat_hook
         run = run_juggler(setup, n_periods=args.periods, builder_hook=hook)
     extra = {}
     if args.compare:

@@ -29,9 +29,9 @@ def _meshcat_hook(enabled: bool):
     """The builder hook attaching Meshcat, or None when it is off."""
     if not enabled:
         return None
-    from ..viz import attach_meshcat
+    from .live_view import live_meshcat_hook
 
-    return attach_meshcat
+    return live_meshcat_hook
 
 
 def _arg(args, name, default):

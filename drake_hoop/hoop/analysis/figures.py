@@ -35,15 +35,13 @@ def ball_xy(trajectory):
     return r * np.sin(psi), -r * np.cos(psi)
 
 
-def plot_drop(trajectory, params, path=None):
+def plot_drop(trajectory, params):
     """psi, r and mode against time, and the ball's path in the hoops, coloured by mode.
 
     Parameters
     ----------
     trajectory : HybridTrajectory
     params : HoopParams
-    path : str or Path, optional
-        Where to save the PNG; the figure is returned either way.
     """
     import matplotlib.pyplot as plt
 
@@ -68,9 +66,6 @@ def plot_drop(trajectory, params, path=None):
         ax.plot(x * sel, y * sel, color=color, lw=1.5, label=mode.name.lower())
     ax.legend(loc="upper right", fontsize=8, frameon=False)
     fig.suptitle("Ball in a double hoop: a drop")
-    if path is not None:
-        fig.savefig(path, dpi=120)
-        plt.close(fig)
     return fig
 
 
@@ -149,16 +144,7 @@ def _travel_instants(plan, count):
     return [float(np.interp(s, travel, t)) for s in np.linspace(0.0, travel[-1], count)]
 
 
-def _save(fig, path, dpi=120):
-    import matplotlib.pyplot as plt
-
-    if path is not None:
-        fig.savefig(path, dpi=dpi)
-        plt.close(fig)
-    return fig
-
-
-def plot_task1(plan, feedback, feedforward, path=None, instants=None, *, title=None,
+def plot_task1(plan, feedback, feedforward, instants=None, *, title=None,
                psi_marks=()):
     """The figure-6 analogue: plan, feedback (FB) and feedforward (FF) runs of a rolling task (the
     loop by default; any plan on the outer hoop, e.g. a swing, with its own ``title``).
@@ -170,8 +156,6 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None, *, title=N
     ----------
     plan : PlannedTrajectory
     feedback, feedforward : HybridTrajectory
-    path : str or Path, optional
-        Where to save the PNG.
     instants : sequence of float, optional
         Times of the strip (seven, evenly spaced in the ball's travel, by default).
     title : str, optional
@@ -191,7 +175,7 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None, *, title=N
     _strip(fig, grid[2, :], plan, runs, instants, plan.params)
     fig.suptitle(title if title is not None else
                  f"Task 1, loop-the-loop: plan (Tf = {plan.Tf:.2f} s), FB and FF")
-    return _save(fig, path)
+    return fig
 
 
 def _path_by_mode(ax, trajectory, params):
@@ -205,7 +189,7 @@ def _path_by_mode(ax, trajectory, params):
     ax.legend(loc="upper right", fontsize=7, frameon=False)
 
 
-def plot_task2(plan, closed_loop, path=None, instants=None):
+def plot_task2(plan, closed_loop, instants=None):
     """The figure-7 analogue: the throw plan against the closed loop, and the ball's path.
 
     Top left: theta, theta_dot, psi, psi_dot of the plan (dashed, up to the release at Tf) and
@@ -217,7 +201,6 @@ def plot_task2(plan, closed_loop, path=None, instants=None):
     ----------
     plan : PlannedThrow
     closed_loop : HybridTrajectory
-    path : str or Path, optional
     instants : sequence of float, optional
         Five instants evenly spaced in the ball's travel over the plan and one just after the
         landing by default.
@@ -238,10 +221,10 @@ def plot_task2(plan, closed_loop, path=None, instants=None):
     _path_by_mode(fig.add_subplot(grid[:2, 2]), closed_loop, plan.params)
     _strip(fig, grid[2, :], plan, runs, instants, plan.params)
     fig.suptitle("Task 2, throw onto the inner hoop: plan (to the release) and closed loop")
-    return _save(fig, path)
+    return fig
 
 
-def plot_rig(trajectory, summary: dict, path=None, plan=None):
+def plot_rig(trajectory, summary: dict, plan=None):
     """The rig loop's figure: psi (truth, camera frames, the EKF's compensated estimate, the
     plan), the estimate's error against the noise band, commanded and delivered u, true and
     estimated mode.
@@ -252,8 +235,6 @@ def plot_rig(trajectory, summary: dict, path=None, plan=None):
         A `run_rig` run.
     summary : dict
         Its summary.
-    path : str or Path, optional
-        PNG to write; the figure is returned either way.
     plan : optional
         The nominal trajectory to draw.
     """
@@ -304,4 +285,4 @@ def plot_rig(trajectory, summary: dict, path=None, plan=None):
     ax.set_yticks([m.value for m in Mode], [m.name for m in Mode])
     ax.set_xlabel("t [s]")
     ax.legend(fontsize=8)
-    return _save(fig, path, dpi=110)
+    return fig
