@@ -1,10 +1,16 @@
 """The package's layering rules, checked on the source.
 
-Only ``drake_hoop.app`` parses argv, prints progress or writes files. The library layers (model,
-planning, control, rig, juggler, viz) never import the app layer; the model, planning, control, rig
-and juggler layers never import the visualisers, argparse, or ``matplotlib.pyplot`` at import time;
-the juggler never imports the hoop. There are no import cycles among top-level imports, no module
-over 850 lines and no function over 80 lines of code; every module has a docstring and
+The layers, bottom up: ``checks`` and ``interpolation`` < ``recording`` < ``hybrid`` < ``hoop``,
+``juggler`` < ``campaign``, ``viz`` < ``envs`` < ``app``. A module imports only modules of the
+layers below its own, or of its own package; ``hoop`` and ``juggler`` never import each other, nor
+``campaign`` and ``viz``. Inside the hoop the parts are ordered too: ``model`` < ``planning`` <
+``control`` < ``rig`` < ``analysis``. Every import counts, at module level or inside a function,
+and there are no import cycles among them.
+
+Only ``drake_hoop.app`` parses argv, prints, reads input or writes files (no ``print``, ``input``,
+``open`` for writing, ``write_text``/``write_bytes``, ``savefig`` or ``np.savez`` elsewhere); the
+layers below the visualisers never import argparse or ``matplotlib.pyplot`` at import time. No
+module is over 600 lines and no function over 80 lines of code; every module has a docstring and
 ``__all__``.
 """
 
@@ -19,7 +25,7 @@ import pytest
 
 PACKAGE = pathlib.Path(__file__).resolve().parents[1] / "drake_hoop"
 MODULES = sorted(p for p in PACKAGE.rglob("*.py"))
-MAX_MODULE_LINES = 850
+MAX_MODULE_LINES = 600
 MAX_FUNCTION_CODE_LINES = 80
 
 
@@ -57,13 +63,128 @@ def _is(module: str, prefix: str) -> bool:
 
 
 LIBRARY = [p for p in MODULES if not _is(_module_name(p), "drake_hoop.app")]
-CORE = [p for p in LIBRARY if not _is(_module_name(p), "drake_hoop.viz")]
+CORE = [p for p in LIBRARY if not any(_is(_module_name(p), f"drake_hoop.{top}")
+                                      for top in ("viz", "envs"))]
+
+#: Rank of each layer: a module may import a module of a lower rank, or of its own package.
+LAYERS = [
+    (("drake_hoop.checks", "drake_hoop.interpolation"), 0),
+    (("drake_hoop.recording",), 1),
+    (("drake_hoop.hybrid",), 2),
+    (("drake_hoop.hoop", "drake_hoop.juggler"), 3),
+    (("drake_hoop.campaign", "drake_hoop.viz"), 4),
+    (("drake_hoop.envs",), 5),
+    (("drake_hoop.app",), 6),
+]
+#: The hoop's parts in order; its package ``__init__`` sits above them all.
+HOOP_PARTS = ["model", "planning", "control", "rig", "analysis"]
+
+
+def _layer(module: str):
+    """(rank, package) of a module of ours; the root package sits just above ``hybrid``."""
+    if module == "drake_hoop":
+        return 2.5, "drake_hoop"
+    for names, rank in LAYERS:
+        for name in names:
+            if _is(module, name):
+                return rank, name
+    raise AssertionError(f"{module} is in no layer: add it to LAYERS")
+
+
+def _hoop_part(module: str) -> float:
+    parts = module.split(".")
+    return HOOP_PARTS.index(parts[2]) if len(parts) > 2 and parts[2] in HOOP_PARTS else len(HOOP_PARTS)
+
+
+def _own(module: str, names) -> str | None:
+    """The module of ours that ``module`` (an import target) names, or None."""
+    while module:
+        if module in names:
+            return module
+        module = module.rpartition(".")[0]
+    return None
+
+
+def _violations(name: str, imported) -> list[str]:
+    """The imports of ``name`` that break the layer order."""
+    rank, package = _layer(name)
+    bad = []
+    for target in imported:
+        target_rank, target_package = _layer(target)
+        if target_package == package:
+            if package == "drake_hoop.hoop" and _hoop_part(target) > _hoop_part(name):
+                bad.append(target)
+        elif not target_rank < rank:
+            bad.append(target)
+    return bad
+
+
+MODULE_NAMES = {_module_name(p): p for p in MODULES}
+
+
+def _our_imports(path) -> set[str]:
+    name = _module_name(path)
+    found = {_own(m, MODULE_NAMES) for m, _ in _imports(path) if m}
+    return {m for m in found if m and m != name and not name.startswith(m + ".")}
+
+
+@pytest.mark.parametrize("path", MODULES, ids=_module_name)
+def test_every_import_keeps_the_layer_order(path):
+    bad = _violations(_module_name(path), _our_imports(path))
+    assert not bad, f"{_module_name(path)} imports layers above it: {sorted(bad)}"
+
+
+@pytest.mark.parametrize("name, target, allowed", [
+    ("drake_hoop.hoop.rig.perturbation", "drake_hoop.campaign.runner", False),
+    ("drake_hoop.hoop.model.plant", "drake_hoop.hoop.control.lqr", False),
+    ("drake_hoop.juggler.loop", "drake_hoop.hoop.model.plant", False),
+    ("drake_hoop.viz.scenes", "drake_hoop.campaign.report", False),
+    ("drake_hoop.campaign.trials", "drake_hoop.hoop.rig.loop", True),
+    ("drake_hoop.hoop.control.loops", "drake_hoop.hoop.model.plant", True),
+    ("drake_hoop.app.cli", "drake_hoop.viz.replay", True),
+])
+def test_the_layer_rule_itself(name, target, allowed):
+    # The rule catches the circle that a rig module importing the campaign layer makes.
+    assert (not _violations(name, [target])) == allowed
+
+
+_WRITERS = {"savefig", "savez", "savez_compressed", "write_text", "write_bytes", "tofile"}
+
+
+def _writes(path) -> list[str]:
+    """Calls in ``path`` that print, read input or write a file."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if not isinstance(node, ast.Call):
+            continue
+        func = node.func
+        if isinstance(func, ast.Name) and func.id in ("print", "input"):
+            found.append(f"{func.id}() at line {node.lineno}")
+        elif isinstance(func, ast.Attribute) and func.attr in _WRITERS:
+            found.append(f".{func.attr}() at line {node.lineno}")
+        elif isinstance(func, ast.Attribute) and func.attr == "save" and isinstance(
+                func.value, ast.Name) and func.value.id == "np":
+            found.append(f"np.save() at line {node.lineno}")
+        elif isinstance(func, ast.Name) and func.id == "open":
+            mode = node.args[1] if len(node.args) > 1 else next(
+                (k.value for k in node.keywords if k.arg == "mode"), None)
+            text = mode.value if isinstance(mode, ast.Constant) else "r"
+            if not isinstance(mode, (ast.Constant, type(None))) or set(str(text)) & set("wax+"):
+                found.append(f"open(..., {ast.unparse(mode) if mode else ''}) at line {node.lineno}")
+    return found
 
 
 @pytest.mark.parametrize("path", LIBRARY, ids=_module_name)
-def test_library_never_imports_the_app_layer(path):
-    bad = [m for m, _ in _imports(path) if _is(m, "drake_hoop.app")]
-    assert not bad, f"{_module_name(path)} imports the app layer: {bad}"
+def test_only_the_app_layer_prints_or_writes_files(path):
+    found = _writes(path)
+    assert not found, f"{_module_name(path)} prints or writes: {found}"
+
+
+def test_the_write_rule_itself(tmp_path):
+    sample = tmp_path / "sample.py"
+    sample.write_text("import numpy as np\nprint(1)\nfig.savefig('a.png')\nnp.savez('a', x=1)\n"
+                      "open('a', 'w')\nopen('a')\npath.read_text()\n")
+    assert [w.split("(")[0] for w in _writes(sample)] == ["print", ".savefig", ".savez", "open"]
 
 
 @pytest.mark.parametrize("path", CORE, ids=_module_name)
@@ -71,13 +192,6 @@ def test_core_never_imports_viz_argparse_or_pyplot_at_import_time(path):
     bad = [m for m, top in _imports(path) if _is(m, "drake_hoop.viz")]
     bad += [m for m, top in _imports(path)
             if top and (_is(m, "argparse") or _is(m, "matplotlib.pyplot"))]
-    assert not bad, f"{_module_name(path)} imports {bad}"
-
-
-@pytest.mark.parametrize("path", [p for p in MODULES if _is(_module_name(p), "drake_hoop.juggler")],
-                         ids=_module_name)
-def test_juggler_never_imports_the_hoop(path):
-    bad = [m for m, _ in _imports(path) if _is(m, "drake_hoop.hoop")]
     assert not bad, f"{_module_name(path)} imports {bad}"
 
 
@@ -90,18 +204,8 @@ def test_library_figures_never_switch_the_backend(path):
 
 
 def test_no_import_cycles():
-    names = {_module_name(p): p for p in MODULES}
-    graph = {}
-    for name, path in names.items():
-        deps = set()
-        for module, top in _imports(path):
-            if not top:
-                continue
-            # `from pkg import sub` may name a submodule; otherwise the module itself
-            target = module if module in names else module.rpartition(".")[0]
-            if target in names and target != name and not name.startswith(target + "."):
-                deps.add(target)
-        graph[name] = deps
+    # Every import counts, also those inside functions: a circle there is a circle all the same.
+    graph = {name: _our_imports(path) for name, path in MODULE_NAMES.items()}
     state, cycle = {}, []
 
     def visit(node, stack):
