@@ -12,7 +12,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, ZeroOrderHold
 
 from drake_hoop.hoop.rig.camera import Camera, psi_noise_std
-from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_step
+from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF
+from drake_hoop.hoop.rig.rolling_model import rolling_step
 from drake_hoop.hoop.rig.motor import DEFAULT_MOTOR_TIME_CONSTANT, Motor, SpeedCommandIntegrator
 from drake_hoop.hoop import LOOP, THROW
 from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients

@@ -16,7 +16,8 @@ from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
 from drake_hoop.hoop.rig.applied import AppliedCommand
 from drake_hoop.hoop.rig.camera import tick_index
-from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF, rolling_jacobian, rolling_step
+from drake_hoop.hoop.rig.estimation import DelayCompensatedEKF
+from drake_hoop.hoop.rig.rolling_model import rolling_jacobian, rolling_step
 from drake_hoop.hoop.rig.landing import LandingSpeedMatcher
 from drake_hoop.hoop.rig.loop import _initial_context
 from drake_hoop.hoop.rig.motor import EulerSpeedCommand, SpeedCommandIntegrator

@@ -12,6 +12,7 @@ from .balance import DriveBalancer
 from .builder import build_rig_diagram
 from .camera import Camera
 from .config import RigConfig
+from .ekf import DelayCompensatedFilter
 from .estimation import DelayCompensatedEKF
 from .judge import rig_summary
 from .landing import LandingSpeedMatcher
@@ -27,6 +28,7 @@ build_hardware_diagram = build_rig_diagram
 __all__ = [
     "Camera",
     "DelayCompensatedEKF",
+    "DelayCompensatedFilter",
     "Motor",
     "SpeedCommandIntegrator",
     "EulerSpeedCommand",

@@ -10,7 +10,7 @@ from ...checks import (check_bool, check_choice, check_finite_vector, check_inst
 from ..model.params import HoopParams
 from ..control.tasks import LoopTask, ThrowTask
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, check_blackout
-from .estimation import FLIGHT_MODELS
+from .ekf import FLIGHT_MODELS
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
                     check_max_speed)
 from .safety import check_lost_ball_frames
