@@ -10,7 +10,7 @@ from drake_hoop.hybrid import simulate_hybrid
 from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, _add_sample_log,
                                      _signal_ports, _with_samples, run_summary, tracking_start)
 from drake_hoop.juggler.plant import JugglerMode
-from drake_hoop.juggler.controller import POLICIES
+from drake_hoop.juggler.piston_plan import POLICIES
 
 N_PERIODS = 6
 

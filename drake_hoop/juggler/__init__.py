@@ -13,10 +13,13 @@ plant
     `JugglerPlant`, the hybrid plant (1)-(10) with piston stops and a resting mode.
 reference
     `BouncingReference`, H_r.
+piston_plan
+    The stroke-respecting piston reference (`plan_piston_reference`) and the paper's ramp as plans.
+restitution
+    `RestitutionEstimator`, the online least-squares estimate of the restitution e.
 controller
     `HybridTrackingController` (ideal loop, its tracking law `PistonTracking`) and
-    `SampledTrackingController` (hardware loop), H_c, with the stroke-respecting piston plan and the
-    online restitution estimate.
+    `SampledTrackingController` (hardware loop), H_c, tracking the piston plan.
 hardware
     The implementation layer of section IV-B: bounce sensor and detector, encoder, Savitzky-Golay
     filter, internal PD actuator, external PID; `ramp_response` (figures 5, 6).
@@ -29,12 +32,12 @@ figures
 """
 
 from .ballistics import kappa_c
-from .controller import (HybridTrackingController, PistonTracking, SampledTrackingController,
-                         plan_piston_reference)
+from .controller import HybridTrackingController, PistonTracking, SampledTrackingController
 from .loop import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
                        run_summary)
 from .hardware import ramp_response
 from .params import JugglerParams, consistent_post_impact_speed
+from .piston_plan import plan_piston_reference
 from .plant import JugglerMode, JugglerPlant, impact_map
 from .reference import BouncingReference
 from .sysid import identify, simulate_mocap

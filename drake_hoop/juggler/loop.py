@@ -57,7 +57,7 @@ class JugglerSetup:
     delta : float
         delta of (16), s.
     policy : {"planned", "clipped_ramp", "ramp"}
-        Piston reference (`drake_hoop.juggler.controller`).
+        Piston reference (`drake_hoop.juggler.piston_plan`).
     estimate_restitution : bool
         Estimate e online.
     omega : float
