@@ -31,9 +31,8 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_hoop.hoop import HoopParams
 from drake_hoop.hoop.model.dynamics import rolling_derivatives
-from drake_hoop.hoop.planning.ocp import dense_guard
+from drake_hoop.hoop.planning.guards import GUARD_POINTS, dense_guard
 from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.planning.ocp import GUARD_POINTS
 from drake_hoop.hoop.planning.plans import LOOP_PSI_FINAL, initial_guess_loop, plan_loop, plan_throw
 from drake_hoop.hoop.planning.throw import release_state, theta_dot_des
 

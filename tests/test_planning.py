@@ -13,8 +13,8 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 from drake_hoop.hoop.model.dynamics import leave_guard
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_hoop.hoop.planning.ocp import (GUARD_POINTS, GuardBlock, ViaPoint, guard_upper_bound,
-                                          hermite_state, solve_rolling_ocp)
+from drake_hoop.hoop.planning.guards import GUARD_POINTS, GuardBlock, guard_upper_bound, hermite_state
+from drake_hoop.hoop.planning.ocp import ViaPoint, solve_rolling_ocp
 from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.planning.plans import plan_loop, plan_swing, swing_amplitude_limit
 

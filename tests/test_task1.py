@@ -21,7 +21,8 @@ from drake_hoop.hoop import (
 )
 from drake_hoop.hoop.model.dynamics import leave_guard, rolling_derivatives
 from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.planning.ocp import GUARD_POINTS, MODELS, hermite_state, rolling_model
+from drake_hoop.hoop.planning.guards import GUARD_POINTS, hermite_state
+from drake_hoop.hoop.planning.ocp import MODELS, rolling_model
 from drake_hoop.hoop.planning.plans import LOOP_GUARD_MARGIN
 from drake_hoop.hoop.rig import RigConfig
 from drake_hoop.hoop.control.tasks import LOOP_REST_RATE

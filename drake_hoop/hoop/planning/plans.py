@@ -1,7 +1,7 @@
 """Trajectory planning on the outer hoop: the rolling tasks of OCP (25).
 
 Every task here is a set of boundary and via-point conditions handed to
-`drake_hoop.hoop.ocp.solve_rolling_ocp` (Hermite-Simpson direct collocation with the guard
+`drake_hoop.hoop.planning.ocp.solve_rolling_ocp` (Hermite-Simpson direct collocation with the guard
 gamma_1 (14) imposed at the knots and between them, re-checked on a dense grid):
 
 - `plan_loop` (docs/modelling.md, "Task 1"): from rest, ``loops`` times around the outer hoop in
@@ -26,31 +26,20 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from ...checks import check_instance_or_default, check_integer, check_positive
-from .ocp import (GUARD_POINTS, MODELS, SOLVERS, PlannedTrajectory, PlanningError, ViaPoint,
-                  check_horizon, clear_plan_cache, hermite_state, rolling_model, solve_rolling_ocp)
+from .ocp import PlannedTrajectory, ViaPoint, check_horizon, solve_rolling_ocp
 from ..model.params import HoopParams
 from .throw import predict_landing, release_state, theta_dot_des
 
 __all__ = [
-    "PlanningError",
-    "PlannedTrajectory",
     "PlannedThrow",
-    "ViaPoint",
-    "rolling_model",
-    "solve_rolling_ocp",
     "plan_loop",
     "plan_throw",
     "plan_swing",
     "swing_amplitude_limit",
     "initial_guess_loop",
     "initial_guess_swing",
-    "clear_plan_cache",
     "LOOP_PSI_FINAL",
     "LOOP_GUARD_MARGIN",
-    "GUARD_POINTS",
-    "hermite_state",
-    "SOLVERS",
-    "MODELS",
 ]
 
 #: Final ball angle of Task 1: one loop in the negative direction (docs/modelling.md, "Task 1").
