@@ -13,8 +13,8 @@ from drake_hoop.app.cli import main
 from drake_hoop.hoop import run_balance
 from drake_hoop.hoop.model.dynamics import leave_guard, rolling_derivatives
 from drake_hoop.hoop.model.params import rolling_coefficients
-from drake_hoop.hoop.analysis.regions import (STATE_NAMES, balance_region, hold_region, loop_funnel,
-                                              sample_ellipsoid, validate_region)
+from drake_hoop.hoop.analysis.falsification import loop_funnel, sample_ellipsoid, validate_region
+from drake_hoop.hoop.analysis.regions import STATE_NAMES, balance_region, hold_region
 
 REGIONS = ("balance", "hold")
 

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 from .cli import stage
 from .io import output_dir, quick_mode, save_figure, write_json
-from ..hoop.analysis.regions import balance_region, hold_region, loop_funnel, validate_region
+from ..hoop.analysis.falsification import loop_funnel, validate_region
+from ..hoop.analysis.regions import balance_region, hold_region
 from ..hoop.analysis.region_figures import plot_funnel, plot_region
 
 __all__ = ["register", "run_roa", "SAMPLE_COUNTS"]

@@ -1,5 +1,6 @@
-"""Analysis of the hoop: regions of attraction and the Task 1 funnel (`regions`,
-`region_figures`), system identification (`sysid`) and the figures of runs (`figures`).
+"""Analysis of the hoop: regions of attraction certified by SOS (`regions`), their sampled
+validation and the Task 1 funnel (`falsification`), their figures (`region_figures`), system
+identification (`sysid`) and the figures of runs (`figures`).
 
 May import: every other part of ``drake_hoop.hoop`` and the shared bottom layers; nothing in the
 hoop imports it but the package's ``__init__``.
