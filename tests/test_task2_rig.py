@@ -10,8 +10,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from drake_hoop.hoop import THROW
-from drake_hoop.hoop.control.lqr import (clear_design_cache, design_balance_lqr,
-                                         design_drive_balance_lqr)
+from drake_hoop.hoop.control.design_cache import clear_design_cache
+from drake_hoop.hoop.control.lqr import design_balance_lqr
+from drake_hoop.hoop.control.sampled_lqr import design_drive_balance_lqr
 from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
 from drake_hoop.hoop.model.plant import Mode
 from drake_hoop.hoop.rig.balance import DriveBalancer, drive_lag_step
@@ -227,7 +228,7 @@ def test_task2_on_the_real_rigs_drive_balances_most_perturbed_trials(throw_plan)
 def test_led_nominal_input_integrates_the_plans_input_after_the_lead(throw_plan, lead):
     # Closed form: the led holds u_k over dt_k integrate u* over [lead, Tf] (u* = 0 after Tf),
     # exactly (u* is first-order hold); the gains and k0 stay the design's.
-    from drake_hoop.hoop.control.lqr import design_throw_tvlqr, lead_nominal_input
+    from drake_hoop.hoop.control.sampled_lqr import design_throw_tvlqr, lead_nominal_input
 
     design = design_throw_tvlqr(throw_plan, T)
     led = lead_nominal_input(design, lead)
@@ -246,14 +247,14 @@ def test_led_nominal_input_integrates_the_plans_input_after_the_lead(throw_plan,
 @pytest.mark.parametrize("lead, word", [(-0.01, "lead"), ("0.02", "lead"), (float("nan"), "lead"),
                                         (True, "lead")])
 def test_lead_nominal_input_rejects_bad_leads(throw_plan, lead, word):
-    from drake_hoop.hoop.control.lqr import design_throw_tvlqr, lead_nominal_input
+    from drake_hoop.hoop.control.sampled_lqr import design_throw_tvlqr, lead_nominal_input
 
     with pytest.raises(ValueError, match=word):
         lead_nominal_input(design_throw_tvlqr(throw_plan, T), lead)
 
 
 def test_lead_nominal_input_needs_a_sampled_design(throw_plan):
-    from drake_hoop.hoop.control.lqr import design_throw_tvlqr, lead_nominal_input
+    from drake_hoop.hoop.control.sampled_lqr import design_throw_tvlqr, lead_nominal_input
 
     with pytest.raises(ValueError, match="sampled"):
         lead_nominal_input(design_throw_tvlqr(throw_plan), 0.02)
@@ -268,7 +269,7 @@ def test_lead_nominal_input_needs_a_sampled_design(throw_plan):
 ])
 def test_throw_lead_defaults_to_the_drives_unmodelled_lag_and_is_built(throw_plan, settings,
                                                                         lead):
-    from drake_hoop.hoop.control.lqr import design_throw_tvlqr
+    from drake_hoop.hoop.control.sampled_lqr import design_throw_tvlqr
     from drake_hoop.hoop.rig import RigConfig, build_rig_diagram
 
     config = RigConfig(**settings)

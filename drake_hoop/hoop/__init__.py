@@ -14,7 +14,8 @@ from .control.controllers import (ModeSupervisor, StationaryLqr, TrajectoryStabi
 from .control.loops import (add_throw_controllers, build_loop_diagram, build_throw_diagram,
                             loop_summary, run_balance, run_loop, run_throw, throw_summary)
 from .control.lqr import (StationaryDesign, TvlqrDesign, design_balance_lqr, design_hold_lqr,
-                          design_loop_tvlqr, design_sampled_tvlqr, design_throw_tvlqr, design_tvlqr)
+                          design_loop_tvlqr, design_tvlqr)
+from .control.sampled_lqr import design_sampled_tvlqr, design_throw_tvlqr
 from .control.swing import judge_swing, swing_summary
 from .control.tasks import LOOP, SWING, THROW, LoopTask, SwingTask, ThrowTask
 from .model.dynamics import RollingBall, RollingBall_

@@ -35,8 +35,9 @@ from pydrake.systems.primitives import (ConstantValueSource, ConstantVectorSourc
 from pydrake.trajectories import PiecewisePolynomial
 
 from ...checks import check_positive
-from .lqr import (TICK_TOLERANCE, StationaryDesign, TvlqrDesign, design_balance_lqr,
-                  design_hold_lqr, design_loop_tvlqr)
+from .lqr import (StationaryDesign, TvlqrDesign, design_balance_lqr, design_hold_lqr,
+                  design_loop_tvlqr)
+from .sampled_lqr import TICK_TOLERANCE
 from ..model.params import HoopParams
 
 __all__ = [
@@ -166,7 +167,7 @@ def _stationary_law(design: StationaryDesign, u_max: float | None = None):
 class StationaryLqr(_Controller):
     """Stationary LQR at an equilibrium of a rolling mode: u = sat(u_eq - K (x - x_eq), u_max).
 
-    Applies a `StationaryDesign` (`drake_hoop.hoop.lqr.design_stationary_lqr`). The psi error is
+    Applies a `StationaryDesign` (`drake_hoop.hoop.control.lqr.design_stationary_lqr`). The psi error is
     wrapped to [-pi, pi), so the controller treats psi and psi + 2 pi alike. A Diagram of a
     `SymbolicVectorSystem` law and a `Saturation` (and a `SampleAndHold` when sampled).
 
@@ -391,7 +392,7 @@ def make_loop_controller(plan, feedback: bool = True, *, design: TvlqrDesign | N
     feedback : bool
         False: nominal input u*(t) only (FF), zero after Tf.
     design : TvlqrDesign, optional
-        `drake_hoop.hoop.lqr.design_loop_tvlqr` of ``plan`` by default. A design without a
+        `drake_hoop.hoop.control.lqr.design_loop_tvlqr` of ``plan`` by default. A design without a
         ``hold`` gets the default hold.
     period : float, optional
         None (continuous) or the sampling period, s.

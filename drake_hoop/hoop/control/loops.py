@@ -23,7 +23,8 @@ from ...hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import (ModeSupervisor, TrajectoryStabilizer, make_balance_controller,
                           make_loop_controller)
 from ..model.dynamics import wrap_angle
-from .lqr import TvlqrDesign, check_plan, design_throw_tvlqr
+from .lqr import TvlqrDesign, check_plan
+from .sampled_lqr import design_throw_tvlqr
 from ..model.params import HoopParams
 from ..model.plant import HoopPlant, HoopState, Mode
 from ..planning.plans import LOOP_PSI_FINAL

@@ -22,7 +22,8 @@ import math
 from typing import ClassVar
 
 from .controllers import make_loop_controller
-from .lqr import TvlqrDesign, design_loop_tvlqr, design_throw_tvlqr
+from .lqr import TvlqrDesign, design_loop_tvlqr
+from .sampled_lqr import design_throw_tvlqr
 from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run_throw
 from ..planning.plans import plan_loop, plan_swing, plan_throw
 from .swing import judge_swing, plan_peak, swing_summary

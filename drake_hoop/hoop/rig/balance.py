@@ -4,7 +4,7 @@
 The task's balancing LQR is designed in continuous time and sampled every T. On the rig its u is
 held for T, the motor follows its speed command with a first-order lag, and the Euler staircase
 steps the command only at the next tick. `DriveBalancer` applies
-`drake_hoop.hoop.lqr.design_drive_balance_lqr`, designed on exactly that sampled drive: it keeps
+`drake_hoop.hoop.control.sampled_lqr.design_drive_balance_lqr`, designed on exactly that sampled drive: it keeps
 the drive's states the design feeds back (the motor's lag e behind its command and, for the
 staircase, the pending step p = T u_{k-1}) as a model driven by the commands actually sent, and
 takes the ball's state from the EKF's delay-compensated estimate.
@@ -18,7 +18,7 @@ import numpy as np
 
 from ...checks import check_instance, check_positive
 from ..model.dynamics import wrap_angle
-from ..control.lqr import DriveBalanceDesign
+from ..control.sampled_lqr import DriveBalanceDesign
 from ..model.plant import Mode
 from .applied import AppliedCommand
 from .camera import tick_index

@@ -24,7 +24,7 @@ from pydrake.systems.primitives import Multiplexer
 
 from ...interpolation import VectorisedSignal
 from ..model.plant import HoopPlant
-from ..control.lqr import design_drive_balance_lqr, lead_nominal_input
+from ..control.sampled_lqr import design_drive_balance_lqr, lead_nominal_input
 from .balance import DriveBalancer
 from .camera import Camera
 from .config import RigConfig, check_config, check_task
