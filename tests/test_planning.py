@@ -205,7 +205,7 @@ def test_cache_false_solves_again():
 ])
 def test_too_short_horizons_raise_value_error_and_the_process_survives(call, name):
     script = textwrap.dedent(f"""
-        from drake_hoop.hoop.planning import plan_loop, plan_swing, plan_throw
+        from drake_hoop.hoop.planning.plans import plan_loop, plan_swing, plan_throw
         try:
             {call}
         except ValueError as error:

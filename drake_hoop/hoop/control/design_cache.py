@@ -32,7 +32,15 @@ def plan_key(plan) -> tuple:
 
 
 def remembered(key, solve):
-    """The design for ``key``, computed by ``solve()`` once per process."""
+    """The design for ``key``, computed by ``solve()`` once per process.
+
+    Parameters
+    ----------
+    key : hashable
+        The design's data (its kind, `plan_key` of its plan, its weights, ...).
+    solve : callable
+        ``solve()`` computes the design.
+    """
     if key not in _DESIGNS:
         _DESIGNS[key] = solve()
         while len(_DESIGNS) > DESIGN_CACHE_SIZE:
@@ -42,5 +50,15 @@ def remembered(key, solve):
 
 def cached_design(key, plan, solve):
     """The design for ``key`` (computed by ``solve()`` once), as a new `TvlqrDesign` of ``plan``
-    (the trajectories are shared: designs are never modified in place, only replaced)."""
+    (the trajectories are shared: designs are never modified in place, only replaced).
+
+    Parameters
+    ----------
+    key : hashable
+        The design's data, as for `remembered`.
+    plan : PlannedTrajectory
+        The plan the returned design is of.
+    solve : callable
+        ``solve()`` computes the design.
+    """
     return dataclasses.replace(remembered(key, solve), plan=plan)
