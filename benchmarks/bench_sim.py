@@ -27,11 +27,11 @@ import numpy as np
 
 import drake_hoop.hybrid as hybrid
 
-#: Target real-time factors of the simulations (the issue's).
+#: Target real-time factors of the simulations.
 TARGETS = {"drop": 50.0, "task1 loop": 30.0, "task2 throw": 30.0, "rig task1": 15.0,
            "rig task2": 15.0}
 BASELINE_ACCURACY = 1e-10
-#: The loops run as called today, and with the settings a caller can opt into: a free
+#: The loops run as the library calls them, and with the settings a caller can opt into: a free
 #: fifth-order step at accuracy 1e-10 (its own baseline is the same at 1e-12).
 FAST = dict(integrator="runge_kutta5", max_step=None, accuracy=1e-10)
 

@@ -335,7 +335,7 @@ def test_run_robustness_campaign_gives_robustness_outcomes(loop_plan):
     assert result["trials"] == 2 and result["success_rate"] == result["successes"] / 2
     assert [o["perturbation"] for o in result["outcomes"]] == [draw_perturbation(1, i)
                                                                for i in range(2)]
-    assert result["successes"] >= 1  # 4 of 4 with today's robustness() (seed 1)
+    assert result["successes"] >= 1  # a rate bound: at least 1 of 2 trials (seed 1)
     assert all(o["frames_dropped"] > 0 for o in result["outcomes"] if o["success"])
 
 

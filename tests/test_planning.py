@@ -1,5 +1,5 @@
 """The rolling-task planner: the guard evaluator, more tasks (loops, direction, swing), the plan
-cache and inputs that used to end the process inside Drake."""
+cache and inputs that would end the process inside Drake if unchecked."""
 
 import math
 import subprocess
@@ -194,7 +194,7 @@ def test_cache_false_solves_again():
     assert fresh.cost == pytest.approx(cached.cost, rel=1e-9)
 
 
-# -- inputs that used to end the process inside Drake ----------------------------------------------
+# -- inputs that would end the process inside Drake ----------------------------------------------
 
 @pytest.mark.slow
 @pytest.mark.parametrize("call, name", [

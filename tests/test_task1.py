@@ -292,7 +292,7 @@ def test_task1_command_rejects_bad_options(tmp_path, argv, capsys):
 @pytest.mark.parametrize("x0", [[0, 0, 0.05, 0], None])
 def test_ideal_loop_matches_a_run_at_accuracy_1e_10(plan, x0, monkeypatch):
     """`LOOP_SIMULATION` against the same run at accuracy 1e-10: event times within 1e-6 s,
-    the final state within 1e-5 (the issue's bounds)."""
+    the final state within 1e-5 (the accuracy bounds the loops promise)."""
     import drake_hoop.hoop.control.loops as loops
 
     run, _ = run_loop(plan, feedback=True, x0=x0, t_final=plan.Tf + 2.0)

@@ -261,7 +261,7 @@ def test_task2_command_writes_the_files(tmp_path):
 def test_ideal_throw_matches_a_run_at_accuracy_1e_10(plan, design, psi0, monkeypatch):
     """`throw_simulation` (`THROW_RELEASE_ACCURACY` over the release window) against the whole run at
     1e-10: the release and landing times within 1e-6 s and the final state, theta and the
-    spin angle phi included, within 1e-5 (the issue's bounds)."""
+    spin angle phi included, within 1e-5 (the accuracy bounds the loops promise)."""
     import drake_hoop.hoop.control.loops as loops
 
     run, _ = run_throw(plan, x0=[0, 0, psi0, 0], t_final=6.0, design=design)

@@ -301,7 +301,7 @@ def run_campaign_command(args) -> int:
 
 def run_robustness_command(args) -> int:
     """``drake-hoop robustness TASK``: ``campaign robustness --task TASK``, and
-    ``robustness.json`` as before (the summary of `run_robustness_campaign`'s form)."""
+    ``robustness.json`` (the summary of `run_robustness_campaign`'s form)."""
     args.kind, args.scheduler = "robustness", getattr(args, "scheduler", None)
     code = run_campaign_command(args)
     if code == 0:

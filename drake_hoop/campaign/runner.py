@@ -240,8 +240,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
                             client=None, scheduler: str | None = None) -> dict:
     """The rig's Monte Carlo as a robustness campaign, with ``robustness()``'s summary dict.
 
-    Trial i draws ``draw_perturbation(seed, i, mismatch, dropout_probability)``, as the
-    multiprocessing version did, so the outcomes are the same.
+    Trial i draws ``draw_perturbation(seed, i, mismatch, dropout_probability)``, so the outcomes
+    depend on (seed, i) only, not on the workers.
 
     Parameters
     ----------
