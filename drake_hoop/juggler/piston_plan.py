@@ -54,18 +54,42 @@ def _plan(rows) -> np.ndarray:
 
 
 def hold_plan(position: float, t: float = -_UNUSED) -> np.ndarray:
-    """A plan that holds the piston at ``position`` (m) from time ``t``."""
+    """A plan that holds the piston at ``position`` (m) from time ``t``.
+
+    Parameters
+    ----------
+    position : float
+        The held piston position, m.
+    t : float
+        Start of the hold, s (from the start of time by default).
+    """
     return _plan([[t, position, 0.0, 0.0, 0.0]])
 
 
 def ramp_plan(t0: float, z1: float, z2: float) -> np.ndarray:
-    """The paper's virtual piston (11): ``z1 + z2 (t - t0)``."""
+    """The paper's virtual piston (11): ``z1 + z2 (t - t0)``.
+
+    Parameters
+    ----------
+    t0 : float
+        The ramp's start (the impact), s.
+    z1, z2 : float
+        The virtual piston's position (m) and speed (m/s) at ``t0``.
+    """
     return _plan([[t0, z1, z2, 0.0, 0.0]])
 
 
 def clipped_ramp_plan(t0: float, z1: float, z2: float, lower: float, upper: float) -> np.ndarray:
     """The ramp of `ramp_plan` clipped to ``[lower, upper]`` as segments: held at the end it starts
-    behind until it enters the range, the ramp, then held at the far end once it leaves."""
+    behind until it enters the range, the ramp, then held at the far end once it leaves.
+
+    Parameters
+    ----------
+    t0, z1, z2 : float
+        The ramp of `ramp_plan`: its start (s), position (m) and speed (m/s) there.
+    lower, upper : float
+        The allowed range (the stroke less a margin), m.
+    """
     if z2 == 0:
         return hold_plan(min(max(z1, lower), upper), t0)
     first, last = (lower, upper) if z2 > 0 else (upper, lower)
@@ -177,7 +201,17 @@ def plan_rows(plan) -> tuple:
 
 def evaluate_rows(rows: tuple, t: float, lower: float | None = None,
                   upper: float | None = None) -> tuple:
-    """`evaluate_plan` on the rows of `plan_rows`: ``(p, p_dot, p_ddot)`` at ``t``."""
+    """`evaluate_plan` on the rows of `plan_rows`: ``(p, p_dot, p_ddot)`` at ``t``.
+
+    Parameters
+    ----------
+    rows : tuple
+        The used rows of a plan (`plan_rows`).
+    t : float
+        Time, s.
+    lower, upper : float, optional
+        Clip the position to this range, m (as `evaluate_plan` does).
+    """
     row = rows[0]
     for candidate in rows[1:]:
         if candidate[0] <= t:
@@ -198,6 +232,15 @@ def evaluate_plan(plan: np.ndarray, t: float, lower: float | None = None,
 
     With ``lower``/``upper`` the position is clipped to that range (velocity and acceleration are then
     zero): the ``clipped_ramp`` policy, and a last safety net for the planned one.
+
+    Parameters
+    ----------
+    plan : ndarray (N_SEGMENTS, 5)
+        The plan's rows [t_start, c0, c1, c2, c3].
+    t : float
+        Time, s.
+    lower, upper : float, optional
+        Clip the position to this range, m.
     """
     plan = np.asarray(plan).reshape(N_SEGMENTS, 5)
     i = 0

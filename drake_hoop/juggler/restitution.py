@@ -26,6 +26,13 @@ class RestitutionEstimator:
 
     The state lives in a numpy vector (`size` entries) so that it can be discrete state of a Drake
     system: ``[n, t_prev, h_prev, p_prev, v_prev, sum_y_phi, sum_phi2]``.
+
+    Parameters
+    ----------
+    params : JugglerParams
+        The model (g_u, g_d of the flight, lambda of the impact law).
+    min_flight : float
+        Shortest time between two impacts that yields an observation, s (0.02).
     """
 
     size = 7

@@ -169,7 +169,7 @@ def validate_region(region: RegionOfAttraction, *, inside: int = 20, boundary: i
 class Funnel:
     """A time-varying region ``{x : (x - x*(t))' S(t) (x - x*(t)) <= rho(t)}``, 0 <= t <= Tf.
 
-    Attributes
+    Parameters
     ----------
     plan : PlannedTrajectory
     design : TvlqrDesign

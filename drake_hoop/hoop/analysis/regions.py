@@ -63,7 +63,7 @@ def _wrap(angle):
 class RegionOfAttraction:
     """An inner estimate ``{x : (x - x_eq)' S (x - x_eq) <= rho}`` of a stationary LQR's region.
 
-    Attributes
+    Parameters
     ----------
     name : str
         ``"balance"`` or ``"hold"``.

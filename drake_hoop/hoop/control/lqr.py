@@ -66,7 +66,7 @@ DEFAULT_BALANCE_Q = np.diag([0.1, 100.0, 1.0])
 class StationaryDesign:
     """A stationary LQR at an equilibrium of a rolling mode: u = u_eq - K (x - x_eq).
 
-    Attributes
+    Parameters
     ----------
     params : HoopParams
     hoop : Hoop
@@ -130,7 +130,17 @@ def design_stationary_lqr(params: HoopParams, hoop: Hoop, psi_eq: float, Q=None,
 
 
 def design_hold_lqr(plan: PlannedTrajectory, Q=None, R=None) -> StationaryDesign:
-    """The Task-1 hold: `design_stationary_lqr` on the outer hoop at the plan's end angle."""
+    """The Task-1 hold: `design_stationary_lqr` on the outer hoop at the plan's end angle.
+
+    Parameters
+    ----------
+    plan : PlannedTrajectory
+        The Task-1 plan (its parameters and its end angle psi*(Tf)).
+    Q : array (3, 3), optional
+        Weights on [theta_dot, psi, psi_dot] (`DEFAULT_HOLD_Q` by default).
+    R : array (1, 1), optional
+        Input weight (`DEFAULT_R` by default).
+    """
     check_plan(plan)
     return design_stationary_lqr(plan.params, Hoop.OUTER, plan.x_final[2], Q, R)
 
@@ -138,7 +148,14 @@ def design_hold_lqr(plan: PlannedTrajectory, Q=None, R=None) -> StationaryDesign
 def design_balance_lqr(params: HoopParams | None = None, Q=None, R=None) -> StationaryDesign:
     """The Task-2 balance: `design_stationary_lqr` on top of the inner hoop ((11) at psi = pi).
 
-    ``Q`` defaults to `DEFAULT_BALANCE_Q`.
+    Parameters
+    ----------
+    params : HoopParams, optional
+        Table 1 by default.
+    Q : array (3, 3), optional
+        Weights on [theta_dot, psi, psi_dot] (`DEFAULT_BALANCE_Q` by default).
+    R : array (1, 1), optional
+        Input weight (`DEFAULT_R` by default).
     """
     params = params if params is not None else HoopParams()
     return design_stationary_lqr(params, Hoop.INNER, math.pi,
@@ -147,6 +164,16 @@ def design_balance_lqr(params: HoopParams | None = None, Q=None, R=None) -> Stat
 
 def linearize_rolling(params: HoopParams, hoop: Hoop, x, u):
     """A, B of (27)-(28) for `RollingBall_` on ``hoop`` at ``(x, u)``.
+
+    Parameters
+    ----------
+    params : HoopParams
+    hoop : Hoop
+        The hoop the ball rolls on.
+    x : array_like (4)
+        [theta, theta_dot, psi, psi_dot] to linearise at.
+    u : float
+        Hoop acceleration to linearise at, rad/s^2.
 
     Returns
     -------
@@ -165,7 +192,7 @@ def linearize_rolling(params: HoopParams, hoop: Hoop, x, u):
 class TvlqrDesign:
     """The TVLQR of (26)-(31) along a plan: u = u*(t) - K(t) (x - x*(t)) - k0(t).
 
-    Attributes
+    Parameters
     ----------
     plan : PlannedTrajectory
     K : Trajectory
@@ -184,6 +211,10 @@ class TvlqrDesign:
     u_samples : ndarray or None
         The sampled design's nominal input at the ticks t_k = k T <= Tf: the mean of u* over
         [t_k, min(t_k + T, Tf)] (the held input that gives the plan's theta_dot at the next tick).
+    K_samples : ndarray or None
+        The sampled design's gains K_k at those ticks, (ticks, 4).
+    k0_samples : ndarray or None
+        The sampled design's affine corrections k0_k at those ticks, (ticks,).
     """
 
     plan: PlannedTrajectory

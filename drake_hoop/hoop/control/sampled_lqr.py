@@ -53,7 +53,7 @@ class DriveBalanceDesign:
     motor's lag behind its speed command; for the Euler staircase also p = T u_{k-1}, the step
     the command takes at tick k.
 
-    Attributes
+    Parameters
     ----------
     params : HoopParams
     period : float

@@ -36,7 +36,16 @@ GUARD_POINTS = (1 / 6, 1 / 3, 1 / 2, 2 / 3, 5 / 6)
 
 
 def dense_guard(x_traj, params, per_interval):
-    """gamma_1 on ``per_interval`` points of every segment of ``x_traj``: ``t``, ``gamma``."""
+    """gamma_1 on ``per_interval`` points of every segment of ``x_traj``: ``t``, ``gamma``.
+
+    Parameters
+    ----------
+    x_traj : PiecewisePolynomial
+        The plan's state [theta, theta_dot, psi, psi_dot].
+    params : HoopParams
+    per_interval : int
+        Equally spaced points per segment (from its start; the last break is added).
+    """
     coeffs = rolling_coefficients(params, Hoop.OUTER)
     breaks = np.array(x_traj.get_segment_times())
     s = np.linspace(0.0, 1.0, per_interval, endpoint=False)
@@ -63,6 +72,14 @@ def guard_upper_bound(x_traj, params, per_interval: int = 40) -> np.ndarray:
     ``|gamma''| <= g (max psi'^2 + max |psi''|) + 2 rho (max psi_dot'^2 + max |psi_dot|
     max |psi_dot''|)`` (derivatives in s), each maximum bounded by the largest Bernstein
     coefficient of the polynomial. So gamma never exceeds the bound anywhere on the segment.
+
+    Parameters
+    ----------
+    x_traj : PiecewisePolynomial
+        The plan's state [theta, theta_dot, psi, psi_dot], cubic on each segment.
+    params : HoopParams
+    per_interval : int
+        Grid intervals per segment the bound is taken over (40).
 
     Returns
     -------
@@ -97,6 +114,19 @@ def hermite_state(s, h, x0, u0, x1, u1, coeffs):
     The interpolant of the Hermite-Simpson transcription (what ``ReconstructStateTrajectory``
     returns); at ``s = 1/2`` it is the collocation point ``x_c = (x0 + x1)/2 + h (f0 - f1)/8``.
     Works on floats, AutoDiff and symbolic Expressions.
+
+    Parameters
+    ----------
+    s : float
+        Fraction of the interval, in [0, 1].
+    h : float
+        The interval's length, s.
+    x0, u0 : array_like (4), float
+        State and input at the interval's first knot.
+    x1, u1 : array_like (4), float
+        State and input at its second knot.
+    coeffs : RollingCoefficients
+        The outer hoop's rolling model.
     """
     f0 = rolling_derivatives(x0, u0, coeffs)
     f1 = rolling_derivatives(x1, u1, coeffs)

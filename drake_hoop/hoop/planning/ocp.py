@@ -89,7 +89,7 @@ class ViaPoint:
     With equal time steps the knot ``round(fraction (N - 1))`` is reached at
     ``fraction * Tf``, and Tf is free, so the via-point's time is free too.
 
-    Attributes
+    Parameters
     ----------
     fraction : float
         Where in the horizon, in (0, 1).
@@ -109,7 +109,7 @@ class ViaPoint:
 class PlannedTrajectory:
     """A solved OCP (25): the nominal trajectory x*(t), u*(t), t in [0, Tf].
 
-    Attributes
+    Parameters
     ----------
     x_traj : PiecewisePolynomial
         The state [theta, theta_dot, psi, psi_dot] (cubic Hermite through the knots, the
@@ -240,6 +240,13 @@ def rolling_model(params: HoopParams | None = None, model: str = "symbolic"):
 
 def check_horizon(t_max, knots) -> tuple[float, int]:
     """Validate T_max and N together: ``t_max / (knots - 1) >= MIN_TIME_STEP``.
+
+    Parameters
+    ----------
+    t_max : float
+        Longest horizon T_max, s (> 0).
+    knots : int
+        Number of collocation knots N (>= 5).
 
     Returns
     -------

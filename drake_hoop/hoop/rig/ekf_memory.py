@@ -16,7 +16,7 @@ __all__ = ["EstimatorMemory"]
 class EstimatorMemory:
     """The EKF's discrete state, unpacked.
 
-    Attributes
+    Parameters
     ----------
     tick : int
         The last control step k processed (-1 before the first).
