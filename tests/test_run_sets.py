@@ -48,12 +48,10 @@ def staging_folders(folder: pathlib.Path) -> list:
 
 
 def _faulty_writes(monkeypatch, fault_at: int, fault: BaseException) -> list:
-    """Make the ``fault_at``-th file write (1-based) raise ``fault`` mid-write; return the
-    counter (its one entry: the writes started)."""
-    import drake_hoop.viz as viz
-
+    """Make the ``fault_at``-th file write (1-based; the replays too) raise ``fault`` mid-write;
+    return the counter (its one entry: the writes started)."""
     count = [0]
-    real_write, real_replace = io.atomic_write, viz._replace_text
+    real_write = io.atomic_write
 
     def tick():
         count[0] += 1
@@ -66,12 +64,7 @@ def _faulty_writes(monkeypatch, fault_at: int, fault: BaseException) -> list:
             tick()
             yield f
 
-    def replace_text(path, text):
-        tick()
-        real_replace(path, text)
-
     monkeypatch.setattr(io, "atomic_write", atomic_write)
-    monkeypatch.setattr(viz, "_replace_text", replace_text)
     return count
 
 

@@ -21,7 +21,8 @@ from drake_hoop.hoop import (
 )
 from drake_hoop.hoop.model.dynamics import leave_guard, rolling_derivatives
 from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
-from drake_hoop.hoop.planning.ocp import GUARD_POINTS, MODELS, hermite_state, rolling_model
+from drake_hoop.hoop.planning.guards import GUARD_POINTS, hermite_state
+from drake_hoop.hoop.planning.ocp import MODELS, rolling_model
 from drake_hoop.hoop.planning.plans import LOOP_GUARD_MARGIN
 from drake_hoop.hoop.rig import RigConfig
 from drake_hoop.hoop.control.tasks import LOOP_REST_RATE
@@ -292,7 +293,7 @@ def test_task1_command_rejects_bad_options(tmp_path, argv, capsys):
 @pytest.mark.parametrize("x0", [[0, 0, 0.05, 0], None])
 def test_ideal_loop_matches_a_run_at_accuracy_1e_10(plan, x0, monkeypatch):
     """`LOOP_SIMULATION` against the same run at accuracy 1e-10: event times within 1e-6 s,
-    the final state within 1e-5 (the issue's bounds)."""
+    the final state within 1e-5 (the accuracy bounds the loops promise)."""
     import drake_hoop.hoop.control.loops as loops
 
     run, _ = run_loop(plan, feedback=True, x0=x0, t_final=plan.Tf + 2.0)

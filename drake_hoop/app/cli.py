@@ -243,11 +243,8 @@ def _write_replays(args, records) -> None:
     """A Meshcat replay ``<name>.html`` next to each record ``<name>.npz`` this run wrote."""
     if args.command == "demo" or not records:
         return  # the demo writes its own, into each stage's folder
-    from ..viz import write_replays
-    from .io import protect
+    from .replays import write_replays
 
-    for record in records:  # the replays are part of the run's set
-        protect(record.with_suffix(".html"))
     try:
         write_replays(records, overwrite=True, stream=sys.stdout)
     except (ValueError, RuntimeError) as err:  # not bad input: the run itself succeeded
