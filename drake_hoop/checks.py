@@ -227,8 +227,15 @@ def check_instance_or_default(name: str, value, cls):
 
 
 def check_sign(name: str, value) -> int:
-    """Return ``value`` as an int if it is the integer +1 or -1 (a direction; not a bool, not
-    ``1.0``), else raise `ValueError`."""
+    """Return ``value`` as an int if it is the integer +1 or -1, else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, used in the message.
+    value : int
+        A direction: +1 or -1 (not a bool, not ``1.0``).
+    """
     if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer))
             or value not in (1, -1)):
         raise ValueError(f"{name} must be +1 or -1, got {value!r} (an integer)")

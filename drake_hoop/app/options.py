@@ -16,7 +16,13 @@ __all__ = ["real", "integer"]
 
 
 def real(minimum: float | None = None, maximum: float | None = None):
-    """The argparse type of a number (in [``minimum``, ``maximum``] when given)."""
+    """The argparse type of a number.
+
+    Parameters
+    ----------
+    minimum, maximum : float, optional
+        The bounds of the value, when given.
+    """
     def parse(text: str) -> float:
         try:
             value = parse_real(text)
@@ -29,7 +35,13 @@ def real(minimum: float | None = None, maximum: float | None = None):
 
 
 def integer(minimum: int | None = None, maximum: int | None = None):
-    """The argparse type of an integer (in [``minimum``, ``maximum``] when given)."""
+    """The argparse type of an integer.
+
+    Parameters
+    ----------
+    minimum, maximum : int, optional
+        The bounds of the value, when given.
+    """
     def parse(text: str) -> int:
         try:
             value = parse_integer(text)

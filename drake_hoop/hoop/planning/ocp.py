@@ -68,8 +68,7 @@ MODELS = ("symbolic", "template")
 
 #: Knots of the coarse warm-start solve.
 WARM_START_KNOTS = 31
-#: Bounds of the horizon: T_max, s (the paper's is 3 s), and the knots (its 51, a few times over:
-#: beyond, the transcription is too large to solve in reasonable time).
+#: Bounds of the horizon: T_max, s (the paper's is 3 s), and the knots (its 51, 8 times over).
 MAX_T_MAX = 30.0
 MAX_KNOTS = 401
 
@@ -110,17 +109,13 @@ class ViaPoint:
         fraction = check_finite_number("ViaPoint.fraction", self.fraction)
         if not 0.0 < fraction < 1.0:
             raise ValueError(f"ViaPoint.fraction must be in (0, 1), got {self.fraction!r}")
-        object.__setattr__(self, "fraction", fraction)
         pairs = self.conditions
-        if isinstance(pairs, (dict, str, bytes)) or not hasattr(pairs, "__iter__"):
+        if (isinstance(pairs, (dict, str, bytes)) or not hasattr(pairs, "__iter__")
+                or any(not isinstance(p, (tuple, list)) or len(p) != 2 for p in pairs)):
             raise ValueError(f"ViaPoint.conditions must be a tuple of (state index, value) pairs, "
                              f"got {pairs!r}")
-        pairs = list(pairs)
-        if any(not isinstance(p, (tuple, list)) or len(p) != 2 for p in pairs):
-            raise ValueError(f"ViaPoint.conditions must be a tuple of (state index, value) pairs, "
-                             f"got {self.conditions!r}")
-        object.__setattr__(self, "conditions", _check_conditions("ViaPoint.conditions",
-                                                                 dict(pairs)))
+        object.__setattr__(self, "fraction", fraction)
+        object.__setattr__(self, "conditions", _check_conditions("ViaPoint.conditions", dict(pairs)))
 
     def knot(self, knots: int) -> int:
         """The knot index of the via-point for ``knots`` knots."""
@@ -291,10 +286,8 @@ def _check_conditions(name, conditions) -> tuple:
         raise ValueError(f"{name} must be a dict {{state index: value}}, got {conditions!r}")
     checked = []
     for index, value in conditions.items():
-        if (isinstance(index, (bool, np.bool_)) or not isinstance(index, (int, np.integer))
-                or index not in _STATE_NAMES):
-            raise ValueError(f"{name}: state index must be one of {sorted(_STATE_NAMES)}, got "
-                             f"{index!r}")
+        check_choice(f"{name}: state index", int(index) if isinstance(index, np.integer)
+                     else index, tuple(_STATE_NAMES))
         checked.append((int(index), float(check_finite_number(f"{name}[{index}]", value))))
     return tuple(sorted(checked))
 
@@ -321,13 +314,12 @@ def _check_via_points(via_points, knots) -> tuple:
     for via in via_points:
         if not isinstance(via, ViaPoint):
             raise ValueError(f"via_points must hold ViaPoint objects, got {via!r}")
-        fraction = check_finite_number("ViaPoint.fraction", via.fraction)
-        knot = ViaPoint(fraction, ()).knot(knots)
+        knot = via.knot(knots)  # a ViaPoint has checked its fraction and conditions
         if not 0 < knot < knots - 1 or knot in used:
             raise ValueError(f"ViaPoint.fraction must fall on distinct interior knots in (0, 1), "
                              f"got {via.fraction!r} (knot {knot} of {knots})")
         used.add(knot)
-        checked.append(ViaPoint(fraction, via.conditions))
+        checked.append(via)
     return tuple(checked)
 
 
