@@ -124,8 +124,8 @@ RERUNS = {"roa": ["roa", "balance", "--quick"], "swing": ["swing", "--quick"],
           "task2": ["task2", "--quick"], "hoop-sysid": ["hoop-sysid", "--duration", "5"]}
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=() if n == "roa" else pytest.mark.slow)
-                                  for n in RERUNS])
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(RERUNS))
 def test_a_rerun_writes_the_same_bytes_but_timings(tmp_path, name):
     """Two runs into two folders: every file the same but ``timings.json``, which holds the
     solve and wall times that the result files leave out. Each run its own process, as from a

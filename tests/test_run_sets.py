@@ -33,7 +33,8 @@ COMMANDS = {
     "task2": ["task2", "--quick"],
     "roa": ["roa", "balance", "--quick"],
 }
-FAST = ("drop", "hoop-sysid")
+#: The cheapest run: its faults are in the quick tests, the others' in the slow ones.
+FAST = ("hoop-sysid",)
 
 
 def snapshot(folder: pathlib.Path) -> dict:
@@ -116,7 +117,7 @@ def test_a_failed_run_into_a_new_folder_leaves_no_folder(tmp_path, monkeypatch):
     (tmp_path / "new").mkdir()
     with monkeypatch.context() as m:
         _faulty_writes(m, 2, KeyboardInterrupt())
-        assert main([*COMMANDS["drop"], "--out", str(out)]) == 130
+        assert main([*COMMANDS["hoop-sysid"], "--out", str(out)]) == 130
     assert not out.exists()
 
 
@@ -208,7 +209,8 @@ def _interrupt_after(argv, seconds: float, cwd) -> tuple:
     return process.returncode, err
 
 
-@pytest.mark.parametrize("seconds", [0.15, 0.5, 1.0, 2.0])
+@pytest.mark.parametrize("seconds", [0.15, 1.0, pytest.param(0.5, marks=pytest.mark.slow),
+                                     pytest.param(2.0, marks=pytest.mark.slow)])
 def test_ctrl_c_while_starting_is_one_line_and_exit_130(tmp_path, seconds):
     """SIGINT while the entry point is still importing pydrake and the commands: ``interrupted``
     and exit code 130, no traceback (the process had not ended before the signal: each of these
