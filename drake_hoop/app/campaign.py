@@ -7,12 +7,14 @@ Files in ``--out``:
   outputs). Rows are appended and flushed as trials finish, in the order they finish; a complete
   campaign leaves them sorted by trial. A partial last line (a crash mid-write) is dropped when
   the table is read.
-- ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the counts (trials
-  ``computed`` by this run and ``reused`` from the table), the success rate with its 95 % Wilson
-  interval overall and per sweep point, wall time, trials per second, the workers.
+- ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the counts, the
+  success rate with its 95 % Wilson interval overall and per sweep point. What measures this run
+  (trials ``computed`` by it and ``reused`` from the table, wall time, trials per second, the
+  cluster and its workers) is in ``timings.json`` (`drake_hoop.app.io.TIMING_KEYS`).
 - ``campaign.png``: success rate with its interval per sweep point.
 
-Running the same command again computes only the trials missing from ``trials.csv``; a larger
+Nothing is written before the cluster answers (an unreachable scheduler leaves the folder as it
+was). Running the same command again computes only the trials missing from ``trials.csv``; a larger
 ``--trials`` extends the campaign. A folder that holds a campaign with other settings is refused
 (exit 2) rather than mixed or overwritten. Ctrl-C keeps the finished rows, prints
 ``interrupted`` and exits 130.

@@ -18,9 +18,12 @@ Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...`
   (the run reached its wall-time or step budget; its files hold the run up to there) or a
   `ReplayFailed` (the run's files are written, a replay page is not); the line says why and what
   to change.
-- 130: interrupted (Ctrl-C, also when a binding took the interrupt for another error); the line
-  says ``interrupted``. Files are written whole or not at all (`drake_hoop.app.io`), so the
-  folder holds only complete files.
+- 130: interrupted (Ctrl-C at any moment from the entry point's first line, also when a binding
+  took the interrupt for another error); the line says ``interrupted``.
+
+A run's files are one set (`drake_hoop.app.io.run_set`): a run that ends with exit code 2, 130 or
+a failure of 1 leaves the folder's earlier files as they were; one stopped by its budget
+(`BudgetExceeded`) or with a replay missing (`ReplayFailed`) keeps what it wrote.
 """
 
 from __future__ import annotations
