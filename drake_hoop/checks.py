@@ -172,6 +172,7 @@ def check_duration(name: str, value, maximum: float = MAX_SIMULATED_TIME,
     allow_zero : bool
         Whether 0 is allowed.
     """
+    maximum = check_positive("maximum", maximum)
     v = check_positive(name, value, allow_zero=allow_zero)
     if v > maximum:
         raise ValueError(f"{name} must be <= {maximum:g} s, got {value!r}")

@@ -2,7 +2,8 @@
 count, size and duration parameter refuses 10**9 (a `ValueError` before any work starts), and
 every real parameter refuses a string, a bool and NaN.
 
-The public API is every callable in the ``__all__`` of the packages below. A parameter counts by
+The public API is every callable in the ``__all__`` of the packages (and of the analysis
+modules, whose package exports none). A parameter counts by
 its name (`COUNTS`, `DURATIONS`) or, for the reals, by a float default. Required arguments come
 from the ``samples`` fixture; a function that needs one not there fails here until it is added.
 """
@@ -17,8 +18,10 @@ import signal
 
 import pytest
 
+#: The packages' public names, and the analysis modules (their package exports none).
 PACKAGES = ["drake_hoop.hoop", "drake_hoop.hoop.model", "drake_hoop.hoop.planning",
             "drake_hoop.hoop.control", "drake_hoop.hoop.rig", "drake_hoop.hoop.analysis",
+            "drake_hoop.hoop.analysis.falsification", "drake_hoop.hoop.analysis.sysid",
             "drake_hoop.juggler", "drake_hoop.campaign", "drake_hoop.hybrid"]
 
 #: Names of count and size parameters, and of durations (s).
@@ -31,9 +34,9 @@ DURATIONS = {"t_final", "duration", "t_max", "t_after_landing", "max_wall_time"}
 RESULTS = {"PlannedTrajectory", "PlannedThrow", "CampaignResult", "HybridTrajectory",
            "HoopExperiment", "HoopIdentification", "JugglerRun", "RegionOfAttraction", "Funnel",
            "TvlqrDesign"}
-#: Parameters where a huge value is legitimate and costs nothing (``wilson_interval(s, n)``
-#: is a closed form).
-FREE = {("wilson_interval", "trials")}
+#: Parameters of those names that are no count of work: ``wilson_interval(s, n)`` is a closed
+#: form, ``sample_ellipsoid``'s ``boundary`` a flag.
+FREE = {("wilson_interval", "trials"), ("sample_ellipsoid", "boundary")}
 
 
 def public_callables():
@@ -62,8 +65,14 @@ def samples(loop_plan):
 
     from drake_hoop import juggler as J
 
+    import numpy as np
+
+    from drake_hoop.hoop.analysis.regions import balance_region
+
     plant = H.HoopPlant(H.HoopParams())
-    return {"system": plant, "plant": plant, "design": H.LOOP.design(loop_plan),
+    region = balance_region()
+    return {"region": region, "center": region.x_eq, "S": region.S, "rho": region.rho,
+            "rng": np.random.default_rng(0), "system": plant, "plant": plant, "design": H.LOOP.design(loop_plan),
             "trajectory": H.run_loop(loop_plan)[0], "lost_ball_frames": 5,
             "params": H.HoopParams(), "juggler.params": J.JugglerParams(),
             "reference": J.BouncingReference(), "t_final": 1.0, "seed": 0, "t0": 0.0,
@@ -141,3 +150,79 @@ def _is_real(name, param) -> bool:
 def test_every_real_refuses_a_string_a_bool_and_nan(samples, obj, signature, pname, bad):
     with pytest.raises(ValueError, match=pname):
         _call_briefly(lambda: obj(**_arguments(obj, signature, samples, pname, bad)))
+
+
+NAN = math.nan
+
+
+def validate_region(*args, **kwargs):
+    from drake_hoop.hoop.analysis.falsification import validate_region as run
+
+    return run(*args, **kwargs)
+
+
+def identify_hoop(*args, **kwargs):
+    from drake_hoop.hoop.analysis.sysid import identify_hoop as run
+
+    return run(*args, **kwargs)
+
+
+def _constant_record():
+    """A hoop identification record whose measured psi never changes."""
+    import dataclasses
+
+    import numpy as np
+
+    from drake_hoop.hoop.analysis.sysid import simulate_hoop_experiment
+
+    record = simulate_hoop_experiment(duration=5.0, amplitude=0.0)
+    return dataclasses.replace(record, psi_measured=np.full_like(record.psi_measured, 0.1))
+
+
+@pytest.mark.parametrize("call, says", [
+    (lambda H, J, C, p: H.ViaPoint(NAN, ()), "ViaPoint.fraction must be finite"),
+    (lambda H, J, C, p: H.ViaPoint("0.5", ()), "ViaPoint.fraction must be a finite number"),
+    (lambda H, J, C, p: H.ViaPoint(True, ()), "ViaPoint.fraction must be a finite number"),
+    (lambda H, J, C, p: H.ViaPoint(0.5, ((7, 1.0),)), "state index must be one of (0, 1, 2, 3)"),
+    (lambda H, J, C, p: H.solve_rolling_ocp([0, 0, 0, 0], None), "final_conditions must be a dict"),
+    (lambda H, J, C, p: H.solve_rolling_ocp([0, 0, 0, 0], [(2, 1.0)]),
+     "final_conditions must be a dict"),
+    (lambda H, J, C, p: H.solve_rolling_ocp([0, 0, 0, 0], {2: 1.0}, release_at_end="yes"),
+     "release_at_end must be True or False"),
+    (lambda H, J, C, p: H.plan_loop(direction=1.0), "direction must be +1 or -1, got 1.0"),
+    (lambda H, J, C, p: H.run_rig(H.LOOP, None), "plan must be a plan of the loop task"),
+    (lambda H, J, C, p: H.run_rig(H.SWING, p), "plan must be a plan of the swing task"),
+    (lambda H, J, C, p: H.run_rig(H.THROW, p), "plan must be a plan of the throw task"),
+    (lambda H, J, C, p: C.CampaignSettings(kind="robustness", hardware={"max_hoop_speed": NAN}),
+     "max_hoop_speed must be finite"),
+    (lambda H, J, C, p: C.CampaignSettings(kind="robustness", hardware={"bogus": 1}),
+     "hardware has no RigConfig setting bogus"),
+    (lambda H, J, C, p: C.CampaignSettings(kind="juggle", periods=(1.5,)),
+     "above the juggler's longest reference period"),
+    (lambda H, J, C, p: C.run_campaign(C.CampaignSettings(kind="juggle"), done=[{}]),
+     "done[0] must be a row"),
+    (lambda H, J, C, p: J.JugglerSetup(layer="hardware", peak_length=10.0),
+     "peak_length must be below the period"),
+    (lambda H, J, C, p: validate_region("x"), "region must be a RegionOfAttraction"),
+    (lambda H, J, C, p: identify_hoop(_constant_record()), "measured psi is constant"),
+], ids=["via nan", "via str", "via bool", "via index", "conditions None", "conditions list",
+        "flag yes", "direction float", "rig no plan", "rig swing loop plan", "rig throw loop plan",
+        "rig setting nan", "rig setting unknown", "juggler period", "done row", "peak length",
+        "region str", "constant record"])
+def test_input_at_fault_is_a_value_error_naming_it(loop_plan, call, says):
+    from drake_hoop import campaign as C
+    from drake_hoop import hoop as H
+    from drake_hoop import juggler as J
+
+    with pytest.raises(ValueError) as info:
+        call(H, J, C, loop_plan)
+    assert says in str(info.value)
+
+
+@pytest.mark.parametrize("argv", [["drop", "--psi0", "1_0"], ["robustness", "task1", "--trials",
+                                                               "1_0"],
+                                  ["juggle", "--period", "0_2"], ["juggle", "--seed", "1_0"]])
+def test_a_number_with_underscores_is_refused_on_the_command_line(tmp_path, run_cli, argv):
+    code, err = run_cli([*argv, "--out", str(tmp_path / "out")])
+    assert code == 2 and len(err) == 1 and ("1_0" in err[0] or "0_2" in err[0]), err
+    assert not (tmp_path / "out").exists()
