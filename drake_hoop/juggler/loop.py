@@ -591,4 +591,5 @@ def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
         epsilon_tracking=dict(epsilon=eps, after_impact=STEADY_FROM_IMPACT,
                               after_t_s=settled[0]["t"] if settled else None),
         piston_inside_stroke=bool(x21.min() >= p.x21_min - 1e-9 and x21.max() <= p.x21_max + 1e-9),
+        termination=run.trajectory.termination,  # a budget reached (or the rod's top), or None
     )

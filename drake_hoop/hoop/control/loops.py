@@ -176,7 +176,8 @@ def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINA
         ``completed_loop`` (never left the outer hoop, passed the top on the way to
         ``psi_target``, at psi = -pi or +pi by its sign, and ended within 0.1 rad of it), ``left_hoop`` (the release witness of gamma_1 fired),
         ``left_hoop_time`` (s or None), ``final_error`` (``psi``, ``psi_dot``, ``theta_dot`` at the
-        end, rad and rad/s; psi relative to ``psi_target``), ``t_final``.
+        end, rad and rad/s; psi relative to ``psi_target``), ``t_final``, ``termination`` (why
+        the run stopped early, e.g. its wall-time budget; None for a run to its end).
     """
     psi_target = check_finite_number("psi_target", psi_target)
     leaves = [t for t, a, b in trajectory.events if a == Mode.OUTER and b == Mode.FREE]
@@ -188,7 +189,8 @@ def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINA
                  and abs(final_error["psi"]) < 0.1)
     return {"completed_loop": bool(completed), "left_hoop": bool(leaves),
             "left_hoop_time": float(leaves[0]) if leaves else None,
-            "final_error": final_error, "t_final": float(trajectory.t[-1])}
+            "final_error": final_error, "t_final": float(trajectory.t[-1]),
+            "termination": trajectory.termination}
 
 
 def judge_loop(trajectory: HybridTrajectory, plan) -> tuple[bool, str, dict]:
@@ -360,6 +362,7 @@ def throw_summary(trajectory: HybridTrajectory, plan=None, window: float = 2.0) 
             out["worst_psi_error_last_2s"] = float(np.max(np.abs(error)))
         if plan is not None and getattr(plan, "landing", None) is not None:
             out["landing_time_error"] = float(t_land - plan.landing.time)
+    out["termination"] = trajectory.termination  # a budget reached, or None
     return out
 
 
