@@ -3,9 +3,10 @@
 Only ``drake_hoop.app`` parses argv, prints progress or writes files. The library layers (model,
 planning, control, rig, juggler, viz) never import the app layer; the model, planning, control, rig
 and juggler layers never import the visualisers, argparse, or ``matplotlib.pyplot`` at import time;
-the juggler never imports the hoop. There are no import cycles among top-level imports, no module
-over 850 lines and no function over 80 lines of code; every module has a docstring and
-``__all__``.
+the juggler never imports the hoop. The environments (``drake_hoop.envs``) may import the
+visualisers, inside the function that asks for Meshcat. There are no import cycles among
+top-level imports, no module over 850 lines and no function over 80 lines of code; every module
+has a docstring and ``__all__``.
 """
 
 from __future__ import annotations
@@ -57,7 +58,9 @@ def _is(module: str, prefix: str) -> bool:
 
 
 LIBRARY = [p for p in MODULES if not _is(_module_name(p), "drake_hoop.app")]
-CORE = [p for p in LIBRARY if not _is(_module_name(p), "drake_hoop.viz")]
+# The environments sit above the visualisers: their "human" rendering draws in Meshcat.
+ENVS = [p for p in LIBRARY if _is(_module_name(p), "drake_hoop.envs")]
+CORE = [p for p in LIBRARY if not _is(_module_name(p), "drake_hoop.viz") and p not in ENVS]
 
 
 @pytest.mark.parametrize("path", LIBRARY, ids=_module_name)
@@ -71,6 +74,13 @@ def test_core_never_imports_viz_argparse_or_pyplot_at_import_time(path):
     bad = [m for m, top in _imports(path) if _is(m, "drake_hoop.viz")]
     bad += [m for m, top in _imports(path)
             if top and (_is(m, "argparse") or _is(m, "matplotlib.pyplot"))]
+    assert not bad, f"{_module_name(path)} imports {bad}"
+
+
+@pytest.mark.parametrize("path", ENVS, ids=_module_name)
+def test_envs_never_import_argparse_or_pyplot_at_import_time(path):
+    bad = [m for m, top in _imports(path)
+           if top and (_is(m, "argparse") or _is(m, "matplotlib.pyplot") or _is(m, "drake_hoop.viz"))]
     assert not bad, f"{_module_name(path)} imports {bad}"
 
 
@@ -165,7 +175,11 @@ def test_functions_are_short(path):
 # argparse is not in these lists: scipy.optimize and scipy.signal import it themselves; that no
 # module of ours imports it outside the app layer is checked on the source above.
 @pytest.mark.parametrize("package, forbidden", [
-    ("drake_hoop", ["drake_hoop.hoop", "drake_hoop.juggler", "drake_hoop.app"]),
+    ("drake_hoop", ["drake_hoop.hoop", "drake_hoop.juggler", "drake_hoop.app", "drake_hoop.envs",
+                    "gymnasium"]),
+    # registering the environments loads none of them
+    ("drake_hoop.envs", ["drake_hoop.hoop", "drake_hoop.juggler", "drake_hoop.app",
+                         "drake_hoop.viz", "matplotlib.pyplot"]),
     ("drake_hoop.hoop", ["drake_hoop.app", "drake_hoop.viz", "drake_hoop.juggler",
                          "matplotlib.pyplot"]),
     ("drake_hoop.juggler", ["drake_hoop.hoop", "drake_hoop.app", "drake_hoop.viz",

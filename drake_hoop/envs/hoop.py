@@ -179,12 +179,15 @@ class HoopEnv(gymnasium.Env):
             builder.Connect(plant.GetOutputPort("mode"), viz.GetInputPort("mode"))
         diagram = builder.Build()
         simulator = Simulator(diagram)
-        ResetIntegratorFromFlags(simulator, "runge_kutta5", self.period)
-        context = simulator.get_mutable_context()
-        context.SetAccuracy(1e-7)  # witness isolation to 0.01 x 1e-7 s (as `simulate_hoop`)
-        simulator.get_mutable_integrator().set_target_accuracy(self.accuracy)
+        simulator.get_mutable_context().SetAccuracy(1e-7)  # witnesses isolated to 0.01 x 1e-7 s
         plant._jump_log = self._on_jump  # the plant reports its jumps (`HybridLeafSystem`)
         return diagram, plant, camera, simulator
+
+    def _fresh_integrator(self):
+        """A new integrator for the episode: one that kept the last episode's step size would
+        make the same seed give other (if close) numbers."""
+        ResetIntegratorFromFlags(self.simulator, "runge_kutta5", self.period)
+        self.simulator.get_mutable_integrator().set_target_accuracy(self.accuracy)
 
     def _on_jump(self, t, from_mode, to_mode, before, after, state):
         self._step_events.append((t, from_mode, to_mode))
@@ -242,6 +245,7 @@ class HoopEnv(gymnasium.Env):
         self._k, self._u, self._jumps = 0, 0.0, 0
         self._record, self._step_events = [], []
         self._released = False
+        self._fresh_integrator()
         self.simulator.Initialize()
         self._sample()
 
@@ -283,8 +287,9 @@ class HoopEnv(gymnasium.Env):
         releases = [e for e in self._step_events if e[1] == Mode.OUTER and e[2] == Mode.FREE]
         failed = ""
         if self.task_name == "loop":
-            if releases:
-                failed = f"left the outer hoop at t = {releases[0][0]:.3f} s"
+            if releases or mode != Mode.OUTER:
+                failed = (f"left the outer hoop at t = {releases[0][0]:.3f} s" if releases
+                          else "not on the outer hoop")
             error = x[2] - float(self.plan.x_traj.value(min(t, self.plan.Tf))[2, 0])
         else:
             for t_event, a, b in self._step_events:
@@ -314,7 +319,8 @@ class HoopEnv(gymnasium.Env):
         return {"t": self._k * self.period,
                 "mode": Mode(self.plant.mode_of(self._plant_context)).name,
                 "events": [(t, Mode(a).name, Mode(b).name) for t, a, b in self._step_events],
-                "success": success, "reason": reason, "perturbation": self.perturbation,
+                "success": success, "reason": reason,
+                "perturbation": None if self.perturbation is None else dict(self.perturbation),
                 "latency_periods": self.latency_periods}
 
     def episode_record(self) -> HybridTrajectory:

@@ -1,0 +1,79 @@
+"""Success rates of the environments' baseline policies over seeds, beside the library's own loops.
+
+For each hoop task and observation mode: the rate of `drake_hoop.envs.baseline_policy` over the
+episodes ``reset(seed=s)`` (s = 0 .. N-1) with the campaign's perturbation (``randomize=True``),
+and on the same seeds `run_hardware` with `perturbed_config` of `draw_perturbation` ``(s, 0)`` (the
+robustness campaign's trial 0 of seed s; the rig's motor and speed command included); the ideal
+loops (`run_loop` / `run_throw` with the controller sampled at 50 Hz) on the nominal plant, once,
+beside the "state" episode on the nominal plant. docs/envs.md carries the numbers.
+
+    .venv/bin/python benchmarks/env_rates.py [N]        (N = 20 by default)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import gymnasium
+import numpy as np
+
+import drake_hoop.envs as envs
+from drake_hoop.hoop import LOOP, THROW, HardwareConfig, run_hardware
+from drake_hoop.hoop.rig import draw_perturbation, perturbed_config
+
+TASKS = {"loop": ("drake_hoop/HoopLoop-v0", LOOP), "throw": ("drake_hoop/HoopThrow-v0", THROW)}
+
+
+def env_rate(env_id, observation, seeds, randomize=True):
+    """Success rate of the baseline over ``seeds`` and the failures' reasons."""
+    env = gymnasium.make(env_id, observation=observation, randomize=randomize)
+    policy = envs.baseline_policy(env)
+    outcomes = []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        while True:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            if terminated or truncated:
+                break
+        outcomes.append((bool(info["success"]), info["reason"]))
+    return np.mean([ok for ok, _ in outcomes]), [r for ok, r in outcomes if not ok]
+
+
+def rig_rate(task, seeds):
+    """Success rate of `run_hardware` on the perturbations of the same seeds."""
+    plan = envs.hoop.task_plan(task.name)
+    successes = []
+    for seed in seeds:
+        config = perturbed_config(HardwareConfig(), plan.params, draw_perturbation(seed, 0))
+        successes.append(bool(run_hardware(task, plan, config)[1]["success"]))
+    return float(np.mean(successes))
+
+
+def ideal_success(task):
+    """The ideal loop's verdict on the nominal plant with the controller sampled at 50 Hz."""
+    plan = envs.hoop.task_plan(task.name)
+    trajectory, _ = task.run(plan, period=0.02, u_max=HardwareConfig().motor_max_acceleration)
+    return task.judge(trajectory, plan)[0]
+
+
+def main() -> int:
+    count = int(sys.argv[1]) if len(sys.argv) > 1 else 20
+    seeds = range(count)
+    for name, (env_id, task) in TASKS.items():
+        for observation in ("state", "rig"):
+            start = time.perf_counter()
+            rate, reasons = env_rate(env_id, observation, seeds)
+            print(f"{env_id} {observation:5s} baseline, perturbed, {count} seeds: {rate:.2f} "
+                  f"({time.perf_counter() - start:.1f} s) {reasons[:3]}", flush=True)
+        nominal, _ = env_rate(env_id, "state", [0], randomize=False)
+        print(f"{env_id} state baseline, nominal: {nominal:.0f}; {task.name} ideal loop sampled at "
+              f"50 Hz, nominal: {ideal_success(task):d}", flush=True)
+        start = time.perf_counter()
+        print(f"run_hardware({task.name}), same {count} perturbations: {rig_rate(task, seeds):.2f} "
+              f"({time.perf_counter() - start:.1f} s)", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,183 @@
+"""The Gymnasium environments (drake_hoop.envs): the API checker, determinism, the witness-located
+event times inside a step, and the baseline policies' success rates over seeds."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from pydrake.trajectories import PiecewisePolynomial
+
+import drake_hoop.envs as envs
+from drake_hoop.hoop import Mode, simulate_hoop
+from drake_hoop.hoop.rig import draw_perturbation
+
+HOOP_IDS = ["drake_hoop/HoopLoop-v0", "drake_hoop/HoopThrow-v0"]
+OBSERVATIONS = ["state", "rig"]
+
+
+def _episode(env, policy, seed, options=None, max_steps=None):
+    """Run one episode: observations, rewards and the last info."""
+    obs, info = env.reset(seed=seed, options=options)
+    observations, rewards = [obs], []
+    for _ in range(max_steps or 10**6):
+        obs, reward, terminated, truncated, info = env.step(policy(obs))
+        observations.append(obs)
+        rewards.append(reward)
+        if terminated or truncated:
+            break
+    return np.array(observations), np.array(rewards), info
+
+
+def test_importing_drake_hoop_registers_nothing_heavy():
+    code = ("import sys, drake_hoop\n"
+            "print(' '.join(m for m in ('gymnasium', 'drake_hoop.envs') "
+            "if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == ""
+    code = ("import sys, drake_hoop.envs\n"
+            "print(' '.join(m for m in ('drake_hoop.envs.hoop', 'drake_hoop.hoop', 'drake_hoop.juggler') "
+            "if m in sys.modules))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == ""
+
+
+@pytest.mark.parametrize("env_id", sorted(envs.ENV_IDS))
+def test_registered(env_id):
+    assert env_id in gymnasium.registry
+
+
+@pytest.mark.parametrize("observation", OBSERVATIONS)
+@pytest.mark.parametrize("env_id", HOOP_IDS)
+def test_check_env(env_id, observation):
+    env = gymnasium.make(env_id, observation=observation, randomize=True)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("observation", OBSERVATIONS)
+def test_same_seed_same_episode_bit_for_bit(observation):
+    env = gymnasium.make("drake_hoop/HoopThrow-v0", observation=observation, randomize=True)
+    policy = envs.random_policy(env, seed=3)
+    first = _episode(env, policy, seed=11, max_steps=40)
+    policy = envs.random_policy(env, seed=3)
+    second = _episode(env, policy, seed=11, max_steps=40)
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])
+    other = _episode(env, envs.random_policy(env, seed=3), seed=12, max_steps=40)
+    assert not np.array_equal(first[0], other[0])  # another seed: another perturbation
+
+
+def test_unseeded_resets_walk_the_campaign_trials():
+    env = gymnasium.make("drake_hoop/HoopLoop-v0", randomize=True).unwrapped
+    env.reset(seed=5)
+    first = env.perturbation
+    env.reset()
+    assert env.perturbation["trial"] == first["trial"] + 1
+    env.reset(seed=5, options={"trial": 3})
+    assert env.perturbation == draw_perturbation(5, 3, 0.05, 0.05)
+
+
+def _held_inputs(actions, period):
+    """The piecewise-constant input of held actions, as `simulate_hoop` takes it."""
+    breaks = period * np.arange(len(actions) + 1)
+    return PiecewisePolynomial.ZeroOrderHold(breaks, np.append(actions, actions[-1])[None, :])
+
+
+@pytest.mark.parametrize("x0, actions", [
+    ([0.0, 0.0, 2.6, 3.0], [0.0] * 12),            # the drop: release, inner landing, roll-off
+    ([0.0, 0.0, 2.0, 5.0], [40.0, -60.0, 100.0, 0.0, -30.0] * 3),
+])
+def test_a_step_across_an_event_ends_at_the_witness_time(x0, actions):
+    env = gymnasium.make("drake_hoop/HoopThrow-v0").unwrapped
+    _, info = env.reset(seed=0, options={"x0": x0})
+    seen = list(info["events"])  # an unsupported start takes off at t = 0
+    for u in actions:
+        _, _, terminated, _, info = env.step(np.array([u]))
+        seen += info["events"]
+        if terminated:
+            break
+    steps = round(info["t"] / env.period)
+    reference = simulate_hoop(x0, Mode.OUTER, _held_inputs(np.array(actions[:steps]), env.period),
+                              t_final=info["t"], params=env.plan.params, record="events")
+    assert seen, "no event in the run"
+    expected = [(t, Mode(a).name, Mode(b).name) for t, a, b in reference.events][:len(seen)]
+    assert [e[1:] for e in seen] == [e[1:] for e in expected]
+    np.testing.assert_allclose([e[0] for e in seen], [e[0] for e in expected], atol=1e-6, rtol=0)
+
+
+def test_loop_terminates_when_the_ball_leaves_the_outer_hoop():
+    env = gymnasium.make("drake_hoop/HoopLoop-v0").unwrapped
+    env.reset(seed=0, options={"x0": [0.0, 0.0, 1.5, 4.0]})
+    for _ in range(20):
+        _, reward, terminated, truncated, info = env.step(np.zeros(1))
+        if terminated:
+            break
+    assert terminated and not truncated and info["success"] is False
+    assert info["events"][0][1:] == ("OUTER", "FREE") and reward < -5
+
+
+@pytest.mark.parametrize("bad, match", [
+    ({"observation": "camera"}, "observation"),
+    ({"render_mode": "video"}, "render_mode"),
+    ({"latency_periods": (3, 1)}, "latency_periods"),
+])
+def test_bad_settings_are_named(bad, match):
+    with pytest.raises(ValueError, match=match):
+        gymnasium.make("drake_hoop/HoopLoop-v0", **bad).unwrapped
+
+
+def test_bad_action_and_reset_option_are_named():
+    env = gymnasium.make("drake_hoop/HoopLoop-v0").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.array([np.nan]))
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"x_0": [0, 0, 0, 0]})
+
+
+def test_rgb_array_frame():
+    env = gymnasium.make("drake_hoop/HoopThrow-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
+    assert frame.std() > 0  # something is drawn
+
+
+# -- the baselines ---------------------------------------------------------------------------------
+#: (env id, observation, seeds, lowest success rate): the rates of docs/envs.md are 1.0 (Task 1,
+#: both; Task 2 "state") and 0.85 (Task 2 "rig") over 20 seeds; the bounds leave room for a
+#: different handful of seeds.
+BASELINE_RATES = [
+    ("drake_hoop/HoopLoop-v0", "state", range(4), 1.0),
+    ("drake_hoop/HoopLoop-v0", "rig", range(6), 0.8),
+    ("drake_hoop/HoopThrow-v0", "state", range(4), 0.75),
+    ("drake_hoop/HoopThrow-v0", "rig", range(8), 0.6),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id, observation, seeds, rate", BASELINE_RATES)
+def test_baseline_success_rate(env_id, observation, seeds, rate):
+    env = gymnasium.make(env_id, observation=observation, randomize=True)
+    policy = envs.baseline_policy(env)
+    successes = [bool(_episode(env, policy, seed)[2]["success"]) for seed in seeds]
+    assert np.mean(successes) >= rate, successes
+
+
+@pytest.mark.parametrize("env_id", HOOP_IDS)
+def test_random_policy_fails(env_id):
+    env = gymnasium.make(env_id)
+    successes = [bool(_episode(env, envs.random_policy(env, seed), seed)[2]["success"])
+                 for seed in range(2)]
+    assert not any(successes)
+
+
+def test_nominal_state_baseline_succeeds():
+    env = gymnasium.make("drake_hoop/HoopLoop-v0")
+    assert _episode(env, envs.baseline_policy(env), seed=0)[2]["success"] is True
