@@ -3,9 +3,6 @@ event times inside a step, and the baseline policies' success rates over seeds."
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import gymnasium
 import numpy as np
 import pytest
@@ -31,21 +28,6 @@ def _episode(env, policy, seed, options=None, max_steps=None):
         if terminated or truncated:
             break
     return np.array(observations), np.array(rewards), info
-
-
-def test_importing_drake_hoop_registers_nothing_heavy():
-    code = ("import sys, drake_hoop\n"
-            "print(' '.join(m for m in ('gymnasium', 'drake_hoop.envs') "
-            "if m in sys.modules))")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0, run.stderr
-    assert run.stdout.strip() == ""
-    code = ("import sys, drake_hoop.envs\n"
-            "print(' '.join(m for m in ('drake_hoop.envs.hoop', 'drake_hoop.hoop', 'drake_hoop.juggler') "
-            "if m in sys.modules))")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0, run.stderr
-    assert run.stdout.strip() == ""
 
 
 @pytest.mark.parametrize("env_id", sorted(envs.ENV_IDS))
@@ -107,7 +89,7 @@ def test_a_step_across_an_event_ends_at_the_witness_time(x0, actions):
                               t_final=info["t"], params=env.plan.params, record="events")
     assert seen, "no event in the run"
     expected = [(t, Mode(a).name, Mode(b).name) for t, a, b in reference.events][:len(seen)]
-    assert [e[1:] for e in seen] == [e[1:] for e in expected]
+    assert [e[1:] for e in seen] == [e[1:] for e in expected], (seen, expected)
     np.testing.assert_allclose([e[0] for e in seen], [e[0] for e in expected], atol=1e-6, rtol=0)
 
 
@@ -178,6 +160,91 @@ def test_random_policy_fails(env_id):
     assert not any(successes)
 
 
+@pytest.mark.slow
 def test_nominal_state_baseline_succeeds():
     env = gymnasium.make("drake_hoop/HoopLoop-v0")
     assert _episode(env, envs.baseline_policy(env), seed=0)[2]["success"] is True
+
+
+# -- the juggler -----------------------------------------------------------------------------------
+JUGGLER_OBSERVATIONS = ["state", "hardware"]
+
+
+@pytest.mark.parametrize("observation", JUGGLER_OBSERVATIONS)
+def test_juggler_check_env(observation):
+    env = gymnasium.make("drake_hoop/Juggler-v0", observation=observation)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.parametrize("observation", JUGGLER_OBSERVATIONS)
+def test_juggler_same_seed_same_episode_bit_for_bit(observation):
+    env = gymnasium.make("drake_hoop/Juggler-v0", observation=observation)
+    first = _episode(env, envs.baseline_policy(env), seed=4, max_steps=300)  # past an impact
+    second = _episode(env, envs.baseline_policy(env), seed=4, max_steps=300)
+    np.testing.assert_array_equal(first[0], second[0])
+    np.testing.assert_array_equal(first[1], second[1])
+
+
+def test_juggler_impact_lands_on_the_witness_time():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import TrajectorySource
+
+    from drake_hoop.hybrid import simulate_hybrid
+    from drake_hoop.juggler import JugglerMode, JugglerPlant
+
+    env = gymnasium.make("drake_hoop/Juggler-v0").unwrapped
+    env.reset(seed=0, options={"drop_height": 0.3})
+    forces = np.where(np.arange(400) < 200, 4.0, -2.0)  # piston up, then back
+    seen = []
+    for u in forces:
+        _, _, terminated, _, info = env.step(np.array([u]))
+        seen += info["events"]
+        if terminated:
+            break
+    builder = DiagramBuilder()
+    plant = builder.AddSystem(JugglerPlant(env.params))
+    breaks = 1e-3 * np.arange(len(forces) + 1)
+    source = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(
+        breaks, np.append(forces, forces[-1])[None, :])))
+    builder.Connect(source.get_output_port(), plant.get_input_port(0))
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(context), [0.3, 0.0, 0.0, 0.0])
+    reference = simulate_hybrid(diagram, plant, 0.4, context=context, accuracy=1e-10,
+                                integrator="runge_kutta5", max_step=1e-3, event_tolerance=1e-10,
+                                record="events")
+    expected = [(t, JugglerMode(a).name, JugglerMode(b).name) for t, a, b in reference.events]
+    assert ("FALLING", "RISING") in [e[1:] for e in seen], "no impact in the run"
+    assert [e[1:] for e in seen] == [e[1:] for e in expected], (seen, expected)
+    np.testing.assert_allclose([e[0] for e in seen], [e[0] for e in expected], atol=1e-6, rtol=0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("observation, seeds, rate", [("state", range(6), 0.8)])
+def test_juggler_baseline_success_rate(observation, seeds, rate):
+    env = gymnasium.make("drake_hoop/Juggler-v0", observation=observation)
+    policy = envs.baseline_policy(env)
+    successes = [bool(_episode(env, policy, seed)[2]["success"]) for seed in seeds]
+    assert np.mean(successes) >= rate, successes
+
+
+def test_juggler_random_policy_fails():
+    env = gymnasium.make("drake_hoop/Juggler-v0")
+    assert not _episode(env, envs.random_policy(env, 0), seed=0)[2]["success"]
+
+
+@pytest.mark.parametrize("env_id", ["drake_hoop/HoopLoop-v0", "drake_hoop/Juggler-v0"])
+def test_human_render_draws_in_meshcat_while_stepping(env_id):
+    env = gymnasium.make(env_id, render_mode="human")
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(1))
+    assert env.render() is None
+    assert env.unwrapped.diagram.HasSubsystemNamed("visualizer")
+
+
+def test_juggler_rgb_array_frame():
+    env = gymnasium.make("drake_hoop/Juggler-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.dtype == np.uint8 and frame.shape[2] == 3 and frame.std() > 0

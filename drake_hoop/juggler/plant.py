@@ -368,8 +368,11 @@ class JugglerPlant(HybridLeafSystem):
         return min(best, _first_root(0.5 * (ball_acc - piston_acc), x12 - x22, x11 - x21))
 
     def _check_contact(self, context, state):
-        """Jumps whose witness would start at zero: a flying ball inside D, a resting ball let go."""
+        """Jumps whose witness would start at zero: a flying ball inside D, a resting ball let go,
+        a piston on its stop pulled away."""
         mode = self._mode(context)
+        if self._stop(context) != 0 and self._release_guard(context) > 0:
+            return self._on_release(context, None, state)
         if self.hold_ball:
             return EventStatus.DidNothing()
         xc = context.get_continuous_state_vector()
@@ -382,6 +385,19 @@ class JugglerPlant(HybridLeafSystem):
         if x11 <= x21 and x12 <= x22 and (x11 < x21 or x12 < x22):
             return self._on_impact(context, None, state)
         return EventStatus.DidNothing()
+
+    def input_jump_pending(self, context) -> bool:
+        """Whether a guard that depends on the force input (the stop release, the separation of a
+        resting ball) is already non-negative in ``context``.
+
+        A witness triggers on a sign change within a step, so after the input jumps between two
+        steps (a force held over a sample and then changed) such a guard would never trigger;
+        a caller that changes the input between steps re-runs the initialization event
+        (`Simulator.Initialize`), which then applies the jump.
+        """
+        if self._stop(context) != 0 and self._release_guard(context) > 0:
+            return True
+        return self._mode(context) == _RESTING and self._separation_guard(context) > 0
 
     # -- resets ----------------------------------------------------------------------------------------
     def _commit(self, context, state, x_new, to_mode, stop=None):
