@@ -18,7 +18,8 @@ from gymnasium import spaces
 from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from ..checks import check_choice, check_finite_vector, check_integer, check_positive
+from ..checks import (check_choice, check_finite_vector, check_integer, check_positive,
+                      check_probability)
 from ..hybrid import HybridTrajectory
 from ..hoop import LOOP, THROW, HoopPlant, Mode, OUTPUT_NAMES
 from ..hoop.dynamics import wrap_angle
@@ -137,7 +138,7 @@ class HoopEnv(gymnasium.Env):
             raise TypeError(f"config must be a HardwareConfig or None, got {config!r}")
         self.randomize = bool(randomize)
         self.mismatch = check_positive("mismatch", mismatch, allow_zero=True)
-        self.dropout_probability = float(dropout_probability)
+        self.dropout_probability = check_probability("dropout_probability", dropout_probability)
         self.latency_range = _latency_range(latency_periods, self.config.latency_periods)
         self.accuracy = check_positive("accuracy", accuracy)
         self.plan = task_plan(task)
@@ -155,20 +156,24 @@ class HoopEnv(gymnasium.Env):
 
     # -- the diagram ---------------------------------------------------------------------------
     def _loop(self, latency: int):
-        """The (diagram, plant, camera, simulator) of a camera latency, built once."""
-        if latency not in self._loops:
-            self._loops[latency] = self._build(latency)
-        return self._loops[latency]
+        """The (diagram, plant, camera, simulator) of a camera latency, built once (one for all
+        latencies without the camera)."""
+        key = latency if self.observation == "rig" else None
+        if key not in self._loops:
+            self._loops[key] = self._build(latency)
+        return self._loops[key]
 
     def _build(self, latency: int):
         c = self.config
         builder = DiagramBuilder()
         plant = builder.AddNamedSystem("hoop", HoopPlant(self.plan.params))
-        camera = builder.AddNamedSystem("camera", Camera(
-            period=self.period, latency_periods=latency, pixel_size=c.pixel_size,
-            pixel_noise=c.pixel_noise, outlier_probability=c.outlier_probability,
-            round_pixels=c.round_pixels, blackout=c.camera_blackout))
-        builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
+        camera = None
+        if self.observation == "rig":  # the "state" mode does without its frames
+            camera = builder.AddNamedSystem("camera", Camera(
+                period=self.period, latency_periods=latency, pixel_size=c.pixel_size,
+                pixel_noise=c.pixel_noise, outlier_probability=c.outlier_probability,
+                round_pixels=c.round_pixels, blackout=c.camera_blackout))
+            builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
         builder.ExportInput(plant.GetInputPort("hoop_acceleration"), "hoop_acceleration")
         if self.render_mode == "human":
             from ..viz import HoopVisualizer  # Meshcat only when asked for
@@ -232,13 +237,15 @@ class HoopEnv(gymnasium.Env):
         self.diagram, self.plant, self.camera, self.simulator = self._loop(latency)
         truth = config.plant_params if config.plant_params is not None else self.plan.params
         _set_plant_params(self.plant, truth)
-        self.camera.seed = config.seed
-        self.camera.dropout_probability = config.dropout_probability
+        if self.camera is not None:
+            self.camera.seed = config.seed
+            self.camera.dropout_probability = config.dropout_probability
         context = self.simulator.get_mutable_context()
         self.diagram.SetDefaultContext(context)
         context.SetTime(0.0)
         self._plant_context = self.plant.GetMyMutableContextFromRoot(context)
-        self._camera_context = self.camera.GetMyContextFromRoot(context)
+        self._camera_context = (None if self.camera is None else
+                                self.camera.GetMyContextFromRoot(context))
         self.plant.set_initial_state(self._plant_context, x0, Mode.OUTER)
         self._input = self.diagram.get_input_port(0)
         self._input.FixValue(context, [0.0])
