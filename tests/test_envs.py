@@ -248,3 +248,15 @@ def test_juggler_rgb_array_frame():
     env.reset(seed=0)
     frame = env.render()
     assert frame.dtype == np.uint8 and frame.shape[2] == 3 and frame.std() > 0
+
+
+@pytest.mark.slow
+def test_docs_example_runs_and_succeeds():
+    import pathlib
+    import re
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "envs.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    namespace = {}
+    exec(compile(code, "docs/envs.md", "exec"), namespace)  # noqa: S102 - the doc's own example
+    assert np.mean(namespace["successes"]) >= 0.8
