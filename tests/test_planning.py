@@ -1,5 +1,5 @@
 """The rolling-task planner: the guard evaluator, more tasks (loops, direction, swing), the plan
-cache and inputs that used to end the process inside Drake."""
+cache and inputs that would end the process inside Drake if unchecked."""
 
 import math
 import subprocess
@@ -10,13 +10,13 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
 
-from drake_hoop.hoop.dynamics import leave_guard
+from drake_hoop.hoop.model.dynamics import leave_guard
 from pydrake.trajectories import PiecewisePolynomial
 
-from drake_hoop.hoop.ocp import (GUARD_POINTS, GuardBlock, ViaPoint, guard_upper_bound,
-                                 hermite_state, solve_rolling_ocp)
-from drake_hoop.hoop.params import Hoop, HoopParams, rolling_coefficients
-from drake_hoop.hoop.planning import plan_loop, plan_swing, swing_amplitude_limit
+from drake_hoop.hoop.planning.ocp import (GUARD_POINTS, GuardBlock, ViaPoint, guard_upper_bound,
+                                          hermite_state, solve_rolling_ocp)
+from drake_hoop.hoop.model.params import Hoop, HoopParams, rolling_coefficients
+from drake_hoop.hoop.planning.plans import plan_loop, plan_swing, swing_amplitude_limit
 
 OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
 
@@ -194,7 +194,7 @@ def test_cache_false_solves_again():
     assert fresh.cost == pytest.approx(cached.cost, rel=1e-9)
 
 
-# -- inputs that used to end the process inside Drake ----------------------------------------------
+# -- inputs that would end the process inside Drake ----------------------------------------------
 
 @pytest.mark.slow
 @pytest.mark.parametrize("call, name", [

@@ -150,7 +150,7 @@ class _RememberedInterrupt:
 def _failure(args, err: BaseException) -> int:
     """The exit code of a run that raised ``err``, its one line printed; ``err`` re-raised if it
     is none of the failures the module docstring lists."""
-    from ..hoop.planning import PlanningError
+    from ..hoop.planning.ocp import PlanningError
 
     if isinstance(err, (ValueError, OverflowError)):
         return _error(args, err, 2)
@@ -193,7 +193,7 @@ def _write_replays(args, records) -> None:
     """A Meshcat replay ``<name>.html`` next to each record ``<name>.npz`` this run wrote."""
     if args.command == "demo" or not records:
         return  # the demo writes its own, into each stage's folder
-    from ..viz import write_replays
+    from .replays import write_replays
 
     try:
         write_replays(records, overwrite=True, stream=sys.stdout)
