@@ -2,10 +2,13 @@
 
 For each hoop task and observation mode: the rate of `drake_hoop.envs.baseline_policy` over the
 episodes ``reset(seed=s)`` (s = 0 .. N-1) with the campaign's perturbation (``randomize=True``),
-and on the same seeds `run_hardware` with `perturbed_config` of `draw_perturbation` ``(s, 0)`` (the
+and on the same seeds `run_rig` with `perturbed_config` of `draw_perturbation` ``(s, 0)`` (the
 robustness campaign's trial 0 of seed s; the rig's motor and speed command included); the ideal
 loops (`run_loop` / `run_throw` with the controller sampled at 50 Hz) on the nominal plant, once,
-beside the "state" episode on the nominal plant. docs/envs.md carries the numbers.
+beside the "state" episode on the nominal plant. The juggler: the baseline's rate per observation
+mode over the same seeds (drop heights drawn from them), and `run_juggler`'s ideal and
+implementation-layer loops from the same drop heights, judged by `JugglerEnv.judge`'s rule.
+docs/envs.md carries the numbers.
 
     .venv/bin/python benchmarks/env_rates.py [N]        (N = 20 by default)
 """
@@ -19,8 +22,10 @@ import gymnasium
 import numpy as np
 
 import drake_hoop.envs as envs
-from drake_hoop.hoop import LOOP, THROW, HardwareConfig, run_hardware
+from drake_hoop.hoop import LOOP, THROW, RigConfig, run_rig
 from drake_hoop.hoop.rig import draw_perturbation, perturbed_config
+from drake_hoop.juggler import JugglerSetup, run_juggler
+from drake_hoop.juggler.loop import STEADY_FROM_IMPACT, TRACKING_BOUNDS, tracking_start
 
 TASKS = {"loop": ("drake_hoop/HoopLoop-v0", LOOP), "throw": ("drake_hoop/HoopThrow-v0", THROW)}
 
@@ -41,25 +46,57 @@ def env_rate(env_id, observation, seeds, randomize=True):
 
 
 def rig_rate(task, seeds):
-    """Success rate of `run_hardware` on the perturbations of the same seeds."""
+    """Success rate of `run_rig` on the perturbations of the same seeds."""
     plan = envs.hoop.task_plan(task.name)
     successes = []
     for seed in seeds:
-        config = perturbed_config(HardwareConfig(), plan.params, draw_perturbation(seed, 0))
-        successes.append(bool(run_hardware(task, plan, config)[1]["success"]))
+        config = perturbed_config(RigConfig(), plan.params, draw_perturbation(seed, 0))
+        successes.append(bool(run_rig(task, plan, config)[1]["success"]))
     return float(np.mean(successes))
 
 
 def ideal_success(task):
     """The ideal loop's verdict on the nominal plant with the controller sampled at 50 Hz."""
     plan = envs.hoop.task_plan(task.name)
-    trajectory, _ = task.run(plan, period=0.02, u_max=HardwareConfig().motor_max_acceleration)
+    trajectory, _ = task.run(plan, period=0.02, u_max=RigConfig().motor_max_acceleration)
     return task.judge(trajectory, plan)[0]
+
+
+def juggler_rates(seeds):
+    """The juggler baseline's rate per observation mode, and `run_juggler`'s (ideal and
+    hardware layers) on the same drop heights, judged alike (`JugglerEnv.judge`)."""
+    heights, rates = [], {}
+    for observation in ("state", "hardware"):
+        env = gymnasium.make("drake_hoop/Juggler-v0", observation=observation)
+        policy = envs.baseline_policy(env)
+        outcomes = []
+        for seed in seeds:
+            obs, info = env.reset(seed=seed)
+            heights.append(env.unwrapped.drop_height)
+            while True:
+                obs, _, terminated, truncated, info = env.step(policy(obs))
+                if terminated or truncated:
+                    break
+            outcomes.append(bool(info["success"]))
+        rates[observation] = float(np.mean(outcomes))
+    tol_t, tol_v = TRACKING_BOUNDS["hardware"]
+    for layer in ("ideal", "hardware"):
+        ok = []
+        for height in heights[:len(seeds)]:
+            run = run_juggler(JugglerSetup(layer=layer, drop_height=height), t_final=3.0)
+            start = tracking_start(run.impacts, tol_t, tol_v)
+            ok.append(len(run.impacts) >= STEADY_FROM_IMPACT and start is not None
+                      and start <= STEADY_FROM_IMPACT)
+        rates[f"run_juggler {layer}"] = float(np.mean(ok))
+    return rates
 
 
 def main() -> int:
     count = int(sys.argv[1]) if len(sys.argv) > 1 else 20
     seeds = range(count)
+    start = time.perf_counter()
+    print(f"juggler, {count} seeds: {juggler_rates(seeds)} ({time.perf_counter() - start:.1f} s)",
+          flush=True)
     for name, (env_id, task) in TASKS.items():
         for observation in ("state", "rig"):
             start = time.perf_counter()
@@ -70,7 +107,7 @@ def main() -> int:
         print(f"{env_id} state baseline, nominal: {nominal:.0f}; {task.name} ideal loop sampled at "
               f"50 Hz, nominal: {ideal_success(task):d}", flush=True)
         start = time.perf_counter()
-        print(f"run_hardware({task.name}), same {count} perturbations: {rig_rate(task, seeds):.2f} "
+        print(f"run_rig({task.name}), same {count} perturbations: {rig_rate(task, seeds):.2f} "
               f"({time.perf_counter() - start:.1f} s)", flush=True)
     return 0
 

@@ -41,7 +41,14 @@ def baseline_policy(env):
 
 def random_policy(env, seed=None):
     """Uniform random actions from ``env``'s action space (see
-    `drake_hoop.envs.baselines.random_policy`)."""
+    `drake_hoop.envs.baselines.random_policy`).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+    seed : int, optional
+        Seed of the action space's generator.
+    """
     from .baselines import random_policy as make
 
     return make(env, seed)

@@ -17,8 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..hoop import Mode, make_balance_controller, make_loop_controller
-from ..hoop.controllers import TrajectoryStabilizer
+from ..hoop import Mode, TrajectoryStabilizer, make_balance_controller, make_loop_controller
 from ..hoop.rig import DelayCompensatedEKF
 
 __all__ = ["baseline_policy", "random_policy", "HoopBaseline", "RandomPolicy"]

@@ -21,9 +21,9 @@ from pydrake.systems.framework import DiagramBuilder
 from ..checks import (check_choice, check_finite_vector, check_integer, check_positive,
                       check_probability)
 from ..hybrid import HybridTrajectory
-from ..hoop import LOOP, THROW, HoopPlant, Mode, OUTPUT_NAMES
-from ..hoop.dynamics import wrap_angle
-from ..hoop.rig import Camera, HardwareConfig, draw_perturbation, perturbed_config
+from ..hoop import LOOP, OUTPUT_NAMES, THROW, Hoop, HoopPlant, Mode, rolling_coefficients
+from ..hoop.model.dynamics import wrap_angle
+from ..hoop.rig import Camera, RigConfig, draw_perturbation, perturbed_config
 
 __all__ = ["HoopEnv", "OBSERVATIONS", "TASKS", "STATE_OBSERVATION", "RIG_OBSERVATION",
            "task_plan"]
@@ -66,7 +66,7 @@ class HoopEnv(gymnasium.Env):
     Spaces
     ------
     action: Box(1), u = theta_ddot in [-u_lim, u_lim] rad/s^2, ``u_lim`` the rig motor's
-    acceleration limit (`HardwareConfig.motor_max_acceleration`, 300); held for one period.
+    acceleration limit (`RigConfig.motor_max_acceleration`, 300); held for one period.
     observation ``"state"``: Box(9), `STATE_OBSERVATION` (theta, theta_dot, psi, psi_dot, r, r_dot,
     phi, phi_dot, mode 1/2/3) at the end of the step. ``"rig"``: Box(5), `RIG_OBSERVATION`: the
     rig's camera (`Camera`: 50 Hz, ``latency_periods`` frames late, pixel noise, dropped frames),
@@ -109,7 +109,7 @@ class HoopEnv(gymnasium.Env):
     render_mode : {None, "rgb_array", "human"}
         ``"rgb_array"``: `render` returns a matplotlib frame; ``"human"``: the plant is drawn
         live in Meshcat (`drake_hoop.viz.HoopVisualizer`, paced to real time).
-    config : HardwareConfig, optional
+    config : RigConfig, optional
         The rig's settings (camera, latency, motor limit, seed); the defaults by default.
     randomize : bool
         Draw a perturbation per episode (False).
@@ -124,7 +124,7 @@ class HoopEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 50}
 
     def __init__(self, task: str = "loop", observation: str = "state", render_mode=None,
-                 config: HardwareConfig | None = None, randomize: bool = False,
+                 config: RigConfig | None = None, randomize: bool = False,
                  mismatch: float = 0.05, dropout_probability: float = 0.05,
                  latency_periods=None, accuracy: float = 1e-8):
         check_choice("task", task, tuple(TASKS))
@@ -133,9 +133,9 @@ class HoopEnv(gymnasium.Env):
             check_choice("render_mode", render_mode, tuple(self.metadata["render_modes"]))
         self.task_name, self.task, self.observation = task, TASKS[task], observation
         self.render_mode = render_mode
-        self.config = config if config is not None else HardwareConfig()
-        if not isinstance(self.config, HardwareConfig):
-            raise TypeError(f"config must be a HardwareConfig or None, got {config!r}")
+        self.config = config if config is not None else RigConfig()
+        if not isinstance(self.config, RigConfig):
+            raise TypeError(f"config must be a RigConfig or None, got {config!r}")
         self.randomize = bool(randomize)
         self.mismatch = check_positive("mismatch", mismatch, allow_zero=True)
         self.dropout_probability = check_probability("dropout_probability", dropout_probability)
@@ -348,7 +348,7 @@ class HoopEnv(gymnasium.Env):
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
 
-        from ..hoop.figures import MODE_COLORS, draw_hoops
+        from ..hoop.analysis.figures import MODE_COLORS, draw_hoops
 
         if self._figure is None:
             self._figure = Figure(figsize=(3, 3), dpi=80)
@@ -393,8 +393,6 @@ def _set_plant_params(plant: HoopPlant, params) -> None:
     per-mode coefficients are recomputed as its constructor does."""
     if plant.params is params:
         return
-    from ..hoop.params import Hoop, rolling_coefficients
-
     plant.params = params
     plant.coeffs = {Mode.OUTER: rolling_coefficients(params, Hoop.OUTER),
                     Mode.INNER: rolling_coefficients(params, Hoop.INNER)}
