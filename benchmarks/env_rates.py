@@ -10,7 +10,7 @@ mode over the same seeds (drop heights drawn from them), and `run_juggler`'s ide
 implementation-layer loops from the same drop heights, judged by `JugglerEnv.judge`'s rule.
 docs/envs.md carries the numbers.
 
-    .venv/bin/python benchmarks/env_rates.py [N]        (N = 20 by default)
+    .venv/bin/python benchmarks/env_rates.py [N] [juggler] [hoop]   (N = 20, both by default)
 """
 
 from __future__ import annotations
@@ -93,10 +93,14 @@ def juggler_rates(seeds):
 
 def main() -> int:
     count = int(sys.argv[1]) if len(sys.argv) > 1 else 20
+    parts = sys.argv[2:] or ["juggler", "hoop"]
     seeds = range(count)
-    start = time.perf_counter()
-    print(f"juggler, {count} seeds: {juggler_rates(seeds)} ({time.perf_counter() - start:.1f} s)",
-          flush=True)
+    if "juggler" in parts:
+        start = time.perf_counter()
+        print(f"juggler, {count} seeds: {juggler_rates(seeds)} "
+              f"({time.perf_counter() - start:.1f} s)", flush=True)
+    if "hoop" not in parts:
+        return 0
     for name, (env_id, task) in TASKS.items():
         for observation in ("state", "rig"):
             start = time.perf_counter()
