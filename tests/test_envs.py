@@ -260,3 +260,22 @@ def test_docs_example_runs_and_succeeds():
     namespace = {}
     exec(compile(code, "docs/envs.md", "exec"), namespace)  # noqa: S102 - the doc's own example
     assert np.mean(namespace["successes"]) >= 0.8
+
+
+def test_plant_set_params_simulates_as_a_plant_built_with_them():
+    # What the environments' per-episode perturbation relies on: the same diagram, new physics.
+    from pydrake.systems.analysis import Simulator
+
+    from drake_hoop.hoop import HoopParams, HoopPlant
+
+    perturbed = HoopParams().replace(I=HoopParams().I * 1.05, b=HoopParams().b * 0.95)
+    finals = []
+    for plant in (HoopPlant(perturbed), HoopPlant()):
+        if plant.params is not perturbed:
+            plant.set_params(perturbed)
+        context = plant.CreateDefaultContext()
+        plant.get_input_port(0).FixValue(context, [20.0])
+        plant.set_initial_state(context, [0.0, 0.0, 0.3, 0.0])
+        Simulator(plant, context).AdvanceTo(0.5)
+        finals.append(plant.output_vector(context))
+    np.testing.assert_array_equal(finals[0], finals[1])

@@ -21,7 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from ..checks import (check_choice, check_finite_vector, check_integer, check_positive,
                       check_probability)
 from ..hybrid import HybridTrajectory
-from ..hoop import LOOP, OUTPUT_NAMES, THROW, Hoop, HoopPlant, Mode, rolling_coefficients
+from ..hoop import LOOP, OUTPUT_NAMES, THROW, HoopPlant, Mode
 from ..hoop.model.dynamics import wrap_angle
 from ..hoop.rig import Camera, RigConfig, draw_perturbation, perturbed_config
 
@@ -236,7 +236,8 @@ class HoopEnv(gymnasium.Env):
         self.latency_periods = latency
         self.diagram, self.plant, self.camera, self.simulator = self._loop(latency)
         truth = config.plant_params if config.plant_params is not None else self.plan.params
-        _set_plant_params(self.plant, truth)
+        if self.plant.params is not truth:
+            self.plant.set_params(truth)
         if self.camera is not None:
             self.camera.seed = config.seed
             self.camera.dropout_probability = config.dropout_probability
@@ -386,14 +387,3 @@ def _latency_range(value, default: int) -> tuple[int, int]:
         return (low, high)
     value = check_integer("latency_periods", value)
     return (value, value)
-
-
-def _set_plant_params(plant: HoopPlant, params) -> None:
-    """Give ``plant`` the true parameters of an episode (the diagram stays the same): its
-    per-mode coefficients are recomputed as its constructor does."""
-    if plant.params is params:
-        return
-    plant.params = params
-    plant.coeffs = {Mode.OUTER: rolling_coefficients(params, Hoop.OUTER),
-                    Mode.INNER: rolling_coefficients(params, Hoop.INNER)}
-    plant._cache_coefficients()

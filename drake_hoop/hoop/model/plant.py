@@ -185,6 +185,14 @@ class HoopPlant(HybridLeafSystem):
         self._cache_coefficients()
 
     # -- state set-up ------------------------------------------------------------------------------
+    def set_params(self, params: HoopParams) -> None:
+        """Simulate ``params`` from now on (the diagram stays as built: a Gymnasium environment
+        draws a perturbed plant per episode); set before a run, not during one."""
+        self.params = check_instance_or_default("params", params, HoopParams)
+        self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
+                       Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
+        self._cache_coefficients()
+
     def set_initial_state(self, context, x0, mode: Mode = Mode.OUTER) -> None:
         """Write an initial condition into the plant's ``context``.
 
