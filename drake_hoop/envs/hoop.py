@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from ..checks import (check_choice, check_finite_vector, check_integer, check_positive,
                       check_probability)
 from ..hybrid import HybridTrajectory
+from .record import EpisodeRecord
 from ..hoop import LOOP, OUTPUT_NAMES, THROW, HoopPlant, Mode
 from ..hoop.model.dynamics import wrap_angle
 from ..hoop.rig import Camera, RigConfig, draw_perturbation, perturbed_config
@@ -152,6 +153,7 @@ class HoopEnv(gymnasium.Env):
         self._loops = {}  # latency -> (diagram, plant, camera, simulator)
         self._campaign_seed, self._trial = None, -1
         self._reset_listeners = []
+        self._episode = EpisodeRecord(OUTPUT_NAMES)
         self._figure = None
 
     # -- the diagram ---------------------------------------------------------------------------
@@ -185,7 +187,7 @@ class HoopEnv(gymnasium.Env):
         diagram = builder.Build()
         simulator = Simulator(diagram)
         simulator.get_mutable_context().SetAccuracy(1e-7)  # witnesses isolated to 0.01 x 1e-7 s
-        plant._jump_log = self._on_jump  # the plant reports its jumps (`HybridLeafSystem`)
+        self._episode.attach(plant)  # the plant reports its jumps
         return diagram, plant, camera, simulator
 
     def _fresh_integrator(self):
@@ -193,12 +195,6 @@ class HoopEnv(gymnasium.Env):
         make the same seed give other (if close) numbers."""
         ResetIntegratorFromFlags(self.simulator, "runge_kutta5", self.period)
         self.simulator.get_mutable_integrator().set_target_accuracy(self.accuracy)
-
-    def _on_jump(self, t, from_mode, to_mode, before, after, state):
-        self._step_events.append((t, from_mode, to_mode))
-        self._record.append((t, before, from_mode, self._jumps))
-        self._jumps += 1
-        self._record.append((t, after, to_mode, self._jumps))
 
     # -- episodes ------------------------------------------------------------------------------
     def reset(self, *, seed=None, options=None):
@@ -250,17 +246,17 @@ class HoopEnv(gymnasium.Env):
         self.plant.set_initial_state(self._plant_context, x0, Mode.OUTER)
         self._input = self.diagram.get_input_port(0)
         self._input.FixValue(context, [0.0])
-        self._k, self._u, self._jumps = 0, 0.0, 0
-        self._record, self._step_events = [], []
+        self._k, self._u = 0, 0.0
+        self._episode.clear()
         self._released = False
         self._fresh_integrator()
         self.simulator.Initialize()
         self._sample()
 
     def _sample(self):
-        self._record.append((self.simulator.get_context().get_time(),
+        self._episode.sample(self.simulator.get_context().get_time(),
                              self.plant.output_vector(self._plant_context),
-                             self.plant.mode_of(self._plant_context), self._jumps))
+                             self.plant.mode_of(self._plant_context))
 
     def step(self, action):
         """Hold ``action`` (u, rad/s^2, clipped to the action space) for one period."""
@@ -268,7 +264,7 @@ class HoopEnv(gymnasium.Env):
                           self.u_limit))
         context = self.simulator.get_mutable_context()
         self._input.FixValue(context, [u])
-        self._step_events, self._u = [], u
+        self._episode.step_events, self._u = [], u
         self._k += 1
         try:
             self.simulator.AdvanceTo(self._k * self.period)
@@ -290,9 +286,9 @@ class HoopEnv(gymnasium.Env):
     def _reward(self, u: float):
         """(reward, failure reason or "") of the step just taken."""
         t = self._k * self.period
-        x = self._record[-1][1]
-        mode = self._record[-1][2]
-        releases = [e for e in self._step_events if e[1] == Mode.OUTER and e[2] == Mode.FREE]
+        _, x, mode, _ = self._episode.last
+        events = self._episode.step_events
+        releases = [e for e in events if e[1] == Mode.OUTER and e[2] == Mode.FREE]
         failed = ""
         if self.task_name == "loop":
             if releases or mode != Mode.OUTER:
@@ -300,7 +296,7 @@ class HoopEnv(gymnasium.Env):
                           else "not on the outer hoop")
             error = x[2] - float(self.plan.x_traj.value(min(t, self.plan.Tf))[2, 0])
         else:
-            for t_event, a, b in self._step_events:
+            for t_event, a, b in events:
                 if a == Mode.OUTER and b == Mode.FREE:
                     self._released = True
                 elif self._released and a == Mode.FREE and b == Mode.OUTER:
@@ -326,7 +322,8 @@ class HoopEnv(gymnasium.Env):
     def _info(self, success, reason) -> dict:
         return {"t": self._k * self.period,
                 "mode": Mode(self.plant.mode_of(self._plant_context)).name,
-                "events": [(t, Mode(a).name, Mode(b).name) for t, a, b in self._step_events],
+                "events": [(t, Mode(a).name, Mode(b).name)
+                           for t, a, b in self._episode.step_events],
                 "success": success, "reason": reason,
                 "perturbation": None if self.perturbation is None else dict(self.perturbation),
                 "latency_periods": self.latency_periods}
@@ -334,11 +331,7 @@ class HoopEnv(gymnasium.Env):
     def episode_record(self) -> HybridTrajectory:
         """The episode so far as a `HybridTrajectory`: the state at each step's end and just
         before and after each jump (what the task judges read)."""
-        t, x, mode, j = zip(*self._record)
-        events = [(t[i], mode[i], mode[i + 1]) for i in range(len(t) - 1)
-                  if t[i] == t[i + 1] and j[i + 1] == j[i] + 1]
-        return HybridTrajectory(t=np.array(t), state=np.array(x), mode=np.array(mode),
-                                j=np.array(j), events=events, state_names=OUTPUT_NAMES)
+        return self._episode.trajectory()
 
     # -- rendering -----------------------------------------------------------------------------
     def render(self):

@@ -24,6 +24,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ..checks import check_choice, check_finite_vector, check_positive
 from ..hybrid import HybridTrajectory
+from .record import EpisodeRecord
 from ..juggler import (BouncingReference, JugglerMode, JugglerParams, JugglerPlant,
                        SampledTrackingController, consistent_post_impact_speed, impact_table)
 from ..juggler.hardware import (BounceDetector, BounceSensor, PistonActuator, PistonEncoder,
@@ -113,6 +114,7 @@ class JugglerEnv(gymnasium.Env):
                    else JUGGLER_HARDWARE_OBSERVATION)
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float64)
         self._reset_listeners = []
+        self._episode = EpisodeRecord(("x11", "x12", "x21", "x22"))
         self._figure = None
         self._build()
 
@@ -145,13 +147,7 @@ class JugglerEnv(gymnasium.Env):
         self.diagram, self.plant = builder.Build(), plant
         self.simulator = Simulator(self.diagram)
         self.simulator.get_mutable_context().SetAccuracy(3e-6)  # impacts isolated to 3e-8 s
-        plant._jump_log = self._on_jump  # the plant reports its jumps (`HybridLeafSystem`)
-
-    def _on_jump(self, t, from_mode, to_mode, before, after, state):
-        self._step_events.append((t, from_mode, to_mode))
-        self._record.append((t, before, from_mode, self._jumps))
-        self._jumps += 1
-        self._record.append((t, after, to_mode, self._jumps))
+        self._episode.attach(plant)  # the plant reports its jumps
 
     def reset(self, *, seed=None, options=None):
         """Start an episode (``options``: ``drop_height``, m)."""
@@ -171,7 +167,8 @@ class JugglerEnv(gymnasium.Env):
         self._input.FixValue(context, [0.0])
         ResetIntegratorFromFlags(self.simulator, "runge_kutta5", 2e-3)
         self.simulator.get_mutable_integrator().set_target_accuracy(1e-6)
-        self._k, self._jumps, self._record, self._step_events = 0, 0, [], []
+        self._k = 0
+        self._episode.clear()
         self._first = -1.0
         self.simulator.Initialize()
         self._sample()
@@ -180,9 +177,9 @@ class JugglerEnv(gymnasium.Env):
         return self._observation(), self._info(None, "")
 
     def _sample(self):
-        self._record.append((self.simulator.get_context().get_time(),
+        self._episode.sample(self.simulator.get_context().get_time(),
                              self.plant.recorded_vector(self._plant_context),
-                             self.plant.mode_of(self._plant_context), self._jumps))
+                             self.plant.mode_of(self._plant_context))
 
     def step(self, action):
         """Hold ``action`` (the piston force, N, clipped to the action space) for one sample."""
@@ -190,14 +187,14 @@ class JugglerEnv(gymnasium.Env):
                           self.action_space.high[0]))
         context = self.simulator.get_mutable_context()
         self._input.FixValue(context, [u])
-        self._step_events = []
+        self._episode.step_events = []
         if self.plant.input_jump_pending(self._plant_context):
             self.simulator.Initialize()  # the force's jump releases the piston (or the ball) now
         self._k += 1
         status = self.simulator.AdvanceTo(self._k * SAMPLE_PERIOD)
         self._sample()
         t = context.get_time()
-        x = self._record[-1][1]
+        x = self._episode.last[1]
         first = self._first_impact()
         r1 = triggered_reference_state(t, first, r1_star=self.reference.r1_star,
                                        r2_star=self.r2_star, period=self.period,
@@ -251,9 +248,7 @@ class JugglerEnv(gymnasium.Env):
 
     def episode_record(self) -> HybridTrajectory:
         """The episode so far as a `HybridTrajectory` (each sample's end, and each jump)."""
-        t, x, mode, j = zip(*self._record)
-        return HybridTrajectory(t=np.array(t), state=np.array(x), mode=np.array(mode),
-                                j=np.array(j), events=[], state_names=("x11", "x12", "x21", "x22"))
+        return self._episode.trajectory()
 
     def _observation(self) -> np.ndarray:
         context = self.simulator.get_context()
@@ -271,7 +266,7 @@ class JugglerEnv(gymnasium.Env):
         return {"t": self._k * SAMPLE_PERIOD,
                 "mode": JugglerMode(self.plant.mode_of(self._plant_context)).name,
                 "events": [(t, JugglerMode(a).name, JugglerMode(b).name)
-                           for t, a, b in self._step_events],
+                           for t, a, b in self._episode.step_events],
                 "success": success, "reason": reason, "drop_height": self.drop_height}
 
     def render(self):
