@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: test test-fast demo bench diagrams clean
+.PHONY: test test-fast demo bench diagrams docs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -32,6 +32,10 @@ bench: $(STAMP)
 
 diagrams: $(STAMP)
 	$(PY) -m drake_hoop.app.pictures diagrams
+
+# The command-line reference, generated from the parsers (tests/test_docs.py checks it is current).
+docs: $(STAMP)
+	$(PY) -m drake_hoop.app.clidoc --out docs/cli.md
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
