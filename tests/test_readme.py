@@ -1,8 +1,9 @@
-"""The README's library tour runs as written: every ``python`` block, in order, in one process."""
+"""The README: a guide of at most 200 lines whose links resolve and whose library tour runs as
+written (every ``python`` block, in order, in one process). Its numbers live in docs/ pages,
+checked by tests/test_docs.py."""
 
 from __future__ import annotations
 
-import math
 import pathlib
 import re
 import subprocess
@@ -30,13 +31,18 @@ def test_the_readme_library_tour_runs_as_written(tmp_path):
     assert run.returncode == 0, run.stderr[-3000:]
 
 
-def test_the_readme_headline_numbers_hold_at_its_precision(loop_plan, throw_plan):
-    """The table "What it shows" states these to the digits checked here."""
-    from drake_hoop.hoop import release_state
+def test_the_readme_is_a_guide_of_at_most_200_lines():
+    assert len(README.read_text().splitlines()) <= 200
 
-    text = README.read_text()
-    release = release_state()
-    assert f"release psi = {release.psi:.3f} rad, psi_dot = {release.psi_dot:.2f} rad/s" in text
-    assert f"Tf = {loop_plan.Tf:.1f} s, cost {loop_plan.cost:.0f}" in text
-    assert f"Tf = {throw_plan.Tf:.2f} s, cost {throw_plan.cost:.0f}" in text
-    assert f"guard gamma_1 <= {math.floor(-loop_plan.guard_max * 100) / -100:.2f}" in text
+
+@pytest.mark.parametrize("command", ["make demo", "make test"])
+def test_the_readme_gives_the_two_commands(command):
+    assert f"{command} " in README.read_text()
+
+
+def test_every_local_link_and_picture_of_the_readme_exists():
+    targets = re.findall(r"\]\(([^)#]+)\)", README.read_text())
+    local = [t for t in targets if "://" not in t]
+    assert local
+    missing = [t for t in local if not (README.parent / t).exists()]
+    assert not missing, f"README.md links to missing files: {missing}"
