@@ -275,7 +275,7 @@ def test_the_task2_run_lands_and_balances_as_documented(throw_plan):
 
 @pytest.mark.parametrize("region", ["balance", "hold"])
 def test_the_regions_levels_are_as_documented(region):
-    from drake_hoop.hoop.regions import balance_region, hold_region
+    from drake_hoop.hoop.analysis.regions import balance_region, hold_region
 
     certify = {"balance": balance_region, "hold": hold_region}[region]
     result = certify()
@@ -286,7 +286,7 @@ def test_the_regions_levels_are_as_documented(region):
 
 @pytest.mark.slow
 def test_the_funnel_is_as_documented(loop_plan):
-    from drake_hoop.hoop.regions import loop_funnel
+    from drake_hoop.hoop.analysis.regions import loop_funnel
 
     text = _page("regions.md")
     funnel = loop_funnel(loop_plan, samples=8, iterations=6, seed=0)  # as `drake-hoop roa funnel`
