@@ -231,16 +231,17 @@ def test_a_number_with_underscores_is_refused_on_the_command_line(tmp_path, run_
 @pytest.mark.parametrize("run", ["loop", "juggler"])
 def test_a_run_that_reaches_the_default_budget_says_so(loop_plan, monkeypatch, run):
     """Every simulation has a default wall-time budget (`DEFAULT_MAX_WALL_TIME`, shrunk here to
-    50 ms): the run ends early and its summary's ``termination`` says why."""
+    10 ms, far below the runs' own seconds): the run ends early and its summary's
+    ``termination`` says why."""
     from drake_hoop import hoop as H
     from drake_hoop import juggler as J
     from drake_hoop.hybrid import DEFAULT_MAX_WALL_TIME, simulate_hybrid
 
     assert simulate_hybrid.__kwdefaults__["max_wall_time"] == DEFAULT_MAX_WALL_TIME
-    monkeypatch.setitem(simulate_hybrid.__kwdefaults__, "max_wall_time", 0.05)
+    monkeypatch.setitem(simulate_hybrid.__kwdefaults__, "max_wall_time", 0.01)
     if run == "loop":
         _, summary = H.run_loop(loop_plan)
         assert summary["t_final"] < loop_plan.Tf + 2.0
     else:
-        summary = J.run_summary(J.run_juggler(n_periods=5))
-    assert "wall-time budget reached: max_wall_time = 0.05 s" in summary["termination"]
+        summary = J.run_summary(J.run_juggler(n_periods=200))
+    assert "wall-time budget reached: max_wall_time = 0.01 s" in summary["termination"]

@@ -1,5 +1,5 @@
 """A command's files are one set: a run that is interrupted (Ctrl-C at any point), fails or fills
-the disk leaves every earlier file of its folder as it was and no staging folder behind; Ctrl-C
+the disk leaves every earlier file of its folder unchanged and no staging folder behind; Ctrl-C
 from the entry point's first line is one line and exit code 130."""
 
 from __future__ import annotations
@@ -182,7 +182,7 @@ def _mount_tmpfs(where: pathlib.Path, size: str) -> bool:
 @pytest.mark.parametrize("name", ["hoop-sysid", "juggle"])
 def test_a_full_disk_leaves_the_earlier_run_as_it_was(tmp_path, run_cli, name):
     """On a small tmpfs filled up to a few kB after a first run: the second run fails (exit 2,
-    the file named) and the first run's files are as they were. Needs root (mount)."""
+    the file named) and the first run's files are unchanged. Needs root (mount)."""
     disk = tmp_path / "disk"
     if not _mount_tmpfs(disk, "8m"):
         pytest.skip("cannot mount a tmpfs here")
@@ -225,7 +225,7 @@ def test_ctrl_c_while_starting_is_one_line_and_exit_130(tmp_path, seconds):
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_ctrl_c_at_a_random_time_of_a_swing_rerun_keeps_the_earlier_run(tmp_path, seed):
     """A subprocess ``swing --quick`` over a folder with an earlier swing run, SIGINT at a time
-    drawn with ``seed`` over the run's length: the earlier files are as they were."""
+    drawn with ``seed`` over the run's length: the earlier files are unchanged."""
     out = tmp_path / "out"
     start = time.monotonic()
     subprocess.run([str(DRAKE_HOOP), *COMMANDS["swing"], "--out", str(out)], check=True,

@@ -13,8 +13,8 @@ Files in ``--out``:
   cluster and its workers) is in ``timings.json`` (`drake_hoop.app.io.TIMING_KEYS`).
 - ``campaign.png``: success rate with its interval per sweep point.
 
-Nothing is written before the cluster answers (an unreachable scheduler leaves the folder as it
-was). Running the same command again computes only the trials missing from ``trials.csv``; a larger
+Nothing is written before the cluster answers (an unreachable scheduler leaves the folder
+untouched). Running the same command again computes only the trials missing from ``trials.csv``; a larger
 ``--trials`` extends the campaign. A folder that holds a campaign with other settings is refused
 (exit 2) rather than mixed or overwritten. Ctrl-C keeps the finished rows, prints
 ``interrupted`` and exits 130.

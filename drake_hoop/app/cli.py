@@ -22,7 +22,7 @@ Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...`
   took the interrupt for another error); the line says ``interrupted``.
 
 A run's files are one set (`drake_hoop.app.io.run_set`): a run that ends with exit code 2, 130 or
-a failure of 1 leaves the folder's earlier files as they were; one stopped by its budget
+a failure of 1 leaves the folder's earlier files unchanged; one stopped by its budget
 (`BudgetExceeded`) or with a replay missing (`ReplayFailed`) keeps what it wrote.
 """
 
@@ -132,8 +132,8 @@ def _run(argv, interrupt) -> int:
     first = len(written_files())
     code, interrupted = None, False
     try:
-        # One set: a run that fails or is interrupted leaves the folder's earlier files as they
-        # were; one that reached its budget or lost only a replay keeps what it wrote.
+        # One set: a run that fails or is interrupted leaves the folder's earlier files
+        # unchanged; one that reached its budget or lost only a replay keeps what it wrote.
         with run_set(args.out, keep=(BudgetExceeded, ReplayFailed)):
             code = int(args.func(args) or 0)
             if code == 0:

@@ -7,7 +7,7 @@ seen truncated. A command's files are also written as one set (`run_set`): while
 output folder is open, each file a write replaces is first kept (a hard link) in a staging folder
 inside the output folder; when the run succeeds the staging folder is dropped, and when it fails
 or is interrupted every replaced file is put back and every new one removed. An interrupted run,
-a failed one or a full disk therefore leaves every earlier file of the folder as it was, and no
+a failed one or a full disk therefore leaves every earlier file of the folder unchanged, and no
 staging folder behind; a process killed outright leaves its staging folder, and the next run set
 of that folder rolls it back first. Each file written is logged (`written_files`), so the command
 line writes replays for this run's records only.
