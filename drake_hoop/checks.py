@@ -38,7 +38,15 @@ def _real(name: str, value, what: str = "a number") -> float:
 
 
 def check_finite_number(name: str, value) -> float:
-    """Return ``value`` as a float if it is a finite real number, else raise `ValueError`."""
+    """Return ``value`` as a float if it is a finite real number, else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check: a real number (int, float or numpy scalar; not a bool).
+    """
     v = _real(name, value, "a finite number")
     if not math.isfinite(v):
         raise ValueError(f"{name} must be finite, got {value!r}")
@@ -79,7 +87,17 @@ def _real_array(name: str, value, what: str) -> np.ndarray:
 
 def check_matrix(name: str, value, size: int) -> np.ndarray:
     """Return ``value`` as a finite ``size`` x ``size`` float matrix (a 1 x 1 one also from a
-    number), else raise `ValueError`."""
+    number), else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : array_like
+        The matrix to check; a single number is accepted when ``size`` is 1.
+    size : int
+        The number of rows and columns required.
+    """
     matrix = _real_array(name, value, f"a {size}x{size} matrix of numbers")
     if size == 1 and matrix.size == 1:
         matrix = matrix.reshape(1, 1)
@@ -96,6 +114,19 @@ def check_cost_weight(name: str, value, size: int, definite: bool = False) -> np
 
     A Riccati solver given an indefinite Q or an R <= 0 may end the process instead of raising,
     so the LQR designs check their weights with this first.
+
+    Parameters
+    ----------
+    name : str
+        The weight's name (e.g. ``"Q"``), used in the error message.
+    value : array_like
+        The weight matrix to check; a single number is accepted when ``size`` is 1.
+    size : int
+        The number of rows and columns required.
+    definite : bool, optional
+        Require positive definite (every eigenvalue > 0), as for an input weight R; by default
+        (False) positive semidefinite is enough. Symmetry is checked to an absolute tolerance of
+        ``1e-12`` times the largest entry (at least 1).
     """
     matrix = check_matrix(name, value, size)
     scale = max(1.0, float(np.max(np.abs(matrix))))
@@ -112,7 +143,17 @@ def check_cost_weight(name: str, value, size: int, definite: bool = False) -> np
 
 
 def check_positive(name: str, value, allow_zero: bool = False) -> float:
-    """Return ``value`` as a float if it is finite and positive (or zero), else raise `ValueError`."""
+    """Return ``value`` as a float if it is finite and positive (or zero), else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check: a real number (not a bool).
+    allow_zero : bool, optional
+        Accept 0 too (the rule ``>= 0`` instead of ``> 0``); False by default.
+    """
     rule = "finite and >= 0" if allow_zero else "finite and > 0"
     v = _real(name, value, f"a number, {rule}")
     if not (math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)):
@@ -122,7 +163,19 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
 
 def check_integer(name: str, value, minimum: int = 0, maximum: int | None = None) -> int:
     """Return ``value`` as an int if it is an integer in [``minimum``, ``maximum``] (not a bool),
-    else raise `ValueError`."""
+    else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check: an int or numpy integer (a bool or a float such as 2.0 is refused).
+    minimum : int, optional
+        The smallest allowed value; 0 by default.
+    maximum : int or None, optional
+        The largest allowed value; None (the default) means no upper bound.
+    """
     allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
     if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer))
             or value < minimum or (maximum is not None and value > maximum)):
@@ -131,14 +184,32 @@ def check_integer(name: str, value, minimum: int = 0, maximum: int | None = None
 
 
 def check_bool(name: str, value) -> bool:
-    """Return ``value`` if it is a bool (numpy's too), else raise `ValueError` ("no" is not a bool)."""
+    """Return ``value`` if it is a bool (numpy's too), else raise `ValueError` ("no" is not a bool).
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check: a Python or numpy bool.
+    """
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
 
 
 def check_choice(name: str, value, choices):
-    """Return ``value`` if it is one of ``choices`` (same type too), else raise `ValueError`."""
+    """Return ``value`` if it is one of ``choices`` (same type too), else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check.
+    choices : iterable
+        The allowed values; ``value`` must equal one of them and have the same type.
+    """
     # True is not the choice 1, and 1.0 is not "1".
     if not any(type(value) is type(c) and value == c for c in choices):
         raise ValueError(f"{name} must be one of {tuple(choices)}, got {value!r}")
@@ -147,7 +218,19 @@ def check_choice(name: str, value, choices):
 
 def check_instance(name: str, value, types, allowed: str):
     """Return ``value`` if it is an instance of ``types``, else raise `ValueError` saying that
-    ``name`` must be ``allowed`` (e.g. "a RigConfig")."""
+    ``name`` must be ``allowed`` (e.g. "a RigConfig").
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check.
+    types : type or tuple of type
+        The allowed types, as for `isinstance`.
+    allowed : str
+        What ``name`` must be, in words, for the error message (e.g. ``"a RigConfig"``).
+    """
     if not isinstance(value, types):
         raise ValueError(f"{name} must be {allowed}, got {value!r}")
     return value
@@ -155,12 +238,30 @@ def check_instance(name: str, value, types, allowed: str):
 
 def check_instance_or_default(name: str, value, cls):
     """Return ``cls()`` if ``value`` is None, ``value`` if it is a ``cls``, else raise `ValueError`
-    (a string or a look-alike object is not a parameter set)."""
+    (a string or a look-alike object is not a parameter set).
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object or None
+        The value to check; None stands for the default ``cls()``.
+    cls : type
+        The required class; it must be constructible without arguments.
+    """
     return cls() if value is None else check_instance(name, value, cls, f"a {cls.__name__}")
 
 
 def check_probability(name: str, value) -> float:
-    """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`."""
+    """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : object
+        The value to check: a real number in [0, 1) (not a bool).
+    """
     p = _real(name, value, "a number in [0, 1)")
     if not (0.0 <= p < 1.0):
         raise ValueError(f"{name} must be in [0, 1), got {value!r}")
@@ -173,6 +274,14 @@ def coerce_float_fields(params, optional: tuple = ()) -> None:
     The message names the class, the field and the value, e.g. ``HoopParams.Ro must be a finite
     number``. Fields named in ``optional`` may also be None. Range rules (positivity and the like)
     stay with each class.
+
+    Parameters
+    ----------
+    params : dataclass instance
+        The frozen parameter dataclass whose fields are checked and replaced in place (with
+        `object.__setattr__`) by floats.
+    optional : tuple of str, optional
+        Names of fields that may also be None; empty by default.
     """
     owner = type(params).__name__
     for f in dataclasses.fields(params):

@@ -38,7 +38,7 @@ __all__ = [
 class HybridTrajectory:
     """Samples of a hybrid arc on its hybrid time domain.
 
-    Attributes
+    Parameters
     ----------
     t : ndarray, shape (n,)
         Sample times, non-decreasing; a jump instant appears twice (before and after).
@@ -50,11 +50,11 @@ class HybridTrajectory:
         The jump counter: the number of jumps before the sample.
     events : list of (float, int, int)
         Every jump as ``(t, from_mode, to_mode)``.
-    state_names : tuple of str
-        Names of the columns of ``state``.
-    signals : dict of str to ndarray
-        Further signals of the diagram sampled at the same times (shape (n, m)).
-    termination : str or None
+    state_names : tuple of str, optional
+        Names of the columns of ``state``; empty by default.
+    signals : dict of str to ndarray, optional
+        Further signals of the diagram sampled at the same times (shape (n, m)); none by default.
+    termination : str or None, optional
         Why the run stopped before its final time (a system reported termination), else None.
     """
 

@@ -16,7 +16,7 @@ __all__ = ["VectorisedSignal", "hermite"]
 class VectorisedSignal:
     """A signal of `simulate_hybrid` whose grid samples are formed many at once.
 
-    Attributes
+    Parameters
     ----------
     port : OutputPort
         The signal (evaluated at the jump and end samples).
@@ -26,9 +26,10 @@ class VectorisedSignal:
         of ``context`` (a root context of the simulated system; its time and continuous state
         are arbitrary), equal to evaluating ``port`` at each sample. For a port that depends on
         the time only through the state.
-    reads_context : bool
+    reads_context : bool, optional
         False for ``rows`` that use the continuous states alone (``context`` is then None): all
         the run's samples are formed in one call, and no step's discrete state is kept for them.
+        True by default.
     """
 
     port: object
