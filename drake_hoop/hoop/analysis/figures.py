@@ -18,6 +18,15 @@ def draw_hoops(ax, params, theta: float = 0.0):
     """Draw both hoops (and a marker showing the rotation ``theta``) on ``ax``, x to the right.
 
     The paper's x axis points down; plots use right = y, up = -x so that the bottom is down.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        The axes to draw on (set to equal aspect, without axes, limits 1.15 Ro).
+    params : HoopParams
+        The hoop radii ``Ro`` and ``Ri``, m.
+    theta : float, optional
+        The hoop angle the marker shows, rad (0 by default: pointing down).
     """
     s = np.linspace(0, 2 * np.pi, 200)
     for radius in (params.Ro, params.Ri):

@@ -87,7 +87,7 @@ _NULL_COMPONENT = 1e-3
 class HoopExperiment:
     """The record of an identification run, as a rig logs it (one row per control tick).
 
-    Attributes
+    Parameters
     ----------
     t : ndarray (n,)
         Tick times ``k T``, s.
@@ -107,8 +107,8 @@ class HoopExperiment:
     amplitude : float
         Excitation amplitude, rad/s^2.
     seed : int
-    truth : HoopParams or None
-        The parameters the run was simulated with (None for a real rig's record).
+    truth : HoopParams or None, optional
+        The parameters the run was simulated with (None, the default, for a real rig's record).
     """
 
     t: np.ndarray
@@ -393,7 +393,7 @@ def _equation_error_start(record: HoopExperiment, known: HoopParams):
 class HoopIdentification:
     """The result of `identify_hoop`.
 
-    Attributes
+    Parameters
     ----------
     estimates : dict of str to dict
         Per parameter (``I``, ``b``, ``c_o``): ``value`` and ``standard_error`` (None when not

@@ -67,6 +67,14 @@ class SampleAndHold(LeafSystem):
     -----
     input ``command`` (1): the law to sample.
     output ``hoop_acceleration`` (1): the held sample (depends on the state only).
+
+    Parameters
+    ----------
+    period : float
+        Sampling period, s (> 0); samples at 0, ``period``, 2 ``period``, ...
+    extra_time : float, optional
+        One more sample at this time, s (e.g. the end of a plan, between two periodic samples);
+        None (the default) for none.
     """
 
     def __init__(self, period: float, extra_time: float | None = None):

@@ -166,6 +166,13 @@ def _simulate(diagram, parts, x0, t_final, signals, settings):
 def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINAL) -> dict:
     """Summary of a Task-1 run.
 
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record (the hoop plant's 8-vector and its mode jumps).
+    psi_target : float, optional
+        The loop's final angle psi, rad; ``LOOP_PSI_FINAL`` (-2 pi, one loop) by default.
+
     Returns
     -------
     dict
@@ -187,7 +194,15 @@ def loop_summary(trajectory: HybridTrajectory, psi_target: float = LOOP_PSI_FINA
 
 
 def judge_loop(trajectory: HybridTrajectory, plan) -> tuple[bool, str, dict]:
-    """Task 1's success criterion on a run: (success, failure reason, `loop_summary`)."""
+    """Task 1's success criterion on a run: (success, failure reason, `loop_summary`).
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record.
+    plan : PlannedTrajectory
+        The loop plan that was tracked; its final psi (``plan.x_final[2]``) is the target.
+    """
     summary = loop_summary(trajectory, plan.x_final[2])
     if summary["completed_loop"]:
         return True, "", summary
@@ -322,6 +337,17 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
 def throw_summary(trajectory: HybridTrajectory, plan=None, window: float = 2.0) -> dict:
     """Summary of a Task-2 run.
 
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record.
+    plan : PlannedThrow, optional
+        The throw plan; with it (and its predicted ``landing``) the landing time error is reported.
+        None by default.
+    window : float, optional
+        Length of the final interval over which the psi error on the inner hoop is taken, s (2.0
+        by default).
+
     Returns
     -------
     dict
@@ -361,6 +387,13 @@ def balance_outcome(trajectory, settle_psi: float = 0.3):
 
     Balanced: the ball landed on the inner hoop, never left it afterwards, and ends within
     ``settle_psi`` rad of the top (psi = pi modulo 2 pi).
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record (it may start on the inner hoop, as a balancing probe does).
+    settle_psi : float, optional
+        The largest allowed final distance from the top of the inner hoop, rad (0.3 by default).
     """
     landings = [t for t, a, b in trajectory.events if a == Mode.FREE and b == Mode.INNER]
     if trajectory.mode[0] == Mode.INNER:
@@ -381,7 +414,15 @@ def balance_outcome(trajectory, settle_psi: float = 0.3):
 
 def judge_throw(trajectory: HybridTrajectory, plan) -> tuple[bool, str, dict]:
     """Task 2's success criterion on a run: (success, failure reason, `throw_summary` with
-    ``balanced``, ``final_psi`` and ``final_mode``); success is `balance_outcome`."""
+    ``balanced``, ``final_psi`` and ``final_mode``); success is `balance_outcome`.
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record.
+    plan : PlannedThrow or None
+        The throw plan, passed to `throw_summary` for the landing time error.
+    """
     ok, reason = balance_outcome(trajectory)
     summary = throw_summary(trajectory, plan)
     summary.update(balanced=ok, final_psi=float(trajectory.column("psi")[-1]),

@@ -74,7 +74,15 @@ def swing_summary(trajectory: HybridTrajectory, amplitude: float,
 
 def judge_swing(trajectory: HybridTrajectory, plan) -> tuple[bool, str, dict]:
     """The swing's success criterion on a run: (success, failure reason, `swing_summary`), the
-    amplitude being the plan's peak (`plan_peak`)."""
+    amplitude being the plan's peak (`plan_peak`).
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record.
+    plan : PlannedTrajectory
+        The swing plan that was tracked (from `plan_swing`); its peak psi is the amplitude.
+    """
     summary = swing_summary(trajectory, plan_peak(plan))
     if summary["completed_swing"]:
         return True, "", summary

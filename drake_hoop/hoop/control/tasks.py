@@ -40,6 +40,14 @@ LOOP_REST_RATE = 0.3
 def loop_at_rest(trajectory, rest_rate: float = LOOP_REST_RATE) -> tuple[bool, str]:
     """Whether a Task-1 run ends with the ball at rest: |psi_dot| at its last sample <= rest_rate.
 
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record (its ``psi_dot`` column).
+    rest_rate : float, optional
+        The largest |psi_dot| at the end that counts as at rest, rad/s (``LOOP_REST_RATE``, 0.3, by
+        default).
+
     Returns
     -------
     (bool, str)

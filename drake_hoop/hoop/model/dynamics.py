@@ -93,12 +93,27 @@ def leave_guard(psi, psi_dot, coeffs: RollingCoefficients):
     Outer hoop, gamma_1 of (14): ``-g cos psi - (Ro - Rb) psi_dot^2``; inner hoop, gamma_4:
     ``g cos psi + (Ri + Rb) psi_dot^2``. It is the (negated, per unit mass) normal contact force,
     so it is negative while the hoop holds the ball.
+
+    Parameters
+    ----------
+    psi, psi_dot : scalar (float, AutoDiffXd or Expression)
+        The ball's polar angle psi, rad, and its rate, rad/s.
+    coeffs : RollingCoefficients
+        The rolling mode's coefficients (`rolling_coefficients`); ``side`` picks gamma_1 or gamma_4.
     """
     return -coeffs.side * (coeffs.g * cos(psi) + coeffs.rho * psi_dot**2)
 
 
 def spin_angle(theta, psi, coeffs: RollingCoefficients):
-    """The ball's spin angle phi while rolling, (15c) / (21c): ``s k (theta - psi)``."""
+    """The ball's spin angle phi while rolling, (15c) / (21c): ``s k (theta - psi)``.
+
+    Parameters
+    ----------
+    theta, psi : scalar (float, AutoDiffXd or Expression)
+        The hoop angle theta and the ball's polar angle psi, rad.
+    coeffs : RollingCoefficients
+        The rolling mode's coefficients (its ``side`` and spin ratio ``k``).
+    """
     return coeffs.side * coeffs.k * (theta - psi)
 
 
@@ -106,6 +121,13 @@ def spin_rate(theta_dot, psi_dot, coeffs: RollingCoefficients):
     """The ball's inertial spin rate phi_dot while rolling, (15d) / (21d).
 
     ``s ((k + s) theta_dot - k psi_dot)``; it is the constant spin of the following free flight.
+
+    Parameters
+    ----------
+    theta_dot, psi_dot : scalar (float, AutoDiffXd or Expression)
+        The hoop's rate theta_dot and the ball's polar rate psi_dot, rad/s.
+    coeffs : RollingCoefficients
+        The rolling mode's coefficients (its ``side`` and spin ratio ``k``).
     """
     s, k = coeffs.side, coeffs.k
     return s * ((k + s) * theta_dot - k * psi_dot)
@@ -113,6 +135,13 @@ def spin_rate(theta_dot, psi_dot, coeffs: RollingCoefficients):
 
 def takeoff(x, coeffs: RollingCoefficients) -> np.ndarray:
     """Reset map (15) / (21): rolling state [theta, theta_dot, psi, psi_dot] to the free-fall state.
+
+    Parameters
+    ----------
+    x : array_like, shape (4,)
+        The rolling state [theta, theta_dot, psi, psi_dot] at take-off, rad and rad/s.
+    coeffs : RollingCoefficients
+        The coefficients of the hoop the ball leaves (its rolling radius ``rho``, ``side``, ``k``).
 
     Returns
     -------
@@ -135,6 +164,17 @@ def touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoeffic
     ``psi_dot+ = psi_dot- + theta_dot - s phi_dot / k``: the polar rate of the flight plus the
     rate implied by the ball's spin (the paper's bookkeeping; it is not the identity for a flight
     of zero length, docs/modelling.md, "Resets").
+
+    Parameters
+    ----------
+    psi_dot_flight : float
+        The ball centre's polar rate psi_dot just before touchdown, rad/s.
+    theta_dot : float
+        The hoop's rate at touchdown, rad/s.
+    phi_dot : float
+        The ball's spin rate in flight, rad/s.
+    coeffs : RollingCoefficients
+        The coefficients of the hoop the ball lands on (its ``side`` and spin ratio ``k``).
     """
     return psi_dot_flight + theta_dot - coeffs.side * phi_dot / coeffs.k
 
@@ -147,6 +187,18 @@ def touchdown_psi_dot_no_slip(psi_dot_flight, theta_dot, phi_dot, coeffs: Rollin
     inertial spin ``Omega`` (phi_dot in flight; `spin_rate` while rolling). Solving for the rolling
     state gives ``psi_dot+ = (I (k + s) theta_dot - s I phi_dot + m Rb rho psi_dot-) /
     (I k + m Rb rho)``. Unlike the paper's map it is the identity for a flight of zero length.
+
+    Parameters
+    ----------
+    psi_dot_flight : float
+        The ball centre's polar rate psi_dot just before touchdown, rad/s.
+    theta_dot : float
+        The hoop's rate at touchdown, rad/s.
+    phi_dot : float
+        The ball's inertial spin rate in flight, rad/s.
+    coeffs : RollingCoefficients
+        The coefficients of the hoop the ball lands on (``side``, ``k``, ``rho`` and the ball's
+        ``I``, ``m``, ``Rb``).
     """
     c = coeffs
     orbit = c.m * c.Rb * c.rho

@@ -116,7 +116,7 @@ class Hoop(enum.Enum):
 class RollingCoefficients:
     """Coefficients of ``a psi_ddot + b psi_dot + c sin psi + d theta_dot = e theta_ddot``.
 
-    Attributes
+    Parameters
     ----------
     a, b, c, d, e : float
         The barred coefficients of (8a)-(8e) (outer hoop) or (12a)-(12e) (inner hoop), with the

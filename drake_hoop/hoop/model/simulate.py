@@ -21,6 +21,13 @@ class FunctionSource(LeafSystem):
     Ports
     -----
     output ``y`` (size): ``f(t)`` (values must be finite).
+
+    Parameters
+    ----------
+    f : callable
+        ``f(t)`` -> float or array_like of ``size`` finite numbers, the output at time ``t`` (s).
+    size : int, optional
+        The size of the output ``y``; 1 by default.
     """
 
     def __init__(self, f, size: int = 1):
@@ -39,7 +46,17 @@ class FunctionSource(LeafSystem):
 
 
 def input_source(u, size: int = 1):
-    """A Drake source system for ``u``: a number (or vector), a callable ``u(t)`` or a Trajectory."""
+    """A Drake source system for ``u``: a number (or vector), a callable ``u(t)`` or a Trajectory.
+
+    Parameters
+    ----------
+    u : float, array_like, callable or Trajectory
+        The input: a number (repeated ``size`` times) or a vector of ``size`` numbers (a
+        `ConstantVectorSource`), a callable ``u(t)`` (a `FunctionSource`) or a Drake Trajectory with
+        ``size`` rows (a `TrajectorySource`).
+    size : int, optional
+        The size of the input; 1 by default.
+    """
     if isinstance(u, Trajectory):
         if u.rows() != size:
             raise ValueError(f"u trajectory must have {size} row(s), got {u.rows()}")

@@ -184,7 +184,7 @@ def plan_loop(params: HoopParams | None = None, u_max: float = 100.0, t_max: flo
 class PlannedThrow(PlannedTrajectory):
     """A Task-2 plan: the `PlannedTrajectory` to the release state plus the throw's target.
 
-    Attributes
+    Parameters
     ----------
     release : ReleaseState
         The release state (psi_des, psi_dot_des) of (32b)-(32c).
@@ -267,6 +267,13 @@ def swing_amplitude_limit(params: HoopParams | None = None, guard_margin: float 
 
     At the top of the swing the ball is at rest, so gamma_1 (14) = -g cos psi must stay
     <= -guard_margin there (docs/modelling.md, "Guards").
+
+    Parameters
+    ----------
+    params : HoopParams, optional
+        Table 1 by default (its gravitational acceleration ``g`` is used).
+    guard_margin : float, optional
+        Margin of the guard, m/s^2 (> 0 and < g); 1.0 by default, as in `plan_swing`.
     """
     params = check_instance_or_default("params", params, HoopParams)
     ratio = check_positive("guard_margin", guard_margin) / params.g
@@ -278,6 +285,16 @@ def swing_amplitude_limit(params: HoopParams | None = None, guard_margin: float 
 
 def initial_guess_swing(t_guess: float, amplitude: float, samples: int = 81):
     """A guess for `plan_swing`: ``psi(t) = amplitude sin(pi s)^2``, ``s = t / t_guess``.
+
+    Parameters
+    ----------
+    t_guess : float
+        Duration of the guessed swing, s.
+    amplitude : float
+        Peak angle psi of the guess, rad, reached at ``t_guess / 2``.
+    samples : int, optional
+        Number of equally spaced sample times from 0 to ``t_guess`` (81 by default); both guesses
+        are first-order holds through them, ``u_guess`` zero.
 
     Returns
     -------

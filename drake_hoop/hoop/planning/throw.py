@@ -48,7 +48,7 @@ __all__ = [
 class ReleaseState:
     """The state on the release boundary of S1 whose flight lands on top of the inner hoop.
 
-    Attributes
+    Parameters
     ----------
     psi : float
         psi_des of (32b), rad (in (pi/2, pi) for direction +1, (-pi, -pi/2) for -1).
@@ -76,7 +76,7 @@ class ReleaseState:
 class PredictedLanding:
     """Where and how the ball lands on the inner hoop.
 
-    Attributes
+    Parameters
     ----------
     time : float
         Touchdown time, s (absolute when from `predict_landing` with a release time).
@@ -191,6 +191,15 @@ def landing_psi_dot(release: ReleaseState, theta_dot: float, params: HoopParams)
 
     The spin of the flight is phi_dot of (15d) at release; the touchdown reset is (20):
     ``psi_dot+ = psi_dot- + theta_dot + (Rb / Ri) phi_dot``.
+
+    Parameters
+    ----------
+    release : ReleaseState
+        The release state on the outer hoop (its psi_dot and the flight's polar rate at touchdown).
+    theta_dot : float
+        The hoop speed, rad/s, at release and at touchdown alike (the hoop coasts).
+    params : HoopParams
+        The hoop and ball parameters.
     """
     outer = rolling_coefficients(params, Hoop.OUTER)
     inner = rolling_coefficients(params, Hoop.INNER)
@@ -203,6 +212,13 @@ def theta_dot_des(release: ReleaseState, params: HoopParams | None = None) -> fl
 
     `landing_psi_dot` is affine in theta_dot, so its zero is exact (it always exists with a
     coasting hoop; whether the planner can reach it within u_max is the OCP's business).
+
+    Parameters
+    ----------
+    release : ReleaseState
+        The release state (from `release_state`).
+    params : HoopParams, optional
+        Table 1 by default.
     """
     params = check_instance_or_default("params", params, HoopParams)
     at0 = landing_psi_dot(release, 0.0, params)
@@ -213,6 +229,17 @@ def theta_dot_des(release: ReleaseState, params: HoopParams | None = None) -> fl
 def predict_landing(release: ReleaseState, theta_dot: float, params: HoopParams | None = None,
                     release_time: float = 0.0) -> PredictedLanding:
     """The landing of the flight from ``release`` with the hoop coasting at ``theta_dot``.
+
+    Parameters
+    ----------
+    release : ReleaseState
+        The release state (from `release_state`).
+    theta_dot : float
+        The coasting hoop speed, rad/s.
+    params : HoopParams, optional
+        Table 1 by default.
+    release_time : float, optional
+        The time of release, s (0 by default); the landing time is this plus the flight time t*.
 
     Returns
     -------
@@ -231,6 +258,18 @@ def free_flight_state(release: ReleaseState, theta: float, theta_dot: float,
 
     [theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot] with r ``nudge`` metres inside the
     outer hoop (as the plant's own take-off does, so its landing witness starts negative).
+
+    Parameters
+    ----------
+    release : ReleaseState
+        The release state (its psi and psi_dot).
+    theta, theta_dot : float
+        The hoop angle, rad, and speed, rad/s, at release.
+    params : HoopParams, optional
+        Table 1 by default.
+    nudge : float, optional
+        How far inside the outer hoop's rolling radius ``Ro - Rb`` the ball starts, m (1e-9 by
+        default).
     """
     params = check_instance_or_default("params", params, HoopParams)
     outer = rolling_coefficients(params, Hoop.OUTER)

@@ -34,6 +34,21 @@ def drive_lag_step(lag: float, pending: float, u: float, period: float, tau: flo
     Exact integral: e' = u tau + (e - u tau) exp(-T / tau) (the first-order lag under a ramp),
     p' = 0. Euler staircase: the command steps by p at the tick and is then held,
     e' = (e + p) exp(-T / tau), and the next step is p' = T u.
+
+    Parameters
+    ----------
+    lag : float
+        The motor's lag e = theta_dot_des - theta_dot behind its speed command at this tick, rad/s.
+    pending : float
+        The staircase's pending step p = T u_{k-1} at this tick, rad/s (0 for the exact integral).
+    u : float
+        The command sent over the period, rad/s^2.
+    period : float
+        The tick period T, s.
+    tau : float
+        The motor's time constant, s.
+    staircase : bool
+        True for the Euler staircase speed command, False for the exact integral.
     """
     decay = math.exp(-period / tau)
     if staircase:

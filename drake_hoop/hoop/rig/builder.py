@@ -240,7 +240,16 @@ def add_recorded_vectors(builder, parts) -> dict:
     """One `Multiplexer` each of the held and of the drive's recorded ports (the recorder then
     reads one port per kind); their outputs are ``parts["recorded_held"]`` and
     ``parts["recorded_drive"]``. Returns the columns of each: kind to (signal, first, end),
-    the packed ports split."""
+    the packed ports split.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The rig's builder, before ``Build`` (the hook of `build_rig_diagram`).
+    parts : dict
+        The diagram's parts so far (``ekf``, ``camera``, ``command``, ``motor``, ``speed_command``
+        and the task's recorded blocks); the two multiplexer outputs are added to it.
+    """
     columns = {}
     for kind, ports in zip(("held", "drive"), _recorded_ports(parts)):
         sizes = [port.size() for port in ports.values()]
@@ -258,7 +267,17 @@ def add_recorded_vectors(builder, parts) -> dict:
 def recorded_drive(diagram, parts):
     """The recorded drive vector [u_motor, speed_command]: a `VectorisedSignal` formed from the
     interpolated states of the speed command's integral and the motor (no port evaluation per
-    sample) when the motor follows the speed command directly; else the port itself."""
+    sample) when the motor follows the speed command directly; else the port itself.
+
+    Parameters
+    ----------
+    diagram : Diagram
+        The built rig diagram.
+    parts : dict
+        Its parts, with ``recorded_drive`` from `add_recorded_vectors`, ``motor`` and
+        ``speed_command`` (and ``lost_ball_stop`` if that stop sits between the speed command and
+        the motor; the port itself is then returned).
+    """
     port, motor, command = parts["recorded_drive"], parts["motor"], parts["speed_command"]
     if "lost_ball_stop" in parts:
         return port

@@ -48,12 +48,28 @@ _TICK_SLACK = 1e-6
 
 
 def tick_index(t: float, period: float) -> int:
-    """The index ``k`` of the latest tick ``k T <= t`` (robust to rounding of ``k T``)."""
+    """The index ``k`` of the latest tick ``k T <= t`` (robust to rounding of ``k T``).
+
+    Parameters
+    ----------
+    t : float
+        The time, s.
+    period : float
+        The tick period T, s.
+    """
     return int(math.floor(t / period + _TICK_SLACK))
 
 
 def at_tick(t: float, period: float) -> bool:
-    """Whether ``t`` is a tick ``k T`` (within the rounding `tick_index` allows)."""
+    """Whether ``t`` is a tick ``k T`` (within the rounding `tick_index` allows).
+
+    Parameters
+    ----------
+    t : float
+        The time, s.
+    period : float
+        The tick period T, s.
+    """
     return t / period - tick_index(t, period) < _TICK_SLACK
 
 
@@ -62,13 +78,30 @@ def psi_noise_std(radius: float, pixel_size: float = DEFAULT_PIXEL_SIZE,
     """Standard deviation of the measured psi, rad, for a ball at ``radius`` from the hoop centre.
 
     ``sigma_psi = pixel_noise * pixel_size / radius`` (tangential image noise over the radius).
+
+    Parameters
+    ----------
+    radius : float
+        The ball centre's distance from the hoop centre, m.
+    pixel_size : float, optional
+        Hoop-plane size of one pixel, m (`DEFAULT_PIXEL_SIZE`, 0.4 mm).
+    pixel_noise : float, optional
+        Standard deviation of the centroid per image axis, pixels (`DEFAULT_PIXEL_NOISE`, 1.0).
     """
     return pixel_noise * pixel_size / radius
 
 
 def check_blackout(name: str, value):
     """Return ``value`` as a ``(t_start, t_end)`` tuple of floats with 0 <= t_start < t_end, or
-    None; else raise `ValueError`."""
+    None; else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : (float, float) or None
+        The blackout window ``(t_start, t_end)``, s, or None for none.
+    """
     if value is None:
         return None
     window = check_finite_vector(name, value, 2)

@@ -31,6 +31,14 @@ def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
     bounded by 3 sigma after `SETTLE_TIME`; ``compensated``: x[k] (after (33)-(34)) against the
     true psi at k T, what the controller gets. Only ticks where the ball rolls on the outer hoop
     at both times count towards sigma (the psi noise depends on the radius).
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The rig run's record, with the signals ``x_hat`` and ``x_delayed`` of `run_rig`.
+    parts : dict
+        The rig diagram's parts; its ``ekf`` (period, lag, outer-hoop radius) and ``camera`` (psi
+        noise) are read.
     """
     ekf, camera = parts["ekf"], parts["camera"]
     T, lag = ekf.period, ekf.lag
@@ -65,7 +73,15 @@ def estimation_errors(trajectory: HybridTrajectory, parts) -> dict:
 
 
 def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
-    """RMS and maximum of psi - psi*(t) over the plan's [0, Tf], rad."""
+    """RMS and maximum of psi - psi*(t) over the plan's [0, Tf], rad.
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record.
+    plan : PlannedTrajectory
+        The plan tracked; the errors are taken against its ``x_traj`` over [0, ``plan.Tf``].
+    """
     t = trajectory.t[trajectory.t <= plan.Tf]
     psi = trajectory.column("psi")[trajectory.t <= plan.Tf]
     nominal = np.array([plan.x_traj.value(ti)[2, 0] for ti in t])
@@ -75,7 +91,16 @@ def tracking_error(trajectory: HybridTrajectory, plan) -> dict:
 
 def lost_ball_summary(trajectory: HybridTrajectory, config: RigConfig) -> dict:
     """The lost-ball stop's record: ``lost_ball_frames`` (the setting), ``motor_stopped`` and
-    ``stop_time`` (s, None if it never stopped)."""
+    ``stop_time`` (s, None if it never stopped).
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The rig run's record (the signals ``motor_stopped`` and ``stop_time`` when the stop is in
+        the diagram).
+    config : RigConfig
+        The run's configuration (its ``lost_ball_frames``).
+    """
     out = {"lost_ball_frames": config.lost_ball_frames, "motor_stopped": False,
            "stop_time": None}
     if "motor_stopped" in trajectory.signals and trajectory.signals["motor_stopped"][-1, 0] > 0.5:

@@ -40,7 +40,15 @@ SPEED_COMMANDS = ("exact", "euler")
 
 
 def check_max_speed(name: str, value):
-    """Return ``value`` as a float > 0 (rad/s), or None (no limit); else raise `ValueError`."""
+    """Return ``value`` as a float > 0 (rad/s), or None (no limit); else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : float or None
+        The speed limit, rad/s (> 0), or None for no limit.
+    """
     return None if value is None else check_positive(name, value)
 
 
@@ -206,7 +214,20 @@ def make_speed_command(kind: str = "exact", *, period: float = 0.02,
                        max_speed: float | None = None, command_changes=()):
     """The speed command ``kind`` (`SPEED_COMMANDS`): ``"exact"``, `SpeedCommandIntegrator`;
     ``"euler"``, `EulerSpeedCommand` at ``period`` (with ``command_changes``); either clipped
-    at ``max_speed``."""
+    at ``max_speed``.
+
+    Parameters
+    ----------
+    kind : {"exact", "euler"}, optional
+        Which speed command; ``"exact"`` by default.
+    period : float, optional
+        Update period T of the Euler command, s (0.02 by default); unused for ``"exact"``.
+    max_speed : float, optional
+        Limit of the speed command, rad/s; None (the default) for no limit.
+    command_changes : sequence of float, optional
+        Times between the ticks at which the held u changes, s (Euler command only; none by
+        default).
+    """
     kind = check_choice("speed_command", kind, SPEED_COMMANDS)
     if kind == "exact":
         return SpeedCommandIntegrator(max_speed=max_speed)

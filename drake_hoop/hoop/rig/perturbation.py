@@ -24,6 +24,18 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
     parameter spread); the camera gets its own seed (noise, dropouts) and drops frames with
     ``dropout_probability``. (The c_o factor is drawn last, so that the other draws are those
     of a perturbation of I, b and Rb alone.)
+
+    Parameters
+    ----------
+    seed : int
+        The campaign's seed.
+    trial : int
+        The trial's index; with ``seed`` it seeds the draw, so each trial's perturbation is
+        reproducible on its own.
+    mismatch : float, optional
+        Relative parameter spread (0.05 by default: factors in [0.95, 1.05]).
+    dropout_probability : float, optional
+        Probability that the camera drops a frame (0.05 by default).
     """
     rng = np.random.default_rng((int(seed), int(trial)))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
@@ -40,7 +52,19 @@ def perturbed_config(base: RigConfig, model: HoopParams, p: dict) -> RigConfig:
     ``model``, and its camera seed and frame-drop probability.
 
     The true c_o is the model's outer gravity coefficient (its ``c_o``, or m g (Ro - Rb))
-    times ``p["c_o_factor"]`` (1 if absent)."""
+    times ``p["c_o_factor"]`` (1 if absent).
+
+    Parameters
+    ----------
+    base : RigConfig
+        The configuration to perturb (everything but the true plant, camera seed and dropout
+        probability is kept).
+    model : HoopParams
+        The model the controller is designed on, around which the true plant is drawn.
+    p : dict
+        A `draw_perturbation` result (``I_factor``, ``b_factor``, ``Rb_factor``, optionally
+        ``c_o_factor``, ``camera_seed``, ``dropout_probability``).
+    """
     c_o = rolling_coefficients(model, Hoop.OUTER).c * p.get("c_o_factor", 1.0)
     truth = model.replace(I=model.I * p["I_factor"], b=model.b * p["b_factor"],
                           Rb=model.Rb * p["Rb_factor"],

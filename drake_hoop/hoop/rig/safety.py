@@ -18,7 +18,16 @@ __all__ = ["LostBallStop", "check_lost_ball_frames"]
 
 
 def check_lost_ball_frames(name: str, value):
-    """Return ``value`` as an int >= 1, or None (no stop); else raise `ValueError`."""
+    """Return ``value`` as an int >= 1, or None (no stop); else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : int or None
+        Consecutive frames without a valid measurement that stop the motor (>= 1), or None for
+        no stop.
+    """
     return None if value is None else check_integer(name, value, minimum=1)
 
 
