@@ -30,6 +30,16 @@ def flight_state(x11: float, x12: float, dt: float, g_u: float, g_d: float) -> t
 
     The rising part decelerates at ``g_u`` until the apex (x12 = 0, the friction switch), the falling
     part accelerates at ``g_d``.
+
+    Parameters
+    ----------
+    x11, x12 : float
+        The ball's height, m, and vertical velocity, m/s, now.
+    dt : float
+        Flight time, s (>= 0).
+    g_u, g_d : float
+        The ball's deceleration while rising and acceleration while falling, m/s^2 (> 0;
+        `JugglerParams.g_u`, `JugglerParams.g_d`).
     """
     if dt < 0:
         raise ValueError(f"dt must be >= 0 s, got {dt!r}")
@@ -42,7 +52,15 @@ def flight_state(x11: float, x12: float, dt: float, g_u: float, g_d: float) -> t
 
 
 def apex_height(x11: float, x12: float, g_u: float) -> float:
-    """Highest point of the free flight from ``(x11, x12)`` (x11 itself if the ball already falls)."""
+    """Highest point of the free flight from ``(x11, x12)`` (x11 itself if the ball already falls).
+
+    Parameters
+    ----------
+    x11, x12 : float
+        The ball's height, m, and vertical velocity, m/s, now.
+    g_u : float
+        The ball's deceleration while rising, m/s^2 (> 0).
+    """
     return x11 + 0.5 * max(x12, 0.0) ** 2 / g_u
 
 
@@ -72,6 +90,15 @@ def time_to_descend_to(x11: float, x12: float, height: float, g_u: float, g_d: f
     For ``x12 = v0 > 0`` this is ``v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 height)/g_d)`` (docs/modelling.md, "Juggler impact and controller"); for a
     falling ball, ``(sqrt(x12^2 + 2 g_d (x11 - height)) + x12) / g_d``.
 
+    Parameters
+    ----------
+    x11, x12 : float
+        The ball's height, m, and vertical velocity, m/s, now.
+    height : float
+        The height to come down through, m.
+    g_u, g_d : float
+        The ball's deceleration while rising and acceleration while falling, m/s^2 (> 0).
+
     Raises
     ------
     ValueError
@@ -87,6 +114,15 @@ def descending_speed_at(x11: float, x12: float, height: float, g_u: float, g_d: 
     """Velocity (negative) of the freely flying ball when it comes down through ``height``.
 
     ``-sqrt(g_d (v0^2/g_u + 2 x11 - 2 height))`` for a rising ball, the square root of (14).
+
+    Parameters
+    ----------
+    x11, x12 : float
+        The ball's height, m, and vertical velocity, m/s, now.
+    height : float
+        The height to come down through, m (at or below the apex).
+    g_u, g_d : float
+        The ball's deceleration while rising and acceleration while falling, m/s^2 (> 0).
     """
     return -math.sqrt(2.0 * g_d * _drop_from_apex(x11, x12, height, g_u, g_d))
 
@@ -97,6 +133,17 @@ def launch_speed_for_flight_time(duration: float, h0: float, h1: float, g_u: flo
 
     The inverse of `time_to_descend_to` for a rising ball; equals ``duration / K`` when ``h0 = h1``.
     Solved by bisection (the flight time grows monotonically with the speed).
+
+    Parameters
+    ----------
+    duration : float
+        The flight's duration, s (finite and > 0).
+    h0 : float
+        The launch height, m.
+    h1 : float
+        The height the flight comes down through after ``duration``, m.
+    g_u, g_d : float
+        The ball's deceleration while rising and acceleration while falling, m/s^2 (> 0).
     """
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be finite and > 0 s, got {duration!r}")
@@ -120,6 +167,15 @@ def time_to_reference_impact(r2: float, r2_star: float, g_u: float, g_d: float) 
 
     ``T' = r2/g_u + r2*/sqrt(g_u g_d)`` if r2 > 0 and ``r2/g_d + r2*/sqrt(g_u g_d)`` if r2 <= 0, valid for a
     reference on its periodic orbit (apex ``r1* + r2*^2 / (2 g_u)``), which `BouncingReference` is.
+
+    Parameters
+    ----------
+    r2 : float
+        The reference's velocity now, m/s.
+    r2_star : float
+        The reference's post-impact speed r2*, m/s (> 0).
+    g_u, g_d : float
+        The ball's deceleration while rising and acceleration while falling, m/s^2 (> 0).
     """
     root = r2_star / math.sqrt(g_u * g_d)
     return (r2 / g_u if r2 > 0 else r2 / g_d) + root
@@ -129,6 +185,17 @@ def next_reference_impact(t_prime: float, period: float, t1: float, delta: float
     """t2~ of (16) (docs/modelling.md, "Juggler impact and controller"): the first ``T' + k T_r`` at or after ``t1 + delta``.
 
     At equality the later candidate is never needed: the earlier one is returned.
+
+    Parameters
+    ----------
+    t_prime : float
+        T', the time to the reference's next impact (`time_to_reference_impact`), s.
+    period : float
+        The reference period T_r, s (> 0).
+    t1 : float
+        t1~ (15), the time to the ball's planned next impact, s.
+    delta : float
+        delta of (16), s: the least time from t1~ to t2~.
     """
     k = math.ceil((t1 + delta - t_prime) / period - 1e-12)
     return t_prime + k * period
@@ -169,6 +236,28 @@ def kappa_c(x11: float, x12: float, z2: float, r2: float, *, r1_star: float, r2_
     ``v0 = a x12 + b z2``; ``t1~ = v0/g_u + sqrt((v0^2/g_u + 2 x11 - 2 r1*)/g_d)`` (15);
     ``t2~`` by (16); ``z2* = (t2~ - t1~)/(b K) + (a/b) sqrt(g_d (v0^2/g_u + 2 x11 - 2 r1*))`` (14);
     ``z1* = r1* - z2* t1~`` (13).
+
+    Parameters
+    ----------
+    x11, x12 : float
+        The ball's height, m, and velocity, m/s, just before the impact.
+    z2 : float
+        The piston's speed at the impact, m/s.
+    r2 : float
+        The reference's velocity at the impact, m/s.
+    r1_star : float
+        The reference's impact height r1*, m.
+    r2_star : float
+        The reference's post-impact speed r2*, m/s (> 0).
+    period : float
+        The reference period T_r, s (> 0).
+    delta : float
+        delta of (16), s (> 0): the least time from t1~ to t2~.
+    a, b : float
+        The impact coefficients ``x12+ = a x12 + b x22`` (`JugglerParams.a`, `JugglerParams.b`;
+        ``b`` > 0).
+    g_u, g_d : float
+        The ball's deceleration while rising and acceleration while falling, m/s^2 (> 0).
 
     Raises
     ------

@@ -22,6 +22,15 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
 
     Both leave the (still) piston at ``gamma period / 2`` at every impact; with friction the ball
     comes back after ``v K`` instead, so its impacts drift ahead of the reference's.
+
+    Parameters
+    ----------
+    params : JugglerParams, optional
+        The ball's parameters (gravity and friction); Table I by default.
+    period : float, optional
+        The frictionless reference's bounce period, s (0.4 by default).
+    n_bounces : int, optional
+        How many reference periods to draw (4 by default).
     """
     p = params if params is not None else JugglerParams()
     import matplotlib.pyplot as plt
@@ -43,7 +52,15 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
 
 
 def tracking_figure(run, title: str | None = None):
-    """Figure 7: reference r1 and ball height x11 over the run, with the piston."""
+    """Figure 7: reference r1 and ball height x11 over the run, with the piston.
+
+    Parameters
+    ----------
+    run : JugglerRun
+        The run (with the ``reference`` signal).
+    title : str, optional
+        The axes' title; by default one naming the period and the layer.
+    """
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
@@ -62,6 +79,14 @@ def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
     """Figure 8: the bounce signal, the detector's thresholded output and the true impact times.
 
     Needs an implementation-layer run (signals ``bounce_signal`` and ``bounce_detected``).
+
+    Parameters
+    ----------
+    run : JugglerRun
+        An implementation-layer run.
+    thresholds : (float, float), optional
+        The detector's thresholds drawn over the signal, V ((-0.3, 0.3) by default, those of
+        `BounceDetector`).
     """
     import matplotlib.pyplot as plt
 
@@ -84,7 +109,16 @@ def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
 
 
 def zoom_figure(run, n_impacts: int = 3):
-    """Figure 9: close-up of the first impacts, ball against reference."""
+    """Figure 9: close-up of the first impacts, ball against reference.
+
+    Parameters
+    ----------
+    run : JugglerRun
+        The run.
+    n_impacts : int, optional
+        How many of the first impacts to show (3 by default); the plot ends half a period after the
+        last of them.
+    """
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
@@ -105,7 +139,15 @@ def zoom_figure(run, n_impacts: int = 3):
 
 
 def piston_figure(run, params: JugglerParams | None = None):
-    """Figure 10: piston, the reference it tracks, and the paper's ramp z1, against the stroke."""
+    """Figure 10: piston, the reference it tracks, and the paper's ramp z1, against the stroke.
+
+    Parameters
+    ----------
+    run : JugglerRun
+        The run (with the ``z`` and ``piston_reference`` signals).
+    params : JugglerParams, optional
+        The parameters whose stroke is drawn; the run's plant parameters by default.
+    """
     p = params if params is not None else run.setup.plant_params
     import matplotlib.pyplot as plt
 
@@ -126,7 +168,14 @@ def piston_figure(run, params: JugglerParams | None = None):
 
 
 def ramp_response_figure(pd_only: dict, with_pid: dict):
-    """Figures 5 and 6: position and velocity response to a ramp, internal PD against the PID."""
+    """Figures 5 and 6: position and velocity response to a ramp, internal PD against the PID.
+
+    Parameters
+    ----------
+    pd_only, with_pid : dict
+        `ramp_response` results with the internal PD alone and with the external PID (arrays
+        ``t``, ``reference``, ``x21``, ``x22``).
+    """
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
@@ -145,7 +194,15 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
 
 
 def impact_error_figure(runs: dict, title: str = "Impact errors"):
-    """Timing and post-impact speed error per impact for several labelled runs."""
+    """Timing and post-impact speed error per impact for several labelled runs.
+
+    Parameters
+    ----------
+    runs : dict of str to JugglerRun
+        The runs by their legend label.
+    title : str, optional
+        The figure's title (``"Impact errors"`` by default).
+    """
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
@@ -166,7 +223,15 @@ def impact_error_figure(runs: dict, title: str = "Impact errors"):
 
 
 def sysid_figure(data, result):
-    """One recording with its fitted arcs, and the per-arc estimates against the truth."""
+    """One recording with its fitted arcs, and the per-arc estimates against the truth.
+
+    Parameters
+    ----------
+    data : MocapData
+        The recordings; the first drop is drawn with its fitted arcs (`fit_arcs`).
+    result : SysIdResult
+        The estimates from ``data`` (their per-arc ``samples`` and the ``truth``).
+    """
     from .sysid import fit_arcs
 
     import matplotlib.pyplot as plt

@@ -118,6 +118,15 @@ class BounceDetector(LeafSystem):
     input ``bounce_signal`` (1): V.
     output ``outside`` (1): the thresholded signal, 0 or 1. State only.
     output ``bounce_count`` (1): bounces counted. State only.
+
+    Parameters
+    ----------
+    upper, lower : float, optional
+        The thresholds, V (finite, ``lower < upper``; 0.3 and -0.3 by default).
+    peak_length : float, optional
+        The time after a bounce within which samples outside belong to it, s (0.1 by default).
+    period : float, optional
+        Sample period, s (`SAMPLE_PERIOD`, 1 ms, by default).
     """
 
     def __init__(self, *, upper: float = 0.3, lower: float = -0.3, peak_length: float = 0.1,
@@ -160,6 +169,19 @@ class PistonEncoder(LeafSystem):
     -----
     input ``plant_state`` (4): x11, x12, x21, x22.
     output ``position`` (1): measured x21, m. State only.
+
+    Parameters
+    ----------
+    noise : float, optional
+        Standard deviation of the position noise, m (>= 0; 1e-5 by default).
+    resolution : float, optional
+        Quantisation step of the measured position, m (> 0; 1e-6 by default).
+    period : float, optional
+        Sample period, s (`SAMPLE_PERIOD`, 1 ms, by default).
+    seed : int, optional
+        Seed of the noise (1 by default).
+    initial_position : float, optional
+        The measured position before the first sample, m (0 by default).
     """
 
     def __init__(self, *, noise: float = 1e-5, resolution: float = 1e-6,
@@ -220,6 +242,17 @@ class SavitzkyGolayVelocityEstimator(Diagram):
     -----
     input ``position`` (1): sampled position, m.
     output ``piston_estimate`` (2): position (m), velocity (m/s). State only.
+
+    Parameters
+    ----------
+    window : int, optional
+        Number of samples fitted (15 by default).
+    polyorder : int, optional
+        Order of the fitted polynomial, ``0 < polyorder < window`` (2 by default).
+    period : float, optional
+        Sample period, s (`SAMPLE_PERIOD`, 1 ms, by default).
+    initial_position : float, optional
+        The position that fills the window before the first sample, m (0 by default; velocity 0).
     """
 
     def __init__(self, *, window: int = 15, polyorder: int = 2, period: float = SAMPLE_PERIOD,
@@ -267,6 +300,15 @@ class PistonActuator(Diagram):
     input ``command`` (1): position command, m.
     input ``plant_state`` (4): x11, x12, x21, x22.
     output ``force`` (1): u, N.
+
+    Parameters
+    ----------
+    params : JugglerParams
+        The piston's mass ``m_p``, kg, sets the gains.
+    omega : float, optional
+        Natural frequency of the loop, rad/s (100 by default).
+    zeta : float, optional
+        Damping ratio (0.6 by default).
     """
 
     def __init__(self, params: JugglerParams, *, omega: float = 100.0, zeta: float = 0.6):
@@ -323,6 +365,27 @@ class PistonPID(Diagram):
     input ``piston_reference`` (3): p, p_dot, p_ddot (m, m/s, m/s^2).
     input ``piston_estimate`` (2): position (m), velocity (m/s).
     output ``command`` (1): position command to the internal drive, m. State only.
+
+    Parameters
+    ----------
+    params : JugglerParams
+        The piston's mass ``m_p`` (for the feedforward).
+    actuator : PistonActuator
+        The internal drive the command goes to (its gains k, d).
+    gains : PIDGains, optional
+        The PID gains; ``PIDGains()`` by default.
+    enabled : bool, optional
+        False: the command is the reference position alone (the internal drive by itself); True by
+        default.
+    feedforward : bool, optional
+        Add the feedforward ``(d p_dot + m_p p_ddot) / k`` (True by default).
+    period : float, optional
+        Sample period, s (`SAMPLE_PERIOD`, 1 ms, by default).
+    initial_command : float, optional
+        The command before the first sample, m (0 by default).
+    estimate_delay : float, optional
+        How late the estimate arrives, s (>= 0; two samples, 2 ms, by default), rounded to whole
+        samples.
     """
 
     def __init__(self, params: JugglerParams, actuator: PistonActuator, gains: PIDGains | None = None,
@@ -385,6 +448,25 @@ def add_piston_servo(builder, plant, params: JugglerParams, piston_reference, *,
     Encoder (noisy sampled position) -> causal Savitzky-Golay estimate -> external PID (or the
     internal PD alone) -> actuator -> the plant's ``force``, tracking ``piston_reference`` (an
     output port of 3: position, velocity, acceleration). Returns the added systems by name.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The builder to add the servo chain to.
+    plant : JugglerPlant
+        The plant in ``builder`` (its ``state`` output and ``force`` input are connected).
+    params : JugglerParams
+        The parameters the actuator and the PID are built on.
+    piston_reference : OutputPort
+        The reference the servo tracks (3: position m, velocity m/s, acceleration m/s^2).
+    seed : int, optional
+        Noise seed (0 by default); the encoder uses ``seed + 1``.
+    pid_enabled : bool, optional
+        False: the internal PD alone (`PistonPID` with ``enabled=False``); True by default.
+    gains : PIDGains, optional
+        The PID gains; ``PIDGains()`` by default.
+    initial_position : float, optional
+        The piston's initial position, m, for the encoder, filter and command (0 by default).
     """
     encoder = builder.AddNamedSystem("piston_encoder", PistonEncoder(
         seed=seed + 1, initial_position=initial_position))
@@ -410,6 +492,26 @@ def add_implementation_layer(builder, plant, controller, params: JugglerParams, 
 
     Connects everything but the controller's ``reference`` input; ``peak_length`` is the detector's
     (s). Returns the added systems by name.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+        The builder to add the layer to.
+    plant : JugglerPlant
+        The plant in ``builder``.
+    controller : SampledTrackingController
+        The controller in ``builder`` (its ``bounce_count`` and ``piston_position`` inputs and
+        ``piston_reference`` output are connected).
+    params : JugglerParams
+        The parameters the actuator and the PID are built on.
+    seed : int, optional
+        Noise seed of the bounce sensor (0 by default); the encoder uses ``seed + 1``.
+    pid_enabled : bool, optional
+        False: the internal PD alone; True by default.
+    initial_position : float, optional
+        The piston's initial position, m (0 by default).
+    peak_length : float, optional
+        The bounce detector's peak length, s (0.1 by default).
     """
     sensor = builder.AddNamedSystem("bounce_sensor", BounceSensor(seed=seed))
     detector = builder.AddNamedSystem("bounce_detector", BounceDetector(peak_length=peak_length))

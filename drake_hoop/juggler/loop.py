@@ -32,7 +32,17 @@ LAYERS = ("ideal", "hardware")
 
 
 def first_impact_time(params: JugglerParams, drop_height: float, piston_height: float = 0.0) -> float:
-    """When a ball released at rest from ``drop_height`` meets a piston held at ``piston_height``, s."""
+    """When a ball released at rest from ``drop_height`` meets a piston held at ``piston_height``, s.
+
+    Parameters
+    ----------
+    params : JugglerParams
+        The ball's flight parameters (its ``g_u`` and ``g_d``).
+    drop_height : float
+        The release height, m.
+    piston_height : float, optional
+        The height of the held piston, m (0 by default, mid-stroke).
+    """
     return time_to_descend_to(drop_height, 0.0, piston_height, params.g_u, params.g_d)
 
 
@@ -128,6 +138,8 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
     builder_hook : callable, optional
         ``builder_hook(builder, parts)`` is called before ``Build`` (e.g.
         `drake_hoop.viz.attach_meshcat`).
+    **overrides
+        Fields of `JugglerSetup` to set (on ``setup``, or on the default setup without one).
 
     Returns
     -------
@@ -186,9 +198,10 @@ def build_juggler_diagram(layer: str = "ideal", setup: JugglerSetup | None = Non
 class JugglerRun:
     """A simulated closed-loop run.
 
-    Attributes
+    Parameters
     ----------
     setup : JugglerSetup
+        The setup the run simulated (plant and believed parameters, layer, reference, seed).
     trajectory : HybridTrajectory
         Plant state with signals ``reference`` (r1, r2), ``z`` (z1, z2), ``piston_reference``
         (p, p_dot, p_ddot), ``restitution``.
@@ -198,8 +211,8 @@ class JugglerRun:
         The reference's impact times, s.
     r2_star : float
         The reference's post-impact speed, m/s.
-    reference_start : float
-        When the (triggered) reference started, s; -1 if it never did.
+    reference_start : float, optional
+        When the (triggered) reference started, s; -1 (the default) if it never did.
     """
 
     setup: JugglerSetup
@@ -378,6 +391,8 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
         `drake_hoop.hybrid.simulate_hybrid` records every jump.
     builder_hook : callable, optional
         Passed to `build_juggler_diagram` (``drake-hoop juggle --meshcat``).
+    **overrides
+        Fields of `JugglerSetup` to set (on ``setup``, or on the default setup without one).
     """
     check_instance("setup", setup, (JugglerSetup, type(None)), "a JugglerSetup or None")
     if setup is None:
@@ -551,7 +566,16 @@ def tracking_start(impacts: list, timing_tol: float, speed_tol: float) -> int | 
 
 def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
     """Numbers of a run for reports: tracking start, errors from the third and the fifth impact, the
-    epsilon of Definition 3.1 reached after the fifth impact (`epsilon_tracking`), piston range."""
+    epsilon of Definition 3.1 reached after the fifth impact (`epsilon_tracking`), piston range.
+
+    Parameters
+    ----------
+    run : JugglerRun
+        The run (from `run_juggler`).
+    n_steady : int, optional
+        How many of the last impacts give the steady timing offset (5 by default; all of them if
+        there are fewer).
+    """
     layer = run.setup.layer
     tol_t, tol_v = TRACKING_BOUNDS[layer]
     imp = run.impacts

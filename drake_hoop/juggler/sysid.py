@@ -32,7 +32,7 @@ __all__ = ["MocapData", "simulate_mocap", "Arc", "fit_arcs", "SysIdResult", "ide
 class MocapData:
     """Simulated motion-capture recordings, one per drop.
 
-    Attributes
+    Parameters
     ----------
     drops : list of (t, height) arrays
         Sample times (s) and noisy ball heights (m) of each drop.
@@ -144,7 +144,7 @@ def simulate_mocap(params: JugglerParams | None = None, *,
 class Arc:
     """A least-squares parabola ``h = c0 + c1 (t - t_mid) + c2 (t - t_mid)^2`` fitted to one arc.
 
-    Attributes
+    Parameters
     ----------
     rising : bool
     t, h : ndarray
@@ -214,6 +214,15 @@ def fit_arcs(data: MocapData, *, clearance: float = 0.01, min_samples: int = 8) 
     samples next to the apex (whose side of the friction switch is uncertain). Arcs with fewer than
     ``min_samples`` samples are dropped.
 
+    Parameters
+    ----------
+    data : MocapData
+        The recorded drops (time and ball height per drop) and the piston's height.
+    clearance : float, optional
+        Samples less than this above the piston are left out, m (>= 0; 0.01 by default).
+    min_samples : int, optional
+        The fewest samples an arc may have (>= 3, a parabola's coefficients; 8 by default).
+
     Returns
     -------
     list of Arc
@@ -245,7 +254,7 @@ def fit_arcs(data: MocapData, *, clearance: float = 0.01, min_samples: int = 8) 
 class SysIdResult:
     """Estimates of Table I with their spread.
 
-    Attributes
+    Parameters
     ----------
     a_fu, a_fd, e : dict
         ``mean``, ``std``, ``n``, ``standard_error`` (std / sqrt(n)) and ``normalised_residual``
