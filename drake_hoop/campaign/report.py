@@ -38,7 +38,15 @@ def columns(settings: CampaignSettings) -> list:
 
 
 def format_row(settings: CampaignSettings, row: dict) -> list:
-    """A row as the table's text fields (floats in full precision, None as empty)."""
+    """A row as the table's text fields (floats in full precision, None as empty).
+
+    Parameters
+    ----------
+    settings : CampaignSettings
+        The campaign, whose kind sets the table's columns (`columns`).
+    row : dict
+        A trial's result by column name; missing columns are written empty.
+    """
     out = []
     for name in columns(settings):
         value = row.get(name)
@@ -55,6 +63,13 @@ def format_row(settings: CampaignSettings, row: dict) -> list:
 
 def parse_row(settings: CampaignSettings, fields: list) -> dict:
     """The row back from its text fields.
+
+    Parameters
+    ----------
+    settings : CampaignSettings
+        The campaign, whose kind sets the table's columns (`columns`).
+    fields : list of str
+        One line of the table, split into its text fields.
 
     Raises
     ------
@@ -88,6 +103,15 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple:
 
     For k successes in n trials, p = k / n: centre (p + z^2 / 2n) / (1 + z^2 / n), half-width
     z sqrt(p (1 - p) / n + z^2 / 4n^2) / (1 + z^2 / n).
+
+    Parameters
+    ----------
+    successes : int
+        Number of successes k.
+    trials : int
+        Number of trials n (>= 0).
+    z : float, optional
+        The normal quantile of the confidence level (`Z_95`, 1.96: 95 %, by default).
     """
     if trials == 0:
         return 0.0, 1.0
@@ -110,6 +134,13 @@ def summarize(settings: CampaignSettings, rows) -> dict:
     """Counts and success rates: overall and per sweep point (with the 95 % Wilson interval).
 
     Only rows of the campaign's trials (index below ``settings.total_trials``) count.
+
+    Parameters
+    ----------
+    settings : CampaignSettings
+        The campaign (its sweep points, kind and ``total_trials``).
+    rows : iterable of dict
+        The trials' rows (as `parse_row` gives them).
     """
     rows = [r for r in rows if r["trial"] < settings.total_trials]
     points = settings.points()
@@ -134,7 +165,15 @@ def summarize(settings: CampaignSettings, rows) -> dict:
 
 def outcome_figure(settings: CampaignSettings, summary: dict):
     """Success rate with its 95 % Wilson interval against the sweep's variable, one series per
-    variant (latency: compensation on and off); returns the matplotlib figure."""
+    variant (latency: compensation on and off); returns the matplotlib figure.
+
+    Parameters
+    ----------
+    settings : CampaignSettings
+        The campaign (its kind picks the x axis and the series).
+    summary : dict
+        Its `summarize` result.
+    """
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")

@@ -39,9 +39,10 @@ _WINDOW_PER_THREAD = 8
 class CampaignResult:
     """A campaign's rows (sorted by trial) and how they came about.
 
-    Attributes
+    Parameters
     ----------
     settings : CampaignSettings
+        The campaign that was run.
     rows : list of dict
         Every trial of the campaign, reused and computed.
     computed, reused : int
@@ -92,6 +93,17 @@ def dask_client(client=None, scheduler: str | None = None, workers: int | None =
     """A Dask client: ``client`` as given, one connected to ``scheduler``, or a local cluster of
     ``workers`` single-threaded worker processes (all cores by default); closed on exit if made
     here.
+
+    Parameters
+    ----------
+    client : distributed.Client, optional
+        A client to use as it is (not closed here).
+    scheduler : str, optional
+        Address of a running Dask scheduler, e.g. ``tcp://127.0.0.1:8786`` (connection timeout
+        `CONNECT_TIMEOUT_S`, 10 s).
+    workers : int, optional
+        Number of local single-threaded worker processes, 1 to `MAX_WORKERS` (256); the machine's
+        core count by default.
 
     Raises
     ------

@@ -80,7 +80,15 @@ def _period(name, value):
 
 
 def trial_seed(seed: int, replicate: int) -> np.random.SeedSequence:
-    """The seed sequence of replicate ``replicate`` of a campaign with seed ``seed``."""
+    """The seed sequence of replicate ``replicate`` of a campaign with seed ``seed``.
+
+    Parameters
+    ----------
+    seed : int
+        The campaign's seed.
+    replicate : int
+        The replicate's index (the trial index divided by the number of sweep points).
+    """
     return np.random.SeedSequence((int(seed), int(replicate)))
 
 

@@ -51,6 +51,13 @@ def trial_inputs(settings: CampaignSettings, index: int) -> dict:
 
     Rig kinds draw `draw_perturbation` ``(seed, replicate)`` (with the point's spread, or
     ``mismatch``); juggle draws the noise seed from `trial_seed`.
+
+    Parameters
+    ----------
+    settings : CampaignSettings
+        The campaign.
+    index : int
+        The trial's index, in [0, ``settings.total_trials``); trials cycle through the sweep points.
     """
     number, replicate = settings.point_of(index)
     point = settings.points()[number]
@@ -108,6 +115,13 @@ def _base_config(settings: CampaignSettings):
 def prepare_context(settings: CampaignSettings, plan=None) -> dict:
     """What every trial of a rig campaign shares, ready to ship to the workers: the task's plan
     (planned here with its defaults unless given) as plain data. Juggle needs none.
+
+    Parameters
+    ----------
+    settings : CampaignSettings
+        The campaign (its kind, task and rig settings).
+    plan : PlannedTrajectory, optional
+        The task's plan; planned here with the task's defaults if None (the default).
 
     Raises
     ------
