@@ -48,6 +48,13 @@ def read_table(path, settings: CampaignSettings) -> list:
     """The finished rows of ``path`` (none if it does not exist); a partial last line is dropped
     and cut from the file, so that appending goes on from a whole row.
 
+    Parameters
+    ----------
+    path : str or Path
+        The campaign's table (CSV).
+    settings : CampaignSettings
+        The campaign; the table's header must be the columns of its kind.
+
     Raises
     ------
     ValueError
@@ -81,7 +88,15 @@ def read_table(path, settings: CampaignSettings) -> list:
 
 
 class TableWriter:
-    """Appends rows to the table, each flushed at once (synced to disk at most once a second)."""
+    """Appends rows to the table, each flushed at once (synced to disk at most once a second).
+
+    Parameters
+    ----------
+    path : str or Path
+        The table (CSV) to append to; a missing or empty file is started with the header.
+    settings : CampaignSettings
+        The campaign, whose kind sets the columns.
+    """
 
     def __init__(self, path, settings: CampaignSettings):
         self.path, self.settings = pathlib.Path(path), settings
@@ -122,7 +137,22 @@ def _write_sorted(path, settings, rows) -> None:
 
 
 class Progress:
-    """Trials done: a bar redrawn in place on a terminal, otherwise one line a minute."""
+    """Trials done: a bar redrawn in place on a terminal, otherwise one line a minute.
+
+    Parameters
+    ----------
+    label : str
+        Shown at the start of the line.
+    total : int
+        The campaign's number of trials.
+    done, ok : int, optional
+        Trials already finished before this run, and how many of them succeeded (0 by default);
+        the rate and the time left count only the trials run here.
+    stream : file-like, optional
+        Where the progress goes; `sys.stderr` by default.
+    width : int, optional
+        The bar's length, characters (30 by default).
+    """
 
     def __init__(self, label, total, done=0, ok=0, stream=None, width=30):
         self.label, self.total, self.width = label, total, width

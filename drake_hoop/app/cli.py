@@ -63,6 +63,13 @@ class OnelineParser(argparse.ArgumentParser):
 class stage:
     """Context manager printing one progress line per stage with its wall time.
 
+    Parameters
+    ----------
+    name : str
+        The stage's name, shown in brackets.
+    stream : file-like, optional
+        Where the lines go; `sys.stdout` by default.
+
     Examples
     --------
     >>> with stage("planning"):  # doctest: +SKIP

@@ -38,23 +38,27 @@ __all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_in
 class Stage:
     """One section of the demo page.
 
-    Attributes
+    Parameters
     ----------
     key : str
         Folder name under the output directory.
     title : str
+        Heading of the section.
     story : str
         One paragraph shown above the results.
-    diagrams : tuple of str
-        Names of `drake_hoop.app.pictures.DIAGRAMS` pictured in this section.
-    status : str
-        ``"done"``, ``"failed"`` or ``"skipped"``.
-    seconds : float
-    summary : dict
+    diagrams : tuple of str, optional
+        Names of `drake_hoop.app.pictures.DIAGRAMS` pictured in this section; none by default.
+    status : str, optional
+        ``"done"``, ``"failed"`` or ``"skipped"``; ``"pending"`` (the default) before the stage
+        runs.
+    seconds : float, optional
+        Wall-clock time the stage took, s (shown for a stage done or failed); 0 by default.
+    summary : dict, optional
         Numbers shown in the table (nested dicts are flattened).
-    files : list of Path
+    files : list of Path, optional
         Everything the stage wrote.
-    error : str
+    error : str, optional
+        The traceback of a failed stage, shown on the page; empty by default.
     """
 
     key: str
@@ -280,7 +284,17 @@ pre.error { background: #fee; padding: .5em; overflow-x: auto; font-size: 85%; }
 
 
 def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) -> pathlib.Path:
-    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram)."""
+    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram).
+
+    Parameters
+    ----------
+    out : Path
+        The demo's output folder (the stages' files are linked relative to it).
+    stages : list of Stage
+        The sections, in page order.
+    total_seconds : float
+        Wall-clock time of the whole demo, s, shown at the top.
+    """
     esc = html.escape
     nav = " | ".join(f'<a href="#{s.key}">{esc(s.title.split(":")[0])}</a>' for s in stages)
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")

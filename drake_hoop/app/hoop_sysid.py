@@ -42,7 +42,17 @@ def sysid_figure(result):
 
 
 def write_hoop_sysid_outputs(result, out: Path, *, figure: bool = True) -> list:
-    """Write ``hoop_sysid.json``, ``hoop_sysid.md`` and ``hoop_sysid.png``; return the paths."""
+    """Write ``hoop_sysid.json``, ``hoop_sysid.md`` and ``hoop_sysid.png``; return the paths.
+
+    Parameters
+    ----------
+    result : HoopIdentification
+        The identification (from `identify_hoop`), with its record.
+    out : Path
+        The folder to write into.
+    figure : bool, optional
+        Also draw and save the figure (True by default).
+    """
     out = Path(out)
     record = result.record
     settings = dict(excitation=record.excitation, amplitude_rad_s2=record.amplitude,

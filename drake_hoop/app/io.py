@@ -79,6 +79,13 @@ def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Pat
 
     ``len(written_files())`` before a run and ``written_files(since=that)`` after it give the
     run's own files; ``suffix`` (e.g. ``".npz"``) keeps those with that suffix.
+
+    Parameters
+    ----------
+    since : int, optional
+        Index of the first file to list, in write order (0 by default: all of them).
+    suffix : str, optional
+        Keep only files with this suffix (e.g. ``".npz"``); None (the default) keeps all.
     """
     return [p for p in _WRITTEN[since:] if suffix is None or p.suffix == suffix]
 
@@ -86,6 +93,13 @@ def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Pat
 @contextlib.contextmanager
 def atomic_write(path, mode: str = "wb"):
     """Open a temporary file beside ``path``; rename it to ``path`` when the block succeeds.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    mode : str, optional
+        The open mode, ``"wb"`` (the default) or ``"w"`` (text, UTF-8).
 
     Examples
     --------
@@ -143,34 +157,77 @@ def jsonable(value):
 
 
 def write_json(path, data) -> pathlib.Path:
-    """Write ``data`` (made `jsonable`) as indented JSON, atomically; return the path."""
+    """Write ``data`` (made `jsonable`) as indented JSON, atomically; return the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    data : object
+        Dicts, lists, numbers, strings, numpy values, dataclasses, enums and paths (made JSON
+        types by `jsonable`; a non-finite number becomes ``null``).
+    """
     text = json.dumps(jsonable(data), indent=2, allow_nan=False) + "\n"
     return write_text(path, text)
 
 
 def write_text(path, text: str) -> pathlib.Path:
-    """Write ``text`` to ``path`` atomically; return the path."""
+    """Write ``text`` to ``path`` atomically; return the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    text : str
+        The text, written as UTF-8.
+    """
     with atomic_write(path, "w") as f:
         f.write(text)
     return pathlib.Path(path)
 
 
 def copy_file(source, path) -> pathlib.Path:
-    """Copy the file ``source`` to ``path`` atomically; return the path."""
+    """Copy the file ``source`` to ``path`` atomically; return the path.
+
+    Parameters
+    ----------
+    source : str or Path
+        The file to copy.
+    path : str or Path
+        The copy's path.
+    """
     with open(source, "rb") as src, atomic_write(path, "wb") as f:
         shutil.copyfileobj(src, f)
     return pathlib.Path(path)
 
 
 def save_npz(path, **arrays) -> pathlib.Path:
-    """Write ``arrays`` to the ``.npz`` file ``path`` atomically; return the path."""
+    """Write ``arrays`` to the ``.npz`` file ``path`` atomically; return the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file to write.
+    **arrays
+        The arrays by name, as for `numpy.savez`.
+    """
     with atomic_write(path, "wb") as f:
         np.savez(f, **arrays)
     return pathlib.Path(path)
 
 
 def save_figure(fig, path, **savefig_options) -> pathlib.Path:
-    """Save a matplotlib figure atomically (the format from the suffix), close it, return the path."""
+    """Save a matplotlib figure atomically (the format from the suffix), close it, return the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure; it is closed afterwards, saved or not.
+    path : str or Path
+        The file to write; its suffix gives the format (``png`` without one).
+    **savefig_options
+        Further options of `Figure.savefig` (``dpi`` is 120 unless given).
+    """
     import matplotlib.pyplot as plt
 
     path = pathlib.Path(path)

@@ -26,7 +26,19 @@ __all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "w
 
 
 def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: dict | None = None) -> list:
-    """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths."""
+    """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths.
+
+    Parameters
+    ----------
+    run : JugglerRun
+        The run to write.
+    out : Path
+        The folder to write into.
+    figures : bool, optional
+        Also draw and save the PNGs (True by default).
+    extra_runs : dict of str to JugglerRun, optional
+        Further runs, by label, drawn beside ``run`` in the impact error figure.
+    """
     from ..juggler import figures as figs
 
     out = Path(out)
@@ -63,7 +75,19 @@ def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: di
 
 
 def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> list:
-    """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths."""
+    """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths.
+
+    Parameters
+    ----------
+    data : MocapData
+        The recordings identified.
+    result : SysIdResult
+        The identification of ``data``.
+    out : Path
+        The folder to write into.
+    figures : bool, optional
+        Also draw and save the figure (True by default).
+    """
     from ..juggler import figures as figs
     from ..juggler.sysid import format_table, table_rows
 
@@ -145,6 +169,14 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     Runs the ideal loop at T_r = 0.2 s (with the clipped ramp for comparison), the implementation
     layer, the restitution mismatch without and with online estimation, the ramp responses and the
     system identification.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The output folder (created if needed).
+    quick : bool, optional
+        Shorter runs (6 periods instead of 10, three drops instead of six for the identification);
+        False by default.
 
     Returns
     -------

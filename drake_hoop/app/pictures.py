@@ -114,7 +114,15 @@ def normalize_graphviz(text: str) -> str:
 
 
 def graphviz_source(diagram, max_depth: int = MAX_DEPTH) -> str:
-    """The normalised Graphviz source of ``diagram`` (see `normalize_graphviz`)."""
+    """The normalised Graphviz source of ``diagram`` (see `normalize_graphviz`).
+
+    Parameters
+    ----------
+    diagram : Diagram
+        The built Drake diagram.
+    max_depth : int, optional
+        How many levels of nested diagrams to draw (`MAX_DEPTH`, 2, by default).
+    """
     return normalize_graphviz(diagram.GetGraphvizString(max_depth=max_depth))
 
 
@@ -138,6 +146,13 @@ def render_svg(source: str, path) -> pathlib.Path:
 def write_diagram(name: str, out_dir=DEFAULT_DIR) -> tuple[pathlib.Path, pathlib.Path]:
     """Build diagram ``name`` and write ``<out_dir>/<name>.dot`` and ``<name>.svg``.
 
+    Parameters
+    ----------
+    name : str
+        A key of `DIAGRAMS`.
+    out_dir : str or Path, optional
+        The folder to write into (created if needed); the repository's ``diagrams/`` by default.
+
     Returns
     -------
     (Path, Path)
@@ -152,7 +167,17 @@ def write_diagram(name: str, out_dir=DEFAULT_DIR) -> tuple[pathlib.Path, pathlib
 
 
 def write_all(out_dir=DEFAULT_DIR, names=None, stream=None) -> list[pathlib.Path]:
-    """Write the pictures of ``names`` (default all of `DIAGRAMS`); returns the SVG paths."""
+    """Write the pictures of ``names`` (default all of `DIAGRAMS`); returns the SVG paths.
+
+    Parameters
+    ----------
+    out_dir : str or Path, optional
+        The folder to write into; the repository's ``diagrams/`` by default.
+    names : iterable of str, optional
+        Keys of `DIAGRAMS`; all of them by default.
+    stream : file-like, optional
+        Where the progress lines go (`stage`); standard output by default.
+    """
     written = []
     for name in names or DIAGRAMS:
         with stage(f"diagram {name}", stream):
@@ -162,6 +187,13 @@ def write_all(out_dir=DEFAULT_DIR, names=None, stream=None) -> list[pathlib.Path
 
 def check_all(out_dir=DEFAULT_DIR, names=None) -> dict[str, str]:
     """Compare each committed ``.dot`` with the diagram the code builds now.
+
+    Parameters
+    ----------
+    out_dir : str or Path, optional
+        The folder of the committed pictures; the repository's ``diagrams/`` by default.
+    names : iterable of str, optional
+        Keys of `DIAGRAMS`; all of them by default.
 
     Returns
     -------

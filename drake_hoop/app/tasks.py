@@ -43,7 +43,15 @@ def _arg(args, name, default):
 def rig_config_from_args(args, **settings) -> RigConfig:
     """The rig loop's `RigConfig` from the optional ``args`` attributes
     ``latency_periods`` (2), ``seed`` (0), ``no_compensation`` (False) and ``dropout`` (0),
-    and ``settings``; a latency of 0 stays 0."""
+    and ``settings``; a latency of 0 stays 0.
+
+    Parameters
+    ----------
+    args : argparse.Namespace or None
+        The parsed CLI arguments; missing or None attributes take the defaults above.
+    **settings
+        Further `RigConfig` settings (e.g. ``plant_params``).
+    """
     return RigConfig(latency_periods=_arg(args, "latency_periods", 2),
                           seed=_arg(args, "seed", 0),
                           compensate_delay=not _arg(args, "no_compensation", False),
@@ -60,8 +68,18 @@ def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
 
     Parameters
     ----------
+    task_name : {"task1", "task2", "swing"}
+        The task (a key of `TASKS`).
+    plan : PlannedTrajectory
+        The task's plan.
+    args : argparse.Namespace or None
+        The parsed CLI arguments read by `rig_config_from_args`.
+    out_dir : str or Path
+        The output folder (created if needed).
     controller : LeafSystem, optional
         A sampled controller instead of the task's (see `build_rig_diagram`).
+    name : str, optional
+        The files' name without suffix; ``<task>_hardware`` by default.
     **settings
         Further `RigConfig` settings (e.g. ``plant_params``).
 
@@ -88,6 +106,17 @@ def run_rolling_rig(task_name: str, plan, args, out_dir) -> dict:
     """Figure 6 on the rig: the TVLQR and the planned input alone (FF) of a rolling task
     (``task1``, ``swing``) through the rig loop, with the identified rig
     (`HoopParams.identified`) as the true plant.
+
+    Parameters
+    ----------
+    task_name : {"task1", "swing"}
+        The task (a key of `TASKS`).
+    plan : PlannedTrajectory
+        The task's plan.
+    args : argparse.Namespace or None
+        The parsed CLI arguments read by `rig_config_from_args`.
+    out_dir : str or Path
+        The output folder (created if needed).
 
     Returns
     -------
@@ -173,7 +202,23 @@ def run_rolling_outputs(task_name: str, out_dir, quick: bool, plan_options: dict
     the judge of the FB run against the task's target, and the files ``<task_name>.json``,
     ``<task_name>_plan.npz``, ``<task_name>_feedback.npz``, ``<task_name>_feedforward.npz`` and
     ``<task_name>.png``; ``plan_options`` go to the task's ``plan``, ``opts`` as in
-    `run_task1_outputs`."""
+    `run_task1_outputs`.
+
+    Parameters
+    ----------
+    task_name : {"task1", "swing"}
+        The task (a key of `TASKS`).
+    out_dir : str or Path
+        The output folder (created if needed).
+    quick : bool
+        Fewer knots (31 instead of 51) for a fast run.
+    plan_options : dict
+        Keyword arguments of the task's ``plan`` (e.g. ``loops`` and ``direction``, or
+        ``amplitude``); also reported as the run's target.
+    **opts
+        As in `run_task1_outputs`: ``u_max``, ``t_max``, ``knots``, ``psi0`` (0.05 rad),
+        ``loop`` (``"ideal"`` or ``"rig"``), ``meshcat``, ``args``.
+    """
     out = output_dir(out_dir)
     task = TASKS[task_name]
     psi0 = float(opts.get("psi0", 0.05))
