@@ -195,6 +195,15 @@ def test_core_never_imports_viz_argparse_or_pyplot_at_import_time(path):
     assert not bad, f"{_module_name(path)} imports {bad}"
 
 
+@pytest.mark.parametrize("path", [p for p in MODULES if _is(_module_name(p), "drake_hoop.envs")],
+                         ids=_module_name)
+def test_envs_never_import_argparse_viz_or_pyplot_at_import_time(path):
+    # Meshcat and matplotlib load only when an environment renders.
+    bad = [m for m, top in _imports(path) if top and any(
+        _is(m, name) for name in ("argparse", "matplotlib.pyplot", "drake_hoop.viz"))]
+    assert not bad, f"{_module_name(path)} imports {bad}"
+
+
 @pytest.mark.parametrize("path", MODULES, ids=_module_name)
 def test_library_figures_never_switch_the_backend(path):
     if _is(_module_name(path), "drake_hoop.app"):
@@ -269,7 +278,11 @@ def test_functions_are_short(path):
 # argparse is not in these lists: scipy.optimize and scipy.signal import it themselves; that no
 # module of ours imports it outside the app layer is checked on the source above.
 @pytest.mark.parametrize("package, forbidden", [
-    ("drake_hoop", ["drake_hoop.hoop", "drake_hoop.juggler", "drake_hoop.app"]),
+    ("drake_hoop", ["drake_hoop.hoop", "drake_hoop.juggler", "drake_hoop.app", "drake_hoop.envs",
+                    "gymnasium"]),
+    # registering the environments loads none of them
+    ("drake_hoop.envs", ["drake_hoop.hoop", "drake_hoop.juggler", "drake_hoop.app",
+                         "drake_hoop.viz", "matplotlib.pyplot"]),
     ("drake_hoop.hoop", ["drake_hoop.app", "drake_hoop.viz", "drake_hoop.juggler",
                          "matplotlib.pyplot"]),
     ("drake_hoop.juggler", ["drake_hoop.hoop", "drake_hoop.app", "drake_hoop.viz",
