@@ -25,7 +25,7 @@ import drake_hoop.envs as envs
 from drake_hoop.hoop import LOOP, THROW, RigConfig, run_rig
 from drake_hoop.hoop.rig import draw_perturbation, perturbed_config
 from drake_hoop.juggler import JugglerSetup, run_juggler
-from drake_hoop.juggler.loop import STEADY_FROM_IMPACT, TRACKING_BOUNDS, tracking_start
+from drake_hoop.juggler.summary import STEADY_FROM_IMPACT, TRACKING_BOUNDS, tracking_start
 
 TASKS = {"loop": ("drake_hoop/HoopLoop-v0", LOOP), "throw": ("drake_hoop/HoopThrow-v0", THROW)}
 

@@ -7,8 +7,9 @@ from pydrake.systems.analysis import ResetIntegratorFromFlags, Simulator
 from drake_hoop.juggler import JugglerParams, JugglerSetup, build_juggler_diagram, run_juggler
 from drake_hoop.juggler.ballistics import flight_state
 from drake_hoop.hybrid import simulate_hybrid
-from drake_hoop.juggler.loop import (SIMULATION, STEADY_FROM_IMPACT, TRACKING_BOUNDS, _add_sample_log,
-                                     _signal_ports, _with_samples, run_summary, tracking_start)
+from drake_hoop.juggler.loop import SIMULATION, _add_sample_log, _signal_ports, _with_samples
+from drake_hoop.juggler.summary import (STEADY_FROM_IMPACT, TRACKING_BOUNDS, run_summary,
+                                        tracking_start)
 from drake_hoop.juggler.plant import JugglerMode
 from drake_hoop.juggler.piston_plan import POLICIES
 

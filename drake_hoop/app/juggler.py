@@ -16,7 +16,8 @@ from .cli import stage
 from .io import jsonable as _jsonable
 from .io import output_dir as _out_dir
 from .io import save_figure, save_npz, write_json, write_text
-from ..juggler.loop import JugglerSetup, run_juggler, run_summary
+from ..juggler.loop import JugglerSetup, run_juggler
+from ..juggler.summary import run_summary
 from ..juggler.params import JugglerParams
 
 #: Upper bound of ``juggle --periods`` (a run of this many periods takes well under a minute).

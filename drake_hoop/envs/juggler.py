@@ -29,7 +29,7 @@ from ..juggler import (BouncingReference, JugglerMode, JugglerParams, JugglerPla
                        SampledTrackingController, consistent_post_impact_speed, impact_table)
 from ..juggler.hardware import (BounceDetector, BounceSensor, PistonActuator, PistonEncoder,
                                 PistonPID, SavitzkyGolayVelocityEstimator)
-from ..juggler.loop import TRACKING_BOUNDS, tracking_start
+from ..juggler.summary import TRACKING_BOUNDS, tracking_start
 from ..juggler.reference import triggered_reference_state
 
 __all__ = ["JugglerEnv", "JugglerBaseline", "JUGGLER_OBSERVATIONS", "JUGGLER_STATE_OBSERVATION",
@@ -234,7 +234,7 @@ class JugglerEnv(gymnasium.Env):
     def judge(self) -> tuple[bool, str]:
         """Whether every impact from the `STEADY_FROM_IMPACT`-th on tracks the reference within
         the hardware layer's `TRACKING_BOUNDS`; (verdict, reason)."""
-        from ..juggler.loop import STEADY_FROM_IMPACT
+        from ..juggler.summary import STEADY_FROM_IMPACT
 
         impacts = self.impacts()
         tol_t, tol_v = TRACKING_BOUNDS["hardware"]

@@ -26,15 +26,17 @@ hardware
 sysid
     Identification of a_fu, a_fd, e from simulated motion capture (section IV-A, Table I).
 loop
-    The closed loop: `build_juggler_diagram`, `run_juggler`, `impact_table`, `run_summary`.
+    The closed loop: `build_juggler_diagram`, `run_juggler`.
+summary
+    How a run tracked: `impact_table`, `tracking_start`, `epsilon_tracking`, `run_summary`.
 figures
     The paper's figures 4-7, 9, 10 and the comparisons.
 """
 
 from .ballistics import kappa_c
 from .controller import HybridTrackingController, PistonTracking, SampledTrackingController
-from .loop import (JugglerRun, JugglerSetup, build_juggler_diagram, impact_table, run_juggler,
-                       run_summary)
+from .loop import JugglerRun, JugglerSetup, build_juggler_diagram, run_juggler
+from .summary import impact_table, run_summary
 from .hardware import ramp_response
 from .params import JugglerParams, consistent_post_impact_speed
 from .piston_plan import plan_piston_reference

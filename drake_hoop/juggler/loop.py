@@ -2,7 +2,8 @@
 
 `build_juggler_diagram` wires plant, reference, controller and, for ``layer="hardware"``, the
 implementation layer of section IV-B as separate systems with named ports; `run_juggler` simulates it
-through `drake_hoop.hybrid.simulate_hybrid` and `impact_table` compares the impacts with the reference.
+through `drake_hoop.hybrid.simulate_hybrid`; its impacts against the reference's are judged in
+`drake_hoop.juggler.summary`.
 """
 
 from __future__ import annotations
@@ -23,10 +24,10 @@ from .controller import HybridTrackingController, PistonTracking, SampledTrackin
 from .params import JugglerParams
 from .plant import JugglerPlant
 from .reference import BouncingReference, triggered_reference_state
+from .summary import impact_table
 
 __all__ = ["LAYERS", "JugglerSetup", "JugglerRun", "build_juggler_diagram", "run_juggler",
-           "impact_table", "first_impact_time", "TRACKING_BOUNDS", "tracking_start", "run_summary",
-           "epsilon_tracking", "STEADY_FROM_IMPACT", "DEFAULT_ACCURACY", "SIMULATION"]
+           "first_impact_time", "DEFAULT_ACCURACY", "SIMULATION"]
 
 LAYERS = ("ideal", "hardware")
 
@@ -439,174 +440,3 @@ def run_juggler(setup: JugglerSetup | None = None, t_final: float | None = None,
                  else np.zeros(0))
     return JugglerRun(setup, traj, impact_table(traj, ref_times, reference.r2_star),
                       ref_times, reference.r2_star, float(start))
-
-
-def impact_table(traj: HybridTrajectory, reference_impacts, r2_star: float) -> list:
-    """Per ball-piston impact: time, nearest reference impact, timing and speed errors.
-
-    Parameters
-    ----------
-    traj : HybridTrajectory
-        A juggler run (state columns x11, x12, x21, x22).
-    reference_impacts : array_like
-        The reference's impact times, s.
-    r2_star : float
-        Reference post-impact speed, m/s.
-
-    Returns
-    -------
-    list of dict
-        ``index`` (1-based), ``t``, ``t_ref``, ``timing_error_s`` (t - t_ref), ``speed_error_m_s``
-        (ball post-impact speed - r2*), ``x12_before``, ``x12_after``, ``x21``, ``x22_before``.
-    """
-    ref = np.asarray(reference_impacts, dtype=float)
-    rows = []
-    # An impact is a jump after which the ball sits on the piston with a new velocity; find them by
-    # pre/post sample pairs at the same instant with a change of x12 (stop hits leave x12 alone).
-    t, x, j = traj.t, traj.state, traj.j
-    for i in range(1, len(t)):
-        if j[i] == j[i - 1] + 1 and t[i] == t[i - 1] and x[i, 0] == x[i, 2] and x[i, 1] != x[i - 1, 1]:
-            t_ref = float(ref[np.argmin(np.abs(ref - t[i]))]) if ref.size else math.nan
-            rows.append(dict(index=len(rows) + 1, t=float(t[i]), t_ref=t_ref,
-                             timing_error_s=float(t[i] - t_ref),
-                             speed_error_m_s=float(x[i, 1] - r2_star),
-                             x12_before=float(x[i - 1, 1]), x12_after=float(x[i, 1]),
-                             x21=float(x[i, 2]), x22_before=float(x[i - 1, 3])))
-    return rows
-
-
-#: (timing, speed) bounds of tracking: for the ideal loop; for the implementation layer, looser
-#: ones that cover its detection (a sample either way) and estimate noise.
-TRACKING_BOUNDS = {"ideal": (2e-3, 0.02), "hardware": (3e-3, 0.03)}
-#: The impact from which the steady-state errors and epsilon are reported (the implementation layer
-#: needs two bounces to learn the ball's speed and three more to converge).
-STEADY_FROM_IMPACT = 5
-
-
-def _on_grid(t, j, values, grid):
-    """``values`` at the ``grid`` times, interpolated linearly within each arc (never across a jump)."""
-    i = np.clip(np.searchsorted(t, grid, side="right") - 1, 0, len(t) - 1)
-    nxt = np.minimum(i + 1, len(t) - 1)
-    same_arc = (j[nxt] == j[i]) & (t[nxt] > t[i])
-    span = np.where(same_arc, t[nxt] - t[i], 1.0)
-    w = np.where(same_arc, (grid - t[i]) / span, 0.0)[:, None]
-    return values[i] * (1 - w) + values[nxt] * w
-
-
-def epsilon_tracking(t, j, ball, reference, t_from: float, resolution: float = 1e-4) -> float:
-    """The smallest epsilon of Definition 3.1 for which the ball and the reference are epsilon-close
-    after ``t_from``: every (t, x1) has a reference point (t', r) with ``|t - t'| <= eps`` and
-    ``|x1 - r| <= eps`` (Euclidean norm of height, m, and velocity, m/s), and the other way round.
-
-    Both arcs are read on a grid of ``resolution`` seconds, so time shifts are resolved to that step
-    and epsilon to about ``g_d * resolution`` (a velocity error across a jump); the first and the
-    last ``eps`` of the window (where the shifts would run past it) are left out.
-
-    Parameters
-    ----------
-    t, j : ndarray (n,)
-        Sample times (jump instants twice) and jump counters of the ball's record.
-    ball : ndarray (n, 2)
-        x1 = (x11, x12) at those samples.
-    reference : callable
-        ``reference(t)`` -> (r1, r2), the reference's closed form (post-jump at its jump times).
-    t_from : float
-        T of the definition, s.
-    resolution : float
-        Grid step, s.
-    """
-    t = np.asarray(t, dtype=float)
-    grid = np.arange(t_from, t[-1], resolution)
-    if grid.size < 2:
-        return float("nan")
-    x1 = _on_grid(t, np.asarray(j), np.asarray(ball, dtype=float), grid)
-    r = np.array([reference(tg) for tg in grid], dtype=float)
-
-    # eps_i = min over time shifts s of max(|s| resolution, |x1(t_i) - r(t_i + s)|): the smallest
-    # epsilon that point i needs. Shifts go outwards until they cannot lower the worst point.
-    n = grid.size
-    need_ball, need_reference = np.full(n, np.inf), np.full(n, np.inf)
-    for k in range(n // 2):
-        reach = k * resolution
-        for shift in ((k, -k) if k else (0,)):
-            lo, hi = max(0, -shift), min(n, n - shift)
-            d = np.maximum(np.sqrt(((x1[lo:hi] - r[lo + shift:hi + shift]) ** 2).sum(axis=1)), reach)
-            np.minimum(need_ball[lo:hi], d, out=need_ball[lo:hi])
-            np.minimum(need_reference[lo + shift:hi + shift], d,
-                       out=need_reference[lo + shift:hi + shift])
-        # Grid points within k of the window's ends have fewer candidates: leave out k at each
-        # end (at the start, a jump of the other arc just after t_from would have its match before
-        # the window).
-        end = n - k if k else n
-        worst = max(need_ball[k:end].max(), need_reference[k:end].max())
-        if worst <= (k + 1) * resolution:
-            return float(worst)
-    return float("nan")  # the record after t_from is too short for such an epsilon
-
-
-def tracking_start(impacts: list, timing_tol: float, speed_tol: float) -> int | None:
-    """The first impact index from which every impact is within both bounds (None if none is).
-
-    Parameters
-    ----------
-    impacts : list of dict
-        `impact_table` rows.
-    timing_tol, speed_tol : float
-        Bounds on ``|timing_error_s|`` (s) and ``|speed_error_m_s|`` (m/s).
-    """
-    start = None
-    for row in impacts:
-        ok = abs(row["timing_error_s"]) <= timing_tol and abs(row["speed_error_m_s"]) <= speed_tol
-        if ok and start is None:
-            start = row["index"]
-        elif not ok:
-            start = None
-    return start
-
-
-def run_summary(run: JugglerRun, n_steady: int = 5) -> dict:
-    """Numbers of a run for reports: tracking start, errors from the third and the fifth impact, the
-    epsilon of Definition 3.1 reached after the fifth impact (`epsilon_tracking`), piston range.
-
-    Parameters
-    ----------
-    run : JugglerRun
-        The run (from `run_juggler`).
-    n_steady : int, optional
-        How many of the last impacts give the steady timing offset (5 by default; all of them if
-        there are fewer).
-    """
-    layer = run.setup.layer
-    tol_t, tol_v = TRACKING_BOUNDS[layer]
-    imp = run.impacts
-    later = imp[2:]
-    x21 = run.trajectory.column("x21")
-    p = run.setup.plant_params
-    steady = imp[-n_steady:] if len(imp) >= n_steady else imp
-    settled = imp[STEADY_FROM_IMPACT - 1:]
-    tr = run.trajectory
-    eps = None
-    if settled:
-        ball = np.column_stack([tr.column("x11"), tr.column("x12")])
-        eps = epsilon_tracking(tr.t, tr.j, ball, run.reference_state, settled[0]["t"])
-    return dict(
-        period=run.setup.period, layer=layer, policy=run.setup.policy,
-        restitution_true=p.e, restitution_assumed=run.setup.believed.e,
-        estimate_restitution=run.setup.estimate_restitution,
-        restitution_final=float(run.trajectory.signals["restitution"][-1, 0]),
-        n_impacts=len(imp), r2_star=run.r2_star,
-        bounds=dict(timing_s=tol_t, speed_m_s=tol_v),
-        tracking_from_impact=tracking_start(imp, tol_t, tol_v),
-        max_abs_timing_error_from_third_s=max((abs(r["timing_error_s"]) for r in later), default=None),
-        max_abs_speed_error_from_third_m_s=max((abs(r["speed_error_m_s"]) for r in later), default=None),
-        steady_timing_offset_s=float(np.mean([r["timing_error_s"] for r in steady])) if steady else None,
-        piston_range_m=[float(x21.min()), float(x21.max())],
-        stroke_m=[p.x21_min, p.x21_max],
-        max_abs_timing_error_from_impact_5_s=max((abs(r["timing_error_s"]) for r in settled),
-                                                 default=None),
-        max_abs_speed_error_from_impact_5_m_s=max((abs(r["speed_error_m_s"]) for r in settled),
-                                                  default=None),
-        epsilon_tracking=dict(epsilon=eps, after_impact=STEADY_FROM_IMPACT,
-                              after_t_s=settled[0]["t"] if settled else None),
-        piston_inside_stroke=bool(x21.min() >= p.x21_min - 1e-9 and x21.max() <= p.x21_max + 1e-9),
-    )
