@@ -99,6 +99,13 @@ def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Pat
 
     ``len(written_files())`` before a run and ``written_files(since=that)`` after it give the
     run's own files; ``suffix`` (e.g. ``".npz"``) keeps those with that suffix.
+
+    Parameters
+    ----------
+    since : int, optional
+        Index of the first file to list, in write order (0 by default: all of them).
+    suffix : str, optional
+        Keep only files with this suffix (e.g. ``".npz"``); None (the default) keeps all.
     """
     return [p for p in _WRITTEN[since:] if suffix is None or p.suffix == suffix]
 
@@ -109,6 +116,13 @@ def atomic_write(path, mode: str = "wb"):
 
     Inside a `run_set` of a folder holding ``path``, the file it replaces is kept until the set
     ends. An `OSError` (a full disk, a folder in the way) names ``path``, not the temporary file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder must exist.
+    mode : str, optional
+        The open mode, ``"wb"`` (the default) or ``"w"`` (text, UTF-8).
 
     Examples
     --------
@@ -350,6 +364,14 @@ def write_json(path, data) -> pathlib.Path:
 
     Its `TIMING_KEYS` fields, at any depth, go to the folder's `TIMINGS` file instead, under the
     file's name and the same nesting (a list of dicts becomes a list too).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    data : object
+        Dicts, lists, numbers, strings, numpy values, dataclasses, enums and paths (made JSON
+        types by `jsonable`; a non-finite number becomes ``null``).
     """
     path = pathlib.Path(path)
     data, timings = _split_timings(jsonable(data))
@@ -392,28 +414,62 @@ def _record_timings(path: pathlib.Path, timings) -> None:
 
 
 def write_text(path, text: str) -> pathlib.Path:
-    """Write ``text`` to ``path`` atomically; return the path."""
+    """Write ``text`` to ``path`` atomically; return the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    text : str
+        The text, written as UTF-8.
+    """
     with atomic_write(path, "w") as f:
         f.write(text)
     return pathlib.Path(path)
 
 
 def copy_file(source, path) -> pathlib.Path:
-    """Copy the file ``source`` to ``path`` atomically; return the path."""
+    """Copy the file ``source`` to ``path`` atomically; return the path.
+
+    Parameters
+    ----------
+    source : str or Path
+        The file to copy.
+    path : str or Path
+        The copy's path.
+    """
     with open(source, "rb") as src, atomic_write(path, "wb") as f:
         shutil.copyfileobj(src, f)
     return pathlib.Path(path)
 
 
 def save_npz(path, **arrays) -> pathlib.Path:
-    """Write ``arrays`` to the ``.npz`` file ``path`` atomically; return the path."""
+    """Write ``arrays`` to the ``.npz`` file ``path`` atomically; return the path.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.npz`` file to write.
+    **arrays
+        The arrays by name, as for `numpy.savez`.
+    """
     with atomic_write(path, "wb") as f:
         np.savez(f, **arrays)
     return pathlib.Path(path)
 
 
 def save_figure(fig, path, **savefig_options) -> pathlib.Path:
-    """Save a matplotlib figure atomically (the format from the suffix), close it, return the path."""
+    """Save a matplotlib figure atomically (the format from the suffix), close it, return the path.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure; it is closed afterwards, saved or not.
+    path : str or Path
+        The file to write; its suffix gives the format (``png`` without one).
+    **savefig_options
+        Further options of `Figure.savefig` (``dpi`` is 120 unless given).
+    """
     import matplotlib.pyplot as plt
 
     path = pathlib.Path(path)
