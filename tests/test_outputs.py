@@ -199,10 +199,9 @@ def test_a_failed_rerun_is_one_line_and_leaves_whole_files(tmp_path, run_cli, mo
     got, err = run_cli(["drop", "--t-final", "0.03", "--out", str(tmp_path)])
     assert got == code
     assert len(err) == 1 and says in err[0], err
-    assert (tmp_path / "drop.png").read_bytes() == before["drop.png"]  # the old one, whole
+    # The run's files are one set: the earlier run's record and figure, both unchanged.
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
     assert leftovers(tmp_path) == []
-    with np.load(tmp_path / "drop.npz") as data:  # the new record, whole
-        assert data["t"][-1] == pytest.approx(0.03)
 
 
 @pytest.mark.parametrize("swallowed_as", [TypeError("incompatible function arguments"), None],
@@ -290,4 +289,4 @@ def test_ctrl_c_during_a_run_is_one_line_exit_130_and_no_partial_file(tmp_path):
         child.kill()
     assert child.returncode == 130, err
     assert err.strip().splitlines() == ["drake-hoop drop: error: interrupted"]
-    assert sorted(p.name for p in out.iterdir()) == []  # interrupted before any file was complete
+    assert not out.exists()  # the run's folder, new and left empty, is removed too

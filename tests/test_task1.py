@@ -269,7 +269,9 @@ def test_sampled_controller_at_50_hz_still_completes(plan, design):
 def test_task1_command_writes_the_files(tmp_path):
     assert main(["task1", "--out", str(tmp_path), "--quick"]) == 0
     summary = json.loads((tmp_path / "task1.json").read_text())
-    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver", "solve_time_s"}
+    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver"}
+    timings = json.loads((tmp_path / "timings.json").read_text())["task1.json"]
+    assert "solve_time_s" not in summary["plan"] and timings["plan"]["solve_time_s"] > 0
     for run in ("feedback", "feedforward"):
         assert set(summary[run]) >= {"completed_loop", "left_hoop", "final_error"}
     assert summary["feedback"]["completed_loop"]

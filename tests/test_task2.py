@@ -246,7 +246,9 @@ def test_balancing_lqr_treats_psi_and_psi_plus_2pi_alike(turns):
 def test_task2_command_writes_the_files(tmp_path):
     assert main(["task2", "--out", str(tmp_path), "--quick"]) == 0
     summary = json.loads((tmp_path / "task2.json").read_text())
-    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver", "solve_time_s"}
+    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver"}
+    timings = json.loads((tmp_path / "timings.json").read_text())["task2.json"]
+    assert "solve_time_s" not in summary["plan"] and timings["plan"]["solve_time_s"] > 0
     assert set(summary["release"]) >= {"psi", "psi_dot", "theta_dot"}
     assert {"theta_dot_des", "predicted_landing", "closed_loop"} <= set(summary)
     assert summary["closed_loop"]["landed"] and summary["closed_loop"]["stayed_on_inner"]
