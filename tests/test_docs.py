@@ -286,7 +286,7 @@ def test_the_regions_levels_are_as_documented(region):
 
 @pytest.mark.slow
 def test_the_funnel_is_as_documented(loop_plan):
-    from drake_hoop.hoop.analysis.regions import loop_funnel
+    from drake_hoop.hoop.analysis.falsification import loop_funnel
 
     text = _page("regions.md")
     funnel = loop_funnel(loop_plan, samples=8, iterations=6, seed=0)  # as `drake-hoop roa funnel`
