@@ -49,7 +49,7 @@ NAN, INF = float("nan"), float("inf")
     (["drop", "--max-wall-time", "1e9"], "--max-wall-time: expected a number of magnitude <= 3600"),
     (["drop", "--max-wall-time", "0"], "--max-wall-time: expected a number > 0"),
     (["juggle", "--period", "0.05"], "0.1"),
-    (["juggle", "--periods", "100000"], "--periods must be at most"),
+    (["juggle", "--n-periods", "100000"], "--n-periods must be at most"),
     (["juggle", "--periods", "2.5"], "int"),
     (["juggle", "--period", "0.1"], "delta"),
     (["sysid", "--rate", "-3"], "rate"),

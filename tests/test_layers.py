@@ -56,7 +56,10 @@ def _is(module: str, prefix: str) -> bool:
     return module == prefix or module.startswith(prefix + ".")
 
 
-LIBRARY = [p for p in MODULES if not _is(_module_name(p), "drake_hoop.app")]
+#: ``python -m drake_hoop`` is the command line's entry point: part of the app layer.
+APP_ENTRY = "drake_hoop.__main__"
+LIBRARY = [p for p in MODULES
+           if not _is(_module_name(p), "drake_hoop.app") and _module_name(p) != APP_ENTRY]
 CORE = [p for p in LIBRARY if not _is(_module_name(p), "drake_hoop.viz")]
 
 

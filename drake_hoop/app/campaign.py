@@ -9,7 +9,10 @@ Files in ``--out``:
   the table is read.
 - ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the counts (trials
   ``computed`` by this run and ``reused`` from the table), the success rate with its 95 % Wilson
-  interval overall and per sweep point, wall time, trials per second, the workers.
+  interval overall and per sweep point, and ``runs``: one entry per run of the command into the
+  folder (start time, status, trials computed and reused, wall time, trials per second, the
+  workers); a rerun adds its entry and keeps the earlier ones. ``wall_s``, ``trials_per_second``
+  and ``workers`` sum up the runs that computed trials.
 - ``campaign.png``: success rate with its interval per sweep point.
 
 Running the same command again computes only the trials missing from ``trials.csv``; a larger
@@ -22,22 +25,28 @@ from __future__ import annotations
 
 import argparse
 import csv
+import datetime
 import io
+import json
 import os
 import pathlib
 import sys
 import time
 
-from .io import output_dir, save_figure, write_json
-from ..campaign import (MAX_TRIALS, MAX_WORKERS, CampaignSettings, columns, format_row,
-                        outcome_figure, parse_row, run_campaign, summarize)
-from ..campaign.settings import (MAX_JUGGLE_PERIODS, MAX_LATENCY_PERIODS, MAX_SPREAD,
-                                 PERIOD_RANGE)
+from .cli import add_hidden_alias, add_out_option, print_summary
 
 __all__ = ["register", "register_robustness", "run_campaign_command", "run_robustness_command",
-           "read_table", "TableWriter", "Progress"]
+           "read_table", "TableWriter", "Progress", "LIMITS"]
 
 TABLE, RECORD, FIGURE = "trials.csv", "campaign.json", "campaign.png"
+
+#: The bounds of `drake_hoop.campaign` the options check, written out so that building the
+#: parser imports no numpy or Dask (a test checks them against the library's).
+LIMITS = {"MAX_TRIALS": 100_000, "MAX_WORKERS": 256, "MAX_JUGGLE_PERIODS": 100,
+          "MAX_LATENCY_PERIODS": 25, "MAX_SPREAD": 0.5, "PERIOD_RANGE": (0.1, 2.0)}
+MAX_TRIALS, MAX_WORKERS = LIMITS["MAX_TRIALS"], LIMITS["MAX_WORKERS"]
+MAX_JUGGLE_PERIODS, MAX_LATENCY_PERIODS = LIMITS["MAX_JUGGLE_PERIODS"], LIMITS["MAX_LATENCY_PERIODS"]
+MAX_SPREAD, PERIOD_RANGE = LIMITS["MAX_SPREAD"], LIMITS["PERIOD_RANGE"]
 
 #: Exit code after Ctrl-C (128 + SIGINT).
 INTERRUPTED = 130
@@ -53,6 +62,8 @@ def read_table(path, settings: CampaignSettings) -> list:
     ValueError
         If the header is not this kind's or a line other than the last is not a row.
     """
+    from ..campaign import columns, parse_row
+
     path = pathlib.Path(path)
     if not path.exists():
         return []
@@ -83,7 +94,9 @@ def read_table(path, settings: CampaignSettings) -> list:
 class TableWriter:
     """Appends rows to the table, each flushed at once (synced to disk at most once a second)."""
 
-    def __init__(self, path, settings: CampaignSettings):
+    def __init__(self, path, settings):
+        from ..campaign import columns
+
         self.path, self.settings = pathlib.Path(path), settings
         new = not self.path.exists() or self.path.stat().st_size == 0
         self.file = open(self.path, "a", newline="", encoding="utf-8")
@@ -95,6 +108,8 @@ class TableWriter:
 
     def append(self, row: dict) -> None:
         """Write one row and flush it."""
+        from ..campaign import format_row
+
         self.writer.writerow(format_row(self.settings, row))
         self.file.flush()
         if time.monotonic() - self.synced > 1.0:
@@ -111,6 +126,7 @@ class TableWriter:
 def _write_sorted(path, settings, rows) -> None:
     """Rewrite the table sorted by trial (atomically: the old one stays until the new is whole)."""
     from .io import atomic_write
+    from ..campaign import columns, format_row
 
     text = io.StringIO()
     writer = csv.writer(text, lineterminator="\n")
@@ -164,7 +180,7 @@ def _check_same_campaign(out, settings) -> None:
             raise ValueError(f"--out {str(out)!r} has a {TABLE} but no {RECORD}: not a campaign "
                              f"folder; use another --out")
         return
-    import json
+    from ..campaign import CampaignSettings
 
     try:
         there = CampaignSettings.from_description(json.loads(record.read_text())["settings"])
@@ -179,18 +195,42 @@ def _check_same_campaign(out, settings) -> None:
                          f"rerun with its settings to resume it, or use another --out")
 
 
-def _record(settings, rows, *, status, computed, reused, wall_s, workers, cluster) -> dict:
+def _earlier_runs(out) -> list:
+    """The ``runs`` of the folder's ``campaign.json`` (none if it has none: a new folder)."""
+    try:
+        runs = json.loads((out / RECORD).read_text()).get("runs", [])
+    except (OSError, ValueError, AttributeError):
+        return []
+    return [r for r in runs if isinstance(r, dict)] if isinstance(runs, list) else []
+
+
+def _record(settings, rows, *, status, computed, reused, wall_s, workers, cluster, started,
+            earlier=()) -> dict:
+    """The ``campaign.json`` content: this run (``computed`` ... ``started``) added to the
+    ``earlier`` runs, whose work the totals keep."""
+    from ..campaign import summarize
+
     summary = summarize(settings, rows)
+    run = {"started": started, "status": status, "computed": computed, "reused": reused,
+           "wall_s": wall_s,
+           "trials_per_second": computed / wall_s if computed and wall_s > 0 else None,
+           "workers": {"count": len(workers), "addresses": list(workers)}, "cluster": cluster}
+    runs = [*earlier, run]
+    working = [r for r in runs if r.get("computed")]
+    total_computed = sum(r["computed"] for r in working)
+    total_wall = sum(r.get("wall_s") or 0.0 for r in working)
+    addresses = sorted({a for r in working for a in r.get("workers", {}).get("addresses", [])})
     return {"settings": settings.describe(), "status": status,
             "counts": {"total": settings.total_trials, "finished": summary["finished"],
                        "missing": settings.total_trials - summary["finished"],
                        "computed": computed, "reused": reused,
+                       "computed_in_all_runs": total_computed,
                        "rows_beyond_trials": len(rows) - summary["finished"]},
             "success": summary["overall"], "groups": summary["groups"],
-            "failure_reasons": summary["failure_reasons"], "wall_s": wall_s,
-            "trials_per_second": computed / wall_s if computed and wall_s > 0 else None,
-            "workers": {"count": len(workers), "addresses": workers}, "cluster": cluster,
-            "files": {"table": TABLE, "figure": FIGURE}}
+            "failure_reasons": summary["failure_reasons"], "wall_s": total_wall,
+            "trials_per_second": total_computed / total_wall if total_wall > 0 else None,
+            "workers": {"count": len(addresses), "addresses": addresses}, "cluster": cluster,
+            "runs": runs, "files": {"table": TABLE, "figure": FIGURE}}
 
 
 def execute(settings, out, *, scheduler=None, workers=None, stream=None) -> tuple:
@@ -198,16 +238,21 @@ def execute(settings, out, *, scheduler=None, workers=None, stream=None) -> tupl
 
     Writes the files of the module docstring; Ctrl-C is exit code `INTERRUPTED`.
     """
+    from .io import note_written, output_dir, save_figure, write_json
+    from ..campaign import outcome_figure, run_campaign, summarize
+
     stream = stream if stream is not None else sys.stdout
     out = output_dir(out)
     _check_same_campaign(out, settings)
+    earlier = _earlier_runs(out)
+    started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
     done = read_table(out / TABLE, settings)
     cluster = scheduler or f"local ({workers or os.cpu_count() or 1} workers)"
     reused = sum(r["trial"] < settings.total_trials for r in done)
     print(f"[campaign {settings.kind}] {settings.total_trials} trials: {reused} in {TABLE}, "
           f"{settings.total_trials - reused} to compute on {cluster}", file=stream, flush=True)
     start = time.perf_counter()
-    base = dict(reused=reused, cluster=cluster)
+    base = dict(reused=reused, cluster=cluster, started=started, earlier=earlier)
     write_json(out / RECORD, _record(settings, done, status="running", computed=0, wall_s=0.0,
                                      workers=[], **base))
     finished = [r for r in done if r["trial"] < settings.total_trials]
@@ -226,6 +271,7 @@ def execute(settings, out, *, scheduler=None, workers=None, stream=None) -> tupl
                               on_row=on_row)
     except KeyboardInterrupt:
         writer.close()
+        note_written(out / TABLE)
         rows = done + new_rows
         write_json(out / RECORD, _record(settings, rows, status="interrupted",
                                          computed=len(new_rows), wall_s=time.perf_counter() - start,
@@ -241,23 +287,24 @@ def execute(settings, out, *, scheduler=None, workers=None, stream=None) -> tupl
     return 0, record
 
 
-def _print_record(record, out, stream) -> None:
-    s, c = record["success"], record["counts"]
+def _print_record(record, stream) -> None:
+    s, c, run = record["success"], record["counts"], record["runs"][-1]
     low, high = s["wilson_95"]
-    rate = record["trials_per_second"]
-    print(f"  success {s['successes']}/{s['trials']} = {s['success_rate']:.3f} "
-          f"(95 % {low:.3f} to {high:.3f}); computed {c['computed']}, reused {c['reused']}"
-          + (f", {rate:.2f} trials/s on {record['workers']['count']} workers" if rate else ""),
-          file=stream)
+    rows = [("success", f"{s['successes']}/{s['trials']} = {s['success_rate']:.3f} "
+                        f"(95 % {low:.3f} to {high:.3f})"),
+            ("trials", f"computed {c['computed']}, reused {c['reused']}")]
+    if run["trials_per_second"]:
+        rows.append(("speed", f"{run['trials_per_second']:.2f} trials/s on "
+                              f"{run['workers']['count']} workers"))
     for g in record["groups"]:
         point = ", ".join(f"{k} {g[k]}" for k in g if k not in (
             "trials", "successes", "success_rate", "wilson_95", "worst_timing_error_s"))
-        print(f"  {point}: {g['successes']}/{g['trials']} (95 % {g['wilson_95'][0]:.2f} to "
-              f"{g['wilson_95'][1]:.2f})", file=stream)
-    print(f"wrote {out / TABLE}, {out / RECORD}, {out / FIGURE}", file=stream)
+        rows.append((point, f"{g['successes']}/{g['trials']} (95 % {g['wilson_95'][0]:.2f} to "
+                            f"{g['wilson_95'][1]:.2f})"))
+    print_summary(rows, stream)
 
 
-def settings_from_args(args) -> CampaignSettings:
+def settings_from_args(args):
     """The campaign's settings from the parsed options of ``campaign KIND``."""
     names = ("trials", "seed", "task", "latency_periods", "latencies", "mismatch", "spreads",
              "dropout_probability", "periods", "juggle_periods", "layer")
@@ -267,6 +314,8 @@ def settings_from_args(args) -> CampaignSettings:
     hardware = rig_hardware_from_args(args)
     if hardware:
         values["hardware"] = hardware
+    from ..campaign import CampaignSettings
+
     return CampaignSettings(kind=args.kind, **values)
 
 
@@ -295,7 +344,7 @@ def run_campaign_command(args) -> int:
     if code == INTERRUPTED:
         print("interrupted", file=sys.stderr)
         return code
-    _print_record(record, pathlib.Path(args.out), sys.stdout)
+    _print_record(record, sys.stdout)
     return 0
 
 
@@ -305,8 +354,7 @@ def run_robustness_command(args) -> int:
     args.kind, args.scheduler = "robustness", getattr(args, "scheduler", None)
     code = run_campaign_command(args)
     if code == 0:
-        import json
-
+        from .io import write_json
         from ..campaign.runner import robustness_outcome
 
         out = pathlib.Path(args.out)
@@ -314,7 +362,7 @@ def run_robustness_command(args) -> int:
         settings = settings_from_args(args)
         outcomes = [robustness_outcome(r) for r in read_table(out / TABLE, settings)]
         from ..campaign import wilson_interval
-        from ..hoop.rig.loop import HardwareConfig
+        from ..hoop.rig import HardwareConfig
 
         successes = record["success"]["successes"]
         config = HardwareConfig(latency_periods=settings.latency_periods,
@@ -326,9 +374,8 @@ def run_robustness_command(args) -> int:
             "successes": successes, "param_spread": settings.mismatch,
             "mismatch": settings.mismatch, "config": config.describe(),
             "dropout_probability": settings.dropout_probability,
-            "processes": record["workers"]["count"], "outcomes": outcomes,
-            "seconds": record["wall_s"]})
-        print(f"wrote {out / 'robustness.json'}")
+            "workers": record["workers"]["count"], "processes": record["workers"]["count"],
+            "outcomes": outcomes, "seconds": record["wall_s"]})
     return code
 
 
@@ -370,37 +417,49 @@ def _list_of(item):
 
 def _add_cluster_options(p, trials_default) -> None:
     p.add_argument("--trials", type=_integer(1, MAX_TRIALS), default=trials_default,
-                   help=f"trials at each point of the sweep ({trials_default}; at most "
-                        f"{MAX_TRIALS} in all); a larger value extends an existing campaign")
-    p.add_argument("--seed", type=_integer(0, 2**32 - 1), default=0, help="seed of the campaign (0)")
+                   help=f"trials at each point of the sweep (at most {MAX_TRIALS} in all); a "
+                        f"larger value extends an existing campaign")
+    p.add_argument("--seed", type=_integer(0, 2**32 - 1), default=0, help="seed of the campaign")
     p.add_argument("--workers", type=_integer(1, MAX_WORKERS), default=None,
-                   help=f"worker processes of the local Dask cluster (all cores; <= {MAX_WORKERS})")
+                   help=f"worker processes of the local Dask cluster, <= {MAX_WORKERS} "
+                        f"(default: one per core)")
+    add_hidden_alias(p, "--processes", "workers", type=_integer(1, MAX_WORKERS))
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on the existing Dask cluster of this scheduler, e.g. "
-                        "tcp://127.0.0.1:8786 (instead of a local cluster)")
-    p.add_argument("--out", default="out/campaign",
-                   help="output folder: trials.csv, campaign.json, campaign.png (out/campaign); "
-                        "rerunning into it resumes the campaign")
+                        "tcp://127.0.0.1:8786 (default: a local cluster)")
+    add_out_option(p, "trials.csv, campaign.json, campaign.png; rerunning into it resumes the "
+                      "campaign")
 
 
 def _add_rig_options(p, sweep: str) -> None:
-    p.add_argument("--task", choices=("task1", "task2"), default="task1", help="hoop task (task1)")
+    p.add_argument("--task", choices=("task1", "task2"), default="task1", help="hoop task")
     p.add_argument("--dropout-probability", type=_number(0.0, 0.99), default=None,
-                   help="probability of a dropped camera frame (0.05)")
+                   help="probability of a dropped camera frame (default: 0.05)")
     if sweep != "latency":
         p.add_argument("--latency-periods", type=_integer(0, MAX_LATENCY_PERIODS), default=None,
-                       help="camera latency in 20 ms control periods (2)")
+                       help="camera latency in 20 ms control periods (default: 2)")
         p.add_argument("--no-compensation", action="store_true",
                        help="turn the EKF's delay compensation off")
     if sweep != "spread":
-        p.add_argument("--mismatch", type=_number(0.0, MAX_SPREAD), default=None,
-                       help=f"largest relative error of I, b, Rb and c_o (0.05; <= {MAX_SPREAD:g})")
+        _add_mismatch_option(p)
+
+
+def _add_mismatch_option(p) -> None:
+    """``--mismatch F`` (also ``--param-spread``): the parameter spread of the true plant."""
+    p.add_argument("--mismatch", type=_number(0.0, MAX_SPREAD), default=None, metavar="F",
+                   help=f"parameter spread: largest relative error of I, b, Rb and c_o of the "
+                        f"true plant, <= {MAX_SPREAD:g} (default: 0.05)")
+    add_hidden_alias(p, "--param-spread", "mismatch", type=_number(0.0, MAX_SPREAD))
 
 
 def register(subparsers) -> None:
     """Add ``campaign robustness|latency|spread|juggle`` to the ``drake-hoop`` subcommands."""
     p = subparsers.add_parser(
-        "campaign", help="many seeded trials on a Dask cluster (local or --scheduler), resumable")
+        "campaign", help="many seeded trials on a Dask cluster (local or --scheduler), resumable",
+        description="Run a campaign of seeded trials on a Dask cluster (a local one, or the "
+                    "cluster of --scheduler), store each trial in trials.csv as it finishes, and "
+                    "write campaign.json and campaign.png; rerunning the same command into the "
+                    "same --out computes only the missing trials.")
     kinds = p.add_subparsers(dest="kind", required=True, metavar="KIND",
                              parser_class=type(p))
     r = kinds.add_parser("robustness", help="the task through the rig loop: noise, dropped "
@@ -410,22 +469,27 @@ def register(subparsers) -> None:
     lat = kinds.add_parser("latency", help="success against camera latency, compensation on "
                                            "and off")
     lat.add_argument("--latencies", type=_list_of(_integer(0, MAX_LATENCY_PERIODS)), default=None,
-                     help="latencies in 20 ms control periods (0,1,2,3,4,5,6)")
+                     help="list of latencies in 20 ms control periods (default: 0,1,2,3,4,5,6)")
     _add_rig_options(lat, "latency")
     _add_cluster_options(lat, 20)
-    s = kinds.add_parser("spread", help="success against the spread of I, b, Rb, c_o")
+    s = kinds.add_parser("spread", help="success against the parameter spread of I, b, Rb, c_o")
     s.add_argument("--spreads", type=_list_of(_number(0.0, MAX_SPREAD)), default=None,
-                   help=f"largest relative errors (0,0.05,0.1,0.2; each <= {MAX_SPREAD:g})")
+                   help=f"list of parameter spreads (values of --mismatch), each <= "
+                        f"{MAX_SPREAD:g} (default: 0,0.05,0.1,0.2)")
     _add_rig_options(s, "spread")
     _add_cluster_options(s, 20)
     j = kinds.add_parser("juggle", help="the juggler's tracking against period and seed")
     j.add_argument("--periods", type=_list_of(_number(*PERIOD_RANGE)), default=None,
-                   help=f"reference periods T_r, s (0.2,0.3,0.4; each in "
-                        f"[{PERIOD_RANGE[0]:g}, {PERIOD_RANGE[1]:g}])")
-    j.add_argument("--juggle-periods", type=_integer(1, MAX_JUGGLE_PERIODS), default=None,
-                   help=f"periods simulated after the first impact, 1 to {MAX_JUGGLE_PERIODS} (10)")
+                   help=f"list of reference periods T_r, s, each in [{PERIOD_RANGE[0]:g}, "
+                        f"{PERIOD_RANGE[1]:g}] (default: 0.2,0.3,0.4)")
+    j.add_argument("--n-periods", dest="juggle_periods", metavar="N",
+                   type=_integer(1, MAX_JUGGLE_PERIODS), default=None,
+                   help=f"number of periods simulated after the first impact, 1 to "
+                        f"{MAX_JUGGLE_PERIODS} (default: 10)")
+    add_hidden_alias(j, "--juggle-periods", "juggle_periods",
+                     type=_integer(1, MAX_JUGGLE_PERIODS))
     j.add_argument("--layer", choices=("ideal", "hardware"), default=None,
-                   help="the juggler's loop (hardware: the seed sets its noise)")
+                   help="the juggler's loop (hardware: the seed sets its noise) (default: ideal)")
     _add_cluster_options(j, 20)
     for q in (r, lat, s, j):
         q.set_defaults(func=run_campaign_command)
@@ -434,26 +498,27 @@ def register(subparsers) -> None:
 def register_robustness(subparsers) -> None:
     """Add ``robustness TASK``, the shorthand of ``campaign robustness --task TASK``."""
     p = subparsers.add_parser(
-        "robustness", help="Monte Carlo of the hardware loop (campaign robustness): noise, "
-                           "5 %% dropped frames, I, b, Rb, c_o off by up to --param-spread")
+        "robustness", help="Monte Carlo of the rig loop (campaign robustness): noise, "
+                           "5 %% dropped frames, I, b, Rb, c_o off by up to --mismatch",
+        description="The shorthand of `drake-hoop campaign robustness --task TASK`: seeded "
+                    "trials of the task through the rig loop, each with its own camera noise, "
+                    "dropped frames and a true plant off by up to --mismatch; writes the "
+                    "campaign's files and robustness.json (the success rate and every trial).")
     p.add_argument("task", choices=("task1", "task2"), help="which task to run")
-    p.add_argument("--param-spread", dest="mismatch", type=_number(0.0, MAX_SPREAD),
-                   default=None, help="largest relative error of I, b, Rb and c_o of the true "
-                                      f"plant (0.05; <= {MAX_SPREAD:g})")
+    _add_mismatch_option(p)
     p.add_argument("--speed-command", choices=("exact", "euler"), default=None,
                    help="the speed command: exact integral of u, or the 50 Hz Euler staircase "
-                        "(exact)")
+                        "(default: exact)")
     p.add_argument("--max-hoop-speed", type=_number(1e-6, 1e4), default=None,
-                   help="clip of the hoop's speed command, rad/s (no limit)")
+                   help="clip of the hoop's speed command, rad/s (default: no limit)")
     p.add_argument("--round-pixels", action="store_true",
                    help="round the camera's centroid to whole pixels")
     p.add_argument("--lost-ball-frames", type=_integer(1, 1000), default=None,
-                   help="stop the motor after this many frames in a row without the ball")
-    p.add_argument("--processes", dest="workers", type=_integer(1, MAX_WORKERS), default=None,
-                   help="worker processes (all cores by default)")
+                   help="stop the motor after this many frames in a row without the ball "
+                        "(default: never)")
     p.add_argument("--latency-periods", type=_integer(0, MAX_LATENCY_PERIODS), default=2,
-                   help="camera latency in 20 ms periods (2)")
+                   help="camera latency in 20 ms control periods")
     p.add_argument("--no-compensation", action="store_true",
                    help="turn the EKF's delay compensation (33)-(34) off")
     _add_cluster_options(p, 100)
-    p.set_defaults(func=run_robustness_command, out="out")
+    p.set_defaults(func=run_robustness_command)

@@ -1,9 +1,18 @@
 """The ``drake-hoop`` command line.
 
 Each topic module registers its own subcommands with ``register(subparsers)``; a subcommand's
-function takes the parsed arguments and returns an exit code. After a successful run, every
-record of a hoop or juggler run that this run wrote gets its Meshcat replay page
-(`drake_hoop.viz`); other files in ``--out`` are neither read nor replaced.
+function takes the parsed arguments and returns an exit code. Building the parser imports only
+the standard library (the topic modules import numpy, Drake, matplotlib and Dask inside the
+functions that run a command), so ``--help`` answers at once.
+
+Output: progress lines per stage, the run's numbers as aligned ``name: value`` lines
+(`print_summary`), and one last line ``wrote N files in FOLDER: ...`` naming every file the run
+wrote (`drake_hoop.app.io.written_files`). Drake's and Dask's log lines are hidden unless
+``-v``/``--verbose`` is given.
+
+After a successful run, every record of a hoop or juggler run that this run wrote gets its
+Meshcat replay page (`drake_hoop.viz`); other files in ``--out`` are neither read nor replaced.
+``python -m drake_hoop`` is the same command line.
 
 Exit codes; every error is one line on stderr, ``drake-hoop COMMAND: error: ...``, no traceback:
 
@@ -27,12 +36,19 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
+import os
 import re
 import signal
 import sys
 import time
 
-__all__ = ["main", "BudgetExceeded", "OnelineParser", "ReplayFailed", "stage"]
+__all__ = ["main", "build_parser", "BudgetExceeded", "HelpFormatter", "OnelineParser",
+           "ReplayFailed", "add_out_option", "add_hidden_alias", "print_summary", "stage",
+           "DEFAULT_OUT"]
+
+#: The output folder of every command when ``--out`` is not given.
+DEFAULT_OUT = "out"
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 COMMAND_MODULES = [
@@ -53,11 +69,80 @@ class ReplayFailed(RuntimeError):
     """A run succeeded but the replay of one of its records could not be written (exit code 1)."""
 
 
+class HelpFormatter(argparse.HelpFormatter):
+    """Help that shows each option's default: ``(default: X)`` is added to a help text that does
+    not say its default already; flags, None defaults and hidden options add nothing."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        default = action.default
+        if ("default" in text or "%(default)" in text or not action.option_strings
+                or any(default is v for v in (None, False, argparse.SUPPRESS))
+                or action.nargs == 0):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
 class OnelineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr and exit code 2."""
+    """An argument parser whose errors are one line on stderr and exit code 2, and whose help
+    shows the defaults (`HelpFormatter`)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def add_out_option(parser, what: str = "") -> None:
+    """``--out DIR``: the output folder, `DEFAULT_OUT` unless given, the same in every command.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    what : str
+        What the command writes there, added to the help.
+    """
+    parser.add_argument("--out", default=DEFAULT_OUT, metavar="DIR",
+                        help=f"output folder, created if missing (default: {DEFAULT_OUT})"
+                             + (f"; {what}" if what else ""))
+
+
+def add_hidden_alias(parser, alias: str, dest: str, **options) -> None:
+    """Accept the old spelling ``alias`` for the option stored in ``dest``, without showing it in
+    ``--help`` (its errors name the spelling used)."""
+    parser.add_argument(alias, dest=dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+                        **options)
+
+
+def print_summary(rows, stream=None, indent: str = "  ") -> None:
+    """Print ``rows`` (a dict or (name, value) pairs) as aligned ``name: value`` lines.
+
+    Floats are shown with 4 significant digits; nested dicts as ``outer.inner`` names.
+    """
+    pairs = list(_flat_pairs(rows.items() if isinstance(rows, dict) else rows))
+    width = max((len(name) for name, _ in pairs), default=0) + 1
+    for name, value in pairs:
+        print(f"{indent}{name + ':':<{width}} {_show(value)}", file=stream or sys.stdout)
+
+
+def _flat_pairs(pairs, prefix=""):
+    for name, value in pairs:
+        if isinstance(value, dict):
+            yield from _flat_pairs(value.items(), f"{prefix}{name}.")
+        else:
+            yield f"{prefix}{name}", value
+
+
+def _show(value) -> str:
+    if isinstance(value, bool) or value is None or isinstance(value, str):
+        return str(value)
+    if isinstance(value, float) or type(value).__name__.startswith("float"):
+        return f"{float(value):.4g}"
+    if isinstance(value, (list, tuple)):
+        return ", ".join(_show(v) for v in value)
+    return str(value)
 
 
 class stage:
@@ -84,20 +169,59 @@ class stage:
         return False
 
 
+def _version() -> str:
+    from .. import __version__
+
+    return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every registered subcommand."""
-    parser = OnelineParser(prog="drake-hoop", description="Hybrid optimal control on Drake: the ball in a double hoop and the 1-DOF juggler.")
+    """The top-level parser with every registered subcommand (imports the standard library only)."""
+    parser = OnelineParser(prog="drake-hoop", description="Hybrid optimal control on Drake: the "
+                           "ball in a double hoop and the 1-DOF juggler. `drake-hoop COMMAND "
+                           "--help` describes a command.")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("-v", "--verbose", action="store_true", default=False,
+                        help="also show Drake's and Dask's log lines")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=OnelineParser,
                                 metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    _finish_subparsers(sub)
     return parser
+
+
+def _finish_subparsers(sub) -> None:
+    """Every (nested) subcommand: ``-v`` and a description (its help line when none is given)."""
+    helps = {a.dest: a.help for a in sub._choices_actions}
+    for name, parser in sub.choices.items():
+        if parser.description is None:
+            parser.description = helps.get(name)
+        nested = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if nested:
+            _finish_subparsers(nested[0])
+        else:  # also after the command's name: `drake-hoop task1 -v`
+            parser.add_argument("-v", "--verbose", action="store_true",
+                                default=argparse.SUPPRESS,
+                                help="also show Drake's and Dask's log lines")
+
+
+def _quiet_logs(verbose: bool) -> None:
+    """Drake's and Dask's INFO lines only with ``--verbose``; warnings always."""
+    level = logging.INFO if verbose else logging.WARNING
+    for name in ("drake", "distributed", "dask"):
+        logging.getLogger(name).setLevel(level)
+    if verbose:
+        logging.basicConfig(level=logging.INFO)
+    # Dask applies its logging configuration when it is imported, and in each worker process.
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "info" if verbose else "warning")
 
 
 def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    _quiet_logs(getattr(args, "verbose", False))
     import matplotlib
 
     matplotlib.use("Agg")  # commands write figures to files; no window
@@ -114,11 +238,25 @@ def main(argv=None) -> int:
             interrupted = True
         except BaseException as err:
             if not interrupt.pressed:
+                _print_written(written_files(since=first))
                 return _failure(args, err)
+        _print_written(written_files(since=first))
     # A command that reports its interruption itself (a campaign) has returned 130.
     if interrupted or (interrupt.pressed and code != 130):
         return _error(args, "interrupted", 130)
     return code
+
+
+def _print_written(files) -> None:
+    """The one ``wrote`` line: every file of the run, relative to the folder they share."""
+    unique = list(dict.fromkeys(os.path.abspath(f) for f in files))
+    if not unique:
+        return
+    root = os.path.commonpath([os.path.dirname(f) for f in unique])
+    names = ", ".join(os.path.relpath(f, root) for f in unique)
+    shown = os.path.relpath(root) if not os.path.relpath(root).startswith("..") else root
+    count = f"{len(unique)} file{'s' if len(unique) > 1 else ''}"
+    print(f"wrote {count} in {shown}: {names}", flush=True)
 
 
 class _RememberedInterrupt:
@@ -195,8 +333,11 @@ def _write_replays(args, records) -> None:
         return  # the demo writes its own, into each stage's folder
     from ..viz import write_replays
 
+    from .io import note_written
+
     try:
-        write_replays(records, overwrite=True, stream=sys.stdout)
+        for page in write_replays(records, overwrite=True):
+            note_written(page)
     except (ValueError, RuntimeError) as err:  # not bad input: the run itself succeeded
         raise ReplayFailed(f"the run's files are written, but a replay failed: {err}") from None
 

@@ -23,13 +23,8 @@ import sys
 import time
 import traceback
 
-import numpy as np
-
+from .cli import add_out_option
 from .cli import stage as progress
-from .io import (copy_file, output_dir, quick_mode, save_figure, save_npz, write_json,
-                 write_text, written_files)
-from .tasks import run_task1_outputs, run_task2_outputs
-from ..viz import write_replays
 
 __all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_index"]
 
@@ -101,6 +96,7 @@ STAGES = tuple(stage.key for stage in _stages())
 
 # -- the stages -------------------------------------------------------------------------------------
 def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
+    from .io import save_figure, save_npz
     from ..hoop.figures import plot_drop
     from ..hoop.params import HoopParams
     from ..hoop.plant import Mode
@@ -117,10 +113,12 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
                         "events": "; ".join(events)}}
 
 
-def _stage_task(run_outputs):
+def _stage_task(name):
     def run(out: pathlib.Path, quick: bool) -> dict:
-        # The hardware loop rides along in the same stage (its block lands in the task's JSON).
-        return run_outputs(out, quick=quick, loop="hardware")
+        from . import tasks
+
+        # The rig loop rides along in the same stage (its block lands in the task's JSON).
+        return getattr(tasks, f"run_{name}_outputs")(out, quick=quick, loop="rig")
     return run
 
 
@@ -130,6 +128,7 @@ ROBUSTNESS_PROCESSES = (1, 2)
 
 
 def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
+    from .io import write_json
     from ..hoop.rig import robustness
     from ..hoop.tasks import LOOP
 
@@ -153,14 +152,15 @@ def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
     return result if isinstance(result, dict) else {"summary": {"result": result}}
 
 
-_RUNNERS = {"drop": _stage_drop, "task1": _stage_task(run_task1_outputs),
-            "task2": _stage_task(run_task2_outputs),
+_RUNNERS = {"drop": _stage_drop, "task1": _stage_task("task1"),
+            "task2": _stage_task("task2"),
             "hardware": _stage_hardware, "juggler": _stage_juggler}
 
 
 def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
     """The closed-loop pictures into ``out``: the committed SVGs, else rendered now (needs dot)."""
     from . import pictures as diagrams
+    from .io import copy_file
 
     out.mkdir(parents=True, exist_ok=True)
     copied = []
@@ -193,6 +193,8 @@ def _flatten(summary, prefix="") -> list[tuple[str, str]]:
 def _format(value) -> str:
     if isinstance(value, bool) or value is None:
         return str(value)
+    import numpy as np
+
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
@@ -289,6 +291,8 @@ def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) ->
             f"<style>{_STYLE}</style></head><body>\n<h1>drake-hoop: the ball in a double hoop and "
             f"the 1-DOF juggler</h1>\n<p>Written {when} by <code>drake-hoop demo</code> in "
             f"{total_seconds:.0f} s. {nav}</p>\n{body}\n</body></html>\n")
+    from .io import write_text
+
     index = out / "index.html"
     return write_text(index, page)
 
@@ -328,6 +332,9 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
     list of Stage
         The stages with their status, summary and files.
     """
+    from .io import note_written, output_dir, write_json, written_files
+    from ..viz import write_replays
+
     stream = stream or sys.stdout
     only = set(only) if only else set(STAGES)
     unknown = only - set(STAGES)
@@ -346,7 +353,9 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
         try:
             with progress(stage.key, stream):
                 result = _RUNNERS[stage.key](folder, quick) or {}
-                write_replays(written_files(since=first, suffix=".npz"), overwrite=True)
+                for page in write_replays(written_files(since=first, suffix=".npz"),
+                                          overwrite=True):
+                    note_written(page)
         except Exception:  # shown on the page; the demo carries on with the next stage
             stage.status, stage.error = "failed", traceback.format_exc(limit=6)
             print(stage.error, file=stream, flush=True)
@@ -359,13 +368,14 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
     with progress("diagrams", stream):
         _copy_diagrams(out / "diagrams", stream)
     with progress("index", stream):
-        index = write_index(out, stages, time.perf_counter() - start)
-    print(f"wrote {index} ({time.perf_counter() - start:.0f} s)", file=stream, flush=True)
+        write_index(out, stages, time.perf_counter() - start)
     return stages
 
 
 def run_demo(args) -> int:
     """``drake-hoop demo``: the full demo; exit code 1 if a stage failed."""
+    from .io import quick_mode
+
     quick = quick_mode(args.quick)
     stages = run_full_demo(args.out, quick=quick, only=args.only)
     failed = [s.key for s in stages if s.status == "failed"]
@@ -378,10 +388,15 @@ def run_demo(args) -> int:
 
 def register(subparsers) -> None:
     """Add ``demo`` to ``subparsers``."""
-    p = subparsers.add_parser("demo", help="run the full demo and write OUT/index.html")
-    p.add_argument("--out", default="out", help="output directory")
+    p = subparsers.add_parser(
+        "demo", help="run the full demo and write OUT/index.html",
+        description="Run the drop, Task 1 and Task 2 (ideal and rig loops), the rig's "
+                    "robustness, the juggler and its system identification, each stage into "
+                    "its own folder of --out, and write one page, index.html, with their "
+                    "numbers, figures, Meshcat replays and diagrams.")
+    add_out_option(p, "index.html and a folder per stage")
     p.add_argument("--quick", action="store_true",
                    help="short settings (also with DRAKE_HOOP_QUICK=1)")
     p.add_argument("--only", nargs="+", choices=STAGES, metavar="STAGE",
-                   help=f"run only these stages ({', '.join(STAGES)})")
+                   help=f"run only these stages ({', '.join(STAGES)}; default: all)")
     p.set_defaults(func=run_demo)

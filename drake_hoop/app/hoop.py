@@ -13,36 +13,32 @@ import argparse
 import functools
 import math
 
-import numpy as np
-
 from .campaign import register_robustness
-from .cli import BudgetExceeded, stage
-from .io import output_dir as _out_dir
-from .io import quick_mode, save_figure, save_npz
-from .tasks import run_swing_outputs, run_task1_outputs, run_task2_outputs
-from ..hoop.figures import plot_drop
-from ..hoop.params import HoopParams
-from ..hoop.planning import swing_amplitude_limit
-from ..hoop.plant import Mode
-from ..hoop.simulate import simulate_hoop
+from .cli import BudgetExceeded, add_hidden_alias, add_out_option, print_summary, stage
 
-__all__ = ["register", "run_drop", "run_task1", "run_task2", "run_swing"]
+__all__ = ["register", "run_drop", "run_task1", "run_task2", "run_swing", "LOOPS",
+           "SWING_AMPLITUDE_MAX_DEG"]
 
 
 def run_drop(args) -> int:
     """``drake-hoop drop``: simulate a drop, print the events, write drop.npz and drop.png."""
-    out = _out_dir(args.out)
+    from .io import output_dir, save_figure, save_npz
+    from ..hoop.figures import plot_drop
+    from ..hoop.params import HoopParams
+    from ..hoop.plant import Mode
+    from ..hoop.simulate import simulate_hoop
+
+    out = output_dir(args.out)
     params = HoopParams()
     with stage("simulation"):
         trajectory = simulate_hoop([0.0, 0.0, args.psi0, args.psi_dot0], mode=Mode.OUTER,
                                    u=args.u, t_final=args.t_final, params=params,
                                    max_wall_time=args.max_wall_time)
-    for t, a, b in trajectory.events:
-        print(f"  t = {t:.6f} s: {Mode(a).name} -> {Mode(b).name}")
+    print_summary([(f"t = {t:.6f} s", f"{Mode(a).name} -> {Mode(b).name}")
+                   for t, a, b in trajectory.events])
     save_npz(out / "drop.npz", **trajectory.arrays())
     with stage("figure"):
         save_figure(plot_drop(trajectory, params), out / "drop.png")
-    print(f"wrote {out / 'drop.npz'} and {out / 'drop.png'}")
     if trajectory.termination is not None:
         raise BudgetExceeded(f"stopped at t = {trajectory.t[-1]:.3f} of {args.t_final:g} s "
                              f"({trajectory.termination}); the files hold the run up to there. "
@@ -55,7 +51,7 @@ def _finite(text: str) -> float:
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not np.isfinite(value):
+    if not math.isfinite(value):
         raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
     return value
 
@@ -116,79 +112,120 @@ def _count(minimum: int, maximum: int | None = None):
     return parse
 
 
+#: The closed loops of ``--loop``; ``hardware`` is the old name of ``rig`` (still accepted).
+LOOPS = ("ideal", "rig")
+
+
+def _loop_choice(text: str) -> str:
+    """The parser of ``--loop``: ideal or rig (hardware: the same as rig)."""
+    value = "rig" if text == "hardware" else text
+    if value not in LOOPS:
+        raise argparse.ArgumentTypeError(f"expected one of {', '.join(LOOPS)}, got {text!r}")
+    return value
+
+
 def _add_task_options(p) -> None:
-    """Options shared by ``task1`` and ``task2``."""
-    p.add_argument("--out", default="out", help="output directory")
-    p.add_argument("--loop", choices=("ideal", "hardware"), default="ideal",
-                   help="ideal: continuous full-state feedback; hardware: the sampled rig loop "
-                        "of drake_hoop.hoop.rig")
-    p.add_argument("--meshcat", action="store_true", help="attach a Meshcat visualiser")
-    p.add_argument("--quick", action="store_true", help="coarse, fast settings")
+    """Options shared by ``task1``, ``task2`` and ``swing``."""
+    add_out_option(p, "the task's .json, .npz records, .png figure and .html replays")
+    p.add_argument("--loop", type=_loop_choice, default="ideal", metavar="{ideal,rig}",
+                   help="ideal: continuous full-state feedback; rig: also the sampled rig loop "
+                        "of drake_hoop.hoop.rig (camera, EKF, motor) (default: ideal)")
+    p.add_argument("--meshcat", action="store_true",
+                   help="watch the feedback run live in Meshcat (prints the URL)")
+    p.add_argument("--quick", action="store_true",
+                   help="coarse, fast settings: 31 knots (also with DRAKE_HOOP_QUICK=1)")
 
 
 def _run_task(args, run_outputs, describe) -> int:
-    """Run a task's outputs with the parsed options, print ``describe(summary)`` and the files."""
-    result = run_outputs(_out_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
+    """Run a task's outputs with the parsed options and print ``describe(summary)``."""
+    from .io import output_dir, quick_mode
+
+    result = run_outputs(output_dir(args.out), quick=quick_mode(args.quick), u_max=args.u_max,
                          t_max=args.t_max, knots=args.knots, psi0=args.psi0, loop=args.loop,
                          meshcat=args.meshcat, args=args)
-    print(describe(result["summary"]))
-    print("wrote " + ", ".join(result["files"].values()))
+    print_summary(describe(result["summary"]))
     return 0
 
 
-def _loop_line(s) -> str:
-    return (f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; "
-            f"target psi = {s['target']['psi']:+.4f} rad; "
-            f"FB completed: {s['feedback']['completed_loop']}, "
-            f"FF left the hoop: {s['feedforward']['left_hoop']}")
+def _plan_rows(s) -> list:
+    return [("plan Tf (s)", s["plan"]["Tf"]), ("plan cost", s["plan"]["cost"])]
 
 
-def _swing_line(s) -> str:
+def _loop_rows(s) -> list:
+    return _plan_rows(s) + [("target psi (rad)", s["target"]["psi"]),
+                            ("FB completed the loop", s["feedback"]["completed_loop"]),
+                            ("FF left the hoop", s["feedforward"]["left_hoop"])]
+
+
+def _swing_rows(s) -> list:
     fb = s["feedback"]
-    return (f"  plan: Tf = {s['plan']['Tf']:.3f} s, cost = {s['plan']['cost']:.1f}; FB peak psi = "
-            f"{math.degrees(fb['peak_psi']):.2f} deg (target {math.degrees(s['target']['psi']):.2f}),"
-            f" final psi error {fb['final_error']['psi']:+.2e} rad, completed: "
-            f"{fb['completed_swing']}; FF completed: {s['feedforward']['completed_swing']}")
+    return _plan_rows(s) + [("FB peak psi (deg)", math.degrees(fb["peak_psi"])),
+                            ("target psi (deg)", math.degrees(s["target"]["psi"])),
+                            ("FB final psi error (rad)", fb["final_error"]["psi"]),
+                            ("FB completed the swing", fb["completed_swing"]),
+                            ("FF completed the swing", s["feedforward"]["completed_swing"])]
+
+
+def _throw_rows(s) -> list:
+    return [("release psi (rad)", s["release"]["psi"]),
+            ("release psi_dot (rad/s)", s["release"]["psi_dot"]),
+            ("theta_dot_des (rad/s)", s["theta_dot_des"]),
+            ("landed", s["closed_loop"]["landed"]),
+            ("stayed on the inner hoop", s["closed_loop"]["stayed_on_inner"])]
 
 
 def run_task1(args) -> int:
     """``drake-hoop task1``: plan and stabilise the loop-the-loop (``--loops`` times, in
     ``--direction``), write its files."""
+    from .tasks import run_task1_outputs
+
     outputs = functools.partial(run_task1_outputs, loops=args.loops, direction=args.direction)
-    return _run_task(args, outputs, _loop_line)
+    return _run_task(args, outputs, _loop_rows)
 
 
 def run_swing(args) -> int:
-    """``drake-hoop swing``: plan and stabilise the swing to ``--amplitude`` degrees and back,
+    """``drake-hoop swing``: plan and stabilise the swing to ``--amplitude-deg`` degrees and back,
     write its files."""
-    outputs = functools.partial(run_swing_outputs, amplitude=math.radians(args.amplitude))
-    return _run_task(args, outputs, _swing_line)
+    from .tasks import run_swing_outputs
+
+    outputs = functools.partial(run_swing_outputs, amplitude=math.radians(args.amplitude_deg))
+    return _run_task(args, outputs, _swing_rows)
 
 
 def run_task2(args) -> int:
     """``drake-hoop task2``: throw the ball onto the inner hoop and balance it, write its files."""
-    return _run_task(args, run_task2_outputs, lambda s: (
-        f"  release psi = {s['release']['psi']:.4f} rad, psi_dot = {s['release']['psi_dot']:.3f} "
-        f"rad/s, theta_dot_des = {s['theta_dot_des']:.3f} rad/s; "
-        f"landed: {s['closed_loop']['landed']}, "
-        f"stayed on the inner hoop: {s['closed_loop']['stayed_on_inner']}"))
+    from .tasks import run_task2_outputs
+
+    return _run_task(args, run_task2_outputs, _throw_rows)
 
 
 def _register_tasks(subparsers) -> None:
     """Add ``task1`` and ``task2``: the same planner options, their own defaults."""
     tasks = [("task1", "Task 1: roll the ball once around the outer hoop", "final time", 0.05,
-              "initial ball angle of the FB and FF runs, rad", run_task1),
+              "initial ball angle of the FB and FF runs, rad", run_task1,
+              "Plan the loop-the-loop by direct collocation (OCP (25) of Gurtner and Zemanek), "
+              "stabilise it with a time-varying LQR, run the feedback (FB) and the planned input "
+              "alone (FF) from a perturbed start, and write task1.json, the plan and the runs as "
+              ".npz records, task1.png (the analogue of the paper's figure 6) and a Meshcat "
+              "replay of each record."),
              ("task2", "Task 2: throw the ball onto the inner hoop, balance it", "release time", 0.0,
-              "initial ball angle, rad", run_task2),
-             ("swing", "swing the ball up to --amplitude and back to rest at the bottom",
-              "final time", 0.05, "initial ball angle of the FB and FF runs, rad", run_swing)]
-    for name, help_text, time_name, psi0, psi0_help, func in tasks:
-        p = subparsers.add_parser(name, help=help_text)
+              "initial ball angle, rad", run_task2,
+              "Plan the swing-up to the release state, throw the ball onto the top of the inner "
+              "hoop and balance it there with an LQR; write task2.json, the plan and the closed "
+              "loop as .npz records, task2.png (the analogue of the paper's figure 7) and the "
+              "replays."),
+             ("swing", "swing the ball up to --amplitude-deg and back to rest at the bottom",
+              "final time", 0.05, "initial ball angle of the FB and FF runs, rad", run_swing,
+              "Plan a swing of the ball on the outer hoop from rest at the bottom up to "
+              "--amplitude-deg and back to rest, stabilise it with a time-varying LQR, and write "
+              "swing.json, the .npz records, swing.png and the replays.")]
+    for name, help_text, time_name, psi0, psi0_help, func, description in tasks:
+        p = subparsers.add_parser(name, help=help_text, description=description)
         p.add_argument("--u-max", type=_positive, default=100.0, help="input bound, rad/s^2")
         p.add_argument("--t-max", type=_at_most(_positive, T_MAX_MAX), default=3.0,
                        help=f"bound on the {time_name}, s (<= {T_MAX_MAX:g})")
         p.add_argument("--knots", type=_count(5, KNOTS_MAX), default=None,
-                       help=f"collocation knots, 5 to {KNOTS_MAX} (51; 31 quick)")
+                       help=f"collocation knots, 5 to {KNOTS_MAX} (default: 51; 31 with --quick)")
         p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=psi0, help=psi0_help)
         _add_task_options(p)
         p.set_defaults(func=func)
@@ -196,7 +233,11 @@ def _register_tasks(subparsers) -> None:
 
 def register(subparsers) -> None:
     """Add the double-hoop subcommands to ``subparsers``."""
-    p = subparsers.add_parser("drop", help="drop the ball from the outer hoop and watch the modes")
+    p = subparsers.add_parser(
+        "drop", help="drop the ball from the outer hoop and watch the modes",
+        description="Simulate the hybrid hoop at a constant hoop acceleration --u from a ball "
+                    "state on the outer hoop, print the mode changes, and write drop.npz (the "
+                    "record), drop.png and its Meshcat replay drop.html.")
     p.add_argument("--psi0", type=_at_most(_finite, ANGLE_MAX), default=2.6,
                    help="initial ball angle, rad (0 = bottom)")
     p.add_argument("--psi-dot0", type=_at_most(_finite, RATE_MAX), default=3.0,
@@ -207,7 +248,7 @@ def register(subparsers) -> None:
                    help=f"duration, s (in [0, {DROP_T_MAX:g}])")
     p.add_argument("--max-wall-time", type=_at_most(_positive, WALL_TIME_MAX), default=120.0,
                    help=f"stop the simulation after this wall time, s (<= {WALL_TIME_MAX:g})")
-    p.add_argument("--out", default="out", help="output directory")
+    add_out_option(p, "drop.npz, drop.png, drop.html")
     p.set_defaults(func=run_drop)
     register_robustness(subparsers)  # the shorthand of `campaign robustness`
     _register_tasks(subparsers)
@@ -217,9 +258,10 @@ def register(subparsers) -> None:
 
 #: Most loops of ``task1 --loops`` (more need a longer horizon than the rig's seconds).
 LOOPS_MAX = 4
-#: Largest swing amplitude, degrees: the guard with the planner's margin, arccos(1 / g),
-#: rounded down (the ball is at rest at the peak).
-SWING_AMPLITUDE_MAX_DEG = math.floor(10.0 * math.degrees(swing_amplitude_limit())) / 10.0
+#: Largest swing amplitude, degrees: the guard with the planner's margin, arccos(1 / g) with the
+#: g of `HoopParams`, rounded down (the ball is at rest at the peak). Written out so that the
+#: parser needs no numpy; a test checks it against `swing_amplitude_limit`.
+SWING_AMPLITUDE_MAX_DEG = 84.1
 
 
 def _direction(text: str) -> int:
@@ -243,15 +285,17 @@ def _swing_amplitude(text: str) -> float:
 def _add_loop_options(p) -> None:
     """``task1 --loops N --direction +1|-1``."""
     p.add_argument("--loops", type=_count(1, LOOPS_MAX), default=1,
-                   help=f"number of loops, 1 to {LOOPS_MAX} (1; more may need a larger --t-max)")
+                   help=f"number of loops, 1 to {LOOPS_MAX} (more may need a larger --t-max)")
     p.add_argument("--direction", type=_direction, default=-1,
                    help="sense of the loops: -1 (psi decreasing, Task 1) or +1")
 
 
 def _add_swing_options(p) -> None:
-    """``swing --amplitude DEG``."""
-    p.add_argument("--amplitude", type=_swing_amplitude, default=70.0,
-                   help=f"peak ball angle, degrees, 0 < |DEG| <= {SWING_AMPLITUDE_MAX_DEG:g} "
-                        "(the ball rests there, so the guard bounds it); 70 by default")
+    """``swing --amplitude-deg DEG`` (also ``--amplitude``; `plan_swing` takes radians)."""
+    p.add_argument("--amplitude-deg", type=_swing_amplitude, default=70.0, metavar="DEG",
+                   help=f"peak ball angle in degrees, 0 < |DEG| <= {SWING_AMPLITUDE_MAX_DEG:g} "
+                        "(the ball rests there, so the guard bounds it; plan_swing takes the "
+                        "same angle in radians)")
+    add_hidden_alias(p, "--amplitude", "amplitude_deg", type=_swing_amplitude)
 
 

@@ -9,15 +9,15 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
-import numpy as np
+from .cli import add_out_option, stage
 
-from .cli import stage
-from .io import output_dir, save_figure, write_json, write_text
-from ..hoop.params import HoopParams
-from ..hoop.sysid import (EXCITATIONS, MAX_DURATION, MIN_DURATION, format_table, identify_hoop,
-                          simulate_hoop_experiment, table_rows)
+__all__ = ["register", "hoop_sysid", "write_hoop_sysid_outputs", "sysid_figure", "EXCITATIONS",
+           "MIN_DURATION", "MAX_DURATION"]
 
-__all__ = ["register", "hoop_sysid", "write_hoop_sysid_outputs", "sysid_figure"]
+#: `drake_hoop.hoop.sysid`'s excitations and duration range, written out so that the parser
+#: needs no numpy (a test checks them against the library's).
+EXCITATIONS = ("chirp", "prbs")
+MIN_DURATION, MAX_DURATION = 5.0, 120.0
 
 
 def sysid_figure(result):
@@ -25,24 +25,28 @@ def sysid_figure(result):
     import matplotlib.pyplot as plt
 
     record = result.record
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True,
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True, layout="constrained",
                                       gridspec_kw={"height_ratios": [2, 1]})
     top.plot(record.t, record.psi_measured, ".", ms=2, color="0.5", label="camera psi")
     top.plot(record.t, result.predicted_psi, "-", lw=1, color="C0", label="fitted model (7)")
-    top.set_ylabel("psi, rad")
+    top.set_ylabel("psi (rad)")
     top.set_title(f"Hoop identification, {record.excitation} excitation "
                   f"(norm. residual {result.normalised_residual:.3f})")
-    top.legend(loc="upper right")
+    top.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
     bottom.plot(record.t, record.psi_measured - result.predicted_psi, ".", ms=2, color="C3")
     bottom.axhline(0.0, color="k", lw=0.5)
-    bottom.set_ylabel("residual, rad")
-    bottom.set_xlabel("t, s")
-    fig.tight_layout()
+    bottom.set_ylabel("residual (rad)")
+    bottom.set_xlabel("t (s)")
     return fig
 
 
 def write_hoop_sysid_outputs(result, out: Path, *, figure: bool = True) -> list:
     """Write ``hoop_sysid.json``, ``hoop_sysid.md`` and ``hoop_sysid.png``; return the paths."""
+    import numpy as np
+
+    from .io import save_figure, write_json, write_text
+    from ..hoop.sysid import format_table, table_rows
+
     out = Path(out)
     record = result.record
     settings = dict(excitation=record.excitation, amplitude_rad_s2=record.amplitude,
@@ -68,6 +72,10 @@ def hoop_sysid(args) -> int:
     """The ``hoop-sysid`` subcommand: simulate the run, fit, write the table and the figure."""
     # Bad values (a duration out of its range, a negative seed) are the library's ValueErrors:
     # the command line reports them as bad input (exit 2).
+    from .io import output_dir
+    from ..hoop.params import HoopParams
+    from ..hoop.sysid import format_table, identify_hoop, simulate_hoop_experiment
+
     out = output_dir(args.out)
     with stage(f"simulate the {args.excitation} identification run ({args.duration:g} s)"):
         record = simulate_hoop_experiment(HoopParams.identified(), args.excitation,
@@ -76,10 +84,8 @@ def hoop_sysid(args) -> int:
         result = identify_hoop(record, HoopParams.identified().replace(
             I=HoopParams().I, b=HoopParams().b, c_o=None))
     with stage("write outputs"):
-        files = write_hoop_sysid_outputs(result, out)
+        write_hoop_sysid_outputs(result, out)
     print(format_table(result))
-    for f in files:
-        print(f"wrote {f}")
     return 0
 
 
@@ -92,10 +98,10 @@ def register(subparsers) -> None:
                     "noise), fit I, b and c_o of (7) by output error, and write hoop_sysid.json, "
                     "hoop_sysid.md and hoop_sysid.png.")
     p.add_argument("--excitation", choices=EXCITATIONS, default="chirp",
-                   help="hoop acceleration excitation (default chirp)")
+                   help="hoop acceleration excitation (default: chirp)")
     p.add_argument("--duration", type=float, default=20.0,
                    help=f"length of the run, s, in [{MIN_DURATION:g}, {MAX_DURATION:g}] "
-                        "(default 20)")
+                        "(default: 20)")
     p.add_argument("--seed", type=int, default=0, help="camera noise (and PRBS) seed, >= 0")
-    p.add_argument("--out", required=True, help="output directory")
+    add_out_option(p, "hoop_sysid.json, hoop_sysid.md, hoop_sysid.png")
     p.set_defaults(func=hoop_sysid)

@@ -25,6 +25,7 @@ __all__ = [
     "atomic_write",
     "copy_file",
     "jsonable",
+    "note_written",
     "output_dir",
     "quick_mode",
     "save_figure",
@@ -81,6 +82,12 @@ def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Pat
     run's own files; ``suffix`` (e.g. ``".npz"``) keeps those with that suffix.
     """
     return [p for p in _WRITTEN[since:] if suffix is None or p.suffix == suffix]
+
+
+def note_written(path) -> None:
+    """Log ``path`` as written by this process (a file written by other means than
+    `atomic_write`: an appended table, a page written by a library)."""
+    _WRITTEN.append(pathlib.Path(path))
 
 
 @contextlib.contextmanager

@@ -10,16 +10,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
+from .cli import add_hidden_alias, add_out_option, print_summary, stage
 
-from .cli import stage
-from .io import jsonable as _jsonable
-from .io import output_dir as _out_dir
-from .io import save_figure, save_npz, write_json, write_text
-from ..juggler.loop import JugglerSetup, run_juggler, run_summary
-from ..juggler.params import JugglerParams
-
-#: Upper bound of ``juggle --periods`` (a run of this many periods takes well under a minute).
+#: Upper bound of ``juggle --n-periods`` (a run of this many periods takes well under a minute).
 MAX_PERIODS = 400
 
 __all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "write_sysid_outputs"]
@@ -27,7 +20,11 @@ __all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "w
 
 def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: dict | None = None) -> list:
     """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths."""
+    import numpy as np
+
+    from .io import save_figure, save_npz, write_json
     from ..juggler import figures as figs
+    from ..juggler.loop import run_summary
 
     out = Path(out)
     summary = run_summary(run)
@@ -64,6 +61,7 @@ def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: di
 
 def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> list:
     """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths."""
+    from .io import save_figure, write_json, write_text
     from ..juggler import figures as figs
     from ..juggler.sysid import format_table, table_rows
 
@@ -85,9 +83,13 @@ def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> lis
 
 def juggle(args) -> int:
     """The ``juggle`` subcommand: one closed-loop run and its outputs."""
-    if args.periods > MAX_PERIODS:
-        raise ValueError(f"--periods must be at most {MAX_PERIODS}, got {args.periods}")
-    out = _out_dir(args.out)
+    from .io import output_dir
+    from ..juggler.loop import JugglerSetup, run_juggler, run_summary
+    from ..juggler.params import JugglerParams
+
+    if args.n_periods > MAX_PERIODS:
+        raise ValueError(f"--n-periods must be at most {MAX_PERIODS}, got {args.n_periods}")
+    out = output_dir(args.out)
     true_e = args.restitution_true
     plant_params = JugglerParams() if true_e is None else JugglerParams().replace(e=true_e)
     with stage("set up"):
@@ -101,41 +103,45 @@ def juggle(args) -> int:
             from ..viz import attach_meshcat  # live Meshcat, paced to real time
 
             hook = attach_meshcat
-        run = run_juggler(setup, n_periods=args.periods, builder_hook=hook)
+        run = run_juggler(setup, n_periods=args.n_periods, builder_hook=hook)
     extra = {}
     if args.compare:
         other = "clipped_ramp" if args.policy == "planned" else "planned"
         with stage(f"simulate the {other} piston reference for comparison"):
-            extra[other] = run_juggler(setup, n_periods=args.periods, policy=other)
+            extra[other] = run_juggler(setup, n_periods=args.n_periods, policy=other)
     with stage("write outputs"):
-        files = write_juggle_outputs(run, out, extra_runs=extra)
-    s = run_summary(run)
-    eps = s["epsilon_tracking"]["epsilon"]
-    print(f"epsilon-tracking after impact 5: epsilon = {eps:.4g}"
-          if eps is not None and math.isfinite(eps) else
-          "epsilon-tracking: the run is too short after impact 5 (use more --periods)")
-    print(f"tracking from impact {s['tracking_from_impact']} (bounds {s['bounds']}); "
-          f"piston range {s['piston_range_m'][0] * 1e3:.2f} to {s['piston_range_m'][1] * 1e3:.2f} mm; "
-          f"steady timing offset {s['steady_timing_offset_s'] * 1e3:.2f} ms")
-    for f in files:
-        print(f"wrote {f}")
+        write_juggle_outputs(run, out, extra_runs=extra)
+    print_summary(_juggle_rows(run_summary(run)))
     return 0
+
+
+def _juggle_rows(s) -> list:
+    """The ``juggle`` summary as (name, value) rows."""
+    eps = s["epsilon_tracking"]["epsilon"]
+    short = "the run is too short after impact 5 (use more --n-periods)"
+    bounds = s["bounds"] if isinstance(s["bounds"], dict) else {"": s["bounds"]}
+    return ([("epsilon after impact 5", eps if eps is not None and math.isfinite(eps) else short),
+             ("tracking from impact", s["tracking_from_impact"])]
+            + [(f"bound {k}".strip(), v) for k, v in bounds.items()]
+            + [("piston range (mm)", f"{s['piston_range_m'][0] * 1e3:.2f} to "
+                                     f"{s['piston_range_m'][1] * 1e3:.2f}"),
+               ("steady timing offset (ms)", s["steady_timing_offset_s"] * 1e3)])
 
 
 def sysid(args) -> int:
     """The ``sysid`` subcommand: simulate motion capture, identify, write the Table I analogue."""
+    from .io import output_dir
+    from ..juggler.params import JugglerParams
     from ..juggler.sysid import format_table, identify, simulate_mocap
 
-    out = _out_dir(args.out)
-    with stage("simulate 200 Hz motion capture"):
+    out = output_dir(args.out)
+    with stage(f"simulate {args.rate:g} Hz motion capture"):
         data = simulate_mocap(JugglerParams(), rate=args.rate, noise=args.noise, seed=args.seed)
     with stage("fit arcs and impacts"):
         result = identify(data)
     with stage("write outputs"):
-        files = write_sysid_outputs(data, result, out)
+        write_sysid_outputs(data, result, out)
     print(format_table(result))
-    for f in files:
-        print(f"wrote {f}")
     return 0
 
 
@@ -151,11 +157,14 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     dict
         ``summary`` (numbers per run) and ``files`` (paths written).
     """
+    from .io import jsonable, output_dir, save_figure, write_json
     from ..juggler import figures as figs
     from ..juggler.hardware import ramp_response
-    from ..juggler.sysid import identify, simulate_mocap
+    from ..juggler.loop import JugglerSetup, run_juggler, run_summary
+    from ..juggler.params import JugglerParams
+    from ..juggler.sysid import identify, simulate_mocap, table_rows
 
-    out = _out_dir(out_dir)
+    out = output_dir(out_dir)
     n = 6 if quick else 10
     files, summary = [], {}
     with stage("juggle: ideal loop, T_r = 0.2 s"):
@@ -193,33 +202,40 @@ def run_demo(out_dir, quick: bool = False) -> dict:
                               (0.55, 0.5, 0.45, 0.4, 0.35, 0.3))
         result = identify(data)
         files += write_sysid_outputs(data, result, out)
-        from ..juggler.sysid import table_rows
         summary["sysid"] = table_rows(result)
     path = out / "juggler_summary.json"
     write_json(path, summary)
     files.append(str(path))
-    return dict(summary=_jsonable(summary), files=files)
+    return dict(summary=jsonable(summary), files=files)
 
 
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
-    p = subparsers.add_parser("juggle", help="juggler: closed-loop tracking run (the juggler paper)")
+    p = subparsers.add_parser(
+        "juggle", help="juggler: closed-loop tracking run (the juggler paper)",
+        description="Drop the ball onto the 1-DOF juggler and track the bouncing reference of "
+                    "period --period with the hybrid controller of Tian, Koessler and Sanfelice "
+                    "for --n-periods periods; write juggle.json (every impact's errors, "
+                    "epsilon-tracking), juggle.npz (the record), the figures juggle_*.png and "
+                    "the replay juggle.html.")
     p.add_argument("--period", type=float, default=0.2,
                    help="reference period T_r, s, from 0.1 (then --delta below 0.1) up to the "
-                        "period whose apex reaches the rod's top")
+                        "period whose apex reaches the rod's top (default: 0.2)")
     p.add_argument("--delta", type=float, default=0.1,
                    help="delta of (16): minimum time after the next impact to the one after, s "
-                        "(< the period; default 0.1)")
+                        "(< the period) (default: 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
                    help="impact events from the plant, or the 1 kHz implementation layer")
     p.add_argument("--restitution-true", type=float, default=None,
-                   help="the plant's restitution (the controller assumes 0.742)")
+                   help="the plant's restitution (default: the controller's 0.742)")
     p.add_argument("--estimate-restitution", action="store_true",
                    help="estimate the restitution online from the impacts")
     p.add_argument("--policy", choices=("planned", "clipped_ramp", "ramp"), default="planned",
                    help="piston reference")
-    p.add_argument("--periods", type=int, default=10,
-                   help=f"periods to simulate after the drop, 1 to {MAX_PERIODS}")
+    p.add_argument("--n-periods", type=int, default=10, metavar="N",
+                   help=f"number of reference periods to simulate after the drop, 1 to "
+                        f"{MAX_PERIODS}")
+    add_hidden_alias(p, "--periods", "n_periods", type=int)
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
     p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer), >= 0")
@@ -228,12 +244,17 @@ def register(subparsers) -> None:
                         "0.08 at --period 0.1)")
     p.add_argument("--meshcat", action="store_true",
                    help="watch the run live in Meshcat (prints the URL; plays in real time)")
-    p.add_argument("--out", required=True, help="output directory")
+    add_out_option(p, "juggle.json, juggle.npz, juggle_*.png, juggle.html")
     p.set_defaults(func=juggle)
-    q = subparsers.add_parser("sysid", help="juggler: identify a_fu, a_fd, e (Table I analogue)")
+    q = subparsers.add_parser(
+        "sysid", help="juggler: identify a_fu, a_fd, e (Table I analogue)",
+        description="Simulate motion capture of ball drops on the juggler, fit the friction "
+                    "accelerations a_fu, a_fd and the restitution e from the arcs and impacts, "
+                    "and write the Table I analogue as sysid.json and sysid.md, and sysid.png.")
     q.add_argument("--rate", type=float, default=200.0,
                    help="motion-capture rate, Hz (> 0; at most 1e6 samples per drop)")
-    q.add_argument("--noise", type=float, default=1e-4, help="height noise, m")
-    q.add_argument("--seed", type=int, default=0)
-    q.add_argument("--out", required=True, help="output directory")
+    q.add_argument("--noise", type=float, default=1e-4,
+                   help="standard deviation of the measured height, m")
+    q.add_argument("--seed", type=int, default=0, help="seed of the measurement noise, >= 0")
+    add_out_option(q, "sysid.json, sysid.md, sysid.png")
     q.set_defaults(func=sysid)

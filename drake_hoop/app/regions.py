@@ -7,10 +7,7 @@ simulated samples) or ``funnel.png`` (the funnel's psi band around the plan).
 
 from __future__ import annotations
 
-from .cli import stage
-from .io import output_dir, quick_mode, save_figure, write_json
-from ..hoop.regions import balance_region, hold_region, loop_funnel, validate_region
-from ..hoop.regions_figures import plot_funnel, plot_region
+from .cli import add_out_option, print_summary, stage
 
 __all__ = ["register", "run_roa", "SAMPLE_COUNTS"]
 
@@ -22,31 +19,38 @@ SAMPLE_COUNTS = {
 
 
 def _stationary(args, counts) -> dict:
+    from .io import save_figure
+    from ..hoop.regions import balance_region, hold_region, validate_region
+    from ..hoop.regions_figures import plot_region
+
     certify = balance_region if args.region == "balance" else hold_region
     with stage(f"SOS certificate ({args.region})"):
         region = certify(solver=args.solver)
-    print(f"  rho = {region.rho:.4g}, certified = {region.certified}, {region.solver}, "
-          f"{region.solve_time:.2f} s")
+    print_summary([("rho", region.rho), ("certified", region.certified),
+                   ("solver", region.solver), ("solve time (s)", region.solve_time)])
     with stage("validation on the hybrid plant"):
         validation = validate_region(region, inside=counts["inside"], boundary=counts["boundary"],
                                      grid=counts["grid"], seed=args.seed)
-    for kind, c in validation["counts"].items():
-        print(f"  {kind}: {c['converged']}/{c['total']} converged")
-    print(f"  coverage of the converged slice samples: {validation['coverage']:.2f}")
+    print_summary([(f"{kind} converged", f"{c['converged']}/{c['total']}")
+                   for kind, c in validation["counts"].items()]
+                  + [("coverage of the converged slice samples", validation["coverage"])])
     with stage("figure"):
         save_figure(plot_region(region, validation), args.out / f"roa_{args.region}.png")
     return {**region.to_dict(), "validation": validation}
 
 
 def _funnel(args, counts) -> dict:
+    from .io import save_figure
     from ..hoop.planning import plan_loop
+    from ..hoop.regions import loop_funnel
+    from ..hoop.regions_figures import plot_funnel
 
     with stage("planning the loop"):
         plan = plan_loop(knots=31 if args.quick else 51)
     with stage("funnel search"):
         funnel = loop_funnel(plan, samples=counts["funnel_samples"],
                              iterations=counts["funnel_levels"], seed=args.seed)
-    print(f"  rho(0) = {funnel.rho0:.4g}; search {funnel.search}")
+    print_summary([("rho(0)", funnel.rho0), ("search", funnel.search)])
     with stage("figure"):
         save_figure(plot_funnel(funnel), args.out / "funnel.png")
     return funnel.to_dict()
@@ -54,25 +58,30 @@ def _funnel(args, counts) -> dict:
 
 def run_roa(args) -> int:
     """``drake-hoop roa REGION``: certify (or search) the region, validate it, write the files."""
+    from .io import output_dir, quick_mode, write_json
+
     args.out = output_dir(args.out)
     args.quick = quick_mode(args.quick)
     counts = SAMPLE_COUNTS[args.quick]
     record = _funnel(args, counts) if args.region == "funnel" else _stationary(args, counts)
-    path = write_json(args.out / "roa.json", {"region": args.region, "quick": args.quick,
-                                              "sample_counts": counts, **record})
-    print(f"wrote {path}")
+    write_json(args.out / "roa.json", {"region": args.region, "quick": args.quick,
+                                       "sample_counts": counts, **record})
     return 0
 
 
 def register(subparsers) -> None:
     """Add the ``roa`` subcommand."""
-    p = subparsers.add_parser("roa", help="certified regions of attraction (SOS) and the Task-1 "
-                                          "funnel")
+    p = subparsers.add_parser(
+        "roa", help="certified regions of attraction (SOS) and the Task-1 funnel",
+        description="Certify a region of attraction of the balancing (inner hoop top) or the "
+                    "holding (outer hoop bottom) LQR by a sum-of-squares program, or search the "
+                    "funnel of Task 1's TVLQR, validate it by simulations of the hybrid plant, "
+                    "and write roa.json and roa_balance.png, roa_hold.png or funnel.png.")
     p.add_argument("region", choices=("balance", "hold", "funnel"),
                    help="balance (inner hoop top), hold (outer hoop bottom) or funnel (Task 1)")
-    p.add_argument("--out", default="out", help="output directory")
+    add_out_option(p, "roa.json and the region's picture")
     p.add_argument("--solver", choices=("Clarabel", "CSDP", "SCS"), default=None,
-                   help="SDP solver (the first available by default)")
+                   help="SDP solver (default: the first available)")
     p.add_argument("--seed", type=int, default=0, help="seed of the validation samples")
     p.add_argument("--quick", action="store_true", help="few samples, fast")
     p.set_defaults(func=run_roa)

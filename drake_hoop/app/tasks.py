@@ -123,7 +123,7 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
 
     Writes ``task1.json``, ``task1_plan.npz``, ``task1_feedback.npz``, ``task1_feedforward.npz`` and
     ``task1.png`` (the analogue of the hoop paper's figure 6) into ``out_dir``, printing a
-    progress line per stage. With ``loop="hardware"`` also `run_task1_hardware`'s two rig runs
+    progress line per stage. With ``loop="rig"`` also `run_task1_hardware`'s two rig runs
     (``"hardware"`` and ``"feedforward_hardware"`` in task1.json).
 
     Parameters
@@ -135,7 +135,8 @@ def run_task1_outputs(out_dir, quick: bool = False, **opts) -> dict:
     **opts
         ``u_max`` (100), ``t_max`` (3), ``knots`` (51, 31 if quick), ``psi0`` (0.05 rad: the initial
         ball angle of both runs, the paper's perturbed start), ``loops`` (1) and ``direction``
-        (-1) of `drake_hoop.hoop.planning.plan_loop`, ``loop`` ("ideal" or "hardware"),
+        (-1) of `drake_hoop.hoop.planning.plan_loop`, ``loop`` ("ideal" or "rig"; "hardware"
+        is the same as "rig"),
         ``meshcat`` (bool), ``args`` (the parsed CLI arguments, handed to the hardware loop).
 
     Returns
@@ -189,7 +190,7 @@ def run_rolling_outputs(task_name: str, out_dir, quick: bool, plan_options: dict
                "target": {**plan_options, "psi": task.psi_target(plan)},
                "feedback": {**fb_summary, "success": success, "failure_reason": reason},
                "feedforward": ff_summary}
-    if opts.get("loop", "ideal") == "hardware":
+    if opts.get("loop", "ideal") in ("rig", "hardware"):
         with stage("hardware loop (TVLQR and feedforward)"):
             summary.update(run_rolling_hardware(task_name, plan, opts.get("args"), out))
     files = {"json": out / f"{task_name}.json", "plan": out / f"{task_name}_plan.npz",
@@ -241,7 +242,7 @@ def run_task2_outputs(out_dir, quick: bool = False, **opts) -> dict:
                "release": plan_block["release"], "theta_dot_des": plan.theta_dot_des,
                "predicted_landing": plan_block["predicted_landing"], "psi0": psi0,
                "closed_loop": closed_summary}
-    if opts.get("loop", "ideal") == "hardware":
+    if opts.get("loop", "ideal") in ("rig", "hardware"):
         with stage("hardware loop"):
             summary["hardware"] = run_task_hardware("task2", plan, opts.get("args"), out)
     files = {"json": out / "task2.json", "plan": out / "task2_plan.npz",
