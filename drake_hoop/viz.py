@@ -26,6 +26,7 @@ task diagrams); `get_meshcat` starts Drake's Meshcat server on localhost once pe
 from __future__ import annotations
 
 import atexit
+import logging
 import math
 import os
 import pathlib
@@ -39,6 +40,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from .checks import check_finite_vector
+from .replay_page import HOOP_KEY, JUGGLER_KEY, annotate_page, inline_replay
 
 __all__ = [
     "HoopScene",
@@ -73,7 +75,16 @@ def _server(role: str) -> Meshcat:
     if role not in _SERVERS:
         params = MeshcatParams()
         params.host = "localhost"  # never listen beyond this machine
-        _SERVERS[role] = Meshcat(params)
+        drake_log, level = logging.getLogger("drake"), logging.getLogger("drake").level
+        if role == "replay":
+            # Nobody connects to the replay server: an ephemeral port keeps 7000 for a live
+            # one, and Drake's "listening at" line would read like an invitation.
+            params.port = 0
+            drake_log.setLevel(max(level, logging.WARNING))
+        try:
+            _SERVERS[role] = Meshcat(params)
+        finally:
+            drake_log.setLevel(level)
     return _SERVERS[role]
 
 
@@ -461,11 +472,14 @@ def start_recording(meshcat: Meshcat | None = None, live: bool = False) -> Meshc
     return meshcat
 
 
-def write_replay(path, meshcat: Meshcat | None = None, loop: bool = False) -> pathlib.Path:
+def write_replay(path, meshcat: Meshcat | None = None, loop: bool = False, *,
+                 title: str | None = None, key=(), start_time: float = 0.0) -> pathlib.Path:
     """Stop recording, publish the recording and write Meshcat's standalone HTML page to ``path``.
 
     The page embeds the Meshcat viewer and the animation (no server, no network); it plays on
-    opening and, unless ``loop``, stops on the last frame.
+    opening and, unless ``loop``, stops on the last frame. Over the scene it shows ``title``
+    (the file's name by default), the ``key`` and the simulated time, the animation's time plus
+    ``start_time`` (`drake_hoop.replay_page.annotate_page`).
 
     Parameters
     ----------
@@ -475,6 +489,8 @@ def write_replay(path, meshcat: Meshcat | None = None, loop: bool = False) -> pa
         `get_meshcat` by default.
     loop : bool
         Repeat the animation forever.
+    title, key, start_time
+        As in `drake_hoop.replay_page.annotate_page`.
 
     Returns
     -------
@@ -495,7 +511,7 @@ def write_replay(path, meshcat: Meshcat | None = None, loop: bool = False) -> pa
         animation.set_loop_mode(MeshcatAnimation.LoopMode.kLoopOnce)
         animation.set_clamp_when_finished(True)
     meshcat.PublishRecording()
-    _replace_text(path, meshcat.StaticHtml())
+    _replace_text(path, annotate_page(meshcat.StaticHtml(), title or path.stem, key, start_time))
     return path
 
 
@@ -519,7 +535,7 @@ def _frame_indices(t: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
-                **scene_options) -> pathlib.Path:
+                title: str | None = None, **scene_options) -> pathlib.Path:
     """Write the standalone HTML replay of a hoop run from its record.
 
     Parameters
@@ -531,6 +547,8 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
     params : HoopParams, optional
     meshcat : Meshcat, optional
         `replay_meshcat` by default.
+    title : str, optional
+        Names the run on the page (``"<file name>: the double hoop"`` by default).
     **scene_options
         Passed to `HoopScene`.
 
@@ -546,11 +564,12 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
     times, rows = _frame_indices(np.asarray(trajectory.t, dtype=float), FRAMES_PER_SECOND)
     for t, i in zip(times, rows):
         scene.draw(t - times[0], state[i], trajectory.mode[i])
-    return write_replay(path, meshcat)
+    return write_replay(path, meshcat, title=title or f"{pathlib.Path(path).stem}: the double hoop",
+                        key=HOOP_KEY, start_time=float(times[0]))
 
 
 def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
-                   **scene_options) -> pathlib.Path:
+                   title: str | None = None, **scene_options) -> pathlib.Path:
     """Write the standalone HTML replay of a juggler run from sampled signals.
 
     Parameters
@@ -565,6 +584,8 @@ def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
         The ``.html`` file to write.
     meshcat : Meshcat, optional
         `replay_meshcat` by default.
+    title : str, optional
+        Names the run on the page (``"<file name>: the juggler"`` by default).
     **scene_options
         Passed to `JugglerScene`.
 
@@ -582,7 +603,8 @@ def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
     times, rows = _frame_indices(t, FRAMES_PER_SECOND)
     for frame_time, i in zip(times, rows):
         scene.draw(frame_time - times[0], state[i], reference[i])
-    return write_replay(path, meshcat)
+    return write_replay(path, meshcat, title=title or f"{pathlib.Path(path).stem}: the juggler",
+                        key=JUGGLER_KEY, start_time=float(times[0]))
 
 
 def _juggler_columns(data):
@@ -822,29 +844,3 @@ def finish_live(path=None, meshcat: Meshcat | None = None, stream=None, wait: bo
 def _finish_at_exit(meshcat):
     if _LIVE["open"]:
         finish_live(meshcat=meshcat)
-
-
-def inline_replay(path, width: int = 520, height: int = 520):
-    """A replay page shown inside a notebook cell (an iframe holding the page, works offline).
-
-    Parameters
-    ----------
-    path : str or Path
-        A replay written by `write_replay` (or `replay_hoop` / `replay_juggler`).
-    width, height : int
-        Size of the frame in pixels.
-
-    Returns
-    -------
-    IPython.display.HTML
-    """
-    import html as html_module
-
-    from IPython.display import HTML
-
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"no replay at {str(path)!r}")
-    page = html_module.escape(path.read_text(encoding="utf-8"), quote=True)
-    return HTML(f'<div><iframe srcdoc="{page}" width="{int(width)}" height="{int(height)}" '
-                f'style="border: 1px solid #ccc"></iframe></div>')
