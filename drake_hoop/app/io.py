@@ -21,10 +21,12 @@ import tempfile
 import numpy as np
 
 __all__ = [
+    "OUT_ENV",
     "QUICK_ENV",
     "atomic_write",
     "copy_file",
     "jsonable",
+    "notebook_output",
     "note_written",
     "output_dir",
     "quick_mode",
@@ -37,6 +39,18 @@ __all__ = [
 
 #: The environment variable that asks for short settings (notebooks, tests, ``demo --quick``).
 QUICK_ENV = "DRAKE_HOOP_QUICK"
+
+
+#: The environment variable naming the folder the notebooks save into (their ``OUT``).
+OUT_ENV = "DRAKE_HOOP_OUT"
+
+
+def notebook_output(name: str = "notebooks") -> pathlib.Path:
+    """The folder a notebook saves its files into, created: ``$DRAKE_HOOP_OUT/<name>``, or
+    ``~/drake-hoop-out/<name>`` when `OUT_ENV` is not set; never a place in the repository
+    unless the user names one."""
+    root = os.environ.get(OUT_ENV) or str(pathlib.Path.home() / "drake-hoop-out")
+    return output_dir(pathlib.Path(root).expanduser() / name)
 
 
 def quick_mode(flag: bool = False) -> bool:

@@ -20,7 +20,12 @@ from .swing import judge_swing, swing_summary
 from .tasks import SWING, SwingTask
 from .throw import release_state, theta_dot_des
 
+# The plot of a record over its hybrid time domain (shared with the juggler; loads pyplot only
+# when called).
+from ..figures_hybrid import plot_hybrid_time_domain
+
 __all__ = [
+    "plot_hybrid_time_domain",
     "Hoop",
     "HoopParams",
     "HoopPlant",

@@ -38,8 +38,12 @@ from .params import JugglerParams, consistent_post_impact_speed
 from .plant import JugglerMode, JugglerPlant, impact_map
 from .reference import BouncingReference
 from .sysid import identify, simulate_mocap
+# The plot of a record over its hybrid time domain (shared with the hoop; loads pyplot only when
+# called).
+from ..figures_hybrid import plot_hybrid_time_domain
 
 __all__ = [
+    "plot_hybrid_time_domain",
     "JugglerParams", "consistent_post_impact_speed", "JugglerMode", "JugglerPlant", "impact_map",
     "BouncingReference", "kappa_c", "HybridTrackingController", "PistonTracking",
     "SampledTrackingController",
