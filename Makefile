@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: test test-fast demo bench diagrams clean
+.PHONY: test test-fast demo bench diagrams notebooks clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -29,6 +29,14 @@ demo: $(STAMP)
 bench: $(STAMP)
 	$(PY) -m pip install --quiet -e '.[dev,bench]'
 	$(PY) benchmarks/run_all.py
+
+# Every notebook executed into $(OUT)/notebooks/NAME.html; what they save goes to the same folder
+# (DRAKE_HOOP_OUT). `make notebooks QUICK=1` runs their short settings.
+notebooks: $(STAMP)
+	mkdir -p $(OUT)/notebooks
+	DRAKE_HOOP_OUT="$(abspath $(OUT))" DRAKE_HOOP_QUICK="$(QUICK)" MPLBACKEND=Agg \
+	  $(VENV)/bin/jupyter nbconvert --to html --execute --ExecutePreprocessor.timeout=1800 \
+	  --output-dir $(OUT)/notebooks notebooks/*.ipynb
 
 diagrams: $(STAMP)
 	$(PY) -m drake_hoop.app.pictures diagrams

@@ -26,7 +26,7 @@ import traceback
 from .cli import add_out_option
 from .cli import stage as progress
 
-__all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_index"]
+__all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "NOTEBOOKS", "write_index"]
 
 
 @dataclasses.dataclass
@@ -281,12 +281,44 @@ pre.error { background: #fee; padding: .5em; overflow-x: auto; font-size: 85%; }
 """
 
 
-def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) -> pathlib.Path:
-    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram)."""
+#: The notebooks of notebooks/ by name, with what each shows (the page links their rendered
+#: pages, ``make notebooks``: ``OUT/notebooks/<name>.html``).
+NOTEBOOKS = {
+    "hoop": "the hybrid hoop: modes, guards, resets, a drop on its hybrid time domain",
+    "task1": "Task 1: the loop-the-loop plan, its TVLQR, FB against FF",
+    "task2": "Task 2: the throw onto the inner hoop and the balancing",
+    "hardware": "the rig loop: camera, delay-compensated EKF, motor, campaigns",
+    "regions": "certified regions of attraction and the Task 1 funnel",
+    "juggler": "the 1-DOF juggler: hybrid tracking, its hybrid time domain, system ID",
+}
+
+
+def _notebooks_section(out: pathlib.Path) -> str:
+    """Links to the rendered notebooks in ``out/notebooks`` (and how to render the missing)."""
     esc = html.escape
-    nav = " | ".join(f'<a href="#{s.key}">{esc(s.title.split(":")[0])}</a>' for s in stages)
+    rows, missing = [], []
+    for name, what in NOTEBOOKS.items():
+        page = out / "notebooks" / f"{name}.html"
+        if page.exists():
+            rows.append(f'<li><a href="{esc(_relative(page, out))}">{esc(name)}</a>: '
+                        f"{esc(what)}</li>")
+        else:
+            missing.append(name)
+    note = (f"<p>Not rendered yet: {esc(', '.join(missing))}. <code>make notebooks "
+            f"OUT={esc(str(out))}</code> executes every notebook into "
+            f"<code>{esc(str(out / 'notebooks'))}</code>.</p>" if missing else "")
+    return (f'<section id="notebooks"><h2>Notebooks</h2><ul>{"".join(rows)}</ul>{note}'
+            "</section>")
+
+
+def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) -> pathlib.Path:
+    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram) and
+    the links to the notebooks."""
+    esc = html.escape
+    nav = " | ".join([f'<a href="#{s.key}">{esc(s.title.split(":")[0])}</a>' for s in stages]
+                     + ['<a href="#notebooks">Notebooks</a>'])
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
-    body = "\n".join(_section(stage, out) for stage in stages)
+    body = "\n".join([_section(stage, out) for stage in stages] + [_notebooks_section(out)])
     page = (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>drake-hoop demo</title>"
             f"<style>{_STYLE}</style></head><body>\n<h1>drake-hoop: the ball in a double hoop and "
             f"the 1-DOF juggler</h1>\n<p>Written {when} by <code>drake-hoop demo</code> in "

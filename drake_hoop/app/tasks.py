@@ -51,7 +51,7 @@ def hardware_config_from_args(args, **settings) -> HardwareConfig:
 
 
 def run_task_hardware(task_name: str, plan, args, out_dir, *, controller=None,
-                      name: str | None = None, **settings) -> dict:
+                      name: str | None = None, label: str | None = None, **settings) -> dict:
     """``drake-hoop task1|task2 --loop hardware``: run the rig loop, write its PNG and record.
 
     Reads the optional ``args`` attributes of `hardware_config_from_args`. Writes
@@ -62,6 +62,8 @@ def run_task_hardware(task_name: str, plan, args, out_dir, *, controller=None,
     ----------
     controller : LeafSystem, optional
         A sampled controller instead of the task's (see `build_hardware_diagram`).
+    label : str, optional
+        Names the controller in the figure's title (two runs of one task get two titles).
     **settings
         Further `HardwareConfig` settings (e.g. ``plant_params``).
 
@@ -78,7 +80,7 @@ def run_task_hardware(task_name: str, plan, args, out_dir, *, controller=None,
     if trajectory is not None:
         name = name or f"{task_name}_hardware"
         png, npz = out / f"{name}.png", out / f"{name}.npz"
-        save_figure(plot_hardware(trajectory, summary, plan=plan), png, dpi=110)
+        save_figure(plot_hardware(trajectory, summary, plan=plan, controller=label), png, dpi=110)
         save_npz(npz, **trajectory.arrays())
         summary.update(png=str(png), npz=str(npz))
     return summary
@@ -97,11 +99,12 @@ def run_rolling_hardware(task_name: str, plan, args, out_dir) -> dict:
         its files).
     """
     truth = HoopParams.identified()
-    tvlqr = run_task_hardware(task_name, plan, args, out_dir, plant_params=truth)
+    tvlqr = run_task_hardware(task_name, plan, args, out_dir, plant_params=truth, label="TVLQR")
     period = hardware_config_from_args(args).period
     ff = run_task_hardware(task_name, plan, args, out_dir, plant_params=truth,
                            controller=make_loop_controller(plan, feedback=False, period=period),
-                           name=f"{task_name}_feedforward_hardware")
+                           name=f"{task_name}_feedforward_hardware",
+                           label="planned input alone (FF)")
     block = dict(ff.get("task_summary") or {})
     block.update(success=ff["success"], failure_reason=ff["failure_reason"],
                  png=ff.get("png"), npz=ff.get("npz"))

@@ -132,23 +132,36 @@ def summarize(settings: CampaignSettings, rows) -> dict:
             "failure_reasons": dict(sorted(failures.items(), key=lambda kv: -kv[1])[:10])}
 
 
+def _control_period(settings: CampaignSettings) -> float:
+    """The rig loop's control period of the campaign's trials, s (`HardwareConfig.period`)."""
+    from ..hoop.rig import HardwareConfig
+
+    return float(settings.hardware.get("period", HardwareConfig().period))
+
+
 def outcome_figure(settings: CampaignSettings, summary: dict):
     """Success rate with its 95 % Wilson interval against the sweep's variable, one series per
-    variant (latency: compensation on and off); returns the matplotlib figure."""
+    variant (latency: compensation on and off, drawn side by side so that their bars do not
+    overlap, the latency in ms); returns the matplotlib figure, its key below the axes."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(6.4, 4.0), layout="constrained")
+    fig, ax = plt.subplots(figsize=(6.4, 4.4), layout="constrained")
     groups = summary["groups"]
     series = {"latency": [("compensation on", lambda g: g["compensate_delay"]),
                           ("compensation off", lambda g: not g["compensate_delay"])]}.get(
         settings.kind, [(None, lambda g: True)])
     x_name, x_label = {"robustness": ("task", "task"),
-                       "latency": ("latency_periods", "camera latency [control periods]"),
+                       "latency": ("latency_periods", "camera latency (ms)"),
                        "spread": ("spread", "largest relative error of I, b, Rb, c_o"),
-                       "juggle": ("period", "reference period T_r [s]")}[settings.kind]
-    for label, keep in series:
+                       "juggle": ("period", "reference period T_r (s)")}[settings.kind]
+    scale = 1e3 * _control_period(settings) if settings.kind == "latency" else 1.0
+    points = sorted({g[x_name] * scale for g in groups if g["trials"]}
+                    if settings.kind != "robustness" else {0})
+    step = min((b - a for a, b in zip(points, points[1:])), default=1.0)
+    for k, (label, keep) in enumerate(series):
         mine = [g for g in groups if keep(g) and g["trials"]]
-        x = list(range(len(mine))) if settings.kind == "robustness" else [g[x_name] for g in mine]
+        shift = (k - (len(series) - 1) / 2) * 0.12 * step
+        x = [shift + (0 if settings.kind == "robustness" else g[x_name] * scale) for g in mine]
         rate = [g["success_rate"] for g in mine]
         # max(0, ...): at a rate of 0 or 1 the interval's end equals the rate up to rounding
         low = [max(0.0, g["success_rate"] - g["wilson_95"][0]) for g in mine]
@@ -162,7 +175,7 @@ def outcome_figure(settings: CampaignSettings, summary: dict):
     per_point = ", ".join(sorted({str(g["trials"]) for g in groups}))
     ax.set_title(f"{settings.kind} campaign: {summary['finished']} trials "
                  f"({per_point} per point, seed {settings.seed})", fontsize=10)
-    if settings.kind == "latency":
-        ax.legend()
+    if len(series) > 1:
+        fig.legend(loc="outside lower center", ncols=len(series), frameon=False)
     ax.grid(alpha=0.3)
     return fig

@@ -51,12 +51,12 @@ def plot_drop(trajectory, params, path=None):
     grid = fig.add_gridspec(3, 2, width_ratios=[1.6, 1])
     axes = [fig.add_subplot(grid[i, 0]) for i in range(3)]
     t = trajectory.t
-    for ax, name, label in zip(axes[:2], ("psi", "r"), (r"$\psi$ [rad]", r"$r$ [m]")):
+    for ax, name, label in zip(axes[:2], ("psi", "r"), (r"$\psi$ (rad)", r"$r$ (m)")):
         ax.plot(t, trajectory.column(name), color="k", lw=1)
         ax.set_ylabel(label)
     axes[2].step(t, trajectory.mode, where="post", color="k")
     axes[2].set_yticks([m.value for m in Mode], [f"{m.name} (S{m.value})" for m in Mode])
-    axes[2].set_xlabel("t [s]")
+    axes[2].set_xlabel("t (s)")
     for tj, _, _ in trajectory.events:
         for ax in axes:
             ax.axvline(tj, color="0.8", lw=0.8, zorder=0)
@@ -78,8 +78,8 @@ def plot_drop(trajectory, params, path=None):
 PLAN_COLORS = {"plan": "k", "feedback": "tab:blue", "feedforward": "tab:orange",
                "closed loop": "tab:blue"}
 
-_STATE_LABELS = (r"$\theta$ [rad]", r"$\dot\theta$ [rad/s]", r"$\psi$ [rad]",
-                 r"$\dot\psi$ [rad/s]")
+_STATE_LABELS = (r"$\theta$ (rad)", r"$\dot\theta$ (rad/s)", r"$\psi$ (rad)",
+                 r"$\dot\psi$ (rad/s)")
 
 
 def _ball_at(t_query, t, x, r):
@@ -109,10 +109,23 @@ def _time_plots(fig, grid, plan, runs, instants):
                 ax.plot(tq, plan.x_traj.value(tq)[i, 0], "o", color="tab:green", ms=4)
         ax.set_ylabel(label)
         axes.append(ax)
-    for ax in axes[2:]:
-        ax.set_xlabel("t [s]")
     axes[0].legend(fontsize=8, frameon=False)
     return axes
+
+
+def _input_plot(fig, cell, plan, runs, axes):
+    """The input u of the plan and of each run (its ``u`` signal) against time, below the
+    state panels ``axes`` (whose time axis it shares)."""
+    t_plan, _, u_plan = plan.sample(1e-3)
+    ax = fig.add_subplot(cell, sharex=axes[2])
+    ax.plot(t_plan, np.ravel(u_plan), color=PLAN_COLORS["plan"], lw=1.2, ls="--", label="plan")
+    for name, traj in runs.items():
+        if "u" in traj.signals:
+            ax.plot(traj.t, traj.signals["u"][:, 0], color=PLAN_COLORS.get(name, None), lw=1,
+                    label=name)
+    ax.set_ylabel(r"$u = \ddot\theta$ (rad/s$^2$)")
+    ax.set_xlabel("t (s)")
+    return ax
 
 
 def _strip(fig, grid_row, plan, runs, instants, params):
@@ -182,13 +195,14 @@ def plot_task1(plan, feedback, feedforward, path=None, instants=None, *, title=N
     import matplotlib.pyplot as plt
 
     instants = list(_travel_instants(plan, 7) if instants is None else instants)
-    fig = plt.figure(figsize=(11, 8), layout="constrained")
-    grid = fig.add_gridspec(3, 2, height_ratios=[1, 1, 0.9])
+    fig = plt.figure(figsize=(11, 10), layout="constrained")
+    grid = fig.add_gridspec(4, 2, height_ratios=[1, 1, 0.8, 0.9])
     runs = {"feedback": feedback, "feedforward": feedforward}
     axes = _time_plots(fig, grid, plan, runs, instants)
     for psi in psi_marks:
         axes[2].axhline(psi, color="tab:green", lw=0.8, ls=":", zorder=0)
-    _strip(fig, grid[2, :], plan, runs, instants, plan.params)
+    _input_plot(fig, grid[2, :], plan, runs, axes)
+    _strip(fig, grid[3, :], plan, runs, instants, plan.params)
     fig.suptitle(title if title is not None else
                  f"Task 1, loop-the-loop: plan (Tf = {plan.Tf:.2f} s), FB and FF")
     return _save(fig, path)
@@ -228,20 +242,21 @@ def plot_task2(plan, closed_loop, path=None, instants=None):
     if instants is None:
         instants = _travel_instants(plan, 5)
         instants.append(landing[0] + 0.3 if landing else plan.Tf + 0.3)
-    fig = plt.figure(figsize=(13, 8), layout="constrained")
-    grid = fig.add_gridspec(3, 3, height_ratios=[1, 1, 0.9], width_ratios=[1, 1, 1.1])
+    fig = plt.figure(figsize=(13, 10), layout="constrained")
+    grid = fig.add_gridspec(4, 3, height_ratios=[1, 1, 0.8, 0.9], width_ratios=[1, 1, 1.1])
     runs = {"closed loop": closed_loop}
     axes = _time_plots(fig, grid, plan, runs, instants)
+    axes.append(_input_plot(fig, grid[2, :2], plan, runs, axes))
     for ax in axes:
         for tj, _, _ in closed_loop.events:
             ax.axvline(tj, color="0.75", lw=0.8, zorder=0)
-    _path_by_mode(fig.add_subplot(grid[:2, 2]), closed_loop, plan.params)
-    _strip(fig, grid[2, :], plan, runs, instants, plan.params)
+    _path_by_mode(fig.add_subplot(grid[:3, 2]), closed_loop, plan.params)
+    _strip(fig, grid[3, :], plan, runs, instants, plan.params)
     fig.suptitle("Task 2, throw onto the inner hoop: plan (to the release) and closed loop")
     return _save(fig, path)
 
 
-def plot_hardware(trajectory, summary: dict, path=None, plan=None):
+def plot_hardware(trajectory, summary: dict, path=None, plan=None, controller: str | None = None):
     """The rig loop's figure: psi (truth, camera frames, the EKF's compensated estimate, the
     plan), the estimate's error against the noise band, commanded and delivered u, true and
     estimated mode.
@@ -256,6 +271,9 @@ def plot_hardware(trajectory, summary: dict, path=None, plan=None):
         PNG to write; the figure is returned either way.
     plan : optional
         The nominal trajectory to draw.
+    controller : str, optional
+        Names the run's controller in the title (e.g. "TVLQR", "feedforward"), so that the
+        figures of two runs of one task differ.
     """
     import matplotlib.pyplot as plt
 
@@ -272,9 +290,10 @@ def plot_hardware(trajectory, summary: dict, path=None, plan=None):
     if plan is not None:
         tp, xp, _ = plan.sample(0.01)
         ax.plot(tp, xp[:, 2], "--", color="0.5", lw=1, label="plan psi*")
-    ax.set_ylabel("psi [rad]")
-    ax.legend(fontsize=8, loc="best")
-    ax.set_title(f"{summary['task']} through the hardware loop: "
+    ax.set_ylabel("psi (rad)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(f"{summary['task']} through the rig loop"
+                 f"{f', {controller}' if controller else ''}: "
                  f"{'success' if summary['success'] else 'FAILED: ' + summary['failure_reason']}",
                  fontsize=10)
     ax = axes[1]
@@ -290,18 +309,18 @@ def plot_hardware(trajectory, summary: dict, path=None, plan=None):
     ax.axhline(3, color="r", lw=0.8, ls=":")
     ax.axhline(-3, color="r", lw=0.8, ls=":", label="3 sigma")
     ax.set_ylim(-10, 10)
-    ax.set_ylabel("psi error [sigma]")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.set_ylabel("psi error (sigma)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax = axes[2]
     ax.plot(t, trajectory.signals["u_command"][:, 0], color="tab:green", lw=1, label="u commanded")
     ax.plot(t, trajectory.signals["u_motor"][:, 0], color="k", lw=0.8, label="motor theta_ddot")
-    ax.set_ylabel("u [rad/s^2]")
-    ax.legend(fontsize=8)
+    ax.set_ylabel("u (rad/s^2)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax = axes[3]
     ax.step(t, trajectory.mode, where="post", color="k", label="true mode")
     ax.step(t, trajectory.signals["mode_hat"][:, 0] + 0.05, where="post", color="tab:blue",
             label="estimated mode")
     ax.set_yticks([m.value for m in Mode], [m.name for m in Mode])
-    ax.set_xlabel("t [s]")
-    ax.legend(fontsize=8)
+    ax.set_xlabel("t (s)")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return _save(fig, path, dpi=110)

@@ -40,8 +40,8 @@ def plot_region(region, validation=None):
     ax.plot(region.x_eq[2], region.x_eq[3], "k+", ms=10)
     ax.plot([], [], "o", color="tab:green", label="converged")
     ax.plot([], [], "o", color="tab:red", label="failed")
-    ax.set_xlabel("psi, rad")
-    ax.set_ylabel("psi_dot, rad/s")
+    ax.set_xlabel("psi (rad)")
+    ax.set_ylabel("psi_dot (rad/s)")
     ax.set_title(f"{region.name} LQR: certified region (theta_dot = 0 slice), {region.solver}")
     ax.legend(loc="upper right", fontsize=8)
     return fig
@@ -69,8 +69,8 @@ def plot_funnel(funnel):
     for i, run in enumerate(funnel.runs):
         ax.plot(run[:, 0], run[:, 1], color="0.3", lw=0.8, label="runs from its boundary"
                 if i == 0 else None)
-    ax.set_xlabel("t, s")
-    ax.set_ylabel("psi, rad")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("psi (rad)")
     ax.set_title("Task 1: funnel around the TVLQR (psi projection)")
     ax.legend(fontsize=8)
     return fig

@@ -31,7 +31,7 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
     ref = np.array([v * (s % period) - 0.5 * p.gamma * (s % period) ** 2 for s in t])
     flight = v * p.K
     ball = np.array([flight_state(0.0, v, s % flight, p.g_u, p.g_d)[0] for s in t])
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = plt.subplots(figsize=(7, 3.2), layout="constrained")
     ax.plot(t, ref, "r--", label="reference without friction")
     ax.plot(t, ball, "b-", label="ball with friction $a_{fu}$, $a_{fd}$")
     ax.plot(t, 0 * t, "k-.", label="piston")
@@ -47,7 +47,7 @@ def tracking_figure(run, title: str | None = None):
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
     ax.plot(tr.t, tr.signals["reference"][:, 0], "r--", label="reference $r_1$")
     ax.plot(tr.t, tr.column("x11"), "b-", label="ball $x_{11}$")
     ax.plot(tr.t, tr.column("x21"), "g-", lw=0.8, label="piston $x_{21}$")
@@ -66,7 +66,7 @@ def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True, layout="constrained")
     top.plot(tr.t, tr.signals["bounce_signal"][:, 0], lw=0.6, label="bounce signal (V)")
     for level in thresholds:
         top.axhline(level, color="0.5", lw=0.6, ls=":")
@@ -91,7 +91,7 @@ def zoom_figure(run, n_impacts: int = 3):
     times = [r["t"] for r in run.impacts[:n_impacts]]
     t_end = (times[-1] if times else tr.t[-1]) + 0.5 * run.setup.period
     keep = tr.t <= t_end
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = plt.subplots(figsize=(7, 3.2), layout="constrained")
     ax.plot(tr.t[keep], tr.signals["reference"][keep, 0], "r--", label="reference $r_1$")
     ax.plot(tr.t[keep], tr.column("x11")[keep], "b-", label="ball $x_{11}$")
     for i, t in enumerate(times):
@@ -110,7 +110,7 @@ def piston_figure(run, params: JugglerParams | None = None):
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
     ax.plot(tr.t, 1e3 * tr.signals["z"][:, 0], color="0.6", lw=0.8, label="ramp $z_1$ (11)-(13)")
     ax.plot(tr.t, 1e3 * tr.signals["piston_reference"][:, 0], "k--",
             label=f"piston reference ({run.setup.policy})")
@@ -129,7 +129,7 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
     """Figures 5 and 6: position and velocity response to a ramp, internal PD against the PID."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True, layout="constrained")
     for col, (res, name) in enumerate(((pd_only, "internal PD (fig. 5)"),
                                        (with_pid, "external PID (fig. 6)"))):
         axes[0, col].plot(res["t"], 1e3 * res["reference"][:, 0], "r--", label="ramp")
@@ -148,7 +148,7 @@ def impact_error_figure(runs: dict, title: str = "Impact errors"):
     """Timing and post-impact speed error per impact for several labelled runs."""
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), layout="constrained")
     for label, run in runs.items():
         idx = [r["index"] for r in run.impacts]
         axes[0].plot(idx, [1e3 * r["timing_error_s"] for r in run.impacts], "o-", ms=3, label=label)
@@ -171,7 +171,7 @@ def sysid_figure(data, result):
 
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), layout="constrained")
     t, h = data.drops[0]
     axes[0].plot(t, 1e3 * h, ".", ms=2, color="0.5", label="200 Hz samples")
     for arc in fit_arcs(data):
@@ -186,6 +186,6 @@ def sysid_figure(data, result):
                      vals, "o", ms=3)
         axes[1].plot([k - 0.3, k + 0.3], [getattr(result.truth, name)] * 2, "k-")
     axes[1].set_xticks([0, 1], ["a_fu", "a_fd"])
-    axes[1].set_ylabel("m/s^2")
+    axes[1].set_ylabel("acceleration (m/s^2)")
     axes[1].set_title("per-arc estimates; line: truth")
     return fig
