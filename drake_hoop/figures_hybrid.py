@@ -94,6 +94,7 @@ def plot_hybrid_time_domain(record, columns=None, title: str | None = None):
     domain.set_title("hybrid time domain")
     for panel, (column, name) in enumerate(picked, start=2):
         ax = fig.add_subplot(1, 1 + len(picked), panel, projection="3d")
+        ax.set_box_aspect(None, zoom=0.85)  # room for the z label, which the layout leaves out
         x = state[:, column]
         for k, flow in enumerate(flows):
             ax.plot(t[flow], j[flow], x[flow], "-", color="C0", lw=1.2)
