@@ -205,3 +205,19 @@ def test_a_campaign_rerun_adds_its_run_to_campaign_json(tmp_path):
     assert again["runs"][0]["computed"] == 2 and again["runs"][1]["computed"] == 0
     assert again["wall_s"] == first["wall_s"] > 0.01
     assert again["workers"] == first["workers"] and again["workers"]["count"] == 1
+
+
+def test_the_python_api_calls_the_worker_count_workers_as_the_command_line_does():
+    import inspect
+
+    from drake_hoop.campaign.runner import one_worker_count, run_robustness_campaign
+    from drake_hoop.hoop.rig import robustness
+
+    for function in (robustness, run_robustness_campaign):
+        assert "workers" in inspect.signature(function).parameters
+    assert one_worker_count(3, None) == one_worker_count(None, 3) == one_worker_count(3, 3) == 3
+    assert one_worker_count(None, None) is None
+    with pytest.raises(ValueError, match="name the same count"):
+        one_worker_count(2, 3)
+    with pytest.raises(ValueError, match="workers"):
+        one_worker_count(0, None)

@@ -27,13 +27,13 @@ def test_the_notebooks_are_there():
     assert "hoop.ipynb" in names, f"notebooks/ holds {sorted(names)}"
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[path.stem for path in NOTEBOOKS])
 def _tree(*folders) -> dict:
     """Every file under ``folders`` with its modification time."""
     return {p: p.stat().st_mtime_ns for f in folders for p in f.rglob("*") if p.is_file()}
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[path.stem for path in NOTEBOOKS])
 def test_notebook_runs_without_error(path, tmp_path, monkeypatch):
     # The kernel inherits this process's environment.
     monkeypatch.setenv("DRAKE_HOOP_QUICK", "1")

@@ -265,7 +265,8 @@ def test_every_cli_run_writes_a_replay(tmp_path, capsys):
 
     assert main(["drop", "--t-final", "0.3", "--out", str(tmp_path)]) == 0
     assert (tmp_path / "drop.html").stat().st_size > 100_000
-    assert "drop.html (Meshcat replay of drop.npz)" in capsys.readouterr().out
+    wrote = [line for line in capsys.readouterr().out.splitlines() if line.startswith("wrote")]
+    assert len(wrote) == 1 and wrote[0].endswith("drop.npz, drop.png, drop.html")
 
 
 def test_attach_meshcat_to_the_juggler_loop(tmp_path):

@@ -122,9 +122,9 @@ def _stage_task(name):
     return run
 
 
-#: Monte Carlo trials of the robustness stage (quick, full) and worker processes.
+#: Monte Carlo trials of the robustness stage (quick, full) and its Dask workers.
 ROBUSTNESS_TRIALS = (2, 12)
-ROBUSTNESS_PROCESSES = (1, 2)
+ROBUSTNESS_WORKERS = (1, 2)
 
 
 def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
@@ -133,7 +133,7 @@ def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
     from ..hoop.tasks import LOOP
 
     result = robustness(LOOP, trials=ROBUSTNESS_TRIALS[not quick],
-                        processes=ROBUSTNESS_PROCESSES[not quick])
+                        workers=ROBUSTNESS_WORKERS[not quick])
     result["task"] = "task1"
     path = out / "robustness.json"
     write_json(path, result)

@@ -234,8 +234,26 @@ def _compute(dask, settings, context, missing, on_row, retries) -> list:
     return rows
 
 
+def one_worker_count(workers, processes):
+    """``workers``, or ``processes`` (its older name) when only that is given; None if neither.
+
+    Raises
+    ------
+    ValueError
+        If both are given and differ, or the count is not an integer in [1, `MAX_WORKERS`].
+    """
+    if workers is not None and processes is not None and workers != processes:
+        raise ValueError(f"workers={workers!r} and processes={processes!r} name the same count; "
+                         f"give one")
+    count = workers if workers is not None else processes
+    if count is not None:
+        check_integer("workers", count, minimum=1, maximum=MAX_WORKERS)
+    return count
+
+
 def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: int | None = None,
-                            *, plan=None, config=None, mismatch: float = 0.05,
+                            *, workers: int | None = None, plan=None, config=None,
+                            mismatch: float = 0.05,
                             dropout_probability: float = 0.05, progress=None,
                             client=None, scheduler: str | None = None) -> dict:
     """The rig's Monte Carlo as a robustness campaign, with ``robustness()``'s summary dict.
@@ -249,7 +267,10 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
     trials, seed : int
         Trials (>= 1) and the campaign's seed (>= 0).
     processes : int, optional
-        Workers of the local Dask cluster (all cores by default).
+        The older name of ``workers`` (either may be given).
+    workers : int, optional
+        Workers of the local Dask cluster (all cores by default), as ``drake-hoop
+        robustness --workers``.
     plan : optional
         The task's plan (planned with its defaults if omitted).
     config : HardwareConfig, optional
@@ -266,7 +287,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
     dict
         ``task``, ``trials``, ``seed``, ``success_rate``, ``ci95`` (its 95 % Wilson interval),
         ``successes``, ``param_spread`` (= ``mismatch``), ``mismatch``,
-        ``dropout_probability``, ``processes``, ``config``, ``outcomes`` (per trial: the
+        ``dropout_probability``, ``workers`` (and, the same, ``processes``), ``config``,
+        ``outcomes`` (per trial: the
         perturbation drawn, success, failure reason, tracking error, frames, seconds) and
         ``seconds``.
     """
@@ -275,8 +297,7 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
 
     if task in (LOOP, THROW):
         task = "task1" if task is LOOP else "task2"
-    if processes is not None:
-        check_integer("processes", processes, minimum=1, maximum=MAX_WORKERS)
+    workers = one_worker_count(workers, processes)
     config = config if config is not None else HardwareConfig()
     if not isinstance(config, HardwareConfig):
         raise ValueError(f"config must be a HardwareConfig, got {config!r}")
@@ -285,7 +306,7 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
                                 latency_periods=config.latency_periods,
                                 compensate_delay=config.compensate_delay,
                                 hardware=hardware_overrides(config))
-    result = run_campaign(settings, client=client, scheduler=scheduler, workers=processes,
+    result = run_campaign(settings, client=client, scheduler=scheduler, workers=workers,
                           plan=plan, on_row=progress)
     outcomes = [robustness_outcome(row) for row in result.rows]
     successes = sum(o["success"] for o in outcomes)
@@ -294,7 +315,8 @@ def run_robustness_campaign(task, trials: int = 100, seed: int = 0, processes: i
             "ci95": list(wilson_interval(successes, settings.trials)), "successes": successes,
             "param_spread": settings.mismatch,
             "mismatch": settings.mismatch, "dropout_probability": settings.dropout_probability,
-            "processes": len(result.workers), "config": config.describe(),
+            "workers": len(result.workers), "processes": len(result.workers),
+            "config": config.describe(),
             "outcomes": outcomes, "seconds": result.wall_s}
 
 

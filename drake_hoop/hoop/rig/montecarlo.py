@@ -99,7 +99,8 @@ def restore_plan(value):
 
 
 def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = None, *,
-               plan=None, config: HardwareConfig | None = None, mismatch: float = 0.05,
+               workers: int | None = None, plan=None, config: HardwareConfig | None = None,
+               mismatch: float = 0.05,
                dropout_probability: float = 0.05,
                on_trial: Callable[[dict], None] | None = None) -> dict:
     """Seeded Monte Carlo of the hardware loop: noise, dropped frames and model mismatch.
@@ -107,8 +108,8 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     Trial i draws `draw_perturbation` ``(seed, i)``: the camera's own noise seed, 5 % dropped
     frames, and the true plant's I, b, Rb and c_o scaled by up to +-``mismatch``; the EKF and
     the controllers keep the nominal model. The trials run as a robustness campaign
-    (`drake_hoop.campaign.run_robustness_campaign`) on a local Dask cluster of ``processes``
-    workers; the result does not depend on the number of workers.
+    (`drake_hoop.campaign.run_robustness_campaign`) on a local Dask cluster of ``workers``
+    worker processes; the result does not depend on the number of workers.
 
     Parameters
     ----------
@@ -118,7 +119,10 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     seed : int
         Seed of the whole sweep (>= 0).
     processes : int, optional
-        Worker processes (>= 1); ``os.cpu_count()`` by default, 1 runs in this process.
+        The older name of ``workers`` (either may be given).
+    workers : int, optional
+        Worker processes (>= 1); ``os.cpu_count()`` by default, 1 runs in this process (the
+        ``--workers`` of ``drake-hoop robustness``).
     plan : optional
         The task's plan; ``task.plan()`` (its defaults) if omitted.
     config : HardwareConfig, optional
@@ -142,9 +146,9 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     task = check_task(task)
     trials = check_integer("trials", trials, minimum=1)
     seed = check_integer("seed", seed, minimum=0)
-    if processes is None:
-        processes = os.cpu_count() or 1
-    processes = check_integer("processes", processes, minimum=1)
+    from ...campaign.runner import one_worker_count
+
+    workers = one_worker_count(workers, processes) or os.cpu_count() or 1
     mismatch = check_positive("mismatch", mismatch, allow_zero=True)
     if not mismatch < 1.0:
         raise ValueError(f"mismatch must be in [0, 1), got {mismatch!r}")
@@ -153,7 +157,7 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
                             HardwareConfig, "a HardwareConfig")
     from ...campaign import run_robustness_campaign  # the campaign layer runs the trials
 
-    result = run_robustness_campaign(task, trials, seed, processes, plan=plan, config=config,
+    result = run_robustness_campaign(task, trials, seed, workers=workers, plan=plan, config=config,
                                      mismatch=mismatch, dropout_probability=dropout_probability,
                                      progress=on_trial)
     return dict(result, task=task.name)
