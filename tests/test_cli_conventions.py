@@ -221,3 +221,14 @@ def test_the_python_api_calls_the_worker_count_workers_as_the_command_line_does(
         one_worker_count(2, 3)
     with pytest.raises(ValueError, match="workers"):
         one_worker_count(0, None)
+
+
+@pytest.mark.slow
+def test_the_demo_is_quiet_and_names_every_file_it_wrote(tmp_path):
+    run = _run("-m", "drake_hoop", "demo", "--quick", "--only", "drop", "hardware", "--out",
+               "out", cwd=tmp_path, timeout=600)
+    assert run.returncode == 0, run.stderr
+    assert "INFO" not in run.stdout + run.stderr  # neither Dask's nor Drake's log lines
+    folder, names = _wrote_line(run.stdout)
+    assert names == _files_in(tmp_path / "out")
+    assert {"drop/drop.html", "hardware/robustness.json", "index.html"} <= names

@@ -40,7 +40,7 @@ def test_quick_demo_writes_index_with_existing_files(quick_demo, capsys):
     assert index.exists()
     parser = _Links()
     parser.feed(index.read_text(encoding="utf-8"))
-    assert parser.sections == list(demo.STAGES)
+    assert parser.sections == [*demo.STAGES, "notebooks"]
     assert parser.targets, "the page links nothing"
     missing = [t for _, t in parser.targets if not (out / t).exists()]
     assert not missing, f"index.html references missing files: {missing}"
