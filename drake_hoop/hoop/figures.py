@@ -109,7 +109,8 @@ def _time_plots(fig, grid, plan, runs, instants):
                 ax.plot(tq, plan.x_traj.value(tq)[i, 0], "o", color="tab:green", ms=4)
         ax.set_ylabel(label)
         axes.append(ax)
-    axes[0].legend(fontsize=8, frameon=False)
+    axes[0].legend(fontsize=8, frameon=False, loc="lower left", bbox_to_anchor=(0.0, 1.0),
+                   ncols=len(runs) + 1)  # above the panel, off the data
     return axes
 
 

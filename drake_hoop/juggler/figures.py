@@ -38,7 +38,7 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (m)")
     ax.set_title(f"Friction shortens each flight: {flight:.3f} s instead of {period:.3f} s (fig. 4)")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -54,7 +54,7 @@ def tracking_figure(run, title: str | None = None):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (m)")
     ax.set_title(title or f"Tracking, T_r = {run.setup.period} s, {run.setup.layer} loop (fig. 7)")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -71,14 +71,14 @@ def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
     for level in thresholds:
         top.axhline(level, color="0.5", lw=0.6, ls=":")
     top.set_ylabel("V")
-    top.legend(fontsize=8, loc="upper right")
+    top.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     bottom.step(tr.t, tr.signals["bounce_detected"][:, 0], where="post", lw=0.8,
                 label="outside the thresholds")
     for row in run.impacts:
         bottom.axvline(row["t"], color="r", lw=0.5, alpha=0.6)
     bottom.set_ylabel("detector")
     bottom.set_xlabel("t (s)")
-    bottom.legend(fontsize=8, loc="upper right")
+    bottom.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     top.set_title(f"Bounce signal and detection, T_r = {run.setup.period} s (fig. 8; red: impacts)")
     return fig
 
@@ -100,7 +100,7 @@ def zoom_figure(run, n_impacts: int = 3):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (m)")
     ax.set_title("Convergence in three impacts (fig. 9)")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -121,7 +121,7 @@ def piston_figure(run, params: JugglerParams | None = None):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (mm)")
     ax.set_title("Piston and its reference; red: the stroke (fig. 10)")
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -140,7 +140,7 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
         axes[1, col].set_xlabel("t (s)")
     axes[0, 0].set_ylabel("position (mm)")
     axes[1, 0].set_ylabel("velocity (m/s)")
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -160,7 +160,7 @@ def impact_error_figure(runs: dict, title: str = "Impact errors"):
         ax.axhline(0, color="k", lw=0.5)
     axes[0].set_ylim(-60, 60)
     axes[1].set_ylim(-0.3, 0.3)
-    axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(title)
     return fig
 
