@@ -31,7 +31,7 @@ def _drawn_texts(fig):
     drawn = set()
     for ax in fig.axes:
         for axis in ax._axis_map.values():
-            if axis.get_visible():
+            if ax.axison and axis.get_visible():  # axis("off") draws no ticks
                 for tick in axis._update_ticks():
                     drawn.update(id(label) for label in (tick.label1, tick.label2)
                                  if label.get_visible())
