@@ -71,7 +71,7 @@ def test_a_period_list_and_a_period_count_have_different_names():
 
 def test_swing_amplitude_is_degrees_by_name_and_plan_swing_takes_radians():
     from drake_hoop.app.hoop import SWING_AMPLITUDE_MAX_DEG
-    from drake_hoop.hoop.planning import swing_amplitude_limit
+    from drake_hoop.hoop.planning.plans import swing_amplitude_limit
 
     assert _parse(["swing", "--amplitude-deg", "70"])["amplitude_deg"] == 70.0
     limit = math.floor(10.0 * math.degrees(swing_amplitude_limit())) / 10.0
@@ -102,7 +102,7 @@ def test_the_bounds_written_into_the_parser_are_the_librarys():
     from drake_hoop.app.campaign import LIMITS
     from drake_hoop.app.hoop_sysid import EXCITATIONS, MAX_DURATION, MIN_DURATION
     from drake_hoop.campaign import settings
-    from drake_hoop.hoop import sysid
+    from drake_hoop.hoop.analysis import sysid
 
     assert LIMITS == {"MAX_TRIALS": library.MAX_TRIALS, "MAX_WORKERS": library.MAX_WORKERS,
                       "MAX_JUGGLE_PERIODS": settings.MAX_JUGGLE_PERIODS,
@@ -211,7 +211,7 @@ def test_the_python_api_calls_the_worker_count_workers_as_the_command_line_does(
     import inspect
 
     from drake_hoop.campaign.runner import one_worker_count, run_robustness_campaign
-    from drake_hoop.hoop.rig import robustness
+    from drake_hoop.campaign import robustness
 
     for function in (robustness, run_robustness_campaign):
         assert "workers" in inspect.signature(function).parameters

@@ -97,7 +97,7 @@ def test_the_juggler_figures_cut_no_text_off(juggle_run):
 
 def test_the_drop_figure_cuts_no_text_off_and_says_units_one_way(drop):
     from drake_hoop.hoop import HoopParams
-    from drake_hoop.hoop.figures import plot_drop
+    from drake_hoop.hoop.analysis.figures import plot_drop
 
     fig = plot_drop(drop, HoopParams())
     assert_no_clipped_text(fig)
@@ -187,10 +187,10 @@ def test_the_hybrid_time_domain_plot_draws_every_flow_and_jump(system, drop, jug
 
 
 def test_a_replay_page_has_a_title_a_key_and_a_time_readout(tmp_path, drop):
-    from drake_hoop import viz
-    from drake_hoop.replay_page import HOOP_KEY, OVERLAY_ID
+    from drake_hoop.app.replays import replay_hoop
+    from drake_hoop.viz.page import HOOP_KEY, OVERLAY_ID
 
-    page = viz.replay_hoop(drop, tmp_path / "drop.html").read_text()
+    page = replay_hoop(drop, tmp_path / "drop.html").read_text()
     assert "<title>drop: the double hoop</title>" in page and "Drake MeshCat" not in page
     assert f"id={OVERLAY_ID}" in page and "viewer.animator.time" in page
     for _, _, meaning in HOOP_KEY:
@@ -199,7 +199,7 @@ def test_a_replay_page_has_a_title_a_key_and_a_time_readout(tmp_path, drop):
 
 
 def test_annotate_page_refuses_what_is_not_a_page():
-    from drake_hoop.replay_page import annotate_page
+    from drake_hoop.viz.page import annotate_page
 
     with pytest.raises(ValueError, match="no </body>"):
         annotate_page("<html>", "title")
@@ -208,7 +208,7 @@ def test_annotate_page_refuses_what_is_not_a_page():
 @pytest.mark.slow
 def test_the_task_figures_show_the_input_and_cut_no_text_off(tmp_path):
     from drake_hoop.hoop import plan_loop, plan_throw, run_loop, run_throw
-    from drake_hoop.hoop.figures import plot_task1, plot_task2
+    from drake_hoop.hoop.analysis.figures import plot_task1, plot_task2
 
     plan = plan_loop(knots=31)
     fb, _ = run_loop(plan, feedback=True, x0=[0.0, 0.0, 0.05, 0.0])
@@ -229,7 +229,7 @@ def test_the_two_rig_figures_of_a_task_have_their_own_titles(tmp_path):
     assert main(["task1", "--quick", "--loop", "rig", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "task1.json").read_text())
     assert data["hardware"]["png"] != data["feedforward_hardware"]["png"]
-    from drake_hoop.hoop.figures import plot_hardware
+    from drake_hoop.hoop.analysis.figures import plot_rig
     from drake_hoop.hybrid import HybridTrajectory
 
     titles = []
@@ -239,7 +239,7 @@ def test_the_two_rig_figures_of_a_task_have_their_own_titles(tmp_path):
             data["hardware"], success=data[block]["success"],
             failure_reason=data[block]["failure_reason"])
         label = "TVLQR" if block == "hardware" else "planned input alone (FF)"
-        fig = plot_hardware(record, summary, controller=label)
+        fig = plot_rig(record, summary, controller=label)
         titles.append(fig.axes[0].get_title())
         assert_no_clipped_text(fig, dpi=110)
         plt.close(fig)

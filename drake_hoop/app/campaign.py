@@ -311,7 +311,7 @@ def settings_from_args(args):
     values = {n: getattr(args, n) for n in names if getattr(args, n, None) is not None}
     if getattr(args, "no_compensation", False):
         values["compensate_delay"] = False
-    hardware = rig_hardware_from_args(args)
+    hardware = rig_settings_from_args(args)
     if hardware:
         values["hardware"] = hardware
     from ..campaign import CampaignSettings
@@ -319,12 +319,12 @@ def settings_from_args(args):
     return CampaignSettings(kind=args.kind, **values)
 
 
-#: The rig options of ``drake-hoop robustness`` and the `HardwareConfig` settings they set.
+#: The rig options of ``drake-hoop robustness`` and the `RigConfig` settings they set.
 _RIG_HARDWARE_OPTIONS = ("speed_command", "max_hoop_speed", "lost_ball_frames")
 
 
-def rig_hardware_from_args(args) -> dict:
-    """The `HardwareConfig` settings the rig options (``--speed-command``,
+def rig_settings_from_args(args) -> dict:
+    """The `RigConfig` settings the rig options (``--speed-command``,
     ``--max-hoop-speed``, ``--round-pixels``, ``--lost-ball-frames``) set."""
     hardware = {n: getattr(args, n) for n in _RIG_HARDWARE_OPTIONS
                 if getattr(args, n, None) is not None}
@@ -350,7 +350,7 @@ def run_campaign_command(args) -> int:
 
 def run_robustness_command(args) -> int:
     """``drake-hoop robustness TASK``: ``campaign robustness --task TASK``, and
-    ``robustness.json`` as before (the summary of `run_robustness_campaign`'s form)."""
+    ``robustness.json`` (the summary of `run_robustness_campaign`'s form)."""
     args.kind, args.scheduler = "robustness", getattr(args, "scheduler", None)
     code = run_campaign_command(args)
     if code == 0:
@@ -362,11 +362,11 @@ def run_robustness_command(args) -> int:
         settings = settings_from_args(args)
         outcomes = [robustness_outcome(r) for r in read_table(out / TABLE, settings)]
         from ..campaign import wilson_interval
-        from ..hoop.rig import HardwareConfig
+        from ..hoop.rig.config import RigConfig
 
         successes = record["success"]["successes"]
-        config = HardwareConfig(latency_periods=settings.latency_periods,
-                                compensate_delay=settings.compensate_delay, **settings.hardware)
+        config = RigConfig(latency_periods=settings.latency_periods,
+                           compensate_delay=settings.compensate_delay, **settings.hardware)
         write_json(out / "robustness.json", {
             "task": settings.task, "trials": settings.trials, "seed": settings.seed,
             "success_rate": record["success"]["success_rate"],

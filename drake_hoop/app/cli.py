@@ -84,12 +84,8 @@ class HelpFormatter(argparse.HelpFormatter):
 
 
 class OnelineParser(argparse.ArgumentParser):
-    """An argument parser whose errors are one line on stderr and exit code 2, and whose help
-    shows the defaults (`HelpFormatter`)."""
-
-    def __init__(self, *args, **kwargs):
-        kwargs.setdefault("formatter_class", HelpFormatter)
-        super().__init__(*args, **kwargs)
+    """An argument parser whose errors are one line on stderr and exit code 2 (`build_parser`
+    gives each command's parser the `HelpFormatter`)."""
 
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message}\n")
@@ -111,7 +107,18 @@ def add_out_option(parser, what: str = "") -> None:
 
 def add_hidden_alias(parser, alias: str, dest: str, **options) -> None:
     """Accept the old spelling ``alias`` for the option stored in ``dest``, without showing it in
-    ``--help`` (its errors name the spelling used)."""
+    ``--help`` (its errors name the spelling used).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    alias : str
+        The old spelling, e.g. ``"--processes"``.
+    dest : str
+        The attribute of the new spelling, e.g. ``"workers"``.
+    **options
+        As for the new spelling (``type``, ``choices``), so that both check the value alike.
+    """
     parser.add_argument(alias, dest=dest, default=argparse.SUPPRESS, help=argparse.SUPPRESS,
                         **options)
 
@@ -120,6 +127,14 @@ def print_summary(rows, stream=None, indent: str = "  ") -> None:
     """Print ``rows`` (a dict or (name, value) pairs) as aligned ``name: value`` lines.
 
     Floats are shown with 4 significant digits; nested dicts as ``outer.inner`` names.
+
+    Parameters
+    ----------
+    rows : dict or sequence of (str, object)
+    stream : file, optional
+        stdout by default.
+    indent : str
+        Put before each line.
     """
     pairs = list(_flat_pairs(rows.items() if isinstance(rows, dict) else rows))
     width = max((len(name) for name, _ in pairs), default=0) + 1
@@ -177,7 +192,7 @@ def _version() -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser with every registered subcommand (imports the standard library only)."""
-    parser = OnelineParser(prog="drake-hoop", description="Hybrid optimal control on Drake: the "
+    parser = OnelineParser(prog="drake-hoop", formatter_class=HelpFormatter, description="Hybrid optimal control on Drake: the "
                            "ball in a double hoop and the 1-DOF juggler. `drake-hoop COMMAND "
                            "--help` describes a command.")
     parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
@@ -192,9 +207,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _finish_subparsers(sub) -> None:
-    """Every (nested) subcommand: ``-v`` and a description (its help line when none is given)."""
+    """Every (nested) subcommand: ``-v``, a description (its help line when none is given) and
+    the help that shows the defaults."""
     helps = {a.dest: a.help for a in sub._choices_actions}
     for name, parser in sub.choices.items():
+        parser.formatter_class = HelpFormatter
         if parser.description is None:
             parser.description = helps.get(name)
         nested = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
@@ -288,7 +305,7 @@ class _RememberedInterrupt:
 def _failure(args, err: BaseException) -> int:
     """The exit code of a run that raised ``err``, its one line printed; ``err`` re-raised if it
     is none of the failures the module docstring lists."""
-    from ..hoop.planning import PlanningError
+    from ..hoop.planning.ocp import PlanningError
 
     if isinstance(err, (ValueError, OverflowError)):
         return _error(args, err, 2)
@@ -331,13 +348,10 @@ def _write_replays(args, records) -> None:
     """A Meshcat replay ``<name>.html`` next to each record ``<name>.npz`` this run wrote."""
     if args.command == "demo" or not records:
         return  # the demo writes its own, into each stage's folder
-    from ..viz import write_replays
-
-    from .io import note_written
+    from .replays import write_replays
 
     try:
-        for page in write_replays(records, overwrite=True):
-            note_written(page)
+        write_replays(records, overwrite=True)
     except (ValueError, RuntimeError) as err:  # not bad input: the run itself succeeded
         raise ReplayFailed(f"the run's files are written, but a replay failed: {err}") from None
 

@@ -1,7 +1,7 @@
 """``drake-hoop demo``: run everything worth seeing and write one page, ``OUT/index.html``.
 
 Stages, each with a progress line: the drop (the hybrid hoop's modes), Task 1 (the loop), Task 2
-(the throw onto the inner hoop), the hardware loop of both tasks, the juggler and its system ID,
+(the throw onto the inner hoop), the rig loop of both tasks, the juggler and its system ID,
 and the diagram pictures. Each stage writes into its own folder ``OUT/<stage>/``: its figures, its
 records (``.npz``), its summary (``.json``) and a Meshcat replay (``<name>.html``) for every
 recorded run, made from the records by `drake_hoop.viz`. The page shows, per stage, the summary
@@ -77,10 +77,10 @@ def _stages() -> list[Stage]:
               ("task1_ideal", "task1_hardware")),
         Stage("task2", "Task 2: throw the ball onto the inner hoop",
               "Swing the ball up, release it at the planned state, let it fly onto the top of the "
-              "inner hoop and balance it there; ideal loop and hardware loop.",
+              "inner hoop and balance it there; ideal loop and rig loop.",
               ("task2_ideal", "task2_hardware")),
-        Stage("hardware", "Robustness of the hardware loop",
-              "A seeded Monte Carlo of Task 1 through the hardware loop: camera noise, 5 % dropped "
+        Stage("hardware", "Robustness of the rig loop",
+              "A seeded Monte Carlo of Task 1 through the rig loop: camera noise, 5 % dropped "
               "frames and up to 5 % error in the ball's I, b and Rb (the controllers keep the "
               "nominal model)."),
         Stage("juggler", "The 1-DOF juggler and its system ID",
@@ -97,10 +97,10 @@ STAGES = tuple(stage.key for stage in _stages())
 # -- the stages -------------------------------------------------------------------------------------
 def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
     from .io import save_figure, save_npz
-    from ..hoop.figures import plot_drop
-    from ..hoop.params import HoopParams
-    from ..hoop.plant import Mode
-    from ..hoop.simulate import simulate_hoop
+    from ..hoop.analysis.figures import plot_drop
+    from ..hoop.model.params import HoopParams
+    from ..hoop.model.plant import Mode
+    from ..hoop.model.simulate import simulate_hoop
 
     params = HoopParams()
     t_final = 0.6 if quick else 1.5
@@ -127,10 +127,10 @@ ROBUSTNESS_TRIALS = (2, 12)
 ROBUSTNESS_WORKERS = (1, 2)
 
 
-def _stage_hardware(out: pathlib.Path, quick: bool) -> dict:
+def _stage_rig(out: pathlib.Path, quick: bool) -> dict:
     from .io import write_json
-    from ..hoop.rig import robustness
-    from ..hoop.tasks import LOOP
+    from ..campaign import robustness
+    from ..hoop.control.tasks import LOOP
 
     result = robustness(LOOP, trials=ROBUSTNESS_TRIALS[not quick],
                         workers=ROBUSTNESS_WORKERS[not quick])
@@ -154,7 +154,7 @@ def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
 
 _RUNNERS = {"drop": _stage_drop, "task1": _stage_task("task1"),
             "task2": _stage_task("task2"),
-            "hardware": _stage_hardware, "juggler": _stage_juggler}
+            "hardware": _stage_rig, "juggler": _stage_juggler}
 
 
 def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
@@ -287,7 +287,7 @@ NOTEBOOKS = {
     "hoop": "the hybrid hoop: modes, guards, resets, a drop on its hybrid time domain",
     "task1": "Task 1: the loop-the-loop plan, its TVLQR, FB against FF",
     "task2": "Task 2: the throw onto the inner hoop and the balancing",
-    "hardware": "the rig loop: camera, delay-compensated EKF, motor, campaigns",
+    "rig": "the rig loop: camera, delay-compensated EKF, motor, campaigns",
     "regions": "certified regions of attraction and the Task 1 funnel",
     "juggler": "the 1-DOF juggler: hybrid tracking, its hybrid time domain, system ID",
 }
@@ -364,8 +364,8 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
     list of Stage
         The stages with their status, summary and files.
     """
-    from .io import note_written, output_dir, write_json, written_files
-    from ..viz import write_replays
+    from .io import output_dir, write_json, written_files
+    from .replays import write_replays
 
     stream = stream or sys.stdout
     only = set(only) if only else set(STAGES)
@@ -385,9 +385,7 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
         try:
             with progress(stage.key, stream):
                 result = _RUNNERS[stage.key](folder, quick) or {}
-                for page in write_replays(written_files(since=first, suffix=".npz"),
-                                          overwrite=True):
-                    note_written(page)
+                write_replays(written_files(since=first, suffix=".npz"), overwrite=True)
         except Exception:  # shown on the page; the demo carries on with the next stage
             stage.status, stage.error = "failed", traceback.format_exc(limit=6)
             print(stage.error, file=stream, flush=True)

@@ -23,10 +23,10 @@ __all__ = ["register", "run_drop", "run_task1", "run_task2", "run_swing", "LOOPS
 def run_drop(args) -> int:
     """``drake-hoop drop``: simulate a drop, print the events, write drop.npz and drop.png."""
     from .io import output_dir, save_figure, save_npz
-    from ..hoop.figures import plot_drop
-    from ..hoop.params import HoopParams
-    from ..hoop.plant import Mode
-    from ..hoop.simulate import simulate_hoop
+    from ..hoop.analysis.figures import plot_drop
+    from ..hoop.model.params import HoopParams
+    from ..hoop.model.plant import Mode
+    from ..hoop.model.simulate import simulate_hoop
 
     out = output_dir(args.out)
     params = HoopParams()

@@ -14,7 +14,7 @@ from .cli import add_out_option, stage
 __all__ = ["register", "hoop_sysid", "write_hoop_sysid_outputs", "sysid_figure", "EXCITATIONS",
            "MIN_DURATION", "MAX_DURATION"]
 
-#: `drake_hoop.hoop.sysid`'s excitations and duration range, written out so that the parser
+#: `drake_hoop.hoop.analysis.sysid`'s excitations and duration range, written out so that the parser
 #: needs no numpy (a test checks them against the library's).
 EXCITATIONS = ("chirp", "prbs")
 MIN_DURATION, MAX_DURATION = 5.0, 120.0
@@ -45,7 +45,7 @@ def write_hoop_sysid_outputs(result, out: Path, *, figure: bool = True) -> list:
     import numpy as np
 
     from .io import save_figure, write_json, write_text
-    from ..hoop.sysid import format_table, table_rows
+    from ..hoop.analysis.sysid import format_table, table_rows
 
     out = Path(out)
     record = result.record
@@ -73,8 +73,8 @@ def hoop_sysid(args) -> int:
     # Bad values (a duration out of its range, a negative seed) are the library's ValueErrors:
     # the command line reports them as bad input (exit 2).
     from .io import output_dir
-    from ..hoop.params import HoopParams
-    from ..hoop.sysid import format_table, identify_hoop, simulate_hoop_experiment
+    from ..hoop.model.params import HoopParams
+    from ..hoop.analysis.sysid import format_table, identify_hoop, simulate_hoop_experiment
 
     out = output_dir(args.out)
     with stage(f"simulate the {args.excitation} identification run ({args.duration:g} s)"):

@@ -20,8 +20,8 @@ SAMPLE_COUNTS = {
 
 def _stationary(args, counts) -> dict:
     from .io import save_figure
-    from ..hoop.regions import balance_region, hold_region, validate_region
-    from ..hoop.regions_figures import plot_region
+    from ..hoop.analysis.regions import balance_region, hold_region, validate_region
+    from ..hoop.analysis.region_figures import plot_region
 
     certify = balance_region if args.region == "balance" else hold_region
     with stage(f"SOS certificate ({args.region})"):
@@ -41,9 +41,9 @@ def _stationary(args, counts) -> dict:
 
 def _funnel(args, counts) -> dict:
     from .io import save_figure
-    from ..hoop.planning import plan_loop
-    from ..hoop.regions import loop_funnel
-    from ..hoop.regions_figures import plot_funnel
+    from ..hoop.planning.plans import plan_loop
+    from ..hoop.analysis.regions import loop_funnel
+    from ..hoop.analysis.region_figures import plot_funnel
 
     with stage("planning the loop"):
         plan = plan_loop(knots=31 if args.quick else 51)

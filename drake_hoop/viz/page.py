@@ -4,16 +4,14 @@ Meshcat's standalone page (``Meshcat.StaticHtml``) holds the viewer and the reco
 titled "Drake MeshCat", with no word of what is drawn. `annotate_page` names the run in the
 page's title and in a small panel over the scene, adds the key to the scene's colours and
 markers, and a readout of the simulated time while the animation plays (the viewer's animation
-time, read from ``viewer.animator``, plus the record's start time). `inline_replay` shows a
-replay page inside a notebook cell.
+time, read from ``viewer.animator``, plus the record's start time).
 """
 
 from __future__ import annotations
 
 import html
-import pathlib
 
-__all__ = ["annotate_page", "inline_replay", "OVERLAY_ID", "HOOP_KEY", "JUGGLER_KEY"]
+__all__ = ["annotate_page", "OVERLAY_ID", "HOOP_KEY", "JUGGLER_KEY"]
 
 #: The id of the panel `annotate_page` adds (a test looks for it).
 OVERLAY_ID = "drake-hoop-overlay"
@@ -29,7 +27,7 @@ HOOP_KEY = (
     ("#ff7f0e", "bar", "block on the outer rim and (light blue) spoke: the hoops' angle theta"),
 )
 
-#: The key of the juggler scene (see `drake_hoop.viz.JugglerScene`).
+#: The key of the juggler scene (see `drake_hoop.viz.scenes.JugglerScene`).
 JUGGLER_KEY = (
     ("#1f77b4", "ball", "ball"),
     ("rgba(214, 39, 40, 0.35)", "ball", "reference ball r1 (translucent)"),
@@ -97,28 +95,3 @@ def annotate_page(page: str, title: str, key=(), start_time: float = 0.0) -> str
     page = page.replace("<title>Drake MeshCat</title>", f"<title>{esc(title)}</title>", 1)
     head, _, tail = page.rpartition("</body>")
     return f"{head}{panel}\n</body>{tail}"
-
-
-def inline_replay(path, width: int = 520, height: int = 520):
-    """A replay page shown inside a notebook cell (an iframe holding the page, works offline).
-
-    Parameters
-    ----------
-    path : str or Path
-        A replay written by `drake_hoop.viz.write_replay` (or ``replay_hoop`` /
-        ``replay_juggler``).
-    width, height : int
-        Size of the frame in pixels.
-
-    Returns
-    -------
-    IPython.display.HTML
-    """
-    from IPython.display import HTML
-
-    path = pathlib.Path(path)
-    if not path.is_file():
-        raise ValueError(f"no replay at {str(path)!r}")
-    page = html.escape(path.read_text(encoding="utf-8"), quote=True)
-    return HTML(f'<div><iframe srcdoc="{page}" width="{int(width)}" height="{int(height)}" '
-                f'style="border: 1px solid #ccc"></iframe></div>')
