@@ -237,6 +237,13 @@ def _compute(dask, settings, context, missing, on_row, retries) -> list:
 def one_worker_count(workers, processes):
     """``workers``, or ``processes`` (its older name) when only that is given; None if neither.
 
+    Parameters
+    ----------
+    workers : int or None
+        The count under its name.
+    processes : int or None
+        The same count under its older name.
+
     Raises
     ------
     ValueError
@@ -245,9 +252,9 @@ def one_worker_count(workers, processes):
     if workers is not None and processes is not None and workers != processes:
         raise ValueError(f"workers={workers!r} and processes={processes!r} name the same count; "
                          f"give one")
-    count = workers if workers is not None else processes
-    if count is not None:
-        check_integer("workers", count, minimum=1, maximum=MAX_WORKERS)
+    name, count = ("workers", workers) if workers is not None else ("processes", processes)
+    if count is not None:  # the message names the argument given
+        check_integer(name, count, minimum=1, maximum=MAX_WORKERS)
     return count
 
 
