@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -155,7 +156,7 @@ def test_roa_hold_writes_its_json_and_picture(tmp_path, capsys):
     assert record["certified"] and record["rho"] > 0 and record["solver"]
     assert set(record["validation"]["counts"]) == {"inside", "boundary", "slice"}
     assert (tmp_path / "roa_hold.png").stat().st_size > 0
-    assert "rho =" in capsys.readouterr().out
+    assert re.search(r"^  rho: +[0-9.]+$", capsys.readouterr().out, re.M)
 
 
 def test_roa_rejects_an_unknown_region(capsys):

@@ -4,6 +4,7 @@ commands ``drake-hoop swing`` and ``drake-hoop task1 --loops --direction``."""
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -164,7 +165,7 @@ def test_the_readme_example_rolls_there_and_back():
 def test_the_swing_command_writes_its_files(tmp_path, capsys):
     assert main(["swing", "--amplitude", "-60", "--quick", "--out", str(tmp_path)]) == 0
     printed = capsys.readouterr().out
-    assert "FB peak psi = -6" in printed
+    assert re.search(r"^  FB peak psi \(deg\): +-(59|60)\.", printed, re.M), printed
     summary = json.loads((tmp_path / "swing.json").read_text())
     assert summary["target"]["psi"] == pytest.approx(math.radians(-60), abs=1e-6)
     assert summary["target"]["amplitude"] == pytest.approx(math.radians(-60))
