@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 OUT ?= out
 
-.PHONY: test test-fast demo bench diagrams notebooks clean
+.PHONY: test test-fast demo bench diagrams docs notebooks clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ notebooks: $(STAMP)
 
 diagrams: $(STAMP)
 	$(PY) -m drake_hoop.app.pictures diagrams
+
+# The command-line reference, generated from the parsers (tests/test_docs.py checks it is current).
+docs: $(STAMP)
+	$(PY) -m drake_hoop.app.clidoc --out docs/cli.md
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache

@@ -20,7 +20,8 @@ SAMPLE_COUNTS = {
 
 def _stationary(args, counts) -> dict:
     from .io import save_figure
-    from ..hoop.analysis.regions import balance_region, hold_region, validate_region
+    from ..hoop.analysis.falsification import validate_region
+    from ..hoop.analysis.regions import balance_region, hold_region
     from ..hoop.analysis.region_figures import plot_region
 
     certify = balance_region if args.region == "balance" else hold_region
@@ -42,7 +43,7 @@ def _stationary(args, counts) -> dict:
 def _funnel(args, counts) -> dict:
     from .io import save_figure
     from ..hoop.planning.plans import plan_loop
-    from ..hoop.analysis.regions import loop_funnel
+    from ..hoop.analysis.falsification import loop_funnel
     from ..hoop.analysis.region_figures import plot_funnel
 
     with stage("planning the loop"):
