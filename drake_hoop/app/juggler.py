@@ -19,12 +19,24 @@ __all__ = ["register", "juggle", "sysid", "run_demo", "write_juggle_outputs", "w
 
 
 def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: dict | None = None) -> list:
-    """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths."""
+    """Write ``juggle.json``, ``juggle.npz`` and the PNGs of ``run`` into ``out``; return the paths.
+
+    Parameters
+    ----------
+    run : JugglerRun
+        The run to write.
+    out : Path
+        The folder to write into.
+    figures : bool, optional
+        Also draw and save the PNGs (True by default).
+    extra_runs : dict of str to JugglerRun, optional
+        Further runs, by label, drawn beside ``run`` in the impact error figure.
+    """
     import numpy as np
 
     from .io import save_figure, save_npz, write_json
     from ..juggler import figures as figs
-    from ..juggler.loop import run_summary
+    from ..juggler.summary import run_summary
 
     out = Path(out)
     summary = run_summary(run)
@@ -60,7 +72,19 @@ def write_juggle_outputs(run, out: Path, *, figures: bool = True, extra_runs: di
 
 
 def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> list:
-    """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths."""
+    """Write ``sysid.json``, ``sysid.md`` and ``sysid.png``; return the paths.
+
+    Parameters
+    ----------
+    data : MocapData
+        The recordings identified.
+    result : SysIdResult
+        The identification of ``data``.
+    out : Path
+        The folder to write into.
+    figures : bool, optional
+        Also draw and save the figure (True by default).
+    """
     from .io import save_figure, write_json, write_text
     from ..juggler import figures as figs
     from ..juggler.sysid import format_table, table_rows
@@ -84,7 +108,8 @@ def write_sysid_outputs(data, result, out: Path, *, figures: bool = True) -> lis
 def juggle(args) -> int:
     """The ``juggle`` subcommand: one closed-loop run and its outputs."""
     from .io import output_dir
-    from ..juggler.loop import JugglerSetup, run_juggler, run_summary
+    from ..juggler.loop import JugglerSetup, run_juggler
+    from ..juggler.summary import run_summary
     from ..juggler.params import JugglerParams
 
     if args.n_periods > MAX_PERIODS:
@@ -152,6 +177,14 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     layer, the restitution mismatch without and with online estimation, the ramp responses and the
     system identification.
 
+    Parameters
+    ----------
+    out_dir : str or Path
+        The output folder (created if needed).
+    quick : bool, optional
+        Shorter runs (6 periods instead of 10, three drops instead of six for the identification);
+        False by default.
+
     Returns
     -------
     dict
@@ -160,7 +193,8 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     from .io import jsonable, output_dir, save_figure, write_json
     from ..juggler import figures as figs
     from ..juggler.hardware import ramp_response
-    from ..juggler.loop import JugglerSetup, run_juggler, run_summary
+    from ..juggler.loop import JugglerSetup, run_juggler
+    from ..juggler.summary import run_summary
     from ..juggler.params import JugglerParams
     from ..juggler.sysid import identify, simulate_mocap, table_rows
 
