@@ -40,14 +40,14 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
     ref = np.array([v * (s % period) - 0.5 * p.gamma * (s % period) ** 2 for s in t])
     flight = v * p.K
     ball = np.array([flight_state(0.0, v, s % flight, p.g_u, p.g_d)[0] for s in t])
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = plt.subplots(figsize=(7, 3.2), layout="constrained")
     ax.plot(t, ref, "r--", label="reference without friction")
     ax.plot(t, ball, "b-", label="ball with friction $a_{fu}$, $a_{fd}$")
     ax.plot(t, 0 * t, "k-.", label="piston")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (m)")
     ax.set_title(f"Friction shortens each flight: {flight:.3f} s instead of {period:.3f} s (fig. 4)")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -64,14 +64,14 @@ def tracking_figure(run, title: str | None = None):
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
     ax.plot(tr.t, tr.signals["reference"][:, 0], "r--", label="reference $r_1$")
     ax.plot(tr.t, tr.column("x11"), "b-", label="ball $x_{11}$")
     ax.plot(tr.t, tr.column("x21"), "g-", lw=0.8, label="piston $x_{21}$")
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (m)")
     ax.set_title(title or f"Tracking, T_r = {run.setup.period} s, {run.setup.layer} loop (fig. 7)")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -91,19 +91,19 @@ def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True)
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 3.6), sharex=True, layout="constrained")
     top.plot(tr.t, tr.signals["bounce_signal"][:, 0], lw=0.6, label="bounce signal (V)")
     for level in thresholds:
         top.axhline(level, color="0.5", lw=0.6, ls=":")
     top.set_ylabel("V")
-    top.legend(fontsize=8, loc="upper right")
+    top.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     bottom.step(tr.t, tr.signals["bounce_detected"][:, 0], where="post", lw=0.8,
                 label="outside the thresholds")
     for row in run.impacts:
         bottom.axvline(row["t"], color="r", lw=0.5, alpha=0.6)
     bottom.set_ylabel("detector")
     bottom.set_xlabel("t (s)")
-    bottom.legend(fontsize=8, loc="upper right")
+    bottom.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     top.set_title(f"Bounce signal and detection, T_r = {run.setup.period} s (fig. 8; red: impacts)")
     return fig
 
@@ -125,7 +125,7 @@ def zoom_figure(run, n_impacts: int = 3):
     times = [r["t"] for r in run.impacts[:n_impacts]]
     t_end = (times[-1] if times else tr.t[-1]) + 0.5 * run.setup.period
     keep = tr.t <= t_end
-    fig, ax = plt.subplots(figsize=(7, 3.2))
+    fig, ax = plt.subplots(figsize=(7, 3.2), layout="constrained")
     ax.plot(tr.t[keep], tr.signals["reference"][keep, 0], "r--", label="reference $r_1$")
     ax.plot(tr.t[keep], tr.column("x11")[keep], "b-", label="ball $x_{11}$")
     for i, t in enumerate(times):
@@ -134,7 +134,7 @@ def zoom_figure(run, n_impacts: int = 3):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (m)")
     ax.set_title("Convergence in three impacts (fig. 9)")
-    ax.legend(fontsize=8, loc="upper right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -152,7 +152,7 @@ def piston_figure(run, params: JugglerParams | None = None):
     import matplotlib.pyplot as plt
 
     tr = run.trajectory
-    fig, ax = plt.subplots(figsize=(8, 3.2))
+    fig, ax = plt.subplots(figsize=(8, 3.2), layout="constrained")
     ax.plot(tr.t, 1e3 * tr.signals["z"][:, 0], color="0.6", lw=0.8, label="ramp $z_1$ (11)-(13)")
     ax.plot(tr.t, 1e3 * tr.signals["piston_reference"][:, 0], "k--",
             label=f"piston reference ({run.setup.policy})")
@@ -163,7 +163,7 @@ def piston_figure(run, params: JugglerParams | None = None):
     ax.set_xlabel("t (s)")
     ax.set_ylabel("height (mm)")
     ax.set_title("Piston and its reference; red: the stroke (fig. 10)")
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -178,7 +178,7 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
     """
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(9, 5), sharex=True, layout="constrained")
     for col, (res, name) in enumerate(((pd_only, "internal PD (fig. 5)"),
                                        (with_pid, "external PID (fig. 6)"))):
         axes[0, col].plot(res["t"], 1e3 * res["reference"][:, 0], "r--", label="ramp")
@@ -189,7 +189,7 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
         axes[1, col].set_xlabel("t (s)")
     axes[0, 0].set_ylabel("position (mm)")
     axes[1, 0].set_ylabel("velocity (m/s)")
-    axes[0, 0].legend(fontsize=8)
+    axes[0, 1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return fig
 
 
@@ -205,7 +205,7 @@ def impact_error_figure(runs: dict, title: str = "Impact errors"):
     """
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.2), layout="constrained")
     for label, run in runs.items():
         idx = [r["index"] for r in run.impacts]
         axes[0].plot(idx, [1e3 * r["timing_error_s"] for r in run.impacts], "o-", ms=3, label=label)
@@ -217,7 +217,7 @@ def impact_error_figure(runs: dict, title: str = "Impact errors"):
         ax.axhline(0, color="k", lw=0.5)
     axes[0].set_ylim(-60, 60)
     axes[1].set_ylim(-0.3, 0.3)
-    axes[0].legend(fontsize=7)
+    axes[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     fig.suptitle(title)
     return fig
 
@@ -236,7 +236,7 @@ def sysid_figure(data, result):
 
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2))
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.2), layout="constrained")
     t, h = data.drops[0]
     axes[0].plot(t, 1e3 * h, ".", ms=2, color="0.5", label="200 Hz samples")
     for arc in fit_arcs(data):
@@ -251,6 +251,6 @@ def sysid_figure(data, result):
                      vals, "o", ms=3)
         axes[1].plot([k - 0.3, k + 0.3], [getattr(result.truth, name)] * 2, "k-")
     axes[1].set_xticks([0, 1], ["a_fu", "a_fd"])
-    axes[1].set_ylabel("m/s^2")
+    axes[1].set_ylabel("acceleration (m/s^2)")
     axes[1].set_title("per-arc estimates; line: truth")
     return fig

@@ -12,6 +12,7 @@ and the trace is a pool of dots per mode that are moved into place and switched 
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
@@ -38,7 +39,16 @@ def _server(role: str) -> Meshcat:
     if role not in _SERVERS:
         params = MeshcatParams()
         params.host = "localhost"  # never listen beyond this machine
-        _SERVERS[role] = Meshcat(params)
+        drake_log, level = logging.getLogger("drake"), logging.getLogger("drake").level
+        if role == "replay":
+            # Nobody connects to the replay server: an ephemeral port keeps 7000 for a live
+            # one, and Drake's "listening at" line would read like an invitation.
+            params.port = 0
+            drake_log.setLevel(max(level, logging.WARNING))
+        try:
+            _SERVERS[role] = Meshcat(params)
+        finally:
+            drake_log.setLevel(level)
     return _SERVERS[role]
 
 
