@@ -62,7 +62,10 @@ def _is(module: str, prefix: str) -> bool:
     return module == prefix or module.startswith(prefix + ".")
 
 
-LIBRARY = [p for p in MODULES if not _is(_module_name(p), "drake_hoop.app")]
+#: ``python -m drake_hoop`` is the command line's entry point: part of the app layer.
+APP_ENTRY = "drake_hoop.__main__"
+LIBRARY = [p for p in MODULES
+           if not _is(_module_name(p), "drake_hoop.app") and _module_name(p) != APP_ENTRY]
 CORE = [p for p in LIBRARY if not any(_is(_module_name(p), f"drake_hoop.{top}")
                                       for top in ("viz", "envs"))]
 
@@ -70,11 +73,12 @@ CORE = [p for p in LIBRARY if not any(_is(_module_name(p), f"drake_hoop.{top}")
 LAYERS = [
     (("drake_hoop.checks", "drake_hoop.interpolation"), 0),
     (("drake_hoop.recording",), 1),
-    (("drake_hoop.hybrid",), 2),
+    (("drake_hoop.hybrid", "drake_hoop.figures_hybrid"), 2),
     (("drake_hoop.hoop", "drake_hoop.juggler"), 3),
     (("drake_hoop.campaign", "drake_hoop.viz"), 4),
     (("drake_hoop.envs",), 5),
     (("drake_hoop.app",), 6),
+    ((APP_ENTRY,), 7),
 ]
 #: The hoop's parts in order; its package ``__init__`` sits above them all.
 HOOP_PARTS = ["model", "planning", "control", "rig", "analysis"]

@@ -37,12 +37,15 @@ import threading
 import numpy as np
 
 __all__ = [
+    "OUT_ENV",
     "QUICK_ENV",
     "TIMINGS",
     "TIMING_KEYS",
     "atomic_write",
     "copy_file",
     "jsonable",
+    "notebook_output",
+    "note_written",
     "output_dir",
     "quick_mode",
     "run_set",
@@ -56,6 +59,18 @@ __all__ = [
 
 #: The environment variable that asks for short settings (notebooks, tests, ``demo --quick``).
 QUICK_ENV = "DRAKE_HOOP_QUICK"
+
+
+#: The environment variable naming the folder the notebooks save into (their ``OUT``).
+OUT_ENV = "DRAKE_HOOP_OUT"
+
+
+def notebook_output(name: str = "notebooks") -> pathlib.Path:
+    """The folder a notebook saves its files into, created: ``$DRAKE_HOOP_OUT/<name>``, or
+    ``~/drake-hoop-out/<name>`` when `OUT_ENV` is not set; never a place in the repository
+    unless the user names one."""
+    root = os.environ.get(OUT_ENV) or str(pathlib.Path.home() / "drake-hoop-out")
+    return output_dir(pathlib.Path(root).expanduser() / name)
 
 
 def quick_mode(flag: bool = False) -> bool:
@@ -108,6 +123,12 @@ def written_files(since: int = 0, suffix: str | None = None) -> list[pathlib.Pat
         Keep only files with this suffix (e.g. ``".npz"``); None (the default) keeps all.
     """
     return [p for p in _WRITTEN[since:] if suffix is None or p.suffix == suffix]
+
+
+def note_written(path) -> None:
+    """Log ``path`` as written by this process (a file written by other means than
+    `atomic_write`: an appended table, a page written by a library)."""
+    _WRITTEN.append(pathlib.Path(path))
 
 
 @contextlib.contextmanager
@@ -356,7 +377,7 @@ TIMINGS = "timings.json"
 #: reruns: `write_json` writes them into `TIMINGS` instead.
 TIMING_KEYS = frozenset({"solve_time", "solve_time_s", "wall_s", "wall_time_s", "seconds",
                          "trials_per_second", "workers", "worker", "cluster", "processes",
-                         "computed", "reused"})
+                         "computed", "reused", "runs", "started"})
 
 
 def write_json(path, data) -> pathlib.Path:

@@ -29,7 +29,12 @@ from .rig import (Camera, DelayCompensatedEKF, HardwareConfig, Motor, RigConfig,
                   SpeedCommandIntegrator, build_hardware_diagram, build_rig_diagram,
                   latency_sweep, run_hardware, run_rig)
 
+# The plot of a record over its hybrid time domain (shared with the juggler; loads pyplot only
+# when called).
+from ..figures_hybrid import plot_hybrid_time_domain
+
 __all__ = [
+    "plot_hybrid_time_domain",
     "Hoop",
     "HoopParams",
     "HoopPlant",
