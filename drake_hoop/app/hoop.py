@@ -47,8 +47,10 @@ def run_drop(args) -> int:
 
 
 def _finite(text: str) -> float:
+    from ..checks import parse_real  # on use: --help stays light
+
     try:
-        value = float(text)
+        value = parse_real(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
     if not math.isfinite(value):
@@ -98,8 +100,10 @@ WALL_TIME_MAX = 3600.0
 def _count(minimum: int, maximum: int | None = None):
     """The parser of an integer in [``minimum``, ``maximum``]."""
     def parse(text: str) -> int:
+        from ..checks import parse_integer  # on use: --help stays light
+
         try:
-            value = int(text)
+            value = parse_integer(text)
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"expected an integer >= {minimum}, got {text!r}") from None

@@ -10,6 +10,7 @@ import dataclasses
 from pathlib import Path
 
 from .cli import add_out_option, stage
+from .options import integer, real
 
 __all__ = ["register", "hoop_sysid", "write_hoop_sysid_outputs", "sysid_figure", "EXCITATIONS",
            "MIN_DURATION", "MAX_DURATION"]
@@ -109,9 +110,9 @@ def register(subparsers) -> None:
                     "hoop_sysid.md and hoop_sysid.png.")
     p.add_argument("--excitation", choices=EXCITATIONS, default="chirp",
                    help="hoop acceleration excitation (default: chirp)")
-    p.add_argument("--duration", type=float, default=20.0,
+    p.add_argument("--duration", type=real(), default=20.0,
                    help=f"length of the run, s, in [{MIN_DURATION:g}, {MAX_DURATION:g}] "
                         "(default: 20)")
-    p.add_argument("--seed", type=int, default=0, help="camera noise (and PRBS) seed, >= 0")
+    p.add_argument("--seed", type=integer(), default=0, help="camera noise (and PRBS) seed, >= 0")
     add_out_option(p, "hoop_sysid.json, hoop_sysid.md, hoop_sysid.png")
     p.set_defaults(func=hoop_sysid)

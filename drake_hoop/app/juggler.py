@@ -11,6 +11,7 @@ import math
 from pathlib import Path
 
 from .cli import add_hidden_alias, add_out_option, print_summary, stage
+from .options import integer, real
 
 #: Upper bound of ``juggle --n-periods`` (a run of this many periods takes well under a minute).
 MAX_PERIODS = 400
@@ -252,28 +253,28 @@ def register(subparsers) -> None:
                     "for --n-periods periods; write juggle.json (every impact's errors, "
                     "epsilon-tracking), juggle.npz (the record), the figures juggle_*.png and "
                     "the replay juggle.html.")
-    p.add_argument("--period", type=float, default=0.2,
+    p.add_argument("--period", type=real(), default=0.2,
                    help="reference period T_r, s, from 0.1 (then --delta below 0.1) up to the "
                         "period whose apex reaches the rod's top (default: 0.2)")
-    p.add_argument("--delta", type=float, default=0.1,
+    p.add_argument("--delta", type=real(), default=0.1,
                    help="delta of (16): minimum time after the next impact to the one after, s "
                         "(< the period) (default: 0.1)")
     p.add_argument("--layer", choices=("ideal", "hardware"), default="ideal",
                    help="impact events from the plant, or the 1 kHz implementation layer")
-    p.add_argument("--restitution-true", type=float, default=None,
+    p.add_argument("--restitution-true", type=real(), default=None,
                    help="the plant's restitution (default: the controller's 0.742)")
     p.add_argument("--estimate-restitution", action="store_true",
                    help="estimate the restitution online from the impacts")
     p.add_argument("--policy", choices=("planned", "clipped_ramp", "ramp"), default="planned",
                    help="piston reference")
-    p.add_argument("--n-periods", type=int, default=10, metavar="N",
+    p.add_argument("--n-periods", type=integer(), default=10, metavar="N",
                    help=f"number of reference periods to simulate after the drop, 1 to "
                         f"{MAX_PERIODS}")
-    add_hidden_alias(p, "--periods", "n_periods", type=int)
+    add_hidden_alias(p, "--periods", "n_periods", type=integer())
     p.add_argument("--compare", action="store_true",
                    help="also run the other piston reference and plot both")
-    p.add_argument("--seed", type=int, default=0, help="noise seed (hardware layer), >= 0")
-    p.add_argument("--peak-length", type=float, default=0.1,
+    p.add_argument("--seed", type=integer(), default=0, help="noise seed (hardware layer), >= 0")
+    p.add_argument("--peak-length", type=real(), default=0.1,
                    help="bounce detector's peak length, s (hardware layer; below the period, e.g. "
                         "0.08 at --period 0.1)")
     p.add_argument("--meshcat", action="store_true",
@@ -285,10 +286,10 @@ def register(subparsers) -> None:
         description="Simulate motion capture of ball drops on the juggler, fit the friction "
                     "accelerations a_fu, a_fd and the restitution e from the arcs and impacts, "
                     "and write the Table I analogue as sysid.json and sysid.md, and sysid.png.")
-    q.add_argument("--rate", type=float, default=200.0,
+    q.add_argument("--rate", type=real(), default=200.0,
                    help="motion-capture rate, Hz (> 0; at most 1e6 samples per drop)")
-    q.add_argument("--noise", type=float, default=1e-4,
+    q.add_argument("--noise", type=real(), default=1e-4,
                    help="standard deviation of the measured height, m")
-    q.add_argument("--seed", type=int, default=0, help="seed of the measurement noise, >= 0")
+    q.add_argument("--seed", type=integer(), default=0, help="seed of the measurement noise, >= 0")
     add_out_option(q, "sysid.json, sysid.md, sysid.png")
     q.set_defaults(func=sysid)

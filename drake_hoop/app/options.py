@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import argparse
 
-from ..checks import parse_integer, parse_real
-
 __all__ = ["real", "integer"]
 
 
@@ -24,6 +22,8 @@ def real(minimum: float | None = None, maximum: float | None = None):
         The bounds of the value, when given.
     """
     def parse(text: str) -> float:
+        from ..checks import parse_real  # on use: --help stays light
+
         try:
             value = parse_real(text)
         except ValueError:
@@ -43,6 +43,8 @@ def integer(minimum: int | None = None, maximum: int | None = None):
         The bounds of the value, when given.
     """
     def parse(text: str) -> int:
+        from ..checks import parse_integer  # on use: --help stays light
+
         try:
             value = parse_integer(text)
         except ValueError:

@@ -8,6 +8,7 @@ simulated samples) or ``funnel.png`` (the funnel's psi band around the plan).
 from __future__ import annotations
 
 from .cli import add_out_option, print_summary, stage
+from .options import integer, real
 
 __all__ = ["register", "run_roa", "SAMPLE_COUNTS"]
 
@@ -83,6 +84,6 @@ def register(subparsers) -> None:
     add_out_option(p, "roa.json and the region's picture")
     p.add_argument("--solver", choices=("Clarabel", "CSDP", "SCS"), default=None,
                    help="SDP solver (default: the first available)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the validation samples")
+    p.add_argument("--seed", type=integer(), default=0, help="seed of the validation samples")
     p.add_argument("--quick", action="store_true", help="few samples, fast")
     p.set_defaults(func=run_roa)
