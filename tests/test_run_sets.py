@@ -213,9 +213,10 @@ def _interrupt_after(argv, seconds: float, cwd) -> tuple:
                                      pytest.param(2.0, marks=pytest.mark.slow)])
 def test_ctrl_c_while_starting_is_one_line_and_exit_130(tmp_path, seconds):
     """SIGINT while the entry point is still importing pydrake and the commands: ``interrupted``
-    and exit code 130, no traceback (the process had not ended before the signal: each of these
-    runs takes seconds)."""
-    code, err = _interrupt_after(["drop", "--out", str(tmp_path / "out")], seconds, tmp_path)
+    and exit code 130, no traceback (a drop of 60 s under a large input: still running at the
+    signal)."""
+    long_drop = ["drop", "--u", "10", "--t-final", "60", "--out", str(tmp_path / "out")]
+    code, err = _interrupt_after(long_drop, seconds, tmp_path)
     assert code == 130, err
     assert err.strip().splitlines() == ["drake-hoop drop: error: interrupted"]
     assert not (tmp_path / "out").exists() or not any((tmp_path / "out").iterdir())

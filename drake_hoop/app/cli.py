@@ -44,6 +44,7 @@ import os
 import re
 import signal
 import sys
+import threading
 import time
 
 __all__ = ["main", "build_parser", "BudgetExceeded", "HelpFormatter", "OnelineParser",
@@ -248,14 +249,21 @@ def main(argv=None) -> int:
     """Run the command line; returns the exit code."""
     # The handler comes first: a Ctrl-C while the commands are still being imported is an
     # interruption like any other (one line, exit code 130), not a traceback.
-    with _RememberedInterrupt(_command_of(argv)) as interrupt:
-        try:
-            return _run(argv, interrupt)
-        except BaseException as err:
-            if isinstance(err, KeyboardInterrupt) or (interrupt.pressed
-                                                       and not isinstance(err, SystemExit)):
-                return _error(argparse.Namespace(command=_command_of(argv)), "interrupted", 130)
-            raise
+    try:
+        with _RememberedInterrupt(_command_of(argv)) as interrupt:
+            try:
+                return _run(argv, interrupt)
+            except BaseException as err:
+                if isinstance(err, KeyboardInterrupt) or (interrupt.pressed
+                                                           and not isinstance(err, SystemExit)):
+                    return _error(argparse.Namespace(command=_command_of(argv)), "interrupted",
+                                  130)
+                raise
+    finally:
+        if argv is None and threading.current_thread() is threading.main_thread():
+            # The process's own run (the entry point): its files are settled, and a Ctrl-C
+            # while the interpreter shuts down would only turn the exit code into a signal.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _command_of(argv) -> str:
