@@ -235,8 +235,9 @@ def test_ctrl_c_that_a_binding_swallows_still_ends_the_run_as_interrupted(tmp_pa
 
 def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp_path,
                                                                                   run_cli):
-    code, err = run_cli(["drop", "--t-final", "60", "--max-wall-time", "0.2", "--out",
-                         str(tmp_path)])
+    # A drop that leaves the hoop many times in 60 s, on a 50 ms budget.
+    code, err = run_cli(["drop", "--u", "10", "--t-final", "60", "--max-wall-time", "0.05",
+                         "--out", str(tmp_path)])
     assert code == 1
     assert len(err) == 1 and "wall-time budget reached" in err[0], err
     with np.load(tmp_path / "drop.npz") as data:
