@@ -42,6 +42,7 @@ COMMAND_MODULES = [
     "drake_hoop.app.demo",
     "drake_hoop.app.regions",
     "drake_hoop.app.campaign",
+    "drake_hoop.app.live",
 ]
 
 

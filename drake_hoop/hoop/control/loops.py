@@ -77,12 +77,21 @@ def throw_simulation(plan) -> dict:
     return dict(THROW_SIMULATION, accuracy_windows=(window,))
 
 
-def add_plant_and_selector(builder, params):
+def add_plant_and_selector(builder, params, plant: HoopPlant | None = None):
     """Add the `HoopPlant` (named ``hoop``) and the selector ``rolling_state`` of its
     ``continuous_state`` and ``mode`` outputs: the controllers see [theta, theta_dot, psi,
     psi_dot], the ``state`` output's first four entries (in free fall psi_dot is the polar rate
-    of px, py, vx, vy); the only Python call per evaluation is the plant's copy of its state."""
-    plant = builder.AddNamedSystem("hoop", HoopPlant(params))
+    of px, py, vx, vy); the only Python call per evaluation is the plant's copy of its state.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    params : HoopParams
+        The plant's parameters (when ``plant`` is not given).
+    plant : HoopPlant, optional
+        The plant to add (a subclass such as one with pushes); a new `HoopPlant` by default.
+    """
+    plant = builder.AddNamedSystem("hoop", plant if plant is not None else HoopPlant(params))
     stack = builder.AddNamedSystem("state_and_mode", Multiplexer([len(HoopState._fields), 1]))
     selector = builder.AddNamedSystem("rolling_state", _rolling_state_selector())
     builder.Connect(plant.GetOutputPort("continuous_state"), stack.get_input_port(0))

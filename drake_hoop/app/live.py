@@ -1,0 +1,206 @@
+"""``drake-hoop live task2``: Task 2 that never gives up, live in the browser.
+
+The throw plan, its TVLQR and the certified hold and balance regions make the recovery loop
+(`drake_hoop.hoop.control.recovery`): hold at the bottom, throw, balance on the inner hoop, and
+after a fall catch the ball and throw again. Paced (the default), the run goes in real time in
+Meshcat (its URL is printed) with controls on the page: buttons ``Push left`` and ``Push right``
+(a push of the ``Push size`` slider's rad/s to the ball's rate; left is +psi_dot at the top of
+the inner hoop), ``Feedback on/off`` and ``Stop``. It runs until Stop or ``--duration``; without
+a terminal (or with ``--no-pacing``, as fast as it computes, no Meshcat) for ``--duration``
+(`DEFAULT_DURATION` s by default).
+
+``--events FILE.json`` gives an event list (`drake_hoop.hoop.control.events`: kinds ``push``,
+``feedback`` and ``stop``) to apply as well. Files in ``--out``: ``events.json`` (every event of
+the run at the time it took effect, ending with the ``stop``: given back as ``--events`` with
+``--no-pacing`` it makes the same record), ``live.npz`` (the record) and ``live.json`` (falls,
+recoveries, throws, ``balanced_fraction``, ``max_lag_s``: how far the paced run fell behind the
+wall clock at worst, None without pacing).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from .cli import stage
+from .io import output_dir, save_npz, write_json
+from ..hoop import design_throw_tvlqr, plan_throw
+from ..hoop.analysis.regions import balance_region, hold_region
+from ..hoop.control.events import Event, check_kinds, event_tick
+from ..hoop.control.recovery import RECOVERY_EVENT_KINDS, run_recovery
+
+__all__ = ["register", "run_live", "LiveControls", "load_events", "DEFAULT_DURATION",
+           "UNTIL_STOPPED", "BUTTONS", "PUSH_SLIDER"]
+
+#: Seconds of simulated time without a terminal or with ``--no-pacing``, unless ``--duration``.
+DEFAULT_DURATION = 30.0
+#: The end time of a paced run with a terminal and no ``--duration``: it runs until Stop.
+UNTIL_STOPPED = 24 * 3600.0
+#: The page's buttons.
+BUTTONS = ("Push left", "Push right", "Feedback on/off", "Stop")
+#: The push-size slider: name, min, max, step, initial value (rad/s).
+PUSH_SLIDER = ("Push size (rad/s)", 0.5, 10.0, 0.5, 3.0)
+#: The period of the loop's checks (pushes, feedback, throws, stop), s.
+CHECK_PERIOD = 0.01
+
+
+def register(subparsers) -> None:
+    """Add the ``live`` subcommand."""
+    p = subparsers.add_parser("live", help="Task 2 that never gives up, live in the browser: "
+                                           "push the ball, switch the feedback, watch it recover")
+    p.add_argument("task", choices=("task2",), help="the loop to run live")
+    p.add_argument("--events", default=None, metavar="FILE.json",
+                   help="event list to apply (kinds push, feedback, stop)")
+    p.add_argument("--duration", type=float, default=None, metavar="S",
+                   help=f"simulated seconds (default: until Stop when paced in a terminal, "
+                        f"else {DEFAULT_DURATION:g})")
+    p.add_argument("--no-pacing", action="store_true",
+                   help="run as fast as it computes, without Meshcat")
+    p.add_argument("--out", default="out/live", help="output directory")
+    p.set_defaults(func=run_live)
+
+
+def load_events(path) -> list[Event]:
+    """The event list in the JSON file ``path``, validated for the recovery loop.
+
+    Raises
+    ------
+    ValueError
+        If the file cannot be read, is not JSON, or holds a bad event list (the message names
+        the file and the entry).
+    """
+    try:
+        with open(path, encoding="utf-8") as f:
+            data = json.load(f)
+    except OSError as err:
+        raise ValueError(f"--events {path!r} cannot be read: {err.strerror or err}") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--events {path!r} is not JSON: {err}") from None
+    try:
+        return check_kinds(data, RECOVERY_EVENT_KINDS, "live task2 loop")
+    except ValueError as err:
+        raise ValueError(f"--events {path!r}: {err}") from None
+
+
+class LiveControls:
+    """The controls of a paced run: pacing to the wall clock, drawing, and the page's buttons.
+
+    Called as ``controls(t, plant, plant_context)`` after every step (`run_recovery`'s ``controls``):
+    sleeps until the wall clock reaches ``t`` (and notes how far behind it fell otherwise),
+    draws the hoop every frame, and returns the events the buttons ask for.
+
+    Parameters
+    ----------
+    meshcat : Meshcat
+        Any object with Meshcat's ``AddButton``, ``AddSlider``, ``GetButtonClicks`` and
+        ``GetSliderValue``.
+    scene : HoopScene, optional
+        What draws the hoop (None: no drawing).
+    realtime_rate : float or None
+        Pace (1.0: real time); None: no pacing.
+    frame_period : float
+        Simulated seconds between two drawings.
+    """
+
+    def __init__(self, meshcat, scene=None, realtime_rate: float | None = 1.0,
+                 frame_period: float = 1 / 30):
+        self.meshcat, self.scene = meshcat, scene
+        self.realtime_rate, self.frame_period = realtime_rate, frame_period
+        for name in BUTTONS:
+            meshcat.AddButton(name)
+        meshcat.AddSlider(*PUSH_SLIDER)
+        self.clicks = {name: 0 for name in BUTTONS}
+        self.feedback_on, self.stopped = True, False
+        self.max_lag, self._wall_start, self._next_frame = 0.0, None, -math.inf
+        self.lag_time = None
+
+    def _new_clicks(self, name) -> int:
+        count = self.meshcat.GetButtonClicks(name)
+        new, self.clicks[name] = count - self.clicks[name], count
+        return max(new, 0)
+
+    def _pace(self, t):
+        now = time.perf_counter()
+        ahead = self._wall_start + t / self.realtime_rate - now
+        if ahead > 0:
+            time.sleep(ahead)
+        else:
+            self.max_lag = max(self.max_lag, -ahead)
+            self.lag_time = t if -ahead >= self.max_lag else self.lag_time
+
+    def __call__(self, t, plant, plant_context):
+        # The first frame sets up the scene (slow): the clock starts after it.
+        if self.realtime_rate is not None and self._wall_start is not None:
+            self._pace(t)
+        if self.scene is not None and t >= self._next_frame:
+            self._next_frame = t + self.frame_period
+            self.scene.draw(t, plant.output_vector(plant_context), plant.mode_of(plant_context))
+        if self.realtime_rate is not None and self._wall_start is None:
+            self._wall_start = time.perf_counter() - t / self.realtime_rate
+        size = float(self.meshcat.GetSliderValue(PUSH_SLIDER[0]))
+        events = []
+        for name, sign in (("Push left", 1.0), ("Push right", -1.0)):
+            events += [Event(t, "push", sign * size)] * self._new_clicks(name)
+        if self._new_clicks("Feedback on/off") % 2:
+            self.feedback_on = not self.feedback_on
+            events.append(Event(t, "feedback", self.feedback_on))
+        if self._new_clicks("Stop") and not self.stopped:
+            self.stopped = True
+            events.append(Event(t, "stop"))
+        return events
+
+
+def _duration(args, paced: bool) -> float:
+    if args.duration is not None:
+        if not (math.isfinite(args.duration) and args.duration > 0):
+            raise ValueError(f"--duration must be a finite number of seconds > 0, got "
+                             f"{args.duration!r}")
+        return args.duration
+    interactive = paced and sys.stdin is not None and sys.stdin.isatty()
+    return UNTIL_STOPPED if interactive else DEFAULT_DURATION
+
+
+def _start_meshcat(plan):
+    from ..viz import HoopScene, get_meshcat
+
+    meshcat = get_meshcat()
+    print(f"Meshcat: open {meshcat.web_url()} in a browser to watch; use the buttons there "
+          f"(Stop ends the run)", flush=True)
+    return meshcat, HoopScene(meshcat, plan.params)
+
+
+def run_live(args) -> int:
+    """Run ``drake-hoop live task2`` and write its files; returns the exit code."""
+    out = output_dir(args.out)
+    events = load_events(args.events) if args.events is not None else []
+    paced = not args.no_pacing
+    duration = _duration(args, paced)
+    # The run always ends with a stop at a check, so events.json replays it to the same end.
+    stop = event_tick(duration, CHECK_PERIOD)
+    events = [e for e in events if e.t < stop] + [Event(stop, "stop")]
+    with stage("planning (throw)"):
+        plan = plan_throw()
+    with stage("TVLQR"):
+        design = design_throw_tvlqr(plan)
+    with stage("regions (SOS: hold, balance)"):
+        hold, balance = hold_region(plan.params), balance_region(plan.params)
+    controls = None
+    if paced:
+        meshcat, scene = _start_meshcat(plan)
+        controls = LiveControls(meshcat, scene)
+    with stage("live run" if paced else "run"):
+        trajectory, summary, happened = run_recovery(
+            plan, hold, balance, events=events, t_final=stop + CHECK_PERIOD, design=design,
+            check_period=CHECK_PERIOD, controls=controls)
+    summary.update(paced=paced, max_lag_s=controls.max_lag if paced else None,
+                   max_lag_at_s=controls.lag_time if paced else None,
+                   events=len(happened))
+    write_json(out / "events.json", [e.to_dict() for e in happened])
+    save_npz(out / "live.npz", **trajectory.arrays())
+    write_json(out / "live.json", summary)
+    print(f"  falls {summary['falls']}, recoveries {summary['recoveries']}, throws "
+          f"{summary['throws']}, balanced {100 * summary['balanced_fraction']:.0f}% of the time"
+          + (f", max lag {summary['max_lag_s']:.3f} s" if paced else ""))
+    return 0

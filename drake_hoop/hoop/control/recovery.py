@@ -1,0 +1,486 @@
+"""Task 2 that never gives up: hold at the bottom, throw, fly, balance, and after a fall start over.
+
+`RecoverySupervisor` sequences the controllers of the closed loop by the region the (estimated)
+state is in, checked every ``check_period`` seconds:
+
+- HOLD: the hold LQR at the bottom of the outer hoop (psi = 0 modulo 2 pi) catches the ball;
+  once the state is inside the hold LQR's region of attraction (``hold_region.contains``) it
+  starts a throw there and then.
+- THROW: the throw plan's TVLQR, time-shifted to the throw's start (`ShiftedThrowTvlqr`), while
+  the ball is on the outer hoop; in flight u = 0 (the hoop coasts as the throw was planned); on
+  the inner hoop the balancing LQR. When the ball is back on the outer hoop after leaving it (a
+  throw that fell short, or a fall from the inner hoop), or the throw has not released within
+  ``release_grace`` s after the plan's Tf, the supervisor goes back to HOLD.
+
+In either phase a ball in free fall gets u = 0 and a ball on the inner hoop the balancing LQR, so
+the choice follows the plant's mode at once; the checks only start and end throws. A state on
+the inner hoop inside ``balance_region`` counts as balanced (the ``balanced`` output).
+
+Feedback off (a ``feedback`` event) leaves each controller's feedforward: the throw's nominal
+input u*(t) during a throw, and the equilibria's u_eq (zero at the bottom of the outer hoop and
+the top of the inner one) for the hold and the balancing.
+
+The supervisor takes the regions as constructor arguments (anything with ``contains(x)`` for a
+rolling state x, such as `drake_hoop.hoop.analysis.regions.RegionOfAttraction`); the code above
+the control layer certifies them and passes them in. `build_recovery_diagram` wires the loop
+with a `PushableHoopPlant`; `run_recovery` runs it with an event list; `recovery_summary` counts
+the falls and recoveries of a run.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
+
+from ...checks import check_positive
+from ...hybrid import HybridTrajectory, simulate_hybrid
+from .controllers import StationaryLqr, make_balance_controller
+from .events import DUE_TOLERANCE, PushableHoopPlant, check_kinds, event_tick
+from .loops import IDEAL_SIMULATION, add_plant_and_selector
+from .lqr import TvlqrDesign, check_plan, design_stationary_lqr, design_throw_tvlqr
+from ..model.params import Hoop
+from ..model.plant import Mode
+
+__all__ = ["Phase", "ShiftedThrowTvlqr", "RecoverySupervisor", "build_recovery_diagram",
+           "run_recovery", "recovery_summary", "RECOVERY_EVENT_KINDS", "RECOVERY_SIMULATION"]
+
+#: The event kinds the recovery loop acts on.
+RECOVERY_EVENT_KINDS = ("push", "feedback", "stop")
+#: `simulate_hybrid` settings of the recovery loop: `IDEAL_SIMULATION` (throws start at any
+#: time, so there is no window of tighter accuracy around a planned release).
+RECOVERY_SIMULATION = dict(IDEAL_SIMULATION)
+
+
+class Phase(enum.IntEnum):
+    """The recovery supervisor's phases."""
+
+    HOLD = 1  #: catch and hold the ball at the bottom of the outer hoop
+    THROW = 2  #: the throw, its flight and the balancing
+
+
+# The supervisor's discrete state: phase, throw start t0, theta and psi offsets of the throw,
+# feedback on (1) or off (0), throws started, ball released since the start, balanced.
+_PHASE, _T0, _THETA0, _PSI0, _FEEDBACK, _THROWS, _RELEASED, _BALANCED = range(8)
+# The supervisor's termination message at a stop event starts with this.
+_STOPPED = "stopped by a stop event at"
+
+
+class ShiftedThrowTvlqr(LeafSystem):
+    """The throw plan's TVLQR started at a time and place read from an input.
+
+    With the origin (t0, theta0, psi0), tau = t - t0 and the shifted state
+    x~ = x - [theta0, 0, psi0, 0] (the rolling dynamics do not depend on theta, and psi0 is a
+    multiple of 2 pi): u = sat(u*(tau) - K(tau)(x~ - x*(tau)) - k0(tau)) for 0 <= tau <= Tf,
+    (29), (31), and u = 0 (coasting) otherwise.
+
+    Ports
+    -----
+    input ``state`` (4): [theta, theta_dot, psi, psi_dot].
+    input ``origin`` (3): [t0, theta0, psi0] (the supervisor's).
+    output ``hoop_acceleration`` (1): the TVLQR's command, rad/s^2.
+    output ``feedforward`` (1): sat(u*(tau)) for 0 <= tau <= Tf, else 0.
+
+    Parameters
+    ----------
+    design : TvlqrDesign
+        A continuous design (``period`` None) of a throw plan.
+    u_max : float, optional
+        Saturation, the plan's u_max by default.
+    """
+
+    def __init__(self, design: TvlqrDesign, u_max: float | None = None):
+        super().__init__()
+        if design.period is not None:
+            raise ValueError(f"ShiftedThrowTvlqr needs a continuous design (period None), got "
+                             f"period={design.period!r}")
+        plan = design.plan
+        self.design, self.Tf = design, float(plan.Tf)
+        self.u_max = check_positive("u_max", plan.u_max if u_max is None else u_max)
+        self._x, self._u, self._K, self._k0 = plan.x_traj, plan.u_traj, design.K, design.k0
+        self._state = self.DeclareVectorInputPort("state", 4)
+        self._origin = self.DeclareVectorInputPort("origin", 3)
+        needs = {self._state.ticket(), self._origin.ticket(), self.time_ticket()}
+        self.DeclareVectorOutputPort("hoop_acceleration", 1, self._command,
+                                     prerequisites_of_calc=needs)
+        self.DeclareVectorOutputPort("feedforward", 1, self._feedforward,
+                                     prerequisites_of_calc=needs - {self._state.ticket()})
+
+    def _tau(self, context):
+        origin = self._origin.Eval(context)
+        tau = context.get_time() - origin[0]
+        return (tau if 0.0 <= tau <= self.Tf else None), origin
+
+    def _saturate(self, u):
+        return min(self.u_max, max(-self.u_max, u))
+
+    def _command(self, context, output):
+        tau, origin = self._tau(context)
+        if tau is None:
+            output.SetAtIndex(0, 0.0)
+            return
+        x = np.array(self._state.Eval(context), dtype=float)
+        x[0] -= origin[1]
+        x[2] -= origin[2]
+        error = x - self._x.value(tau).ravel()
+        u = (self._u.value(tau)[0, 0] - float(self._K.value(tau).ravel() @ error)
+             - self._k0.value(tau)[0, 0])
+        output.SetAtIndex(0, self._saturate(u))
+
+    def _feedforward(self, context, output):
+        tau, _ = self._tau(context)
+        output.SetAtIndex(0, 0.0 if tau is None else self._saturate(self._u.value(tau)[0, 0]))
+
+
+def _check_region(name, region):
+    if not callable(getattr(region, "contains", None)):
+        raise ValueError(f"{name} must be a region with contains(x) (a RegionOfAttraction), "
+                         f"got {region!r}")
+    return region
+
+
+class RecoverySupervisor(LeafSystem):
+    """Sequences hold, throw and balancing by region membership, forever (module docstring).
+
+    Ports
+    -----
+    input ``state`` (4): the (estimated) rolling state [theta, theta_dot, psi, psi_dot].
+    input ``mode`` (1): the (estimated) mode, 1 OUTER, 2 FREE, 3 INNER.
+    input ``throw`` (1), ``throw_feedforward`` (1): `ShiftedThrowTvlqr`'s outputs.
+    input ``hold`` (1): the hold LQR's command.
+    input ``balance`` (1): the balancing LQR's command.
+    output ``hoop_acceleration`` (1): the selected command, rad/s^2.
+    output ``origin`` (3): [t0, theta0, psi0] of the present throw (for `ShiftedThrowTvlqr`).
+    output ``phase`` (1): 1 HOLD, 2 THROW.
+    output ``active`` (1): the law in use: 0 coast, 1 hold, 2 throw, 3 balance.
+    output ``balanced`` (1): 1 when the last check found the ball on the inner hoop inside
+    ``balance_region``, else 0.
+    output ``throws`` (1): the number of throws started.
+    output ``feedback`` (1): 1 feedback on, 0 off.
+
+    Parameters
+    ----------
+    hold_region, balance_region : region
+        Objects with ``contains(x)``: the hold LQR's and the balancing LQR's regions.
+    throw_start : array_like (4,)
+        The throw plan's x*(0) (rest at the bottom).
+    throw_duration : float
+        The plan's Tf, s.
+    hold_u_eq, balance_u_eq : float
+        The hold's and the balancing's feedforward (u_eq).
+    check_period : float
+        Seconds between two checks.
+    release_grace : float
+        A throw that has not released this long after Tf is over (back to HOLD), s.
+    """
+
+    def __init__(self, hold_region, balance_region, throw_start, throw_duration: float,
+                 hold_u_eq: float = 0.0, balance_u_eq: float = 0.0, check_period: float = 0.01,
+                 release_grace: float = 0.3):
+        super().__init__()
+        self.hold_region = _check_region("hold_region", hold_region)
+        self.balance_region = _check_region("balance_region", balance_region)
+        self.throw_start = np.asarray(throw_start, dtype=float).reshape(4)
+        self.throw_duration = check_positive("throw_duration", throw_duration)
+        self.feedforward = {"hold": float(hold_u_eq), "balance": float(balance_u_eq)}
+        self.check_period = check_positive("check_period", check_period)
+        self.release_grace = check_positive("release_grace", release_grace, allow_zero=True)
+        self._inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in
+                        (("state", 4), ("mode", 1), ("throw", 1), ("throw_feedforward", 1),
+                         ("hold", 1), ("balance", 1))}
+        initial = np.zeros(8)
+        initial[_PHASE], initial[_FEEDBACK] = float(Phase.HOLD), 1.0
+        self._memory = self.DeclareDiscreteState(BasicVector(initial))
+        self._pending = self.DeclareAbstractState(AbstractValue.Make(()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self.check_period, 0.0, self._check)
+        needs = {self.xd_ticket(), *(port.ticket() for port in self._inputs.values())}
+        self.DeclareVectorOutputPort("hoop_acceleration", 1, self._select_output,
+                                     prerequisites_of_calc=needs)
+        self.DeclareVectorOutputPort("origin", 3, lambda c, o: o.SetFromVector(
+            self._memory_of(c)[_T0:_PSI0 + 1]), prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("phase", 1, self._memory_entry(_PHASE),
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "active", 1, lambda c, o: o.SetAtIndex(0, self._select(c)[0]),
+            prerequisites_of_calc={self.xd_ticket(), self._inputs["mode"].ticket()})
+        for name, index in (("balanced", _BALANCED), ("throws", _THROWS),
+                            ("feedback", _FEEDBACK)):
+            self.DeclareVectorOutputPort(name, 1, self._memory_entry(index),
+                                         prerequisites_of_calc={self.xd_ticket()})
+
+    def _memory_of(self, context) -> np.ndarray:
+        return context.get_discrete_state(int(self._memory)).get_value()
+
+    def _memory_entry(self, index):
+        return lambda context, output: output.SetAtIndex(0, self._memory_of(context)[index])
+
+    def schedule_feedback(self, context, t: float, on: bool) -> None:
+        """Switch the feedback on or off at the first check at or after ``t``.
+
+        Parameters
+        ----------
+        context : Context
+            The supervisor's context.
+        t : float
+        on : bool
+        """
+        pending = context.get_abstract_state(int(self._pending)).get_value()
+        context.get_mutable_abstract_state(int(self._pending)).set_value(
+            tuple(sorted((*pending, (float(t), "feedback", bool(on))))))
+
+    def schedule_stop(self, context, t: float) -> None:
+        """End the run (a termination) at the first check at or after ``t``.
+
+        Parameters
+        ----------
+        context : Context
+            The supervisor's context.
+        t : float
+        """
+        pending = context.get_abstract_state(int(self._pending)).get_value()
+        context.get_mutable_abstract_state(int(self._pending)).set_value(
+            tuple(sorted((*pending, (float(t), "stop", None)))))
+
+    # -- the law in use ---------------------------------------------------------------------
+    def _select(self, context):
+        """(active law code, its command port name, feedback on) for ``context``."""
+        memory = self._memory_of(context)
+        mode = int(round(self._inputs["mode"].Eval(context)[0]))
+        if mode == Mode.FREE:
+            return 0, None, memory[_FEEDBACK] > 0.5
+        if mode == Mode.INNER:
+            return 3, "balance", memory[_FEEDBACK] > 0.5
+        if memory[_PHASE] == Phase.THROW:
+            return 2, "throw", memory[_FEEDBACK] > 0.5
+        return 1, "hold", memory[_FEEDBACK] > 0.5
+
+    def _select_output(self, context, output):
+        _, name, feedback = self._select(context)
+        if name is None:
+            u = 0.0
+        elif feedback:
+            u = self._inputs[name].Eval(context)[0]
+        elif name == "throw":
+            u = self._inputs["throw_feedforward"].Eval(context)[0]
+        else:
+            u = self.feedforward[name]
+        output.SetAtIndex(0, u)
+
+    # -- the checks ---------------------------------------------------------------------------
+    def _check(self, context, state):
+        now = context.get_time()
+        memory = np.array(self._memory_of(context))
+        before = memory.copy()
+        pending = context.get_abstract_state(int(self._pending)).get_value()
+        due = [p for p in pending if p[0] <= now + DUE_TOLERANCE]
+        stop = False
+        for _, kind, value in due:
+            if kind == "feedback":
+                memory[_FEEDBACK] = 1.0 if value else 0.0
+            else:
+                stop = True
+        x = self._inputs["state"].Eval(context)
+        mode = int(round(self._inputs["mode"].Eval(context)[0]))
+        if memory[_PHASE] == Phase.HOLD:
+            if mode == Mode.OUTER and self.hold_region.contains(x):
+                self._start_throw(memory, now, x)
+        else:
+            if mode != Mode.OUTER:
+                memory[_RELEASED] = 1.0
+            elif memory[_RELEASED] or now - memory[_T0] > self.throw_duration + self.release_grace:
+                memory[_PHASE] = float(Phase.HOLD)
+        memory[_BALANCED] = float(mode == Mode.INNER and self.balance_region.contains(x))
+        if due:
+            state.get_mutable_abstract_state(int(self._pending)).set_value(
+                tuple(p for p in pending if p[0] > now + DUE_TOLERANCE))
+        if due or not np.array_equal(memory, before):
+            state.get_mutable_discrete_state(int(self._memory)).set_value(memory)
+        if stop:
+            return EventStatus.ReachedTermination(self, f"{_STOPPED} t = {now:.3f} s")
+        return EventStatus.Succeeded() if due or not np.array_equal(memory, before) \
+            else EventStatus.DidNothing()
+
+    def _start_throw(self, memory, now, x):
+        memory[_PHASE] = float(Phase.THROW)
+        memory[_T0] = now
+        memory[_THETA0] = x[0] - self.throw_start[0]
+        memory[_PSI0] = 2 * math.pi * round((x[2] - self.throw_start[2]) / (2 * math.pi))
+        memory[_THROWS] += 1.0
+        memory[_RELEASED] = 0.0
+
+
+def _matching_lqr(name, region, lqr):
+    """``lqr``, after checking that ``region`` (if it says) was certified for its gain."""
+    K = getattr(region, "K", None)
+    if K is not None and not np.allclose(np.asarray(K, dtype=float).reshape(1, 4), lqr.K):
+        raise ValueError(f"{name} was certified for the gain {np.ravel(K).tolist()}, but the "
+                         f"loop's LQR has {np.ravel(lqr.K).tolist()}")
+    return lqr
+
+
+def build_recovery_diagram(plan, hold_region, balance_region, *,
+                           design: TvlqrDesign | None = None, u_max: float | None = None,
+                           check_period: float = 0.01, builder_hook=None):
+    """The never-give-up Task-2 loop: `PushableHoopPlant`, hold LQR, shifted throw TVLQR,
+    balancing LQR and the `RecoverySupervisor`, with the true state and mode fed back.
+
+    Parameters
+    ----------
+    plan : PlannedThrow
+    hold_region, balance_region : region
+        As in `RecoverySupervisor` (certified for the default hold and balancing LQRs).
+    design : TvlqrDesign, optional
+        A continuous throw TVLQR; `design_throw_tvlqr` by default.
+    u_max : float, optional
+        Saturation of every controller, the plan's u_max by default.
+    check_period : float
+        The period of the plant's push checks and of the supervisor's checks, s.
+    builder_hook : callable, optional
+        ``builder_hook(builder, parts)`` before ``Build``.
+
+    Returns
+    -------
+    (Diagram, dict)
+        The diagram and its parts: ``plant``, ``rolling_state``, ``throw_controller``,
+        ``hold_controller``, ``balance_controller``, ``supervisor`` (also ``controller``).
+    """
+    check_plan(plan)
+    u_max = plan.u_max if u_max is None else check_positive("u_max", u_max)
+    design = design if design is not None else design_throw_tvlqr(plan)
+    builder = DiagramBuilder()
+    plant, selector = add_plant_and_selector(
+        builder, plan.params, PushableHoopPlant(plan.params, check_period))
+    throw = builder.AddNamedSystem("throw_controller", ShiftedThrowTvlqr(design, u_max))
+    hold = builder.AddNamedSystem("hold_controller", _matching_lqr("hold_region", hold_region,
+        StationaryLqr(design_stationary_lqr(plan.params, Hoop.OUTER, 0.0), u_max=u_max)))
+    balance = builder.AddNamedSystem("balance_controller", _matching_lqr(
+        "balance_region", balance_region, make_balance_controller(plan.params, u_max=u_max)))
+    supervisor = builder.AddNamedSystem("supervisor", RecoverySupervisor(
+        hold_region, balance_region, plan.x_traj.value(0.0).ravel(), plan.Tf,
+        hold_u_eq=hold.u_eq, balance_u_eq=balance.u_eq, check_period=check_period))
+    state = selector.get_output_port(0)
+    for port in (throw.GetInputPort("state"), hold.GetInputPort("state"),
+                 balance.GetInputPort("state"), supervisor.GetInputPort("state")):
+        builder.Connect(state, port)
+    builder.Connect(plant.GetOutputPort("mode"), supervisor.GetInputPort("mode"))
+    builder.Connect(supervisor.GetOutputPort("origin"), throw.GetInputPort("origin"))
+    for name, port in (("throw", throw.GetOutputPort("hoop_acceleration")),
+                       ("throw_feedforward", throw.GetOutputPort("feedforward")),
+                       ("hold", hold.GetOutputPort("hoop_acceleration")),
+                       ("balance", balance.GetOutputPort("hoop_acceleration"))):
+        builder.Connect(port, supervisor.GetInputPort(name))
+    builder.Connect(supervisor.GetOutputPort("hoop_acceleration"),
+                    plant.GetInputPort("hoop_acceleration"))
+    parts = {"plant": plant, "rolling_state": selector, "throw_controller": throw,
+             "hold_controller": hold, "balance_controller": balance, "supervisor": supervisor,
+             "controller": supervisor}
+    if builder_hook is not None:
+        builder_hook(builder, parts)
+    diagram = builder.Build()
+    diagram.set_name("recovery")
+    return diagram, parts
+
+
+def _schedule(parts, root, event) -> None:
+    """Hand ``event`` to the system that acts on it, in the root context ``root``."""
+    plant, supervisor = parts["plant"], parts["supervisor"]
+    if event.kind == "push":
+        plant.schedule_push(plant.GetMyMutableContextFromRoot(root), event.t, event.value)
+    elif event.kind == "feedback":
+        supervisor.schedule_feedback(supervisor.GetMyMutableContextFromRoot(root), event.t,
+                                     event.value)
+    else:
+        supervisor.schedule_stop(supervisor.GetMyMutableContextFromRoot(root), event.t)
+
+
+def run_recovery(plan, hold_region, balance_region, *, events=(), t_final: float = 20.0,
+                 x0=None, controls=None, design: TvlqrDesign | None = None,
+                 check_period: float = 0.01):
+    """Run the never-give-up Task-2 loop with an event list (and optional live controls).
+
+    Parameters
+    ----------
+    plan : PlannedThrow
+    hold_region, balance_region : region
+        As in `build_recovery_diagram`.
+    events : sequence of dict or Event
+        Kinds `RECOVERY_EVENT_KINDS` (`drake_hoop.hoop.control.events`); each takes effect at
+        the first check at or after its time.
+    t_final : float
+        End time, s (a ``stop`` event may end the run earlier).
+    x0 : array_like (4,), optional
+        Initial rolling state on the outer hoop; rest at the bottom by default.
+    controls : callable, optional
+        ``controls(t, plant, plant_context)`` after every integration step (pacing, drawing, operator
+        input); it returns further events (kinds as above, dicts or `Event`), each scheduled at
+        the first check after ``t``.
+    design : TvlqrDesign, optional
+        The throw TVLQR (continuous).
+    check_period : float
+        As in `build_recovery_diagram`.
+
+    Returns
+    -------
+    (HybridTrajectory, dict, list of Event)
+        The run (signals ``u``, ``phase``, ``active``, ``balanced``, ``throws``, ``feedback``),
+        its `recovery_summary`, and every event of the run at the time it took effect (what
+        replays the run).
+    """
+    happened = [e for e in check_kinds(events, RECOVERY_EVENT_KINDS, "recovery loop")
+                if e.t <= t_final]
+    happened = [type(e)(event_tick(e.t, check_period), e.kind, e.value) for e in happened]
+    diagram, parts = build_recovery_diagram(plan, hold_region, balance_region, design=design,
+                                            check_period=check_period)
+    root = diagram.CreateDefaultContext()
+    plant, supervisor = parts["plant"], parts["supervisor"]
+    start = plan.x_traj.value(0.0).ravel() if x0 is None else x0
+    plant.set_initial_state(plant.GetMyMutableContextFromRoot(root), start, Mode.OUTER)
+    for event in happened:
+        _schedule(parts, root, event)
+
+    def on_step(ctx):
+        t = ctx.get_time()
+        for new in check_kinds(controls(t, plant, plant.GetMyContextFromRoot(ctx)) or (),
+                               RECOVERY_EVENT_KINDS, "recovery loop"):
+            new = type(new)(event_tick(max(new.t, t) + 0.5 * check_period, check_period),
+                            new.kind, new.value)
+            happened.append(new)
+            _schedule(parts, ctx, new)
+
+    signals = {"u": supervisor.GetOutputPort("hoop_acceleration")}
+    held = {name: supervisor.GetOutputPort(name)
+            for name in ("phase", "balanced", "throws", "feedback")}
+    signals["active"] = supervisor.GetOutputPort("active")
+    trajectory = simulate_hybrid(diagram, plant, t_final, context=root, signals=signals,
+                                 held_signals=held, on_step=on_step if controls else None,
+                                 **RECOVERY_SIMULATION)
+    happened.sort(key=lambda e: e.t)
+    return trajectory, recovery_summary(trajectory), happened
+
+
+def recovery_summary(trajectory: HybridTrajectory) -> dict:
+    """Falls, recoveries and time balanced of a `run_recovery` run.
+
+    Returns
+    -------
+    dict
+        ``falls`` (INNER -> FREE jumps), ``recoveries`` (falls after which the ball was balanced
+        again, on the inner hoop inside the balance region, later in the run), ``throws``
+        (started), ``pushes`` (push jumps, mode to itself), ``balanced_fraction`` (of the
+        samples, balanced at the last check), ``balanced_at_end``, ``t_final``, ``stopped`` (the
+        run ended at a ``stop`` event).
+    """
+    events = trajectory.events
+    falls = [t for t, a, b in events if a == Mode.INNER and b == Mode.FREE]
+    balanced = trajectory.signals["balanced"].ravel() > 0.5
+    t = trajectory.t
+    recoveries = sum(1 for t_fall in falls if np.any(balanced & (t > t_fall)))
+    return {"falls": len(falls), "recoveries": int(recoveries),
+            "throws": int(round(float(trajectory.signals["throws"].ravel()[-1]))),
+            "pushes": sum(1 for _, a, b in events if a == b),
+            "balanced_fraction": float(np.mean(balanced)),
+            "balanced_at_end": bool(balanced[-1]), "t_final": float(t[-1]),
+            "stopped": trajectory.termination is not None and _STOPPED in trajectory.termination}
