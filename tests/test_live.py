@@ -182,38 +182,84 @@ def test_feedback_off_lets_the_ball_fall_and_on_again_recovers(loop_parts):
     assert summary["recoveries"] == summary["falls"] >= 1 and summary["balanced_at_end"]
 
 
+# -- the feedback delay --------------------------------------------------------------------------
+
+def test_the_delay_delivers_the_sample_latency_old_from_its_event_on():
+    from pydrake.systems.analysis import Simulator
+    from pydrake.systems.primitives import TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
+
+    from drake_hoop.hoop.control.delay import FeedbackDelay
+
+    builder = DiagramBuilder()
+    ramp = builder.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold(
+        [0.0, 10.0], np.array([[0.0, 10.0], [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]]))))
+    mode = builder.AddSystem(ConstantVectorSource([1.0]))
+    delay = builder.AddSystem(FeedbackDelay(0.01))
+    builder.Connect(ramp.get_output_port(0), delay.GetInputPort("state"))
+    builder.Connect(mode.get_output_port(0), delay.GetInputPort("mode"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = delay.GetMyMutableContextFromRoot(simulator.get_mutable_context())
+    delay.schedule_latency(context, 0.5, 0.05)
+    simulator.AdvanceTo(0.3)
+    assert delay.GetOutputPort("state").Eval(context)[0] == pytest.approx(0.3)  # no delay yet
+    # From the change at 0.5 on, the samples start equal to the state there (0.5) ...
+    simulator.AdvanceTo(0.525)
+    assert delay.GetOutputPort("state").Eval(context)[0] == pytest.approx(0.5)
+    # ... and once 0.05 s of samples exist the value at [t_k, t_k + 0.01) is x(t_k - 0.05).
+    simulator.AdvanceTo(0.805)
+    assert delay.GetOutputPort("state").Eval(context)[0] == pytest.approx(0.75)
+    assert delay.GetOutputPort("latency").Eval(context)[0] == pytest.approx(0.05)
+
+
+@pytest.mark.slow
+def test_a_latency_the_balancing_cannot_take_makes_it_fall(loop_parts):
+    plan, design, hold, balance = loop_parts
+    trajectory, summary, _ = run_recovery(
+        plan, hold, balance, design=design, t_final=8.0,
+        events=[{"t": 4.0, "kind": "latency", "seconds": 0.1}])
+    latency = trajectory.signals["latency"].ravel()
+    assert latency[trajectory.t < 3.9].max() == 0.0 and latency[-1] == pytest.approx(0.1)
+    assert summary["falls"] >= 1 and not summary["balanced_at_end"]
+
+
 # -- live controls and replays -------------------------------------------------------------------
 
 class FakeMeshcat:
-    """Meshcat's control calls: each button's clicks happen at given simulated times."""
+    """Meshcat's control calls: each button's clicks and each slider's moves happen at given
+    simulated times."""
 
-    def __init__(self, clicks: dict, now):
-        self.clicks, self.now, self.added = clicks, now, []
+    def __init__(self, clicks: dict, now, slider_moves=None):
+        self.clicks, self.now, self.added, self.sliders = clicks, now, [], {}
+        self.slider_moves = slider_moves or {}
 
     def AddButton(self, name):
         self.added.append(name)
 
     def AddSlider(self, name, *values):
         self.added.append(name)
-        self.slider = values[3]
+        self.sliders[name] = values[3]
 
     def GetButtonClicks(self, name):
         return sum(1 for t in self.clicks.get(name, ()) if t <= self.now[0])
 
     def GetSliderValue(self, name):
-        return self.slider
+        moves = [v for t, v in self.slider_moves.get(name, ()) if t <= self.now[0]]
+        return moves[-1] if moves else self.sliders[name]
 
 
 @pytest.mark.slow
 def test_a_run_with_live_clicks_replays_to_the_same_record(loop_parts):
-    from drake_hoop.app.live import BUTTONS, PUSH_SLIDER, LiveControls
+    from drake_hoop.app.live import BUTTONS, LATENCY_SLIDER, PUSH_SLIDER, LiveControls
 
     plan, design, hold, balance = loop_parts
     now = [0.0]
     meshcat = FakeMeshcat({"Push left": [4.003], "Feedback on/off": [6.0, 6.5],
-                           "Stop": [9.0]}, now)
+                           "Stop": [9.0]}, now,
+                          {LATENCY_SLIDER[0]: [(7.0, 30.0), (7.5, 0.0)]})
     controls = LiveControls(meshcat, scene=None, realtime_rate=None)
-    assert meshcat.added == [*BUTTONS, PUSH_SLIDER[0]]
+    assert meshcat.added == [*BUTTONS, PUSH_SLIDER[0], LATENCY_SLIDER[0]]
 
     def clicked(t, plant, plant_context):
         now[0] = t
@@ -223,7 +269,7 @@ def test_a_run_with_live_clicks_replays_to_the_same_record(loop_parts):
                                                 design=design, controls=clicked)
     kinds = [(e.kind, e.value) for e in happened]
     assert kinds == [("push", PUSH_SLIDER[4]), ("feedback", False), ("feedback", True),
-                     ("stop", None)]
+                     ("latency", 0.03), ("latency", 0.0), ("stop", None)]
     assert live_summary["stopped"] and live.t[-1] == pytest.approx(happened[-1].t)
     replay, replay_summary, again = run_recovery(
         plan, hold, balance, t_final=20.0, design=design,

@@ -5,12 +5,13 @@ The throw plan, its TVLQR and the certified hold and balance regions make the re
 after a fall catch the ball and throw again. Paced (the default), the run goes in real time in
 Meshcat (its URL is printed) with controls on the page: buttons ``Push left`` and ``Push right``
 (a push of the ``Push size`` slider's rad/s to the ball's rate; left is +psi_dot at the top of
-the inner hoop), ``Feedback on/off`` and ``Stop``. It runs until Stop or ``--duration``; without
+the inner hoop), ``Feedback on/off`` and ``Stop``, and the ``Camera latency (ms)`` slider
+(the delay of the state the controllers see, 0 to 200 ms). It runs until Stop or ``--duration``; without
 a terminal (or with ``--no-pacing``, as fast as it computes, no Meshcat) for ``--duration``
 (`DEFAULT_DURATION` s by default).
 
 ``--events FILE.json`` gives an event list (`drake_hoop.hoop.control.events`: kinds ``push``,
-``feedback`` and ``stop``) to apply as well. Files in ``--out``: ``events.json`` (every event of
+``feedback``, ``latency`` and ``stop``) to apply as well. Files in ``--out``: ``events.json`` (every event of
 the run at the time it took effect, ending with the ``stop``: given back as ``--events`` with
 ``--no-pacing`` it makes the same record), ``live.npz`` (the record) and ``live.json`` (falls,
 recoveries, throws, ``balanced_fraction``, ``max_lag_s``: how far the paced run fell behind the
@@ -32,7 +33,7 @@ from ..hoop.control.events import Event, check_kinds, event_tick
 from ..hoop.control.recovery import RECOVERY_EVENT_KINDS, run_recovery
 
 __all__ = ["register", "run_live", "LiveControls", "load_events", "DEFAULT_DURATION",
-           "UNTIL_STOPPED", "BUTTONS", "PUSH_SLIDER"]
+           "UNTIL_STOPPED", "BUTTONS", "PUSH_SLIDER", "LATENCY_SLIDER"]
 
 #: Seconds of simulated time without a terminal or with ``--no-pacing``, unless ``--duration``.
 DEFAULT_DURATION = 30.0
@@ -42,6 +43,8 @@ UNTIL_STOPPED = 24 * 3600.0
 BUTTONS = ("Push left", "Push right", "Feedback on/off", "Stop")
 #: The push-size slider: name, min, max, step, initial value (rad/s).
 PUSH_SLIDER = ("Push size (rad/s)", 0.5, 10.0, 0.5, 3.0)
+#: The latency slider: name, min, max, step, initial value (ms).
+LATENCY_SLIDER = ("Camera latency (ms)", 0.0, 200.0, 10.0, 0.0)
 #: The period of the loop's checks (pushes, feedback, throws, stop), s.
 CHECK_PERIOD = 0.01
 
@@ -52,7 +55,7 @@ def register(subparsers) -> None:
                                            "push the ball, switch the feedback, watch it recover")
     p.add_argument("task", choices=("task2",), help="the loop to run live")
     p.add_argument("--events", default=None, metavar="FILE.json",
-                   help="event list to apply (kinds push, feedback, stop)")
+                   help="event list to apply (kinds push, feedback, latency, stop)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help=f"simulated seconds (default: until Stop when paced in a terminal, "
                         f"else {DEFAULT_DURATION:g})")
@@ -111,6 +114,8 @@ class LiveControls:
         for name in BUTTONS:
             meshcat.AddButton(name)
         meshcat.AddSlider(*PUSH_SLIDER)
+        meshcat.AddSlider(*LATENCY_SLIDER)
+        self.latency_ms = LATENCY_SLIDER[4]
         self.clicks = {name: 0 for name in BUTTONS}
         self.feedback_on, self.stopped = True, False
         self.max_lag, self._wall_start, self._next_frame = 0.0, None, -math.inf
@@ -146,6 +151,10 @@ class LiveControls:
         if self._new_clicks("Feedback on/off") % 2:
             self.feedback_on = not self.feedback_on
             events.append(Event(t, "feedback", self.feedback_on))
+        latency_ms = float(self.meshcat.GetSliderValue(LATENCY_SLIDER[0]))
+        if latency_ms != self.latency_ms:
+            self.latency_ms = latency_ms
+            events.append(Event(t, "latency", latency_ms / 1000.0))
         if self._new_clicks("Stop") and not self.stopped:
             self.stopped = True
             events.append(Event(t, "stop"))

@@ -39,6 +39,7 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, 
 from ...checks import check_positive
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import StationaryLqr, make_balance_controller
+from .delay import FeedbackDelay
 from .events import DUE_TOLERANCE, PushableHoopPlant, check_kinds, event_tick
 from .loops import IDEAL_SIMULATION, add_plant_and_selector
 from .lqr import TvlqrDesign, check_plan, design_stationary_lqr, design_throw_tvlqr
@@ -49,7 +50,7 @@ __all__ = ["Phase", "ShiftedThrowTvlqr", "RecoverySupervisor", "build_recovery_d
            "run_recovery", "recovery_summary", "RECOVERY_EVENT_KINDS", "RECOVERY_SIMULATION"]
 
 #: The event kinds the recovery loop acts on.
-RECOVERY_EVENT_KINDS = ("push", "feedback", "stop")
+RECOVERY_EVENT_KINDS = ("push", "feedback", "latency", "stop")
 #: `simulate_hybrid` settings of the recovery loop: `IDEAL_SIMULATION` (throws start at any
 #: time, so there is no window of tighter accuracy around a planned release).
 RECOVERY_SIMULATION = dict(IDEAL_SIMULATION)
@@ -325,7 +326,8 @@ def build_recovery_diagram(plan, hold_region, balance_region, *,
                            design: TvlqrDesign | None = None, u_max: float | None = None,
                            check_period: float = 0.01, builder_hook=None):
     """The never-give-up Task-2 loop: `PushableHoopPlant`, hold LQR, shifted throw TVLQR,
-    balancing LQR and the `RecoverySupervisor`, with the true state and mode fed back.
+    balancing LQR and the `RecoverySupervisor`; the state and mode reach the controllers and the
+    supervisor through a `FeedbackDelay` (no delay until a ``latency`` event).
 
     Parameters
     ----------
@@ -337,15 +339,16 @@ def build_recovery_diagram(plan, hold_region, balance_region, *,
     u_max : float, optional
         Saturation of every controller, the plan's u_max by default.
     check_period : float
-        The period of the plant's push checks and of the supervisor's checks, s.
+        The period of the plant's push checks, the supervisor's checks and the delay's samples, s.
     builder_hook : callable, optional
         ``builder_hook(builder, parts)`` before ``Build``.
 
     Returns
     -------
     (Diagram, dict)
-        The diagram and its parts: ``plant``, ``rolling_state``, ``throw_controller``,
-        ``hold_controller``, ``balance_controller``, ``supervisor`` (also ``controller``).
+        The diagram and its parts: ``plant``, ``rolling_state``, ``delay``,
+        ``throw_controller``, ``hold_controller``, ``balance_controller``, ``supervisor`` (also
+        ``controller``).
     """
     check_plan(plan)
     u_max = plan.u_max if u_max is None else check_positive("u_max", u_max)
@@ -361,11 +364,14 @@ def build_recovery_diagram(plan, hold_region, balance_region, *,
     supervisor = builder.AddNamedSystem("supervisor", RecoverySupervisor(
         hold_region, balance_region, plan.x_traj.value(0.0).ravel(), plan.Tf,
         hold_u_eq=hold.u_eq, balance_u_eq=balance.u_eq, check_period=check_period))
-    state = selector.get_output_port(0)
+    delay = builder.AddNamedSystem("delay", FeedbackDelay(check_period))
+    builder.Connect(selector.get_output_port(0), delay.GetInputPort("state"))
+    builder.Connect(plant.GetOutputPort("mode"), delay.GetInputPort("mode"))
+    state = delay.GetOutputPort("state")
     for port in (throw.GetInputPort("state"), hold.GetInputPort("state"),
                  balance.GetInputPort("state"), supervisor.GetInputPort("state")):
         builder.Connect(state, port)
-    builder.Connect(plant.GetOutputPort("mode"), supervisor.GetInputPort("mode"))
+    builder.Connect(delay.GetOutputPort("mode"), supervisor.GetInputPort("mode"))
     builder.Connect(supervisor.GetOutputPort("origin"), throw.GetInputPort("origin"))
     for name, port in (("throw", throw.GetOutputPort("hoop_acceleration")),
                        ("throw_feedforward", throw.GetOutputPort("feedforward")),
@@ -374,7 +380,7 @@ def build_recovery_diagram(plan, hold_region, balance_region, *,
         builder.Connect(port, supervisor.GetInputPort(name))
     builder.Connect(supervisor.GetOutputPort("hoop_acceleration"),
                     plant.GetInputPort("hoop_acceleration"))
-    parts = {"plant": plant, "rolling_state": selector, "throw_controller": throw,
+    parts = {"plant": plant, "rolling_state": selector, "delay": delay, "throw_controller": throw,
              "hold_controller": hold, "balance_controller": balance, "supervisor": supervisor,
              "controller": supervisor}
     if builder_hook is not None:
@@ -389,6 +395,9 @@ def _schedule(parts, root, event) -> None:
     plant, supervisor = parts["plant"], parts["supervisor"]
     if event.kind == "push":
         plant.schedule_push(plant.GetMyMutableContextFromRoot(root), event.t, event.value)
+    elif event.kind == "latency":
+        delay = parts["delay"]
+        delay.schedule_latency(delay.GetMyMutableContextFromRoot(root), event.t, event.value)
     elif event.kind == "feedback":
         supervisor.schedule_feedback(supervisor.GetMyMutableContextFromRoot(root), event.t,
                                      event.value)
@@ -425,7 +434,8 @@ def run_recovery(plan, hold_region, balance_region, *, events=(), t_final: float
     Returns
     -------
     (HybridTrajectory, dict, list of Event)
-        The run (signals ``u``, ``phase``, ``active``, ``balanced``, ``throws``, ``feedback``),
+        The run (signals ``u``, ``phase``, ``active``, ``balanced``, ``throws``, ``feedback``,
+        ``latency``),
         its `recovery_summary`, and every event of the run at the time it took effect (what
         replays the run).
     """
@@ -453,6 +463,7 @@ def run_recovery(plan, hold_region, balance_region, *, events=(), t_final: float
     signals = {"u": supervisor.GetOutputPort("hoop_acceleration")}
     held = {name: supervisor.GetOutputPort(name)
             for name in ("phase", "balanced", "throws", "feedback")}
+    held["latency"] = parts["delay"].GetOutputPort("latency")
     signals["active"] = supervisor.GetOutputPort("active")
     trajectory = simulate_hybrid(diagram, plant, t_final, context=root, signals=signals,
                                  held_signals=held, on_step=on_step if controls else None,
