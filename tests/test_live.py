@@ -322,3 +322,28 @@ def test_cli_bad_event_file_is_one_line_exit_2(tmp_path, run_cli, content, messa
 def test_cli_bad_options_are_one_line_exit_2(tmp_path, run_cli, argv, message):
     code, err = run_cli(["live", "task2", "--no-pacing", "--out", str(tmp_path), *argv])
     assert code == 2 and len(err) == 1 and message in err[0]
+
+
+@pytest.mark.slow
+def test_the_page_shows_the_controls_in_chromium(tmp_path):
+    import shutil
+    import subprocess
+
+    from pydrake.geometry import Meshcat
+
+    from drake_hoop.app.live import BUTTONS, LATENCY_SLIDER, PUSH_SLIDER, LiveControls
+
+    chromium = shutil.which("chromium")
+    if not chromium:
+        pytest.skip("chromium is not installed (apt-get install chromium)")
+    meshcat = Meshcat()
+    LiveControls(meshcat, scene=None)
+    # The page gets its controls over the websocket after loading: the DOM after 3 s of
+    # virtual time holds them.
+    page = subprocess.run([chromium, "--headless", "--no-sandbox", "--disable-gpu",
+                           "--no-first-run", f"--user-data-dir={tmp_path / 'profile'}",
+                           "--virtual-time-budget=3000", "--dump-dom", meshcat.web_url()],
+                          capture_output=True, text=True, timeout=90,
+                          stdin=subprocess.DEVNULL).stdout
+    for name in (*BUTTONS, PUSH_SLIDER[0], LATENCY_SLIDER[0]):
+        assert name in page, f"{name!r} is not on the page"
