@@ -325,6 +325,7 @@ def test_cli_bad_options_are_one_line_exit_2(tmp_path, run_cli, argv, message):
 
 
 @pytest.mark.slow
+@pytest.mark.browser
 def test_the_page_shows_the_controls_in_chromium(tmp_path):
     import shutil
     import subprocess
