@@ -267,6 +267,7 @@ def test_a_run_with_live_clicks_replays_to_the_same_record(loop_parts):
 
     live, live_summary, happened = run_recovery(plan, hold, balance, t_final=20.0,
                                                 design=design, controls=clicked)
+    assert controls.stopped
     kinds = [(e.kind, e.value) for e in happened]
     assert kinds == [("push", PUSH_SLIDER[4]), ("feedback", False), ("feedback", True),
                      ("latency", 0.03), ("latency", 0.0), ("stop", None)]
@@ -277,6 +278,16 @@ def test_a_run_with_live_clicks_replays_to_the_same_record(loop_parts):
     assert again == happened and replay_summary == live_summary
     for name, values in live.arrays().items():
         np.testing.assert_array_equal(replay.arrays()[name], values, err_msg=name)
+
+
+def test_ctrl_c_asks_the_controls_for_a_stop_like_the_button():
+    from drake_hoop.app.live import LiveControls
+
+    controls = LiveControls(FakeMeshcat({}, [0.0]), scene=None, realtime_rate=None)
+    assert controls(0.5, None, None) == []
+    controls.request_stop()
+    assert controls(0.6, None, None) == [Event(0.6, "stop")]
+    assert controls(0.7, None, None) == []  # one stop only
 
 
 @pytest.mark.slow

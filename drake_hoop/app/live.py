@@ -5,7 +5,7 @@ The throw plan, its TVLQR and the certified hold and balance regions make the re
 after a fall catch the ball and throw again. Paced (the default), the run goes in real time in
 Meshcat (its URL is printed) with controls on the page: buttons ``Push left`` and ``Push right``
 (a push of the ``Push size`` slider's rad/s to the ball's rate; left is +psi_dot at the top of
-the inner hoop), ``Feedback on/off`` and ``Stop``, and the ``Camera latency (ms)`` slider
+the inner hoop), ``Feedback on/off`` and ``Stop`` (Ctrl-C stops as well), and the ``Camera latency (ms)`` slider
 (the delay of the state the controllers see, 0 to 200 ms). It runs until Stop or ``--duration``; without
 a terminal (or with ``--no-pacing``, as fast as it computes, no Meshcat) for ``--duration``
 (`DEFAULT_DURATION` s by default).
@@ -20,8 +20,10 @@ wall clock at worst, None without pacing).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import signal
 import sys
 import time
 
@@ -117,9 +119,13 @@ class LiveControls:
         meshcat.AddSlider(*LATENCY_SLIDER)
         self.latency_ms = LATENCY_SLIDER[4]
         self.clicks = {name: 0 for name in BUTTONS}
-        self.feedback_on, self.stopped = True, False
+        self.feedback_on, self.stopped, self.stop_requested = True, False, False
         self.max_lag, self._wall_start, self._next_frame = 0.0, None, -math.inf
         self.lag_time = None
+
+    def request_stop(self, *_) -> None:
+        """Stop at the next step, as the Stop button does (the handler of Ctrl-C)."""
+        self.stop_requested = True
 
     def _new_clicks(self, name) -> int:
         count = self.meshcat.GetButtonClicks(name)
@@ -155,7 +161,7 @@ class LiveControls:
         if latency_ms != self.latency_ms:
             self.latency_ms = latency_ms
             events.append(Event(t, "latency", latency_ms / 1000.0))
-        if self._new_clicks("Stop") and not self.stopped:
+        if (self._new_clicks("Stop") or self.stop_requested) and not self.stopped:
             self.stopped = True
             events.append(Event(t, "stop"))
         return events
@@ -180,6 +186,20 @@ def _start_meshcat(plan):
     return meshcat, HoopScene(meshcat, plan.params)
 
 
+@contextlib.contextmanager
+def _stop_on_interrupt(controls):
+    """While paced, Ctrl-C ends the run as Stop does (its files are written)."""
+    previous = None
+    if controls is not None:
+        with contextlib.suppress(ValueError):  # not the main thread: no handler
+            previous = signal.signal(signal.SIGINT, controls.request_stop)
+    try:
+        yield
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+
+
 def run_live(args) -> int:
     """Run ``drake-hoop live task2`` and write its files; returns the exit code."""
     out = output_dir(args.out)
@@ -199,7 +219,7 @@ def run_live(args) -> int:
     if paced:
         meshcat, scene = _start_meshcat(plan)
         controls = LiveControls(meshcat, scene)
-    with stage("live run" if paced else "run"):
+    with stage("live run" if paced else "run"), _stop_on_interrupt(controls):
         trajectory, summary, happened = run_recovery(
             plan, hold, balance, events=events, t_final=stop + CHECK_PERIOD, design=design,
             check_period=CHECK_PERIOD, controls=controls)

@@ -468,7 +468,9 @@ def run_recovery(plan, hold_region, balance_region, *, events=(), t_final: float
     trajectory = simulate_hybrid(diagram, plant, t_final, context=root, signals=signals,
                                  held_signals=held, on_step=on_step if controls else None,
                                  **RECOVERY_SIMULATION)
-    happened.sort(key=lambda e: e.t)
+    # What happened: the events up to the end (a stop ends the run before later ones).
+    happened = sorted((e for e in happened if e.t <= trajectory.t[-1] + DUE_TOLERANCE),
+                      key=lambda e: e.t)
     return trajectory, recovery_summary(trajectory), happened
 
 
