@@ -15,6 +15,10 @@ from .control.loops import (add_throw_controllers, build_loop_diagram, build_thr
                             loop_summary, run_balance, run_loop, run_throw, throw_summary)
 from .control.lqr import (StationaryDesign, TvlqrDesign, design_balance_lqr, design_hold_lqr,
                           design_loop_tvlqr, design_sampled_tvlqr, design_throw_tvlqr, design_tvlqr)
+from .control.delay import FeedbackDelay
+from .control.events import Event, PushableHoopPlant, parse_events
+from .control.recovery import (RecoverySupervisor, ShiftedThrowTvlqr, build_recovery_diagram,
+                               recovery_summary, run_recovery)
 from .control.swing import judge_swing, swing_summary
 from .control.tasks import LOOP, SWING, THROW, LoopTask, SwingTask, ThrowTask
 from .model.dynamics import RollingBall, RollingBall_
@@ -73,6 +77,16 @@ __all__ = [
     "run_balance",
     "loop_summary",
     "throw_summary",
+    # the loop that never gives up: events, pushes, latency, the recovery supervisor
+    "Event",
+    "parse_events",
+    "PushableHoopPlant",
+    "FeedbackDelay",
+    "ShiftedThrowTvlqr",
+    "RecoverySupervisor",
+    "build_recovery_diagram",
+    "run_recovery",
+    "recovery_summary",
     # the rig loop
     "RigConfig",
     "run_rig",

@@ -1,6 +1,7 @@
 """Control of the hoop: LQR and TVLQR designs (`lqr`), the controller systems (`controllers`),
-the ideal closed loops and their judges (`loops`), the task objects (`tasks`) and the swing's
-judge (`swing`).
+the ideal closed loops and their judges (`loops`), the task objects (`tasks`), the swing's
+judge (`swing`), and the live loop that never gives up: event lists and the pushed plant
+(`events`), the settable feedback delay (`delay`) and the recovery supervisor (`recovery`).
 
 May import: ``drake_hoop.hoop.model``, ``.planning`` and the shared bottom layers.
 """
