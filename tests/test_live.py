@@ -293,15 +293,19 @@ def test_ctrl_c_asks_the_controls_for_a_stop_like_the_button():
 @pytest.mark.slow
 def test_cli_writes_the_files_and_its_events_replay_to_the_same_record(tmp_path, run_cli):
     events = tmp_path / "in.json"
-    events.write_text(json.dumps([{"t": 3.0, "kind": "push", "psi_dot": 4.0}]))
+    # A run longer than the default duration: the replay (no --duration) runs to its stop.
+    events.write_text(json.dumps([{"t": 3.0, "kind": "push", "psi_dot": 4.0},
+                                  {"t": 33.0, "kind": "push", "psi_dot": -4.0}]))
     first, second = tmp_path / "first", tmp_path / "second"
     code, err = run_cli(["live", "task2", "--events", str(events), "--no-pacing",
-                         "--duration", "8", "--out", str(first)])
+                         "--duration", "36", "--out", str(first)])
     assert code == 0, err
     written = json.loads((first / "events.json").read_text())
-    assert written == [{"t": 3.0, "kind": "push", "psi_dot": 4.0}, {"t": 8.0, "kind": "stop"}]
+    assert written == [{"t": 3.0, "kind": "push", "psi_dot": 4.0},
+                       {"t": 33.0, "kind": "push", "psi_dot": -4.0}, {"t": 36.0, "kind": "stop"}]
     summary = json.loads((first / "live.json").read_text())
-    assert summary["falls"] >= 1 and summary["max_lag_s"] is None and summary["stopped"]
+    assert summary["falls"] >= 2 and summary["max_lag_s"] is None and summary["stopped"]
+    assert summary["t_final"] == 36.0
     code, err = run_cli(["live", "task2", "--events", str(first / "events.json"),
                          "--no-pacing", "--out", str(second)])
     assert code == 0, err

@@ -8,14 +8,14 @@ Meshcat (its URL is printed) with controls on the page: buttons ``Push left`` an
 the inner hoop), ``Feedback on/off`` and ``Stop`` (Ctrl-C stops as well), and the ``Camera latency (ms)`` slider
 (the delay of the state the controllers see, 0 to 200 ms). It runs until Stop or ``--duration``; without
 a terminal (or with ``--no-pacing``, as fast as it computes, no Meshcat) for ``--duration``
-(`DEFAULT_DURATION` s by default).
+(`DEFAULT_DURATION` s by default, or up to the first ``stop`` of ``--events``).
 
 ``--events FILE.json`` gives an event list (`drake_hoop.hoop.control.events`: kinds ``push``,
 ``feedback``, ``latency`` and ``stop``) to apply as well. Files in ``--out``: ``events.json`` (every event of
 the run at the time it took effect, ending with the ``stop``: given back as ``--events`` with
 ``--no-pacing`` it makes the same record), ``live.npz`` (the record) and ``live.json`` (falls,
 recoveries, throws, ``balanced_fraction``, ``max_lag_s``: how far the paced run fell behind the
-wall clock at worst, None without pacing).
+wall clock at worst, None without pacing; ``lag_p95_s`` the 95th percentile over the steps).
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ import math
 import signal
 import sys
 import time
+
+import numpy as np
 
 from .cli import stage
 from .io import output_dir, save_npz, write_json
@@ -121,7 +123,7 @@ class LiveControls:
         self.clicks = {name: 0 for name in BUTTONS}
         self.feedback_on, self.stopped, self.stop_requested = True, False, False
         self.max_lag, self._wall_start, self._next_frame = 0.0, None, -math.inf
-        self.lag_time = None
+        self.lag_time, self.lags = None, []
 
     def request_stop(self, *_) -> None:
         """Stop at the next step, as the Stop button does (the handler of Ctrl-C)."""
@@ -137,7 +139,8 @@ class LiveControls:
         ahead = self._wall_start + t / self.realtime_rate - now
         if ahead > 0:
             time.sleep(ahead)
-        else:
+        self.lags.append(max(-ahead, 0.0))
+        if ahead <= 0:
             self.max_lag = max(self.max_lag, -ahead)
             self.lag_time = t if -ahead >= self.max_lag else self.lag_time
 
@@ -205,10 +208,12 @@ def run_live(args) -> int:
     out = output_dir(args.out)
     events = load_events(args.events) if args.events is not None else []
     paced = not args.no_pacing
-    duration = _duration(args, paced)
-    # The run always ends with a stop at a check, so events.json replays it to the same end.
-    stop = event_tick(duration, CHECK_PERIOD)
-    events = [e for e in events if e.t < stop] + [Event(stop, "stop")]
+    # The run always ends with a stop at a check, so events.json replays it to the same end: a
+    # stop in the list ends it (the duration by default), or --duration if that is sooner.
+    stops = [e.t for e in events if e.kind == "stop"]
+    given = args.duration is not None or not stops
+    stop = min([event_tick(_duration(args, paced), CHECK_PERIOD) if given else math.inf, *stops])
+    events = [e for e in events if e.kind != "stop" and e.t <= stop] + [Event(stop, "stop")]
     with stage("planning (throw)"):
         plan = plan_throw()
     with stage("TVLQR"):
@@ -225,6 +230,8 @@ def run_live(args) -> int:
             check_period=CHECK_PERIOD, controls=controls)
     summary.update(paced=paced, max_lag_s=controls.max_lag if paced else None,
                    max_lag_at_s=controls.lag_time if paced else None,
+                   lag_p95_s=float(np.percentile(controls.lags, 95)) if paced and controls.lags
+                   else None,
                    events=len(happened))
     write_json(out / "events.json", [e.to_dict() for e in happened])
     save_npz(out / "live.npz", **trajectory.arrays())
