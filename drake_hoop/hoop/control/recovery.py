@@ -42,7 +42,8 @@ from .controllers import StationaryLqr, make_balance_controller
 from .delay import FeedbackDelay
 from .events import DUE_TOLERANCE, PushableHoopPlant, check_kinds, event_tick
 from .loops import IDEAL_SIMULATION, add_plant_and_selector
-from .lqr import TvlqrDesign, check_plan, design_stationary_lqr, design_throw_tvlqr
+from .lqr import TvlqrDesign, check_plan, design_stationary_lqr
+from .sampled_lqr import design_throw_tvlqr
 from ..model.params import Hoop
 from ..model.plant import Mode
 
