@@ -101,6 +101,20 @@ def test_a_push_jumps_psi_dot_by_its_size_at_its_check(delta):
     assert at_push[0] == 0.0 and at_push[-1] == pytest.approx(delta, abs=1e-12)
 
 
+def test_a_push_in_free_fall_changes_the_polar_rate_by_its_size():
+    # Closed form: r delta along the tangent changes (px vy - py vx) / r^2 by exactly delta.
+    from drake_hoop.hoop import Hoop, HoopParams, rolling_coefficients
+
+    params = HoopParams()
+    r = 0.5 * (rolling_coefficients(params, Hoop.INNER).rho +
+               rolling_coefficients(params, Hoop.OUTER).rho)
+    x0 = [0.0, 0.0, math.pi / 2, 1.0, r, 0.0, 0.0, 0.0]
+    run = _coasting_plant_run(x0, Mode.FREE, [(0.02, 2.5)], 0.03)
+    assert run.events[0] == (pytest.approx(0.02), Mode.FREE, Mode.FREE)
+    at_push = run.column("psi_dot")[run.t == run.events[0][0]]
+    assert at_push[-1] - at_push[0] == pytest.approx(2.5, rel=1e-12)
+
+
 def test_a_push_that_removes_the_contact_force_releases_the_ball():
     # On top of the inner hoop at rest the release guard g cos(pi) + rho psi_dot^2 < 0 holds
     # it; psi_dot^2 > g / rho_i makes it positive: the ball takes off at the push.
