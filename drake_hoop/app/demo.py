@@ -23,15 +23,10 @@ import sys
 import time
 import traceback
 
-import numpy as np
-
+from .cli import add_out_option
 from .cli import stage as progress
-from .io import (copy_file, output_dir, quick_mode, save_figure, save_npz, write_json,
-                 write_text, written_files)
-from .tasks import run_task1_outputs, run_task2_outputs
-from .replays import write_replays
 
-__all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "write_index"]
+__all__ = ["register", "run_demo", "run_full_demo", "Stage", "STAGES", "NOTEBOOKS", "write_index"]
 
 
 @dataclasses.dataclass
@@ -105,6 +100,7 @@ STAGES = tuple(stage.key for stage in _stages())
 
 # -- the stages -------------------------------------------------------------------------------------
 def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
+    from .io import save_figure, save_npz
     from ..hoop.analysis.figures import plot_drop
     from ..hoop.model.params import HoopParams
     from ..hoop.model.plant import Mode
@@ -121,24 +117,27 @@ def _stage_drop(out: pathlib.Path, quick: bool) -> dict:
                         "events": "; ".join(events)}}
 
 
-def _stage_task(run_outputs):
+def _stage_task(name):
     def run(out: pathlib.Path, quick: bool) -> dict:
+        from . import tasks
+
         # The rig loop rides along in the same stage (its block lands in the task's JSON).
-        return run_outputs(out, quick=quick, loop="rig")
+        return getattr(tasks, f"run_{name}_outputs")(out, quick=quick, loop="rig")
     return run
 
 
-#: Monte Carlo trials of the robustness stage (quick, full) and worker processes.
+#: Monte Carlo trials of the robustness stage (quick, full) and its Dask workers.
 ROBUSTNESS_TRIALS = (2, 12)
-ROBUSTNESS_PROCESSES = (1, 2)
+ROBUSTNESS_WORKERS = (1, 2)
 
 
 def _stage_rig(out: pathlib.Path, quick: bool) -> dict:
+    from .io import write_json
     from ..campaign import robustness
     from ..hoop.control.tasks import LOOP
 
     result = robustness(LOOP, trials=ROBUSTNESS_TRIALS[not quick],
-                        processes=ROBUSTNESS_PROCESSES[not quick])
+                        workers=ROBUSTNESS_WORKERS[not quick])
     result["task"] = "task1"
     path = out / "robustness.json"
     write_json(path, result)
@@ -157,14 +156,15 @@ def _stage_juggler(out: pathlib.Path, quick: bool) -> dict:
     return result if isinstance(result, dict) else {"summary": {"result": result}}
 
 
-_RUNNERS = {"drop": _stage_drop, "task1": _stage_task(run_task1_outputs),
-            "task2": _stage_task(run_task2_outputs),
+_RUNNERS = {"drop": _stage_drop, "task1": _stage_task("task1"),
+            "task2": _stage_task("task2"),
             "hardware": _stage_rig, "juggler": _stage_juggler}
 
 
 def _copy_diagrams(out: pathlib.Path, stream) -> list[pathlib.Path]:
     """The closed-loop pictures into ``out``: the committed SVGs, else rendered now (needs dot)."""
     from . import pictures as diagrams
+    from .io import copy_file
 
     out.mkdir(parents=True, exist_ok=True)
     copied = []
@@ -197,6 +197,8 @@ def _flatten(summary, prefix="") -> list[tuple[str, str]]:
 def _format(value) -> str:
     if isinstance(value, bool) or value is None:
         return str(value)
+    import numpy as np
+
     if isinstance(value, (int, np.integer)):
         return str(int(value))
     if isinstance(value, (float, np.floating)):
@@ -283,8 +285,39 @@ pre.error { background: #fee; padding: .5em; overflow-x: auto; font-size: 85%; }
 """
 
 
+#: The notebooks of notebooks/ by name, with what each shows (the page links their rendered
+#: pages, ``make notebooks``: ``OUT/notebooks/<name>.html``).
+NOTEBOOKS = {
+    "hoop": "the hybrid hoop: modes, guards, resets, a drop on its hybrid time domain",
+    "task1": "Task 1: the loop-the-loop plan, its TVLQR, FB against FF",
+    "task2": "Task 2: the throw onto the inner hoop and the balancing",
+    "rig": "the rig loop: camera, delay-compensated EKF, motor, campaigns",
+    "regions": "certified regions of attraction and the Task 1 funnel",
+    "juggler": "the 1-DOF juggler: hybrid tracking, its hybrid time domain, system ID",
+}
+
+
+def _notebooks_section(out: pathlib.Path) -> str:
+    """Links to the rendered notebooks in ``out/notebooks`` (and how to render the missing)."""
+    esc = html.escape
+    rows, missing = [], []
+    for name, what in NOTEBOOKS.items():
+        page = out / "notebooks" / f"{name}.html"
+        if page.exists():
+            rows.append(f'<li><a href="{esc(_relative(page, out))}">{esc(name)}</a>: '
+                        f"{esc(what)}</li>")
+        else:
+            missing.append(name)
+    note = (f"<p>Not rendered yet: {esc(', '.join(missing))}. <code>make notebooks "
+            f"OUT={esc(str(out))}</code> executes every notebook into "
+            f"<code>{esc(str(out / 'notebooks'))}</code>.</p>" if missing else "")
+    return (f'<section id="notebooks"><h2>Notebooks</h2><ul>{"".join(rows)}</ul>{note}'
+            "</section>")
+
+
 def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) -> pathlib.Path:
-    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram).
+    """Write ``out/index.html``: one section per stage (summary, figures, replays, diagram) and
+    the links to the notebooks.
 
     Parameters
     ----------
@@ -296,13 +329,16 @@ def write_index(out: pathlib.Path, stages: list[Stage], total_seconds: float) ->
         Wall-clock time of the whole demo, s, shown at the top.
     """
     esc = html.escape
-    nav = " | ".join(f'<a href="#{s.key}">{esc(s.title.split(":")[0])}</a>' for s in stages)
+    nav = " | ".join([f'<a href="#{s.key}">{esc(s.title.split(":")[0])}</a>' for s in stages]
+                     + ['<a href="#notebooks">Notebooks</a>'])
     when = datetime.datetime.now().strftime("%Y-%m-%d %H:%M")
-    body = "\n".join(_section(stage, out) for stage in stages)
+    body = "\n".join([_section(stage, out) for stage in stages] + [_notebooks_section(out)])
     page = (f"<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>drake-hoop demo</title>"
             f"<style>{_STYLE}</style></head><body>\n<h1>drake-hoop: the ball in a double hoop and "
             f"the 1-DOF juggler</h1>\n<p>Written {when} by <code>drake-hoop demo</code> in "
             f"{total_seconds:.0f} s. {nav}</p>\n{body}\n</body></html>\n")
+    from .io import write_text
+
     index = out / "index.html"
     return write_text(index, page)
 
@@ -342,6 +378,9 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
     list of Stage
         The stages with their status, summary and files.
     """
+    from .io import output_dir, write_json, written_files
+    from .replays import write_replays
+
     stream = stream or sys.stdout
     only = set(only) if only else set(STAGES)
     unknown = only - set(STAGES)
@@ -373,13 +412,14 @@ def run_full_demo(out_dir="out", quick: bool = False, only=None, stream=None) ->
     with progress("diagrams", stream):
         _copy_diagrams(out / "diagrams", stream)
     with progress("index", stream):
-        index = write_index(out, stages, time.perf_counter() - start)
-    print(f"wrote {index} ({time.perf_counter() - start:.0f} s)", file=stream, flush=True)
+        write_index(out, stages, time.perf_counter() - start)
     return stages
 
 
 def run_demo(args) -> int:
     """``drake-hoop demo``: the full demo; exit code 1 if a stage failed."""
+    from .io import quick_mode
+
     quick = quick_mode(args.quick)
     stages = run_full_demo(args.out, quick=quick, only=args.only)
     failed = [s.key for s in stages if s.status == "failed"]
@@ -392,10 +432,15 @@ def run_demo(args) -> int:
 
 def register(subparsers) -> None:
     """Add ``demo`` to ``subparsers``."""
-    p = subparsers.add_parser("demo", help="run the full demo and write OUT/index.html")
-    p.add_argument("--out", default="out", help="output directory")
+    p = subparsers.add_parser(
+        "demo", help="run the full demo and write OUT/index.html",
+        description="Run the drop, Task 1 and Task 2 (ideal and rig loops), the rig's "
+                    "robustness, the juggler and its system identification, each stage into "
+                    "its own folder of --out, and write one page, index.html, with their "
+                    "numbers, figures, Meshcat replays and diagrams.")
+    add_out_option(p, "index.html and a folder per stage")
     p.add_argument("--quick", action="store_true",
                    help="short settings (also with DRAKE_HOOP_QUICK=1)")
     p.add_argument("--only", nargs="+", choices=STAGES, metavar="STAGE",
-                   help=f"run only these stages ({', '.join(STAGES)})")
+                   help=f"run only these stages ({', '.join(STAGES)}; default: all)")
     p.set_defaults(func=run_demo)

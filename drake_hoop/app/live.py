@@ -11,9 +11,9 @@ a terminal (or with ``--no-pacing``, as fast as it computes, no Meshcat) for ``-
 (`DEFAULT_DURATION` s by default, or up to the first ``stop`` of ``--events``).
 
 ``--events FILE.json`` gives an event list (`drake_hoop.hoop.control.events`: kinds ``push``,
-``feedback``, ``latency`` and ``stop``) to apply as well. Files in ``--out``: ``events.json`` (every event of
-the run at the time it took effect, ending with the ``stop``: given back as ``--events`` with
-``--no-pacing`` it makes the same record), ``live.npz`` (the record) and ``live.json`` (falls,
+``feedback``, ``latency`` and ``stop``) to apply as well. Files in ``--out``: ``events.json``
+(every event of the run at the time it took effect, ending with the ``stop``: given back as
+``--events`` with ``--no-pacing`` it makes the same record), ``live.npz`` (the record) and ``live.json`` (falls,
 recoveries, throws, ``balanced_fraction``, ``max_lag_s``: how far the paced run fell behind the
 wall clock at worst, None without pacing; ``lag_p95_s`` the 95th percentile over the steps).
 """
@@ -27,14 +27,7 @@ import signal
 import sys
 import time
 
-import numpy as np
-
-from .cli import stage
-from .io import output_dir, save_npz, write_json
-from ..hoop import design_throw_tvlqr, plan_throw
-from ..hoop.analysis.regions import balance_region, hold_region
-from ..hoop.control.events import Event, check_kinds, event_tick
-from ..hoop.control.recovery import RECOVERY_EVENT_KINDS, run_recovery
+from .cli import add_out_option, print_summary, stage
 
 __all__ = ["register", "run_live", "LiveControls", "load_events", "DEFAULT_DURATION",
            "UNTIL_STOPPED", "BUTTONS", "PUSH_SLIDER", "LATENCY_SLIDER"]
@@ -55,17 +48,23 @@ CHECK_PERIOD = 0.01
 
 def register(subparsers) -> None:
     """Add the ``live`` subcommand."""
-    p = subparsers.add_parser("live", help="Task 2 that never gives up, live in the browser: "
-                                           "push the ball, switch the feedback, watch it recover")
+    p = subparsers.add_parser(
+        "live", help="Task 2 that never gives up, live in the browser: push the ball, switch "
+                     "the feedback, watch it recover",
+        description="Run Task 2 as a loop that never gives up (hold, throw, balance, and after "
+                    "a fall catch and throw again) in real time in Meshcat, with buttons to "
+                    "push the ball, switch the feedback and stop, and a latency slider; write "
+                    "events.json (replays the run), live.npz and live.json.")
     p.add_argument("task", choices=("task2",), help="the loop to run live")
     p.add_argument("--events", default=None, metavar="FILE.json",
-                   help="event list to apply (kinds push, feedback, latency, stop)")
+                   help="event list to apply, kinds push, feedback, latency, stop (default: "
+                        "none)")
     p.add_argument("--duration", type=float, default=None, metavar="S",
                    help=f"simulated seconds (default: until Stop when paced in a terminal, "
                         f"else {DEFAULT_DURATION:g})")
     p.add_argument("--no-pacing", action="store_true",
                    help="run as fast as it computes, without Meshcat")
-    p.add_argument("--out", default="out/live", help="output directory")
+    add_out_option(p, "events.json, live.npz, live.json and the replay live.html")
     p.set_defaults(func=run_live)
 
 
@@ -85,6 +84,9 @@ def load_events(path) -> list[Event]:
         raise ValueError(f"--events {path!r} cannot be read: {err.strerror or err}") from None
     except json.JSONDecodeError as err:
         raise ValueError(f"--events {path!r} is not JSON: {err}") from None
+    from ..hoop.control.events import check_kinds
+    from ..hoop.control.recovery import RECOVERY_EVENT_KINDS
+
     try:
         return check_kinds(data, RECOVERY_EVENT_KINDS, "live task2 loop")
     except ValueError as err:
@@ -113,7 +115,9 @@ class LiveControls:
 
     def __init__(self, meshcat, scene=None, realtime_rate: float | None = 1.0,
                  frame_period: float = 1 / 30):
-        self.meshcat, self.scene = meshcat, scene
+        from ..hoop.control.events import Event
+
+        self.meshcat, self.scene, self._event = meshcat, scene, Event
         self.realtime_rate, self.frame_period = realtime_rate, frame_period
         for name in BUTTONS:
             meshcat.AddButton(name)
@@ -156,17 +160,17 @@ class LiveControls:
         size = float(self.meshcat.GetSliderValue(PUSH_SLIDER[0]))
         events = []
         for name, sign in (("Push left", 1.0), ("Push right", -1.0)):
-            events += [Event(t, "push", sign * size)] * self._new_clicks(name)
+            events += [self._event(t, "push", sign * size)] * self._new_clicks(name)
         if self._new_clicks("Feedback on/off") % 2:
             self.feedback_on = not self.feedback_on
-            events.append(Event(t, "feedback", self.feedback_on))
+            events.append(self._event(t, "feedback", self.feedback_on))
         latency_ms = float(self.meshcat.GetSliderValue(LATENCY_SLIDER[0]))
         if latency_ms != self.latency_ms:
             self.latency_ms = latency_ms
-            events.append(Event(t, "latency", latency_ms / 1000.0))
+            events.append(self._event(t, "latency", latency_ms / 1000.0))
         if (self._new_clicks("Stop") or self.stop_requested) and not self.stopped:
             self.stopped = True
-            events.append(Event(t, "stop"))
+            events.append(self._event(t, "stop"))
         return events
 
 
@@ -203,8 +207,34 @@ def _stop_on_interrupt(controls):
             signal.signal(signal.SIGINT, previous)
 
 
+def _loop_parts():
+    """The throw plan, its TVLQR and the certified hold and balance regions, a stage each."""
+    from ..hoop import design_throw_tvlqr, plan_throw
+    from ..hoop.analysis.regions import balance_region, hold_region
+
+    with stage("planning (throw)"):
+        plan = plan_throw()
+    with stage("TVLQR"):
+        design = design_throw_tvlqr(plan)
+    with stage("regions (SOS: hold, balance)"):
+        hold, balance = hold_region(plan.params), balance_region(plan.params)
+    return plan, design, hold, balance
+
+
+def _lag_p95(lags):
+    """The 95th percentile of the lags (nearest rank), s; None without any."""
+    if not lags:
+        return None
+    ordered = sorted(lags)
+    return ordered[min(len(ordered) - 1, math.ceil(0.95 * len(ordered)) - 1)]
+
+
 def run_live(args) -> int:
     """Run ``drake-hoop live task2`` and write its files; returns the exit code."""
+    from .io import output_dir, save_npz, write_json
+    from ..hoop.control.events import Event, event_tick
+    from ..hoop.control.recovery import run_recovery
+
     out = output_dir(args.out)
     events = load_events(args.events) if args.events is not None else []
     paced = not args.no_pacing
@@ -214,12 +244,7 @@ def run_live(args) -> int:
     given = args.duration is not None or not stops
     stop = min([event_tick(_duration(args, paced), CHECK_PERIOD) if given else math.inf, *stops])
     events = [e for e in events if e.kind != "stop" and e.t <= stop] + [Event(stop, "stop")]
-    with stage("planning (throw)"):
-        plan = plan_throw()
-    with stage("TVLQR"):
-        design = design_throw_tvlqr(plan)
-    with stage("regions (SOS: hold, balance)"):
-        hold, balance = hold_region(plan.params), balance_region(plan.params)
+    plan, design, hold, balance = _loop_parts()
     controls = None
     if paced:
         meshcat, scene = _start_meshcat(plan)
@@ -230,13 +255,13 @@ def run_live(args) -> int:
             check_period=CHECK_PERIOD, controls=controls)
     summary.update(paced=paced, max_lag_s=controls.max_lag if paced else None,
                    max_lag_at_s=controls.lag_time if paced else None,
-                   lag_p95_s=float(np.percentile(controls.lags, 95)) if paced and controls.lags
-                   else None,
+                   lag_p95_s=_lag_p95(controls.lags) if paced else None,
                    events=len(happened))
     write_json(out / "events.json", [e.to_dict() for e in happened])
     save_npz(out / "live.npz", **trajectory.arrays())
     write_json(out / "live.json", summary)
-    print(f"  falls {summary['falls']}, recoveries {summary['recoveries']}, throws "
-          f"{summary['throws']}, balanced {100 * summary['balanced_fraction']:.0f}% of the time"
-          + (f", max lag {summary['max_lag_s']:.3f} s" if paced else ""))
+    print_summary([(name, summary[name]) for name in
+                   ("falls", "recoveries", "throws", "pushes", "balanced_fraction")]
+                  + ([("max_lag_s", summary["max_lag_s"]), ("lag_p95_s", summary["lag_p95_s"])]
+                     if paced else []))
     return 0

@@ -44,7 +44,7 @@ def write_replay(path, meshcat: Meshcat | None = None, loop: bool = False) -> pa
     Path
     """
     path = _replay_path(path)
-    return write_text(path, recording_html(meshcat, loop=loop))
+    return write_text(path, recording_html(meshcat, loop=loop, title=path.stem))
 
 
 def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
@@ -67,6 +67,7 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
     Path
     """
     path = _replay_path(path)
+    scene_options.setdefault("title", f"{path.stem}: the double hoop")
     return write_text(path, hoop_replay_html(trajectory, params, meshcat, **scene_options))
 
 
@@ -89,6 +90,7 @@ def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
     Path
     """
     path = _replay_path(path)
+    scene_options.setdefault("title", f"{path.stem}: the juggler")
     return write_text(path, juggler_replay_html(t, state, reference, meshcat, **scene_options))
 
 

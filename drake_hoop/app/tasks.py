@@ -59,7 +59,7 @@ def rig_config_from_args(args, **settings) -> RigConfig:
 
 
 def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
-                      name: str | None = None, **settings) -> dict:
+                 name: str | None = None, label: str | None = None, **settings) -> dict:
     """``drake-hoop task1|task2 --loop rig``: run the rig loop, write its PNG and record.
 
     Reads the optional ``args`` attributes of `rig_config_from_args`. Writes
@@ -80,6 +80,8 @@ def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
         A sampled controller instead of the task's (see `build_rig_diagram`).
     name : str, optional
         The files' name without suffix; ``<task>_hardware`` by default.
+    label : str, optional
+        Names the controller in the figure's title (two runs of one task get two titles).
     **settings
         Further `RigConfig` settings (e.g. ``plant_params``).
 
@@ -96,7 +98,7 @@ def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
     if trajectory is not None:
         name = name or f"{task_name}_hardware"
         png, npz = out / f"{name}.png", out / f"{name}.npz"
-        save_figure(plot_rig(trajectory, summary, plan=plan), png, dpi=110)
+        save_figure(plot_rig(trajectory, summary, plan=plan, controller=label), png, dpi=110)
         save_npz(npz, **trajectory.arrays())
         summary.update(png=str(png), npz=str(npz))
     return summary
@@ -126,11 +128,12 @@ def run_rolling_rig(task_name: str, plan, args, out_dir) -> dict:
         its files).
     """
     truth = HoopParams.identified()
-    tvlqr = run_task_rig(task_name, plan, args, out_dir, plant_params=truth)
+    tvlqr = run_task_rig(task_name, plan, args, out_dir, plant_params=truth, label="TVLQR")
     period = rig_config_from_args(args).period
     ff = run_task_rig(task_name, plan, args, out_dir, plant_params=truth,
                            controller=make_loop_controller(plan, feedback=False, period=period),
-                           name=f"{task_name}_feedforward_hardware")
+                           name=f"{task_name}_feedforward_hardware",
+                           label="planned input alone (FF)")
     block = dict(ff.get("task_summary") or {})
     block.update(success=ff["success"], failure_reason=ff["failure_reason"],
                  png=ff.get("png"), npz=ff.get("npz"))

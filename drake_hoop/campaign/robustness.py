@@ -11,13 +11,14 @@ from typing import Callable
 
 from ..checks import check_instance, check_integer, check_positive, check_probability
 from ..hoop.rig.config import RigConfig, check_task
-from .runner import run_robustness_campaign
+from .runner import one_worker_count, run_robustness_campaign
 
 __all__ = ["robustness"]
 
 
 def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = None, *,
-               plan=None, config: RigConfig | None = None, mismatch: float = 0.05,
+               workers: int | None = None, plan=None, config: RigConfig | None = None,
+               mismatch: float = 0.05,
                dropout_probability: float = 0.05,
                on_trial: Callable[[dict], None] | None = None) -> dict:
     """Seeded Monte Carlo of the rig loop: noise, dropped frames and model mismatch.
@@ -25,8 +26,8 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     Trial i draws `draw_perturbation` ``(seed, i)``: the camera's own noise seed, 5 % dropped
     frames, and the true plant's I, b, Rb and c_o scaled by up to +-``mismatch``; the EKF and
     the controllers keep the nominal model. The trials run as a robustness campaign
-    (`drake_hoop.campaign.run_robustness_campaign`) on a local Dask cluster of ``processes``
-    workers; the result does not depend on the number of workers.
+    (`drake_hoop.campaign.run_robustness_campaign`) on a local Dask cluster of ``workers``
+    worker processes; the result does not depend on the number of workers.
 
     Parameters
     ----------
@@ -36,7 +37,10 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     seed : int
         Seed of the whole sweep (>= 0).
     processes : int, optional
-        Worker processes (>= 1); ``os.cpu_count()`` by default, 1 runs in this process.
+        The older name of ``workers`` (either may be given).
+    workers : int, optional
+        Worker processes (>= 1); ``os.cpu_count()`` by default, 1 runs in this process (the
+        ``--workers`` of ``drake-hoop robustness``).
     plan : optional
         The task's plan; ``task.plan()`` (its defaults) if omitted.
     config : RigConfig, optional
@@ -60,16 +64,15 @@ def robustness(task, trials: int = 100, seed: int = 0, processes: int | None = N
     task = check_task(task)
     trials = check_integer("trials", trials, minimum=1)
     seed = check_integer("seed", seed, minimum=0)
-    if processes is None:
-        processes = os.cpu_count() or 1
-    processes = check_integer("processes", processes, minimum=1)
+    workers = one_worker_count(workers, processes) or os.cpu_count() or 1
     mismatch = check_positive("mismatch", mismatch, allow_zero=True)
     if not mismatch < 1.0:
         raise ValueError(f"mismatch must be in [0, 1), got {mismatch!r}")
     dropout_probability = check_probability("dropout_probability", dropout_probability)
     config = check_instance("config", config if config is not None else RigConfig(),
                             RigConfig, "a RigConfig")
-    result = run_robustness_campaign(task, trials, seed, processes, plan=plan, config=config,
+    result = run_robustness_campaign(task, trials, seed, workers=workers, plan=plan,
+                                     config=config,
                                      mismatch=mismatch, dropout_probability=dropout_probability,
                                      progress=on_trial)
     return dict(result, task=task.name)

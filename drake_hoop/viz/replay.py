@@ -15,6 +15,7 @@ import numpy as np
 from pydrake.geometry import Meshcat, MeshcatAnimation
 
 from ..hybrid import HybridTrajectory
+from .page import HOOP_KEY, JUGGLER_KEY, annotate_page
 from .scenes import FRAMES_PER_SECOND, HoopScene, JugglerScene, get_meshcat, replay_meshcat
 
 __all__ = ["start_recording", "recording_html", "hoop_replay_html", "juggler_replay_html",
@@ -41,11 +42,14 @@ def start_recording(meshcat: Meshcat | None = None, live: bool = False) -> Meshc
     return meshcat
 
 
-def recording_html(meshcat: Meshcat | None = None, loop: bool = False) -> str:
+def recording_html(meshcat: Meshcat | None = None, loop: bool = False, *,
+                   title: str = "drake-hoop replay", key=(), start_time: float = 0.0) -> str:
     """Stop recording, publish the recording and return Meshcat's standalone HTML page.
 
     The page embeds the Meshcat viewer and the animation (no server, no network); it plays on
-    opening and, unless ``loop``, stops on the last frame.
+    opening and, unless ``loop``, stops on the last frame. Over the scene it shows ``title``, the
+    ``key`` and the simulated time, the animation's time plus ``start_time``
+    (`drake_hoop.viz.page.annotate_page`).
 
     Parameters
     ----------
@@ -53,6 +57,8 @@ def recording_html(meshcat: Meshcat | None = None, loop: bool = False) -> str:
         `get_meshcat` by default.
     loop : bool
         Repeat the animation forever.
+    title, key, start_time
+        As in `drake_hoop.viz.page.annotate_page`.
 
     Returns
     -------
@@ -69,7 +75,7 @@ def recording_html(meshcat: Meshcat | None = None, loop: bool = False) -> str:
         animation.set_loop_mode(MeshcatAnimation.LoopMode.kLoopOnce)
         animation.set_clamp_when_finished(True)
     meshcat.PublishRecording()
-    return meshcat.StaticHtml()
+    return annotate_page(meshcat.StaticHtml(), title, key, start_time)
 
 
 def _frame_indices(t: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
@@ -82,7 +88,7 @@ def _frame_indices(t: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def hoop_replay_html(trajectory, params=None, meshcat: Meshcat | None = None,
-                     **scene_options) -> str:
+                     title: str = "the double hoop", **scene_options) -> str:
     """The standalone HTML replay of a hoop run, from its record.
 
     Parameters
@@ -92,6 +98,8 @@ def hoop_replay_html(trajectory, params=None, meshcat: Meshcat | None = None,
     params : HoopParams, optional
     meshcat : Meshcat, optional
         `replay_meshcat` by default.
+    title : str
+        Names the run on the page.
     **scene_options
         Passed to `HoopScene`.
 
@@ -108,11 +116,11 @@ def hoop_replay_html(trajectory, params=None, meshcat: Meshcat | None = None,
     times, rows = _frame_indices(np.asarray(trajectory.t, dtype=float), FRAMES_PER_SECOND)
     for t, i in zip(times, rows):
         scene.draw(t - times[0], state[i], trajectory.mode[i])
-    return recording_html(meshcat)
+    return recording_html(meshcat, title=title, key=HOOP_KEY, start_time=float(times[0]))
 
 
 def juggler_replay_html(t, state, reference, meshcat: Meshcat | None = None,
-                        **scene_options) -> str:
+                        title: str = "the juggler", **scene_options) -> str:
     """The standalone HTML replay of a juggler run, from sampled signals.
 
     Parameters
@@ -125,6 +133,8 @@ def juggler_replay_html(t, state, reference, meshcat: Meshcat | None = None,
         r1, r2 at each sample.
     meshcat : Meshcat, optional
         `replay_meshcat` by default.
+    title : str
+        Names the run on the page.
     **scene_options
         Passed to `JugglerScene`.
 
@@ -143,7 +153,7 @@ def juggler_replay_html(t, state, reference, meshcat: Meshcat | None = None,
     times, rows = _frame_indices(t, FRAMES_PER_SECOND)
     for frame_time, i in zip(times, rows):
         scene.draw(frame_time - times[0], state[i], reference[i])
-    return recording_html(meshcat)
+    return recording_html(meshcat, title=title, key=JUGGLER_KEY, start_time=float(times[0]))
 
 
 def _juggler_columns(data):
@@ -191,11 +201,14 @@ def record_replay_html(record) -> str | None:
     str or None
     """
     kind = record_kind(record)
+    name = pathlib.Path(record).stem
     if kind == "hoop":
-        return hoop_replay_html(HybridTrajectory.load_npz(record))
+        return hoop_replay_html(HybridTrajectory.load_npz(record),
+                                title=f"{name}: the double hoop")
     if kind == "juggler":
         with np.load(record, allow_pickle=False) as data:
-            return juggler_replay_html(data["t"], *(data[key] for key in _juggler_columns(data)))
+            return juggler_replay_html(data["t"], *(data[key] for key in _juggler_columns(data)),
+                                       title=f"{name}: the juggler")
     return None
 
 
