@@ -110,4 +110,4 @@ def test_the_override_reaches_the_ekf_model():
 
 def test_fields_are_the_documented_ones():
     names = [f.name for f in dataclasses.fields(HoopParams)]
-    assert names == ["Ro", "Ri", "Rb", "I", "m", "b", "g", "c_o", "c_i"]
+    assert names == ["Ro", "Ri", "Rb", "I", "m", "b", "g", "c_o", "c_i", "spin"]

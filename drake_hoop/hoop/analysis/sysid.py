@@ -380,7 +380,10 @@ def _equation_error_start(record: HoopExperiment, known: HoopParams):
     inner = slice(window, len(psi) - window)
     co = rolling_coefficients(known, Hoop.OUTER)
     k, rho = co.k, co.rho
-    A = np.column_stack([k * k * smooth[2] - k * (k + 1) * omega_dot,
+    # a = m rho^2 + I B^2 and e = I A B (spin rate s (A theta_dot - B psi_dot)); B = k, A = k + 1
+    # for the paper's spin
+    spin_theta, spin_psi = co.spin_theta, co.spin_psi
+    A = np.column_stack([spin_psi * spin_psi * smooth[2] - spin_psi * spin_theta * omega_dot,
                          k * k * (smooth[1] - omega), np.sin(smooth[0])])[inner]
     y = -(known.m * rho * rho * smooth[2])[inner]
     if not np.all(np.isfinite(A)) or np.linalg.matrix_rank(A) < 3:

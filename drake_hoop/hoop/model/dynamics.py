@@ -30,6 +30,8 @@ __all__ = [
     "takeoff",
     "touchdown_psi_dot",
     "touchdown_psi_dot_no_slip",
+    "touchdown_rate",
+    "touchdown_speed_gain",
     "TOUCHDOWN_MODELS",
     "spin_angle",
     "spin_rate",
@@ -98,17 +100,22 @@ def leave_guard(psi, psi_dot, coeffs: RollingCoefficients):
 
 
 def spin_angle(theta, psi, coeffs: RollingCoefficients):
-    """The ball's spin angle phi while rolling, (15c) / (21c): ``s k (theta - psi)``."""
-    return coeffs.side * coeffs.k * (theta - psi)
+    """The ball's spin angle phi while rolling.
+
+    Paper spin, (15c) / (21c): ``s k (theta - psi)``. No-slip spin: the ball's inertial angle
+    ``s (k theta - (k - s) psi) = s k (theta - psi) + psi``, whose rate is `spin_rate`.
+    """
+    phi = coeffs.side * coeffs.k * (theta - psi)
+    return phi if coeffs.spin == "paper" else phi + psi
 
 
 def spin_rate(theta_dot, psi_dot, coeffs: RollingCoefficients):
-    """The ball's inertial spin rate phi_dot while rolling, (15d) / (21d).
+    """The ball's inertial spin rate phi_dot while rolling, ``s (A theta_dot - B psi_dot)``.
 
-    ``s ((k + s) theta_dot - k psi_dot)``; it is the constant spin of the following free flight.
+    Paper spin, (15d) / (21d): ``s ((k + s) theta_dot - k psi_dot)``; no-slip spin:
+    ``s (k theta_dot - (k - s) psi_dot)``. It is the constant spin of the following free flight.
     """
-    s, k = coeffs.side, coeffs.k
-    return s * ((k + s) * theta_dot - k * psi_dot)
+    return coeffs.side * (coeffs.spin_theta * theta_dot - coeffs.spin_psi * psi_dot)
 
 
 def takeoff(x, coeffs: RollingCoefficients) -> np.ndarray:
@@ -118,7 +125,8 @@ def takeoff(x, coeffs: RollingCoefficients) -> np.ndarray:
     -------
     ndarray, shape (6,)
         [px, py, vx, vy, phi, phi_dot]: the ball centre's Cartesian position and velocity (x down)
-        at radius ``rho`` and the spin angle and rate of (15c)-(15d) / (21c)-(21d).
+        at radius ``rho`` and the spin angle and rate of `spin_angle` and `spin_rate` (for the
+        paper's spin (15c)-(15d) / (21c)-(21d)): the spin is continuous at take-off.
     """
     theta, theta_dot, psi, psi_dot = (float(v) for v in x)
     rho = coeffs.rho
@@ -134,7 +142,7 @@ def touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoeffic
 
     ``psi_dot+ = psi_dot- + theta_dot - s phi_dot / k``: the polar rate of the flight plus the
     rate implied by the ball's spin (the paper's bookkeeping; it is not the identity for a flight
-    of zero length, docs/modelling.md, "Resets").
+    of zero length, docs/modelling.md, "Resets"). The formula is the same for either spin model.
     """
     return psi_dot_flight + theta_dot - coeffs.side * phi_dot / coeffs.k
 
@@ -144,17 +152,52 @@ def touchdown_psi_dot_no_slip(psi_dot_flight, theta_dot, phi_dot, coeffs: Rollin
 
     A tangential impulse at the contact point restores rolling without slip, so the ball's angular
     momentum about the contact point is conserved: ``L = I Omega - s m Rb rho psi_dot`` with the
-    inertial spin ``Omega`` (phi_dot in flight; `spin_rate` while rolling). Solving for the rolling
-    state gives ``psi_dot+ = (I (k + s) theta_dot - s I phi_dot + m Rb rho psi_dot-) /
-    (I k + m Rb rho)``. Unlike the paper's map it is the identity for a flight of zero length.
+    inertial spin ``Omega`` (phi_dot in flight; `spin_rate` ``s (A theta_dot - B psi_dot)``
+    while rolling). Solving for the rolling state gives ``psi_dot+ = (I A theta_dot - s I phi_dot
+    + m Rb rho psi_dot-) / (I B + m Rb rho)``. Unlike the paper's map it is the identity for a
+    flight of zero length.
     """
     c = coeffs
     orbit = c.m * c.Rb * c.rho
-    return ((c.I * (c.k + c.side) * theta_dot - c.side * c.I * phi_dot + orbit * psi_dot_flight)
-            / (c.I * c.k + orbit))
+    return ((c.I * c.spin_theta * theta_dot - c.side * c.I * phi_dot + orbit * psi_dot_flight)
+            / (c.I * c.spin_psi + orbit))
 
 
-#: Touchdown reset maps by name: the paper's (default) and the no-slip alternative.
+def touchdown_rate(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoefficients):
+    """The spin model's own touchdown map: psi_dot just after the ball lands on a hoop.
+
+    The paper's spin lands by the paper's map (17)-(18) / (20), `touchdown_psi_dot`; the no-slip
+    spin by the no-slip impulse, `touchdown_psi_dot_no_slip` (with the no-slip spin rate).
+
+    Parameters
+    ----------
+    psi_dot_flight : float
+        The flight's polar rate at the touchdown, rad/s.
+    theta_dot : float
+        The hoop's speed, rad/s.
+    phi_dot : float
+        The flight's inertial spin, rad/s.
+    coeffs : RollingCoefficients
+        The hoop landed on.
+    """
+    if coeffs.spin == "paper":
+        return touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs)
+    return touchdown_psi_dot_no_slip(psi_dot_flight, theta_dot, phi_dot, coeffs)
+
+
+def touchdown_speed_gain(coeffs: RollingCoefficients) -> float:
+    """d psi_dot+ / d theta_dot of `touchdown_rate` (the map is affine in the hoop's speed).
+
+    1 for the paper's map; ``I A / (I B + m Rb rho)`` for the no-slip one.
+    """
+    if coeffs.spin == "paper":
+        return 1.0
+    c = coeffs
+    return c.I * c.spin_theta / (c.I * c.spin_psi + c.m * c.Rb * c.rho)
+
+
+#: Touchdown reset maps by name: the paper's and the no-slip alternative (a plant given none
+#: lands by its spin model's own map, `touchdown_rate`).
 TOUCHDOWN_MODELS = {"paper": touchdown_psi_dot, "no_slip": touchdown_psi_dot_no_slip}
 
 

@@ -7,6 +7,11 @@ whose centre follows a circle of rolling radius ``rho``. For the outer hoop the 
 `rolling_coefficients` returns the coefficients of (7)/(8) or (11)/(12) for either; an identified
 gravity coefficient (``HoopParams.c_o`` / ``c_i``) replaces ``m g rho`` of (8c) / (12c) there, so
 the plant, the planners, the controllers and the EKF all see it.
+
+Two spin models (``HoopParams.spin``): ``"paper"`` takes the ball's absolute spin as the paper's
+kinetic energy does, ``phi_dot + theta_dot``; ``"physical"`` takes it from rolling without slip,
+``phi_dot + psi_dot`` (docs/modelling.md, "Spin models"). Both write the spin rate as
+``s (A theta_dot - B psi_dot)``; `RollingCoefficients.spin_theta` and ``spin_psi`` are A and B.
 """
 
 from __future__ import annotations
@@ -16,7 +21,10 @@ import enum
 
 from ...checks import check_positive
 
-__all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients"]
+__all__ = ["HoopParams", "Hoop", "RollingCoefficients", "rolling_coefficients", "SPIN_MODELS"]
+
+#: The spin models: the paper's kinetic energy, and rolling without slip.
+SPIN_MODELS = ("paper", "physical")
 
 
 #: Fields that may be None (then the model's own formula is used).
@@ -54,6 +62,11 @@ class HoopParams:
     c_i : float, optional
         Gravity coefficient of the inner hoop, N m: overrides ``m g (Ri + Rb)`` of (12c); None
         keeps (12c).
+    spin : {"paper", "physical"}
+        The ball's spin while rolling: the paper's ``phi_dot + theta_dot`` (default, what (8) and
+        (12) are written with) or ``phi_dot + psi_dot`` from rolling without slip; it sets the
+        inertia and coupling coefficients ``a``, ``e``, the flight's spin at take-off and the
+        touchdown map (see `rolling_coefficients`).
 
     A copy made with `replace` keeps the overrides unless they are changed too.
 
@@ -61,7 +74,7 @@ class HoopParams:
     ------
     ValueError
         If a value is not a number (strings and bools are not), not finite, or not positive
-        (``b`` may be 0), if the ball does not fit between the hoops (``Ri + 2 Rb < Ro``) or if
+        (``b`` may be 0), if ``spin`` is not one of `SPIN_MODELS`, if the ball does not fit between the hoops (``Ri + 2 Rb < Ro``) or if
         ``Rb >= Ri``. The message names the field, its value and the rule.
     """
 
@@ -74,9 +87,15 @@ class HoopParams:
     g: float = 9.81
     c_o: float | None = None
     c_i: float | None = None
+    spin: str = "paper"
 
     def __post_init__(self):
+        if not (isinstance(self.spin, str) and self.spin in SPIN_MODELS):
+            raise ValueError(f"HoopParams.spin must be one of {', '.join(SPIN_MODELS)}, "
+                             f"got {self.spin!r}")
         for f in dataclasses.fields(self):
+            if f.name == "spin":
+                continue
             v = getattr(self, f.name)
             if v is None and f.name in _OPTIONAL_FIELDS:
                 continue
@@ -95,14 +114,24 @@ class HoopParams:
         return dataclasses.replace(self, **changes)
 
     @classmethod
-    def identified(cls) -> "HoopParams":
+    def identified(cls, spin: str = "paper") -> "HoopParams":
         """The authors' rig as identified: measured geometry and friction, identified ``c_o``.
 
         The ball radius, the hoop radii and the friction ``b`` are the rig's measured values and
         the outer hoop's gravity coefficient ``c_o`` its identified one (above ``m g (Ro - Rb)``);
         I, m, g are Table 1's and ``c_i`` keeps (12c) (docs/modelling.md, "The rig").
+
+        Parameters
+        ----------
+        spin : {"paper", "physical"}
+            ``"paper"`` (default): the identified model. ``"physical"``: the same geometry with
+            the no-slip spin and the gravity coefficient of its own formula, ``m g (Ro - Rb)``
+            (``c_o`` identified on the paper model absorbs the paper's larger inertia ``a``:
+            ``c_o / a`` of the one matches ``m g (Ro - Rb) / a`` of the other to 0.3 %).
         """
-        return cls(Ro=_RIG_RO, Ri=_RIG_RI, Rb=_RIG_RB, b=_RIG_B, c_o=_RIG_C_O)
+        if spin == "physical":
+            return cls(Ro=_RIG_RO, Ri=_RIG_RI, Rb=_RIG_RB, b=_RIG_B, spin=spin)
+        return cls(Ro=_RIG_RO, Ri=_RIG_RI, Rb=_RIG_RB, b=_RIG_B, c_o=_RIG_C_O, spin=spin)
 
 
 class Hoop(enum.Enum):
@@ -131,6 +160,8 @@ class RollingCoefficients:
         Gravitational acceleration, m/s^2.
     I, m, Rb : float
         The ball's inertia, mass and radius (for the no-slip touchdown).
+    spin : {"paper", "physical"}
+        The spin model (`HoopParams.spin`).
     """
 
     a: float
@@ -145,13 +176,29 @@ class RollingCoefficients:
     I: float
     m: float
     Rb: float
+    spin: str = "paper"
+
+    @property
+    def spin_theta(self) -> float:
+        """A of the spin rate ``s (A theta_dot - B psi_dot)``: ``k + s`` (paper) or ``k``."""
+        return self.k + self.side if self.spin == "paper" else self.k
+
+    @property
+    def spin_psi(self) -> float:
+        """B of the spin rate ``s (A theta_dot - B psi_dot)``: ``k`` (paper) or ``k - s``."""
+        return self.k if self.spin == "paper" else self.k - self.side
 
 
 def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
     """The coefficients of the rolling model (7)/(8) or (11)/(12), one formula for both hoops.
 
-    With rolling radius ``rho``, spin ratio ``k = R_c / Rb`` and side ``s`` (+1 outer, -1 inner):
-    ``a = m rho^2 + I k^2``, ``b = b k^2``, ``c = m g rho``, ``d = -b``, ``e = I k (k + s)``;
+    With rolling radius ``rho``, spin ratio ``k = R_c / Rb`` and side ``s`` (+1 outer, -1 inner),
+    the ball's spin rate is ``s (A theta_dot - B psi_dot)`` and the Lagrangian gives
+    ``a = m rho^2 + I B^2``, ``b = b k^2``, ``c = m g rho``, ``d = -b``, ``e = I A B``. The
+    paper's spin has ``A = k + s``, ``B = k``: ``a = m rho^2 + I k^2``, ``e = I k (k + s)``
+    ((8a), (8e), (12a), (12e)); rolling without slip has ``A = k``, ``B = k - s``:
+    ``a = m rho^2 + I (k - s)^2``, ``e = I k (k - s)`` (docs/modelling.md, "Spin models").
+    The friction acts on the rolled angle's rate ``s k (theta_dot - psi_dot)`` in both.
     ``c`` is ``params.c_o`` (outer) or ``params.c_i`` (inner) instead when that is set.
 
     Parameters
@@ -170,12 +217,14 @@ def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
     else:
         rho, k, side, gravity = p.Ri + p.Rb, p.Ri / p.Rb, -1, p.c_i
     friction = p.b * k**2
+    paper = p.spin == "paper"
+    spin_psi = k if paper else k - side
     return RollingCoefficients(
-        a=p.m * rho**2 + p.I * k**2,
+        a=p.m * rho**2 + p.I * spin_psi**2,
         b=friction,
         c=p.m * p.g * rho if gravity is None else gravity,
         d=-friction,
-        e=p.I * k * (k + side),
+        e=p.I * k * (k + side if paper else k - side),
         rho=rho,
         k=k,
         side=side,
@@ -183,4 +232,5 @@ def rolling_coefficients(params: HoopParams, hoop: Hoop) -> RollingCoefficients:
         I=p.I,
         m=p.m,
         Rb=p.Rb,
+        spin=p.spin,
     )

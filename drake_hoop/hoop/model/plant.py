@@ -22,7 +22,7 @@ from pydrake.systems.framework import (
 
 from ...hybrid import HybridLeafSystem
 from ...checks import check_finite_vector, check_instance_or_default
-from .dynamics import TOUCHDOWN_MODELS, leave_guard, takeoff
+from .dynamics import TOUCHDOWN_MODELS, leave_guard, takeoff, touchdown_rate
 from .params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = ["Mode", "HoopPlant", "HoopState", "OUTPUT_NAMES", "parse_mode"]
@@ -114,8 +114,8 @@ class HoopPlant(HybridLeafSystem):
     input ``hoop_acceleration`` (1): u = theta_ddot, rad/s^2.
     output ``state`` (8): theta, theta_dot, psi, psi_dot, r, r_dot, phi, phi_dot (rad, rad/s, m,
     m/s) in every mode; in rolling modes r, r_dot, phi, phi_dot follow from the rolling constraint
-    (phi by (15c)/(21c), phi_dot the inertial spin rate of (15d)/(21d), so phi_dot is continuous at
-    take-off).
+    (phi and phi_dot by `spin_angle` and `spin_rate` of the spin model, (15c)-(15d)/(21c)-(21d)
+    for the paper's, so phi_dot is continuous at take-off).
     output ``mode`` (1): 1 = OUTER (S1), 2 = FREE (S2), 3 = INNER (S3).
     output ``continuous_state`` (10): the continuous state, `HoopState` (a copy, cheaper than
     ``state``): [theta, theta_dot, psi, psi_dot] first while rolling; in free fall psi is the
@@ -137,18 +137,22 @@ class HoopPlant(HybridLeafSystem):
     ----------
     params : HoopParams, optional
         Table 1 by default.
-    touchdown : {"paper", "no_slip"}
-        The touchdown reset: the paper's (17)-(18)/(20) (default, what the tasks are planned
-        with), or `touchdown_psi_dot_no_slip`, which conserves angular momentum about the contact
-        point and is the identity for a flight of zero length.
+    touchdown : {None, "paper", "no_slip"}
+        The touchdown reset: None (default) the spin model's own, `touchdown_rate` (the paper's
+        (17)-(18)/(20) for ``spin="paper"``, what the tasks are planned with; the no-slip impulse
+        for ``spin="physical"``); ``"paper"`` the paper's map whatever the spin; ``"no_slip"``
+        `touchdown_psi_dot_no_slip`, which conserves angular momentum about the contact point
+        and is the identity for a flight of zero length.
     """
 
-    def __init__(self, params: HoopParams | None = None, touchdown: str = "paper"):
+    def __init__(self, params: HoopParams | None = None, touchdown: str | None = None):
         super().__init__(initial_mode=Mode.OUTER, state_names=OUTPUT_NAMES)
-        if touchdown not in TOUCHDOWN_MODELS:
-            raise ValueError(f"touchdown must be one of {sorted(TOUCHDOWN_MODELS)}, got {touchdown!r}")
+        if touchdown is not None and touchdown not in TOUCHDOWN_MODELS:
+            raise ValueError(f"touchdown must be one of {sorted(TOUCHDOWN_MODELS)} or None, "
+                             f"got {touchdown!r}")
         self.touchdown = touchdown
-        self._touchdown_psi_dot = TOUCHDOWN_MODELS[touchdown]
+        self._touchdown_psi_dot = (touchdown_rate if touchdown is None
+                                   else TOUCHDOWN_MODELS[touchdown])
         self.params = check_instance_or_default("params", params, HoopParams)
         self.coeffs = {Mode.OUTER: rolling_coefficients(self.params, Hoop.OUTER),
                        Mode.INNER: rolling_coefficients(self.params, Hoop.INNER)}
@@ -229,7 +233,9 @@ class HoopPlant(HybridLeafSystem):
         flows = {}
         for mode, c in self.coeffs.items():
             # psi_ddot = (-b psi_dot - c sin psi - d theta_dot + e u) / a, as `rolling_derivatives`.
-            flows[float(mode)] = (c.a, c.b, c.c, c.d, c.e, c.side, c.g, c.rho, c.k)
+            # then the spin rate's A, B and the spin angle's psi term (docs/modelling.md)
+            flows[float(mode)] = (c.a, c.b, c.c, c.d, c.e, c.side, c.g, c.rho, c.k,
+                                  c.spin_theta, c.spin_psi, 0.0 if c.spin == "paper" else 1.0)
         self._flows = flows
         self._witnesses_by_value = {float(m): w for m, w in self._witnesses.items()}
         self._touchdown_cache = None
@@ -268,10 +274,11 @@ class HoopPlant(HybridLeafSystem):
             r = math.sqrt(r2)
             return [x[0], x[1], x[2], (px * vy - py * vx) / r2, r, (px * vx + py * vy) / r,
                     x[8], x[9]]
-        side, k, rho = self._flows[mode][5], self._flows[mode][8], self._flows[mode][7]
-        # phi and phi_dot by (15c)-(15d) / (21c)-(21d), as `spin_angle` and `spin_rate`.
-        return [x[0], x[1], x[2], x[3], rho, 0.0, side * k * (x[0] - x[2]),
-                side * ((k + side) * x[1] - k * x[3])]
+        side, _, rho, k, spin_theta, spin_psi, extra = self._flows[mode][5:]
+        # phi and phi_dot as `spin_angle` and `spin_rate` ((15c)-(15d) / (21c)-(21d), paper).
+        phi = side * k * (x[0] - x[2])
+        return [x[0], x[1], x[2], x[3], rho, 0.0, phi + extra * x[2] if extra else phi,
+                side * (spin_theta * x[1] - spin_psi * x[3])]
 
     def output_vector(self, context) -> np.ndarray:
         """The 8-vector of the ``state`` output for ``context``."""
@@ -296,10 +303,12 @@ class HoopPlant(HybridLeafSystem):
             out[:, 4], out[:, 5] = r, (px * vx + py * vy) / r
             out[:, 6:] = x[:, 8:10]
         else:
-            side, rho, k = self._flows[mode][5], self._flows[mode][7], self._flows[mode][8]
+            side, _, rho, k, spin_theta, spin_psi, extra = self._flows[mode][5:]
             out[:, 4], out[:, 5] = rho, 0.0
             out[:, 6] = side * k * (x[:, 0] - x[:, 2])
-            out[:, 7] = side * ((k + side) * x[:, 1] - k * x[:, 3])
+            if extra:
+                out[:, 6] += x[:, 2]
+            out[:, 7] = side * (spin_theta * x[:, 1] - spin_psi * x[:, 3])
         return out
 
     @staticmethod

@@ -52,7 +52,7 @@ def input_source(u, size: int = 1):
 
 
 def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy=1e-9,
-                  touchdown="paper", **run_options) -> HybridTrajectory:
+                  touchdown=None, **run_options) -> HybridTrajectory:
     """Simulate the hybrid hoop plant from ``x0`` under the open-loop input ``u``.
 
     Parameters
@@ -71,8 +71,8 @@ def simulate_hoop(x0, mode=Mode.OUTER, u=0.0, t_final=1.0, params=None, accuracy
         Integrator accuracy (of the fifth-order Runge-Kutta with a free step, the default here;
         at this accuracy the energy of a frictionless roll is kept to better than 1e-8
         relative).
-    touchdown : {"paper", "no_slip"}
-        The touchdown reset map (see `HoopPlant`).
+    touchdown : {None, "paper", "no_slip"}
+        The touchdown reset map (see `HoopPlant`; None: the spin model's own).
     **run_options
         Passed to `drake_hoop.hybrid.simulate_hybrid`: ``sample_period`` (1 ms by default),
         ``record`` (``"events"`` keeps only the jumps and the ends), ``integrator``

@@ -29,7 +29,7 @@ import math
 import numpy as np
 
 from ...checks import check_instance_or_default
-from ..model.dynamics import ballistic, spin_angle, spin_rate, touchdown_psi_dot
+from ..model.dynamics import ballistic, spin_angle, spin_rate, touchdown_rate
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 
 __all__ = [
@@ -190,12 +190,13 @@ def landing_psi_dot(release: ReleaseState, theta_dot: float, params: HoopParams)
     """psi_dot just after touchdown on the inner hoop, with the hoop coasting at ``theta_dot``.
 
     The spin of the flight is phi_dot of (15d) at release; the touchdown reset is (20):
-    ``psi_dot+ = psi_dot- + theta_dot + (Rb / Ri) phi_dot``.
+    ``psi_dot+ = psi_dot- + theta_dot + (Rb / Ri) phi_dot`` (with ``spin="physical"`` the no-slip
+    spin and touchdown, `touchdown_rate`).
     """
     outer = rolling_coefficients(params, Hoop.OUTER)
     inner = rolling_coefficients(params, Hoop.INNER)
     phi_dot = spin_rate(theta_dot, release.psi_dot, outer)
-    return touchdown_psi_dot(release.landing_polar_rate, theta_dot, phi_dot, inner)
+    return touchdown_rate(release.landing_polar_rate, theta_dot, phi_dot, inner)
 
 
 def theta_dot_des(release: ReleaseState, params: HoopParams | None = None) -> float:

@@ -65,7 +65,7 @@ from ...checks import (check_bool, check_choice, check_finite_vector, check_inst
 from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, tick_index
 from .applied import AppliedCommand
 from ..model.dynamics import (ballistic, leave_guard, rolling_derivatives, takeoff,
-                              touchdown_psi_dot, wrap_angle)
+                              touchdown_rate, wrap_angle)
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 from ..model.plant import Mode, parse_mode
 
@@ -638,7 +638,7 @@ class DelayCompensatedEKF(LeafSystem):
         if landing is None:
             return mode, xs, new, P, Pf
         c = self.coeffs[landing]
-        xs[3] = touchdown_psi_dot(xs[3], xs[1], new[4], c)
+        xs[3] = touchdown_rate(xs[3], xs[1], new[4], c)
         if P is not None:
             P = self._landing_covariance(landing)
         if self.keep_takeoffs and landing is Mode.INNER:
@@ -678,7 +678,7 @@ class DelayCompensatedEKF(LeafSystem):
         """Put the filter on hoop ``mode`` at the frame's psi (touchdown map for psi_dot)."""
         if not (m.left_mode == int(mode) and m.flight_periods <= self.revert_periods):
             # (A take-off that the camera contradicts at once is undone without the reset.)
-            m.x[3] = touchdown_psi_dot(m.x[3], m.x[1], m.flight[4], self.coeffs[mode])
+            m.x[3] = touchdown_rate(m.x[3], m.x[1], m.flight[4], self.coeffs[mode])
         m.x[2] = psi_frame
         if self.keep_takeoffs:
             m.x[3] = self._settled_rate(m.x, self.coeffs[mode])

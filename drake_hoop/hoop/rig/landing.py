@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from ...checks import check_bool, check_positive
-from ..model.dynamics import ballistic, touchdown_psi_dot, wrap_angle
+from ..model.dynamics import ballistic, touchdown_rate, touchdown_speed_gain, wrap_angle
 from ..model.params import Hoop, HoopParams, rolling_coefficients
 from ..model.plant import Mode
 from .override import HeldCommandOverride
@@ -81,8 +81,8 @@ class LandingSpeedMatcher(HeldCommandOverride):
     The touchdown (time, psi, polar rate) is predicted once, at the first tick where the EKF's
     mode is FREE, and the hoop is driven until that time or until the EKF sees the landing.
 
-    The wanted touchdown speed is ``theta_dot* = psi_dot_wanted - touchdown_psi_dot(psi_dot-, 0,
-    phi_dot)`` with ``psi_dot_wanted = -capture_gain * capture_rate * wrap(psi_land - pi)``; at
+    The wanted touchdown speed is ``theta_dot* = (psi_dot_wanted - touchdown_rate(psi_dot-, 0,
+    phi_dot)) / touchdown_speed_gain`` (the gain is 1 for the paper's map) with ``psi_dot_wanted = -capture_gain * capture_rate * wrap(psi_land - pi)``; at
     every tick until the touchdown ``u = (theta_dot* - theta_dot_hat) / max(t_land - motor_time_constant,
     T)``, saturated at ``u_max`` and held for the period.
 
@@ -142,7 +142,8 @@ class LandingSpeedMatcher(HeldCommandOverride):
             return None
         t_land, psi_land, rate = touchdown
         wanted = -self.capture_gain * self._rate * wrap_angle(psi_land - math.pi)
-        return wanted - touchdown_psi_dot(rate, 0.0, float(flight[4]), self._inner), t_land
+        landed_at_rest = touchdown_rate(rate, 0.0, float(flight[4]), self._inner)
+        return (wanted - landed_at_rest) / touchdown_speed_gain(self._inner), t_land
 
     def _tick(self, context, discrete_state):
         (matching, u, landed, speed, t_land, frames_seen,
