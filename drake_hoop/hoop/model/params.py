@@ -113,6 +113,14 @@ class HoopParams:
         """A copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    def with_spin(self, spin: str) -> "HoopParams":
+        """The same ball and hoops under the spin model ``spin``: ``self`` if it has it already,
+        else a copy without the gravity overrides ``c_o``, ``c_i`` (an identified coefficient
+        belongs to the model it was fitted on; the other model's own ``m g rho`` replaces it)."""
+        if spin == self.spin:
+            return self
+        return self.replace(spin=spin, c_o=None, c_i=None)
+
     @classmethod
     def identified(cls, spin: str = "paper") -> "HoopParams":
         """The authors' rig as identified: measured geometry and friction, identified ``c_o``.

@@ -66,7 +66,7 @@ def build_rig_diagram(task, plan, config: RigConfig | None = None, *,
     task = check_task(task)
     config = check_config(config)
     model = plan.params
-    truth = config.plant_params if config.plant_params is not None else model
+    truth = config.true_params(model)
     T = config.period
     ekf_latency = (config.latency_periods if config.estimator_latency_periods is None
                    else config.estimator_latency_periods)
@@ -76,7 +76,7 @@ def build_rig_diagram(task, plan, config: RigConfig | None = None, *,
         period=T, latency_periods=config.latency_periods, pixel_size=config.pixel_size,
         pixel_noise=config.pixel_noise, dropout_probability=config.dropout_probability,
         outlier_probability=config.outlier_probability, seed=config.seed,
-        round_pixels=config.round_pixels, blackout=config.camera_blackout))
+        blackout=config.camera_blackout, **config.camera_options()))
     ekf = builder.AddNamedSystem("ekf", DelayCompensatedEKF(
         model, period=T, latency_periods=ekf_latency, compensate_delay=config.compensate_delay,
         position_noise=max(config.pixel_size * config.pixel_noise, 1e-6),
@@ -99,9 +99,11 @@ def build_rig_diagram(task, plan, config: RigConfig | None = None, *,
             command = RIG_BLOCKS[block](builder, parts, command, ekf, plan, config)
     integrator = builder.AddNamedSystem("speed_command", make_speed_command(
         config.speed_command, period=T, max_speed=config.max_hoop_speed,
-        command_changes=_command_changes(plan, controller)))
+        command_changes=_command_changes(plan, controller), speed_clip=config.speed_clip,
+        u_limit=config.command_u_limit))
     motor = builder.AddNamedSystem("motor", Motor(config.motor_time_constant,
-                                                  config.motor_max_acceleration))
+                                                  config.motor_max_acceleration,
+                                                  gain=config.motor_gain))
 
     builder.Connect(plant.GetOutputPort("state"), camera.GetInputPort("state"))
     for name in ("psi_measured", "r_measured", "frame_valid"):

@@ -14,9 +14,15 @@ pixel (standard deviation, each image axis), so the ball centre carries 0.4 mm o
 On the outer hoop's rolling radius (Ro - Rb = 88.1 mm) that is a psi standard deviation of
 0.4 / 88.1 = 4.5e-3 rad (0.26 deg); on the inner hoop (Ri + Rb = 51.5 mm) 7.8e-3 rad.
 
-Two options model the image processing of a real rig more closely: ``round_pixels`` rounds the
-measured centroid to whole pixels (the hoop centre on a pixel corner, the ball at
-(r sin psi, -r cos psi) in the hoop plane), and ``blackout`` makes the camera see nothing in a
+Options model the image processing of a real rig more closely: ``pixel_rounding`` rounds the
+measured centroid to whole pixels ("round") or truncates it as an integer division does
+("floor", a mean bias of half a pixel per axis); ``round_pixels`` is its older boolean spelling
+(True: "round"). Without an image geometry the hoop centre sits on a pixel corner and the ball
+at (r sin psi, -r cos psi) in the hoop plane is on the image axes. An image geometry
+(``image_size``, ``hoop_centre_px``, ``image_tilt``) maps the hoop plane to pixels by the
+similarity `image_homography`; a ball outside the image is a lost frame, and the pixel is taken
+back to the hoop plane through the calibrated homography (``calibration``, the true one by
+default; a wrong one is a calibration error). ``blackout`` makes the camera see nothing in a
 time window (every frame captured in [t_start, t_end) is invalid), to exercise the loop's
 lost-ball safety.
 
@@ -32,11 +38,15 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
-from ...checks import (check_bool, check_finite_vector, check_integer, check_positive,
-                       check_probability)
+from ...checks import (check_bool, check_choice, check_finite_vector, check_integer,
+                       check_positive, check_probability)
 
 __all__ = ["Camera", "tick_index", "at_tick", "psi_noise_std", "check_blackout",
+           "image_homography", "check_pixel_rounding", "PIXEL_ROUNDINGS",
            "DEFAULT_PIXEL_SIZE", "DEFAULT_PIXEL_NOISE"]
+
+#: How the centroid becomes a pixel: rounded, truncated (integer division) or kept exact.
+PIXEL_ROUNDINGS = ("round", "floor", "none")
 
 #: Hoop-plane size of one pixel, m (640 px across about 240 mm).
 DEFAULT_PIXEL_SIZE = 0.4e-3
@@ -78,6 +88,52 @@ def check_blackout(name: str, value):
     return (float(window[0]), float(window[1]))
 
 
+def check_pixel_rounding(pixel_rounding, round_pixels: bool) -> str:
+    """The pixel rounding of ``pixel_rounding`` (one of `PIXEL_ROUNDINGS`) or, for None, of the
+    alias ``round_pixels`` (True: "round", False: "none"); `ValueError` if the two disagree.
+
+    Parameters
+    ----------
+    pixel_rounding : {"round", "floor", "none"} or None
+    round_pixels : bool
+    """
+    if pixel_rounding is None:
+        return "round" if round_pixels else "none"
+    check_choice("pixel_rounding", pixel_rounding, PIXEL_ROUNDINGS)
+    if round_pixels and pixel_rounding != "round":
+        raise ValueError(f"round_pixels=True means pixel_rounding='round', got pixel_rounding="
+                         f"{pixel_rounding!r}; set one of the two")
+    return pixel_rounding
+
+
+def image_homography(pixel_size: float, centre_px=(0.0, 0.0), tilt: float = 0.0) -> np.ndarray:
+    """The homography from the hoop plane (m; x right, y up, hoop centre at 0) to the image (px).
+
+    A similarity: scale ``1 / pixel_size``, the image axes turned by ``tilt`` (rad) from the hoop
+    plane's horizontal and vertical, the hoop centre at ``centre_px``.
+
+    Parameters
+    ----------
+    pixel_size : float
+        Hoop-plane size of one pixel, m.
+    centre_px : (float, float)
+        The hoop centre in the image, px.
+    tilt : float
+        Angle of the image axes, rad.
+    """
+    c, s = math.cos(tilt) / pixel_size, math.sin(tilt) / pixel_size
+    return np.array([[c, -s, centre_px[0]], [s, c, centre_px[1]], [0.0, 0.0, 1.0]])
+
+
+def _check_pair(name: str, value, positive: bool = False):
+    if value is None:
+        return None
+    pair = check_finite_vector(name, value, 2)
+    if positive and not np.all(pair > 0):
+        raise ValueError(f"{name} must be two positive numbers, got {value!r}")
+    return (float(pair[0]), float(pair[1]))
+
+
 class Camera(LeafSystem):
     """The camera and image processing of the rig: delayed, noisy psi (and radius) of the ball.
 
@@ -116,16 +172,31 @@ class Camera(LeafSystem):
     seed : int
         Seed of the frame noise, dropouts and outliers.
     round_pixels : bool
-        Round the measured centroid to whole pixels (False).
+        Round the measured centroid to whole pixels (False); an alias of
+        ``pixel_rounding="round"``.
     blackout : (float, float), optional
         ``(t_start, t_end)``, s: frames captured in this window are invalid (None: never).
+    pixel_rounding : {"round", "floor", "none"}, optional
+        The centroid rounded, truncated or exact; None: from ``round_pixels``.
+    image_size : (float, float), optional
+        Width and height of the image, px: a ball centre outside it is a lost frame (None: no
+        edge).
+    hoop_centre_px : (float, float), optional
+        The hoop centre in the image, px (None: a pixel corner, (0, 0); with ``image_size``, the
+        image's middle).
+    image_tilt : float
+        Angle of the image axes from the hoop plane's horizontal, rad (0).
+    calibration : array_like (3, 3), optional
+        The calibrated homography hoop plane -> image the image processing inverts (None: the
+        true one, `image_homography` of the geometry).
     """
 
     def __init__(self, period: float = 0.02, latency_periods: int = 2,
                  pixel_size: float = DEFAULT_PIXEL_SIZE, pixel_noise: float = DEFAULT_PIXEL_NOISE,
                  dropout_probability: float = 0.0, outlier_probability: float = 0.0,
                  outlier_min: float = 0.1, seed: int = 0, round_pixels: bool = False,
-                 blackout=None):
+                 blackout=None, *, pixel_rounding: str | None = None, image_size=None,
+                 hoop_centre_px=None, image_tilt: float = 0.0, calibration=None):
         super().__init__()
         self.period = check_positive("period", period)
         self.latency_periods = check_integer("latency_periods", latency_periods)
@@ -138,7 +209,9 @@ class Camera(LeafSystem):
             raise ValueError(f"outlier_min must be < pi, got {outlier_min!r}")
         self.seed = check_integer("seed", seed)
         self.round_pixels = check_bool("round_pixels", round_pixels)
+        self.pixel_rounding = check_pixel_rounding(pixel_rounding, self.round_pixels)
         self.blackout = check_blackout("blackout", blackout)
+        self._set_geometry(image_size, hoop_centre_px, image_tilt, calibration)
 
         self.DeclareVectorInputPort("state", 8)
         # Ring of the last (latency + 1) captured frames, each [index, psi, r, valid]; index -1
@@ -165,6 +238,29 @@ class Camera(LeafSystem):
             "frame", BasicVector(4),
             lambda context, output: output.SetFromVector(self._delivered(context)),
             prerequisites_of_calc=prerequisites)
+
+    def _set_geometry(self, image_size, hoop_centre_px, image_tilt, calibration):
+        """The image geometry: None for the plain model (centre on a pixel corner, no edge, exact
+        calibration), else the true and the calibrated homography."""
+        self.image_size = _check_pair("image_size", image_size, positive=True)
+        self.hoop_centre_px = _check_pair("hoop_centre_px", hoop_centre_px)
+        self.image_tilt = float(check_finite_vector("image_tilt", image_tilt, 1)[0])
+        if calibration is not None:
+            calibration = np.asarray(check_finite_vector("calibration", np.ravel(calibration), 9))
+            calibration = calibration.reshape(3, 3)
+            if abs(np.linalg.det(calibration)) < 1e-300:
+                raise ValueError("calibration must be an invertible 3x3 homography")
+        plain = (self.image_size is None and self.hoop_centre_px is None
+                 and self.image_tilt == 0.0 and calibration is None)
+        if plain:
+            self.homography = self.calibration = None
+            return
+        centre = self.hoop_centre_px
+        if centre is None:
+            centre = (0.0, 0.0) if self.image_size is None else tuple(0.5 * v for v in self.image_size)
+        self.homography = image_homography(self.pixel_size, centre, self.image_tilt)
+        self.calibration = self.homography if calibration is None else calibration
+        self._to_plane = np.linalg.inv(self.calibration)
 
     # -- the measurement --------------------------------------------------------------------------
     @property
@@ -193,14 +289,39 @@ class Camera(LeafSystem):
                          * (1.0 if rng.integers(0, 2) else -1.0))
         # In a frame rotated so that the true centre lies on the first axis at distance r:
         along, across = r + noise[0], noise[1]
-        if self.round_pixels:
+        seen = True
+        if self.homography is not None:
+            along, across, seen = self._through_image(psi, along, across)
+        elif self.pixel_rounding != "none":
             along, across = self._rounded(psi, along, across)
         psi_measured = psi + math.atan2(across, along)
         if outlier:
             psi_measured += outlier_error
-        if dropped or self._blacked_out(index):
+        if dropped or not seen or self._blacked_out(index):
             return np.array([float(index), 0.0, 0.0, 0.0])
         return np.array([float(index), psi_measured, math.hypot(along, across), 1.0])
+
+    def _through_image(self, psi: float, along: float, across: float) -> tuple:
+        """(along, across, inside the image) of the centroid taken to pixels by the true
+        homography, rounded or truncated, and back to the hoop plane by the calibrated one."""
+        c, s = math.cos(psi), math.sin(psi)
+        x, y = along * s + across * c, -along * c + across * s  # hoop plane, x right, y up
+        h = self.homography
+        w = h[2, 0] * x + h[2, 1] * y + h[2, 2]
+        u = (h[0, 0] * x + h[0, 1] * y + h[0, 2]) / w
+        v = (h[1, 0] * x + h[1, 1] * y + h[1, 2]) / w
+        if self.pixel_rounding == "round":
+            u, v = float(round(u)), float(round(v))
+        elif self.pixel_rounding == "floor":
+            u, v = float(math.floor(u)), float(math.floor(v))
+        seen = self.image_size is None or (0.0 <= u < self.image_size[0]
+                                           and 0.0 <= v < self.image_size[1])
+        g = self._to_plane
+        w = g[2, 0] * u + g[2, 1] * v + g[2, 2]
+        x = (g[0, 0] * u + g[0, 1] * v + g[0, 2]) / w
+        y = (g[1, 0] * u + g[1, 1] * v + g[1, 2]) / w
+        # back to the frame along and across the true radius
+        return x * s - y * c, x * c + y * s, seen
 
     def _rounded(self, psi: float, along: float, across: float) -> tuple:
         """The centroid (along, across the radius at psi) rounded to whole pixels of the image,
@@ -208,8 +329,12 @@ class Camera(LeafSystem):
         c, s = math.cos(psi), math.sin(psi)
         # radial unit (sin psi, -cos psi), tangential unit (cos psi, sin psi) in the image
         x, y = along * s + across * c, -along * c + across * s
-        x = round(x / self.pixel_size) * self.pixel_size
-        y = round(y / self.pixel_size) * self.pixel_size
+        if self.pixel_rounding == "round":
+            x = round(x / self.pixel_size) * self.pixel_size
+            y = round(y / self.pixel_size) * self.pixel_size
+        else:
+            x = math.floor(x / self.pixel_size) * self.pixel_size
+            y = math.floor(y / self.pixel_size) * self.pixel_size
         return x * s - y * c, x * c + y * s
 
     def _blacked_out(self, index: int) -> bool:

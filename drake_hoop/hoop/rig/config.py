@@ -4,15 +4,17 @@ run is given (`check_task`, `check_config`)."""
 from __future__ import annotations
 
 import dataclasses
+import math
 
 from ...checks import (check_bool, check_choice, check_finite_vector, check_instance,
                        check_integer, check_positive, check_probability)
-from ..model.params import HoopParams
+from ..model.params import SPIN_MODELS, HoopParams
 from ..control.tasks import LoopTask, ThrowTask
-from .camera import DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, check_blackout
+from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, check_blackout,
+                     check_pixel_rounding, image_homography)
 from .estimation import FLIGHT_MODELS
-from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_COMMANDS,
-                    check_max_speed)
+from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_CLIPS,
+                    SPEED_COMMANDS, check_max_speed)
 from .safety import check_lost_ball_frames
 
 __all__ = ["RigConfig", "BALANCE_DESIGNS", "check_task", "check_config"]
@@ -92,8 +94,31 @@ class RigConfig:
         ("euler", `EulerSpeedCommand`: about half a period more lag).
     max_hoop_speed : float, optional
         Clip of the speed command, rad/s (None: no limit).
+    speed_clip : {"state", "output"}
+        Where ``max_hoop_speed`` acts: on the speed command's integral ("state", no windup) or
+        on its output only ("output": the integral winds up).
+    command_u_limit : float, optional
+        u limited to +-this before it is integrated into the speed command, rad/s^2 (None).
+    motor_gain : float
+        The drive's static gain, hoop speed over speed command (1).
+    truth_spin : {"paper", "physical"}, optional
+        The true plant's spin model (`HoopParams.with_spin`); None: the plan's (or
+        ``plant_params``'s). The EKF and the controllers keep the plan's model.
     round_pixels : bool
-        Round the measured centroid to whole pixels (False).
+        Round the measured centroid to whole pixels (False); an alias of
+        ``pixel_rounding="round"``.
+    pixel_rounding : {"round", "floor", "none"}, optional
+        The camera's centroid rounded, truncated (integer division: half a pixel of mean bias
+        per axis) or exact; None: from ``round_pixels``.
+    image_size : (float, float), optional
+        The image's width and height, px; a ball outside it is a lost frame (None: no edge).
+    hoop_centre_px : (float, float), optional
+        The hoop centre in the image, px (None: a pixel corner; with ``image_size`` its middle).
+    image_tilt : float
+        Angle of the image axes from the hoop plane's horizontal, rad (0).
+    calibration_error : (float, float, float, float), optional
+        Error of the homography the image processing inverts: (centre x, centre y) px, tilt rad,
+        relative scale; None: the calibration is exact. See `Camera`'s ``calibration``.
     lost_ball_frames : int, optional
         After this many consecutive frames without a valid measurement the speed command goes
         to zero for the rest of the run (`LostBallStop`); None: never.
@@ -140,7 +165,16 @@ class RigConfig:
     controller_u_max: float | None = None
     speed_command: str = "exact"
     max_hoop_speed: float | None = None
+    speed_clip: str = "state"
+    command_u_limit: float | None = None
+    motor_gain: float = 1.0
+    truth_spin: str | None = None
     round_pixels: bool = False
+    pixel_rounding: str | None = None
+    image_size: tuple | None = None
+    hoop_centre_px: tuple | None = None
+    image_tilt: float = 0.0
+    calibration_error: tuple | None = None
     lost_ball_frames: int | None = None
     camera_blackout: tuple | None = None
     landing_speed_match: bool = True
@@ -169,6 +203,13 @@ class RigConfig:
                      "landing_speed_match"):
             object.__setattr__(self, name, check_bool(name, getattr(self, name)))
         check_choice("speed_command", self.speed_command, SPEED_COMMANDS)
+        check_choice("speed_clip", self.speed_clip, SPEED_CLIPS)
+        if self.command_u_limit is not None:
+            object.__setattr__(self, "command_u_limit",
+                               check_positive("command_u_limit", self.command_u_limit))
+        object.__setattr__(self, "motor_gain", check_positive("motor_gain", self.motor_gain))
+        if self.truth_spin is not None:
+            check_choice("truth_spin", self.truth_spin, SPIN_MODELS)
         check_choice("balance_design", self.balance_design, BALANCE_DESIGNS)
         if self.keep_takeoffs is not None:
             check_bool("keep_takeoffs", self.keep_takeoffs)
@@ -178,6 +219,7 @@ class RigConfig:
                            check_lost_ball_frames("lost_ball_frames", self.lost_ball_frames))
         object.__setattr__(self, "camera_blackout",
                            check_blackout("camera_blackout", self.camera_blackout))
+        self._check_camera_geometry()
         if self.plant_params is not None:
             check_instance("plant_params", self.plant_params, HoopParams, "a HoopParams or None")
         object.__setattr__(self, "initial_estimate_error", tuple(float(v) for v in (
@@ -187,6 +229,64 @@ class RigConfig:
         if self.throw_feedforward_lead is not None:
             object.__setattr__(self, "throw_feedforward_lead", check_positive(
                 "throw_feedforward_lead", self.throw_feedforward_lead, allow_zero=True))
+
+    def _check_camera_geometry(self):
+        check_pixel_rounding(self.pixel_rounding, self.round_pixels)
+        for name, size in (("image_size", 2), ("hoop_centre_px", 2), ("calibration_error", 4)):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, tuple(
+                    float(v) for v in check_finite_vector(name, value, size)))
+        if self.image_size is not None and not min(self.image_size) > 0:
+            raise ValueError(f"image_size must be two positive numbers, px, got {self.image_size!r}")
+        object.__setattr__(self, "image_tilt",
+                           float(check_finite_vector("image_tilt", self.image_tilt, 1)[0]))
+        if self.calibration_error is not None and not self.calibration_error[3] > -1:
+            raise ValueError(f"calibration_error's scale must be > -1, got "
+                             f"{self.calibration_error[3]!r}")
+
+    @classmethod
+    def identified(cls, **changes) -> "RigConfig":
+        """The authors' rig as its code runs it, one preset (use with `HoopParams.identified`).
+
+        The Euler staircase of u into the speed command, u limited to 300 rad/s^2 before the
+        step, the command clipped at 108 rad/s on its output after an integral that winds up;
+        the controllers take the integrated command for the hoop's speed (no motor model in the
+        EKF); a 480 x 480 image at 0.4627 mm/px with the hoop centre at (239.24, 241.27) px and
+        the axes tilted 0.47 deg, centroids truncated to whole pixels, pixels taken back through
+        the (exact) homography; the run stops at the first lost frame. The drive's own response
+        (speed command to hoop speed) is not known from the rig: it keeps the default first-order
+        lag, 10 ms, gain 1 (`identify_drive` fits it from a record). ``changes`` override any
+        of these.
+        """
+        preset = dict(speed_command="euler", command_u_limit=300.0, max_hoop_speed=108.0,
+                      speed_clip="output", estimator_motor_model=False,
+                      pixel_size=0.4627e-3, pixel_rounding="floor", image_size=(480.0, 480.0),
+                      hoop_centre_px=(239.24, 241.27), image_tilt=math.radians(0.47),
+                      lost_ball_frames=1)
+        return cls(**{**preset, **changes})
+
+    def true_params(self, model: HoopParams) -> HoopParams:
+        """The true plant of a run whose controllers use ``model``: ``plant_params`` (else
+        ``model``) under ``truth_spin`` if that is set."""
+        truth = self.plant_params if self.plant_params is not None else model
+        return truth if self.truth_spin is None else truth.with_spin(self.truth_spin)
+
+    def camera_options(self) -> dict:
+        """The keyword arguments of `Camera` for the image geometry of these settings."""
+        calibration = None
+        if self.calibration_error is not None:
+            centre = self.hoop_centre_px
+            if centre is None:
+                centre = ((0.0, 0.0) if self.image_size is None
+                          else tuple(0.5 * v for v in self.image_size))
+            dx, dy, dtilt, scale = self.calibration_error
+            calibration = image_homography(self.pixel_size * (1.0 + scale),
+                                           (centre[0] + dx, centre[1] + dy),
+                                           self.image_tilt + dtilt)
+        return {"round_pixels": self.round_pixels, "pixel_rounding": self.pixel_rounding,
+                "image_size": self.image_size, "hoop_centre_px": self.hoop_centre_px,
+                "image_tilt": self.image_tilt, "calibration": calibration}
 
     def replace(self, **changes) -> "RigConfig":
         """A copy with some settings changed."""

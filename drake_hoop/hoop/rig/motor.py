@@ -11,8 +11,11 @@ integration and `Motor` the regulated motor: a first-order speed lag with an acc
 Two speed commands: `SpeedCommandIntegrator`, the exact integral of u (a continuous state), and
 `EulerSpeedCommand`, the forward-Euler staircase a 50 Hz controller computes
 (theta_dot_des[k+1] = theta_dot_des[k] + T u[k], held between ticks), which lags the exact
-integral by about half a period. Either may clip the command to a largest hoop speed.
-`make_speed_command` picks one by name.
+integral by about half a period. Either may clip the command to a largest hoop speed, in one of
+two ways (`SPEED_CLIPS`): the integral's state stops at the limit ("state") or the integral runs
+on and only the command it gives is clipped ("output": it winds up, and a command back from the
+limit waits until the integral has come back); and either may limit u before it is integrated
+(``u_limit``). `make_speed_command` picks one by name.
 
 Defaults (choices; the paper gives no motor data): time constant 10 ms, a speed loop of about
 16 Hz bandwidth, plausible for a hobby BLDC under an ESC driving a light 3D-printed hoop; and an
@@ -32,11 +35,13 @@ from .applied import AppliedCommand
 from .camera import tick_index
 
 __all__ = ["SpeedCommandIntegrator", "EulerSpeedCommand", "Motor", "make_speed_command",
-           "check_max_speed", "SPEED_COMMANDS", "DEFAULT_MOTOR_TIME_CONSTANT",
+           "check_max_speed", "SPEED_COMMANDS", "SPEED_CLIPS", "DEFAULT_MOTOR_TIME_CONSTANT",
            "DEFAULT_MOTOR_MAX_ACCELERATION"]
 
 #: The speed commands `make_speed_command` builds.
 SPEED_COMMANDS = ("exact", "euler")
+#: Where the speed command's clip acts: on the integral's state, or on its output (windup).
+SPEED_CLIPS = ("state", "output")
 
 
 def check_max_speed(name: str, value):
@@ -46,6 +51,12 @@ def check_max_speed(name: str, value):
 
 def _clip(speed: float, max_speed) -> float:
     return speed if max_speed is None else min(max(speed, -max_speed), max_speed)
+
+
+def _check_drive_law(speed_clip, u_limit):
+    """(speed_clip, u_limit) checked: one of `SPEED_CLIPS`, and a float > 0 or None."""
+    return (check_choice("speed_clip", speed_clip, SPEED_CLIPS),
+            None if u_limit is None else check_positive("u_limit", u_limit))
 
 #: Time constant of the motor's speed loop, s.
 DEFAULT_MOTOR_TIME_CONSTANT = 0.01
@@ -125,17 +136,36 @@ class SpeedCommandIntegrator(_SpeedState):
         `set_speed`.
     max_speed : float, optional
         Largest |theta_dot_des|, rad/s (None: no limit).
+    speed_clip : {"state", "output"}
+        The clip on the integral's state ("state", no windup) or on its output only ("output",
+        the integral winds up; Drake's `Integrator` and a `Saturation`).
+    u_limit : float, optional
+        u is limited to +-``u_limit`` before it is integrated, rad/s^2 (None: not).
     """
 
-    def __init__(self, initial_speed: float = 0.0, max_speed: float | None = None):
+    def __init__(self, initial_speed: float = 0.0, max_speed: float | None = None,
+                 speed_clip: str = "state", u_limit: float | None = None):
         super().__init__(initial_speed)
         self.max_speed = check_max_speed("max_speed", max_speed)
+        self.speed_clip, self.u_limit = _check_drive_law(speed_clip, u_limit)
         builder = DiagramBuilder()
-        law = (Integrator(1) if self.max_speed is None
-               else _ClampedIntegrator(self.max_speed, self.initial_speed))
+        clamped = self.max_speed is not None and self.speed_clip == "state"
+        law = (_ClampedIntegrator(self.max_speed, self.initial_speed) if clamped
+               else Integrator(1))
         integral = builder.AddNamedSystem("speed_integral", law)
-        builder.ExportInput(integral.get_input_port(0), "hoop_acceleration")
-        builder.ExportOutput(integral.get_output_port(0), "speed_command")
+        if self.u_limit is None:
+            builder.ExportInput(integral.get_input_port(0), "hoop_acceleration")
+        else:
+            limit = builder.AddNamedSystem("u_limit", Saturation([-self.u_limit], [self.u_limit]))
+            builder.ExportInput(limit.get_input_port(0), "hoop_acceleration")
+            builder.Connect(limit.get_output_port(0), integral.get_input_port(0))
+        output = integral.get_output_port(0)
+        if self.max_speed is not None and not clamped:
+            clip = builder.AddNamedSystem("speed_clip", Saturation([-self.max_speed],
+                                                                   [self.max_speed]))
+            builder.Connect(output, clip.get_input_port(0))
+            output = clip.get_output_port(0)
+        builder.ExportOutput(output, "speed_command")
         self._build(builder, integral)
 
     def speed_commands(self, integrals) -> np.ndarray:
@@ -168,27 +198,41 @@ class EulerSpeedCommand(LeafSystem):
         As in `SpeedCommandIntegrator` (``max_speed`` None: no limit).
     command_changes : sequence of float
         Times between the ticks at which the held u changes, s (`AppliedCommand`).
+    speed_clip, u_limit
+        As in `SpeedCommandIntegrator`: with ``"output"`` the state is the unclipped sum and the
+        output its clip; ``u_limit`` limits u before the Euler step.
     """
 
     def __init__(self, period: float = 0.02, initial_speed: float = 0.0,
-                 max_speed: float | None = None, command_changes=()):
+                 max_speed: float | None = None, command_changes=(), speed_clip: str = "state",
+                 u_limit: float | None = None):
         super().__init__()
         self.period = check_positive("period", period)
         self.initial_speed = check_finite_number("initial_speed", initial_speed)
         self.max_speed = check_max_speed("max_speed", max_speed)
+        self.speed_clip, self.u_limit = _check_drive_law(speed_clip, u_limit)
+        output_clip = self.max_speed if self.speed_clip == "output" else None
         command = self.DeclareVectorInputPort("hoop_acceleration", 1)
         self._speed = self.DeclareDiscreteState(BasicVector([self.initial_speed]))
         self._applied = AppliedCommand(self, command, self.period, command_changes)
         # At the ticks k T themselves (the times of the other blocks' updates, which it must not
         # see), from the first: nothing was applied before tick 0.
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._step)
-        self.DeclareVectorOutputPort(
-            "speed_command", BasicVector(1),
-            lambda context, out: out.SetFromVector(context.get_discrete_state(self._speed).value()),
-            prerequisites_of_calc={self.xd_ticket()})
+        if output_clip is None:
+            self.DeclareVectorOutputPort(
+                "speed_command", BasicVector(1),
+                lambda context, out: out.SetFromVector(
+                    context.get_discrete_state(self._speed).value()),
+                prerequisites_of_calc={self.xd_ticket()})
+        else:
+            self.DeclareVectorOutputPort(
+                "speed_command", BasicVector(1),
+                lambda context, out: out.SetAtIndex(0, _clip(
+                    context.get_discrete_state(self._speed).GetAtIndex(0), output_clip)),
+                prerequisites_of_calc={self.xd_ticket()})
 
     def set_speed(self, context, speed: float) -> None:
-        """Set theta_dot_des in this system's ``context``."""
+        """Set theta_dot_des (the integral's state) in this system's ``context``."""
         context.SetDiscreteState(self._speed, [check_finite_number("speed", speed)])
 
     def _step(self, context, discrete_state):
@@ -196,27 +240,31 @@ class EulerSpeedCommand(LeafSystem):
         if k < 1:
             return EventStatus.DidNothing()
         speed = context.get_discrete_state(self._speed).GetAtIndex(0)
-        u = self._applied.before_tick(context, k)
+        u = _clip(self._applied.before_tick(context, k), self.u_limit)
+        state_clip = self.max_speed if self.speed_clip == "state" else None
         discrete_state.get_mutable_vector(self._speed).SetAtIndex(
-            0, _clip(speed + self.period * u, self.max_speed))
+            0, _clip(speed + self.period * u, state_clip))
         return EventStatus.Succeeded()
 
 
 def make_speed_command(kind: str = "exact", *, period: float = 0.02,
-                       max_speed: float | None = None, command_changes=()):
+                       max_speed: float | None = None, command_changes=(),
+                       speed_clip: str = "state", u_limit: float | None = None):
     """The speed command ``kind`` (`SPEED_COMMANDS`): ``"exact"``, `SpeedCommandIntegrator`;
     ``"euler"``, `EulerSpeedCommand` at ``period`` (with ``command_changes``); either clipped
-    at ``max_speed``."""
+    at ``max_speed`` (on its state or its output, ``speed_clip``), u limited to ``u_limit``
+    first."""
     kind = check_choice("speed_command", kind, SPEED_COMMANDS)
     if kind == "exact":
-        return SpeedCommandIntegrator(max_speed=max_speed)
-    return EulerSpeedCommand(period, max_speed=max_speed, command_changes=command_changes)
+        return SpeedCommandIntegrator(max_speed=max_speed, speed_clip=speed_clip, u_limit=u_limit)
+    return EulerSpeedCommand(period, max_speed=max_speed, command_changes=command_changes,
+                             speed_clip=speed_clip, u_limit=u_limit)
 
 
 class Motor(_SpeedState):
     """The hoop motor in speed mode: first-order speed lag with an acceleration limit.
 
-    ``theta_ddot = clip((theta_dot_des - omega) / time_constant, -max_acceleration,
+    ``theta_ddot = clip((gain theta_dot_des - omega) / time_constant, -max_acceleration,
     max_acceleration)``, ``omega_dot = theta_ddot``, where omega is the motor's (= the hoop's)
     speed. The motor keeps omega as its own state; started at the plant's theta_dot it stays equal
     to it, because both integrate the same theta_ddot. A Diagram of Drake blocks: the speed error
@@ -237,17 +285,20 @@ class Motor(_SpeedState):
         Acceleration limit, rad/s^2 (> 0; 300).
     initial_speed : float
         omega at the start, rad/s (0). Can also be set per context with `set_speed`.
+    gain : float
+        Static gain of the speed loop: omega settles at ``gain * theta_dot_des`` (> 0; 1).
     """
 
     def __init__(self, time_constant: float = DEFAULT_MOTOR_TIME_CONSTANT,
                  max_acceleration: float = DEFAULT_MOTOR_MAX_ACCELERATION,
-                 initial_speed: float = 0.0):
+                 initial_speed: float = 0.0, gain: float = 1.0):
         self.time_constant = check_positive("time_constant", time_constant)
         self.max_acceleration = check_positive("max_acceleration", max_acceleration)
+        self.gain = check_positive("gain", gain)
         super().__init__(initial_speed)
         builder = DiagramBuilder()
         speeds = builder.AddNamedSystem("command_and_speed", Multiplexer([1, 1]))
-        error = builder.AddNamedSystem("speed_error", MatrixGain(np.array([[1.0, -1.0]])))
+        error = builder.AddNamedSystem("speed_error", MatrixGain(np.array([[self.gain, -1.0]])))
         demand = builder.AddNamedSystem("speed_loop_gain", Gain(1.0 / self.time_constant, 1))
         limit = builder.AddNamedSystem("acceleration_limit", Saturation(
             [-self.max_acceleration], [self.max_acceleration]))
@@ -267,8 +318,10 @@ class Motor(_SpeedState):
     def accelerations(self, speed_commands, speeds) -> np.ndarray:
         """The ``hoop_acceleration`` output for many (theta_dot_des, omega) at once, rad/s^2: the
         same floats as the Drake blocks' (difference, gain 1 / time_constant, saturation)."""
-        demand = (1.0 / self.time_constant) * (np.asarray(speed_commands, dtype=float)
-                                               - np.asarray(speeds, dtype=float))
+        commands = np.asarray(speed_commands, dtype=float)
+        if self.gain != 1.0:
+            commands = self.gain * commands
+        demand = (1.0 / self.time_constant) * (commands - np.asarray(speeds, dtype=float))
         return np.minimum(np.maximum(demand, -self.max_acceleration), self.max_acceleration)
 
     def acceleration(self, context) -> float:

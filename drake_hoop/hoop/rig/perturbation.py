@@ -16,23 +16,32 @@ __all__ = ["draw_perturbation", "perturbed_config"]
 
 
 def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
-                      dropout_probability: float = 0.05) -> dict:
+                      dropout_probability: float = 0.05, calibration: float = 0.0) -> dict:
     """The perturbation of one robustness trial, drawn from ``default_rng((seed, trial))``.
 
     I, b, Rb and the outer-hoop gravity coefficient c_o of the true plant are scaled by
     independent factors uniform in [1 - mismatch, 1 + mismatch] (``mismatch`` is the relative
     parameter spread); the camera gets its own seed (noise, dropouts) and drops frames with
     ``dropout_probability``. (The c_o factor is drawn last, so that the other draws are those
-    of a perturbation of I, b and Rb alone.)
+    of a perturbation of I, b and Rb alone.) With ``calibration`` > 0 the camera's homography
+    is also off, drawn after all of those (``calibration_error``: centre errors normal with
+    ``calibration`` px standard deviation, a tilt error of ``calibration`` mrad and a scale
+    error of ``calibration`` / 1000, both normal); 0 (the default) draws none.
     """
     rng = np.random.default_rng((int(seed), int(trial)))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
     camera_seed = int(rng.integers(0, 2**31 - 1))
     c_o_factor = float(rng.uniform(1 - mismatch, 1 + mismatch))
-    return {"trial": int(trial), "camera_seed": camera_seed,
-            "I_factor": float(factors[0]), "b_factor": float(factors[1]),
-            "Rb_factor": float(factors[2]), "c_o_factor": c_o_factor,
-            "dropout_probability": float(dropout_probability)}
+    drawn = {"trial": int(trial), "camera_seed": camera_seed,
+             "I_factor": float(factors[0]), "b_factor": float(factors[1]),
+             "Rb_factor": float(factors[2]), "c_o_factor": c_o_factor,
+             "dropout_probability": float(dropout_probability)}
+    if calibration > 0:
+        centre = rng.normal(0.0, calibration, size=2)
+        tilt, scale = rng.normal(0.0, calibration * 1e-3, size=2)
+        drawn["calibration_error"] = [float(centre[0]), float(centre[1]), float(tilt),
+                                      float(scale)]
+    return drawn
 
 
 def perturbed_config(base: RigConfig, model: HoopParams, p: dict) -> RigConfig:
@@ -40,10 +49,17 @@ def perturbed_config(base: RigConfig, model: HoopParams, p: dict) -> RigConfig:
     ``model``, and its camera seed and frame-drop probability.
 
     The true c_o is the model's outer gravity coefficient (its ``c_o``, or m g (Ro - Rb))
-    times ``p["c_o_factor"]`` (1 if absent)."""
+    times ``p["c_o_factor"]`` (1 if absent). With ``base.truth_spin`` the truth is ``model``
+    under that spin model (`HoopParams.with_spin`) before the factors. A drawn
+    ``calibration_error`` becomes the camera's."""
+    if base.truth_spin is not None:  # the other model's own c_o is the one perturbed
+        model = model.with_spin(base.truth_spin)
     c_o = rolling_coefficients(model, Hoop.OUTER).c * p.get("c_o_factor", 1.0)
     truth = model.replace(I=model.I * p["I_factor"], b=model.b * p["b_factor"],
                           Rb=model.Rb * p["Rb_factor"],
                           c_o=c_o if (model.c_o is not None or "c_o_factor" in p) else None)
-    return base.replace(plant_params=truth, seed=p["camera_seed"],
-                        dropout_probability=p["dropout_probability"])
+    config = base.replace(plant_params=truth, seed=p["camera_seed"],
+                          dropout_probability=p["dropout_probability"])
+    if "calibration_error" in p:
+        config = config.replace(calibration_error=tuple(p["calibration_error"]))
+    return config
