@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import io
 import os
 import pathlib
@@ -267,18 +268,30 @@ def settings_from_args(args) -> CampaignSettings:
     hardware = rig_settings_from_args(args)
     if hardware:
         values["hardware"] = hardware
+    if getattr(args, "rig", None) == "identified":
+        values["model"] = "identified"
+    for name in ("model_spin", "calibration"):
+        if getattr(args, name, None) is not None:
+            values[name] = getattr(args, name)
     return CampaignSettings(kind=args.kind, **values)
 
 
 #: The rig options of ``drake-hoop robustness`` and the `RigConfig` settings they set.
-_RIG_HARDWARE_OPTIONS = ("speed_command", "max_hoop_speed", "lost_ball_frames")
+_RIG_HARDWARE_OPTIONS = ("speed_command", "max_hoop_speed", "lost_ball_frames", "truth_spin")
 
 
 def rig_settings_from_args(args) -> dict:
-    """The `RigConfig` settings the rig options (``--speed-command``,
-    ``--max-hoop-speed``, ``--round-pixels``, ``--lost-ball-frames``) set."""
-    hardware = {n: getattr(args, n) for n in _RIG_HARDWARE_OPTIONS
-                if getattr(args, n, None) is not None}
+    """The `RigConfig` settings the rig options (``--rig identified``: `RigConfig.identified`,
+    then ``--speed-command``, ``--max-hoop-speed``, ``--round-pixels``, ``--lost-ball-frames``,
+    ``--truth-spin``) set."""
+    hardware = {}
+    if getattr(args, "rig", None) == "identified":
+        from ..campaign.trials import rig_overrides
+        from ..hoop.rig.config import RigConfig
+
+        hardware.update(rig_overrides(RigConfig.identified()))
+    hardware.update({n: getattr(args, n) for n in _RIG_HARDWARE_OPTIONS
+                     if getattr(args, n, None) is not None})
     if getattr(args, "round_pixels", False):
         hardware["round_pixels"] = True
     return hardware
@@ -325,6 +338,7 @@ def run_robustness_command(args) -> int:
             "ci95": list(wilson_interval(successes, settings.trials)),
             "successes": successes, "param_spread": settings.mismatch,
             "mismatch": settings.mismatch, "config": config.describe(),
+            "model": dataclasses.asdict(settings.model_params()),
             "dropout_probability": settings.dropout_probability,
             "processes": record["workers"]["count"], "outcomes": outcomes,
             "seconds": record["wall_s"]})
@@ -431,6 +445,20 @@ def register(subparsers) -> None:
         q.set_defaults(func=run_campaign_command)
 
 
+def _add_fidelity_options(p) -> None:
+    """``--rig``, ``--truth-spin``, ``--model-spin``, ``--calibration`` of ``robustness``."""
+    p.add_argument("--rig", choices=("default", "identified"), default=None,
+                   help="the rig: default settings, or the identified rig (RigConfig.identified, "
+                        "planned on HoopParams.identified)")
+    p.add_argument("--truth-spin", choices=("paper", "physical"), default=None,
+                   help="spin model of the true plant (the model's)")
+    p.add_argument("--model-spin", choices=("paper", "physical"), default=None,
+                   help="spin model the plan, the controllers and the EKF use (paper)")
+    p.add_argument("--calibration", type=_number(0.0, 100.0), default=None,
+                   help="spread of the camera homography's error drawn per trial: centre px, "
+                        "tilt mrad, scale per mille (0: none)")
+
+
 def register_robustness(subparsers) -> None:
     """Add ``robustness TASK``, the shorthand of ``campaign robustness --task TASK``."""
     p = subparsers.add_parser(
@@ -449,6 +477,7 @@ def register_robustness(subparsers) -> None:
                    help="round the camera's centroid to whole pixels")
     p.add_argument("--lost-ball-frames", type=_integer(1, 1000), default=None,
                    help="stop the motor after this many frames in a row without the ball")
+    _add_fidelity_options(p)
     p.add_argument("--processes", dest="workers", type=_integer(1, MAX_WORKERS), default=None,
                    help="worker processes (all cores by default)")
     p.add_argument("--latency-periods", type=_integer(0, MAX_LATENCY_PERIODS), default=2,

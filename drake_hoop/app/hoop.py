@@ -130,6 +130,9 @@ def _add_task_options(p) -> None:
     p.add_argument("--loop", type=_loop_name, choices=LOOPS, default="ideal",
                    help="ideal: continuous full-state feedback; rig: the sampled rig loop of "
                         "drake_hoop.hoop.rig (also spelt 'hardware')")
+    p.add_argument("--rig", choices=("default", "identified"), default="default",
+                   help="with --loop rig: the default rig, or the identified rig "
+                        "(RigConfig.identified, planned on HoopParams.identified)")
     p.add_argument("--meshcat", action="store_true", help="attach a Meshcat visualiser")
     p.add_argument("--quick", action="store_true", help="coarse, fast settings")
 

@@ -40,14 +40,20 @@ def _arg(args, name, default):
     return default if value is None else value
 
 
+def _identified(args) -> bool:
+    """Whether ``args`` ask for the identified rig (``--rig identified``)."""
+    return _arg(args, "rig", "default") == "identified"
+
+
 def rig_config_from_args(args, **settings) -> RigConfig:
     """The rig loop's `RigConfig` from the optional ``args`` attributes
     ``latency_periods`` (2), ``seed`` (0), ``no_compensation`` (False) and ``dropout`` (0),
-    and ``settings``; a latency of 0 stays 0."""
-    return RigConfig(latency_periods=_arg(args, "latency_periods", 2),
-                          seed=_arg(args, "seed", 0),
-                          compensate_delay=not _arg(args, "no_compensation", False),
-                          dropout_probability=float(_arg(args, "dropout", 0.0)), **settings)
+    and ``settings``; a latency of 0 stays 0. ``rig == "identified"``: `RigConfig.identified`
+    with those."""
+    make = RigConfig.identified if _identified(args) else RigConfig
+    return make(latency_periods=_arg(args, "latency_periods", 2), seed=_arg(args, "seed", 0),
+                compensate_delay=not _arg(args, "no_compensation", False),
+                dropout_probability=float(_arg(args, "dropout", 0.0)), **settings)
 
 
 def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
@@ -75,6 +81,7 @@ def run_task_rig(task_name: str, plan, args, out_dir, *, controller=None,
     config = rig_config_from_args(args, **settings)
     trajectory, summary = run_rig(TASKS[task_name], plan, config, controller=controller)
     summary["task"] = task_name
+    summary["config"] = config.describe()
     if trajectory is not None:
         name = name or f"{task_name}_hardware"
         png, npz = out / f"{name}.png", out / f"{name}.npz"
@@ -110,6 +117,8 @@ def run_rolling_rig(task_name: str, plan, args, out_dir) -> dict:
 
 def _plan_and_design(task, opts, quick, **plan_options):
     """Plan ``task`` with the command's options and design its controller, one stage each."""
+    if _identified(opts.get("args")):
+        plan_options = dict(plan_options, params=HoopParams.identified())
     with stage("planning"):
         plan = task.plan(u_max=opts.get("u_max", 100.0), t_max=opts.get("t_max", 3.0),
                          knots=opts.get("knots") or (31 if quick else 51), **plan_options)

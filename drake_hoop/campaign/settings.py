@@ -37,6 +37,8 @@ TASK_NAMES = ("task1", "task2")
 
 #: Juggler layers.
 LAYERS = ("ideal", "hardware")
+#: The models a rig campaign plans with (`CampaignSettings.model`).
+MODELS = ("table1", "identified")
 
 #: Upper bound on the trials of one campaign (every point of the sweep together).
 MAX_TRIALS = 100_000
@@ -122,6 +124,17 @@ class CampaignSettings:
         Periods simulated after the first impact (juggle).
     layer : {"ideal", "hardware"}
         The juggler's loop (juggle; the seed acts on the hardware layer only).
+    model : {"table1", "identified"}
+        The model the rig kinds plan, design and estimate with: Table 1 (`HoopParams()`) or the
+        identified rig (`HoopParams.identified`).
+    model_spin : {"paper", "physical"}
+        That model's spin model (`HoopParams.with_spin`).
+    calibration : float
+        Spread of the camera's homography error drawn per trial (`draw_perturbation`'s
+        ``calibration``; 0, none drawn).
+
+    ``model``, ``model_spin`` and ``calibration`` appear in `describe` only when not their
+    defaults, so the tables of campaigns without them keep their identity.
     """
 
     kind: str = "robustness"
@@ -138,11 +151,16 @@ class CampaignSettings:
     periods: tuple = (0.2, 0.3, 0.4)
     juggle_periods: int = 10
     layer: str = "hardware"
+    model: str = "table1"
+    model_spin: str = "paper"
+    calibration: float = 0.0
 
     def __post_init__(self):
         check_choice("kind", self.kind, KINDS)
         check_choice("task", self.task, TASK_NAMES)
         check_choice("layer", self.layer, LAYERS)
+        check_choice("model", self.model, MODELS)
+        check_choice("model_spin", self.model_spin, ("paper", "physical"))
         check_integer("trials", self.trials, minimum=1, maximum=MAX_TRIALS)
         check_integer("seed", self.seed)
         _latency("latency_periods", self.latency_periods)
@@ -158,6 +176,7 @@ class CampaignSettings:
         set_("latencies", _tuple_of("latencies", self.latencies, _latency))
         set_("spreads", _tuple_of("spreads", self.spreads, _spread))
         set_("periods", _tuple_of("periods", self.periods, _period))
+        set_("calibration", check_positive("calibration", self.calibration, allow_zero=True))
         if not isinstance(self.hardware, dict):
             raise ValueError(f"hardware must be a dict of RigConfig settings, got "
                              f"{self.hardware!r}")
@@ -211,7 +230,19 @@ class CampaignSettings:
         for name in common + used:
             value = getattr(self, name)
             out[name] = list(value) if isinstance(value, tuple) else value
+        if self.rig:
+            for name, default in (("model", "table1"), ("model_spin", "paper"),
+                                  ("calibration", 0.0)):
+                if getattr(self, name) != default:
+                    out[name] = getattr(self, name)
         return out
+
+    def model_params(self):
+        """The `HoopParams` the rig kinds plan with (``model`` under ``model_spin``)."""
+        from ..hoop.model.params import HoopParams
+
+        params = HoopParams.identified() if self.model == "identified" else HoopParams()
+        return params.with_spin(self.model_spin)
 
     def identity(self) -> dict:
         """What a table's rows depend on: `describe` without ``trials`` (a longer campaign

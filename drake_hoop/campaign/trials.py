@@ -62,14 +62,16 @@ def trial_inputs(settings: CampaignSettings, index: int) -> dict:
     from ..hoop.rig.perturbation import draw_perturbation
 
     spread = point.get("spread", settings.mismatch)
-    drawn = draw_perturbation(settings.seed, replicate, spread, settings.dropout_probability)
+    drawn = draw_perturbation(settings.seed, replicate, spread, settings.dropout_probability,
+                              settings.calibration)
     inputs = {"spread": spread} if settings.kind == "spread" else {}
     inputs.update(task=settings.task,
                   latency_periods=point.get("latency_periods", settings.latency_periods),
                   compensate_delay=point.get("compensate_delay", settings.compensate_delay),
                   replicate=replicate)
     inputs.update({k: drawn[k] for k in ("camera_seed", "I_factor", "b_factor", "Rb_factor",
-                                         "c_o_factor", "dropout_probability")})
+                                         "c_o_factor", "dropout_probability",
+                                         "calibration_error") if k in drawn})
     return inputs
 
 
@@ -119,7 +121,8 @@ def prepare_context(settings: CampaignSettings, plan=None) -> dict:
     from .plans import portable_plan
 
     _base_config(settings)
-    plan = plan if plan is not None else hoop_task(settings.task).plan()
+    plan = plan if plan is not None else hoop_task(settings.task).plan(
+        params=settings.model_params())
     return {"key": uuid.uuid4().hex, "plan": portable_plan(plan)}
 
 
