@@ -409,6 +409,7 @@ def _add_rig_options(p, sweep: str) -> None:
     if sweep != "spread":
         p.add_argument("--mismatch", type=_number(0.0, MAX_SPREAD), default=None,
                        help=f"largest relative error of I, b, Rb and c_o (0.05; <= {MAX_SPREAD:g})")
+    _add_fidelity_options(p)
 
 
 def register(subparsers) -> None:
@@ -477,6 +478,9 @@ def register_robustness(subparsers) -> None:
                    help="round the camera's centroid to whole pixels")
     p.add_argument("--lost-ball-frames", type=_integer(1, 1000), default=None,
                    help="stop the motor after this many frames in a row without the ball")
+    p.add_argument("--dropout-probability", type=_number(0.0, 0.99), default=None,
+                   help="probability of a dropped camera frame (0.05; the identified rig stops "
+                        "at the first lost frame)")
     _add_fidelity_options(p)
     p.add_argument("--processes", dest="workers", type=_integer(1, MAX_WORKERS), default=None,
                    help="worker processes (all cores by default)")

@@ -114,7 +114,7 @@ def _initial_state(plan, x0):
 
 def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | None = None,
                        period: float | None = None, u_max: float | None = None,
-                       builder_hook=None):
+                       builder_hook=None, plant_params: HoopParams | None = None):
     """The Task-1 closed loop: `HoopPlant` -> state selector -> `TrajectoryStabilizer` -> plant.
 
     Parameters
@@ -132,6 +132,9 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
         ``builder_hook(builder, parts)`` is called before ``Build`` (e.g. to attach a Meshcat
         visualiser to ``parts["plant"]``'s ``state`` and ``mode`` ports); it may add entries to
         ``parts``.
+    plant_params : HoopParams, optional
+        The true plant (a model mismatch); the plan's parameters by default. The controller
+        keeps the plan's model.
 
     Returns
     -------
@@ -141,7 +144,7 @@ def build_loop_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | Non
     """
     check_plan(plan)
     builder = DiagramBuilder()
-    plant, selector = add_plant_and_selector(builder, plan.params)
+    plant, selector = add_plant_and_selector(builder, plant_params or plan.params)
     controller = builder.AddNamedSystem("controller", make_loop_controller(
         plan, feedback, design=design, period=period, u_max=u_max))
     builder.Connect(selector.get_output_port(0), controller.GetInputPort("state"))
@@ -199,7 +202,8 @@ def judge_loop(trajectory: HybridTrajectory, plan) -> tuple[bool, str, dict]:
 
 def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
              design: TvlqrDesign | None = None, period: float | None = None,
-             u_max: float | None = None, builder_hook=None):
+             u_max: float | None = None, builder_hook=None,
+             plant_params: HoopParams | None = None):
     """Simulate Task 1's closed loop on the hybrid plant.
 
     Parameters
@@ -211,7 +215,7 @@ def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
         Initial [theta, theta_dot, psi, psi_dot]; the plan's x*(0) (rest at the bottom) by default.
     t_final : float, optional
         End time, s; Tf + 2 s by default (time for the hold LQR to settle the ball).
-    design, period, u_max, builder_hook
+    design, period, u_max, builder_hook, plant_params
         As in `build_loop_diagram`.
 
     Returns
@@ -223,7 +227,8 @@ def run_loop(plan, *, feedback: bool = True, x0=None, t_final=None,
     t_final = plan.Tf + 2.0 if t_final is None else check_positive("t_final", t_final,
                                                                     allow_zero=True)
     diagram, parts = build_loop_diagram(plan, feedback=feedback, design=design, period=period,
-                                        u_max=u_max, builder_hook=builder_hook)
+                                        u_max=u_max, builder_hook=builder_hook,
+                                        plant_params=plant_params)
     signals = {"u": parts["controller"].GetOutputPort("hoop_acceleration")}
     trajectory = _simulate(diagram, parts, x0, t_final, signals, LOOP_SIMULATION)
     return trajectory, loop_summary(trajectory, plan.x_final[2])
@@ -281,7 +286,7 @@ def add_throw_controllers(builder, plan, *, design: TvlqrDesign | None = None,
 
 def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | None = None,
                         period: float | None = None, u_max: float | None = None,
-                        builder_hook=None):
+                        builder_hook=None, plant_params: HoopParams | None = None):
     """The Task-2 closed loop: `HoopPlant` with the throw / balance controllers and the supervisor.
 
     The plant's rolling state (from the ``rolling_state`` selector) feeds both controllers, its
@@ -294,6 +299,8 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
         As in `add_throw_controllers`.
     builder_hook : callable, optional
         ``builder_hook(builder, parts)`` called before ``Build`` (e.g. `drake_hoop.viz.attach_meshcat`).
+    plant_params : HoopParams, optional
+        As in `build_loop_diagram`.
 
     Returns
     -------
@@ -303,7 +310,7 @@ def build_throw_diagram(plan, *, feedback: bool = True, design: TvlqrDesign | No
     """
     check_plan(plan)
     builder = DiagramBuilder()
-    plant, selector = add_plant_and_selector(builder, plan.params)
+    plant, selector = add_plant_and_selector(builder, plant_params or plan.params)
     added = add_throw_controllers(builder, plan, design=design, period=period, u_max=u_max,
                                   feedback=feedback)
     for port in added.pop("state_inputs"):
@@ -391,7 +398,8 @@ def judge_throw(trajectory: HybridTrajectory, plan) -> tuple[bool, str, dict]:
 
 def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
               design: TvlqrDesign | None = None, period: float | None = None,
-              u_max: float | None = None, builder_hook=None):
+              u_max: float | None = None, builder_hook=None,
+              plant_params: HoopParams | None = None):
     """Simulate Task 2's closed loop (throw, flight, landing, balancing) on the hybrid plant.
 
     Parameters
@@ -404,7 +412,7 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
         Initial rolling state; rest at the bottom (the plan's x*(0)) by default.
     t_final : float
         End time, s.
-    design, period, u_max, builder_hook
+    design, period, u_max, builder_hook, plant_params
         As in `build_throw_diagram`.
 
     Returns
@@ -416,7 +424,8 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
     x0 = _initial_state(plan, x0)
     t_final = check_positive("t_final", t_final, allow_zero=True)
     diagram, parts = build_throw_diagram(plan, feedback=feedback, design=design, period=period,
-                                         u_max=u_max, builder_hook=builder_hook)
+                                         u_max=u_max, builder_hook=builder_hook,
+                                         plant_params=plant_params)
     supervisor = parts["supervisor"]
     signals = {"u": supervisor.GetOutputPort("hoop_acceleration"),
                "active": supervisor.GetOutputPort("active")}
