@@ -33,7 +33,7 @@ __all__ = ["DriveExperiment", "DriveIdentification", "simulate_drive_experiment"
 class DriveExperiment:
     """The record of a drive identification run.
 
-    Attributes
+    Parameters
     ----------
     t : ndarray
         Tick times k T, s.
@@ -61,7 +61,7 @@ class DriveExperiment:
 class DriveIdentification:
     """The result of `identify_drive`.
 
-    Attributes
+    Parameters
     ----------
     estimates : dict of str to dict
         ``time_constant`` (s) and ``gain``: each ``value`` and ``standard_error``.

@@ -104,6 +104,12 @@ def spin_angle(theta, psi, coeffs: RollingCoefficients):
 
     Paper spin, (15c) / (21c): ``s k (theta - psi)``. No-slip spin: the ball's inertial angle
     ``s (k theta - (k - s) psi) = s k (theta - psi) + psi``, whose rate is `spin_rate`.
+    Parameters
+    ----------
+    theta, psi : scalar
+        The hoop's and the ball's angles, rad.
+    coeffs : RollingCoefficients
+        The hoop's coefficients (with the spin model).
     """
     phi = coeffs.side * coeffs.k * (theta - psi)
     return phi if coeffs.spin == "paper" else phi + psi
@@ -114,6 +120,12 @@ def spin_rate(theta_dot, psi_dot, coeffs: RollingCoefficients):
 
     Paper spin, (15d) / (21d): ``s ((k + s) theta_dot - k psi_dot)``; no-slip spin:
     ``s (k theta_dot - (k - s) psi_dot)``. It is the constant spin of the following free flight.
+    Parameters
+    ----------
+    theta_dot, psi_dot : scalar
+        The hoop's and the ball's rates, rad/s.
+    coeffs : RollingCoefficients
+        The hoop's coefficients (with the spin model).
     """
     return coeffs.side * (coeffs.spin_theta * theta_dot - coeffs.spin_psi * psi_dot)
 
@@ -143,6 +155,12 @@ def touchdown_psi_dot(psi_dot_flight, theta_dot, phi_dot, coeffs: RollingCoeffic
     ``psi_dot+ = psi_dot- + theta_dot - s phi_dot / k``: the polar rate of the flight plus the
     rate implied by the ball's spin (the paper's bookkeeping; it is not the identity for a flight
     of zero length, docs/modelling.md, "Resets"). The formula is the same for either spin model.
+    Parameters
+    ----------
+    psi_dot_flight, theta_dot, phi_dot : float
+        The flight's polar rate at the touchdown, the hoop's speed and the flight's spin, rad/s.
+    coeffs : RollingCoefficients
+        The hoop's coefficients (with the spin model).
     """
     return psi_dot_flight + theta_dot - coeffs.side * phi_dot / coeffs.k
 
@@ -156,6 +174,12 @@ def touchdown_psi_dot_no_slip(psi_dot_flight, theta_dot, phi_dot, coeffs: Rollin
     while rolling). Solving for the rolling state gives ``psi_dot+ = (I A theta_dot - s I phi_dot
     + m Rb rho psi_dot-) / (I B + m Rb rho)``. Unlike the paper's map it is the identity for a
     flight of zero length.
+    Parameters
+    ----------
+    psi_dot_flight, theta_dot, phi_dot : float
+        The flight's polar rate at the touchdown, the hoop's speed and the flight's spin, rad/s.
+    coeffs : RollingCoefficients
+        The hoop's coefficients (with the spin model).
     """
     c = coeffs
     orbit = c.m * c.Rb * c.rho

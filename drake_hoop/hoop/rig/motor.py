@@ -253,7 +253,21 @@ def make_speed_command(kind: str = "exact", *, period: float = 0.02,
     """The speed command ``kind`` (`SPEED_COMMANDS`): ``"exact"``, `SpeedCommandIntegrator`;
     ``"euler"``, `EulerSpeedCommand` at ``period`` (with ``command_changes``); either clipped
     at ``max_speed`` (on its state or its output, ``speed_clip``), u limited to ``u_limit``
-    first."""
+    first.
+
+    Parameters
+    ----------
+    kind : {"exact", "euler"}
+    period : float
+        The Euler staircase's period, s.
+    max_speed : float, optional
+        Clip of the command, rad/s.
+    command_changes : sequence of float
+        `EulerSpeedCommand`'s ``command_changes``.
+    speed_clip : {"state", "output"}
+    u_limit : float, optional
+        rad/s^2.
+    """
     kind = check_choice("speed_command", kind, SPEED_COMMANDS)
     if kind == "exact":
         return SpeedCommandIntegrator(max_speed=max_speed, speed_clip=speed_clip, u_limit=u_limit)

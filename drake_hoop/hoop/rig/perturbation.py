@@ -27,6 +27,17 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
     is also off, drawn after all of those (``calibration_error``: centre errors normal with
     ``calibration`` px standard deviation, a tilt error of ``calibration`` mrad and a scale
     error of ``calibration`` / 1000, both normal); 0 (the default) draws none.
+
+    Parameters
+    ----------
+    seed, trial : int
+        The campaign's seed and the trial's index.
+    mismatch : float
+        Relative parameter spread.
+    dropout_probability : float
+        Probability of a dropped frame.
+    calibration : float
+        Spread of the homography's error (0: none).
     """
     rng = np.random.default_rng((int(seed), int(trial)))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
@@ -51,7 +62,17 @@ def perturbed_config(base: RigConfig, model: HoopParams, p: dict) -> RigConfig:
     The true c_o is the model's outer gravity coefficient (its ``c_o``, or m g (Ro - Rb))
     times ``p["c_o_factor"]`` (1 if absent). With ``base.truth_spin`` the truth is ``model``
     under that spin model (`HoopParams.with_spin`) before the factors. A drawn
-    ``calibration_error`` becomes the camera's."""
+    ``calibration_error`` becomes the camera's.
+
+    Parameters
+    ----------
+    base : RigConfig
+        The unperturbed settings.
+    model : HoopParams
+        The controllers' model.
+    p : dict
+        A `draw_perturbation` result.
+    """
     if base.truth_spin is not None:  # the other model's own c_o is the one perturbed
         model = model.with_spin(base.truth_spin)
     c_o = rolling_coefficients(model, Hoop.OUTER).c * p.get("c_o_factor", 1.0)
