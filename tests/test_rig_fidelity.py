@@ -155,3 +155,35 @@ def test_the_calibration_draw_is_off_by_default_and_leaves_the_other_draws_alone
     assert {k: drawn[k] for k in plain} == plain
     config = perturbed_config(RigConfig(), HoopParams(), drawn)
     assert config.calibration_error == tuple(drawn["calibration_error"])
+
+
+def test_the_robustness_options_set_the_identified_rig_and_the_spins():
+    from drake_hoop.app.campaign import settings_from_args
+    from drake_hoop.app.cli import build_parser
+
+    args = build_parser().parse_args(["robustness", "task2", "--rig", "identified",
+                                      "--truth-spin", "physical", "--model-spin", "physical",
+                                      "--dropout-probability", "0", "--calibration", "0.5"])
+    args.kind = "robustness"
+    settings = settings_from_args(args)
+    assert settings.model == "identified" and settings.model_spin == "physical"
+    assert settings.hardware["truth_spin"] == "physical"
+    assert settings.hardware["pixel_rounding"] == "floor"
+    assert settings.dropout_probability == 0.0 and settings.calibration == 0.5
+    assert settings.model_params() == HoopParams.identified(spin="physical")
+    config = RigConfig(**settings.hardware)
+    assert config.speed_clip == "output" and config.truth_spin == "physical"
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["robustness", "task1", "--rig", "bogus"], "--rig: invalid choice"),
+    (["robustness", "task1", "--truth-spin", "sticky"], "--truth-spin: invalid choice"),
+    (["task1", "--rig", "bogus"], "--rig: invalid choice"),
+])
+def test_bad_fidelity_options_are_one_line_errors(argv, says, capsys):
+    from drake_hoop.app.cli import main
+
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    assert says in capsys.readouterr().err
