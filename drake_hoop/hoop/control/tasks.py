@@ -22,7 +22,8 @@ import math
 from typing import ClassVar
 
 from .controllers import make_loop_controller
-from .lqr import TvlqrDesign, design_loop_tvlqr, design_throw_tvlqr
+from .lqr import TvlqrDesign, design_loop_tvlqr
+from .sampled_lqr import design_throw_tvlqr
 from .loops import add_throw_controllers, judge_loop, judge_throw, run_loop, run_throw
 from ..planning.plans import plan_loop, plan_swing, plan_throw
 from .swing import judge_swing, plan_peak, swing_summary
@@ -39,6 +40,14 @@ LOOP_REST_RATE = 0.3
 
 def loop_at_rest(trajectory, rest_rate: float = LOOP_REST_RATE) -> tuple[bool, str]:
     """Whether a Task-1 run ends with the ball at rest: |psi_dot| at its last sample <= rest_rate.
+
+    Parameters
+    ----------
+    trajectory : HybridTrajectory
+        The run's record (its ``psi_dot`` column).
+    rest_rate : float, optional
+        The largest |psi_dot| at the end that counts as at rest, rad/s (``LOOP_REST_RATE``, 0.3, by
+        default).
 
     Returns
     -------

@@ -4,7 +4,7 @@
 The task's balancing LQR is designed in continuous time and sampled every T. On the rig its u is
 held for T, the motor follows its speed command with a first-order lag, and the Euler staircase
 steps the command only at the next tick. `DriveBalancer` applies
-`drake_hoop.hoop.lqr.design_drive_balance_lqr`, designed on exactly that sampled drive: it keeps
+`drake_hoop.hoop.control.sampled_lqr.design_drive_balance_lqr`, designed on exactly that sampled drive: it keeps
 the drive's states the design feeds back (the motor's lag e behind its command and, for the
 staircase, the pending step p = T u_{k-1}) as a model driven by the commands actually sent, and
 takes the ball's state from the EKF's delay-compensated estimate.
@@ -18,7 +18,7 @@ import numpy as np
 
 from ...checks import check_instance, check_positive
 from ..model.dynamics import wrap_angle
-from ..control.lqr import DriveBalanceDesign
+from ..control.sampled_lqr import DriveBalanceDesign
 from ..model.plant import Mode
 from .applied import AppliedCommand
 from .camera import tick_index
@@ -34,6 +34,21 @@ def drive_lag_step(lag: float, pending: float, u: float, period: float, tau: flo
     Exact integral: e' = u tau + (e - u tau) exp(-T / tau) (the first-order lag under a ramp),
     p' = 0. Euler staircase: the command steps by p at the tick and is then held,
     e' = (e + p) exp(-T / tau), and the next step is p' = T u.
+
+    Parameters
+    ----------
+    lag : float
+        The motor's lag e = theta_dot_des - theta_dot behind its speed command at this tick, rad/s.
+    pending : float
+        The staircase's pending step p = T u_{k-1} at this tick, rad/s (0 for the exact integral).
+    u : float
+        The command sent over the period, rad/s^2.
+    period : float
+        The tick period T, s.
+    tau : float
+        The motor's time constant, s.
+    staircase : bool
+        True for the Euler staircase speed command, False for the exact integral.
     """
     decay = math.exp(-period / tau)
     if staircase:

@@ -12,7 +12,7 @@ from ..model.params import SPIN_MODELS, HoopParams
 from ..control.tasks import LoopTask, ThrowTask
 from .camera import (DEFAULT_PIXEL_NOISE, DEFAULT_PIXEL_SIZE, check_blackout,
                      check_pixel_rounding, image_homography)
-from .estimation import FLIGHT_MODELS
+from .ekf import FLIGHT_MODELS
 from .motor import (DEFAULT_MOTOR_MAX_ACCELERATION, DEFAULT_MOTOR_TIME_CONSTANT, SPEED_CLIPS,
                     SPEED_COMMANDS, check_max_speed)
 from .safety import check_lost_ball_frames

@@ -45,7 +45,15 @@ SPEED_CLIPS = ("state", "output")
 
 
 def check_max_speed(name: str, value):
-    """Return ``value`` as a float > 0 (rad/s), or None (no limit); else raise `ValueError`."""
+    """Return ``value`` as a float > 0 (rad/s), or None (no limit); else raise `ValueError`.
+
+    Parameters
+    ----------
+    name : str
+        The value's name, used in the error message.
+    value : float or None
+        The speed limit, rad/s (> 0), or None for no limit.
+    """
     return None if value is None else check_positive(name, value)
 
 
@@ -257,16 +265,19 @@ def make_speed_command(kind: str = "exact", *, period: float = 0.02,
 
     Parameters
     ----------
-    kind : {"exact", "euler"}
-    period : float
-        The Euler staircase's period, s.
+    kind : {"exact", "euler"}, optional
+        Which speed command; ``"exact"`` by default.
+    period : float, optional
+        Update period T of the Euler command, s (0.02 by default); unused for ``"exact"``.
     max_speed : float, optional
-        Clip of the command, rad/s.
-    command_changes : sequence of float
-        `EulerSpeedCommand`'s ``command_changes``.
-    speed_clip : {"state", "output"}
+        Limit of the speed command, rad/s; None (the default) for no limit.
+    command_changes : sequence of float, optional
+        Times between the ticks at which the held u changes, s (Euler command only; none by
+        default).
+    speed_clip : {"state", "output"}, optional
+        Where the clip acts (`SPEED_CLIPS`; ``"state"`` by default).
     u_limit : float, optional
-        rad/s^2.
+        u limited to +-this before it is integrated, rad/s^2 (None: not).
     """
     kind = check_choice("speed_command", kind, SPEED_COMMANDS)
     if kind == "exact":

@@ -30,14 +30,17 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
 
     Parameters
     ----------
-    seed, trial : int
-        The campaign's seed and the trial's index.
-    mismatch : float
-        Relative parameter spread.
-    dropout_probability : float
-        Probability of a dropped frame.
-    calibration : float
-        Spread of the homography's error (0: none).
+    seed : int
+        The campaign's seed.
+    trial : int
+        The trial's index; with ``seed`` it seeds the draw, so each trial's perturbation is
+        reproducible on its own.
+    mismatch : float, optional
+        Relative parameter spread (0.05 by default: factors in [0.95, 1.05]).
+    dropout_probability : float, optional
+        Probability that the camera drops a frame (0.05 by default).
+    calibration : float, optional
+        Spread of the homography's error (0 by default: none drawn).
     """
     rng = np.random.default_rng((int(seed), int(trial)))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
@@ -67,11 +70,13 @@ def perturbed_config(base: RigConfig, model: HoopParams, p: dict) -> RigConfig:
     Parameters
     ----------
     base : RigConfig
-        The unperturbed settings.
+        The configuration to perturb (everything but the true plant, camera seed and dropout
+        probability is kept).
     model : HoopParams
-        The controllers' model.
+        The model the controller is designed on, around which the true plant is drawn.
     p : dict
-        A `draw_perturbation` result.
+        A `draw_perturbation` result (``I_factor``, ``b_factor``, ``Rb_factor``, optionally
+        ``c_o_factor``, ``camera_seed``, ``dropout_probability``).
     """
     if base.truth_spin is not None:  # the other model's own c_o is the one perturbed
         model = model.with_spin(base.truth_spin)
