@@ -152,6 +152,65 @@ PINNED = {
 }
 
 
+# docs/rig.md, "Spin model and the identified rig"
+SPIN_IDENT = ("simulate_hoop_experiment(HoopParams.identified(spin=\"physical\"), excitation, seed) "
+              "then identify_hoop(record, HoopParams.identified().replace(c_o=None))")
+SPIN_IDEAL = ("run_loop / run_throw (plant_params: the no-slip truth drawn by draw_perturbation(0, i, "
+              "0.05, 0.0), i < 20), plans on HoopParams.identified(spin=...)")
+SPIN_RIG = "drake-hoop robustness task1|task2 --truth-spin physical [--model-spin physical] --trials 40|100 --workers 1"
+SPIN_PRESET = "the command in the row; seed 0"
+SPIN_ABLATION = ("run_rig on RigConfig.identified(truth_spin=\"physical\") with one change, the no-slip "
+                 "model, draw_perturbation(0, i, 0.05, 0.0), i < 12")
+PINNED["rig.md"] += [
+    ('| excitation, seed | I (1e-6 kg m^2) | b (1e-6 N m s) | c_o (N m) | psi residual std (mrad) |',
+     SPIN_IDENT),
+    ('| chirp, 0 | 1.095 +- 0.006 | 1.403 +- 0.009 | 0.02779 +- 0.00007 | 4.64 |',
+     SPIN_IDENT),
+    ('| chirp, 1 | 1.101 +- 0.006 | 1.412 +- 0.009 | 0.02786 +- 0.00006 | 4.41 |',
+     SPIN_IDENT),
+    ('| PRBS, 0 | 1.109 +- 0.008 | 1.415 +- 0.014 | 0.02798 +- 0.00009 | 4.63 |',
+     SPIN_IDENT),
+    ('| PRBS, 1 | 1.102 +- 0.007 | 1.417 +- 0.010 | 0.02787 +- 0.00007 | 4.40 |',
+     SPIN_IDENT),
+    ('| Task 1 | ideal | paper | success | 20/20 [0.84, 1.00] |',
+     SPIN_IDEAL),
+    ('| Task 1 | ideal | no-slip | success | 20/20 [0.84, 1.00] |',
+     SPIN_IDEAL),
+    ('| Task 2 | ideal | paper | falls off | 12/20 [0.39, 0.78] |',
+     SPIN_IDEAL),
+    ('| Task 2 | ideal | no-slip | success | 12/20 [0.39, 0.78] |',
+     SPIN_IDEAL),
+    ('| Task 1 | rig | paper | | 40/40 [0.91, 1.00] |',
+     SPIN_RIG),
+    ('| Task 1 | rig | no-slip | | 40/40 [0.91, 1.00] |',
+     SPIN_RIG),
+    ('| Task 2 | rig | paper | | 15/40 [0.24, 0.53] |',
+     SPIN_RIG),
+    ('| Task 2 | rig | no-slip | | 100/100 [0.96, 1.00] |',
+     SPIN_RIG),
+    ('| command | result | 95 % interval |',
+     SPIN_PRESET),
+    ('| `drake-hoop robustness task1 --rig identified --truth-spin physical --dropout-probability 0 --trials 200 --workers 1` | 199/200 | [0.972, 0.999] |',
+     SPIN_PRESET),
+    ('| `drake-hoop robustness task2 --rig identified --truth-spin physical --dropout-probability 0 --trials 40 --workers 1` | 1/40 | [0.004, 0.129] |',
+     SPIN_PRESET),
+    ('| the same with `--model-spin physical --trials 100` | 23/100 | [0.158, 0.322] |',
+     SPIN_PRESET),
+    ('| none | 3/12 |',
+     SPIN_ABLATION),
+    ('| u not limited before the Euler step | 3/12 |',
+     SPIN_ABLATION),
+    ("| clip on the integral's state (no windup) | 3/12 |",
+     SPIN_ABLATION),
+    ('| the default camera (0.4 mm/px, no rounding, no image edge) | 5/12 |',
+     SPIN_ABLATION),
+    ('| the exact integral instead of the Euler staircase | 12/12 |',
+     SPIN_ABLATION),
+    ("| the EKF predicts the hoop's speed through the drive's 10 ms lag (`estimator_motor_model=True`) | 12/12 |",
+     SPIN_ABLATION),
+]
+
+
 def _page(name: str) -> str:
     """The page's text with its whitespace (line breaks of the prose) made single spaces."""
     return " ".join((DOCS / name).read_text().split())

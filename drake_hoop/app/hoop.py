@@ -130,6 +130,10 @@ def _add_task_options(p) -> None:
     p.add_argument("--loop", type=_loop_choice, default="ideal", metavar="{ideal,rig}",
                    help="ideal: continuous full-state feedback; rig: also the sampled rig loop "
                         "of drake_hoop.hoop.rig (camera, EKF, motor) (default: ideal)")
+    p.add_argument("--rig", choices=("default", "identified"), default="default",
+                   help="with --loop rig: the default rig, or the identified rig "
+                        "(RigConfig.identified, planned on HoopParams.identified) "
+                        "(default: default)")
     p.add_argument("--meshcat", action="store_true",
                    help="watch the feedback run live in Meshcat (prints the URL)")
     p.add_argument("--quick", action="store_true",
