@@ -236,7 +236,9 @@ def test_ctrl_c_that_a_binding_swallows_still_ends_the_run_as_interrupted(tmp_pa
 
 def test_a_run_that_reaches_its_wall_time_budget_says_so_and_keeps_its_files(tmp_path,
                                                                                   run_cli):
-    code, err = run_cli(["drop", "--t-final", "60", "--max-wall-time", "0.2", "--out",
+    # A budget of 1 ms: the whole 60 s drop takes a few tenths of a second on a quiet machine, so a
+    # larger budget would make the test depend on the machine's speed.
+    code, err = run_cli(["drop", "--t-final", "60", "--max-wall-time", "0.001", "--out",
                          str(tmp_path)])
     assert code == 1
     assert len(err) == 1 and "wall-time budget reached" in err[0], err
