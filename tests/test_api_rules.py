@@ -67,11 +67,12 @@ def samples(loop_plan):
 
     import numpy as np
 
-    from drake_hoop.hoop.analysis.regions import balance_region
+    from drake_hoop.hoop.analysis.regions import balance_region, hold_region
 
     plant = H.HoopPlant(H.HoopParams())
     region = balance_region()
-    return {"region": region, "center": region.x_eq, "S": region.S, "rho": region.rho,
+    return {"region": region, "hold_region": hold_region(), "balance_region": region,
+            "throw_start": [0.0, 0.0, 0.0, 0.0], "throw_duration": 0.5, "center": region.x_eq, "S": region.S, "rho": region.rho,
             "rng": np.random.default_rng(0), "system": plant, "plant": plant, "design": H.LOOP.design(loop_plan),
             "trajectory": H.run_loop(loop_plan)[0], "lost_ball_frames": 5,
             "params": H.HoopParams(), "juggler.params": J.JugglerParams(),

@@ -450,51 +450,10 @@ def run_robustness_command(args) -> int:
 
 
 # -- options ------------------------------------------------------------------------------------
-def _bounded(convert, what, minimum, maximum):
-    """The argparse type of a ``convert``-ible value in [minimum, maximum] (NaN fails too)."""
-    bounds = f"[{minimum:g}, {maximum:g}]" if convert is float else f"[{minimum}, {maximum}]"
-
-    def parse(text):
-        try:
-            from ..checks import parse_integer, parse_real  # on use: --help stays light
-
-            value = (parse_real if convert is float else parse_integer)(text)
-        except ValueError:
-            value = None
-        if value is None or not minimum <= value <= maximum:
-            raise argparse.ArgumentTypeError(
-                f"expected {what} in {bounds}, got {text!r}")
-        return value
-
-    return parse
-
-
-def _scheduler(text):
-    """The argparse type of ``--scheduler``: a Dask address with a port in [1, 65535]."""
-    from ..campaign.runner import check_scheduler_address
-
-    try:
-        return check_scheduler_address(text)
-    except ValueError as err:
-        raise argparse.ArgumentTypeError(str(err).replace("scheduler must be", "expected")) from None
-
-
-def _integer(minimum, maximum):
-    return _bounded(int, "an integer", minimum, maximum)
-
-
-def _number(minimum, maximum):
-    return _bounded(float, "a number", minimum, maximum)
-
-
-def _list_of(item):
-    def parse(text):
-        parts = [p.strip() for p in text.split(",")]
-        if not text.strip() or any(not p for p in parts):
-            raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
-        return tuple(item(p) for p in parts)
-
-    return parse
+from .options import bounded_integer as _integer  # noqa: E402 - the option types
+from .options import bounded_number as _number  # noqa: E402
+from .options import list_of as _list_of  # noqa: E402
+from .options import scheduler as _scheduler  # noqa: E402
 
 
 def _add_cluster_options(p, trials_default) -> None:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["real", "integer"]
+__all__ = ["real", "integer", "bounded_integer", "bounded_number", "list_of", "scheduler"]
 
 
 def real(minimum: float | None = None, maximum: float | None = None):
@@ -62,3 +62,65 @@ def _check_range(value, minimum, maximum, text, what) -> None:
         high = "" if maximum is None else f" <= {maximum:g}"
         joint = " and" if low and high else ""
         raise argparse.ArgumentTypeError(f"expected {what}{low}{joint}{high}, got {text!r}")
+
+
+def _bounded(convert, what, minimum, maximum):
+    """The argparse type of a ``convert``-ible value in [minimum, maximum] (NaN fails too)."""
+    bounds = f"[{minimum:g}, {maximum:g}]" if convert is float else f"[{minimum}, {maximum}]"
+
+    def parse(text):
+        try:
+            from ..checks import parse_integer, parse_real  # on use: --help stays light
+
+            value = (parse_real if convert is float else parse_integer)(text)
+        except ValueError:
+            value = None
+        if value is None or not minimum <= value <= maximum:
+            raise argparse.ArgumentTypeError(
+                f"expected {what} in {bounds}, got {text!r}")
+        return value
+
+    return parse
+
+
+def scheduler(text):
+    """The argparse type of ``--scheduler``: a Dask address with a port in [1, 65535]."""
+    from ..campaign.runner import check_scheduler_address
+
+    try:
+        return check_scheduler_address(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err).replace("scheduler must be", "expected")) from None
+
+
+def bounded_integer(minimum, maximum):
+    """The argparse type of an integer in [``minimum``, ``maximum``].
+
+    Parameters
+    ----------
+    minimum, maximum : int
+        The bounds.
+    """
+    return _bounded(int, "an integer", minimum, maximum)
+
+
+def bounded_number(minimum, maximum):
+    """The argparse type of a number in [``minimum``, ``maximum``] (NaN fails too).
+
+    Parameters
+    ----------
+    minimum, maximum : float
+        The bounds.
+    """
+    return _bounded(float, "a number", minimum, maximum)
+
+
+def list_of(item):
+    """The argparse type of a comma-separated list of ``item`` values."""
+    def parse(text):
+        parts = [p.strip() for p in text.split(",")]
+        if not text.strip() or any(not p for p in parts):
+            raise argparse.ArgumentTypeError(f"expected a comma-separated list, got {text!r}")
+        return tuple(item(p) for p in parts)
+
+    return parse

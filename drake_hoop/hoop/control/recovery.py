@@ -36,12 +36,12 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, DiagramBuilder, EventStatus, LeafSystem
 
-from ...checks import check_positive
+from ...checks import check_duration, check_finite_number, check_positive
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import StationaryLqr, make_balance_controller
 from .delay import FeedbackDelay
 from .events import DUE_TOLERANCE, PushableHoopPlant, check_kinds, event_tick
-from .loops import IDEAL_SIMULATION, add_plant_and_selector
+from .loops import IDEAL_SIMULATION, MAX_LOOP_T_FINAL, add_plant_and_selector
 from .lqr import TvlqrDesign, check_plan, design_stationary_lqr
 from .sampled_lqr import design_throw_tvlqr
 from ..model.params import Hoop
@@ -187,7 +187,8 @@ class RecoverySupervisor(LeafSystem):
         self.balance_region = _check_region("balance_region", balance_region)
         self.throw_start = np.asarray(throw_start, dtype=float).reshape(4)
         self.throw_duration = check_positive("throw_duration", throw_duration)
-        self.feedforward = {"hold": float(hold_u_eq), "balance": float(balance_u_eq)}
+        self.feedforward = {"hold": check_finite_number("hold_u_eq", hold_u_eq),
+                            "balance": check_finite_number("balance_u_eq", balance_u_eq)}
         self.check_period = check_positive("check_period", check_period)
         self.release_grace = check_positive("release_grace", release_grace, allow_zero=True)
         self._inputs = {name: self.DeclareVectorInputPort(name, size) for name, size in
@@ -440,6 +441,7 @@ def run_recovery(plan, hold_region, balance_region, *, events=(), t_final: float
         its `recovery_summary`, and every event of the run at the time it took effect (what
         replays the run).
     """
+    t_final = check_duration("t_final", t_final, maximum=MAX_LOOP_T_FINAL)
     happened = [e for e in check_kinds(events, RECOVERY_EVENT_KINDS, "recovery loop")
                 if e.t <= t_final]
     happened = [type(e)(event_tick(e.t, check_period), e.kind, e.value) for e in happened]

@@ -48,6 +48,7 @@ def draw_perturbation(seed: int, trial: int, mismatch: float = 0.05,
     if mismatch >= 1.0:  # a factor 1 - mismatch must stay positive
         raise ValueError(f"mismatch must be in [0, 1), got {mismatch!r}")
     dropout_probability = check_probability("dropout_probability", dropout_probability)
+    calibration = check_positive("calibration", calibration, allow_zero=True)
     rng = np.random.default_rng((seed, trial))
     factors = rng.uniform(1 - mismatch, 1 + mismatch, size=3)
     camera_seed = int(rng.integers(0, 2**31 - 1))
