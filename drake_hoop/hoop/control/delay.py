@@ -17,7 +17,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from ...checks import check_positive
-from .events import DUE_TOLERANCE, MAX_LATENCY
+from .events import DUE_TOLERANCE, MAX_LATENCY, add_scheduled
 
 __all__ = ["FeedbackDelay"]
 
@@ -73,15 +73,13 @@ class FeedbackDelay(LeafSystem):
 
         Parameters
         ----------
-        context : Context
-            The delay's context.
-        t : float
+        context, t : Context, float
+            The delay's context, and the time from which the new latency holds, s.
         seconds : float
+            The new latency, s (at most `MAX_LATENCY`).
         """
         periods = self._periods(seconds)
-        pending = context.get_abstract_state(int(self._pending)).get_value()
-        context.get_mutable_abstract_state(int(self._pending)).set_value(
-            tuple(sorted((*pending, (float(t), periods)))))
+        add_scheduled(context, self._pending, (float(t), periods))
 
     def _buffer_of(self, context) -> np.ndarray:
         return context.get_discrete_state(int(self._buffer)).get_value()

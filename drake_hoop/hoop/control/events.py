@@ -37,7 +37,7 @@ from ..model.dynamics import leave_guard
 from ..model.plant import HoopPlant, HoopState, Mode
 
 __all__ = ["EVENT_FIELDS", "MAX_LATENCY", "Event", "parse_events", "check_kinds",
-           "event_tick", "PushableHoopPlant", "DUE_TOLERANCE"]
+           "event_tick", "add_scheduled", "PushableHoopPlant", "DUE_TOLERANCE"]
 
 #: Each kind's field (None: the kind has none).
 EVENT_FIELDS = {"push": "psi_dot", "latency": "seconds", "feedback": "on", "period": "T_r",
@@ -169,6 +169,24 @@ def event_tick(t: float, check_period: float) -> float:
     return math.ceil(t / check_period - 1e-6) * check_period
 
 
+def add_scheduled(context, state_index, entry: tuple) -> None:
+    """Add ``entry`` to the schedule kept in an abstract state of ``context``: a tuple of
+    entries ``(t, ...)``, sorted (by time first).
+
+    Parameters
+    ----------
+    context : Context
+        The scheduling system's context.
+    state_index : AbstractStateIndex
+        The abstract state that holds the schedule.
+    entry : tuple
+        The new entry, its time (s) first.
+    """
+    index = int(state_index)
+    pending = context.get_abstract_state(index).get_value()
+    context.get_mutable_abstract_state(index).set_value(tuple(sorted((*pending, entry))))
+
+
 class PushableHoopPlant(HoopPlant):
     """The `HoopPlant` with pushes: psi_dot += delta at scheduled times.
 
@@ -202,12 +220,12 @@ class PushableHoopPlant(HoopPlant):
         context : Context
             The plant's context.
         t : float
+            The time of the push, s (>= 0).
         psi_dot : float
+            The push: the step of the ball's rate psi_dot, rad/s.
         """
         push = (check_positive("t", t, allow_zero=True), check_finite_number("psi_dot", psi_dot))
-        pending = context.get_abstract_state(int(self._pending)).get_value()
-        context.get_mutable_abstract_state(int(self._pending)).set_value(
-            tuple(sorted((*pending, push))))
+        add_scheduled(context, self._pending, push)
 
     def pending_pushes(self, context) -> tuple:
         """The pushes not yet applied, ((t, delta), ...)."""

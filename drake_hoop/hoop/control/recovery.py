@@ -40,7 +40,7 @@ from ...checks import check_duration, check_finite_number, check_positive
 from ...hybrid import HybridTrajectory, simulate_hybrid
 from .controllers import StationaryLqr, make_balance_controller
 from .delay import FeedbackDelay
-from .events import DUE_TOLERANCE, PushableHoopPlant, check_kinds, event_tick
+from .events import DUE_TOLERANCE, PushableHoopPlant, add_scheduled, check_kinds, event_tick
 from .loops import IDEAL_SIMULATION, MAX_LOOP_T_FINAL, add_plant_and_selector
 from .lqr import TvlqrDesign, check_plan, design_stationary_lqr
 from .sampled_lqr import design_throw_tvlqr
@@ -221,18 +221,17 @@ class RecoverySupervisor(LeafSystem):
         return lambda context, output: output.SetAtIndex(0, self._memory_of(context)[index])
 
     def schedule_feedback(self, context, t: float, on: bool) -> None:
-        """Switch the feedback on or off at the first check at or after ``t``.
+        """Switch the feedback on or off at the first check (every ``check_period`` s) at or
+        after ``t``.
 
         Parameters
         ----------
         context : Context
             The supervisor's context.
-        t : float
-        on : bool
+        t, on : float, bool
+            The time, s, and the feedback from then on (True: on, False: off).
         """
-        pending = context.get_abstract_state(int(self._pending)).get_value()
-        context.get_mutable_abstract_state(int(self._pending)).set_value(
-            tuple(sorted((*pending, (float(t), "feedback", bool(on))))))
+        add_scheduled(context, self._pending, (float(t), "feedback", bool(on)))
 
     def schedule_stop(self, context, t: float) -> None:
         """End the run (a termination) at the first check at or after ``t``.
@@ -243,9 +242,7 @@ class RecoverySupervisor(LeafSystem):
             The supervisor's context.
         t : float
         """
-        pending = context.get_abstract_state(int(self._pending)).get_value()
-        context.get_mutable_abstract_state(int(self._pending)).set_value(
-            tuple(sorted((*pending, (float(t), "stop", None)))))
+        add_scheduled(context, self._pending, (float(t), "stop", None))
 
     # -- the law in use ---------------------------------------------------------------------
     def _select(self, context):
