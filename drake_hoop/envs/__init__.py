@@ -31,31 +31,13 @@ for _env_id, (_entry_point, _kwargs) in ENV_IDS.items():
                            disable_env_checker=False)
 
 
-def baseline_policy(env):
-    """The task's own controller as ``policy(observation) -> action`` (see
-    `drake_hoop.envs.baselines.baseline_policy`)."""
-    from .baselines import baseline_policy as make
-
-    return make(env)
-
-
-def random_policy(env, seed=None):
-    """Uniform random actions from ``env``'s action space (see
-    `drake_hoop.envs.baselines.random_policy`).
-
-    Parameters
-    ----------
-    env : gymnasium.Env
-    seed : int, optional
-        Seed of the action space's generator.
-    """
-    from .baselines import random_policy as make
-
-    return make(env, seed)
-
-
 def __getattr__(name):
-    # The environment classes load Drake and the models: only when asked for.
+    # The environment classes and the policies (`drake_hoop.envs.baselines`) load Drake and the
+    # models: only when asked for.
+    if name in ("baseline_policy", "random_policy"):
+        from . import baselines
+
+        return getattr(baselines, name)
     if name == "HoopEnv":
         from .hoop import HoopEnv
 

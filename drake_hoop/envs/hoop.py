@@ -21,6 +21,7 @@ from pydrake.systems.framework import DiagramBuilder
 from ..checks import (check_choice, check_finite_vector, check_integer, check_positive,
                       check_probability)
 from ..hybrid import HybridTrajectory
+from .frames import FrameCanvas
 from .record import EpisodeRecord
 from ..hoop import LOOP, OUTPUT_NAMES, THROW, HoopPlant, Mode
 from ..hoop.model.dynamics import wrap_angle
@@ -154,7 +155,7 @@ class HoopEnv(gymnasium.Env):
         self._campaign_seed, self._trial = None, -1
         self._reset_listeners = []
         self._episode = EpisodeRecord(OUTPUT_NAMES)
-        self._figure = None
+        self._canvas = FrameCanvas((3, 3), dpi=80)
 
     # -- the diagram ---------------------------------------------------------------------------
     def _loop(self, latency: int):
@@ -339,29 +340,20 @@ class HoopEnv(gymnasium.Env):
         Meshcat view is drawn while the steps run (nothing to do here); None otherwise."""
         if self.render_mode != "rgb_array":
             return None
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
         from ..hoop.analysis.figures import MODE_COLORS, draw_hoops
 
-        if self._figure is None:
-            self._figure = Figure(figsize=(3, 3), dpi=80)
-            FigureCanvasAgg(self._figure)
-        fig = self._figure
-        fig.clear()
-        ax = fig.add_axes((0, 0, 1, 1))
+        ax = self._canvas.axes((0, 0, 1, 1))
         x = self.plant.output_vector(self._plant_context)
         mode = Mode(self.plant.mode_of(self._plant_context))
         draw_hoops(ax, self.plant.params, x[0])
         ax.add_patch(_circle((x[4] * math.sin(x[2]), -x[4] * math.cos(x[2])),
                              self.plant.params.Rb, MODE_COLORS[mode]))
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        return self._canvas.pixels()
 
     def close(self):
         """Drop the diagrams and the figure."""
         self._loops.clear()
-        self._figure = None
+        self._canvas.close()
 
 
 def _circle(centre, radius, color):

@@ -24,6 +24,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from ..checks import check_choice, check_finite_vector, check_positive
 from ..hybrid import HybridTrajectory
+from .frames import FrameCanvas
 from .record import EpisodeRecord
 from ..juggler import (BouncingReference, JugglerMode, JugglerParams, JugglerPlant,
                        SampledTrackingController, consistent_post_impact_speed, impact_table)
@@ -115,7 +116,7 @@ class JugglerEnv(gymnasium.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float64)
         self._reset_listeners = []
         self._episode = EpisodeRecord(("x11", "x12", "x21", "x22"))
-        self._figure = None
+        self._canvas = FrameCanvas((2, 4), dpi=60)
         self._build()
 
     def _build(self):
@@ -274,15 +275,7 @@ class JugglerEnv(gymnasium.Env):
         drawn in Meshcat while the steps run; None otherwise."""
         if self.render_mode != "rgb_array":
             return None
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        if self._figure is None:
-            self._figure = Figure(figsize=(2, 4), dpi=60)
-            FigureCanvasAgg(self._figure)
-        fig = self._figure
-        fig.clear()
-        ax = fig.add_axes((0.1, 0.05, 0.8, 0.9))
+        ax = self._canvas.axes((0.1, 0.05, 0.8, 0.9))
         x = self.plant.recorded_vector(self._plant_context)
         ax.axvline(0.0, color="0.6", lw=2)  # the rod
         ax.fill_between([-0.03, 0.03], x[2] - 0.02, x[2], color="0.3")  # the piston
@@ -290,8 +283,7 @@ class JugglerEnv(gymnasium.Env):
         ax.set_xlim(-0.05, 0.05)
         ax.set_ylim(-0.05, self.params.x11_max)
         ax.axis("off")
-        fig.canvas.draw()
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        return self._canvas.pixels()
 
     def baseline(self) -> "JugglerBaseline":
         """The hybrid controller as a policy of this environment (`JugglerBaseline`)."""
@@ -299,7 +291,7 @@ class JugglerEnv(gymnasium.Env):
 
     def close(self):
         """Drop the figure."""
-        self._figure = None
+        self._canvas.close()
 
 
 class JugglerBaseline:
