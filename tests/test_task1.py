@@ -1,7 +1,6 @@
 """Task 1: the loop-the-loop plan, its TVLQR and the closed loop on the hybrid plant."""
 
 import dataclasses
-import json
 import math
 
 import numpy as np
@@ -26,25 +25,16 @@ from drake_hoop.hoop.planning.ocp import MODELS, rolling_model
 from drake_hoop.hoop.planning.plans import LOOP_GUARD_MARGIN
 from drake_hoop.hoop.rig import RigConfig
 from drake_hoop.hoop.control.tasks import LOOP_REST_RATE
+from task_fixtures import task_command_summary, task_fixtures
 
 OUTER = rolling_coefficients(HoopParams(), Hoop.OUTER)
 
 
-@pytest.fixture(scope="module")
-def plan(loop_plan):
-    return loop_plan
-
-
-@pytest.fixture(scope="module")
-def design(plan):
-    return design_loop_tvlqr(plan)
-
-
-@pytest.fixture(scope="module")
-def runs(plan, design, memo):
-    """Closed-loop runs shared by several tests: ``runs(feedback, psi0)``."""
-    return memo(lambda feedback, psi0: run_loop(plan, feedback=feedback, x0=[0, 0, psi0, 0],
-                                                design=design))
+#: ``runs(feedback, psi0)``: closed-loop runs shared by several tests.
+plan, design, runs = task_fixtures(
+    "loop_plan", design_loop_tvlqr,
+    lambda plan, design, feedback, psi0: run_loop(plan, feedback=feedback, x0=[0, 0, psi0, 0],
+                                                  design=design))
 
 
 # -- the plan ---------------------------------------------------------------------------------------
@@ -267,11 +257,7 @@ def test_sampled_controller_at_50_hz_still_completes(plan, design):
 
 @pytest.mark.slow
 def test_task1_command_writes_the_files(tmp_path):
-    assert main(["task1", "--out", str(tmp_path), "--quick"]) == 0
-    summary = json.loads((tmp_path / "task1.json").read_text())
-    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver"}
-    timings = json.loads((tmp_path / "timings.json").read_text())["task1.json"]
-    assert "solve_time_s" not in summary["plan"] and timings["plan"]["solve_time_s"] > 0
+    summary = task_command_summary("task1", tmp_path)
     for run in ("feedback", "feedforward"):
         assert set(summary[run]) >= {"completed_loop", "left_hoop", "final_error"}
     assert summary["feedback"]["completed_loop"]

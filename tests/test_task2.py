@@ -1,6 +1,5 @@
 """Task 2: release state, theta_dot_des, the throw plan, and the closed loop to the inner hoop."""
 
-import json
 import math
 
 import numpy as np
@@ -8,7 +7,6 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from drake_hoop.app.cli import main
 from drake_hoop.hoop import (
     HoopParams,
     Mode,
@@ -25,27 +23,18 @@ from drake_hoop.hoop.model.dynamics import leave_guard
 from drake_hoop.hoop.model.params import Hoop, rolling_coefficients
 from drake_hoop.hoop.model.simulate import simulate_hoop
 from drake_hoop.hoop.planning.throw import free_flight, free_flight_state, landing_psi_dot
+from task_fixtures import task_command_summary, task_fixtures
 
 PARAMS = HoopParams()
 OUTER = rolling_coefficients(PARAMS, Hoop.OUTER)
 
 
-@pytest.fixture(scope="module")
-def plan(throw_plan):
-    return throw_plan
-
-
-@pytest.fixture(scope="module")
-def design(plan):
-    return design_tvlqr(plan)
-
-
-@pytest.fixture(scope="module")
-def runs(plan, design, memo):
-    """Closed-loop runs ``runs(feedback, psi0)``, each 5 s past the predicted landing."""
-    return memo(lambda feedback, psi0: run_throw(plan, t_final=plan.landing.time + 5.0,
-                                                 x0=[0, 0, psi0, 0], feedback=feedback,
-                                                 design=design))
+#: ``runs(feedback, psi0)``: closed-loop runs, each 5 s past the predicted landing.
+plan, design, runs = task_fixtures(
+    "throw_plan", design_tvlqr,
+    lambda plan, design, feedback, psi0: run_throw(plan, t_final=plan.landing.time + 5.0,
+                                                   x0=[0, 0, psi0, 0], feedback=feedback,
+                                                   design=design))
 
 
 # -- release state and theta_dot_des ---------------------------------------------------------------
@@ -244,11 +233,7 @@ def test_balancing_lqr_treats_psi_and_psi_plus_2pi_alike(turns):
 
 @pytest.mark.slow
 def test_task2_command_writes_the_files(tmp_path):
-    assert main(["task2", "--out", str(tmp_path), "--quick"]) == 0
-    summary = json.loads((tmp_path / "task2.json").read_text())
-    assert set(summary["plan"]) >= {"Tf", "cost", "u_max", "knots", "solver"}
-    timings = json.loads((tmp_path / "timings.json").read_text())["task2.json"]
-    assert "solve_time_s" not in summary["plan"] and timings["plan"]["solve_time_s"] > 0
+    summary = task_command_summary("task2", tmp_path)
     assert set(summary["release"]) >= {"psi", "psi_dot", "theta_dot"}
     assert {"theta_dot_des", "predicted_landing", "closed_loop"} <= set(summary)
     assert summary["closed_loop"]["landed"] and summary["closed_loop"]["stayed_on_inner"]
