@@ -15,6 +15,17 @@ from .params import JugglerParams
 __all__ = ["friction_effect_figure", "tracking_figure", "bounce_figure", "zoom_figure", "piston_figure",
            "ramp_response_figure", "impact_error_figure", "sysid_figure"]
 
+#: The legends' place: outside the axes, at the upper right.
+_LEGEND = dict(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+
+
+def _label_time_plot(ax, ylabel: str, title: str) -> None:
+    """Label a plot over time: t (s) across, ``ylabel`` up, ``title``, and the legend outside."""
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(**_LEGEND)
+
 
 def friction_effect_figure(params: JugglerParams | None = None, period: float = 0.4,
                            n_bounces: int = 4):
@@ -44,10 +55,8 @@ def friction_effect_figure(params: JugglerParams | None = None, period: float = 
     ax.plot(t, ref, "r--", label="reference without friction")
     ax.plot(t, ball, "b-", label="ball with friction $a_{fu}$, $a_{fd}$")
     ax.plot(t, 0 * t, "k-.", label="piston")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("height (m)")
-    ax.set_title(f"Friction shortens each flight: {flight:.3f} s instead of {period:.3f} s (fig. 4)")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _label_time_plot(ax, "height (m)", f"Friction shortens each flight: {flight:.3f} s instead of "
+                                       f"{period:.3f} s (fig. 4)")
     return fig
 
 
@@ -68,10 +77,8 @@ def tracking_figure(run, title: str | None = None):
     ax.plot(tr.t, tr.signals["reference"][:, 0], "r--", label="reference $r_1$")
     ax.plot(tr.t, tr.column("x11"), "b-", label="ball $x_{11}$")
     ax.plot(tr.t, tr.column("x21"), "g-", lw=0.8, label="piston $x_{21}$")
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("height (m)")
-    ax.set_title(title or f"Tracking, T_r = {run.setup.period} s, {run.setup.layer} loop (fig. 7)")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _label_time_plot(ax, "height (m)", title or (f"Tracking, T_r = {run.setup.period} s, "
+                                                 f"{run.setup.layer} loop (fig. 7)"))
     return fig
 
 
@@ -96,14 +103,14 @@ def bounce_figure(run, thresholds: tuple = (-0.3, 0.3)):
     for level in thresholds:
         top.axhline(level, color="0.5", lw=0.6, ls=":")
     top.set_ylabel("V")
-    top.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    top.legend(**_LEGEND)
     bottom.step(tr.t, tr.signals["bounce_detected"][:, 0], where="post", lw=0.8,
                 label="outside the thresholds")
     for row in run.impacts:
         bottom.axvline(row["t"], color="r", lw=0.5, alpha=0.6)
     bottom.set_ylabel("detector")
     bottom.set_xlabel("t (s)")
-    bottom.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    bottom.legend(**_LEGEND)
     top.set_title(f"Bounce signal and detection, T_r = {run.setup.period} s (fig. 8; red: impacts)")
     return fig
 
@@ -131,10 +138,7 @@ def zoom_figure(run, n_impacts: int = 3):
     for i, t in enumerate(times):
         ax.axvline(t, color="0.6", lw=0.7)
         ax.annotate(f"impact {i + 1}", (t, ax.get_ylim()[1] * 0.9), fontsize=7, rotation=90)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("height (m)")
-    ax.set_title("Convergence in three impacts (fig. 9)")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _label_time_plot(ax, "height (m)", "Convergence in three impacts (fig. 9)")
     return fig
 
 
@@ -160,10 +164,7 @@ def piston_figure(run, params: JugglerParams | None = None):
     for y in (p.x21_min, p.x21_max):
         ax.axhline(1e3 * y, color="r", lw=0.8)
     ax.set_ylim(1e3 * p.x21_min * 2.5, 1e3 * p.x21_max * 2.5)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("height (mm)")
-    ax.set_title("Piston and its reference; red: the stroke (fig. 10)")
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    _label_time_plot(ax, "height (mm)", "Piston and its reference; red: the stroke (fig. 10)")
     return fig
 
 
@@ -189,7 +190,7 @@ def ramp_response_figure(pd_only: dict, with_pid: dict):
         axes[1, col].set_xlabel("t (s)")
     axes[0, 0].set_ylabel("position (mm)")
     axes[1, 0].set_ylabel("velocity (m/s)")
-    axes[0, 1].legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axes[0, 1].legend(**_LEGEND)
     return fig
 
 
