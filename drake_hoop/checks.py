@@ -84,10 +84,9 @@ def check_finite_vector(name: str, value, size: int | None = None) -> np.ndarray
 
     Parameters
     ----------
-    name : str
-        The argument's name, used in the message.
-    value : array_like
-        The value to check: real numbers only (no strings, bools or complex values).
+    name, value : str, array_like
+        As in `check_finite_number`, with ``value`` real numbers only (no strings, bools or
+        complex values).
     size : int, optional
         The required length.
     """
@@ -117,10 +116,9 @@ def check_matrix(name: str, value, size: int) -> np.ndarray:
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : array_like
-        The matrix to check; a single number is accepted when ``size`` is 1.
+    name, value : str, array_like
+        As in `check_finite_number`, with ``value`` the matrix; a single number is accepted
+        when ``size`` is 1.
     size : int
         The number of rows and columns required.
     """
@@ -143,10 +141,9 @@ def check_cost_weight(name: str, value, size: int, definite: bool = False) -> np
 
     Parameters
     ----------
-    name : str
-        The weight's name (e.g. ``"Q"``), used in the error message.
-    value : array_like
-        The weight matrix to check; a single number is accepted when ``size`` is 1.
+    name, value : str, array_like
+        The weight's name (e.g. ``"Q"``) for the error message, and the weight matrix; a
+        single number is accepted when ``size`` is 1.
     size : int
         The number of rows and columns required.
     definite : bool, optional
@@ -173,10 +170,8 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : object
-        The value to check: a real number (not a bool).
+    name, value : str, object
+        As in `check_finite_number`, with ``value`` a real number (not a bool).
     allow_zero : bool, optional
         Accept 0 too (the rule ``>= 0`` instead of ``> 0``); False by default.
     """
@@ -187,16 +182,29 @@ def check_positive(name: str, value, allow_zero: bool = False) -> float:
     return v
 
 
+def check_probability(name: str, value) -> float:
+    """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`.
+
+    Parameters
+    ----------
+    name, value : str, object
+        As in `check_finite_number`, with ``value`` a real number in [0, 1) (not a bool).
+    """
+    p = _real(name, value, "a number in [0, 1)")
+    if not (0.0 <= p < 1.0):
+        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+    return p
+
+
 def check_integer(name: str, value, minimum: int = 0, maximum: int | None = None) -> int:
     """Return ``value`` as an int if it is an integer in [``minimum``, ``maximum``] (not a bool),
     else raise `ValueError`.
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : object
-        The value to check: an int or numpy integer (a bool or a float such as 2.0 is refused).
+    name, value : str, object
+        As in `check_finite_number`, with ``value`` an int or numpy integer (a bool or a float
+        such as 2.0 is refused).
     minimum : int, optional
         The smallest allowed value; 0 by default.
     maximum : int or None, optional
@@ -216,10 +224,8 @@ def check_duration(name: str, value, maximum: float = MAX_SIMULATED_TIME,
 
     Parameters
     ----------
-    name : str
-        The argument's name, used in the message.
-    value : float
-        The duration, s.
+    name, value : str, float
+        As in `check_finite_number`, with ``value`` the duration, s.
     maximum : float
         Its upper bound (`MAX_SIMULATED_TIME` by default).
     allow_zero : bool
@@ -256,10 +262,8 @@ def check_bool(name: str, value) -> bool:
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : object
-        The value to check: a Python or numpy bool.
+    name, value : str, object
+        As in `check_finite_number`, with ``value`` a Python or numpy bool.
     """
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
@@ -271,10 +275,8 @@ def check_choice(name: str, value, choices):
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : object
-        The value to check.
+    name, value : str, object
+        The name for the error message, and the value to check.
     choices : iterable
         The allowed values; ``value`` must equal one of them and have the same type.
     """
@@ -290,10 +292,8 @@ def check_instance(name: str, value, types, allowed: str):
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : object
-        The value to check.
+    name, value : str, object
+        As in `check_choice`: the name for the message and the value to check.
     types : type or tuple of type
         The allowed types, as for `isinstance`.
     allowed : str
@@ -310,10 +310,8 @@ def check_instance_or_default(name: str, value, cls):
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : object or None
-        The value to check; None stands for the default ``cls()``.
+    name, value : str, object or None
+        As in `check_instance`; a None ``value`` stands for the default ``cls()``.
     cls : type
         The required class; it must be constructible without arguments.
     """
@@ -325,31 +323,14 @@ def check_sign(name: str, value) -> int:
 
     Parameters
     ----------
-    name : str
-        The argument's name, used in the message.
-    value : int
-        A direction: +1 or -1 (not a bool, not ``1.0``).
+    name, value : str, int
+        As in `check_finite_number`, with ``value`` a direction: +1 or -1 (not a bool, not
+        ``1.0``).
     """
     if (isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer))
             or value not in (1, -1)):
         raise ValueError(f"{name} must be +1 or -1, got {value!r} (an integer)")
     return int(value)
-
-
-def check_probability(name: str, value) -> float:
-    """Return ``value`` as a float if it is a probability in [0, 1), else raise `ValueError`.
-
-    Parameters
-    ----------
-    name : str
-        The value's name, used in the error message.
-    value : object
-        The value to check: a real number in [0, 1) (not a bool).
-    """
-    p = _real(name, value, "a number in [0, 1)")
-    if not (0.0 <= p < 1.0):
-        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
-    return p
 
 
 def coerce_float_fields(params, optional: tuple = ()) -> None:

@@ -49,10 +49,9 @@ def check_max_speed(name: str, value):
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : float or None
-        The speed limit, rad/s (> 0), or None for no limit.
+    name, value : str, float or None
+        As in `drake_hoop.checks.check_positive`, with ``value`` the speed limit, rad/s (> 0), or
+        None for no limit.
     """
     return None if value is None else check_positive(name, value)
 

@@ -22,11 +22,9 @@ def check_lost_ball_frames(name: str, value):
 
     Parameters
     ----------
-    name : str
-        The value's name, used in the error message.
-    value : int or None
-        Consecutive frames without a valid measurement that stop the motor (>= 1), or None for
-        no stop.
+    name, value : str, int or None
+        The name for the error message, and the count of consecutive frames without a valid
+        measurement that stop the motor (>= 1), or None for no stop.
     """
     return None if value is None else check_integer(name, value, minimum=1)
 
