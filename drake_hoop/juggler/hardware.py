@@ -80,11 +80,11 @@ class BounceSensor(LeafSystem):
     def __init__(self, *, gain: float = 2.0, ring_frequency: float = 150.0, decay: float = 0.008,
                  noise: float = 0.05, period: float = SAMPLE_PERIOD, seed: int = 0):
         super().__init__()
+        self.period = check_positive("period", period)
         self.gain = check_positive("gain", gain)
         self.ring_frequency = check_positive("ring_frequency", ring_frequency)
         self.decay = check_positive("decay", decay)
         self.noise = check_positive("noise", noise, allow_zero=True)
-        self.period = check_positive("period", period)
         self._table = _noise_table(seed)
         self._impacts_port = self.DeclareVectorInputPort("impacts", 3)
         self._index = self.DeclareDiscreteState(1)

@@ -460,11 +460,13 @@ def run_throw(plan, *, feedback: bool = True, x0=None, t_final: float = 6.0,
               design: TvlqrDesign | None = None, period: float | None = None,
               u_max: float | None = None, builder_hook=None,
               plant_params: HoopParams | None = None):
-    """Simulate Task 2's closed loop (throw, flight, landing, balancing) on the hybrid plant.
+    """Simulate Task 2's closed loop on the hybrid plant: the throw, the flight, the landing on
+    the inner hoop and the balancing there.
 
     Parameters
     ----------
     plan : PlannedThrow
+        The throw (`plan_throw`); its Tf sets the release window of `throw_simulation`.
     feedback : bool
         False: the nominal throw input alone until the ball leaves (FF), then coasting; the
         balancing LQR still takes over on landing.

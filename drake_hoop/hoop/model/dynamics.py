@@ -198,15 +198,13 @@ def touchdown_psi_dot_no_slip(psi_dot_flight, theta_dot, phi_dot, coeffs: Rollin
 
     Parameters
     ----------
-    psi_dot_flight : float
-        The ball centre's polar rate psi_dot just before touchdown, rad/s.
-    theta_dot : float
-        The hoop's rate at touchdown, rad/s.
+    psi_dot_flight, theta_dot : float
+        As in `touchdown_psi_dot`: the polar rate just before touchdown and the hoop's rate, rad/s.
     phi_dot : float
         The ball's inertial spin rate in flight, rad/s.
     coeffs : RollingCoefficients
-        The coefficients of the hoop the ball lands on (``side``, ``k``, ``rho``, the spin model's A and B and the ball's
-        ``I``, ``m``, ``Rb``).
+        The coefficients of the hoop the ball lands on (``side``, ``k``, ``rho``, the spin model's
+        A and B and the ball's ``I``, ``m``, ``Rb``).
     """
     c = coeffs
     orbit = c.m * c.Rb * c.rho

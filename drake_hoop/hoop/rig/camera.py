@@ -75,10 +75,8 @@ def at_tick(t: float, period: float) -> bool:
 
     Parameters
     ----------
-    t : float
-        The time, s.
-    period : float
-        The tick period T, s.
+    t, period : float
+        The time and the tick period T, s, as in `tick_index`.
     """
     return t / period - tick_index(t, period) < _TICK_SLACK
 
