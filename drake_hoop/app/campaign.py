@@ -494,14 +494,17 @@ def _add_mismatch_option(p) -> None:
     add_hidden_alias(p, "--param-spread", "mismatch", type=_number(0.0, MAX_SPREAD))
 
 
+#: ``drake-hoop campaign``: its line in ``drake-hoop --help`` and its own description.
+CAMPAIGN_SUMMARY = 'many seeded trials on a Dask cluster (local or --scheduler), resumable'
+CAMPAIGN_DESCRIPTION = """\
+Run a campaign of seeded trials on a Dask cluster (a local one, or the cluster of --scheduler),
+store each trial in trials.csv as it finishes, and write campaign.json and campaign.png;
+rerunning the same command into the same --out computes only the missing trials."""
+
+
 def register(subparsers) -> None:
     """Add ``campaign robustness|latency|spread|juggle`` to the ``drake-hoop`` subcommands."""
-    p = subparsers.add_parser(
-        "campaign", help="many seeded trials on a Dask cluster (local or --scheduler), resumable",
-        description="Run a campaign of seeded trials on a Dask cluster (a local one, or the "
-                    "cluster of --scheduler), store each trial in trials.csv as it finishes, and "
-                    "write campaign.json and campaign.png; rerunning the same command into the "
-                    "same --out computes only the missing trials.")
+    p = subparsers.add_parser("campaign", help=CAMPAIGN_SUMMARY, description=CAMPAIGN_DESCRIPTION)
     kinds = p.add_subparsers(dest="kind", required=True, metavar="KIND",
                              parser_class=type(p))
     r = kinds.add_parser("robustness", help="the task through the rig loop: noise, dropped "

@@ -430,14 +430,17 @@ def run_demo(args) -> int:
     return 0
 
 
+#: ``drake-hoop demo``: its line in ``drake-hoop --help`` and its own description.
+DEMO_SUMMARY = 'run the full demo and write OUT/index.html'
+DEMO_DESCRIPTION = """\
+Run the drop, Task 1 and Task 2 (ideal and rig loops), the rig's robustness, the juggler and its
+system identification, each stage into its own folder of --out, and write one page, index.html,
+with their numbers, figures, Meshcat replays and diagrams."""
+
+
 def register(subparsers) -> None:
     """Add ``demo`` to ``subparsers``."""
-    p = subparsers.add_parser(
-        "demo", help="run the full demo and write OUT/index.html",
-        description="Run the drop, Task 1 and Task 2 (ideal and rig loops), the rig's "
-                    "robustness, the juggler and its system identification, each stage into "
-                    "its own folder of --out, and write one page, index.html, with their "
-                    "numbers, figures, Meshcat replays and diagrams.")
+    p = subparsers.add_parser("demo", help=DEMO_SUMMARY, description=DEMO_DESCRIPTION)
     add_out_option(p, "index.html and a folder per stage")
     p.add_argument("--quick", action="store_true",
                    help="short settings (also with DRAKE_HOOP_QUICK=1)")

@@ -100,14 +100,18 @@ def hoop_sysid(args) -> int:
     return 0
 
 
+#: ``drake-hoop hoop-sysid``: its line in ``drake-hoop --help`` and its own description.
+HOOP_SYSID_SUMMARY = 'hoop: identify I, b, c_o from a simulated rig run (chirp or PRBS)'
+HOOP_SYSID_DESCRIPTION = """\
+Simulate the rig's identification run (the rig's identified parameters as the truth, the hoop
+driven in speed mode, the camera at 50 Hz with pixel noise), fit I, b and c_o of (7) by output
+error, and write hoop_sysid.json, hoop_sysid.md and hoop_sysid.png."""
+
+
 def register(subparsers) -> None:
     """Add ``hoop-sysid`` to the ``drake-hoop`` command line."""
-    p = subparsers.add_parser(
-        "hoop-sysid", help="hoop: identify I, b, c_o from a simulated rig run (chirp or PRBS)",
-        description="Simulate the rig's identification run (the rig's identified parameters as "
-                    "the truth, the hoop driven in speed mode, the camera at 50 Hz with pixel "
-                    "noise), fit I, b and c_o of (7) by output error, and write hoop_sysid.json, "
-                    "hoop_sysid.md and hoop_sysid.png.")
+    p = subparsers.add_parser("hoop-sysid", help=HOOP_SYSID_SUMMARY,
+                              description=HOOP_SYSID_DESCRIPTION)
     p.add_argument("--excitation", choices=EXCITATIONS, default="chirp",
                    help="hoop acceleration excitation (default: chirp)")
     p.add_argument("--duration", type=real(), default=20.0,

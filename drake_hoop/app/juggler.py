@@ -244,15 +244,18 @@ def run_demo(out_dir, quick: bool = False) -> dict:
     return dict(summary=jsonable(summary), files=files)
 
 
+#: ``drake-hoop juggle``: its line in ``drake-hoop --help`` and its own description.
+JUGGLE_SUMMARY = 'juggler: closed-loop tracking run (the juggler paper)'
+JUGGLE_DESCRIPTION = """\
+Drop the ball onto the 1-DOF juggler and track the bouncing reference of period --period with
+the hybrid controller of Tian, Koessler and Sanfelice for --n-periods periods; write juggle.json
+(every impact's errors, epsilon-tracking), juggle.npz (the record), the figures juggle_*.png and
+the replay juggle.html."""
+
+
 def register(subparsers) -> None:
     """Add ``juggle`` and ``sysid`` to the ``drake-hoop`` command line."""
-    p = subparsers.add_parser(
-        "juggle", help="juggler: closed-loop tracking run (the juggler paper)",
-        description="Drop the ball onto the 1-DOF juggler and track the bouncing reference of "
-                    "period --period with the hybrid controller of Tian, Koessler and Sanfelice "
-                    "for --n-periods periods; write juggle.json (every impact's errors, "
-                    "epsilon-tracking), juggle.npz (the record), the figures juggle_*.png and "
-                    "the replay juggle.html.")
+    p = subparsers.add_parser("juggle", help=JUGGLE_SUMMARY, description=JUGGLE_DESCRIPTION)
     p.add_argument("--period", type=real(), default=0.2,
                    help="reference period T_r, s, from 0.1 (then --delta below 0.1) up to the "
                         "period whose apex reaches the rod's top (default: 0.2)")

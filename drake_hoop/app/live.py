@@ -46,15 +46,18 @@ LATENCY_SLIDER = ("Camera latency (ms)", 0.0, 200.0, 10.0, 0.0)
 CHECK_PERIOD = 0.01
 
 
+#: ``drake-hoop live``: its line in ``drake-hoop --help`` and its own description.
+LIVE_SUMMARY = ('Task 2 that never gives up, live in the browser: push the ball, switch the '
+                'feedback, watch it recover')
+LIVE_DESCRIPTION = """\
+Run Task 2 as a loop that never gives up (hold, throw, balance, and after a fall catch and throw
+again) in real time in Meshcat, with buttons to push the ball, switch the feedback and stop, and
+a latency slider; write events.json (replays the run), live.npz and live.json."""
+
+
 def register(subparsers) -> None:
     """Add the ``live`` subcommand."""
-    p = subparsers.add_parser(
-        "live", help="Task 2 that never gives up, live in the browser: push the ball, switch "
-                     "the feedback, watch it recover",
-        description="Run Task 2 as a loop that never gives up (hold, throw, balance, and after "
-                    "a fall catch and throw again) in real time in Meshcat, with buttons to "
-                    "push the ball, switch the feedback and stop, and a latency slider; write "
-                    "events.json (replays the run), live.npz and live.json.")
+    p = subparsers.add_parser("live", help=LIVE_SUMMARY, description=LIVE_DESCRIPTION)
     p.add_argument("task", choices=("task2",), help="the loop to run live")
     p.add_argument("--events", default=None, metavar="FILE.json",
                    help="event list to apply, kinds push, feedback, latency, stop (default: "

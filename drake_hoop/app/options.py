@@ -14,42 +14,38 @@ __all__ = ["real", "integer", "bounded_integer", "bounded_number", "list_of", "s
 
 
 def real(minimum: float | None = None, maximum: float | None = None):
-    """The argparse type of a number.
+    """The argparse type of a number (no underscores: `drake_hoop.checks.parse_real`).
 
     Parameters
     ----------
     minimum, maximum : float, optional
         The bounds of the value, when given.
     """
-    def parse(text: str) -> float:
-        from ..checks import parse_real  # on use: --help stays light
-
-        try:
-            value = parse_real(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-        _check_range(value, minimum, maximum, text, "a number")
-        return value
-
-    return parse
+    return _parsed("parse_real", "a number", minimum, maximum)
 
 
 def integer(minimum: int | None = None, maximum: int | None = None):
-    """The argparse type of an integer.
+    """The argparse type of an integer (`drake_hoop.checks.parse_integer`).
 
     Parameters
     ----------
     minimum, maximum : int, optional
-        The bounds of the value, when given.
+        The bounds of the value, when given. Unlike `real`, which takes any number, it takes
+        whole numbers only: ``1.0`` and ``1_0`` are refused.
     """
-    def parse(text: str) -> int:
-        from ..checks import parse_integer  # on use: --help stays light
+    return _parsed("parse_integer", "an integer", minimum, maximum)
+
+
+def _parsed(parser: str, what: str, minimum, maximum):
+    """An argparse type: ``drake_hoop.checks.<parser>``, then the range check."""
+    def parse(text: str):
+        from .. import checks  # on use: --help stays light
 
         try:
-            value = parse_integer(text)
+            value = getattr(checks, parser)(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        _check_range(value, minimum, maximum, text, "an integer")
+            raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}") from None
+        _check_range(value, minimum, maximum, text, what)
         return value
 
     return parse
@@ -105,12 +101,13 @@ def bounded_integer(minimum, maximum):
 
 
 def bounded_number(minimum, maximum):
-    """The argparse type of a number in [``minimum``, ``maximum``] (NaN fails too).
+    """The argparse type of a number in [``minimum``, ``maximum``].
 
     Parameters
     ----------
     minimum, maximum : float
-        The bounds.
+        The bounds, both included; NaN, which compares false with either, is refused as out of
+        range, and so are infinities beyond them.
     """
     return _bounded(float, "a number", minimum, maximum)
 

@@ -71,14 +71,18 @@ def run_roa(args) -> int:
     return 0
 
 
+#: ``drake-hoop roa``: its line in ``drake-hoop --help`` and its own description.
+ROA_SUMMARY = 'certified regions of attraction (SOS) and the Task-1 funnel'
+ROA_DESCRIPTION = """\
+Certify a region of attraction of the balancing (inner hoop top) or the holding (outer hoop
+bottom) LQR by a sum-of-squares program, or search the funnel of Task 1's TVLQR, validate it by
+simulations of the hybrid plant, and write roa.json and roa_balance.png, roa_hold.png or
+funnel.png."""
+
+
 def register(subparsers) -> None:
     """Add the ``roa`` subcommand."""
-    p = subparsers.add_parser(
-        "roa", help="certified regions of attraction (SOS) and the Task-1 funnel",
-        description="Certify a region of attraction of the balancing (inner hoop top) or the "
-                    "holding (outer hoop bottom) LQR by a sum-of-squares program, or search the "
-                    "funnel of Task 1's TVLQR, validate it by simulations of the hybrid plant, "
-                    "and write roa.json and roa_balance.png, roa_hold.png or funnel.png.")
+    p = subparsers.add_parser("roa", help=ROA_SUMMARY, description=ROA_DESCRIPTION)
     p.add_argument("region", choices=("balance", "hold", "funnel"),
                    help="balance (inner hoop top), hold (outer hoop bottom) or funnel (Task 1)")
     add_out_option(p, "roa.json and the region's picture")

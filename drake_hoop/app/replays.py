@@ -73,21 +73,15 @@ def replay_hoop(trajectory, path, params=None, meshcat: Meshcat | None = None,
 
 def replay_juggler(t, state, reference, path, meshcat: Meshcat | None = None,
                    **scene_options) -> pathlib.Path:
-    """Write the standalone replay of a juggler run (`juggler_replay_html`) to ``path``.
+    """Write the standalone replay of a juggler run (`juggler_replay_html`) to ``path``; returns
+    the path.
 
     Parameters
     ----------
-    t, state, reference : array_like
-        As in `drake_hoop.viz.juggler_replay_html`.
+    t, state, reference, meshcat, **scene_options
+        As in `drake_hoop.viz.juggler_replay_html` (the scene options go to `JugglerScene`).
     path : str or Path
         The ``.html`` file to write.
-    meshcat : Meshcat, optional
-    **scene_options
-        Passed to `drake_hoop.viz.JugglerScene`.
-
-    Returns
-    -------
-    Path
     """
     path = _replay_path(path)
     scene_options.setdefault("title", f"{path.stem}: the juggler")

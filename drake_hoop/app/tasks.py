@@ -119,13 +119,9 @@ def run_rolling_rig(task_name: str, plan, args, out_dir) -> dict:
     Parameters
     ----------
     task_name : {"task1", "swing"}
-        The task (a key of `TASKS`).
-    plan : PlannedTrajectory
-        The task's plan.
-    args : argparse.Namespace or None
-        The parsed CLI arguments read by `rig_config_from_args`.
-    out_dir : str or Path
-        The output folder (created if needed).
+        The rolling task (a key of `TASKS`).
+    plan, args, out_dir
+        As in `run_task_rig`: the task's plan, the parsed CLI arguments, the output folder.
 
     Returns
     -------
