@@ -194,13 +194,20 @@ def test_a_rerun_keeps_the_record_of_the_runs_that_computed_trials():
 
 
 @pytest.mark.slow
-def test_a_campaign_rerun_adds_its_run_to_campaign_json(tmp_path):
+def test_a_campaign_rerun_adds_its_run_to_the_campaign_record(tmp_path):
+    # The runs are the campaign.json record's, kept in timings.json beside it (campaign.json
+    # itself is the same bytes on a rerun).
     argv = ["campaign", "juggle", "--periods", "0.2", "--n-periods", "2", "--trials", "2",
             "--workers", "1", "--out", str(tmp_path)]
+
+    def record():
+        return json.loads((tmp_path / "timings.json").read_text())["campaign.json"]
+
     assert main(argv) == 0
-    first = json.loads((tmp_path / "campaign.json").read_text())
+    first, table = record(), (tmp_path / "campaign.json").read_bytes()
     assert main(argv) == 0
-    again = json.loads((tmp_path / "campaign.json").read_text())
+    again = record()
+    assert (tmp_path / "campaign.json").read_bytes() == table
     assert len(again["runs"]) == 2 and again["runs"][0] == first["runs"][0]
     assert again["runs"][0]["computed"] == 2 and again["runs"][1]["computed"] == 0
     assert again["wall_s"] == first["wall_s"] > 0.01

@@ -7,15 +7,14 @@ Files in ``--out``:
   outputs). Rows are appended and flushed as trials finish, in the order they finish; a complete
   campaign leaves them sorted by trial. A partial last line (a crash mid-write) is dropped when
   the table is read.
-- ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the counts (trials
-  ``computed`` by this run and ``reused`` from the table), the success rate with its 95 % Wilson
-  interval overall and per sweep point, and ``runs``: one entry per run of the command into the
-  folder (start time, status, trials computed and reused, wall time, trials per second, the
-  workers); a rerun adds its entry and keeps the earlier ones. ``wall_s``, ``trials_per_second``
-  and ``workers`` sum up the runs that computed trials.
-  What measures the runs rather than the campaign (``runs``, trials ``computed`` and ``reused``,
-  wall time, trials per second, the cluster and its workers) is kept in ``timings.json``
-  (`drake_hoop.app.io.TIMING_KEYS`), so that a rerun's ``campaign.json`` is the same bytes.
+- ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the success rate
+  with its 95 % Wilson interval overall and per sweep point. What measures the runs rather than
+  the campaign is its record in ``timings.json`` (`drake_hoop.app.io.TIMING_KEYS`), so that a
+  rerun's ``campaign.json`` is the same bytes: the counts (trials ``computed`` by this run and
+  ``reused`` from the table), and ``runs``, one entry per run of the command into the folder
+  (start time, status, trials computed and reused, wall time, trials per second, the workers);
+  a rerun adds its entry and keeps the earlier ones, and ``wall_s``, ``trials_per_second`` and
+  ``workers`` sum up the runs that computed trials.
 - ``campaign.png``: success rate with its interval per sweep point.
 
 Nothing is written before the cluster answers (an unreachable scheduler leaves the folder
