@@ -38,21 +38,22 @@ def _needs_chromium():
 def _screenshot(html: pathlib.Path, png: pathlib.Path, profile: pathlib.Path,
                 budget_ms: int = 4000):
     """Load ``html`` in headless Chromium, let its animation run for ``budget_ms`` of virtual time."""
-    for attempt in range(2):
-        # A headless Chromium was once seen to hang at start-up in a full run (never alone): one
-        # retry with a fresh profile, so that a stuck browser start does not read as a bad page.
+    for attempt in range(3):
+        # A headless Chromium is seen to hang now and then at its first start on a machine (a
+        # healthy shot takes about 1.5 s): retries with a fresh profile, so that a stuck browser
+        # start does not read as a bad page, nor cost minutes.
         cmd = [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
                "--disable-dev-shm-usage", "--no-first-run", "--disable-background-networking",
                "--disable-component-update", "--disable-sync",
-               f"--user-data-dir={profile}{'_retry' if attempt else ''}", f"--screenshot={png}",
+               f"--user-data-dir={profile}_{attempt}", f"--screenshot={png}",
                f"--window-size={WINDOW},{WINDOW}", f"--virtual-time-budget={budget_ms}",
                html.resolve().as_uri()]
         try:
-            subprocess.run(cmd, check=True, timeout=90, stdin=subprocess.DEVNULL,
+            subprocess.run(cmd, check=True, timeout=30, stdin=subprocess.DEVNULL,
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             break
         except subprocess.TimeoutExpired:
-            if attempt:
+            if attempt == 2:
                 raise
     from PIL import Image
 
