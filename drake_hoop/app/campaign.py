@@ -7,15 +7,14 @@ Files in ``--out``:
   outputs). Rows are appended and flushed as trials finish, in the order they finish; a complete
   campaign leaves them sorted by trial. A partial last line (a crash mid-write) is dropped when
   the table is read.
-- ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the counts (trials
-  ``computed`` by this run and ``reused`` from the table), the success rate with its 95 % Wilson
-  interval overall and per sweep point, and ``runs``: one entry per run of the command into the
-  folder (start time, status, trials computed and reused, wall time, trials per second, the
-  workers); a rerun adds its entry and keeps the earlier ones. ``wall_s``, ``trials_per_second``
-  and ``workers`` sum up the runs that computed trials.
-  What measures the runs rather than the campaign (``runs``, trials ``computed`` and ``reused``,
-  wall time, trials per second, the cluster and its workers) is kept in ``timings.json``
-  (`drake_hoop.app.io.TIMING_KEYS`), so that a rerun's ``campaign.json`` is the same bytes.
+- ``campaign.json``: the settings, ``status`` (running, complete, interrupted), the success rate
+  with its 95 % Wilson interval overall and per sweep point. What measures the runs rather than
+  the campaign is its record in ``timings.json`` (`drake_hoop.app.io.TIMING_KEYS`), so that a
+  rerun's ``campaign.json`` is the same bytes: the counts (trials ``computed`` by this run and
+  ``reused`` from the table), and ``runs``, one entry per run of the command into the folder
+  (start time, status, trials computed and reused, wall time, trials per second, the workers);
+  a rerun adds its entry and keeps the earlier ones, and ``wall_s``, ``trials_per_second`` and
+  ``workers`` sum up the runs that computed trials.
 - ``campaign.png``: success rate with its interval per sweep point.
 
 Nothing is written before the cluster answers (an unreachable scheduler leaves the folder
@@ -494,14 +493,17 @@ def _add_mismatch_option(p) -> None:
     add_hidden_alias(p, "--param-spread", "mismatch", type=_number(0.0, MAX_SPREAD))
 
 
+#: ``drake-hoop campaign``: its line in ``drake-hoop --help`` and its own description.
+CAMPAIGN_SUMMARY = 'many seeded trials on a Dask cluster (local or --scheduler), resumable'
+CAMPAIGN_DESCRIPTION = """\
+Run a campaign of seeded trials on a Dask cluster (a local one, or the cluster of --scheduler),
+store each trial in trials.csv as it finishes, and write campaign.json and campaign.png;
+rerunning the same command into the same --out computes only the missing trials."""
+
+
 def register(subparsers) -> None:
     """Add ``campaign robustness|latency|spread|juggle`` to the ``drake-hoop`` subcommands."""
-    p = subparsers.add_parser(
-        "campaign", help="many seeded trials on a Dask cluster (local or --scheduler), resumable",
-        description="Run a campaign of seeded trials on a Dask cluster (a local one, or the "
-                    "cluster of --scheduler), store each trial in trials.csv as it finishes, and "
-                    "write campaign.json and campaign.png; rerunning the same command into the "
-                    "same --out computes only the missing trials.")
+    p = subparsers.add_parser("campaign", help=CAMPAIGN_SUMMARY, description=CAMPAIGN_DESCRIPTION)
     kinds = p.add_subparsers(dest="kind", required=True, metavar="KIND",
                              parser_class=type(p))
     r = kinds.add_parser("robustness", help="the task through the rig loop: noise, dropped "
