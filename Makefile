@@ -19,9 +19,10 @@ $(STAMP): pyproject.toml | $(PY)
 test: $(STAMP)
 	$(PY) -m pytest -q -n auto --dist loadfile
 
-# The quick loop to run after every change: everything but the tests marked slow.
+# The quick loop to run after every change: everything but the tests marked slow (including the
+# browser tests), one worker per core as in `make test`.
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow"
+	$(PY) -m pytest -q -m "not slow" -n auto --dist loadfile
 
 demo: $(STAMP)
 	$(VENV)/bin/drake-hoop demo --out $(OUT)

@@ -107,6 +107,7 @@ def _drop_with_visualizer(tmp_path, t_final=0.6):
     return params, trajectory, html
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_replay_draws_hoops_and_ball_in_chromium(tmp_path):
     _needs_chromium()
@@ -145,6 +146,7 @@ def test_replay_draws_hoops_and_ball_in_chromium(tmp_path):
     assert len(trace_modes) >= 2, f"trace shows only modes {trace_modes}"
 
 
+@pytest.mark.slow
 @pytest.mark.browser
 def test_juggler_replay_draws_piston_and_balls_in_chromium(tmp_path):
     _needs_chromium()
