@@ -64,7 +64,7 @@ def get_meshcat() -> Meshcat:
 
 
 def replay_meshcat() -> Meshcat:
-    """A second Meshcat of the process, used to make replay pages from records.
+    """A second Meshcat of the process, for making replay pages from records.
 
     Kept apart from `get_meshcat` so that writing replays after a live run does not replace the
     scene and the recording that the browser is showing.
