@@ -25,7 +25,6 @@ import json
 import math
 import signal
 import sys
-import time
 
 from .cli import add_out_option, print_summary, stage
 
@@ -119,6 +118,7 @@ class LiveControls:
     def __init__(self, meshcat, scene=None, realtime_rate: float | None = 1.0,
                  frame_period: float = 1 / 30):
         from ..hoop.control.events import Event
+        from ..viz import RealtimePacer
 
         self.meshcat, self.scene, self._event = meshcat, scene, Event
         self.realtime_rate, self.frame_period = realtime_rate, frame_period
@@ -129,7 +129,8 @@ class LiveControls:
         self.latency_ms = LATENCY_SLIDER[4]
         self.clicks = {name: 0 for name in BUTTONS}
         self.feedback_on, self.stopped, self.stop_requested = True, False, False
-        self.max_lag, self._wall_start, self._next_frame = 0.0, None, -math.inf
+        self.max_lag, self._next_frame = 0.0, -math.inf
+        self._pacer = RealtimePacer(realtime_rate) if realtime_rate is not None else None
         self.lag_time, self.lags = None, []
 
     def request_stop(self, *_) -> None:
@@ -141,25 +142,22 @@ class LiveControls:
         new, self.clicks[name] = count - self.clicks[name], count
         return max(new, 0)
 
-    def _pace(self, t):
-        now = time.perf_counter()
-        ahead = self._wall_start + t / self.realtime_rate - now
-        if ahead > 0:
-            time.sleep(ahead)
-        self.lags.append(max(-ahead, 0.0))
-        if ahead <= 0:
-            self.max_lag = max(self.max_lag, -ahead)
-            self.lag_time = t if -ahead >= self.max_lag else self.lag_time
+    def _note_lag(self, t: float, behind: float) -> None:
+        """Note how far step ``t`` fell behind the wall clock (the largest lag and its time)."""
+        self.lags.append(max(behind, 0.0))
+        if behind >= 0:
+            self.max_lag = max(self.max_lag, behind)
+            self.lag_time = t if behind >= self.max_lag else self.lag_time
 
     def __call__(self, t, plant, plant_context):
         # The first frame sets up the scene (slow): the clock starts after it.
-        if self.realtime_rate is not None and self._wall_start is not None:
-            self._pace(t)
+        if self._pacer is not None and self._pacer.started:
+            self._note_lag(t, self._pacer.wait(t))
         if self.scene is not None and t >= self._next_frame:
             self._next_frame = t + self.frame_period
             self.scene.draw(t, plant.output_vector(plant_context), plant.mode_of(plant_context))
-        if self.realtime_rate is not None and self._wall_start is None:
-            self._wall_start = time.perf_counter() - t / self.realtime_rate
+        if self._pacer is not None and not self._pacer.started:
+            self._pacer.start(t)
         size = float(self.meshcat.GetSliderValue(PUSH_SLIDER[0]))
         events = []
         for name, sign in (("Push left", 1.0), ("Push right", -1.0)):

@@ -12,7 +12,8 @@ scenes
     (`get_meshcat` for live viewing, `replay_meshcat` for making replay pages).
 systems
     `HoopVisualizer`, `JugglerVisualizer` (Drake systems with input ports, drawing from a
-    periodic publish event) and `attach_meshcat` (adds one to a closed-loop builder).
+    periodic publish event), `attach_meshcat` (adds one to a closed-loop builder) and
+    `RealtimePacer` (holds a run back to the wall clock).
 replay
     Recordings as standalone pages: `start_recording`, `recording_html`, `hoop_replay_html`,
     `juggler_replay_html`, `record_kind`, `record_replay_html`, `inline_replay` for notebooks.
@@ -27,10 +28,11 @@ the juggler never import it.
 from .replay import (hoop_replay_html, inline_replay, juggler_replay_html, record_kind,
                      record_replay_html, recording_html, start_recording)
 from .scenes import FRAMES_PER_SECOND, HoopScene, JugglerScene, get_meshcat, replay_meshcat
-from .systems import HoopVisualizer, JugglerVisualizer, attach_meshcat
+from .systems import HoopVisualizer, JugglerVisualizer, RealtimePacer, attach_meshcat
 
 __all__ = [
     "HoopScene", "JugglerScene", "HoopVisualizer", "JugglerVisualizer", "attach_meshcat",
+    "RealtimePacer",
     "get_meshcat", "replay_meshcat", "start_recording", "recording_html", "hoop_replay_html",
     "juggler_replay_html", "record_kind", "record_replay_html", "inline_replay",
     "FRAMES_PER_SECOND",

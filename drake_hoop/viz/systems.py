@@ -15,7 +15,51 @@ from pydrake.systems.framework import LeafSystem
 
 from .scenes import FRAMES_PER_SECOND, HoopScene, JugglerScene, get_meshcat
 
-__all__ = ["HoopVisualizer", "JugglerVisualizer", "attach_meshcat"]
+__all__ = ["HoopVisualizer", "JugglerVisualizer", "attach_meshcat", "RealtimePacer"]
+
+
+class RealtimePacer:
+    """Holds a run back to ``rate`` times the wall clock from the instant its clock starts.
+
+    What ``Simulator.set_target_realtime_rate`` does, for loops whose simulators are made
+    elsewhere (`drake_hoop.hybrid.simulate_hybrid`): a visualiser or a live run calls `wait`
+    with the simulated time at each drawing or step.
+
+    Parameters
+    ----------
+    rate : float
+        Simulated seconds per wall-clock second (1.0: real time), finite and > 0.
+    """
+
+    def __init__(self, rate: float):
+        if not (math.isfinite(rate) and rate > 0):
+            raise ValueError(f"realtime_rate must be None or finite and > 0, got {rate!r}")
+        self.rate = rate
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the start: the next `start` or `wait` starts the clock again."""
+        self._start = None
+
+    @property
+    def started(self) -> bool:
+        """Whether the clock runs."""
+        return self._start is not None
+
+    def start(self, t: float) -> None:
+        """Start the clock now, at simulated time ``t``."""
+        self._start = time.perf_counter() - t / self.rate
+
+    def wait(self, t: float) -> float:
+        """Sleep until the wall clock reaches simulated time ``t`` (starting the clock at ``t`` if
+        it does not run yet); return how far the run is behind the wall clock, s (negative: it
+        was ahead and waited)."""
+        if self._start is None:
+            self.start(t)
+        behind = time.perf_counter() - (self._start + t / self.rate)
+        if behind < 0:
+            time.sleep(-behind)
+        return behind
 
 
 class _SceneVisualizer(LeafSystem):
@@ -31,11 +75,9 @@ class _SceneVisualizer(LeafSystem):
         super().__init__()
         if not (math.isfinite(publish_period) and publish_period > 0):
             raise ValueError(f"publish_period must be finite and > 0, got {publish_period!r}")
-        if realtime_rate is not None and not (math.isfinite(realtime_rate) and realtime_rate > 0):
-            raise ValueError(f"realtime_rate must be None or finite and > 0, got {realtime_rate!r}")
         self.scene = scene
         self.realtime_rate = realtime_rate
-        self._wall_start = None
+        self._pacer = RealtimePacer(realtime_rate) if realtime_rate is not None else None
         self._ports = [self.DeclareVectorInputPort(name, size) for name, size in ports.items()]
         self.DeclareInitializationPublishEvent(self._initialize)
         self.DeclarePeriodicPublishEvent(publish_period, 0.0, self._publish)
@@ -43,18 +85,14 @@ class _SceneVisualizer(LeafSystem):
     def _initialize(self, context):
         # A new simulation (the same diagram may be simulated again): fresh trail, fresh clock.
         self.scene.reset()
-        self._wall_start = None
+        if self._pacer is not None:
+            self._pacer.reset()
         self._publish(context)
 
     def _publish(self, context):
         t = context.get_time()
-        if self.realtime_rate is not None:
-            now = time.perf_counter()
-            if self._wall_start is None:
-                self._wall_start = now - t / self.realtime_rate
-            ahead = self._wall_start + t / self.realtime_rate - now
-            if ahead > 0:
-                time.sleep(ahead)
+        if self._pacer is not None:
+            self._pacer.wait(t)
         values = [port.Eval(context) for port in self._ports]
         self.scene.draw(t, *values)
 
