@@ -187,6 +187,18 @@ class HybridLeafSystem(LeafSystem):
             rows.append(np.array(self.recorded_vector(context), dtype=float))
         return np.array(rows).reshape(len(rows), -1)
 
+    def set_jump_log(self, callback: Callable | None) -> None:
+        """Send every jump to ``callback(t, from_mode, to_mode, before, after, state)`` (None: to
+        nobody); `simulate_hybrid`'s recorder, or a Gymnasium environment's episode record.
+
+        Parameters
+        ----------
+        callback : callable or None
+            Called at each jump with the jump time, the two modes, the recorded vectors before
+            and after, and the continuous state after the jump (or None).
+        """
+        self._jump_log = callback
+
     def record_jump(self, t: float, from_mode: int, to_mode: int, before, after,
                     state=None) -> None:
         """Log a jump for `simulate_hybrid`; does nothing when no run is recording.
@@ -344,7 +356,7 @@ def simulate_hybrid(
             return EventStatus.ReachedTermination(plant, "step planned")
         return status
 
-    plant._jump_log = recorder.on_jump
+    plant.set_jump_log(recorder.on_jump)
     try:
         simulator.set_monitor(monitor)
         simulator.Initialize()
@@ -361,7 +373,7 @@ def simulate_hybrid(
             ) from err
         recorder.on_step(root, final=True)
     finally:
-        plant._jump_log = None
+        plant.set_jump_log(None)
         simulator.clear_monitor()
     trajectory = HybridTrajectory(**recorder.record())
     if (status.reason() == status.ReturnReason.kReachedTerminationCondition

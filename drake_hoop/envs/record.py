@@ -28,7 +28,7 @@ class EpisodeRecord:
 
     def attach(self, plant) -> None:
         """Receive ``plant``'s jumps (a `HybridLeafSystem`)."""
-        plant._jump_log = self.on_jump
+        plant.set_jump_log(self.on_jump)
 
     def clear(self) -> None:
         """Start a new episode."""
